@@ -1,0 +1,85 @@
+//! The bus contract of the AUV stack.
+//!
+//! Every message that travels between processes is defined here, once, as a fixed-size
+//! `#[repr(C)]` type with an explicit iceoryx2 type name that carries its schema version
+//! (`auv::ImuSample@1`). iceoryx2 refuses to connect a publisher and a subscriber whose type
+//! names, sizes or alignments differ, so two builds with different layouts get a clear error
+//! instead of reading garbage. Bump the `@N` of a message whenever its layout changes; the layout
+//! tests in `tests/layout.rs` pin every size and offset so such a change cannot go unnoticed.
+//!
+//! Units are SI and angles radians unless a field's name says otherwise; frames are NED
+//! (navigation) and body (x forward, y starboard, z down), as in the dissertation's chapters 3
+//! and 4. Times are CLOCK_MONOTONIC nanoseconds.
+//!
+//! This crate does no I/O.
+
+pub mod control;
+pub mod header;
+pub mod mission;
+pub mod navigation;
+pub mod sensors;
+pub mod system;
+pub mod text;
+pub mod topics;
+
+pub use control::{ActuatorState, ControlMode, MassController, MassShifterState, Setpoint};
+pub use header::{Header, source, status};
+pub use iceoryx2::prelude::ZeroCopySend;
+pub use mission::{MissionItem, MissionItemKind, MissionPlan};
+pub use navigation::{AidStatus, NavMode, NavState, aid};
+pub use sensors::{
+    DepthSample, DvlSample, GpsFix, GpsFixQuality, ImuSample, SonarContact, SonarContacts,
+};
+pub use system::{
+    Abort, Command, CommandKind, Counter, Health, LoopFigures, RtStatus, ServiceRow, ServiceState,
+    StackStatus, SupervisedState, Tick,
+};
+pub use text::{Name16, Name32, Text96};
+pub use topics::{Qos, Topic};
+
+/// What every bus message is: a self-contained `#[repr(C)]` value with a [`Header`].
+pub trait Message:
+    ZeroCopySend + Copy + Default + core::fmt::Debug + serde::Serialize + Send + 'static
+{
+    fn header(&self) -> &Header;
+    fn header_mut(&mut self) -> &mut Header;
+
+    /// The iceoryx2 type name, schema version included.
+    fn schema_name() -> &'static str {
+        // SAFETY: only reads the name the derive generated from `#[type_name]`.
+        unsafe { <Self as ZeroCopySend>::type_name() }
+    }
+}
+
+macro_rules! impl_message {
+    ($($ty:ty),* $(,)?) => {
+        $(
+            impl Message for $ty {
+                fn header(&self) -> &Header {
+                    &self.header
+                }
+                fn header_mut(&mut self) -> &mut Header {
+                    &mut self.header
+                }
+            }
+        )*
+    };
+}
+
+impl_message!(
+    ImuSample,
+    DvlSample,
+    GpsFix,
+    DepthSample,
+    SonarContacts,
+    NavState,
+    Setpoint,
+    MassShifterState,
+    ActuatorState,
+    Health,
+    Command,
+    Abort,
+    MissionPlan,
+    StackStatus,
+    Tick,
+);

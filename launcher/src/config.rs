@@ -1,0 +1,453 @@
+//! The stack config: which services to run and how to supervise them (TOML).
+//!
+//! ```toml
+//! [stack]
+//! stop_grace_ms = 3000
+//!
+//! [service.estimator]
+//! binary = "auv-estimator"      # next to `auv`, else on PATH, else a path
+//! args = ["--config", "configs/vehicle.toml"]
+//! priority = 80                 # SCHED_FIFO 1-99; absent: normal scheduling
+//! cpu = 1
+//! mlockall = true
+//! trigger = "sensor/imu"        # or period_us = 10000
+//! deadline_us = 20000
+//! heartbeat_timeout_ms = 500
+//! ready_timeout_ms = 15000
+//! restart = "always"            # always | on-failure | never
+//! depends_on = ["imu"]
+//! critical = true
+//! ```
+//!
+//! Every mistake is reported with the file, the service and the field.
+
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+
+/// A config error: where it is and what is wrong.
+#[derive(Debug, Error)]
+#[error("{file}{line}: {place}{message}", line = line.map(|l| format!(":{l}")).unwrap_or_default(), place = place(service, field))]
+pub struct ConfigError {
+    pub file: PathBuf,
+    pub line: Option<usize>,
+    pub service: Option<String>,
+    pub field: Option<String>,
+    pub message: String,
+}
+
+fn place(service: &Option<String>, field: &Option<String>) -> String {
+    match (service, field) {
+        (Some(s), Some(f)) => format!("service `{s}`, field `{f}`: "),
+        (Some(s), None) => format!("service `{s}`: "),
+        (None, Some(f)) => format!("field `{f}`: "),
+        (None, None) => String::new(),
+    }
+}
+
+/// When to restart a service that ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartPolicy {
+    /// Whatever the exit.
+    Always,
+    /// After a non-zero exit, a signal, or a hang; not after a clean exit.
+    OnFailure,
+    /// Never: the first end is final.
+    Never,
+}
+
+/// Stack-wide settings.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StackSettings {
+    /// After SIGTERM, how long a service has to exit before SIGKILL (ms).
+    pub stop_grace_ms: u64,
+    /// First restart delay (ms); doubles with each restart up to `backoff_max_ms`.
+    pub backoff_initial_ms: u64,
+    pub backoff_max_ms: u64,
+    /// More than `max_restarts` restarts within `restart_window_ms` and the service is failed.
+    pub max_restarts: u32,
+    pub restart_window_ms: u64,
+    /// A run that stayed up this long resets the backoff (ms).
+    pub backoff_reset_ms: u64,
+}
+
+impl Default for StackSettings {
+    fn default() -> Self {
+        Self {
+            stop_grace_ms: 3000,
+            backoff_initial_ms: 100,
+            backoff_max_ms: 5000,
+            max_restarts: 5,
+            restart_window_ms: 30_000,
+            backoff_reset_ms: 10_000,
+        }
+    }
+}
+
+/// One service, as written in the file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServiceConfig {
+    pub binary: String,
+    #[serde(default)]
+    pub args: Vec<String>,
+    /// SCHED_FIFO priority 1-99; absent: normal scheduling.
+    pub priority: Option<u8>,
+    pub cpu: Option<usize>,
+    #[serde(default)]
+    pub mlockall: bool,
+    /// Periodic services: the loop period (µs).
+    pub period_us: Option<u64>,
+    /// Data-triggered services: the topic that wakes the loop.
+    pub trigger: Option<String>,
+    /// Loop deadline (µs); absent: the service's default.
+    pub deadline_us: Option<u64>,
+    /// Health older than this is a hang: the service is killed and restarted (ms).
+    #[serde(default = "default_heartbeat_timeout_ms")]
+    pub heartbeat_timeout_ms: u64,
+    /// From start to the first `ready` health (ms).
+    #[serde(default = "default_ready_timeout_ms")]
+    pub ready_timeout_ms: u64,
+    #[serde(default = "default_restart")]
+    pub restart: RestartPolicy,
+    #[serde(default)]
+    pub depends_on: Vec<String>,
+    /// When it fails for good, the launcher latches `command/abort`.
+    #[serde(default)]
+    pub critical: bool,
+}
+
+fn default_heartbeat_timeout_ms() -> u64 {
+    500
+}
+fn default_ready_timeout_ms() -> u64 {
+    10_000
+}
+fn default_restart() -> RestartPolicy {
+    RestartPolicy::Always
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileLayout {
+    #[serde(default)]
+    stack: StackSettings,
+    #[serde(default)]
+    service: BTreeMap<String, ServiceConfig>,
+}
+
+/// A validated stack config.
+#[derive(Debug, Clone)]
+pub struct StackConfig {
+    pub file: PathBuf,
+    pub settings: StackSettings,
+    /// Services in start order: every service after everything it depends on.
+    pub services: Vec<(String, ServiceConfig)>,
+}
+
+impl StackConfig {
+    /// Reads and validates `file`.
+    pub fn load(file: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(file).map_err(|e| ConfigError {
+            file: file.to_owned(),
+            line: None,
+            service: None,
+            field: None,
+            message: format!("cannot read: {e}"),
+        })?;
+        Self::parse(file, &text)
+    }
+
+    /// Parses and validates `text` as if read from `file`.
+    pub fn parse(file: &Path, text: &str) -> Result<Self, ConfigError> {
+        let layout = parse_layout(file, text)?;
+        let error = |service: &str, field: &str, message: String| ConfigError {
+            file: file.to_owned(),
+            line: find_line(text, service, field),
+            service: Some(service.to_owned()),
+            field: Some(field.to_owned()),
+            message,
+        };
+        if layout.service.is_empty() {
+            return Err(ConfigError {
+                file: file.to_owned(),
+                line: None,
+                service: None,
+                field: None,
+                message: "no services: add at least one [service.NAME] table".into(),
+            });
+        }
+        for (name, service) in &layout.service {
+            validate_service(name, service, &layout.service)
+                .map_err(|(field, message)| error(name, field, message))?;
+        }
+        let order = start_order(&layout.service)
+            .map_err(|(name, message)| error(&name, "depends_on", message))?;
+        let mut services = Vec::with_capacity(order.len());
+        for name in order {
+            let service = layout.service[&name].clone();
+            services.push((name, service));
+        }
+        Ok(Self {
+            file: file.to_owned(),
+            settings: layout.stack,
+            services,
+        })
+    }
+
+    pub fn service(&self, name: &str) -> Option<&ServiceConfig> {
+        self.services
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, s)| s)
+    }
+}
+
+fn parse_layout(file: &Path, text: &str) -> Result<FileLayout, ConfigError> {
+    let deserializer = toml::de::Deserializer::parse(text).map_err(|e| ConfigError {
+        file: file.to_owned(),
+        line: e.span().map(|s| line_of(text, s.start)),
+        service: None,
+        field: None,
+        message: e.message().to_owned(),
+    })?;
+    serde_path_to_error::deserialize(deserializer).map_err(|e| {
+        let segments: Vec<String> = e.path().iter().map(|s| s.to_string()).collect();
+        let inner = e.inner();
+        let (service, field) = match segments.as_slice() {
+            [top, name, field, ..] if top == "service" => (Some(name.clone()), Some(field.clone())),
+            [top, name] if top == "service" => (Some(name.clone()), None),
+            [] => (None, None),
+            other => (None, Some(other.join("."))),
+        };
+        ConfigError {
+            file: file.to_owned(),
+            line: inner.span().map(|s| line_of(text, s.start)),
+            service,
+            field,
+            message: inner.message().to_owned(),
+        }
+    })
+}
+
+fn validate_service(
+    name: &str,
+    service: &ServiceConfig,
+    all: &BTreeMap<String, ServiceConfig>,
+) -> Result<(), (&'static str, String)> {
+    let valid_name = !name.is_empty()
+        && name.len() <= ipc_types::Name32::CAPACITY
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_');
+    if !valid_name {
+        return Err((
+            "name",
+            "service names are 1-32 characters of letters, digits, '-' and '_'".into(),
+        ));
+    }
+    if service.binary.trim().is_empty() {
+        return Err(("binary", "must name an executable".into()));
+    }
+    if let Some(priority) = service.priority
+        && !(1..=99).contains(&priority)
+    {
+        return Err((
+            "priority",
+            format!("{priority} is not a SCHED_FIFO priority (1-99)"),
+        ));
+    }
+    match (&service.period_us, &service.trigger) {
+        (Some(_), Some(_)) => {
+            return Err((
+                "trigger",
+                "give either `period_us` (periodic loop) or `trigger` (data-triggered), not both"
+                    .into(),
+            ));
+        }
+        (Some(0), None) => return Err(("period_us", "must be positive".into())),
+        (None, Some(topic)) if !ipc_types::topics::ALL.iter().any(|t| t.name == topic) => {
+            let known: Vec<&str> = ipc_types::topics::ALL.iter().map(|t| t.name).collect();
+            return Err((
+                "trigger",
+                format!("no topic `{topic}`; the topics are {}", known.join(", ")),
+            ));
+        }
+        _ => {}
+    }
+    if service.deadline_us == Some(0) {
+        return Err(("deadline_us", "must be positive".into()));
+    }
+    if service.heartbeat_timeout_ms == 0 {
+        return Err(("heartbeat_timeout_ms", "must be positive".into()));
+    }
+    if service.ready_timeout_ms == 0 {
+        return Err(("ready_timeout_ms", "must be positive".into()));
+    }
+    for dependency in &service.depends_on {
+        if dependency == name {
+            return Err(("depends_on", "a service cannot depend on itself".into()));
+        }
+        if !all.contains_key(dependency) {
+            return Err((
+                "depends_on",
+                format!("no service `{dependency}` in this config"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Topological order (Kahn), ties broken by name so the order is stable.
+fn start_order(all: &BTreeMap<String, ServiceConfig>) -> Result<Vec<String>, (String, String)> {
+    let mut order: Vec<String> = Vec::with_capacity(all.len());
+    while order.len() < all.len() {
+        let next = all.iter().find(|(name, service)| {
+            !order.contains(name) && service.depends_on.iter().all(|d| order.contains(d))
+        });
+        match next {
+            Some((name, _)) => order.push(name.clone()),
+            None => {
+                let stuck: Vec<&String> = all.keys().filter(|n| !order.contains(n)).collect();
+                return Err((
+                    stuck[0].clone(),
+                    format!(
+                        "dependency cycle among {}",
+                        stuck
+                            .iter()
+                            .map(|s| format!("`{s}`"))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(order)
+}
+
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].matches('\n').count() + 1
+}
+
+/// The line of `field` inside `[service.NAME]`, for errors found after parsing.
+fn find_line(text: &str, service: &str, field: &str) -> Option<usize> {
+    let header = format!("[service.{service}]");
+    let mut in_section = false;
+    for (index, line) in text.lines().enumerate() {
+        let trimmed = line.trim();
+        if trimmed.starts_with('[') {
+            if in_section {
+                return None;
+            }
+            in_section = trimmed == header;
+            if in_section && field == "name" {
+                return Some(index + 1);
+            }
+            continue;
+        }
+        if in_section
+            && trimmed
+                .strip_prefix(field)
+                .is_some_and(|rest| rest.trim_start().starts_with('='))
+        {
+            return Some(index + 1);
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<StackConfig, ConfigError> {
+        StackConfig::parse(Path::new("configs/test.toml"), text)
+    }
+
+    #[test]
+    fn orders_services_after_their_dependencies() {
+        let config = parse(
+            r#"
+            [service.c]
+            binary = "auv-fixture"
+            depends_on = ["b"]
+            [service.a]
+            binary = "auv-fixture"
+            [service.b]
+            binary = "auv-fixture"
+            depends_on = ["a"]
+            restart = "on-failure"
+            period_us = 5000
+            critical = true
+            "#,
+        )
+        .unwrap();
+        let names: Vec<&str> = config.services.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, ["a", "b", "c"]);
+        let b = config.service("b").unwrap();
+        assert_eq!(b.restart, RestartPolicy::OnFailure);
+        assert_eq!(b.period_us, Some(5000));
+        assert!(b.critical);
+        assert_eq!(config.service("a").unwrap().heartbeat_timeout_ms, 500);
+        assert_eq!(config.settings, StackSettings::default());
+    }
+
+    #[test]
+    fn errors_name_the_file_the_service_and_the_field() {
+        let cases = [
+            (
+                "[service.imu]\nbinary = \"x\"\nrestart = \"sometimes\"\n",
+                "configs/test.toml:3: service `imu`, field `restart`: unknown variant `sometimes`",
+            ),
+            (
+                "[service.imu]\nbinary = \"x\"\npriority = \"high\"\n",
+                "configs/test.toml:3: service `imu`, field `priority`: invalid type",
+            ),
+            (
+                "[service.imu]\nbinary = \"x\"\nprio = 3\n",
+                "service `imu`, field `prio`: unknown field `prio`",
+            ),
+            (
+                "[service.imu]\nargs = []\n",
+                "service `imu`: missing field `binary`",
+            ),
+            (
+                "[service.imu]\nbinary = \"x\"\npriority = 120\n",
+                "configs/test.toml:3: service `imu`, field `priority`: 120 is not a SCHED_FIFO priority",
+            ),
+            (
+                "[service.imu]\nbinary = \"x\"\ndepends_on = [\"gps\"]\n",
+                "configs/test.toml:3: service `imu`, field `depends_on`: no service `gps`",
+            ),
+            (
+                "[service.a]\nbinary = \"x\"\ndepends_on = [\"b\"]\n[service.b]\nbinary = \"x\"\ndepends_on = [\"a\"]\n",
+                "service `a`, field `depends_on`: dependency cycle among `a`, `b`",
+            ),
+            (
+                "[service.a]\nbinary = \"x\"\nperiod_us = 10\ntrigger = \"sensor/imu\"\n",
+                "service `a`, field `trigger`: give either",
+            ),
+            (
+                "[service.a]\nbinary = \"x\"\ntrigger = \"sensor/imuu\"\n",
+                "service `a`, field `trigger`: no topic `sensor/imuu`",
+            ),
+            (
+                "[stack]\ngrace = 1\n[service.a]\nbinary = \"x\"\n",
+                "field `stack.grace`: unknown field",
+            ),
+            ("[service.a\nbinary = 1", "configs/test.toml:1: "),
+            ("", "no services"),
+        ];
+        for (text, expected) in cases {
+            let message = parse(text).expect_err(text).to_string();
+            assert!(
+                message.contains(expected),
+                "for {text:?}\n  got      {message}\n  expected {expected}"
+            );
+        }
+    }
+}

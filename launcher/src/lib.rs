@@ -1,0 +1,8 @@
+//! The `auv` launcher: start a stack from its config, supervise it, stop it; and the tools that
+//! read a running stack (`status`, `echo`, `topics`).
+
+pub mod config;
+pub mod process;
+pub mod restart;
+pub mod supervisor;
+pub mod tools;

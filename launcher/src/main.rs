@@ -1,0 +1,120 @@
+//! `auv`: the launcher and tools of the AUV stack.
+
+use anyhow::Context;
+use auv_launcher::config::StackConfig;
+use auv_launcher::supervisor::{Supervisor, UpOptions};
+use auv_launcher::tools;
+use auv_runtime::{DEFAULT_DOMAIN, Domain};
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+#[derive(Debug, Parser)]
+#[command(name = "auv", version, about = "Launcher and tools of the AUV stack")]
+struct Cli {
+    #[command(subcommand)]
+    command: Commands,
+}
+
+#[derive(Debug, Subcommand)]
+enum Commands {
+    /// Start a stack and supervise it until Ctrl-C or SIGTERM.
+    Up {
+        /// The stack config.
+        #[arg(long, default_value = "configs/fixture.toml")]
+        config: PathBuf,
+        #[arg(long, default_value = DEFAULT_DOMAIN)]
+        domain: String,
+        /// Stop by itself after this many seconds.
+        #[arg(long)]
+        run_for_s: Option<f64>,
+    },
+    /// Show the services of a running stack.
+    Status {
+        #[arg(long, default_value = DEFAULT_DOMAIN)]
+        domain: String,
+        /// An array of objects, one per service.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print samples of a topic as JSON lines.
+    Echo {
+        /// The topic, e.g. `health` or `sensor/imu` (see `auv topics`).
+        topic: String,
+        #[arg(long, default_value = DEFAULT_DOMAIN)]
+        domain: String,
+        /// Stop after this many samples.
+        #[arg(long)]
+        count: Option<u64>,
+        /// Stop after this many seconds.
+        #[arg(long)]
+        timeout_s: Option<f64>,
+    },
+    /// List the topics of the bus.
+    Topics,
+}
+
+fn init_logging() {
+    let filter = tracing_subscriber_filter();
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .with_target(false)
+        .try_init();
+}
+
+fn tracing_subscriber_filter() -> tracing_subscriber::EnvFilter {
+    tracing_subscriber::EnvFilter::try_from_env("AUV_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"))
+}
+
+fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    init_logging();
+    let mut stdout = std::io::stdout().lock();
+    match cli.command {
+        Commands::Up {
+            config,
+            domain,
+            run_for_s,
+        } => {
+            let domain = Domain::new(&domain)?;
+            let config = StackConfig::load(&config)?;
+            let supervisor = Supervisor::new(config, domain).context("cannot start the stack")?;
+            let options = UpOptions {
+                run_for_ns: run_for_s.map(|s| (s.max(0.0) * 1e9) as u64),
+            };
+            let summary = supervisor.run(&options)?;
+            if !summary.leftover_files.is_empty() {
+                anyhow::bail!(
+                    "{} shared-memory files of the domain were left behind: {:?}",
+                    summary.leftover_files.len(),
+                    summary.leftover_files
+                );
+            }
+            if summary.abort_latched {
+                anyhow::bail!("the stack aborted: failed services {:?}", summary.failed);
+            }
+        }
+        Commands::Status { domain, json } => {
+            tools::status(&Domain::new(&domain)?, json, &mut stdout)?;
+        }
+        Commands::Echo {
+            topic,
+            domain,
+            count,
+            timeout_s,
+        } => {
+            let timeout_ns = timeout_s.map(|s| (s.max(0.0) * 1e9) as u64);
+            tools::echo(
+                &Domain::new(&domain)?,
+                &topic,
+                count,
+                timeout_ns,
+                &mut stdout,
+            )?;
+        }
+        Commands::Topics => tools::list_topics(&mut stdout)?,
+    }
+    Ok(())
+}

@@ -1,0 +1,546 @@
+//! `auv up`: start a stack in dependency order, keep it alive, stop it cleanly.
+//!
+//! One loop, woken at once by a child's exit (its pidfd), a health report, or a shutdown
+//! request, and at least every 20 ms:
+//! - start every service whose dependencies have been ready (and whose backoff has passed);
+//! - take the health reports; a service is `ready` when it says so;
+//! - reap exits; a hang (health older than `heartbeat_timeout_ms`, or no `ready` within
+//!   `ready_timeout_ms`) is killed with SIGKILL; either way the restart policy, the backoff and
+//!   the intensity limit decide what follows, after the dead process's shared memory is cleaned;
+//! - a critical service that fails for good latches `command/abort`;
+//! - publish `launcher/status` at 5 Hz for `auv status`.
+//!
+//! On SIGTERM/SIGINT the services are stopped in reverse dependency order (SIGTERM, then SIGKILL
+//! after `stop_grace_ms`), and the domain's shared memory is checked to be gone.
+
+use crate::config::StackConfig;
+use crate::process::{ChildProcess, resolve_binary};
+use crate::restart::{Decision, RestartTracker};
+use auv_runtime::shutdown::Shutdown;
+use auv_runtime::{Bus, Domain, Publisher, Subscriber, monotonic_ns};
+use ipc_types::topics::{ABORT, HEALTH, STACK_STATUS};
+use ipc_types::{
+    Abort, Header, Health, Name32, ServiceRow, ServiceState, StackStatus, SupervisedState, Text96,
+    source,
+};
+use std::path::PathBuf;
+use tracing::{error, info, warn};
+
+const MS: u64 = 1_000_000;
+const TICK_NS: u64 = 20 * MS;
+const STATUS_PERIOD_NS: u64 = 200 * MS;
+
+/// The node name of the launcher; one per domain.
+pub const LAUNCHER_NODE: &str = "auv-launcher";
+
+/// Options of one `auv up`.
+#[derive(Debug, Clone, Default)]
+pub struct UpOptions {
+    /// Stop by itself after this long (ns); `None`: until SIGTERM/SIGINT.
+    pub run_for_ns: Option<u64>,
+}
+
+/// How a run of the stack ended.
+#[derive(Debug, Clone)]
+pub struct UpSummary {
+    pub abort_latched: bool,
+    pub failed: Vec<String>,
+    /// Files of the domain still in shared memory after the stop (should be empty).
+    pub leftover_files: Vec<PathBuf>,
+}
+
+struct Supervised {
+    name: String,
+    config: crate::config::ServiceConfig,
+    program: PathBuf,
+    argv: Vec<String>,
+    dependencies: Vec<usize>,
+    child: Option<ChildProcess>,
+    state: SupervisedState,
+    tracker: RestartTracker,
+    started_ns: u64,
+    last_health_ns: u64,
+    health: Option<Health>,
+    ever_ready: bool,
+    ready_this_run: bool,
+    next_start_ns: Option<u64>,
+}
+
+impl Supervised {
+    fn pid(&self) -> u32 {
+        self.child.as_ref().map_or(0, ChildProcess::pid)
+    }
+
+    fn row(&self) -> ServiceRow {
+        let figures = self.health.map(|h| h.figures).unwrap_or_default();
+        ServiceRow {
+            name: Name32::new(&self.name),
+            pid: self.pid(),
+            state: self.state,
+            restarts: self.tracker.total_restarts(),
+            rt_granted: self.health.is_some_and(|h| !h.rt.degraded()),
+            reserved: [0; 3],
+            rate_hz: figures.rate_hz,
+            wake_p99_us: figures.wake_p99_us,
+            wake_max_us: figures.wake_max_us,
+            exec_p99_us: figures.exec_p99_us,
+            deadline_misses: figures.deadline_misses,
+            last_health_ns: self.last_health_ns,
+        }
+    }
+}
+
+/// A stack under supervision.
+pub struct Supervisor {
+    config: StackConfig,
+    domain: Domain,
+    services: Vec<Supervised>,
+    health: Subscriber<Health>,
+    status: Publisher<StackStatus>,
+    abort: Publisher<Abort>,
+    abort_latched: bool,
+    shutdown: Shutdown,
+    // Declared last: dropped after the ports.
+    _bus: Bus,
+}
+
+impl Supervisor {
+    /// Prepares `config` in `domain`: resolves every binary, cleans what dead processes of the
+    /// domain left behind, and opens the launcher's ports. Starts nothing yet.
+    pub fn new(config: StackConfig, domain: Domain) -> anyhow::Result<Self> {
+        let shutdown = Shutdown::install()?;
+        if let Some((pid, _)) = domain
+            .live_nodes()
+            .into_iter()
+            .find(|(_, name)| name == LAUNCHER_NODE)
+        {
+            anyhow::bail!(
+                "domain `{domain}` already has a running launcher (pid {pid}); stop it first or use another --domain"
+            );
+        }
+        match domain.remove_dead_nodes() {
+            Ok(0) => {}
+            Ok(n) => info!(
+                count = n,
+                "cleaned dead iceoryx2 nodes left by earlier crashes"
+            ),
+            Err(e) => warn!(error = %e, "could not clean every dead node"),
+        }
+        let mut services = Vec::with_capacity(config.services.len());
+        for (name, service) in &config.services {
+            let program = resolve_binary(&service.binary).map_err(|e| {
+                anyhow::anyhow!(
+                    "{}: service `{name}`, field `binary`: {e}",
+                    config.file.display()
+                )
+            })?;
+            let dependencies = service
+                .depends_on
+                .iter()
+                .filter_map(|d| config.services.iter().position(|(n, _)| n == d))
+                .collect();
+            services.push(Supervised {
+                name: name.clone(),
+                argv: child_argv(name, service, &domain),
+                config: service.clone(),
+                program,
+                dependencies,
+                child: None,
+                state: SupervisedState::Starting,
+                tracker: RestartTracker::new(&config.settings),
+                started_ns: 0,
+                last_health_ns: 0,
+                health: None,
+                ever_ready: false,
+                ready_this_run: false,
+                next_start_ns: Some(0),
+            });
+        }
+        let bus = Bus::open(&domain, LAUNCHER_NODE)?;
+        let health = bus.subscriber(HEALTH)?;
+        let status = bus.publisher(STACK_STATUS)?;
+        let abort = bus.publisher(ABORT)?;
+        Ok(Self {
+            config,
+            domain,
+            services,
+            health,
+            status,
+            abort,
+            abort_latched: false,
+            shutdown,
+            _bus: bus,
+        })
+    }
+
+    /// Runs the stack until SIGTERM/SIGINT (or `run_for_ns`), then stops it.
+    pub fn run(mut self, options: &UpOptions) -> anyhow::Result<UpSummary> {
+        let started = monotonic_ns();
+        let mut next_status_ns = 0;
+        info!(
+            domain = %self.domain,
+            services = self.services.len(),
+            config = %self.config.file.display(),
+            "starting the stack"
+        );
+        loop {
+            let now = monotonic_ns();
+            if self.shutdown.requested() {
+                info!("stop requested");
+                break;
+            }
+            if options.run_for_ns.is_some_and(|d| now - started >= d) {
+                info!("run time over");
+                break;
+            }
+            self.start_due(now);
+            self.wait(TICK_NS)?;
+            let now = monotonic_ns();
+            self.take_health(now);
+            self.reap_exits(now);
+            self.catch_hangs(now);
+            if self.abort_latched
+                && let Err(e) = self.abort.update_connections()
+            {
+                warn!(error = %e, "cannot hand the latched abort to new subscribers");
+            }
+            if now >= next_status_ns {
+                self.publish_status(now);
+                next_status_ns = now + STATUS_PERIOD_NS;
+            }
+        }
+        self.stop_all();
+        Ok(self.finish())
+    }
+
+    fn start_due(&mut self, now: u64) {
+        for index in 0..self.services.len() {
+            let due = {
+                let s = &self.services[index];
+                s.child.is_none()
+                    && s.next_start_ns.is_some_and(|t| now >= t)
+                    && s.dependencies.iter().all(|&d| self.services[d].ever_ready)
+            };
+            if due {
+                self.spawn(index, now);
+            }
+        }
+    }
+
+    fn spawn(&mut self, index: usize, now: u64) {
+        let service = &mut self.services[index];
+        match ChildProcess::spawn(&service.program, &service.argv) {
+            Ok(child) => {
+                info!(service = %service.name, pid = child.pid(), "started");
+                service.child = Some(child);
+                service.state = SupervisedState::Starting;
+                service.started_ns = now;
+                service.last_health_ns = 0;
+                service.health = None;
+                service.ready_this_run = false;
+                service.next_start_ns = None;
+            }
+            Err(e) => {
+                let reason = format!("cannot start {}: {e}", service.program.display());
+                service.started_ns = now;
+                self.on_end(index, now, true, &reason);
+            }
+        }
+    }
+
+    fn wait(&self, timeout_ns: u64) -> anyhow::Result<()> {
+        let mut fds: Vec<libc::pollfd> = self
+            .services
+            .iter()
+            .filter_map(|s| s.child.as_ref().and_then(ChildProcess::exit_fd))
+            .chain([self.health.wake_fd(), self.shutdown.wake_fd()])
+            .map(|fd| libc::pollfd {
+                fd,
+                events: libc::POLLIN,
+                revents: 0,
+            })
+            .collect();
+        // SAFETY: `fds` is a valid array of initialised pollfds.
+        let rc = unsafe {
+            libc::poll(
+                fds.as_mut_ptr(),
+                fds.len() as libc::nfds_t,
+                (timeout_ns / MS) as libc::c_int,
+            )
+        };
+        if rc < 0 {
+            let err = std::io::Error::last_os_error();
+            if err.kind() != std::io::ErrorKind::Interrupted {
+                return Err(err.into());
+            }
+        }
+        self.health.clear_wakeups();
+        Ok(())
+    }
+
+    fn take_health(&mut self, now: u64) {
+        loop {
+            let health = match self.health.receive() {
+                Ok(Some(sample)) => *sample,
+                Ok(None) => break,
+                Err(e) => {
+                    warn!(error = %e, "cannot read health");
+                    break;
+                }
+            };
+            let Some(service) = self
+                .services
+                .iter_mut()
+                .find(|s| s.name == health.service.as_str())
+            else {
+                continue;
+            };
+            // A late report of an earlier run must not count for the new one.
+            if service.child.is_none() || service.pid() != health.pid {
+                continue;
+            }
+            service.last_health_ns = now;
+            service.health = Some(health);
+            let new_state = match health.state {
+                ServiceState::Ready => SupervisedState::Ready,
+                ServiceState::Degraded => SupervisedState::Degraded,
+                ServiceState::Starting => SupervisedState::Starting,
+                ServiceState::Failed | ServiceState::Stopping => service.state,
+            };
+            if matches!(
+                new_state,
+                SupervisedState::Ready | SupervisedState::Degraded
+            ) && !service.ready_this_run
+            {
+                service.ready_this_run = true;
+                service.ever_ready = true;
+                info!(
+                    service = %service.name,
+                    pid = health.pid,
+                    after_ms = (now - service.started_ns) / MS,
+                    "ready"
+                );
+            }
+            if new_state != service.state {
+                if service.state != SupervisedState::Starting {
+                    info!(service = %service.name, from = ?service.state, to = ?new_state, "state");
+                }
+                service.state = new_state;
+            }
+        }
+    }
+
+    fn reap_exits(&mut self, now: u64) {
+        for index in 0..self.services.len() {
+            let ended = self.services[index]
+                .child
+                .as_mut()
+                .and_then(ChildProcess::try_ended);
+            if let Some(ended) = ended {
+                self.services[index].child = None;
+                self.on_end(index, now, !ended.clean(), &format!("ended: {ended}"));
+            }
+        }
+    }
+
+    fn catch_hangs(&mut self, now: u64) {
+        for index in 0..self.services.len() {
+            let service = &self.services[index];
+            if service.child.is_none() {
+                continue;
+            }
+            let reason = if service.ready_this_run {
+                let silent_ns = now - service.last_health_ns;
+                (silent_ns > service.config.heartbeat_timeout_ms * MS).then(|| {
+                    format!(
+                        "hang: no health for {} ms (heartbeat time-out {} ms)",
+                        silent_ns / MS,
+                        service.config.heartbeat_timeout_ms
+                    )
+                })
+            } else {
+                (now - service.started_ns > service.config.ready_timeout_ms * MS).then(|| {
+                    format!(
+                        "not ready within its ready time-out of {} ms",
+                        service.config.ready_timeout_ms
+                    )
+                })
+            };
+            if let Some(reason) = reason {
+                let service = &mut self.services[index];
+                let ended = service.child.take().map(|mut child| child.kill_and_reap());
+                warn!(service = %service.name, %reason, "killed");
+                let detail = match ended {
+                    Some(ended) => format!("{reason}; killed ({ended})"),
+                    None => reason,
+                };
+                self.on_end(index, now, true, &detail);
+            }
+        }
+    }
+
+    fn on_end(&mut self, index: usize, now: u64, failure: bool, reason: &str) {
+        match self.domain.remove_dead_nodes() {
+            Ok(0) => {}
+            Ok(n) => info!(count = n, "cleaned the dead process's shared memory"),
+            Err(e) => warn!(error = %e, "could not clean the dead process's shared memory"),
+        }
+        let service = &mut self.services[index];
+        let ran_for = now.saturating_sub(service.started_ns);
+        service.health = None;
+        service.ready_this_run = false;
+        match service
+            .tracker
+            .on_end(now, ran_for, failure, service.config.restart)
+        {
+            Decision::RestartAt(at) => {
+                warn!(
+                    service = %service.name,
+                    %reason,
+                    restart_in_ms = (at - now) / MS,
+                    restarts = service.tracker.total_restarts(),
+                    "restarting"
+                );
+                service.state = SupervisedState::Restarting;
+                service.next_start_ns = Some(at);
+            }
+            Decision::Stop => {
+                info!(service = %service.name, %reason, "stopped");
+                service.state = SupervisedState::Stopped;
+                service.next_start_ns = None;
+            }
+            Decision::Fail(why) => {
+                error!(service = %service.name, %reason, %why, "failed");
+                service.state = SupervisedState::Failed;
+                service.next_start_ns = None;
+                if service.config.critical {
+                    let text = format!("critical service `{}` failed: {why}", service.name);
+                    let name = service.name.clone();
+                    self.latch_abort(&name, &text);
+                }
+            }
+        }
+    }
+
+    fn latch_abort(&mut self, issuer: &str, reason: &str) {
+        if self.abort_latched {
+            return;
+        }
+        error!(%reason, "latching command/abort");
+        let abort = Abort {
+            header: Header::stamped(monotonic_ns(), source::LAUNCHER),
+            active: true,
+            reserved: [0; 7],
+            issuer: Name32::new(issuer),
+            reason: Text96::new(reason),
+        };
+        match self.abort.publish(&abort) {
+            Ok(()) => self.abort_latched = true,
+            Err(e) => error!(error = %e, "cannot publish command/abort"),
+        }
+    }
+
+    fn publish_status(&mut self, now: u64) {
+        let services = &self.services;
+        let launcher_pid = std::process::id();
+        let abort_latched = self.abort_latched;
+        let result = self.status.publish_with(|status| {
+            status.header = Header::stamped(now, source::LAUNCHER);
+            status.launcher_pid = launcher_pid;
+            status.abort_latched = abort_latched;
+            for (slot, service) in status.services.iter_mut().zip(services) {
+                *slot = service.row();
+            }
+            status.count = services.len().min(StackStatus::CAPACITY) as u32;
+        });
+        if let Err(e) = result {
+            warn!(error = %e, "cannot publish launcher/status");
+        }
+    }
+
+    fn stop_all(&mut self) {
+        let grace_ns = self.config.settings.stop_grace_ms * MS;
+        for index in (0..self.services.len()).rev() {
+            let service = &mut self.services[index];
+            service.next_start_ns = None;
+            if let Some(mut child) = service.child.take() {
+                let pid = child.pid();
+                let (ended, killed) = child.stop(grace_ns);
+                if killed {
+                    warn!(service = %service.name, pid, "did not stop within the grace period; killed");
+                } else {
+                    info!(service = %service.name, pid, %ended, "stopped");
+                }
+                service.state = SupervisedState::Stopped;
+            } else if service.state != SupervisedState::Failed {
+                service.state = SupervisedState::Stopped;
+            }
+        }
+        self.publish_status(monotonic_ns());
+        if let Err(e) = self.domain.remove_dead_nodes() {
+            warn!(error = %e, "could not clean every dead node");
+        }
+    }
+
+    fn finish(self) -> UpSummary {
+        let failed = self
+            .services
+            .iter()
+            .filter(|s| s.state == SupervisedState::Failed)
+            .map(|s| s.name.clone())
+            .collect();
+        let abort_latched = self.abort_latched;
+        let domain = self.domain.clone();
+        drop(self);
+        domain.remove_global_segment_if_idle();
+        let leftover_files = domain.resource_files();
+        if leftover_files.is_empty() {
+            info!(domain = %domain, "stack down; no shared memory left");
+        } else {
+            warn!(domain = %domain, files = leftover_files.len(), "shared-memory files left behind");
+        }
+        UpSummary {
+            abort_latched,
+            failed,
+            leftover_files,
+        }
+    }
+}
+
+impl Drop for Supervisor {
+    fn drop(&mut self) {
+        // An error path out of `run` must not leave children behind.
+        for service in &mut self.services {
+            if let Some(mut child) = service.child.take() {
+                child.kill_and_reap();
+            }
+        }
+    }
+}
+
+/// The command line a service gets: the runtime's common options, then its own args.
+fn child_argv(name: &str, service: &crate::config::ServiceConfig, domain: &Domain) -> Vec<String> {
+    let mut argv = vec![
+        "--name".to_owned(),
+        name.to_owned(),
+        "--domain".to_owned(),
+        domain.name().to_owned(),
+    ];
+    if let Some(priority) = service.priority {
+        argv.extend(["--rt-priority".to_owned(), priority.to_string()]);
+    }
+    if let Some(cpu) = service.cpu {
+        argv.extend(["--cpu".to_owned(), cpu.to_string()]);
+    }
+    if service.mlockall {
+        argv.push("--mlockall".to_owned());
+    }
+    if let Some(period) = service.period_us {
+        argv.extend(["--period-us".to_owned(), period.to_string()]);
+    }
+    if let Some(deadline) = service.deadline_us {
+        argv.extend(["--deadline-us".to_owned(), deadline.to_string()]);
+    }
+    argv.extend(service.args.iter().cloned());
+    argv
+}

@@ -1,0 +1,304 @@
+//! Typed publishers and subscribers over the topic table.
+//!
+//! Each topic is two iceoryx2 services of the same name: publish-subscribe for the samples and
+//! an event for the wake-ups, so a data-triggered loop sleeps until its input arrives instead of
+//! polling. [`Publisher::publish`] sends the sample and then notifies; a [`Subscriber`] exposes
+//! its listener's file descriptor for the loop's waiter.
+
+use crate::clock::monotonic_ns;
+use crate::domain::Domain;
+use crate::error::BusError;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
+use ipc_types::{Message, Topic};
+
+type PubSubFactory<T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+type EventFactory = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
+/// A process's connection to the bus of one domain: one iceoryx2 node.
+#[derive(Debug)]
+pub struct Bus {
+    node: Node<ipc::Service>,
+    domain: Domain,
+}
+
+impl Bus {
+    /// Opens a node called `node_name` in `domain`. Signal handling is left to
+    /// [`crate::shutdown`], not to iceoryx2.
+    pub fn open(domain: &Domain, node_name: &str) -> Result<Self, BusError> {
+        let config = domain.iceoryx_config();
+        let node_error = |reason: String| BusError::Node {
+            node: node_name.to_owned(),
+            domain: domain.name().to_owned(),
+            reason,
+        };
+        let name = NodeName::new(node_name).map_err(|e| node_error(format!("{e:?}")))?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .config(&config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| node_error(format!("{e:?}")))?;
+        Ok(Self {
+            node,
+            domain: domain.clone(),
+        })
+    }
+
+    pub fn domain(&self) -> &Domain {
+        &self.domain
+    }
+
+    fn service_name<T>(topic: &Topic<T>) -> Result<ServiceName, BusError> {
+        ServiceName::new(topic.name).map_err(|e| BusError::Open {
+            topic: topic.name,
+            what: "service name",
+            reason: format!("{e:?}"),
+        })
+    }
+
+    fn pubsub<T: Message>(&self, topic: &Topic<T>) -> Result<PubSubFactory<T>, BusError> {
+        let qos = topic.qos;
+        self.node
+            .service_builder(&Self::service_name(topic)?)
+            .publish_subscribe::<T>()
+            .subscriber_max_buffer_size(qos.subscriber_buffer)
+            .history_size(qos.history)
+            .max_publishers(qos.max_publishers)
+            .max_subscribers(qos.max_subscribers)
+            .max_nodes(qos.max_nodes)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| match e {
+                PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                    PublishSubscribeOpenError::IncompatibleTypes,
+                ) => BusError::SchemaMismatch {
+                    topic: topic.name,
+                    type_name: T::schema_name(),
+                    size: core::mem::size_of::<T>(),
+                },
+                other => BusError::Open {
+                    topic: topic.name,
+                    what: "publish-subscribe service",
+                    reason: format!("{other:?}"),
+                },
+            })
+    }
+
+    fn event<T>(&self, topic: &Topic<T>) -> Result<EventFactory, BusError> {
+        let qos = topic.qos;
+        self.node
+            .service_builder(&Self::service_name(topic)?)
+            .event()
+            .max_notifiers(qos.max_publishers + 2)
+            .max_listeners(qos.max_subscribers)
+            .max_nodes(qos.max_nodes)
+            .open_or_create()
+            .map_err(|e| BusError::Open {
+                topic: topic.name,
+                what: "event service",
+                reason: format!("{e:?}"),
+            })
+    }
+
+    /// A publisher on `topic`.
+    pub fn publisher<T: Message>(&self, topic: Topic<T>) -> Result<Publisher<T>, BusError> {
+        let open_error = |what, e: String| BusError::Open {
+            topic: topic.name,
+            what,
+            reason: e,
+        };
+        let publisher = self
+            .pubsub(&topic)?
+            .publisher_builder()
+            .create()
+            .map_err(|e| open_error("publisher", format!("{e:?}")))?;
+        let notifier = self
+            .event(&topic)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| open_error("notifier", format!("{e:?}")))?;
+        Ok(Publisher {
+            topic,
+            publisher,
+            notifier,
+            seq: 0,
+        })
+    }
+
+    /// A subscriber on `topic`, with the topic's buffer size.
+    pub fn subscriber<T: Message>(&self, topic: Topic<T>) -> Result<Subscriber<T>, BusError> {
+        let open_error = |what, e: String| BusError::Open {
+            topic: topic.name,
+            what,
+            reason: e,
+        };
+        let subscriber = self
+            .pubsub(&topic)?
+            .subscriber_builder()
+            .buffer_size(topic.qos.subscriber_buffer)
+            .create()
+            .map_err(|e| open_error("subscriber", format!("{e:?}")))?;
+        let listener = self
+            .event(&topic)?
+            .listener_builder()
+            .create()
+            .map_err(|e| open_error("listener", format!("{e:?}")))?;
+        Ok(Subscriber {
+            topic,
+            subscriber,
+            listener,
+        })
+    }
+}
+
+/// Publishes samples of one topic and wakes its subscribers.
+#[derive(Debug)]
+pub struct Publisher<T: Message> {
+    topic: Topic<T>,
+    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
+    notifier: Notifier<ipc::Service>,
+    seq: u64,
+}
+
+impl<T: Message> Publisher<T> {
+    pub fn topic(&self) -> Topic<T> {
+        self.topic
+    }
+
+    fn io_error(&self, operation: &'static str, reason: String) -> BusError {
+        BusError::Io {
+            topic: self.topic.name,
+            operation,
+            reason,
+        }
+    }
+
+    /// Publishes a copy of `message` (written once, straight into shared memory) and notifies
+    /// the subscribers.
+    ///
+    /// Sets `header.seq` and `header.sent_ns`; a zero `stamp_ns` becomes the send time and a
+    /// zero `origin_ns` becomes `stamp_ns`.
+    pub fn publish(&mut self, message: &T) -> Result<(), BusError> {
+        self.publish_with(|slot| *slot = *message)
+    }
+
+    /// Publishes a sample filled in place by `fill`, which starts from `T::default()`; for large
+    /// messages this writes shared memory directly. Headers as for [`Publisher::publish`].
+    pub fn publish_with(&mut self, fill: impl FnOnce(&mut T)) -> Result<(), BusError> {
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| self.io_error("loan", format!("{e:?}")))?;
+        let mut sample = sample.write_payload(T::default());
+        let message = sample.payload_mut();
+        fill(message);
+        self.seq += 1;
+        let now = monotonic_ns();
+        let header = message.header_mut();
+        header.seq = self.seq;
+        header.sent_ns = now;
+        if header.stamp_ns == 0 {
+            header.stamp_ns = now;
+        }
+        if header.origin_ns == 0 {
+            header.origin_ns = header.stamp_ns;
+        }
+        sample
+            .send()
+            .map_err(|e| self.io_error("send", format!("{e:?}")))?;
+        self.notifier
+            .notify()
+            .map_err(|e| self.io_error("notify", format!("{e:?}")))?;
+        Ok(())
+    }
+
+    /// Connects subscribers that appeared since the last send and hands them the topic's
+    /// history. A latched topic that is published rarely (the abort) must call this regularly,
+    /// or a late subscriber sees nothing until the next send.
+    pub fn update_connections(&self) -> Result<(), BusError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.publisher
+            .update_connections()
+            .map_err(|e| self.io_error("update connections", format!("{e:?}")))
+    }
+
+    /// Samples published so far.
+    pub fn published(&self) -> u64 {
+        self.seq
+    }
+}
+
+/// Receives samples of one topic.
+#[derive(Debug)]
+pub struct Subscriber<T: Message> {
+    topic: Topic<T>,
+    subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    listener: Listener<ipc::Service>,
+}
+
+/// A received sample, read in place in shared memory; dereferences to the message.
+pub type Received<T> = Sample<ipc::Service, T, ()>;
+
+impl<T: Message> Subscriber<T> {
+    pub fn topic(&self) -> Topic<T> {
+        self.topic
+    }
+
+    /// The next sample in arrival order, read in place; `None` when none is waiting.
+    pub fn receive(&self) -> Result<Option<Received<T>>, BusError> {
+        self.subscriber.receive().map_err(|e| BusError::Io {
+            topic: self.topic.name,
+            operation: "receive",
+            reason: format!("{e:?}"),
+        })
+    }
+
+    /// Drains every waiting sample and returns a copy of the newest.
+    pub fn latest(&self) -> Result<Option<T>, BusError> {
+        let mut newest = None;
+        while let Some(sample) = self.receive()? {
+            newest = Some(*sample);
+        }
+        Ok(newest)
+    }
+
+    /// The listener's file descriptor: readable when a publisher has notified.
+    pub fn wake_fd(&self) -> i32 {
+        // SAFETY: only read to put into poll(); the listener owns and closes it.
+        unsafe { self.listener.file_descriptor().native_handle() }
+    }
+
+    /// Consumes pending wake-ups (the samples stay in the queue).
+    pub fn clear_wakeups(&self) {
+        let _ = self.listener.try_wait(|_| {});
+    }
+
+    /// True when `message` is older than the topic's max age at `now_ns`.
+    pub fn is_stale(&self, message: &T, now_ns: u64) -> bool {
+        now_ns.saturating_sub(message.header().stamp_ns) > self.topic.qos.max_age_ns
+    }
+
+    /// Waits up to `timeout_ns` for a sample; for tools and tests, not for loops.
+    pub fn wait_for(&self, timeout_ns: u64) -> Result<Option<T>, BusError> {
+        let deadline = monotonic_ns() + timeout_ns;
+        loop {
+            if let Some(sample) = self.receive()? {
+                return Ok(Some(*sample));
+            }
+            let now = monotonic_ns();
+            if now >= deadline {
+                return Ok(None);
+            }
+            let _ =
+                crate::waiter::wait_readable(&[self.wake_fd()], (deadline - now).min(50_000_000));
+            self.clear_wakeups();
+        }
+    }
+}

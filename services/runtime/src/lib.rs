@@ -1,0 +1,26 @@
+//! What every service process of the AUV stack shares, so that no service writes it again:
+//!
+//! - [`bus`]: typed publishers and subscribers over the topic table of `ipc-types`, in a
+//!   [`domain`] (`--domain NAME` → its own iceoryx2 prefix);
+//! - [`service`]: the runner: periodic loops at absolute deadlines and data-triggered loops
+//!   that sleep until their input arrives, with per-loop accounting ([`stats`]) published in
+//!   `Health` at 10 Hz;
+//! - [`rt`]: SCHED_FIFO, CPU affinity and mlockall, degrading gracefully when refused;
+//! - [`shutdown`]: SIGTERM/SIGINT to a clean exit (ports closed, node dropped).
+
+pub mod bus;
+pub mod clock;
+pub mod domain;
+pub mod error;
+pub mod logging;
+pub mod rt;
+pub mod service;
+pub mod shutdown;
+pub mod stats;
+pub mod waiter;
+
+pub use bus::{Bus, Publisher, Received, Subscriber};
+pub use clock::monotonic_ns;
+pub use domain::{DEFAULT_DOMAIN, Domain};
+pub use error::{BusError, RuntimeError};
+pub use service::{CommonArgs, CounterId, Cycle, Input, Service, Status};

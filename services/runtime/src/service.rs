@@ -1,0 +1,455 @@
+//! The service runner: what every service process does around its own logic.
+//!
+//! [`Service::start`] installs the signal handlers, applies the real-time request, opens the bus
+//! and starts reporting `Health`; [`Service::run_periodic`] and [`Service::run_triggered`] run
+//! the loop, account for every cycle and publish `Health` at 10 Hz until shutdown.
+//!
+//! Nothing in a steady-state cycle allocates, except one 48-byte block that iceoryx2 0.10 itself
+//! allocates and frees on every `loan` (its sample's shared state): see
+//! `tests/zero_alloc.rs`, which measures both.
+
+use crate::bus::{Bus, Publisher, Subscriber};
+use crate::clock::{monotonic_ns, sleep_until_ns};
+use crate::domain::{DEFAULT_DOMAIN, Domain};
+use crate::error::RuntimeError;
+use crate::rt::{self, RtRequest};
+use crate::shutdown::Shutdown;
+use crate::stats::LoopStats;
+use crate::waiter::wait_readable;
+use ipc_types::topics::HEALTH;
+use ipc_types::{Counter, Health, Message, Name16, Name32, RtStatus, ServiceState, source};
+use tracing::{info, warn};
+
+/// Health is published every 100 ms.
+pub const HEALTH_PERIOD_NS: u64 = 100_000_000;
+
+/// The command-line options every service takes; the launcher fills them from the stack config.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct CommonArgs {
+    /// The name this process reports in its health (the launcher passes the service's name).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// The bus domain: stacks in different domains never see each other.
+    #[arg(long, default_value = DEFAULT_DOMAIN)]
+    pub domain: String,
+    /// SCHED_FIFO priority (1-99) for the loop.
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=99))]
+    pub rt_priority: Option<u8>,
+    /// The CPU to pin the process to.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// Lock all memory (mlockall) so the loop never page-faults.
+    #[arg(long)]
+    pub mlockall: bool,
+    /// Loop period for periodic services (µs); overrides the service's default.
+    #[arg(long)]
+    pub period_us: Option<u64>,
+    /// Loop deadline (µs); overrides the service's default.
+    #[arg(long)]
+    pub deadline_us: Option<u64>,
+}
+
+impl CommonArgs {
+    /// Options for a service called `name` in `domain`, with no real-time requests.
+    pub fn for_domain(name: &str, domain: &str) -> Self {
+        Self {
+            name: Some(name.to_owned()),
+            domain: domain.to_owned(),
+            ..Self::default()
+        }
+    }
+
+    pub fn rt_request(&self) -> RtRequest {
+        RtRequest {
+            fifo_priority: self.rt_priority,
+            cpu: self.cpu,
+            mlockall: self.mlockall,
+        }
+    }
+}
+
+/// A registered counter; see [`Service::counter`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CounterId(usize);
+
+/// The service's own state and counters, as the loop body sees them.
+#[derive(Debug)]
+pub struct Status {
+    state: ServiceState,
+    counters: [Counter; Health::MAX_COUNTERS],
+    counter_count: usize,
+    auto_ready: bool,
+    stop_requested: bool,
+    health_reports: u64,
+}
+
+impl Status {
+    pub fn state(&self) -> ServiceState {
+        self.state
+    }
+
+    pub fn set_state(&mut self, state: ServiceState) {
+        self.state = state;
+    }
+
+    /// The service says when it is ready (e.g. after alignment) instead of after its first cycle.
+    pub fn manual_readiness(&mut self) {
+        self.auto_ready = false;
+    }
+
+    pub fn count(&mut self, id: CounterId) {
+        self.add(id, 1);
+    }
+
+    pub fn add(&mut self, id: CounterId, n: u64) {
+        if let Some(counter) = self.counters.get_mut(id.0) {
+            counter.value = counter.value.saturating_add(n);
+        }
+    }
+
+    pub fn set(&mut self, id: CounterId, value: u64) {
+        if let Some(counter) = self.counters.get_mut(id.0) {
+            counter.value = value;
+        }
+    }
+
+    pub fn get(&self, id: CounterId) -> u64 {
+        self.counters.get(id.0).map_or(0, |c| c.value)
+    }
+
+    /// `Health` reports published so far.
+    pub fn health_reports(&self) -> u64 {
+        self.health_reports
+    }
+
+    /// Ends the loop after this cycle.
+    pub fn stop(&mut self) {
+        self.stop_requested = true;
+    }
+}
+
+/// What the loop body gets each cycle.
+#[derive(Debug)]
+pub struct Cycle<'a> {
+    /// When this cycle started (CLOCK_MONOTONIC ns).
+    pub now_ns: u64,
+    /// When it should have started: the period boundary, or the input's send time.
+    pub intended_ns: u64,
+    pub status: &'a mut Status,
+}
+
+/// What woke a data-triggered loop.
+#[derive(Debug)]
+pub enum Input<'s, T> {
+    /// A sample arrived (in arrival order; every queued sample is passed).
+    Sample(&'s T),
+    /// No sample arrived within the deadline; `quiet_ns` since the last one (or the start).
+    Timeout { quiet_ns: u64 },
+}
+
+/// A running service process.
+pub struct Service {
+    name: Name32,
+    bus: Bus,
+    shutdown: Shutdown,
+    rt: RtStatus,
+    health: Publisher<Health>,
+    status: Status,
+    stats: LoopStats,
+    next_health_ns: u64,
+    health_errors: u64,
+    args: CommonArgs,
+}
+
+impl Service {
+    /// Starts the process's runtime: signal handlers, real-time setup, bus node, first `Health`.
+    pub fn start(default_name: &str, args: &CommonArgs) -> Result<Self, RuntimeError> {
+        let name = args.name.clone().unwrap_or_else(|| default_name.to_owned());
+        crate::logging::init(&name);
+        let shutdown = Shutdown::install()?;
+        let rt = rt::apply(&args.rt_request());
+        let domain = Domain::new(&args.domain)?;
+        let bus = Bus::open(&domain, &name)?;
+        let health = bus.publisher(HEALTH)?;
+        let mut service = Self {
+            name: Name32::new(&name),
+            bus,
+            shutdown,
+            rt,
+            health,
+            status: Status {
+                state: ServiceState::Starting,
+                counters: [Counter::default(); Health::MAX_COUNTERS],
+                counter_count: 0,
+                auto_ready: true,
+                stop_requested: false,
+                health_reports: 0,
+            },
+            stats: LoopStats::new(),
+            next_health_ns: 0,
+            health_errors: 0,
+            args: args.clone(),
+        };
+        service.publish_health(monotonic_ns());
+        info!(domain = %domain, pid = std::process::id(), rt = %rt, "started");
+        Ok(service)
+    }
+
+    pub fn name(&self) -> &str {
+        self.name.as_str()
+    }
+
+    pub fn bus(&self) -> &Bus {
+        &self.bus
+    }
+
+    pub fn args(&self) -> &CommonArgs {
+        &self.args
+    }
+
+    pub fn rt_status(&self) -> RtStatus {
+        self.rt
+    }
+
+    pub fn shutdown(&self) -> Shutdown {
+        self.shutdown
+    }
+
+    pub fn status(&self) -> &Status {
+        &self.status
+    }
+
+    pub fn status_mut(&mut self) -> &mut Status {
+        &mut self.status
+    }
+
+    pub fn stats(&self) -> &LoopStats {
+        &self.stats
+    }
+
+    /// The loop period: `--period-us`, else `default_ns`.
+    pub fn period_ns(&self, default_ns: u64) -> u64 {
+        self.args
+            .period_us
+            .map_or(default_ns, |us| us.max(1) * 1000)
+    }
+
+    /// The loop deadline: `--deadline-us`, else `default_ns`.
+    pub fn deadline_ns(&self, default_ns: u64) -> u64 {
+        self.args
+            .deadline_us
+            .map_or(default_ns, |us| us.max(1) * 1000)
+    }
+
+    /// Registers a named counter reported in `Health` (at most [`Health::MAX_COUNTERS`]; later
+    /// ones are not reported). Registering a name twice returns the same counter.
+    pub fn counter(&mut self, name: &str) -> CounterId {
+        let status = &mut self.status;
+        if let Some(index) = status.counters[..status.counter_count]
+            .iter()
+            .position(|c| c.name.as_str() == name)
+        {
+            return CounterId(index);
+        }
+        if status.counter_count == Health::MAX_COUNTERS {
+            warn!(
+                name,
+                "more than {} counters; this one is not reported",
+                Health::MAX_COUNTERS
+            );
+            return CounterId(usize::MAX);
+        }
+        status.counters[status.counter_count] = Counter {
+            name: Name16::new(name),
+            value: 0,
+        };
+        status.counter_count += 1;
+        CounterId(status.counter_count - 1)
+    }
+
+    /// Publishes `Health` now and schedules the next report.
+    pub fn publish_health(&mut self, now_ns: u64) {
+        self.stats.update_rate(now_ns);
+        let mut health = Health {
+            header: ipc_types::Header::stamped(now_ns, source::UNKNOWN),
+            service: self.name,
+            pid: std::process::id(),
+            state: self.status.state,
+            rt: self.rt,
+            counter_count: self.status.counter_count as u32,
+            figures: self.stats.figures(),
+            counters: self.status.counters,
+        };
+        if self.rt.degraded() {
+            health.header.status |= ipc_types::status::DEGRADED;
+        }
+        match self.health.publish(&health) {
+            Ok(()) => self.status.health_reports += 1,
+            Err(error) => {
+                if self.health_errors == 0 {
+                    warn!(%error, "cannot publish health");
+                }
+                self.health_errors += 1;
+            }
+        }
+        self.next_health_ns = now_ns + HEALTH_PERIOD_NS;
+    }
+
+    fn health_if_due(&mut self, now_ns: u64) {
+        if now_ns >= self.next_health_ns {
+            self.publish_health(now_ns);
+        }
+    }
+
+    fn after_cycle(&mut self) {
+        if self.status.auto_ready && self.status.state == ServiceState::Starting {
+            self.status.state = ServiceState::Ready;
+            self.publish_health(monotonic_ns());
+        }
+    }
+
+    fn should_stop(&self) -> bool {
+        self.shutdown.requested() || self.status.stop_requested
+    }
+
+    /// Runs `body` every `period_ns` at absolute deadlines on CLOCK_MONOTONIC (no drift), until
+    /// shutdown. A cycle that ends later than `deadline_ns` after its intended start is a
+    /// deadline miss; periods that were overrun entirely are skipped (not caught up in a burst)
+    /// and each counts as a miss.
+    pub fn run_periodic(
+        &mut self,
+        period_ns: u64,
+        deadline_ns: u64,
+        mut body: impl FnMut(&mut Cycle<'_>),
+    ) -> Result<(), RuntimeError> {
+        let period_ns = period_ns.max(1);
+        let mut next_ns = monotonic_ns() + period_ns;
+        while !self.should_stop() {
+            let wake_at = next_ns.min(self.next_health_ns);
+            sleep_until_ns(wake_at);
+            let now = monotonic_ns();
+            if self.should_stop() {
+                break;
+            }
+            if now < next_ns {
+                self.health_if_due(now);
+                continue;
+            }
+            let mut cycle = Cycle {
+                now_ns: now,
+                intended_ns: next_ns,
+                status: &mut self.status,
+            };
+            body(&mut cycle);
+            let end = monotonic_ns();
+            self.stats.record_cycle(now - next_ns, end - now);
+            if end - next_ns > deadline_ns {
+                self.stats.record_deadline_miss(1);
+            }
+            next_ns += period_ns;
+            if next_ns <= end {
+                let skipped = (end - next_ns) / period_ns + 1;
+                self.stats.record_deadline_miss(skipped);
+                next_ns += skipped * period_ns;
+            }
+            self.after_cycle();
+            self.health_if_due(end);
+        }
+        self.stopping();
+        Ok(())
+    }
+
+    /// Runs `body` for every sample of `input` as it arrives (woken through the topic's
+    /// iceoryx2 event), and with [`Input::Timeout`] when no sample arrived for `deadline_ns`,
+    /// until shutdown.
+    ///
+    /// Wake-up latency is the time from the sample's `sent_ns` to the start of its processing. A
+    /// sample whose processing ends later than `deadline_ns` after it was sent, and a deadline
+    /// that passes with no input, each count as a deadline miss.
+    pub fn run_triggered<T: Message>(
+        &mut self,
+        input: &Subscriber<T>,
+        deadline_ns: u64,
+        mut body: impl FnMut(&mut Cycle<'_>, Input<'_, T>),
+    ) -> Result<(), RuntimeError> {
+        let deadline_ns = deadline_ns.max(1);
+        let mut last_input_ns = monotonic_ns();
+        let mut quiet_deadline_ns = last_input_ns + deadline_ns;
+        let fds = [input.wake_fd(), self.shutdown.wake_fd()];
+        while !self.should_stop() {
+            let now = monotonic_ns();
+            let wake_at = quiet_deadline_ns.min(self.next_health_ns);
+            if wake_at > now {
+                wait_readable(&fds, wake_at - now).map_err(RuntimeError::Wait)?;
+            }
+            if self.should_stop() {
+                break;
+            }
+            input.clear_wakeups();
+            let mut handled = false;
+            while let Some(sample) = input.receive()? {
+                let start = monotonic_ns();
+                let message: &T = &sample;
+                let sent = message.header().sent_ns;
+                let mut cycle = Cycle {
+                    now_ns: start,
+                    intended_ns: sent,
+                    status: &mut self.status,
+                };
+                body(&mut cycle, Input::Sample(message));
+                let end = monotonic_ns();
+                self.stats
+                    .record_cycle(start.saturating_sub(sent), end - start);
+                if end.saturating_sub(sent) > deadline_ns {
+                    self.stats.record_deadline_miss(1);
+                }
+                handled = true;
+                last_input_ns = end;
+                self.after_cycle();
+                if self.should_stop() {
+                    break;
+                }
+            }
+            let now = monotonic_ns();
+            if handled {
+                quiet_deadline_ns = last_input_ns + deadline_ns;
+            } else if now >= quiet_deadline_ns {
+                self.stats.record_deadline_miss(1);
+                let mut cycle = Cycle {
+                    now_ns: now,
+                    intended_ns: quiet_deadline_ns,
+                    status: &mut self.status,
+                };
+                body(
+                    &mut cycle,
+                    Input::Timeout {
+                        quiet_ns: now - last_input_ns,
+                    },
+                );
+                quiet_deadline_ns = now + deadline_ns;
+            }
+            self.health_if_due(now);
+        }
+        self.stopping();
+        Ok(())
+    }
+
+    fn stopping(&mut self) {
+        if self.status.state != ServiceState::Failed {
+            self.status.state = ServiceState::Stopping;
+        }
+        self.publish_health(monotonic_ns());
+        info!(
+            cycles = self.stats.cycles(),
+            deadline_misses = self.stats.deadline_misses(),
+            "stopping"
+        );
+    }
+
+    /// Reports `Failed` with `reason` (logged) before the process exits with an error.
+    pub fn fail(&mut self, reason: &str) {
+        tracing::error!(reason, "failed");
+        self.status.state = ServiceState::Failed;
+        self.publish_health(monotonic_ns());
+    }
+}

@@ -1,0 +1,195 @@
+//! Steady-state cycles of both loop kinds allocate nothing on the heap, shown with a counting
+//! global allocator.
+//!
+//! One exception is measured, not hidden: iceoryx2 0.10 allocates (and frees at send) one small
+//! block for the shared state of every loaned sample (`ChunkMutSharedState`), so every publish
+//! costs exactly that. Each test measures the cost of a bare publish on its own thread first and
+//! then requires the loop window to allocate exactly (publishes × that cost): any allocation
+//! added by the runtime fails the test, and an iceoryx2 that stops allocating tightens it to
+//! zero by itself.
+
+use auv_runtime::{CommonArgs, Input, Publisher, Service};
+use ipc_types::topics::TICK;
+use ipc_types::{Header, Name16, Tick, source};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::time::Duration;
+
+thread_local! {
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+}
+
+struct CountingAllocator;
+
+fn count() {
+    let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
+}
+
+// SAFETY: forwards to the system allocator; counting touches only a const thread-local.
+unsafe impl GlobalAlloc for CountingAllocator {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        count();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        count();
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        count();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
+
+/// Allocations made by the calling thread so far.
+fn allocations() -> u64 {
+    ALLOCATIONS.with(Cell::get)
+}
+
+fn tick(publisher: &Publisher<Tick>, now_ns: u64) -> Tick {
+    Tick {
+        header: Header::stamped(now_ns, source::FIXTURE),
+        counter: publisher.published() + 1,
+        publisher: Name16::new("alloc-test"),
+    }
+}
+
+/// Allocations iceoryx2 makes per publish, measured over 200 publishes after a warm-up.
+fn allocations_per_publish(publisher: &mut Publisher<Tick>) -> u64 {
+    for _ in 0..20 {
+        publisher.publish(&tick(publisher, 1)).unwrap();
+    }
+    let before = allocations();
+    for _ in 0..200 {
+        publisher.publish(&tick(publisher, 1)).unwrap();
+    }
+    let per_publish = (allocations() - before) / 200;
+    assert_eq!(
+        (allocations() - before) % 200,
+        0,
+        "publishing allocates irregularly"
+    );
+    assert!(
+        per_publish <= 1,
+        "iceoryx2 allocates {per_publish} blocks per publish"
+    );
+    println!("iceoryx2 allocations per publish: {per_publish}");
+    per_publish
+}
+
+struct Window {
+    allocations: u64,
+    publishes: u64,
+}
+
+fn domain(tag: &str) -> String {
+    format!("alloc{}-{tag}", std::process::id())
+}
+
+#[test]
+fn a_periodic_loop_allocates_nothing_per_cycle_but_iceoryx2_loans() {
+    let args = CommonArgs::for_domain("alloc-periodic", &domain("periodic"));
+    let mut service = Service::start("alloc-periodic", &args).unwrap();
+    let mut ticks = service.bus().publisher(TICK).unwrap();
+    let per_publish = allocations_per_publish(&mut ticks);
+
+    let (first, last) = (100u64, 600u64);
+    let mut cycles = 0u64;
+    let mut start = None;
+    let mut end = None;
+    service
+        .run_periodic(1_000_000, 1_000_000, |cycle| {
+            cycles += 1;
+            let window = Window {
+                allocations: allocations(),
+                publishes: ticks.published() + cycle.status.health_reports(),
+            };
+            if cycles == first {
+                start = Some(window);
+            } else if cycles == last {
+                end = Some(window);
+                cycle.status.stop();
+                return;
+            }
+            let message = tick(&ticks, cycle.now_ns);
+            ticks.publish(&message).unwrap();
+        })
+        .unwrap();
+    let (start, end) = (start.unwrap(), end.unwrap());
+    let publishes = end.publishes - start.publishes;
+    let allocated = end.allocations - start.allocations;
+    println!(
+        "periodic: {} cycles, {publishes} publishes, {allocated} allocations",
+        last - first
+    );
+    assert!(publishes >= last - first, "every cycle published a tick");
+    assert_eq!(allocated, publishes * per_publish);
+}
+
+#[test]
+fn a_data_triggered_loop_allocates_nothing_per_cycle_but_iceoryx2_loans() {
+    let domain_name = domain("triggered");
+    let args = CommonArgs::for_domain("alloc-triggered", &domain_name);
+    let mut service = Service::start("alloc-triggered", &args).unwrap();
+    let per_publish = {
+        let mut own = service.bus().publisher(TICK).unwrap();
+        allocations_per_publish(&mut own)
+    };
+    let input = service.bus().subscriber(TICK).unwrap();
+    // Drop what the measurement published.
+    while input.receive().unwrap().is_some() {}
+
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let producer = {
+        let stop = stop.clone();
+        let domain = auv_runtime::Domain::new(&domain_name).unwrap();
+        std::thread::spawn(move || {
+            let bus = auv_runtime::Bus::open(&domain, "alloc-producer").unwrap();
+            let mut ticks = bus.publisher(TICK).unwrap();
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                let message = tick(&ticks, auv_runtime::monotonic_ns());
+                ticks.publish(&message).unwrap();
+                std::thread::sleep(Duration::from_micros(500));
+            }
+        })
+    };
+
+    let (first, last) = (100u64, 600u64);
+    let mut samples = 0u64;
+    let mut start = None;
+    let mut end = None;
+    service
+        .run_triggered(&input, 1_000_000_000, |cycle, input| {
+            if let Input::Sample(tick) = input {
+                std::hint::black_box(tick.counter);
+                samples += 1;
+                let window = Window {
+                    allocations: allocations(),
+                    publishes: cycle.status.health_reports(),
+                };
+                if samples == first {
+                    start = Some(window);
+                } else if samples == last {
+                    end = Some(window);
+                    cycle.status.stop();
+                }
+            }
+        })
+        .unwrap();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    producer.join().unwrap();
+    let (start, end) = (start.unwrap(), end.unwrap());
+    let publishes = end.publishes - start.publishes;
+    let allocated = end.allocations - start.allocations;
+    println!(
+        "triggered: {} samples, {publishes} health publishes, {allocated} allocations",
+        last - first
+    );
+    assert_eq!(allocated, publishes * per_publish);
+}

@@ -1,0 +1,205 @@
+//! Helpers for the cross-process integration tests: the workspace's binaries, unique domains,
+//! and a stack under test that is always torn down.
+
+use std::path::PathBuf;
+use std::process::Command;
+use std::sync::Once;
+
+/// The directory the test binary was built into (`target/debug`), where the workspace's
+/// executables are.
+pub fn profile_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("the test knows its own path");
+    // target/debug/deps/<test> → target/debug
+    exe.parent()
+        .and_then(|deps| deps.parent())
+        .expect("test binaries live in target/<profile>/deps")
+        .to_path_buf()
+}
+
+/// The path of the workspace executable `name`, building every binary of the workspace first
+/// (once per test process): `cargo test` builds only the binaries of the package under test.
+pub fn bin(name: &str) -> PathBuf {
+    static BUILD: Once = Once::new();
+    BUILD.call_once(|| {
+        let profile_dir = profile_dir();
+        let profile = profile_dir
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or("debug");
+        let target_dir = profile_dir.parent().expect("profile dir has a parent");
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let status = Command::new(cargo)
+            .args(["build", "--workspace", "--bins", "--quiet", "--target-dir"])
+            .arg(target_dir)
+            .args([
+                "--profile",
+                if profile == "debug" { "dev" } else { profile },
+            ])
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .status()
+            .expect("cargo runs");
+        assert!(status.success(), "building the workspace's binaries failed");
+    });
+    let path = profile_dir().join(name);
+    assert!(path.is_file(), "{} was not built", path.display());
+    path
+}
+
+use std::io::Read;
+use std::process::{Child, Stdio};
+use std::time::{Duration, Instant};
+
+/// A domain name unique to this test process and `tag`, so tests never see each other.
+pub fn unique_domain(tag: &str) -> String {
+    format!("t{}-{}", std::process::id(), tag)
+}
+
+/// Polls `condition` every 20 ms until it holds or `timeout` passes; returns whether it held.
+pub fn wait_until(timeout: Duration, mut condition: impl FnMut() -> bool) -> bool {
+    let start = Instant::now();
+    loop {
+        if condition() {
+            return true;
+        }
+        if start.elapsed() > timeout {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// True while a process with `pid` exists (zombies included).
+pub fn process_exists(pid: u32) -> bool {
+    // SAFETY: signal 0 only checks for existence.
+    unsafe { libc::kill(pid as libc::pid_t, 0) == 0 }
+}
+
+/// A stack run by `auv up` for a test: its log goes to a file, and it is stopped (SIGTERM, then
+/// SIGKILL) when dropped, whatever the test did.
+pub struct Stack {
+    pub domain: String,
+    pub child: Option<Child>,
+    pub log_path: PathBuf,
+    pub config_path: PathBuf,
+}
+
+impl Stack {
+    /// Writes `config` to a file and starts `auv up` on it in `domain`.
+    pub fn up(domain: &str, config: &str) -> Self {
+        let dir = std::env::temp_dir().join(format!("auv-test-{domain}"));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let config_path = dir.join("stack.toml");
+        std::fs::write(&config_path, config).expect("write config");
+        let log_path = dir.join("launcher.log");
+        let log = std::fs::File::create(&log_path).expect("log file");
+        let child = Command::new(bin("auv"))
+            .args(["up", "--domain", domain, "--config"])
+            .arg(&config_path)
+            .env("AUV_LOG", "info")
+            .stdin(Stdio::null())
+            .stdout(log.try_clone().expect("log fd"))
+            .stderr(log)
+            .spawn()
+            .expect("auv up starts");
+        Self {
+            domain: domain.to_owned(),
+            child: Some(child),
+            log_path,
+            config_path,
+        }
+    }
+
+    /// The launcher's log so far.
+    pub fn log(&self) -> String {
+        let mut text = String::new();
+        if let Ok(mut file) = std::fs::File::open(&self.log_path) {
+            let _ = file.read_to_string(&mut text);
+        }
+        text
+    }
+
+    /// `auv status --json` of this stack, or `None` when it does not answer.
+    pub fn status(&self) -> Option<Vec<serde_json::Value>> {
+        let output = Command::new(bin("auv"))
+            .args(["status", "--json", "--domain", &self.domain])
+            .output()
+            .ok()?;
+        if !output.status.success() {
+            return None;
+        }
+        serde_json::from_slice(&output.stdout).ok()
+    }
+
+    /// The status row of `service`.
+    pub fn service(&self, service: &str) -> Option<serde_json::Value> {
+        self.status()?
+            .into_iter()
+            .find(|row| row["name"] == service)
+    }
+
+    /// Waits until every service in `names` is `ready`.
+    pub fn wait_ready(&self, names: &[&str], timeout: Duration) -> bool {
+        wait_until(timeout, || {
+            self.status().is_some_and(|rows| {
+                names.iter().all(|name| {
+                    rows.iter()
+                        .any(|r| r["name"] == *name && r["state"] == "ready")
+                })
+            })
+        })
+    }
+
+    /// Samples of `topic` as JSON, from `auv echo`.
+    pub fn echo(&self, topic: &str, count: u32, timeout_s: f64) -> Vec<serde_json::Value> {
+        let output = Command::new(bin("auv"))
+            .args(["echo", topic, "--domain", &self.domain, "--count"])
+            .arg(count.to_string())
+            .arg("--timeout-s")
+            .arg(timeout_s.to_string())
+            .output()
+            .expect("auv echo runs");
+        String::from_utf8_lossy(&output.stdout)
+            .lines()
+            .filter_map(|line| serde_json::from_str(line).ok())
+            .collect()
+    }
+
+    /// The launcher's pid.
+    pub fn pid(&self) -> u32 {
+        self.child.as_ref().map_or(0, Child::id)
+    }
+
+    /// SIGTERM to the launcher, then waits up to `timeout` for it to exit; returns its exit code.
+    pub fn terminate(&mut self, timeout: Duration) -> Option<i32> {
+        let mut child = self.child.take()?;
+        // SAFETY: signalling our own child.
+        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+        let start = Instant::now();
+        loop {
+            if let Ok(Some(status)) = child.try_wait() {
+                return status.code();
+            }
+            if start.elapsed() > timeout {
+                let _ = child.kill();
+                let _ = child.wait();
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl Drop for Stack {
+    fn drop(&mut self) {
+        if self.child.is_some() {
+            self.terminate(Duration::from_secs(15));
+        }
+    }
+}
+
+/// The shared-memory and management files of `domain` still present.
+pub fn domain_files(domain: &str) -> Vec<PathBuf> {
+    auv_runtime::Domain::new(domain)
+        .map(|d| d.resource_files())
+        .unwrap_or_default()
+}
