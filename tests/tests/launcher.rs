@@ -391,3 +391,63 @@ fn a_bad_config_is_refused_naming_the_file_the_service_and_the_field() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("service `imu`, field `binary`"), "{stderr}");
 }
+
+#[test]
+fn what_crashed_processes_left_in_shared_memory_is_cleaned_at_the_next_start() {
+    let domain = unique_domain("stale");
+    let config = "[service.clock]\nbinary = \"auv-fixture\"\nargs = [\"--publish-ticks\"]\n";
+    let mut first = Stack::up(&domain, config);
+    assert!(first.wait_ready(&["clock"], LONG), "{}", first.log());
+    std::thread::sleep(Duration::from_millis(300));
+    let files_of_a_running_stack = domain_files(&domain).len();
+    // Kill everything at once with SIGKILL: nobody gets to clean up.
+    let clock = pid_of(&first, "clock");
+    // SAFETY: signalling processes this test started.
+    unsafe {
+        libc::kill(clock as libc::pid_t, libc::SIGKILL);
+        libc::kill(first.pid() as libc::pid_t, libc::SIGKILL);
+    }
+    let mut child = first.child.take().unwrap();
+    child.wait().unwrap();
+    assert!(wait_until(LONG, || !process_exists(clock)));
+    let left_by_the_crash = domain_files(&domain).len();
+    assert!(left_by_the_crash > 0, "the crash left nothing to clean");
+
+    // The second stack starts on top of the first one's remains and cleans them: once it runs,
+    // the domain holds exactly what one running stack holds.
+    let mut second = Stack::up(&domain, config);
+    assert!(second.wait_ready(&["clock"], LONG), "{}", second.log());
+    assert!(
+        wait_until(Duration::from_secs(5), || domain_files(&domain).len()
+            == files_of_a_running_stack),
+        "{} files left by the crash, {} with the second stack running, {} expected",
+        left_by_the_crash,
+        domain_files(&domain).len(),
+        files_of_a_running_stack
+    );
+    assert_eq!(second.terminate(LONG), Some(0));
+    assert_eq!(domain_files(&domain), Vec::<std::path::PathBuf>::new());
+}
+
+#[test]
+fn a_refused_real_time_request_leaves_the_service_running_and_reported_degraded() {
+    let domain = unique_domain("rt");
+    let stack = Stack::up(
+        &domain,
+        r#"
+        [service.pinned]
+        binary = "auv-fixture"
+        cpu = 4095
+        "#,
+    );
+    assert!(stack.wait_ready(&["pinned"], LONG), "{}", stack.log());
+    assert!(wait_until(LONG, || stack
+        .service("pinned")
+        .is_some_and(|row| row["rt"] == "degraded")));
+    let log = stack.log();
+    assert!(log.contains("CPU affinity refused"), "{log}");
+    assert!(log.contains("Fix: set `cpu` in the stack config"), "{log}");
+    let health = stack.echo("health", 1, 10.0);
+    assert_eq!(health[0]["rt"]["affinity_requested"], true);
+    assert_eq!(health[0]["rt"]["affinity_granted"], false);
+}

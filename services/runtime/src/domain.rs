@@ -68,14 +68,17 @@ impl Domain {
     }
 
     /// Removes what dead processes of this domain left in shared memory (a process killed with
-    /// SIGKILL cannot clean up after itself). Returns how many dead nodes were cleaned.
+    /// SIGKILL cannot clean up after itself). Returns how many dead nodes were cleaned (by this
+    /// call or by another process it waited for).
     pub fn remove_dead_nodes(&self) -> Result<usize, BusError> {
         let config = self.iceoryx_config();
         let mut cleaned = 0;
         let mut failures = Vec::new();
         Node::<ipc::Service>::list(&config, |state| {
             if let NodeState::Dead(view) = state {
-                match view.try_remove_stale_resources() {
+                // Every iceoryx2 node creation also cleans dead nodes, so another process of
+                // the domain may be at it already: wait for it rather than fail.
+                match view.blocking_remove_stale_resources(core::time::Duration::from_secs(1)) {
                     Ok(()) => cleaned += 1,
                     Err(e) => failures.push(format!("{e:?}")),
                 }

@@ -8,6 +8,7 @@
 //! - [`rt`]: SCHED_FIFO, CPU affinity and mlockall, degrading gracefully when refused;
 //! - [`shutdown`]: SIGTERM/SIGINT to a clean exit (ports closed, node dropped).
 
+pub mod abort;
 pub mod bus;
 pub mod clock;
 pub mod domain;
@@ -19,6 +20,7 @@ pub mod shutdown;
 pub mod stats;
 pub mod waiter;
 
+pub use abort::AbortLatch;
 pub use bus::{Bus, Publisher, Received, Subscriber};
 pub use clock::monotonic_ns;
 pub use domain::{DEFAULT_DOMAIN, Domain};

@@ -1,0 +1,77 @@
+//! The consumer side of the latched abort (safety chain step 5): once a process has seen an
+//! active `command/abort`, it keeps obeying it even if the launcher that published it dies.
+
+use crate::bus::{Bus, Subscriber};
+use crate::error::BusError;
+use ipc_types::Abort;
+use ipc_types::topics::ABORT;
+
+/// Watches `command/abort` and remembers an active abort until an operator clears it.
+#[derive(Debug)]
+pub struct AbortLatch {
+    subscriber: Subscriber<Abort>,
+    latched: Option<Abort>,
+}
+
+impl AbortLatch {
+    pub fn new(bus: &Bus) -> Result<Self, BusError> {
+        Ok(Self {
+            subscriber: bus.subscriber(ABORT)?,
+            latched: None,
+        })
+    }
+
+    /// Takes any new abort samples; returns the latched abort, if any. An `active: false`
+    /// sample (an operator's clear) releases the latch.
+    pub fn poll(&mut self) -> Result<Option<&Abort>, BusError> {
+        while let Some(sample) = self.subscriber.receive()? {
+            self.latched = sample.active.then_some(*sample);
+        }
+        Ok(self.latched.as_ref())
+    }
+
+    /// The latched abort, without reading the bus.
+    pub fn latched(&self) -> Option<&Abort> {
+        self.latched.as_ref()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::domain::Domain;
+    use ipc_types::{Header, Name32, Text96};
+
+    #[test]
+    fn an_abort_stays_latched_after_its_publisher_is_gone_until_cleared() {
+        let domain = Domain::new(&format!("latch{}", std::process::id())).unwrap();
+        let consumer_bus = Bus::open(&domain, "consumer").unwrap();
+        let mut latch = AbortLatch::new(&consumer_bus).unwrap();
+        assert!(latch.poll().unwrap().is_none());
+        {
+            let launcher_bus = Bus::open(&domain, "launcher").unwrap();
+            let mut publisher = launcher_bus.publisher(ABORT).unwrap();
+            publisher
+                .publish(&Abort {
+                    header: Header::default(),
+                    active: true,
+                    reserved: [0; 7],
+                    issuer: Name32::new("estimator"),
+                    reason: Text96::new("critical service failed"),
+                })
+                .unwrap();
+            assert_eq!(latch.poll().unwrap().unwrap().issuer.as_str(), "estimator");
+        }
+        // The publisher (and its node) are gone; the latch holds.
+        for _ in 0..3 {
+            assert!(latch.poll().unwrap().is_some());
+        }
+        let operator_bus = Bus::open(&domain, "operator").unwrap();
+        let mut clear = operator_bus.publisher(ABORT).unwrap();
+        clear.publish(&Abort::default()).unwrap();
+        assert!(
+            latch.poll().unwrap().is_none(),
+            "an inactive abort clears the latch"
+        );
+    }
+}
