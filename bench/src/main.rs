@@ -1,9 +1,89 @@
-//! `auv-bench`: latency benchmarks of the AUV stack (IPC, loops, end to end).
-//!
-//! Not written yet: the benchmarks land with the latency-benchmark issue. This binary exists so
-//! the workspace shows where they go; it measures nothing and says so.
+//! `auv-bench`: latency benchmarks of the AUV stack. Every figure printed is measured in the same
+//! run as its baseline; nothing is asserted on wall-clock time.
 
-fn main() {
-    eprintln!("auv-bench: no benchmark is implemented yet (see the latency-benchmark issue)");
-    std::process::exit(2);
+mod ipc;
+mod loops;
+mod report;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "auv-bench",
+    version,
+    about = "Latency benchmarks of the AUV stack"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Commands,
+    /// Also write the rows as JSON here.
+    #[arg(long, global = true)]
+    json: Option<PathBuf>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Commands {
+    /// Wake-up latency of the runtime's periodic loop against a cyclictest-style reference.
+    Loop {
+        /// Seconds per loop per case.
+        #[arg(long, default_value_t = 2.0)]
+        seconds: f64,
+        /// Loop rates (Hz).
+        #[arg(long, value_delimiter = ',', default_value = "100,500,1000")]
+        rates: Vec<u32>,
+        #[arg(long, default_value_t = 80)]
+        fifo_priority: u8,
+    },
+    /// One-way IPC latency between two processes: iceoryx2 against the alternatives and the floors.
+    Ipc {
+        /// Round trips per case.
+        #[arg(long, default_value_t = 100_000)]
+        round_trips: u64,
+        /// Payload sizes (bytes); the iceoryx2 cases use a message of the nearest size class
+        /// (64 B, 1 KiB, 64 KiB).
+        #[arg(long, value_delimiter = ',', default_value = "64,1024,65536")]
+        sizes: Vec<usize>,
+    },
+    /// The other side of `ipc`.
+    #[command(hide = true)]
+    IpcPeer {
+        case: String,
+        size: usize,
+        owner: u32,
+    },
+    /// Spin on a CPU (the load of `loop`).
+    #[command(hide = true)]
+    Burn {
+        #[arg(long)]
+        cpu: Option<usize>,
+    },
+}
+
+fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    let rows = match cli.command {
+        Commands::Loop {
+            seconds,
+            rates,
+            fifo_priority,
+        } => loops::run(&loops::LoopOptions {
+            seconds,
+            rates_hz: rates,
+            fifo_priority,
+        })?,
+        Commands::Ipc { round_trips, sizes } => ipc::run(round_trips, &sizes)?,
+        Commands::IpcPeer { case, size, owner } => {
+            let case =
+                ipc::Case::from_name(&case).ok_or_else(|| anyhow::anyhow!("no case {case}"))?;
+            ipc::peer(case, size, owner)?;
+            return Ok(());
+        }
+        Commands::Burn { cpu } => loops::burn(cpu),
+    };
+    if let Some(path) = cli.json {
+        std::fs::write(&path, serde_json::to_string_pretty(&rows)?)?;
+        println!("# rows written to {}", path.display());
+    }
+    Ok(())
 }

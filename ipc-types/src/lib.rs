@@ -14,10 +14,12 @@
 //! This crate does no I/O.
 
 pub mod control;
+pub mod geo;
 pub mod header;
 pub mod mission;
 pub mod navigation;
 pub mod sensors;
+pub mod sim;
 pub mod system;
 pub mod text;
 pub mod topics;
@@ -30,6 +32,7 @@ pub use navigation::{AidStatus, NavMode, NavState, aid};
 pub use sensors::{
     DepthSample, DvlSample, GpsFix, GpsFixQuality, ImuSample, SonarContact, SonarContacts,
 };
+pub use sim::{SimDevice, SimFault, SimFaultKind, SimTruth};
 pub use system::{
     Abort, Command, CommandKind, Counter, Health, LoopFigures, RtStatus, ServiceRow, ServiceState,
     StackStatus, SupervisedState, Tick,
@@ -82,4 +85,6 @@ impl_message!(
     MissionPlan,
     StackStatus,
     Tick,
+    SimTruth,
+    SimFault,
 );

@@ -8,6 +8,7 @@ use crate::control::{ActuatorState, MassShifterState, Setpoint};
 use crate::mission::MissionPlan;
 use crate::navigation::NavState;
 use crate::sensors::{DepthSample, DvlSample, GpsFix, ImuSample, SonarContacts};
+use crate::sim::{SimFault, SimTruth};
 use crate::system::{Abort, Command, Health, StackStatus, Tick};
 use core::marker::PhantomData;
 
@@ -144,6 +145,10 @@ topic_table! {
     MISSION_PLAN: MissionPlan = "mission/plan", Qos::latched(2, u64::MAX).publishers(4);
     /// The launcher's table of its services.
     STACK_STATUS: StackStatus = "launcher/status", Qos::latched(2, 1000 * MS);
+    /// The simulator's true plant state.
+    SIM_TRUTH: SimTruth = "sim/truth", Qos::latched(8, 100 * MS);
+    /// Fault injections into the simulated devices (commands and the simulator's records).
+    SIM_FAULT: SimFault = "sim/fault", Qos::stream(16, u64::MAX).publishers(8);
     /// Diagnostic ticks (fixtures, benchmarks).
     TICK: Tick = "diag/tick", Qos::stream(16, 1000 * MS).publishers(8);
 }

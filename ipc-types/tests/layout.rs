@@ -52,6 +52,8 @@ fn every_message_layout_is_pinned() {
     check::<MissionPlan>(3120, "MissionPlan");
     check::<StackStatus>(2616, "StackStatus");
     check::<Tick>(64, "Tick");
+    check::<SimTruth>(248, "SimTruth");
+    check::<SimFault>(64, "SimFault");
 }
 
 #[test]

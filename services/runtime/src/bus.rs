@@ -243,8 +243,22 @@ pub struct Subscriber<T: Message> {
     listener: Listener<ipc::Service>,
 }
 
-/// A received sample, read in place in shared memory; dereferences to the message.
-pub type Received<T> = Sample<ipc::Service, T, ()>;
+/// A received sample, read in place in shared memory; dereferences to the message. The slot is
+/// handed back to the publisher when this is dropped.
+pub struct Received<T: Message>(Sample<ipc::Service, T, ()>);
+
+impl<T: Message> core::ops::Deref for Received<T> {
+    type Target = T;
+    fn deref(&self) -> &T {
+        self.0.payload()
+    }
+}
+
+impl<T: Message> core::fmt::Debug for Received<T> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        core::fmt::Debug::fmt(&**self, f)
+    }
+}
 
 impl<T: Message> Subscriber<T> {
     pub fn topic(&self) -> Topic<T> {
@@ -253,11 +267,14 @@ impl<T: Message> Subscriber<T> {
 
     /// The next sample in arrival order, read in place; `None` when none is waiting.
     pub fn receive(&self) -> Result<Option<Received<T>>, BusError> {
-        self.subscriber.receive().map_err(|e| BusError::Io {
-            topic: self.topic.name,
-            operation: "receive",
-            reason: format!("{e:?}"),
-        })
+        self.subscriber
+            .receive()
+            .map(|sample| sample.map(Received))
+            .map_err(|e| BusError::Io {
+                topic: self.topic.name,
+                operation: "receive",
+                reason: format!("{e:?}"),
+            })
     }
 
     /// Drains every waiting sample and returns a copy of the newest.

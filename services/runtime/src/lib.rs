@@ -25,4 +25,4 @@ pub use bus::{Bus, Publisher, Received, Subscriber};
 pub use clock::monotonic_ns;
 pub use domain::{DEFAULT_DOMAIN, Domain};
 pub use error::{BusError, RuntimeError};
-pub use service::{CommonArgs, CounterId, Cycle, Input, Service, Status};
+pub use service::{CommonArgs, CounterId, Cycle, Input, IoWake, Service, Status};

@@ -25,6 +25,12 @@ pub struct RtRequest {
 pub fn apply(request: &RtRequest) -> RtStatus {
     let mut status = RtStatus::default();
 
+    // Linux lets a normally scheduled thread's timers fire up to 50 µs late by default (timer
+    // slack) to batch wake-ups; a control loop wants its deadline, so ask for 1 ns. SCHED_FIFO
+    // threads have no slack anyway. Never refused for the calling thread.
+    // SAFETY: plain prctl on the calling thread.
+    unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong) };
+
     if let Some(cpu) = request.cpu {
         status.affinity_requested = true;
         status.affinity_granted = set_affinity(cpu);

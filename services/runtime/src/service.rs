@@ -81,6 +81,7 @@ pub struct Status {
     auto_ready: bool,
     stop_requested: bool,
     health_reports: u64,
+    missed: u64,
 }
 
 impl Status {
@@ -117,6 +118,11 @@ impl Status {
         self.counters.get(id.0).map_or(0, |c| c.value)
     }
 
+    /// Reports a missed deadline from inside an I/O loop's body.
+    pub fn deadline_missed(&mut self) {
+        self.missed += 1;
+    }
+
     /// `Health` reports published so far.
     pub fn health_reports(&self) -> u64 {
         self.health_reports
@@ -145,6 +151,15 @@ pub enum Input<'s, T> {
     Sample(&'s T),
     /// No sample arrived within the deadline; `quiet_ns` since the last one (or the start).
     Timeout { quiet_ns: u64 },
+}
+
+/// What woke an I/O loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IoWake {
+    /// The descriptor is readable (or hung up: a read will say which).
+    Readable,
+    /// The tick came: poll, check for silence, retry a closed port.
+    Tick,
 }
 
 /// A running service process.
@@ -184,6 +199,7 @@ impl Service {
                 auto_ready: true,
                 stop_requested: false,
                 health_reports: 0,
+                missed: 0,
             },
             stats: LoopStats::new(),
             next_health_ns: 0,
@@ -308,6 +324,11 @@ impl Service {
         }
     }
 
+    /// Every loop starts with a fresh stop request (a body's `stop()` ends only its own loop).
+    fn begin_loop(&mut self) {
+        self.status.stop_requested = false;
+    }
+
     fn should_stop(&self) -> bool {
         self.shutdown.requested() || self.status.stop_requested
     }
@@ -322,6 +343,7 @@ impl Service {
         deadline_ns: u64,
         mut body: impl FnMut(&mut Cycle<'_>),
     ) -> Result<(), RuntimeError> {
+        self.begin_loop();
         let period_ns = period_ns.max(1);
         let mut next_ns = monotonic_ns() + period_ns;
         while !self.should_stop() {
@@ -372,6 +394,7 @@ impl Service {
         deadline_ns: u64,
         mut body: impl FnMut(&mut Cycle<'_>, Input<'_, T>),
     ) -> Result<(), RuntimeError> {
+        self.begin_loop();
         let deadline_ns = deadline_ns.max(1);
         let mut last_input_ns = monotonic_ns();
         let mut quiet_deadline_ns = last_input_ns + deadline_ns;
@@ -429,6 +452,73 @@ impl Service {
                 quiet_deadline_ns = now + deadline_ns;
             }
             self.health_if_due(now);
+        }
+        self.stopping();
+        Ok(())
+    }
+
+    /// Runs `body` whenever the descriptor that `fd` returns becomes readable (a serial port),
+    /// and with [`IoWake::Tick`] at least every `tick_ns` (to poll a device, to notice silence,
+    /// or to reopen a port: `fd` returns `None` while it is closed), until shutdown. `fd` is
+    /// asked again every cycle, so the body may close and reopen its port.
+    ///
+    /// The intended start of an I/O cycle is unknown, so only execution time is recorded; the
+    /// body reports deadline misses itself ([`Status::deadline_missed`]), e.g. a device silent
+    /// for longer than its time-out.
+    pub fn run_io(
+        &mut self,
+        tick_ns: u64,
+        mut fd: impl FnMut() -> Option<i32>,
+        mut body: impl FnMut(&mut Cycle<'_>, IoWake),
+    ) -> Result<(), RuntimeError> {
+        self.begin_loop();
+        let tick_ns = tick_ns.max(1);
+        let mut next_tick_ns = monotonic_ns() + tick_ns;
+        while !self.should_stop() {
+            let now = monotonic_ns();
+            let wake_at = next_tick_ns.min(self.next_health_ns);
+            let timeout = wake_at.saturating_sub(now);
+            let ready = match fd() {
+                Some(port) if timeout > 0 => {
+                    wait_readable(&[port, self.shutdown.wake_fd()], timeout)
+                        .map_err(RuntimeError::Wait)?
+                        & 1
+                        != 0
+                }
+                Some(_) => false,
+                None => {
+                    if timeout > 0 {
+                        wait_readable(&[self.shutdown.wake_fd()], timeout)
+                            .map_err(RuntimeError::Wait)?;
+                    }
+                    false
+                }
+            };
+            if self.should_stop() {
+                break;
+            }
+            let start = monotonic_ns();
+            let wake = if ready {
+                IoWake::Readable
+            } else if start >= next_tick_ns {
+                next_tick_ns = start + tick_ns;
+                IoWake::Tick
+            } else {
+                self.health_if_due(start);
+                continue;
+            };
+            let mut cycle = Cycle {
+                now_ns: start,
+                intended_ns: start,
+                status: &mut self.status,
+            };
+            body(&mut cycle, wake);
+            let end = monotonic_ns();
+            self.stats.record_io_cycle(end - start);
+            let missed = core::mem::take(&mut self.status.missed);
+            self.stats.record_deadline_miss(missed);
+            self.after_cycle();
+            self.health_if_due(end);
         }
         self.stopping();
         Ok(())

@@ -52,6 +52,12 @@ impl LoopStats {
         self.cycles += 1;
     }
 
+    /// Records one cycle whose intended start is unknown (woken by I/O): execution time only.
+    pub fn record_io_cycle(&mut self, exec_ns: u64) {
+        self.exec_ns.saturating_record(exec_ns.clamp(1, MAX_NS));
+        self.cycles += 1;
+    }
+
     pub fn record_deadline_miss(&mut self, count: u64) {
         self.deadline_misses += count;
     }
