@@ -1,0 +1,1142 @@
+//! The top-level autopilot: modes, mission bookkeeping, guidance and the three control laws,
+//! one call per navigation sample.
+
+use crate::angle::{angle_diff, wrap_pi};
+use crate::avoidance::{
+    HorizontalAvoidanceConfig, ObstacleTerm, SonarContact, SpeedConfig, obstacle_heading_term,
+    timed_arrival_speed,
+};
+use crate::error::{ConfigError, ControlError};
+use crate::gains::{ControlGains, GainPreset, LinearModel};
+use crate::guidance::{LosConfig, LosGuidance, LosOutput};
+use crate::laws::{
+    DepthController, DivingConfig, HeadingController, SpeedController, SteeringConfig, SurgeConfig,
+};
+use crate::mission::{Mission, SpeedRef, VerticalRef};
+use crate::vertical::{VerticalAvoidance, VerticalAvoidanceConfig, VerticalInput};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// Control mode (the names of `ipc_types::control::ControlMode`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// No thrust, rudder centred, mass at the safe (aft) position.
+    #[default]
+    Idle,
+    /// Actuator commands passed through ([`Command::manual`]), saturated. Runs without
+    /// navigation (the operator drives).
+    Manual,
+    /// Hold a heading (and a depth and speed).
+    HeadingHold,
+    /// Hold a depth (and a heading and speed).
+    DepthHold,
+    /// Fly the loaded mission: LOS, avoidance, timed legs.
+    Mission,
+    /// Go to the surface: thrust 0, rudder 0, mass aft (the vehicle is buoyant, nose up).
+    Surface,
+    /// Latched surface: ignores every other mode until [`Autopilot::clear_abort`].
+    Abort,
+}
+
+/// The navigation solution the autopilot needs (map `ipc_types::navigation::NavState` to it).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct NavState {
+    /// NED position (m): north, east, down (depth).
+    pub position_ned_m: [f64; 3],
+    /// Roll φ, pitch θ (nose up positive), yaw ψ (from north, clockwise) (rad).
+    pub euler_rad: [f64; 3],
+    /// Body velocity u, v, w (m/s).
+    pub velocity_body_mps: [f64; 3],
+    /// Body rates p, q, r (rad/s).
+    pub body_rate_radps: [f64; 3],
+    /// Altitude above the seafloor (m); NaN when unknown.
+    pub altitude_m: f64,
+    /// The estimator vouches for this solution (e.g. `NavMode::Navigating | DeadReckoning`).
+    pub valid: bool,
+    /// How old the solution is (s): now − its sample time, measured by the caller.
+    pub age_s: f64,
+}
+
+impl NavState {
+    fn usable(&self, timeout_s: f64) -> bool {
+        self.valid
+            && self.age_s.is_finite()
+            && self.age_s >= 0.0
+            && self.age_s <= timeout_s
+            && self
+                .position_ned_m
+                .iter()
+                .chain(&self.euler_rad)
+                .chain(&self.velocity_body_mps)
+                .chain(&self.body_rate_radps)
+                .all(|v| v.is_finite())
+    }
+}
+
+/// Actuator commands for [`Mode::Manual`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ManualCommand {
+    pub rudder_rad: f64,
+    pub thrust_n: f64,
+    pub mass_position_m: f64,
+}
+
+/// What the operator (or mission file) asks for this step.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Command {
+    pub mode: Mode,
+    /// Heading for the hold modes (rad); `None` holds the heading at mode entry.
+    pub heading_rad: Option<f64>,
+    /// Depth for the hold modes (m); `None` holds the depth at mode entry.
+    pub depth_m: Option<f64>,
+    /// Surge speed for the hold modes (m/s).
+    pub speed_mps: f64,
+    pub manual: ManualCommand,
+}
+
+/// Autopilot configuration; `Default` is the dissertation's values.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AutopilotConfig {
+    /// Published (Eq. 45/48) or designed steering/diving gains.
+    pub gains: GainPreset,
+    pub steering: SteeringConfig,
+    pub diving: DivingConfig,
+    pub surge: SurgeConfig,
+    pub los: LosConfig,
+    pub horizontal_avoidance: HorizontalAvoidanceConfig,
+    pub vertical_avoidance: VerticalAvoidanceConfig,
+    pub speed: SpeedConfig,
+    /// Navigation older than this is stale (s): 0.5.
+    pub nav_timeout_s: f64,
+    /// A navigation fault in an active mode stays until [`Autopilot::clear_nav_fault`]: false
+    /// (surface while it lasts, resume when it clears).
+    pub latch_nav_fault: bool,
+    /// Mass position commanded in idle, surface and abort (m): −0.1, fully aft.
+    pub safe_mass_position_m: f64,
+}
+
+impl Default for AutopilotConfig {
+    fn default() -> Self {
+        Self {
+            gains: GainPreset::default(),
+            steering: SteeringConfig::default(),
+            diving: DivingConfig::default(),
+            surge: SurgeConfig::default(),
+            los: LosConfig::default(),
+            horizontal_avoidance: HorizontalAvoidanceConfig::default(),
+            vertical_avoidance: VerticalAvoidanceConfig::default(),
+            speed: SpeedConfig::default(),
+            nav_timeout_s: 0.5,
+            latch_nav_fault: false,
+            safe_mass_position_m: -0.1,
+        }
+    }
+}
+
+impl AutopilotConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.steering.validate()?;
+        self.diving.validate()?;
+        self.surge.validate()?;
+        self.los.validate()?;
+        self.horizontal_avoidance.validate()?;
+        self.vertical_avoidance.validate()?;
+        self.speed.validate()?;
+        if !(self.nav_timeout_s.is_finite() && self.nav_timeout_s > 0.0) {
+            return Err(ConfigError::Invalid {
+                field: "nav_timeout_s",
+                why: "must be > 0",
+            });
+        }
+        let safe_ok = self.safe_mass_position_m.is_finite()
+            && self.safe_mass_position_m.abs() <= self.diving.mass_limit_m;
+        if !safe_ok {
+            return Err(ConfigError::Invalid {
+                field: "safe_mass_position_m",
+                why: "must be within ±diving.mass_limit_m",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// One autopilot output: the setpoint plus what produced it.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct ControlOutput {
+    /// Rudder δr (rad), within ± the rudder limit; positive turns the bow to starboard (unless
+    /// `steering.rudder_convention = "bow_to_port"`).
+    pub rudder_rad: f64,
+    /// Propeller thrust X_prop (N), within the thruster limits.
+    pub thrust_n: f64,
+    /// Desired mass position (m, positive forward), within ± the stroke.
+    pub mass_position_m: f64,
+    /// Heading the vehicle is steered to: ψ + ψ̃ (rad), including cross-track and obstacle terms.
+    pub heading_ref_rad: f64,
+    pub depth_ref_m: f64,
+    pub speed_ref_mps: f64,
+    /// Always 0: the pitch reference is held at zero (section 5.4.3).
+    pub pitch_ref_rad: f64,
+    /// The mode in effect (may differ from the one asked for).
+    pub mode: Mode,
+    pub requested_mode: Mode,
+    /// Waypoint being tracked (0-based).
+    pub waypoint_index: u32,
+    pub waypoints_reached: u32,
+    pub waypoints_total: u32,
+    pub mission_complete: bool,
+    /// ε (m), positive right of the track.
+    pub cross_track_m: f64,
+    /// The cross-track term was left out (obstacle counted or within the hold-off).
+    pub cross_track_suspended: bool,
+    /// ψ̃ of Eq. 55 (rad).
+    pub heading_error_rad: f64,
+    /// ψ̄_oa of Eq. 54 (rad).
+    pub obstacle_heading_rad: f64,
+    pub obstacles_counted: u32,
+    /// Σ w1 w2 / n (Eq. 62).
+    pub obstacle_weight: f64,
+    pub vertical_avoidance_active: bool,
+    pub obstacles_tracked: u32,
+    /// Tracked points not echoed this step (dead-reckoned through the blind spot).
+    pub obstacles_dead_reckoned: u32,
+    /// Time on the current leg (s).
+    pub segment_time_s: f64,
+    /// Navigation invalid, stale or non-finite (or latched).
+    pub nav_fault: bool,
+    pub abort_latched: bool,
+    /// Sliding surfaces, for logs.
+    pub heading_surface: f64,
+    pub depth_surface: f64,
+}
+
+/// The autopilot. Fixed-size state; [`Autopilot::step`] does not allocate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Autopilot {
+    config: AutopilotConfig,
+    gains: ControlGains,
+    heading: HeadingController,
+    depth: DepthController,
+    speed: SpeedController,
+    mission: Mission,
+    los: LosGuidance,
+    vertical: VerticalAvoidance,
+    abort_latched: bool,
+    nav_fault_latched: bool,
+    mission_complete: bool,
+    last_mode: Mode,
+    hold_heading_rad: f64,
+    hold_depth_m: f64,
+    segment_elapsed_s: Option<f64>,
+    altitude_base_m: Option<f64>,
+    /// Time since an obstacle was last counted (s); `None` when none since the mission start.
+    since_obstacle_s: Option<f64>,
+}
+
+impl Autopilot {
+    /// With explicit gains.
+    pub fn new(config: AutopilotConfig, gains: ControlGains) -> Result<Self, ControlError> {
+        config.validate()?;
+        if !(gains.steering.is_valid() && gains.diving.is_valid()) {
+            return Err(ConfigError::Invalid {
+                field: "gains",
+                why: "non-finite gain or zero (S B)⁻¹",
+            }
+            .into());
+        }
+        Ok(Self {
+            config,
+            gains,
+            heading: HeadingController::new(gains.steering, config.steering),
+            depth: DepthController::new(gains.diving, config.diving),
+            speed: SpeedController::new(config.surge),
+            mission: Mission::empty(),
+            los: LosGuidance::new(),
+            vertical: VerticalAvoidance::new(),
+            abort_latched: false,
+            nav_fault_latched: false,
+            mission_complete: false,
+            last_mode: Mode::Idle,
+            hold_heading_rad: 0.0,
+            hold_depth_m: 0.0,
+            segment_elapsed_s: None,
+            altitude_base_m: None,
+            since_obstacle_s: None,
+        })
+    }
+
+    /// Gains chosen by `config.gains`: the published preset, or designed from the plant's
+    /// linearised `(steering, diving)` models with `config.steering.poles` / `config.diving.poles`.
+    pub fn from_config(
+        config: AutopilotConfig,
+        models: Option<(&LinearModel, &LinearModel)>,
+    ) -> Result<Self, ControlError> {
+        let gains = match config.gains {
+            GainPreset::Published => ControlGains::published(),
+            GainPreset::Designed => {
+                let (s, d) = models.ok_or(ControlError::MissingModel)?;
+                ControlGains::designed(s, config.steering.poles, d, config.diving.poles)?
+            }
+        };
+        Self::new(config, gains)
+    }
+
+    pub fn config(&self) -> &AutopilotConfig {
+        &self.config
+    }
+
+    pub fn gains(&self) -> &ControlGains {
+        &self.gains
+    }
+
+    pub fn mission(&self) -> &Mission {
+        &self.mission
+    }
+
+    /// Loads a mission and starts it from its first waypoint.
+    pub fn set_mission(&mut self, mission: Mission) {
+        self.mission = mission;
+        self.restart_mission();
+    }
+
+    /// Back to the first waypoint; forgets remembered obstacles.
+    pub fn restart_mission(&mut self) {
+        self.los.reset();
+        self.vertical.reset();
+        self.mission_complete = false;
+        self.segment_elapsed_s = None;
+        self.altitude_base_m = None;
+        self.since_obstacle_s = None;
+    }
+
+    /// Latches [`Mode::Abort`].
+    pub fn abort(&mut self) {
+        self.abort_latched = true;
+    }
+
+    pub fn clear_abort(&mut self) {
+        self.abort_latched = false;
+    }
+
+    pub fn clear_nav_fault(&mut self) {
+        self.nav_fault_latched = false;
+    }
+
+    fn safe_output(&self, mode: Mode, requested: Mode, nav: &NavState) -> ControlOutput {
+        ControlOutput {
+            rudder_rad: 0.0,
+            thrust_n: 0.0,
+            mass_position_m: self.config.safe_mass_position_m,
+            heading_ref_rad: if nav.euler_rad[2].is_finite() {
+                wrap_pi(nav.euler_rad[2])
+            } else {
+                0.0
+            },
+            depth_ref_m: 0.0,
+            speed_ref_mps: 0.0,
+            mode,
+            requested_mode: requested,
+            ..ControlOutput::default()
+        }
+    }
+
+    /// One control step for a navigation sample, the current sonar picture, the operator's
+    /// command, and the time since the previous step `dt_s` (s; non-finite or negative counts as 0).
+    pub fn step(
+        &mut self,
+        nav: &NavState,
+        contacts: &[SonarContact],
+        command: &Command,
+        dt_s: f64,
+    ) -> ControlOutput {
+        let dt = if dt_s.is_finite() && dt_s > 0.0 {
+            dt_s
+        } else {
+            0.0
+        };
+        let requested = command.mode;
+        if requested == Mode::Abort {
+            self.abort_latched = true;
+        }
+        let nav_ok = nav.usable(self.config.nav_timeout_s);
+        let needs_nav = matches!(
+            requested,
+            Mode::HeadingHold | Mode::DepthHold | Mode::Mission
+        );
+        if !nav_ok && needs_nav && self.config.latch_nav_fault {
+            self.nav_fault_latched = true;
+        }
+        let nav_fault = !nav_ok || self.nav_fault_latched;
+        let mut mode = if self.abort_latched {
+            Mode::Abort
+        } else if needs_nav && nav_fault {
+            Mode::Surface
+        } else {
+            requested
+        };
+        if mode == Mode::Mission && (self.mission.is_empty() || self.mission_complete) {
+            mode = Mode::Surface;
+        }
+
+        let mut out = match mode {
+            Mode::Idle | Mode::Surface | Mode::Abort => self.safe_output(mode, requested, nav),
+            Mode::Manual => self.manual(command, nav),
+            Mode::HeadingHold | Mode::DepthHold => self.hold(mode, command, nav),
+            Mode::Mission => self.fly_mission(nav, contacts, dt),
+        };
+        out.requested_mode = requested;
+        out.nav_fault = nav_fault;
+        out.abort_latched = self.abort_latched;
+        out.waypoints_total = self.mission.len() as u32;
+        if out.mode != Mode::Mission {
+            out.waypoint_index = self.los.index().min(self.mission.len().saturating_sub(1)) as u32;
+            out.waypoints_reached = self.los.reached() as u32;
+            out.mission_complete = self.mission_complete;
+        }
+        self.last_mode = out.mode;
+        out
+    }
+
+    fn manual(&self, command: &Command, nav: &NavState) -> ControlOutput {
+        let m = &command.manual;
+        let r = self.config.steering.rudder_limit_rad;
+        let s = &self.config.surge;
+        let x = self.config.diving.mass_limit_m;
+        let sat = |v: f64, lo: f64, hi: f64| if v.is_finite() { v.clamp(lo, hi) } else { 0.0 };
+        ControlOutput {
+            rudder_rad: sat(m.rudder_rad, -r, r),
+            thrust_n: sat(m.thrust_n, s.thrust_min_n, s.thrust_max_n),
+            mass_position_m: sat(m.mass_position_m, -x, x),
+            heading_ref_rad: sat(wrap_pi(nav.euler_rad[2]), -PI, PI),
+            mode: Mode::Manual,
+            ..ControlOutput::default()
+        }
+    }
+
+    fn hold(&mut self, mode: Mode, command: &Command, nav: &NavState) -> ControlOutput {
+        if self.last_mode != mode {
+            self.hold_heading_rad = wrap_pi(nav.euler_rad[2]);
+            self.hold_depth_m = nav.position_ned_m[2];
+        }
+        let psi_ref = wrap_pi(
+            command
+                .heading_rad
+                .filter(|v| v.is_finite())
+                .unwrap_or(self.hold_heading_rad),
+        );
+        let z_ref = command
+            .depth_m
+            .filter(|v| v.is_finite())
+            .unwrap_or(self.hold_depth_m)
+            .max(0.0);
+        let u_ref = if command.speed_mps.is_finite() {
+            command.speed_mps.clamp(0.0, self.config.speed.max_free_mps)
+        } else {
+            0.0
+        };
+        let err = angle_diff(psi_ref, nav.euler_rad[2]);
+        self.laws(nav, mode, err, z_ref, 0.0, u_ref)
+    }
+
+    /// The three laws for the given heading error, depth reference and speed reference.
+    fn laws(
+        &self,
+        nav: &NavState,
+        mode: Mode,
+        heading_error_rad: f64,
+        depth_ref_m: f64,
+        depth_ref_rate_mps: f64,
+        speed_ref_mps: f64,
+    ) -> ControlOutput {
+        let [_, theta, psi] = nav.euler_rad;
+        let [u, v, _] = nav.velocity_body_mps;
+        let [_, q, r] = nav.body_rate_radps;
+        let rud = self.heading.rudder(v, r, heading_error_rad);
+        let mass = self.depth.mass_position(
+            q,
+            theta,
+            nav.position_ned_m[2],
+            depth_ref_m,
+            depth_ref_rate_mps,
+        );
+        let thrust = self.speed.thrust(u, speed_ref_mps);
+        ControlOutput {
+            rudder_rad: rud.rudder_rad,
+            thrust_n: thrust.thrust_n,
+            mass_position_m: mass.mass_position_m,
+            heading_ref_rad: wrap_pi(psi + heading_error_rad),
+            depth_ref_m,
+            speed_ref_mps,
+            mode,
+            heading_error_rad,
+            heading_surface: rud.surface,
+            depth_surface: mass.surface,
+            ..ControlOutput::default()
+        }
+    }
+
+    fn fly_mission(&mut self, nav: &NavState, contacts: &[SonarContact], dt: f64) -> ControlOutput {
+        let [north, east, depth] = nav.position_ned_m;
+        let [_, theta, psi] = nav.euler_rad;
+        let los: LosOutput = self
+            .los
+            .update(&self.mission, north, east, &self.config.los);
+        if los.complete {
+            self.mission_complete = true;
+            let mut out = self.safe_output(Mode::Surface, Mode::Mission, nav);
+            out.waypoint_index = los.index as u32;
+            out.waypoints_reached = los.reached as u32;
+            out.mission_complete = true;
+            return out;
+        }
+        // Time on the leg: Σ dt since the sample at which the leg began.
+        let elapsed = match self.segment_elapsed_s {
+            Some(t) if !los.switched => t + dt,
+            _ => 0.0,
+        };
+        self.segment_elapsed_s = Some(elapsed);
+        let Some(wp) = self.mission.get(los.index).copied() else {
+            return self.safe_output(Mode::Surface, Mode::Mission, nav);
+        };
+        let obstacle: ObstacleTerm =
+            obstacle_heading_term(contacts, theta, &self.config.horizontal_avoidance);
+        let hz = &self.config.horizontal_avoidance;
+        self.since_obstacle_s = if obstacle.detected() {
+            Some(0.0)
+        } else {
+            self.since_obstacle_s.map(|t| t + dt)
+        };
+        let cross_track_suspended = hz.suspend_cross_track
+            && self
+                .since_obstacle_s
+                .is_some_and(|t| t <= hz.cross_track_holdoff_s);
+        let cross_track_term = if cross_track_suspended {
+            0.0
+        } else {
+            los.cross_track_term_rad
+        };
+        // Eq. 55: ψ̃ = (ψ_WP − ψ) − atan(ε/ρ) + ψ̄_oa (the cross-track term left out around
+        // obstacles when `suspend_cross_track`).
+        let heading_error =
+            angle_diff(los.heading_wp_rad, psi) + cross_track_term + obstacle.heading_rad;
+        let base_depth = match wp.vertical {
+            VerticalRef::Depth(d) => d,
+            VerticalRef::Altitude(a) => {
+                if nav.altitude_m.is_finite() {
+                    let b = depth + nav.altitude_m - a;
+                    self.altitude_base_m = Some(b);
+                    b
+                } else {
+                    *self.altitude_base_m.get_or_insert(depth)
+                }
+            }
+        }
+        .max(0.0);
+        let vin = VerticalInput {
+            north_m: north,
+            east_m: east,
+            depth_m: depth,
+            heading_rad: psi,
+            pitch_rad: theta,
+            speed_mps: nav.velocity_body_mps[0] * theta.cos(),
+            altitude_m: nav.altitude_m,
+            base_depth_ref_m: base_depth,
+        };
+        let vert = self
+            .vertical
+            .update(contacts, &vin, &self.config.vertical_avoidance);
+        let speed_ref = match wp.speed {
+            SpeedRef::Fixed(s) => self.config.speed.fixed_speed(s, &obstacle),
+            SpeedRef::Timed(t) => {
+                timed_arrival_speed(los.distance_m, t - elapsed, &obstacle, &self.config.speed)
+            }
+        };
+        let mut out = self.laws(
+            nav,
+            Mode::Mission,
+            heading_error,
+            vert.depth_ref_m,
+            vert.depth_ref_rate_mps,
+            speed_ref,
+        );
+        out.waypoint_index = los.index as u32;
+        out.waypoints_reached = los.reached as u32;
+        out.cross_track_m = los.cross_track_m;
+        out.cross_track_suspended = cross_track_suspended;
+        out.obstacle_heading_rad = obstacle.heading_rad;
+        out.obstacles_counted = obstacle.count as u32;
+        out.obstacle_weight = obstacle.mean_weight;
+        out.vertical_avoidance_active = vert.active;
+        out.obstacles_tracked = vert.tracked as u32;
+        out.obstacles_dead_reckoned = (vert.tracked - vert.in_view) as u32;
+        out.segment_time_s = elapsed;
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gains::test_models::sway_yaw_with_quadratic_damping;
+    use crate::gains::test_models::*;
+    use crate::mission::Waypoint;
+    use nalgebra::Vector3;
+    use std::f64::consts::FRAC_PI_6;
+
+    fn ap() -> Autopilot {
+        Autopilot::new(AutopilotConfig::default(), ControlGains::published()).unwrap()
+    }
+
+    fn nav_at(north: f64, east: f64, depth: f64, psi: f64) -> NavState {
+        NavState {
+            position_ned_m: [north, east, depth],
+            euler_rad: [0.0, 0.0, psi],
+            velocity_body_mps: [1.5, 0.0, 0.0],
+            body_rate_radps: [0.0; 3],
+            altitude_m: f64::NAN,
+            valid: true,
+            age_s: 0.01,
+        }
+    }
+
+    fn cmd(mode: Mode) -> Command {
+        Command {
+            mode,
+            speed_mps: 1.5,
+            ..Command::default()
+        }
+    }
+
+    fn assert_safe(o: &ControlOutput) {
+        assert_eq!(o.rudder_rad, 0.0, "{o:?}");
+        assert_eq!(o.thrust_n, 0.0, "{o:?}");
+        assert_eq!(o.mass_position_m, -0.1, "{o:?}");
+    }
+
+    #[test]
+    fn idle_surface_and_latched_abort() {
+        let mut a = ap();
+        let nav = nav_at(0.0, 0.0, 5.0, 0.3);
+        for m in [Mode::Idle, Mode::Surface] {
+            let o = a.step(&nav, &[], &cmd(m), 0.01);
+            assert_safe(&o);
+            assert_eq!(o.mode, m);
+        }
+        let o = a.step(&nav, &[], &cmd(Mode::Abort), 0.01);
+        assert_safe(&o);
+        assert!(o.abort_latched && o.mode == Mode::Abort);
+        // Latched: asking for heading hold changes nothing.
+        let o = a.step(&nav, &[], &cmd(Mode::HeadingHold), 0.01);
+        assert_eq!((o.mode, o.requested_mode), (Mode::Abort, Mode::HeadingHold));
+        assert_safe(&o);
+        a.clear_abort();
+        let o = a.step(&nav, &[], &cmd(Mode::HeadingHold), 0.01);
+        assert_eq!(o.mode, Mode::HeadingHold);
+        a.abort();
+        assert_eq!(
+            a.step(&nav, &[], &cmd(Mode::Mission), 0.01).mode,
+            Mode::Abort
+        );
+    }
+
+    #[test]
+    fn bad_navigation_surfaces() {
+        let mut a = ap();
+        let good = nav_at(0.0, 0.0, 5.0, 0.0);
+        assert_eq!(
+            a.step(&good, &[], &cmd(Mode::DepthHold), 0.01).mode,
+            Mode::DepthHold
+        );
+        let invalid = NavState {
+            valid: false,
+            ..good
+        };
+        let stale = NavState { age_s: 0.6, ..good };
+        let mut nan = good;
+        nan.euler_rad[2] = f64::NAN;
+        for bad in [invalid, stale, nan] {
+            let o = a.step(&bad, &[], &cmd(Mode::DepthHold), 0.01);
+            assert_eq!(o.mode, Mode::Surface, "{bad:?}");
+            assert!(o.nav_fault);
+            assert_safe(&o);
+            assert!(o.heading_ref_rad.is_finite());
+        }
+        // Not latched by default: good navigation resumes the mode.
+        assert_eq!(
+            a.step(&good, &[], &cmd(Mode::DepthHold), 0.01).mode,
+            Mode::DepthHold
+        );
+        // Idle and manual do not need navigation.
+        assert_eq!(
+            a.step(&invalid, &[], &cmd(Mode::Idle), 0.01).mode,
+            Mode::Idle
+        );
+        assert_eq!(
+            a.step(&invalid, &[], &cmd(Mode::Manual), 0.01).mode,
+            Mode::Manual
+        );
+        // Latched when configured.
+        let mut l = Autopilot::new(
+            AutopilotConfig {
+                latch_nav_fault: true,
+                ..AutopilotConfig::default()
+            },
+            ControlGains::published(),
+        )
+        .unwrap();
+        l.step(&invalid, &[], &cmd(Mode::Mission), 0.01);
+        assert_eq!(
+            l.step(&good, &[], &cmd(Mode::HeadingHold), 0.01).mode,
+            Mode::Surface
+        );
+        l.clear_nav_fault();
+        assert_eq!(
+            l.step(&good, &[], &cmd(Mode::HeadingHold), 0.01).mode,
+            Mode::HeadingHold
+        );
+    }
+
+    #[test]
+    fn heading_hold_sign_and_wrap() {
+        let mut a = ap();
+        // ψ = 100°, asked 125°: the target is to starboard → positive rudder.
+        let c = Command {
+            heading_rad: Some(125f64.to_radians()),
+            depth_m: Some(0.0),
+            ..cmd(Mode::HeadingHold)
+        };
+        let o = a.step(&nav_at(0.0, 0.0, 0.0, 100f64.to_radians()), &[], &c, 0.01);
+        assert!(o.rudder_rad > 0.0 && o.rudder_rad <= FRAC_PI_6, "{o:?}");
+        assert!((o.heading_error_rad - 25f64.to_radians()).abs() < 1e-12);
+        // ψ = 179°, asked −179°: 2° to starboard, not 358° to port.
+        let c = Command {
+            heading_rad: Some((-179f64).to_radians()),
+            ..c
+        };
+        let o = a.step(&nav_at(0.0, 0.0, 0.0, 179f64.to_radians()), &[], &c, 0.01);
+        assert!(o.rudder_rad > 0.0, "{o:?}");
+        assert!((o.heading_error_rad - 2f64.to_radians()).abs() < 1e-9);
+        // And the other way.
+        let c = Command {
+            heading_rad: Some(179f64.to_radians()),
+            ..c
+        };
+        let o = a.step(
+            &nav_at(0.0, 0.0, 0.0, (-179f64).to_radians()),
+            &[],
+            &c,
+            0.01,
+        );
+        assert!(o.rudder_rad < 0.0, "{o:?}");
+    }
+
+    #[test]
+    fn hold_modes_capture_references_at_entry() {
+        let mut a = ap();
+        let nav = nav_at(0.0, 0.0, 3.0, 0.7);
+        let o = a.step(&nav, &[], &cmd(Mode::DepthHold), 0.01);
+        assert!((o.depth_ref_m - 3.0).abs() < 1e-12 && (o.heading_ref_rad - 0.7).abs() < 1e-12);
+        // Later samples keep the captured references.
+        let o = a.step(
+            &nav_at(0.0, 0.0, 3.5, 0.9),
+            &[],
+            &cmd(Mode::DepthHold),
+            0.01,
+        );
+        assert!((o.depth_ref_m - 3.0).abs() < 1e-12);
+        assert!((o.heading_ref_rad - 0.7).abs() < 1e-12);
+        assert!(
+            o.rudder_rad < 0.0,
+            "right of the held heading → port rudder"
+        );
+        assert!(o.mass_position_m < 0.0, "too deep → mass aft");
+        assert!((o.speed_ref_mps - 1.5).abs() < 1e-12 && o.thrust_n > 0.0);
+    }
+
+    #[test]
+    fn manual_is_saturated() {
+        let mut a = ap();
+        let c = Command {
+            manual: ManualCommand {
+                rudder_rad: 2.0,
+                thrust_n: 100.0,
+                mass_position_m: -1.0,
+            },
+            ..cmd(Mode::Manual)
+        };
+        let o = a.step(&nav_at(0.0, 0.0, 0.0, 0.0), &[], &c, 0.01);
+        assert_eq!(o.rudder_rad, FRAC_PI_6);
+        assert_eq!(o.thrust_n, 36.3);
+        assert_eq!(o.mass_position_m, -0.1);
+    }
+
+    /// Sway-yaw: Eq. 15 with the REMUS quadratic damping (the pure linear model is open-loop
+    /// unstable and diverges under long rudder saturation); diving: Eq. 13; constant surge
+    /// speed, horizontal kinematics, an ideal mass servo.
+    struct Sim {
+        dive: LinearModel,
+        xs: Vector3<f64>,
+        xd: Vector3<f64>,
+        north: f64,
+        east: f64,
+        u: f64,
+        altitude_floor_depth: f64,
+    }
+
+    impl Sim {
+        fn new(north: f64, east: f64, psi: f64, depth: f64) -> Self {
+            Self {
+                dive: diving(INERTIA_SCALED),
+                xs: Vector3::new(0.0, 0.0, psi),
+                xd: Vector3::new(0.0, 0.0, depth),
+                north,
+                east,
+                u: 1.5,
+                altitude_floor_depth: f64::NAN,
+            }
+        }
+
+        fn nav(&self) -> NavState {
+            NavState {
+                position_ned_m: [self.north, self.east, self.xd[2]],
+                euler_rad: [0.0, self.xd[1], crate::angle::wrap_pi(self.xs[2])],
+                velocity_body_mps: [self.u, self.xs[0], 0.0],
+                body_rate_radps: [0.0, self.xd[0], self.xs[1]],
+                altitude_m: self.altitude_floor_depth - self.xd[2],
+                valid: true,
+                age_s: 0.0,
+            }
+        }
+
+        fn advance(&mut self, o: &ControlOutput, dt: f64) {
+            let n = 10;
+            let h = dt / n as f64;
+            for _ in 0..n {
+                let (vd, rd) = sway_yaw_with_quadratic_damping(
+                    INERTIA_SCALED,
+                    self.xs[0],
+                    self.xs[1],
+                    o.rudder_rad,
+                );
+                self.xs += Vector3::new(vd, rd, self.xs[1]) * h;
+                self.xd += (self.dive.a * self.xd + self.dive.b * o.mass_position_m) * h;
+                let (v, psi) = (self.xs[0], self.xs[2]);
+                self.north += (self.u * psi.cos() - v * psi.sin()) * h;
+                self.east += (self.u * psi.sin() + v * psi.cos()) * h;
+            }
+        }
+    }
+
+    fn square_mission(depth: f64) -> Mission {
+        let wps: Vec<Waypoint> = [(0.0, 0.0), (0.0, 12.0), (12.0, 12.0), (12.0, 0.0)]
+            .iter()
+            .map(|&(n, e)| Waypoint::at_depth(n, e, depth, 1.5, 1.0))
+            .collect();
+        Mission::new(&wps).unwrap()
+    }
+
+    fn fly_square(gains: ControlGains, psi0: f64) -> (ControlOutput, f64, f64, f64, f64) {
+        let mut a = Autopilot::new(AutopilotConfig::default(), gains).unwrap();
+        a.set_mission(square_mission(2.0));
+        let mut sim = Sim::new(0.0, 0.0, psi0, 2.0);
+        let dt = 0.01;
+        let (mut max_xt, mut max_rudder, mut t) = (0f64, 0f64, 0.0);
+        let mut last = ControlOutput::default();
+        while t < 200.0 {
+            last = a.step(&sim.nav(), &[], &cmd(Mode::Mission), dt);
+            if last.mission_complete {
+                break;
+            }
+            if last.waypoints_reached >= 1 {
+                max_xt = max_xt.max(last.cross_track_m.abs());
+            }
+            max_rudder = max_rudder.max(last.rudder_rad.abs());
+            assert!(last.rudder_rad.is_finite() && last.thrust_n.is_finite());
+            sim.advance(&last, dt);
+            t += dt;
+        }
+        (last, t, max_xt, max_rudder, sim.xd[2])
+    }
+
+    /// The sea-trial square (0,0), (0,12), (12,12), (12,0), ρ0 = 1 m, started at the first
+    /// waypoint, on the sway-yaw model with quadratic damping: every waypoint captured with
+    /// the published gains, rudder within ±30°, depth held. The designed gains are flown too
+    /// and reported (they orbit on this plant: see docs/control.md).
+    #[test]
+    fn waypoint_square_closed_loop() {
+        let designed = ControlGains::designed(
+            &crate::gains::test_models::steering(INERTIA_SCALED),
+            crate::gains::STEERING_POLES,
+            &diving(INERTIA_SCALED),
+            crate::gains::DIVING_POLES,
+        )
+        .unwrap();
+        for psi0 in [0.0, 90f64.to_radians()] {
+            for (name, gains) in [
+                ("published", ControlGains::published()),
+                ("designed", designed),
+            ] {
+                let (last, t, max_xt, max_rudder, depth) = fly_square(gains, psi0);
+                println!(
+                    "waypoint square, {name}, ψ0 {:.0}°: {}/{} reached in {t:.1} s, max cross-track {max_xt:.2} m, max rudder {:.1}°, depth {depth:.3} m",
+                    psi0.to_degrees(),
+                    last.waypoints_reached,
+                    last.waypoints_total,
+                    max_rudder.to_degrees(),
+                );
+                assert!(max_rudder <= FRAC_PI_6 + 1e-12);
+                assert!((depth - 2.0).abs() < 0.1);
+                if name == "published" {
+                    assert!(last.mission_complete, "{name}: {last:?}");
+                    assert_eq!(last.waypoints_reached, 4);
+                    assert_eq!(last.mode, Mode::Surface);
+                    assert_safe(&last);
+                }
+            }
+        }
+    }
+
+    /// A 16 m² obstacle (modelled as a 2.26 m-radius disc) on or just off a straight 100 m leg:
+    /// the avoidance term steers around it with more than 2 m clearance, the rudder within
+    /// ±30°. Eq. 55 taken literally (cross-track term kept) is flown too and reported: the
+    /// cross-track term pulls the vehicle back into an obstacle on the track.
+    #[test]
+    fn obstacle_on_the_leg_closed_loop() {
+        let radius = (16.0f64 / std::f64::consts::PI).sqrt();
+        for (offset, suspend) in [
+            (1.0, true),
+            (-1.0, true),
+            (0.0, true),
+            (3.0, true),
+            (1.0, false),
+        ] {
+            let mut a = Autopilot::new(
+                AutopilotConfig {
+                    horizontal_avoidance: HorizontalAvoidanceConfig {
+                        suspend_cross_track: suspend,
+                        ..HorizontalAvoidanceConfig::default()
+                    },
+                    // A full-height column: the horizontal plane's job (as in section 6.5.1).
+                    vertical_avoidance: VerticalAvoidanceConfig {
+                        enabled: false,
+                        ..VerticalAvoidanceConfig::default()
+                    },
+                    ..AutopilotConfig::default()
+                },
+                ControlGains::published(),
+            )
+            .unwrap();
+            let wps = [
+                Waypoint::at_depth(0.0, 0.0, 2.0, 1.5, 1.0),
+                Waypoint::at_depth(100.0, 0.0, 2.0, 1.5, 1.0),
+            ];
+            a.set_mission(Mission::new(&wps).unwrap());
+            let mut sim = Sim::new(-1.0, 0.0, 0.0, 2.0);
+            let (on, oe) = (50.0, offset);
+            let (mut clearance, mut max_rudder, mut counted_any, mut max_dev, mut suspended) =
+                (f64::INFINITY, 0f64, false, 0f64, false);
+            let mut t = 0.0;
+            let mut last = ControlOutput::default();
+            while t < 120.0 && !last.mission_complete {
+                let nav = sim.nav();
+                let (dn, de) = (on - sim.north, oe - sim.east);
+                let dist = dn.hypot(de);
+                clearance = clearance.min(dist - radius);
+                let bearing = crate::angle::angle_diff(de.atan2(dn), nav.euler_rad[2]);
+                let mut contacts = crate::avoidance::SonarContacts::new();
+                if bearing.abs() <= 60f64.to_radians() && dist - radius <= 50.0 {
+                    // Level echo in NED: body elevation (positive down) equals the pitch.
+                    contacts.push(SonarContact {
+                        range_m: dist - radius,
+                        bearing_rad: bearing,
+                        elevation_rad: nav.euler_rad[1],
+                        strength: 1.0,
+                    });
+                }
+                last = a.step(&nav, contacts.as_slice(), &cmd(Mode::Mission), 0.01);
+                counted_any |= last.obstacles_counted > 0;
+                suspended |= last.cross_track_suspended;
+                max_rudder = max_rudder.max(last.rudder_rad.abs());
+                max_dev = max_dev.max(sim.east.abs());
+                sim.advance(&last, 0.01);
+                t += 0.01;
+            }
+            println!(
+                "obstacle offset {offset:+} m, suspend cross-track {suspend}: min clearance {clearance:.2} m, max lateral deviation {max_dev:.2} m, max rudder {:.1}°, complete {}",
+                max_rudder.to_degrees(),
+                last.mission_complete
+            );
+            assert!(counted_any);
+            assert_eq!(suspended, suspend);
+            if suspend {
+                assert!(clearance > 2.0, "offset {offset}: clearance {clearance}");
+            }
+            assert!(max_rudder <= FRAC_PI_6 + 1e-12);
+            assert!(last.mission_complete);
+        }
+    }
+
+    #[test]
+    fn timed_leg_speed_command() {
+        let mut a = ap();
+        let wps = [
+            Waypoint {
+                speed: SpeedRef::Timed(100.0),
+                ..Waypoint::at_depth(150.0, 0.0, 1.0, 0.0, 1.0)
+            },
+            Waypoint {
+                speed: SpeedRef::Timed(50.0),
+                ..Waypoint::at_depth(150.0, 50.0, 1.0, 0.0, 1.0)
+            },
+        ];
+        a.set_mission(Mission::new(&wps).unwrap());
+        // t = 0, 100 m to go, 100 s: 1 m/s.
+        let o = a.step(&nav_at(50.0, 0.0, 1.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        assert!((o.speed_ref_mps - 1.0).abs() < 1e-12, "{o:?}");
+        assert_eq!(o.segment_time_s, 0.0);
+        // 50 s later, 60 m to go in 50 s: 1.2 m/s.
+        let mut o = o;
+        for _ in 0..5000 {
+            o = a.step(&nav_at(90.0, 0.0, 1.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        }
+        assert!((o.segment_time_s - 50.0).abs() < 1e-6);
+        assert!((o.speed_ref_mps - 60.0 / 50.0).abs() < 1e-6, "{o:?}");
+        // An obstacle dead ahead at 10 m (w = 1) in Eq. 62 stops the vehicle; at 32.5 m
+        // (w = 0.5) it halves the speed.
+        let ahead = |r: f64| SonarContact {
+            range_m: r,
+            bearing_rad: 0.0,
+            elevation_rad: 0.0,
+            strength: 1.0,
+        };
+        let o = a.step(
+            &nav_at(90.0, 0.0, 1.0, 0.0),
+            &[ahead(32.5)],
+            &cmd(Mode::Mission),
+            0.0,
+        );
+        assert!((o.speed_ref_mps - 0.5 * 60.0 / 50.0).abs() < 1e-6, "{o:?}");
+        assert!((o.obstacle_weight - 0.5).abs() < 1e-12);
+        let o = a.step(
+            &nav_at(90.0, 0.0, 1.0, 0.0),
+            &[ahead(10.0)],
+            &cmd(Mode::Mission),
+            0.0,
+        );
+        assert_eq!(o.speed_ref_mps, 0.0);
+        // Switching resets the leg clock.
+        let o = a.step(
+            &nav_at(149.5, 0.0, 1.0, 0.0),
+            &[],
+            &cmd(Mode::Mission),
+            0.01,
+        );
+        assert_eq!((o.waypoint_index, o.segment_time_s), (1, 0.0));
+        assert!((o.speed_ref_mps - 50.0f64.hypot(0.5) / 50.0).abs() < 1e-9);
+        // ψ_ref = LOS bearing + cross-track term (ε = +0.5 m: south, right of the eastward
+        // track). The obstacle 0.01 s ago suspends the cross-track term (hold-off 6 s).
+        assert!(o.cross_track_suspended);
+        assert!(
+            (o.heading_ref_rad - 50.0f64.atan2(0.5)).abs() < 1e-9,
+            "{o:?}"
+        );
+        assert!((o.cross_track_m - 0.5).abs() < 1e-9);
+        let mut o = o;
+        for _ in 0..601 {
+            o = a.step(
+                &nav_at(149.5, 0.0, 1.0, 0.0),
+                &[],
+                &cmd(Mode::Mission),
+                0.01,
+            );
+        }
+        assert!(!o.cross_track_suspended);
+        let want = 50.0f64.atan2(0.5) - (0.5f64 / 6.0).atan();
+        assert!((o.heading_ref_rad - want).abs() < 1e-9, "{o:?}");
+    }
+
+    #[test]
+    fn mission_vertical_avoidance_and_altitude_ref() {
+        let mut a = ap();
+        let wps = [Waypoint {
+            vertical: VerticalRef::Altitude(3.0),
+            ..Waypoint::at_depth(200.0, 0.0, 0.0, 1.5, 1.0)
+        }];
+        a.set_mission(Mission::new(&wps).unwrap());
+        let mut nav = nav_at(0.0, 0.0, 17.0, 0.0);
+        nav.altitude_m = 3.0;
+        let o = a.step(&nav, &[], &cmd(Mode::Mission), 0.01);
+        assert!((o.depth_ref_m - 17.0).abs() < 1e-12 && !o.vertical_avoidance_active);
+        // A 4 m hump top 30 m ahead (1 m above the vehicle): the reference ramps up.
+        let echo = SonarContact {
+            range_m: 30.0f64.hypot(1.0),
+            bearing_rad: 0.0,
+            elevation_rad: (-1.0f64).atan2(30.0),
+            strength: 1.0,
+        };
+        let o = a.step(&nav, &[echo], &cmd(Mode::Mission), 0.01);
+        assert!(o.vertical_avoidance_active || (o.depth_ref_m - 17.0).abs() < 1e-9);
+        nav.position_ned_m[0] = 15.0;
+        let o = a.step(&nav, &[], &cmd(Mode::Mission), 0.01);
+        assert!(o.vertical_avoidance_active, "{o:?}");
+        assert!((o.depth_ref_m - 15.0).abs() < 1e-9, "{o:?}");
+        assert_eq!(o.obstacles_dead_reckoned, 1);
+        assert!(o.mass_position_m < 0.0, "climb → mass aft");
+        assert_eq!(o.pitch_ref_rad, 0.0);
+        // Altitude lost: the last altitude-derived reference is held.
+        nav.altitude_m = f64::NAN;
+        nav.position_ned_m[0] = 60.0;
+        let o = a.step(&nav, &[], &cmd(Mode::Mission), 0.01);
+        assert!((o.depth_ref_m - 17.0).abs() < 1e-9, "{o:?}");
+    }
+
+    #[test]
+    fn config_from_toml_and_designed_gains() {
+        let c: AutopilotConfig =
+            toml::from_str("gains = \"designed\"\n[steering]\neta = 0.6\n").unwrap();
+        assert_eq!(c.gains, GainPreset::Designed);
+        assert_eq!(c.steering.eta, 0.6);
+        assert_eq!(c.steering.phi, 0.1);
+        assert_eq!(c.diving, DivingConfig::default());
+        assert!(toml::from_str::<AutopilotConfig>("[steering]\nettta = 0.6\n").is_err());
+        assert!(toml::from_str::<AutopilotConfig>("bogus = 1\n").is_err());
+        assert_eq!(
+            toml::from_str::<AutopilotConfig>("").unwrap(),
+            AutopilotConfig::default()
+        );
+        assert!(matches!(
+            Autopilot::from_config(c, None),
+            Err(ControlError::MissingModel)
+        ));
+        let s = crate::gains::test_models::steering(INERTIA_SCALED);
+        let d = diving(INERTIA_SCALED);
+        let a = Autopilot::from_config(c, Some((&s, &d))).unwrap();
+        assert_ne!(a.gains(), &ControlGains::published());
+        let bad = AutopilotConfig {
+            safe_mass_position_m: -0.2,
+            ..AutopilotConfig::default()
+        };
+        assert!(Autopilot::new(bad, ControlGains::published()).is_err());
+        // Defaults are the dissertation's numbers.
+        let d = AutopilotConfig::default();
+        assert_eq!((d.steering.eta, d.steering.phi), (0.5, 0.1));
+        assert_eq!(
+            (d.diving.eta, d.diving.phi, d.diving.mass_limit_m),
+            (0.3, 0.1, 0.1)
+        );
+        assert_eq!((d.surge.eta, d.surge.phi_mps), (0.4, 0.3));
+        assert_eq!((d.los.acceptance_radius_m, d.los.lookahead_m), (1.0, 6.0));
+        assert_eq!(d.horizontal_avoidance.threshold, 0.15);
+        let m = crate::mass_shifter::MassShifterConfig::default();
+        assert_eq!((m.smc.lambda, m.smc.eta, m.smc.phi), (4.3, 0.7, 0.1));
+        assert!(
+            toml::from_str::<crate::mass_shifter::MassShifterConfig>(
+                "controller = \"sliding_mode\"\n"
+            )
+            .is_ok()
+        );
+    }
+}

@@ -1,0 +1,451 @@
+//! Vertical obstacle avoidance (section 5.4.3): pitch reference held at zero, a sloping depth
+//! command `y = a x + b` towards a safe height over the obstacle, and dead reckoning of the
+//! obstacle while it is in the sonar's blind spot.
+//!
+//! In the dissertation's terms (Fig. 5.13): with the obstacle's height `H` above the vehicle's
+//! path seen at range `R`, the commanded height above that path grows as `y = a x + b'` with
+//! `a = H/R`, reaching the obstacle top plus the safe height `b` when the vehicle gets there.
+//! Here the same line is written as a depth limit that is a function of the remaining
+//! horizontal distance `d` to the remembered obstacle point:
+//!
+//! `z_lim(d) = z_c + a · max(d, 0)`, `z_c = z_top − b`, `a = (z_now − z_c) / d₀`,
+//!
+//! so the limit starts at the depth being flown when the obstacle is first seen (distance `d₀`)
+//! and reaches `z_c` over the obstacle. The obstacle point is stored in NED and its distance
+//! is recomputed from the navigation position every step, whether the sonar still sees it or
+//! not (the blind spot below the 40° vertical scan): the limit holds until the vehicle is
+//! `pass_margin_m` past the point, so it does not dive back onto it. The depth reference is
+//! `min(normal reference, every active limit)`; the pitch reference stays 0 throughout.
+
+use crate::avoidance::{CONTACT_CAPACITY, SonarContact};
+use crate::error::ConfigError;
+use serde::{Deserialize, Serialize};
+
+/// Obstacle points remembered at once.
+pub const OBSTACLE_MEMORY: usize = 16;
+
+/// Vertical avoidance parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VerticalAvoidanceConfig {
+    pub enabled: bool,
+    /// b: clearance kept above the obstacle top (m): 3 (the runs' 3 m altitude).
+    pub safe_height_m: f64,
+    /// Echoes within this bearing of dead ahead are vertical-plane obstacles (rad): 10°.
+    pub bearing_window_rad: f64,
+    /// Obstacles needing less rise than this are ignored (m): 0.3.
+    pub min_rise_m: f64,
+    /// Remembered points further than this off the vehicle's heading line do not limit (m): 3.
+    pub corridor_half_width_m: f64,
+    /// An echo within this of a remembered point updates it instead of adding one (m): 2.
+    pub association_radius_m: f64,
+    /// A point is forgotten this far behind the vehicle (m): 5.
+    pub pass_margin_m: f64,
+    /// Floor on the distance used for the slope a (m): 1.
+    pub min_slope_distance_m: f64,
+    /// Never command a depth that puts the DVL altitude below this (m): 1.5. Not in the
+    /// dissertation; 0 disables it.
+    pub min_altitude_m: f64,
+    /// Echoes weaker than this are ignored: 0.
+    pub min_strength: f64,
+}
+
+impl Default for VerticalAvoidanceConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            safe_height_m: 3.0,
+            bearing_window_rad: 10f64.to_radians(),
+            min_rise_m: 0.3,
+            corridor_half_width_m: 3.0,
+            association_radius_m: 2.0,
+            pass_margin_m: 5.0,
+            min_slope_distance_m: 1.0,
+            min_altitude_m: 1.5,
+            min_strength: 0.0,
+        }
+    }
+}
+
+impl VerticalAvoidanceConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let nonneg = |v: f64| v.is_finite() && v >= 0.0;
+        let ok = nonneg(self.safe_height_m)
+            && nonneg(self.bearing_window_rad)
+            && nonneg(self.min_rise_m)
+            && nonneg(self.corridor_half_width_m)
+            && nonneg(self.association_radius_m)
+            && nonneg(self.pass_margin_m)
+            && self.min_slope_distance_m.is_finite()
+            && self.min_slope_distance_m > 0.0
+            && nonneg(self.min_altitude_m)
+            && self.min_strength.is_finite();
+        if ok {
+            Ok(())
+        } else {
+            Err(ConfigError::Invalid {
+                field: "vertical_avoidance",
+                why: "distances must be finite and ≥ 0, min_slope_distance_m > 0",
+            })
+        }
+    }
+}
+
+/// The vehicle state the vertical avoidance needs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct VerticalInput {
+    pub north_m: f64,
+    pub east_m: f64,
+    pub depth_m: f64,
+    pub heading_rad: f64,
+    pub pitch_rad: f64,
+    /// Horizontal speed along the heading (m/s), for the ramp's rate feed-forward.
+    pub speed_mps: f64,
+    /// DVL altitude (m); NaN when unknown.
+    pub altitude_m: f64,
+    /// The depth the mission asks for without obstacles (m).
+    pub base_depth_ref_m: f64,
+}
+
+/// The avoidance result.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct VerticalOutput {
+    /// Depth reference (m): the base reference or shallower.
+    pub depth_ref_m: f64,
+    /// Its rate (m/s), the `S ẋ_d` feed-forward of the depth law.
+    pub depth_ref_rate_mps: f64,
+    /// An obstacle limit or the altitude floor is above the base reference.
+    pub active: bool,
+    /// The altitude floor set the reference.
+    pub altitude_floor: bool,
+    /// Remembered obstacle points.
+    pub tracked: usize,
+    /// Remembered points echoed this step; `tracked − in_view` are being dead-reckoned.
+    pub in_view: usize,
+    /// Slope a of the limiting ramp (m/m), 0 when none.
+    pub slope: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+struct Remembered {
+    north_m: f64,
+    east_m: f64,
+    /// Shallowest echo depth seen for this point (m).
+    top_depth_m: f64,
+    /// a (m of depth per m of distance).
+    slope: f64,
+    in_view: bool,
+}
+
+/// Vertical avoidance state: the remembered obstacle points.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct VerticalAvoidance {
+    memory: [Option<Remembered>; OBSTACLE_MEMORY],
+}
+
+impl VerticalAvoidance {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Forgets every obstacle.
+    pub fn reset(&mut self) {
+        *self = Self::default();
+    }
+
+    /// Remembered obstacle points as (north m, east m, top depth m, slope).
+    pub fn remembered(&self) -> impl Iterator<Item = (f64, f64, f64, f64)> + '_ {
+        self.memory
+            .iter()
+            .flatten()
+            .map(|r| (r.north_m, r.east_m, r.top_depth_m, r.slope))
+    }
+
+    fn along_and_across(input: &VerticalInput, n: f64, e: f64) -> (f64, f64) {
+        let (dn, de) = (n - input.north_m, e - input.east_m);
+        let (c, s) = (input.heading_rad.cos(), input.heading_rad.sin());
+        (dn * c + de * s, -dn * s + de * c)
+    }
+
+    fn limit(cfg: &VerticalAvoidanceConfig, r: &Remembered, along_m: f64) -> f64 {
+        r.top_depth_m - cfg.safe_height_m + r.slope * along_m.max(0.0)
+    }
+
+    /// One step.
+    pub fn update(
+        &mut self,
+        contacts: &[SonarContact],
+        input: &VerticalInput,
+        cfg: &VerticalAvoidanceConfig,
+    ) -> VerticalOutput {
+        let base = input.base_depth_ref_m;
+        if !cfg.enabled {
+            return VerticalOutput {
+                depth_ref_m: base,
+                ..VerticalOutput::default()
+            };
+        }
+        // The command the remembered points give here, before this step's echoes: new ramps
+        // start from it.
+        let mut current = base;
+        for r in self.memory.iter_mut().flatten() {
+            r.in_view = false;
+            let (along, across) = Self::along_and_across(input, r.north_m, r.east_m);
+            if across.abs() <= cfg.corridor_half_width_m {
+                current = current.min(Self::limit(cfg, r, along));
+            }
+        }
+        for c in contacts.iter().take(CONTACT_CAPACITY) {
+            let usable = c.range_m.is_finite()
+                && c.range_m > 0.0
+                && c.bearing_rad.is_finite()
+                && c.elevation_rad.is_finite()
+                && c.strength >= cfg.min_strength;
+            if !usable || c.bearing_rad.abs() > cfg.bearing_window_rad {
+                continue;
+            }
+            let (h, down) = c.horizontal_and_down_m(input.pitch_rad);
+            let top = input.depth_m + down;
+            let z_c = top - cfg.safe_height_m;
+            if z_c >= base - cfg.min_rise_m {
+                continue; // passes under the path with room to spare
+            }
+            let bearing = input.heading_rad + c.bearing_rad;
+            let (n, e) = (
+                input.north_m + h * bearing.cos(),
+                input.east_m + h * bearing.sin(),
+            );
+            let (along, _) = Self::along_and_across(input, n, e);
+            let slope = ((current - z_c) / along.max(cfg.min_slope_distance_m)).max(0.0);
+            let near = self
+                .memory
+                .iter_mut()
+                .flatten()
+                .find(|r| (r.north_m - n).hypot(r.east_m - e) <= cfg.association_radius_m);
+            if let Some(r) = near {
+                r.in_view = true;
+                if top < r.top_depth_m {
+                    // Higher top: keep this point's limit continuous where the vehicle is,
+                    // z_c' + a' d = z_c + a d, so the ramp steepens instead of jumping.
+                    let (a_old, _) = Self::along_and_across(input, r.north_m, r.east_m);
+                    let l_old = Self::limit(cfg, r, a_old);
+                    r.north_m = n;
+                    r.east_m = e;
+                    r.top_depth_m = top;
+                    r.slope = ((l_old - z_c) / along.max(cfg.min_slope_distance_m)).max(0.0);
+                }
+                continue;
+            }
+            let new = Remembered {
+                north_m: n,
+                east_m: e,
+                top_depth_m: top,
+                slope,
+                in_view: true,
+            };
+            if let Some(slot) = self.memory.iter_mut().find(|m| m.is_none()) {
+                *slot = Some(new);
+                continue;
+            }
+            // Full: replace the least constraining point if the new one constrains more.
+            let new_limit = Self::limit(cfg, &new, along);
+            let mut worst: Option<(usize, f64)> = None;
+            for (i, m) in self.memory.iter().enumerate() {
+                if let Some(r) = m {
+                    let (a, _) = Self::along_and_across(input, r.north_m, r.east_m);
+                    let l = Self::limit(cfg, r, a);
+                    if worst.is_none_or(|(_, wl)| l > wl) {
+                        worst = Some((i, l));
+                    }
+                }
+            }
+            if let Some((i, l)) = worst
+                && new_limit < l
+            {
+                self.memory[i] = Some(new);
+            }
+        }
+        let mut cmd = base;
+        let mut rate = 0.0;
+        let mut slope_out = 0.0;
+        let (mut tracked, mut in_view) = (0, 0);
+        for m in self.memory.iter_mut() {
+            let Some(r) = m else { continue };
+            let (along, across) = Self::along_and_across(input, r.north_m, r.east_m);
+            if along < -cfg.pass_margin_m {
+                *m = None;
+                continue;
+            }
+            tracked += 1;
+            in_view += r.in_view as usize;
+            if across.abs() > cfg.corridor_half_width_m {
+                continue;
+            }
+            let l = Self::limit(cfg, r, along);
+            // ≤: a ramp that starts exactly at the base reference is reported (and its rate
+            // fed forward) from the step it is first seen.
+            if l <= cmd {
+                cmd = l;
+                rate = if along > 0.0 {
+                    -r.slope * input.speed_mps.max(0.0)
+                } else {
+                    0.0
+                };
+                slope_out = r.slope;
+            }
+        }
+        let mut altitude_floor = false;
+        if cfg.min_altitude_m > 0.0 && input.altitude_m.is_finite() {
+            let floor = input.depth_m - (cfg.min_altitude_m - input.altitude_m);
+            if floor < cmd {
+                cmd = floor;
+                rate = 0.0;
+                altitude_floor = true;
+            }
+        }
+        let cmd = cmd.max(0.0);
+        VerticalOutput {
+            depth_ref_m: cmd,
+            depth_ref_rate_mps: rate,
+            active: cmd < base - 1e-9,
+            altitude_floor,
+            tracked,
+            in_view,
+            slope: slope_out,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An echo of a point `ahead_m` in front and `up_m` above the vehicle, pitch 0.
+    fn echo(ahead_m: f64, up_m: f64, bearing_rad: f64) -> SonarContact {
+        SonarContact {
+            range_m: ahead_m.hypot(up_m),
+            bearing_rad,
+            elevation_rad: (-up_m).atan2(ahead_m),
+            strength: 1.0,
+        }
+    }
+
+    fn at(north_m: f64, depth_m: f64) -> VerticalInput {
+        VerticalInput {
+            north_m,
+            east_m: 0.0,
+            depth_m,
+            heading_rad: 0.0,
+            pitch_rad: 0.0,
+            speed_mps: 1.5,
+            altitude_m: f64::NAN,
+            base_depth_ref_m: 17.0,
+        }
+    }
+
+    /// Obstacle top 1 m above the vehicle (16 m) seen 30 m ahead from 17 m: z_c = 16 − 3 = 13,
+    /// a = (17 − 13)/30 = 0.1333; the limit is 17 at detection, 15 halfway, 13 over the top.
+    #[test]
+    fn sloping_depth_command() {
+        let cfg = VerticalAvoidanceConfig::default();
+        let mut v = VerticalAvoidance::new();
+        let out = v.update(&[echo(30.0, 1.0, 0.0)], &at(0.0, 17.0), &cfg);
+        assert!((out.slope - 4.0 / 30.0).abs() < 1e-9, "{out:?}");
+        assert!((out.depth_ref_m - 17.0).abs() < 1e-9);
+        assert!((out.depth_ref_rate_mps + 1.5 * 4.0 / 30.0).abs() < 1e-9);
+        assert_eq!((out.tracked, out.in_view), (1, 1));
+        // Still seen from 15 m further on, flying the ramp (at 15 m depth).
+        let out = v.update(&[echo(15.0, -1.0, 0.0)], &at(15.0, 15.0), &cfg);
+        assert!((out.depth_ref_m - 15.0).abs() < 1e-9, "{out:?}");
+        assert!(out.active);
+        // A side echo or a point well below the path changes nothing.
+        let mut w = VerticalAvoidance::new();
+        let out = w.update(&[echo(30.0, 1.0, 0.5)], &at(0.0, 17.0), &cfg);
+        assert_eq!((out.tracked, out.depth_ref_m), (0, 17.0));
+        let out = w.update(&[echo(30.0, -2.8, 0.0)], &at(0.0, 17.0), &cfg);
+        assert_eq!(out.tracked, 0, "needs only 0.2 m of rise: below min_rise_m");
+        let off = VerticalAvoidanceConfig {
+            enabled: false,
+            ..cfg
+        };
+        assert_eq!(
+            w.update(&[echo(30.0, 1.0, 0.0)], &at(0.0, 17.0), &off)
+                .depth_ref_m,
+            17.0
+        );
+    }
+
+    /// The echo drops out (blind spot below the scan) 8 m before the obstacle: the point is
+    /// dead-reckoned, the ramp continues and holds 13 m until 5 m past it, then the base returns.
+    #[test]
+    fn blind_spot_dead_reckoning() {
+        let cfg = VerticalAvoidanceConfig::default();
+        let mut v = VerticalAvoidance::new();
+        v.update(&[echo(30.0, 1.0, 0.0)], &at(0.0, 17.0), &cfg);
+        for n in [5.0, 10.0, 15.0, 20.0] {
+            let depth = 13.0 + 4.0 / 30.0 * (30.0 - n);
+            let out = v.update(&[echo(30.0 - n, depth - 16.0, 0.0)], &at(n, depth), &cfg);
+            assert!((out.depth_ref_m - depth).abs() < 1e-9, "{n}: {out:?}");
+        }
+        for (n, want) in [
+            (22.0, 13.0 + 4.0 / 30.0 * 8.0),
+            (26.0, 13.0 + 4.0 / 30.0 * 4.0),
+            (30.0, 13.0),
+            (34.9, 13.0),
+        ] {
+            let out = v.update(&[], &at(n, 13.5), &cfg);
+            assert!((out.depth_ref_m - want).abs() < 1e-9, "{n}: {out:?}");
+            assert_eq!((out.tracked, out.in_view), (1, 0), "dead-reckoned");
+            assert!(out.active);
+        }
+        let out = v.update(&[], &at(35.1, 13.0), &cfg);
+        assert_eq!(out.tracked, 0);
+        assert_eq!(out.depth_ref_m, 17.0);
+        assert!(!out.active);
+    }
+
+    /// A higher top seen later steepens the ramp from the current command (no jump); a second
+    /// obstacle behind the first is remembered while the first dominates.
+    #[test]
+    fn higher_top_and_second_obstacle() {
+        let cfg = VerticalAvoidanceConfig::default();
+        let mut v = VerticalAvoidance::new();
+        v.update(&[echo(30.0, 1.0, 0.0)], &at(0.0, 17.0), &cfg);
+        let on_ramp = 13.0 + 4.0 / 30.0 * 20.0; // 15.667 m, 20 m before the point
+        // The same point (within 2 m) now shows its top at 15 m: z_c = 12 and the new slope
+        // (15.667 − 12)/20 = 0.1833 continues from the current command.
+        let out = v.update(&[echo(20.0, on_ramp - 15.0, 0.0)], &at(10.0, on_ramp), &cfg);
+        let want = (on_ramp - 12.0) / 20.0;
+        assert!((out.slope - want).abs() < 1e-9, "{out:?}");
+        assert!((out.depth_ref_m - on_ramp).abs() < 1e-9, "{out:?}");
+        assert_eq!(out.tracked, 1);
+        let out = v.update(&[], &at(20.0, 14.0), &cfg);
+        assert!((out.depth_ref_m - (12.0 + want * 10.0)).abs() < 1e-9);
+        let out = v.update(&[echo(40.0, 0.0, 0.0)], &at(20.0, 14.0), &cfg);
+        assert_eq!(out.tracked, 2);
+        assert!(
+            (out.depth_ref_m - (12.0 + want * 10.0)).abs() < 1e-9,
+            "first still limits"
+        );
+    }
+
+    #[test]
+    fn altitude_floor() {
+        let cfg = VerticalAvoidanceConfig::default();
+        let mut v = VerticalAvoidance::new();
+        let input = VerticalInput {
+            altitude_m: 1.0,
+            ..at(0.0, 17.0)
+        };
+        let out = v.update(&[], &input, &cfg);
+        assert!(
+            out.altitude_floor && (out.depth_ref_m - 16.5).abs() < 1e-12,
+            "{out:?}"
+        );
+        let input = VerticalInput {
+            altitude_m: 3.0,
+            ..at(0.0, 17.0)
+        };
+        assert!(!v.update(&[], &input, &cfg).altitude_floor);
+    }
+}
