@@ -25,17 +25,22 @@ pub struct MissionItem {
     pub reserved: u32,
     pub north_m: f64,
     pub east_m: f64,
-    /// Depth to hold on the leg towards this item (m, down positive).
+    /// Depth to hold on the leg towards this item (m, down positive); NaN when the leg holds
+    /// an altitude instead.
     pub depth_m: f64,
-    /// Surge speed on the leg (m/s).
+    /// Altitude above the seafloor to hold on the leg (m); NaN when the leg holds a depth.
+    pub altitude_m: f64,
+    /// Surge speed on the leg (m/s); used when `segment_time_s` is 0.
     pub speed_mps: f64,
+    /// Time the leg should take (s; timed arrival, Eq. 61-62); 0: fly at `speed_mps`.
+    pub segment_time_s: f64,
     /// The item is reached within this horizontal distance (m).
     pub acceptance_radius_m: f64,
 }
 
 /// A whole mission, on `mission/plan` (history 1: the latest plan is what control flies).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("auv::MissionPlan@1")]
+#[type_name("auv::MissionPlan@2")]
 #[repr(C)]
 pub struct MissionPlan {
     pub header: Header,

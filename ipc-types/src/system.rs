@@ -196,16 +196,21 @@ pub enum CommandKind {
 
 /// An operator or tool command on the `command` topic.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
-#[type_name("auv::Command@1")]
+#[type_name("auv::Command@2")]
 #[repr(C)]
 pub struct Command {
     pub header: Header,
     pub kind: CommandKind,
     pub mode: ControlMode,
+    /// The aid of `EnableAid`/`DisableAid`.
     pub arg: u32,
     #[serde(skip)]
     pub reserved: u32,
-    pub value: f64,
+    /// `SetMode` references: heading to hold (rad; NaN: keep the current heading), depth to
+    /// hold (m; NaN: keep the current depth), surge speed (m/s).
+    pub heading_rad: f64,
+    pub depth_m: f64,
+    pub speed_mps: f64,
     /// Who sent it.
     pub issuer: Name32,
 }

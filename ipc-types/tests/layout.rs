@@ -47,9 +47,9 @@ fn every_message_layout_is_pinned() {
     check::<MassShifterState>(80, "MassShifterState");
     check::<ActuatorState>(88, "ActuatorState");
     check::<Health>(432, "Health");
-    check::<Command>(96, "Command");
+    check::<Command>(112, "Command");
     check::<Abort>(176, "Abort");
-    check::<MissionPlan>(3120, "MissionPlan");
+    check::<MissionPlan>(4144, "MissionPlan");
     check::<StackStatus>(2616, "StackStatus");
     check::<Tick>(64, "Tick");
     check::<SimTruth>(248, "SimTruth");

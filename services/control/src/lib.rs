@@ -20,6 +20,7 @@
 pub mod angle;
 pub mod autopilot;
 pub mod avoidance;
+pub mod bus;
 pub mod error;
 pub mod gains;
 pub mod guidance;

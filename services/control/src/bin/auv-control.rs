@@ -1,0 +1,215 @@
+//! `auv-control`: guidance and control on the bus. Wakes on every `nav/state`; reads the sonar,
+//! the mission, operator commands and the latched abort; publishes `control/setpoint` carrying
+//! the navigation sample's `origin_ns`. Navigation stale or invalid → surface; an abort on the
+//! bus → surface, latched (even if its publisher dies).
+
+use anyhow::Context;
+use auv_control::autopilot::{Autopilot, AutopilotConfig, Command, Mode, NavState};
+use auv_control::avoidance::SonarContact;
+use auv_control::bus::{
+    SonarPicture, command_from_bus, mission_from_bus, nav_from_bus, setpoint_to_bus,
+};
+use auv_control::gains::LinearModel;
+use auv_runtime::{AbortLatch, CommonArgs, Input, Service};
+use clap::Parser;
+use ipc_types::topics::{COMMAND, MISSION_PLAN, NAV_STATE, SETPOINT, SONAR};
+use ipc_types::{CommandKind, Header, source, status};
+use serde::Deserialize;
+use std::path::PathBuf;
+use tracing::{info, warn};
+
+#[derive(Debug, Parser)]
+#[command(version, about = "Guidance and control of the AUV")]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// The control config (`[autopilot]`, `[process]`, optional `[models]`).
+    #[arg(long, default_value = "configs/control.toml")]
+    config: PathBuf,
+}
+
+/// Linear models for designed gains, as `auv-sim linearise` prints them.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Models {
+    steering_a: [[f64; 3]; 3],
+    steering_b: [f64; 3],
+    diving_a: [[f64; 3]; 3],
+    diving_b: [f64; 3],
+}
+
+impl Models {
+    fn linear(a: &[[f64; 3]; 3], b: &[f64; 3]) -> LinearModel {
+        LinearModel {
+            a: nalgebra::Matrix3::from_fn(|i, j| a[i][j]),
+            b: nalgebra::Vector3::from_column_slice(b),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct ProcessConfig {
+    /// No `nav/state` for this long: a cycle runs anyway, on stale navigation (ms).
+    nav_deadline_ms: u64,
+    /// How long a sonar contact is remembered (s).
+    sonar_memory_s: f64,
+}
+
+impl Default for ProcessConfig {
+    fn default() -> Self {
+        Self {
+            nav_deadline_ms: 50,
+            sonar_memory_s: 3.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct ControlFile {
+    autopilot: AutopilotConfig,
+    process: ProcessConfig,
+    models: Option<Models>,
+}
+
+fn load(path: &PathBuf) -> anyhow::Result<ControlFile> {
+    match std::fs::read_to_string(path) {
+        Ok(text) => toml::from_str(&text).with_context(|| format!("{}", path.display())),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            warn!(path = %path.display(), "no control config; using the defaults");
+            Ok(ControlFile::default())
+        }
+        Err(e) => Err(e).with_context(|| format!("cannot read {}", path.display())),
+    }
+}
+
+fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    let mut service = Service::start("auv-control", &args.common)?;
+    let file = match load(&args.config) {
+        Ok(file) => file,
+        Err(e) => {
+            service.fail(&format!("{e:#}"));
+            return Err(e);
+        }
+    };
+    let models = file.models.as_ref().map(|m| {
+        (
+            Models::linear(&m.steering_a, &m.steering_b),
+            Models::linear(&m.diving_a, &m.diving_b),
+        )
+    });
+    let mut autopilot =
+        Autopilot::from_config(file.autopilot, models.as_ref().map(|(s, d)| (s, d)))
+            .context("cannot build the autopilot from the config")?;
+    info!(gains = ?file.autopilot.gains, "autopilot ready");
+
+    let bus = service.bus();
+    let nav_input = bus.subscriber(NAV_STATE)?;
+    let sonar = bus.subscriber(SONAR)?;
+    let missions = bus.subscriber(MISSION_PLAN)?;
+    let commands = bus.subscriber(COMMAND)?;
+    let mut abort = AbortLatch::new(bus)?;
+    let mut setpoints = bus.publisher(SETPOINT)?;
+
+    let stale_nav = service.counter("nav_stale");
+    let rejected_missions = service.counter("bad_mission");
+    let commands_taken = service.counter("commands");
+    let aborts = service.counter("aborts");
+    let publish_errors = service.counter("publish_err");
+
+    let mut picture = SonarPicture::new((file.process.sonar_memory_s * 1e9) as u64);
+    let mut contacts = [SonarContact::default(); 64];
+    let mut command = Command::default(); // Idle: no thrust until told.
+    let mut mission_id = None;
+    let mut last_nav: Option<ipc_types::NavState> = None;
+    let mut last_step_ns = 0u64;
+    let mut abort_seen = false;
+
+    let deadline_ns = file.process.nav_deadline_ms * 1_000_000;
+    service.run_triggered(&nav_input, deadline_ns, |cycle, input| {
+        let now = cycle.now_ns;
+        let nav_sample = match input {
+            Input::Sample(nav) => {
+                last_nav = Some(*nav);
+                *nav
+            }
+            Input::Timeout { .. } => {
+                cycle.status.count(stale_nav);
+                last_nav.unwrap_or_default()
+            }
+        };
+        let age_s = now.saturating_sub(nav_sample.header.stamp_ns) as f64 * 1e-9;
+        let nav: NavState = nav_from_bus(&nav_sample, age_s);
+
+        if let Ok(Some(latched)) = abort.poll() {
+            if !abort_seen {
+                warn!(issuer = %latched.issuer, reason = %latched.reason, "abort latched: surfacing");
+                cycle.status.count(aborts);
+                abort_seen = true;
+            }
+            autopilot.abort();
+        }
+        if let Ok(Some(plan)) = missions.latest()
+            && mission_id != Some(plan.mission_id)
+        {
+            mission_id = Some(plan.mission_id);
+            match mission_from_bus(&plan) {
+                Ok(mission) => {
+                    info!(mission = plan.mission_id, waypoints = mission.len(), "mission loaded");
+                    autopilot.set_mission(mission);
+                }
+                Err(e) => {
+                    warn!(error = %e, "mission refused");
+                    cycle.status.count(rejected_missions);
+                }
+            }
+        }
+        while let Ok(Some(received)) = commands.receive() {
+            cycle.status.count(commands_taken);
+            match received.kind {
+                CommandKind::SetMode => command = command_from_bus(&received, &nav),
+                CommandKind::ResumeMission => command.mode = Mode::Mission,
+                CommandKind::PauseMission => {
+                    command = Command {
+                        mode: Mode::HeadingHold,
+                        heading_rad: Some(nav.euler_rad[2]),
+                        depth_m: Some(nav.position_ned_m[2]),
+                        speed_mps: 0.0,
+                        ..Command::default()
+                    }
+                }
+                _ => {}
+            }
+        }
+        while let Ok(Some(ping)) = sonar.receive() {
+            picture.add_ping(&ping, &nav, now);
+        }
+        let n = picture.relative_to(&nav, &mut contacts);
+
+        let dt_s = if last_step_ns == 0 {
+            0.01
+        } else {
+            (now - last_step_ns) as f64 * 1e-9
+        };
+        last_step_ns = now;
+        let output = autopilot.step(&nav, &contacts[..n], &command, dt_s.min(0.2));
+        let mut setpoint = setpoint_to_bus(&output);
+        setpoint.header = Header {
+            stamp_ns: now,
+            origin_ns: if nav_sample.header.origin_ns != 0 {
+                nav_sample.header.origin_ns
+            } else {
+                now
+            },
+            source: source::CONTROL,
+            status: if output.nav_fault { status::STALE_INPUT } else { status::VALID },
+            ..Header::default()
+        };
+        if setpoints.publish(&setpoint).is_err() {
+            cycle.status.count(publish_errors);
+        }
+    })?;
+    Ok(())
+}
