@@ -1,0 +1,144 @@
+//! `auv-estimator`: the navigation filter on the bus. One step per `sensor/imu` sample (100 Hz)
+//! with a 20 ms deadline; GPS, DVL and depth samples are fused as they arrive; `nav/state`
+//! carries the IMU sample's `origin_ns`. If the IMU goes quiet it keeps publishing a propagated
+//! state flagged degraded, and stops claiming validity after the filter's IMU time-out.
+
+use anyhow::Context;
+use auv_estimator::bus::{
+    aids_for_bus_index, depth_from_bus, dvl_from_bus, gps_from_bus, imu_from_bus, nav_to_bus,
+};
+use auv_estimator::{Config, Estimator, Mode, UpdateOutcome};
+use auv_runtime::{CommonArgs, Input, Service};
+use clap::Parser;
+use ipc_types::topics::{COMMAND, DEPTH, DVL, GPS, IMU, NAV_STATE};
+use ipc_types::{CommandKind, ServiceState};
+use std::path::PathBuf;
+use tracing::{info, warn};
+
+#[derive(Debug, Parser)]
+#[command(version, about = "Navigation estimator of the AUV")]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// The filter's config (TOML); absent: the defaults.
+    #[arg(long, default_value = "configs/estimator.toml")]
+    config: PathBuf,
+}
+
+fn load(path: &PathBuf) -> anyhow::Result<Config> {
+    let config: Config = match std::fs::read_to_string(path) {
+        Ok(text) => toml::from_str(&text).with_context(|| format!("{}", path.display()))?,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            warn!(path = %path.display(), "no estimator config; using the defaults");
+            Config::default()
+        }
+        Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
+    };
+    config
+        .validate()
+        .with_context(|| format!("{}", path.display()))?;
+    Ok(config)
+}
+
+fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    let mut service = Service::start("auv-estimator", &args.common)?;
+    let config = match load(&args.config) {
+        Ok(config) => config,
+        Err(e) => {
+            service.fail(&format!("{e:#}"));
+            return Err(e);
+        }
+    };
+    let mut filter = Estimator::new(config).context("the filter config")?;
+    service.status_mut().manual_readiness();
+
+    let bus = service.bus();
+    let imu = bus.subscriber(IMU)?;
+    let gps = bus.subscriber(GPS)?;
+    let dvl = bus.subscriber(DVL)?;
+    let depth = bus.subscriber(DEPTH)?;
+    let commands = bus.subscriber(COMMAND)?;
+    let mut nav_out = bus.publisher(NAV_STATE)?;
+
+    let counter = |service: &mut Service, name| service.counter(name);
+    let imu_bad = counter(&mut service, "imu_rejected");
+    let gps_rejected = counter(&mut service, "gps_rejected");
+    let dvl_rejected = counter(&mut service, "dvl_rejected");
+    let depth_rejected = counter(&mut service, "depth_rejected");
+    let resets = counter(&mut service, "aid_resets");
+    let propagated = counter(&mut service, "propagated");
+    let publish_errors = counter(&mut service, "publish_err");
+
+    let mut last_origin_ns = 0;
+    let mut was_mode = Mode::Aligning;
+    let deadline_ns = service.deadline_ns(20_000_000);
+    service.run_triggered(&imu, deadline_ns, |cycle, input| {
+        let output = match input {
+            Input::Sample(sample) => {
+                if filter.process_imu(&imu_from_bus(sample)).is_err() {
+                    cycle.status.count(imu_bad);
+                }
+                last_origin_ns = sample.header.origin_ns;
+                // Aids that arrived since the last IMU step, in arrival order per aid.
+                let mut tally = |outcome: UpdateOutcome, rejected| match outcome {
+                    UpdateOutcome::Rejected => cycle.status.count(rejected),
+                    UpdateOutcome::Reset => cycle.status.count(resets),
+                    _ => {}
+                };
+                while let Ok(Some(fix)) = gps.receive() {
+                    if let Some(fix) = gps_from_bus(&fix) {
+                        let outcome = filter.update_gps(&fix);
+                        tally(outcome.position, gps_rejected);
+                    }
+                }
+                while let Ok(Some(sample)) = dvl.receive() {
+                    tally(filter.update_dvl(&dvl_from_bus(&sample)), dvl_rejected);
+                }
+                while let Ok(Some(sample)) = depth.receive() {
+                    tally(
+                        filter.update_depth(&depth_from_bus(&sample)),
+                        depth_rejected,
+                    );
+                }
+                filter.output()
+            }
+            Input::Timeout { .. } => {
+                cycle.status.count(propagated);
+                filter.propagate_to(cycle.now_ns)
+            }
+        };
+        while let Ok(Some(command)) = commands.receive() {
+            let enable = match command.kind {
+                CommandKind::EnableAid => true,
+                CommandKind::DisableAid => false,
+                _ => continue,
+            };
+            for &aid in aids_for_bus_index(command.arg) {
+                filter.set_aid_enabled(aid, enable);
+            }
+            info!(
+                aid = command.arg,
+                enable, "navigation aid switched by command"
+            );
+        }
+        if output.mode != was_mode {
+            info!(from = ?was_mode, to = ?output.mode, "navigation mode");
+            was_mode = output.mode;
+        }
+        // Starting until the first alignment ends; then ready while aided, degraded otherwise.
+        let state = match output.mode {
+            Mode::Aligning if cycle.status.state() == ServiceState::Starting => {
+                ServiceState::Starting
+            }
+            Mode::Navigating if !output.propagated => ServiceState::Ready,
+            _ => ServiceState::Degraded,
+        };
+        cycle.status.set_state(state);
+        let nav = nav_to_bus(&output, last_origin_ns);
+        if nav_out.publish(&nav).is_err() {
+            cycle.status.count(publish_errors);
+        }
+    })?;
+    Ok(())
+}

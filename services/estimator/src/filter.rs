@@ -1,0 +1,1537 @@
+//! The navigation filter: alignment (section 4.1.2), then a 15-state error-state extended Kalman
+//! filter in the predictor-corrector form of the dissertation's Fig. 4.4, whose attitude part is
+//! the quaternion AHRS of Fig. 4.7 and whose whole is the aided INS of Fig. 4.17.
+//!
+//! Nominal state: position `p` and velocity `v` (NED), attitude `q` (body → NED), gyro bias
+//! `b_g`, accelerometer bias `b_a` (body). Error state `δx = (δp, δv, δθ, δb_g, δb_a)`, with the
+//! attitude error a small rotation in the navigation frame: `C_true = Exp(δθ) Ĉ`. See
+//! docs/navigation.md for every equation.
+
+use crate::alignment::{Aligner, AlignmentResult, tilt_from_specific_force};
+use crate::config::{Config, ConfigError};
+use crate::math::{
+    DEG, all_finite, exp_rotation, mounting_rotation, quaternion_from_euler, skew, wrap_pi,
+};
+use crate::types::{
+    Aid, AidStatus, DepthSample, DvlSample, GpsFix, GpsOutcome, GpsQuality, ImuCounters, ImuSample,
+    ImuStep, Innovation, InputError, Mode, NavOutput, UpdateOutcome,
+};
+use crate::zero_rate::{CAPACITY, VectorRing, Window};
+use nalgebra::{Matrix3, Rotation3, SMatrix, SVector, UnitQuaternion, Vector3};
+
+/// Error-state dimension.
+pub const N: usize = 15;
+/// Offsets of the error-state blocks.
+pub const POS: usize = 0;
+pub const VEL: usize = 3;
+pub const ATT: usize = 6;
+pub const BG: usize = 9;
+pub const BA: usize = 12;
+
+type Mat15 = SMatrix<f64, N, N>;
+type Vec15 = SVector<f64, N>;
+
+/// Limits of each error-state σ: a variance beyond is scaled back (with its correlations), one
+/// below the floor is raised. Position m, velocity m/s, attitude rad, gyro bias rad/s,
+/// accelerometer bias m/s².
+const SIGMA_MAX: [f64; 5] = [1.0e4, 1.0e2, 1.0, 0.1, 1.0];
+const VARIANCE_FLOOR: f64 = 1.0e-18;
+
+/// A state to start from without alignment (a restart with a known attitude, or a test).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InitialState {
+    /// Filter time (ns): the next IMU sample is integrated from here.
+    pub stamp_ns: u64,
+    pub position_ned_m: [f64; 3],
+    pub velocity_ned_mps: [f64; 3],
+    /// Body → NED, scalar first (w, x, y, z); normalised on entry.
+    pub attitude_wxyz: [f64; 4],
+    pub gyro_bias_radps: [f64; 3],
+    pub accel_bias_mps2: [f64; 3],
+}
+
+/// One IMU sample in body axes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct BodySample {
+    stamp_ns: u64,
+    rate: Vector3<f64>,
+    force: Vector3<f64>,
+    field: Option<Vector3<f64>>,
+}
+
+/// The nominal (whole) state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Nominal {
+    p: Vector3<f64>,
+    v: Vector3<f64>,
+    q: UnitQuaternion<f64>,
+    bg: Vector3<f64>,
+    ba: Vector3<f64>,
+}
+
+impl Nominal {
+    fn is_finite(&self) -> bool {
+        all_finite(self.p.as_slice())
+            && all_finite(self.v.as_slice())
+            && all_finite(self.q.coords.as_slice())
+            && all_finite(self.bg.as_slice())
+            && all_finite(self.ba.as_slice())
+    }
+}
+
+/// The running filter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Core {
+    x: Nominal,
+    p: Mat15,
+    /// Filter time: the newest IMU sample's stamp (ns).
+    time_ns: u64,
+    /// The newest IMU sample; `None` right after `with_initial_state`.
+    last: Option<BodySample>,
+    /// Smoothed IMU period (s), for the rest detector's window length.
+    nominal_dt_s: f64,
+    window: Window,
+    /// Gravity innovations in NED (the INS's acceleration), for the window gate.
+    gravity_window: VectorRing,
+    stationary: bool,
+    /// Samples held in a row (their increments not applied).
+    held_run: usize,
+    /// Reference field in NED (µT): its horizontal part points along the declination, its
+    /// magnitude and inclination are those seen at alignment (or at the first field sample).
+    field_ref_ned_ut: Option<Vector3<f64>>,
+}
+
+/// Inline on purpose: the estimator holds all of its state without the heap, and is built once,
+/// so the size difference between the variants costs nothing per step.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Phase {
+    Aligning(Aligner),
+    Running(Core),
+}
+
+/// Result of the gate.
+enum Gate {
+    Accepted,
+    Rejected,
+    /// Innovation covariance not positive definite, or a non-finite correction.
+    Failed,
+}
+
+/// The estimator. All state is inline (about 20 KB, no heap); `Clone` gives an independent copy.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Estimator {
+    config: Config,
+    imu_rotation: Rotation3<f64>,
+    dvl_rotation: Rotation3<f64>,
+    dvl_lever_arm_m: Vector3<f64>,
+    declination_rad: f64,
+    gravity_ned: Vector3<f64>,
+    phase: Phase,
+    status: [AidStatus; Aid::COUNT],
+    last_accepted_ns: [Option<u64>; Aid::COUNT],
+    counters: ImuCounters,
+    /// Last valid DVL altitude and its stamp.
+    altitude: Option<(f64, u64)>,
+    /// Stamp of the newest accepted IMU sample (alignment included).
+    last_imu_ns: Option<u64>,
+}
+
+impl Estimator {
+    /// A filter that starts by aligning on the first `alignment.duration_s` of IMU samples.
+    pub fn new(config: Config) -> Result<Self, ConfigError> {
+        config.validate()?;
+        let enabled = [
+            config.gps_position.enabled,
+            config.gps_velocity.enabled,
+            config.dvl.enabled,
+            config.depth.enabled,
+            config.heading.enabled,
+            config.gravity.enabled,
+            config.zero_rate.enabled,
+        ];
+        let mut status = [AidStatus::default(); Aid::COUNT];
+        for (s, e) in status.iter_mut().zip(enabled) {
+            s.enabled = e;
+        }
+        Ok(Self {
+            imu_rotation: mounting_rotation(config.imu.mounting_rpy_deg),
+            dvl_rotation: mounting_rotation(config.dvl.mounting_rpy_deg),
+            dvl_lever_arm_m: Vector3::from(config.dvl.lever_arm_m),
+            declination_rad: config.declination_deg * DEG,
+            gravity_ned: Vector3::new(0.0, 0.0, config.gravity_mps2),
+            phase: Phase::Aligning(Aligner::new()),
+            status,
+            last_accepted_ns: [None; Aid::COUNT],
+            counters: ImuCounters::default(),
+            altitude: None,
+            last_imu_ns: None,
+            config,
+        })
+    }
+
+    /// A filter that skips alignment and starts from `initial`, with the configured initial
+    /// uncertainty (uncorrelated).
+    pub fn with_initial_state(config: Config, initial: InitialState) -> Result<Self, ConfigError> {
+        let mut estimator = Self::new(config)?;
+        let [w, x, y, z] = initial.attitude_wxyz;
+        let values = [
+            initial.position_ned_m.as_slice(),
+            initial.velocity_ned_mps.as_slice(),
+            initial.attitude_wxyz.as_slice(),
+            initial.gyro_bias_radps.as_slice(),
+            initial.accel_bias_mps2.as_slice(),
+        ];
+        let norm = (w * w + x * x + y * y + z * z).sqrt();
+        if !values.iter().all(|v| all_finite(v)) || norm < 1e-9 {
+            return Err(ConfigError::NotFinite {
+                field: "initial state",
+                value: norm,
+            });
+        }
+        let x = Nominal {
+            p: Vector3::from(initial.position_ned_m),
+            v: Vector3::from(initial.velocity_ned_mps),
+            q: UnitQuaternion::new_normalize(nalgebra::Quaternion::new(w, x, y, z)),
+            bg: Vector3::from(initial.gyro_bias_radps),
+            ba: Vector3::from(initial.accel_bias_mps2),
+        };
+        let c = &estimator.config.initial;
+        let mut p = Mat15::zeros();
+        let tilt = (c.tilt_sigma_deg * DEG).powi(2);
+        let diag = [
+            c.position_sigma_m[0].powi(2),
+            c.position_sigma_m[1].powi(2),
+            c.position_sigma_m[2].powi(2),
+            c.velocity_sigma_mps.powi(2),
+            c.velocity_sigma_mps.powi(2),
+            c.velocity_sigma_mps.powi(2),
+            tilt,
+            tilt,
+            (c.heading_sigma_deg * DEG).powi(2),
+            (c.gyro_bias_sigma_dps * DEG).powi(2),
+            (c.gyro_bias_sigma_dps * DEG).powi(2),
+            (c.gyro_bias_sigma_dps * DEG).powi(2),
+            c.accel_bias_sigma_mps2.powi(2),
+            c.accel_bias_sigma_mps2.powi(2),
+            c.accel_bias_sigma_mps2.powi(2),
+        ];
+        for (i, d) in diag.iter().enumerate() {
+            p[(i, i)] = *d;
+        }
+        estimator.phase = Phase::Running(Core {
+            x,
+            p,
+            time_ns: initial.stamp_ns,
+            last: None,
+            nominal_dt_s: 0.0,
+            window: Window::new(),
+            gravity_window: VectorRing::new(),
+            stationary: false,
+            held_run: 0,
+            field_ref_ned_ut: None,
+        });
+        estimator.last_imu_ns = Some(initial.stamp_ns);
+        Ok(estimator)
+    }
+
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// Switches an aid on or off at run time (the operator's command). Its counters are kept; a
+    /// disabled aid's samples are counted as skipped.
+    pub fn set_aid_enabled(&mut self, aid: Aid, enabled: bool) {
+        self.status[aid.index()].enabled = enabled;
+        if !enabled {
+            self.status[aid.index()].consecutive_rejections = 0;
+        }
+    }
+
+    pub fn aid_enabled(&self, aid: Aid) -> bool {
+        self.status[aid.index()].enabled
+    }
+
+    /// True once the alignment is done.
+    pub fn is_aligned(&self) -> bool {
+        matches!(self.phase, Phase::Running(_))
+    }
+
+    /// Discards the state and aligns again from the next IMU sample (the vehicle must be at
+    /// rest). Aid counters are kept.
+    pub fn realign(&mut self) {
+        self.phase = Phase::Aligning(Aligner::new());
+    }
+
+    /// Sets the position (m, NED) with σ per axis (m), e.g. from a surveyed start point;
+    /// position correlations are cleared. Ignored while aligning or for non-finite input.
+    pub fn set_position(
+        &mut self,
+        position_ned_m: [f64; 3],
+        sigma_m: [f64; 3],
+    ) -> Result<(), InputError> {
+        if !all_finite(&position_ned_m) || !all_finite(&sigma_m) {
+            return Err(InputError::NonFinite {
+                field: "position_ned_m",
+            });
+        }
+        let config = self.config.initial;
+        match &mut self.phase {
+            Phase::Running(core) => {
+                core.x.p = Vector3::from(position_ned_m);
+                let r = Matrix3::from_diagonal(&Vector3::from(sigma_m).map(|s| s * s));
+                reset_block(&mut core.p, POS, &r);
+            }
+            Phase::Aligning(_) => {
+                // Remembered through the configuration used when the alignment completes.
+                self.config.initial = crate::config::InitialUncertainty {
+                    position_ned_m,
+                    position_sigma_m: sigma_m.map(|s| s.abs().max(1e-6)),
+                    ..config
+                };
+            }
+        }
+        Ok(())
+    }
+
+    // ----------------------------------------------------------------------------------------
+    // IMU: alignment, prediction, and the attitude aids on every sample.
+    // ----------------------------------------------------------------------------------------
+
+    /// Feeds one IMU sample: during alignment it is averaged; afterwards the state is predicted
+    /// to its stamp (Fig. 4.4 time update) and corrected by the attitude aids (zero rate,
+    /// gravity, magnetometer heading).
+    pub fn process_imu(&mut self, sample: &ImuSample) -> Result<ImuStep, InputError> {
+        if !all_finite(&sample.angular_rate_radps) {
+            self.counters.non_finite += 1;
+            return Err(InputError::NonFinite {
+                field: "angular_rate_radps",
+            });
+        }
+        if !all_finite(&sample.specific_force_mps2) {
+            self.counters.non_finite += 1;
+            return Err(InputError::NonFinite {
+                field: "specific_force_mps2",
+            });
+        }
+        let field = if all_finite(&sample.magnetic_field_ut) {
+            Some(self.imu_rotation * Vector3::from(sample.magnetic_field_ut))
+        } else {
+            self.counters.non_finite_field += 1;
+            None
+        };
+        let body = BodySample {
+            stamp_ns: sample.stamp_ns,
+            rate: self.imu_rotation * Vector3::from(sample.angular_rate_radps),
+            force: self.imu_rotation * Vector3::from(sample.specific_force_mps2),
+            field,
+        };
+        let dt_s = match self.last_imu_ns {
+            Some(last) => {
+                let dt = signed_dt_s(sample.stamp_ns, last);
+                if dt <= 0.0 {
+                    self.counters.non_increasing_stamp += 1;
+                    return Err(InputError::NonIncreasingStamp { dt_s: dt });
+                }
+                Some(dt)
+            }
+            None => None,
+        };
+        self.last_imu_ns = Some(sample.stamp_ns);
+        match &mut self.phase {
+            Phase::Aligning(aligner) => {
+                if dt_s.is_some_and(|dt| dt > self.config.imu.max_dt_s) {
+                    // A gap in the window: start the average again.
+                    *aligner = Aligner::new();
+                    self.counters.alignment_restarts += 1;
+                }
+                aligner.add(body.stamp_ns, &body.rate, &body.force, body.field.as_ref());
+                if aligner.elapsed_s() + 1e-9 < self.config.alignment.duration_s {
+                    return Ok(ImuStep::Aligning);
+                }
+                let Some(result) = aligner.result(self.declination_rad) else {
+                    return Ok(ImuStep::Aligning);
+                };
+                let elapsed = aligner.elapsed_s();
+                let a = &self.config.alignment;
+                let still = result.gyro_std_radps.max() <= a.max_rate_std_dps * DEG
+                    && result.specific_force_norm_std_mps2 <= a.max_specific_force_std_mps2;
+                if !still {
+                    *aligner = Aligner::new();
+                    aligner.add(body.stamp_ns, &body.rate, &body.force, body.field.as_ref());
+                    self.counters.alignment_restarts += 1;
+                    return Ok(ImuStep::Aligning);
+                }
+                let core = self.start_from_alignment(&result, elapsed, &body);
+                self.phase = Phase::Running(core);
+                self.counters.samples += 1;
+                Ok(ImuStep::Aligned)
+            }
+            Phase::Running(_) => {
+                let dt = dt_s.unwrap_or(0.0);
+                let step = self.step(&body, dt);
+                self.counters.samples += 1;
+                Ok(step)
+            }
+        }
+    }
+
+    /// The filter state at the end of alignment, Fig. 4.7: Euler angles from Eq. 25 and 33 →
+    /// quaternion (Eq. 21); gyro bias = mean gyro; the covariance from the config, with the tilt
+    /// error that the unknown accelerometer bias causes correlated with that bias.
+    fn start_from_alignment(
+        &self,
+        result: &AlignmentResult,
+        elapsed_s: f64,
+        last: &BodySample,
+    ) -> Core {
+        let c = &self.config.initial;
+        let e = result.euler_rad;
+        let q = quaternion_from_euler(e.x, e.y, e.z);
+        let x = Nominal {
+            p: Vector3::from(c.position_ned_m),
+            v: Vector3::zeros(),
+            q,
+            bg: result.gyro_bias_radps,
+            ba: Vector3::zeros(),
+        };
+        let n = f64::from(result.samples.max(1));
+        let nominal_dt = if result.samples > 1 {
+            elapsed_s / (n - 1.0)
+        } else {
+            0.01
+        };
+        let gyro_sample_var =
+            self.config.process_noise.gyro_noise_dps_per_sqrt_hz.powi(2) * DEG * DEG / nominal_dt;
+        let mut p = Mat15::zeros();
+        for i in 0..3 {
+            p[(POS + i, POS + i)] = c.position_sigma_m[i].powi(2);
+            p[(VEL + i, VEL + i)] = c.velocity_sigma_mps.powi(2);
+            p[(BG + i, BG + i)] = gyro_sample_var / n + (c.gyro_bias_sigma_dps * DEG).powi(2);
+        }
+        // Tilt error caused by the accelerometer bias: [g×] δθ = Ĉ b_a (docs/navigation.md).
+        let g = self.config.gravity_mps2;
+        let rot = *q.to_rotation_matrix().matrix();
+        let j = Matrix3::new(0.0, 1.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0) * rot / g;
+        let pba = Matrix3::identity() * c.accel_bias_sigma_mps2.powi(2);
+        let tilt = (c.tilt_sigma_deg * DEG).powi(2);
+        let heading = if result.heading_from_magnetometer {
+            (c.heading_sigma_deg * DEG).powi(2)
+        } else {
+            core::f64::consts::PI.powi(2)
+        };
+        let ptheta =
+            j * pba * j.transpose() + Matrix3::from_diagonal(&Vector3::new(tilt, tilt, heading));
+        p.fixed_view_mut::<3, 3>(ATT, ATT).copy_from(&ptheta);
+        p.fixed_view_mut::<3, 3>(BA, BA).copy_from(&pba);
+        let cross = j * pba;
+        p.fixed_view_mut::<3, 3>(ATT, BA).copy_from(&cross);
+        p.fixed_view_mut::<3, 3>(BA, ATT)
+            .copy_from(&cross.transpose());
+        let mut window = Window::new();
+        window.push(last.rate, last.force, Vector3::zeros());
+        Core {
+            x,
+            p,
+            time_ns: last.stamp_ns,
+            last: Some(*last),
+            nominal_dt_s: nominal_dt,
+            window,
+            gravity_window: VectorRing::new(),
+            stationary: false,
+            held_run: 0,
+            field_ref_ned_ut: result.heading_from_magnetometer.then(|| {
+                reference_field(&(q * result.mean_magnetic_field_ut), self.declination_rad)
+            }),
+        }
+    }
+
+    /// One navigation step on a new sample `dt` seconds after the previous one.
+    fn step(&mut self, cur: &BodySample, dt: f64) -> ImuStep {
+        let config = self.config;
+        let velocity_aided = self.velocity_aided(cur.stamp_ns);
+        let zero_rate_enabled = self.status[Aid::ZeroRate.index()].enabled;
+        let Phase::Running(core) = &mut self.phase else {
+            return ImuStep::Aligning;
+        };
+        let prev = core.last.unwrap_or(*cur);
+        let result = if dt > config.imu.max_dt_s || dt <= 0.0 {
+            if dt > 0.0 {
+                coast(core, &config, dt);
+            }
+            core.window.clear();
+            core.gravity_window.clear();
+            core.stationary = false;
+            core.held_run = 0;
+            self.counters.gaps += u64::from(dt > 0.0);
+            ImuStep::Gap
+        } else {
+            core.nominal_dt_s = if core.nominal_dt_s > 0.0 {
+                0.99 * core.nominal_dt_s + 0.01 * dt
+            } else {
+                dt
+            };
+            let increment = (0.5 * (prev.rate + cur.rate) - core.x.bg) * dt;
+            core.window.push(cur.rate, cur.force, increment);
+            let was_stationary = core.stationary;
+            core.stationary = zero_rate_enabled && detect_rest(core, &config, cur, velocity_aided);
+            if was_stationary && !core.stationary {
+                catch_up(core, &config);
+            }
+            predict(
+                core,
+                &config,
+                &self.gravity_ned,
+                &prev,
+                cur,
+                dt,
+                core.stationary,
+            );
+            if core.stationary {
+                core.held_run += 1;
+            } else {
+                core.held_run = 0;
+            }
+            ImuStep::Integrated
+        };
+        core.time_ns = cur.stamp_ns;
+        core.last = Some(*cur);
+        if repair(&mut core.p) {
+            self.counters.covariance_repairs += 1;
+        }
+        self.zero_rate_update(cur);
+        self.gravity_update(cur, velocity_aided);
+        self.heading_update(cur);
+        result
+    }
+
+    /// Zero-angular-rate update: while at rest the gyro reads its bias.
+    fn zero_rate_update(&mut self, cur: &BodySample) {
+        let Phase::Running(core) = &self.phase else {
+            return;
+        };
+        if !core.stationary {
+            return;
+        }
+        let sample_var = self.gyro_sample_variance(core);
+        let y = cur.rate - core.x.bg;
+        let mut h = SMatrix::<f64, 3, N>::zeros();
+        h.fixed_view_mut::<3, 3>(0, BG)
+            .copy_from(&Matrix3::identity());
+        let r = Matrix3::identity() * sample_var;
+        let gate = self.config.zero_rate.gate_chi2;
+        let limit = self.config.zero_rate.reset_after_rejections;
+        let outcome = self.gated::<3>(Aid::ZeroRate, cur.stamp_ns, y, h, r, gate, limit);
+        if outcome == UpdateOutcome::Reset
+            && let Phase::Running(core) = &mut self.phase
+        {
+            // The bias is what the gyro read, on average, over the detection window.
+            let dt = core.nominal_dt_s.max(1e-4);
+            let n = ((self.config.zero_rate.window_s / dt).round() as usize).clamp(1, CAPACITY);
+            let stats = core.window.stats(n, &Vector3::zeros());
+            core.x.bg = stats.rate_mean;
+            reset_block(&mut core.p, BG, &(r / stats.n as f64));
+        }
+    }
+
+    /// Gravity update: the specific force measures `−Ĉᵀ g + b_a` (Eq. 22 with a_n = 0), behind a
+    /// one-sample gate and a gate on the windowed mean (docs/navigation.md, "Gravity").
+    fn gravity_update(&mut self, cur: &BodySample, velocity_aided: bool) {
+        let Phase::Running(core) = &mut self.phase else {
+            return;
+        };
+        let aid = Aid::Gravity;
+        let c = self.config.gravity;
+        if !self.status[aid.index()].enabled || (velocity_aided && !c.use_when_velocity_aided) {
+            self.status[aid.index()].skipped += 1;
+            core.gravity_window.clear();
+            return;
+        }
+        let rot = *core.x.q.to_rotation_matrix().matrix();
+        let rate = cur.rate - core.x.bg;
+        let centripetal = if velocity_aided {
+            rate.cross(&(rot.transpose() * core.x.v))
+        } else {
+            Vector3::zeros()
+        };
+        let z = cur.force - centripetal;
+        let g = self.config.gravity_mps2;
+        let predicted = -(rot.transpose() * self.gravity_ned) + core.x.ba;
+        let y = z - predicted;
+        core.gravity_window.push(rot * y);
+        if ((z - core.x.ba).norm() - g).abs() > c.norm_tolerance_mps2 {
+            self.status[aid.index()].skipped += 1;
+            return;
+        }
+        let mut h = SMatrix::<f64, 3, N>::zeros();
+        h.fixed_view_mut::<3, 3>(0, ATT)
+            .copy_from(&(-(rot.transpose() * skew(&self.gravity_ned))));
+        h.fixed_view_mut::<3, 3>(0, BA)
+            .copy_from(&Matrix3::identity());
+        let var = c.sigma_mps2 * c.sigma_mps2;
+        let r = Matrix3::identity() * var;
+        // The window gate: mean innovation over the window against H P Hᵀ + R / n, in NED.
+        let dt = core.nominal_dt_s.max(1e-4);
+        let wanted = ((c.window_s / dt).round() as usize).clamp(1, CAPACITY);
+        let (mean, n) = core.gravity_window.mean(wanted);
+        let window_ok = if n >= wanted {
+            let s_state = h * core.p * h.transpose();
+            let s_mean = rot * s_state * rot.transpose() + Matrix3::identity() * (var / n as f64);
+            match s_mean.cholesky() {
+                Some(chol) => mean.dot(&chol.solve(&mean)) <= c.window_gate_chi2,
+                None => false,
+            }
+        } else {
+            true
+        };
+        let limit = c.reset_after_rejections;
+        let outcome = if window_ok {
+            self.gated::<3>(aid, cur.stamp_ns, y, h, r, c.gate_chi2, limit)
+        } else {
+            self.reject(aid, cur.stamp_ns, &y, limit)
+        };
+        if outcome == UpdateOutcome::Reset
+            && let Phase::Running(core) = &mut self.phase
+        {
+            // Roll and pitch from the accelerometer (Eq. 25), heading kept.
+            let (roll, pitch) = tilt_from_specific_force(&(z - core.x.ba));
+            let yaw = crate::math::euler_from_quaternion(&core.x.q).z;
+            core.x.q = quaternion_from_euler(roll, pitch, yaw);
+            reset_rows(&mut core.p, &[ATT, ATT + 1], var / (g * g));
+            core.gravity_window.clear();
+        }
+    }
+
+    /// Magnetometer heading: the tilt-compensated heading of Eq. 33, computed with the filter's
+    /// own roll and pitch, against the filter's yaw.
+    fn heading_update(&mut self, cur: &BodySample) {
+        let Phase::Running(core) = &mut self.phase else {
+            return;
+        };
+        let aid = Aid::Heading;
+        if !self.status[aid.index()].enabled {
+            self.status[aid.index()].skipped += 1;
+            return;
+        }
+        let Some(field) = cur.field else {
+            self.status[aid.index()].invalid_inputs += 1;
+            return;
+        };
+        let c = &self.config.heading;
+        let field_n = core.x.q * field;
+        let declination = self.declination_rad;
+        let reference = *core
+            .field_ref_ned_ut
+            .get_or_insert_with(|| reference_field(&field_n, declination));
+        let horizontal = reference.x.hypot(reference.y);
+        let measured_horizontal = field_n.x.hypot(field_n.y);
+        if measured_horizontal < c.min_horizontal_field_ut
+            || (field.norm() - reference.norm()).abs() > c.max_field_deviation * reference.norm()
+        {
+            self.status[aid.index()].skipped += 1;
+            return;
+        }
+        // y = ψ_Eq33(m_b; φ̂, θ̂) − ψ̂ = δ − atan2(m̂_n,y, m̂_n,x)  (docs/navigation.md). The
+        // Jacobian is taken at the reference field, not the measured one: a Jacobian built from
+        // the noisy sample correlates with the innovation and biases the tilt over time.
+        let y = SVector::<f64, 1>::new(wrap_pi(declination - field_n.y.atan2(field_n.x)));
+        let tan_incl = reference.z / horizontal;
+        let mut h = SMatrix::<f64, 1, N>::zeros();
+        h[(0, ATT)] = -tan_incl * declination.cos();
+        h[(0, ATT + 1)] = -tan_incl * declination.sin();
+        h[(0, ATT + 2)] = 1.0;
+        let var = (c.field_noise_ut / horizontal).powi(2) + (c.floor_sigma_deg * DEG).powi(2);
+        let r = SMatrix::<f64, 1, 1>::new(var);
+        let (gate, limit) = (c.gate_chi2, c.reset_after_rejections);
+        if self.gated::<1>(aid, cur.stamp_ns, y, h, r, gate, limit) == UpdateOutcome::Reset
+            && let Phase::Running(core) = &mut self.phase
+        {
+            core.x.q = exp_rotation(&Vector3::new(0.0, 0.0, y[0])) * core.x.q;
+            reset_rows(&mut core.p, &[ATT + 2], var);
+        }
+    }
+
+    // ----------------------------------------------------------------------------------------
+    // Aids.
+    // ----------------------------------------------------------------------------------------
+
+    /// GPS fix: position and (if given) velocity, each its own aid with its own gate.
+    pub fn update_gps(&mut self, fix: &GpsFix) -> GpsOutcome {
+        let position = self.gps_position(fix);
+        let velocity = match fix.velocity_ned_mps {
+            Some(v) => self.gps_velocity(fix.stamp_ns, &v, fix.quality),
+            None => UpdateOutcome::Skipped,
+        };
+        GpsOutcome { position, velocity }
+    }
+
+    fn gps_position(&mut self, fix: &GpsFix) -> UpdateOutcome {
+        let aid = Aid::GpsPosition;
+        let c = self.config.gps_position;
+        if !all_finite(&fix.position_ned_m) {
+            return self.invalid(aid, "position_ned_m");
+        }
+        if let Some(outcome) = self.precheck(aid, fix.stamp_ns, c.max_age_s) {
+            return outcome;
+        }
+        if fix.quality == Some(GpsQuality::NoFix) {
+            return self.skip(aid);
+        }
+        let Phase::Running(core) = &self.phase else {
+            return self.skip(aid);
+        };
+        let z = Vector3::from(fix.position_ned_m);
+        let y = z - core.x.p;
+        let mut h = SMatrix::<f64, 3, N>::zeros();
+        h.fixed_view_mut::<3, 3>(0, POS)
+            .copy_from(&Matrix3::identity());
+        let r = Matrix3::from_diagonal(&Vector3::from(c.sigma_m).map(|s| s * s));
+        let outcome = self.gated::<3>(
+            aid,
+            fix.stamp_ns,
+            y,
+            h,
+            r,
+            c.gate_chi2,
+            c.reset_after_rejections,
+        );
+        if outcome == UpdateOutcome::Reset
+            && let Phase::Running(core) = &mut self.phase
+        {
+            core.x.p = z;
+            reset_block(&mut core.p, POS, &r);
+        }
+        outcome
+    }
+
+    fn gps_velocity(
+        &mut self,
+        stamp_ns: u64,
+        v: &[f64; 3],
+        quality: Option<GpsQuality>,
+    ) -> UpdateOutcome {
+        let aid = Aid::GpsVelocity;
+        let c = self.config.gps_velocity;
+        if !all_finite(v) {
+            return self.invalid(aid, "velocity_ned_mps");
+        }
+        if let Some(outcome) = self.precheck(aid, stamp_ns, c.max_age_s) {
+            return outcome;
+        }
+        if quality == Some(GpsQuality::NoFix) {
+            return self.skip(aid);
+        }
+        let Phase::Running(core) = &self.phase else {
+            return self.skip(aid);
+        };
+        let z = Vector3::from(*v);
+        let y = z - core.x.v;
+        let mut h = SMatrix::<f64, 3, N>::zeros();
+        h.fixed_view_mut::<3, 3>(0, VEL)
+            .copy_from(&Matrix3::identity());
+        let r = Matrix3::from_diagonal(&Vector3::from(c.sigma_mps).map(|s| s * s));
+        let outcome = self.gated::<3>(
+            aid,
+            stamp_ns,
+            y,
+            h,
+            r,
+            c.gate_chi2,
+            c.reset_after_rejections,
+        );
+        if outcome == UpdateOutcome::Reset
+            && let Phase::Running(core) = &mut self.phase
+        {
+            core.x.v = z;
+            reset_block(&mut core.p, VEL, &r);
+        }
+        outcome
+    }
+
+    /// DVL bottom-track velocity in the DVL frame: `z = C_dᵀ (Ĉᵀ v + ω × l)`.
+    pub fn update_dvl(&mut self, sample: &DvlSample) -> UpdateOutcome {
+        let aid = Aid::Dvl;
+        let c = self.config.dvl;
+        if let Some(altitude) = sample.altitude_m
+            && altitude.is_finite()
+            && sample.valid
+        {
+            self.altitude = Some((altitude, sample.stamp_ns));
+        }
+        if !all_finite(&sample.velocity_mps) {
+            return self.invalid(aid, "velocity_mps");
+        }
+        if let Some(outcome) = self.precheck(aid, sample.stamp_ns, c.max_age_s) {
+            return outcome;
+        }
+        if !sample.valid {
+            return self.skip(aid);
+        }
+        let Phase::Running(core) = &self.phase else {
+            return self.skip(aid);
+        };
+        let z = Vector3::from(sample.velocity_mps);
+        let rot = *core.x.q.to_rotation_matrix().matrix();
+        let mount_t = self.dvl_rotation.matrix().transpose();
+        let rate = core.last.map_or(Vector3::zeros(), |s| s.rate) - core.x.bg;
+        let lever = self.dvl_lever_arm_m;
+        let v_body = rot.transpose() * core.x.v;
+        let predicted = mount_t * (v_body + rate.cross(&lever));
+        let y = z - predicted;
+        let mut h = SMatrix::<f64, 3, N>::zeros();
+        h.fixed_view_mut::<3, 3>(0, VEL)
+            .copy_from(&(mount_t * rot.transpose()));
+        h.fixed_view_mut::<3, 3>(0, ATT)
+            .copy_from(&(mount_t * rot.transpose() * skew(&core.x.v)));
+        h.fixed_view_mut::<3, 3>(0, BG)
+            .copy_from(&(mount_t * skew(&lever)));
+        // σ from the predicted speed: one from the measured speed would correlate with the
+        // innovation.
+        let sigma = c.scale_sigma * predicted.norm() + c.offset_sigma_mps;
+        // The lever-arm term uses one gyro sample: its noise adds C_dᵀ [l×] σ_ω² [l×]ᵀ C_d.
+        let lx = mount_t * skew(&lever);
+        let r = Matrix3::identity() * sigma * sigma
+            + lx * lx.transpose() * self.gyro_sample_variance(core);
+        let outcome = self.gated::<3>(
+            aid,
+            sample.stamp_ns,
+            y,
+            h,
+            r,
+            c.gate_chi2,
+            c.reset_after_rejections,
+        );
+        if outcome == UpdateOutcome::Reset
+            && let Phase::Running(core) = &mut self.phase
+        {
+            core.x.v = rot * (self.dvl_rotation * z - rate.cross(&lever));
+            reset_block(&mut core.p, VEL, &r);
+        }
+        outcome
+    }
+
+    /// Depth: `z = p_D`.
+    pub fn update_depth(&mut self, sample: &DepthSample) -> UpdateOutcome {
+        let aid = Aid::Depth;
+        let c = self.config.depth;
+        if !sample.depth_m.is_finite() {
+            return self.invalid(aid, "depth_m");
+        }
+        if let Some(outcome) = self.precheck(aid, sample.stamp_ns, c.max_age_s) {
+            return outcome;
+        }
+        let Phase::Running(core) = &self.phase else {
+            return self.skip(aid);
+        };
+        let y = SVector::<f64, 1>::new(sample.depth_m - core.x.p.z);
+        let mut h = SMatrix::<f64, 1, N>::zeros();
+        h[(0, POS + 2)] = 1.0;
+        let var = c.sigma_m * c.sigma_m;
+        let r = SMatrix::<f64, 1, 1>::new(var);
+        let outcome = self.gated::<1>(
+            aid,
+            sample.stamp_ns,
+            y,
+            h,
+            r,
+            c.gate_chi2,
+            c.reset_after_rejections,
+        );
+        if outcome == UpdateOutcome::Reset
+            && let Phase::Running(core) = &mut self.phase
+        {
+            core.x.p.z = sample.depth_m;
+            reset_rows(&mut core.p, &[POS + 2], var);
+        }
+        outcome
+    }
+
+    /// Common checks before an aid's gate: enabled, aligned, stamp within the window.
+    fn precheck(&mut self, aid: Aid, stamp_ns: u64, max_age_s: f64) -> Option<UpdateOutcome> {
+        let status = &mut self.status[aid.index()];
+        if !status.enabled {
+            status.skipped += 1;
+            return Some(UpdateOutcome::Disabled);
+        }
+        let Phase::Running(core) = &self.phase else {
+            status.skipped += 1;
+            return Some(UpdateOutcome::Skipped);
+        };
+        let age = signed_dt_s(core.time_ns, stamp_ns);
+        let error = if age > max_age_s {
+            Some(InputError::Stale {
+                age_s: age,
+                limit_s: max_age_s,
+            })
+        } else if -age > self.config.imu.max_dt_s {
+            Some(InputError::Future {
+                ahead_s: -age,
+                limit_s: self.config.imu.max_dt_s,
+            })
+        } else {
+            None
+        };
+        error.map(|e| {
+            status.invalid_inputs += 1;
+            UpdateOutcome::Invalid(e)
+        })
+    }
+
+    fn invalid(&mut self, aid: Aid, field: &'static str) -> UpdateOutcome {
+        self.status[aid.index()].invalid_inputs += 1;
+        UpdateOutcome::Invalid(InputError::NonFinite { field })
+    }
+
+    fn skip(&mut self, aid: Aid) -> UpdateOutcome {
+        self.status[aid.index()].skipped += 1;
+        UpdateOutcome::Skipped
+    }
+
+    /// The measurement update of Fig. 4.4 behind a chi-square gate, with the aid's counters.
+    /// Returns `Reset` when this rejection completes the configured run: the caller then resets
+    /// the state to the measurement.
+    #[allow(clippy::too_many_arguments)]
+    fn gated<const M: usize>(
+        &mut self,
+        aid: Aid,
+        stamp_ns: u64,
+        y: SVector<f64, M>,
+        h: SMatrix<f64, M, N>,
+        r: SMatrix<f64, M, M>,
+        gate: f64,
+        reset_after: u32,
+    ) -> UpdateOutcome {
+        let Phase::Running(core) = &mut self.phase else {
+            return UpdateOutcome::Skipped;
+        };
+        let mut innovation = Innovation {
+            stamp_ns,
+            gate,
+            ..Innovation::default()
+        };
+        for (dst, src) in innovation.residual.iter_mut().zip(y.iter()) {
+            *dst = *src;
+        }
+        let result = kalman_update(core, &y, &h, &r, gate, &mut innovation.nis);
+        let status = &mut self.status[aid.index()];
+        match result {
+            Gate::Accepted => {
+                innovation.accepted = true;
+                status.last = innovation;
+                status.accepted += 1;
+                status.consecutive_rejections = 0;
+                self.last_accepted_ns[aid.index()] = Some(stamp_ns);
+                if repair(&mut core.p) {
+                    self.counters.covariance_repairs += 1;
+                }
+                UpdateOutcome::Accepted
+            }
+            Gate::Rejected => {
+                status.last = innovation;
+                status.rejected += 1;
+                status.consecutive_rejections += 1;
+                if status.consecutive_rejections >= reset_after {
+                    status.consecutive_rejections = 0;
+                    status.resets += 1;
+                    self.last_accepted_ns[aid.index()] = Some(stamp_ns);
+                    UpdateOutcome::Reset
+                } else {
+                    UpdateOutcome::Rejected
+                }
+            }
+            Gate::Failed => {
+                status.last = innovation;
+                status.invalid_inputs += 1;
+                UpdateOutcome::Invalid(InputError::NonFinite {
+                    field: "innovation",
+                })
+            }
+        }
+    }
+
+    /// Counts a rejection decided outside the Kalman gate (the gravity window gate); returns
+    /// `Reset` when it completes the run.
+    fn reject<const M: usize>(
+        &mut self,
+        aid: Aid,
+        stamp_ns: u64,
+        y: &SVector<f64, M>,
+        reset_after: u32,
+    ) -> UpdateOutcome {
+        let status = &mut self.status[aid.index()];
+        let mut innovation = Innovation {
+            stamp_ns,
+            nis: f64::NAN,
+            gate: f64::NAN,
+            ..Innovation::default()
+        };
+        for (dst, src) in innovation.residual.iter_mut().zip(y.iter()) {
+            *dst = *src;
+        }
+        status.last = innovation;
+        status.rejected += 1;
+        status.consecutive_rejections += 1;
+        if status.consecutive_rejections >= reset_after {
+            status.consecutive_rejections = 0;
+            status.resets += 1;
+            self.last_accepted_ns[aid.index()] = Some(stamp_ns);
+            UpdateOutcome::Reset
+        } else {
+            UpdateOutcome::Rejected
+        }
+    }
+
+    fn gyro_sample_variance(&self, core: &Core) -> f64 {
+        let dt = if core.nominal_dt_s > 0.0 {
+            core.nominal_dt_s
+        } else {
+            0.01
+        };
+        (self.config.process_noise.gyro_noise_dps_per_sqrt_hz * DEG).powi(2) / dt
+    }
+
+    fn aid_valid(&self, aid: Aid, now_ns: u64) -> bool {
+        let status = &self.status[aid.index()];
+        let timeout = self.timeout_s(aid);
+        status.enabled
+            && self.last_accepted_ns[aid.index()].is_some_and(|t| signed_dt_s(now_ns, t) <= timeout)
+    }
+
+    fn timeout_s(&self, aid: Aid) -> f64 {
+        let c = &self.config;
+        match aid {
+            Aid::GpsPosition => c.gps_position.timeout_s,
+            Aid::GpsVelocity => c.gps_velocity.timeout_s,
+            Aid::Dvl => c.dvl.timeout_s,
+            Aid::Depth => c.depth.timeout_s,
+            Aid::Heading => c.heading.timeout_s,
+            Aid::Gravity => c.gravity.timeout_s,
+            Aid::ZeroRate => c.zero_rate.timeout_s,
+        }
+    }
+
+    /// A velocity aid (GPS velocity or DVL) is valid.
+    fn velocity_aided(&self, now_ns: u64) -> bool {
+        self.aid_valid(Aid::GpsVelocity, now_ns) || self.aid_valid(Aid::Dvl, now_ns)
+    }
+
+    // ----------------------------------------------------------------------------------------
+    // Output.
+    // ----------------------------------------------------------------------------------------
+
+    /// The solution at the newest IMU sample.
+    pub fn output(&self) -> NavOutput {
+        match &self.phase {
+            Phase::Aligning(aligner) => self.aligning_output(aligner),
+            Phase::Running(core) => self.running_output(core, core.time_ns, false),
+        }
+    }
+
+    /// The solution extrapolated to `stamp_ns` without a new IMU sample (the IMU is late): the
+    /// last rate and specific force are held for at most `imu.max_dt_s`, then attitude and
+    /// velocity are held; the covariance grows by the gap noise. Flagged `propagated`; `Invalid`
+    /// once `stamp_ns` is more than `imu.timeout_s` past the newest IMU sample. The filter itself
+    /// is not changed. A stamp at or before the newest sample returns [`Self::output`].
+    pub fn propagate_to(&self, stamp_ns: u64) -> NavOutput {
+        let Phase::Running(core) = &self.phase else {
+            let mut out = self.output();
+            if let Some(last) = self.last_imu_ns
+                && signed_dt_s(stamp_ns, last) > self.config.imu.timeout_s
+            {
+                out.mode = Mode::Invalid;
+            }
+            return out;
+        };
+        let dt = signed_dt_s(stamp_ns, core.time_ns);
+        if dt <= 0.0 {
+            return self.output();
+        }
+        let mut ahead = *core;
+        let held = dt.min(self.config.imu.max_dt_s);
+        if let Some(last) = core.last {
+            predict(
+                &mut ahead,
+                &self.config,
+                &self.gravity_ned,
+                &last,
+                &last,
+                held,
+                core.stationary,
+            );
+        }
+        if dt > held {
+            coast(&mut ahead, &self.config, dt - held);
+        }
+        repair(&mut ahead.p);
+        let mut out = self.running_output(&ahead, stamp_ns, true);
+        out.imu_stamp_ns = core.time_ns;
+        if dt > self.config.imu.timeout_s {
+            out.mode = Mode::Invalid;
+        }
+        out
+    }
+
+    fn base_output(&self, now_ns: u64) -> NavOutput {
+        let mut aids = self.status;
+        for aid in Aid::ALL {
+            let s = &mut aids[aid.index()];
+            s.valid = self.aid_valid(aid, now_ns);
+            s.since_update_s = self.last_accepted_ns[aid.index()]
+                .map_or(f64::INFINITY, |t| signed_dt_s(now_ns, t).max(0.0));
+        }
+        NavOutput {
+            stamp_ns: now_ns,
+            imu_stamp_ns: self.last_imu_ns.unwrap_or(0),
+            propagated: false,
+            mode: Mode::Aligning,
+            alignment_progress: 0.0,
+            position_ned_m: [0.0; 3],
+            velocity_ned_mps: [0.0; 3],
+            velocity_body_mps: [0.0; 3],
+            attitude_wxyz: [1.0, 0.0, 0.0, 0.0],
+            euler_rad: [0.0; 3],
+            body_rate_radps: [0.0; 3],
+            gyro_bias_radps: [0.0; 3],
+            accel_bias_mps2: [0.0; 3],
+            altitude_m: self
+                .altitude
+                .filter(|(_, t)| signed_dt_s(now_ns, *t) <= self.config.dvl.timeout_s)
+                .map(|(a, _)| a),
+            covariance_diag: [0.0; 15],
+            aids,
+            stationary: false,
+            imu: self.counters,
+        }
+    }
+
+    fn aligning_output(&self, aligner: &Aligner) -> NavOutput {
+        let now = self.last_imu_ns.unwrap_or(0);
+        let mut out = self.base_output(now);
+        out.alignment_progress =
+            (aligner.elapsed_s() / self.config.alignment.duration_s).clamp(0.0, 1.0);
+        if let Some(result) = aligner.result(self.declination_rad) {
+            let e = result.euler_rad;
+            let q = quaternion_from_euler(e.x, e.y, e.z);
+            out.attitude_wxyz = [q.w, q.i, q.j, q.k];
+            out.euler_rad = [e.x, e.y, e.z];
+            out.gyro_bias_radps = result.gyro_bias_radps.into();
+        }
+        out.position_ned_m = self.config.initial.position_ned_m;
+        // The uncertainty the filter will start from (finite, so that no consumer sees inf).
+        let c = &self.config.initial;
+        let tilt = (c.tilt_sigma_deg * DEG).powi(2);
+        let gyro = (c.gyro_bias_sigma_dps * DEG).powi(2);
+        let accel = c.accel_bias_sigma_mps2.powi(2);
+        let vel = c.velocity_sigma_mps.powi(2);
+        let [pn, pe, pd] = c.position_sigma_m.map(|s| s * s);
+        let heading = (c.heading_sigma_deg * DEG).powi(2);
+        out.covariance_diag = [
+            pn, pe, pd, vel, vel, vel, tilt, tilt, heading, gyro, gyro, gyro, accel, accel, accel,
+        ];
+        out
+    }
+
+    fn running_output(&self, core: &Core, now_ns: u64, propagated: bool) -> NavOutput {
+        let mut out = self.base_output(now_ns);
+        let x = &core.x;
+        let rot = x.q.to_rotation_matrix();
+        let e = crate::math::euler_from_quaternion(&x.q);
+        let rate = core.last.map_or(Vector3::zeros(), |s| s.rate) - x.bg;
+        out.propagated = propagated;
+        out.alignment_progress = 1.0;
+        out.position_ned_m = x.p.into();
+        out.velocity_ned_mps = x.v.into();
+        out.velocity_body_mps = (rot.inverse() * x.v).into();
+        out.attitude_wxyz = [x.q.w, x.q.i, x.q.j, x.q.k];
+        out.euler_rad = e.into();
+        out.body_rate_radps = rate.into();
+        out.gyro_bias_radps = x.bg.into();
+        out.accel_bias_mps2 = x.ba.into();
+        for i in 0..N {
+            out.covariance_diag[i] = core.p[(i, i)];
+        }
+        out.stationary = core.stationary;
+        let attitude_sigma = (ATT..ATT + 3)
+            .map(|i| core.p[(i, i)])
+            .fold(0.0, f64::max)
+            .sqrt();
+        let horizontal = [Aid::GpsPosition, Aid::GpsVelocity, Aid::Dvl]
+            .iter()
+            .any(|a| out.aids[a.index()].valid);
+        out.mode = if !x.is_finite()
+            || !all_finite(&out.covariance_diag)
+            || attitude_sigma > self.config.invalid_attitude_sigma_deg * DEG
+        {
+            Mode::Invalid
+        } else if horizontal {
+            Mode::Navigating
+        } else {
+            Mode::DeadReckoning
+        };
+        out
+    }
+}
+
+/// The reference field from a field seen in NED: its horizontal magnitude turned to the
+/// declination, its vertical part kept.
+fn reference_field(field_ned: &Vector3<f64>, declination_rad: f64) -> Vector3<f64> {
+    let horizontal = field_ned.x.hypot(field_ned.y);
+    Vector3::new(
+        horizontal * declination_rad.cos(),
+        horizontal * declination_rad.sin(),
+        field_ned.z,
+    )
+}
+
+/// `a − b` in seconds, signed.
+fn signed_dt_s(a_ns: u64, b_ns: u64) -> f64 {
+    (i128::from(a_ns) - i128::from(b_ns)) as f64 * 1e-9
+}
+
+/// Rest detection for the zero-rate update (docs/navigation.md, "Zero-rate update").
+fn detect_rest(core: &Core, config: &Config, cur: &BodySample, velocity_aided: bool) -> bool {
+    let c = &config.zero_rate;
+    let dt = core.nominal_dt_s.max(1e-4);
+    let n = ((c.window_s / dt).round() as usize).clamp(4, CAPACITY);
+    if core.window.len() < n {
+        return false;
+    }
+    let gyro_var = (config.process_noise.gyro_noise_dps_per_sqrt_hz * DEG).powi(2) / dt;
+    let accel_var = config.process_noise.accel_noise_mps2_per_sqrt_hz.powi(2) / dt;
+    let stats = core.window.stats(n, &core.x.bg);
+    let sigma = gyro_var.sqrt();
+    let mean_limit = c.mean_sigmas * sigma / (n as f64).sqrt();
+    let n_short = ((c.short_window_s / dt).round() as usize).clamp(1, n);
+    let short = core.window.stats(n_short, &core.x.bg);
+    let short_limit = c.short_mean_sigmas * sigma / (n_short as f64).sqrt();
+    let newest = cur.rate - core.x.bg;
+    stats.rate_energy / (3.0 * gyro_var) < c.energy_threshold
+        && stats.rate_mean.amax() < mean_limit
+        && short.rate_mean.amax() < short_limit
+        && newest.amax() < c.sample_sigmas * sigma
+        && stats.force_energy / (3.0 * accel_var) < c.accel_energy_threshold
+        && (!velocity_aided || core.x.v.norm() < c.max_speed_mps)
+}
+
+/// On leaving a hold: apply the rotation of the newest held samples that the detector had not
+/// yet recognised as motion, in order, and the gyro noise they would have added.
+fn catch_up(core: &mut Core, config: &Config) {
+    let dt = core.nominal_dt_s.max(1e-4);
+    let k = ((config.zero_rate.catch_up_s / dt).round() as usize)
+        .min(core.held_run)
+        .min(core.window.len().saturating_sub(1));
+    // The newest entry is the current sample, integrated by the normal step that follows.
+    let mut q = core.x.q;
+    for i in (1..=k).rev() {
+        q *= exp_rotation(&core.window.increment(i));
+    }
+    core.x.q = UnitQuaternion::new_normalize(*q.quaternion());
+    let pn = &config.process_noise;
+    let added = ((pn.gyro_noise_dps_per_sqrt_hz * DEG).powi(2)
+        - (config.zero_rate.residual_rate_dps_per_sqrt_hz * DEG).powi(2))
+    .max(0.0)
+        * dt
+        * k as f64;
+    for i in ATT..ATT + 3 {
+        core.p[(i, i)] += added;
+    }
+    core.held_run = 0;
+}
+
+/// The time update of Fig. 4.4 for the nominal state (strapdown mechanisation, trapezoidal in
+/// the rate and the specific force) and the error covariance `P ← Φ P Φᵀ + Q`.
+///
+/// `hold` (at rest): the attitude is not integrated, and the attitude error does not depend on
+/// the gyro bias during the step.
+fn predict(
+    core: &mut Core,
+    config: &Config,
+    gravity_ned: &Vector3<f64>,
+    prev: &BodySample,
+    cur: &BodySample,
+    dt: f64,
+    hold: bool,
+) {
+    let first = core.last.is_none();
+    let x = core.x;
+    let rate = 0.5 * (prev.rate + cur.rate) - x.bg;
+    let q0 = x.q;
+    let (q_mid, q1) = if hold {
+        (q0, q0)
+    } else {
+        (
+            q0 * exp_rotation(&(rate * (0.5 * dt))),
+            q0 * exp_rotation(&(rate * dt)),
+        )
+    };
+    let f0 = prev.force - x.ba;
+    let f1 = cur.force - x.ba;
+    let a1 = q1 * f1 + gravity_ned;
+    // With no previous sample (right after `with_initial_state`) the newest specific force is
+    // held over the step, in the attitude it was measured in.
+    let a0 = if first { a1 } else { q0 * f0 + gravity_ned };
+    let v1 = x.v + (a0 + a1) * (0.5 * dt);
+    let p1 = x.p + (x.v + v1) * (0.5 * dt);
+    let next = Nominal {
+        p: p1,
+        v: v1,
+        q: UnitQuaternion::new_normalize(*q1.quaternion()),
+        bg: x.bg,
+        ba: x.ba,
+    };
+    if !next.is_finite() {
+        return;
+    }
+    core.x = next;
+
+    // Φ = I + F dt + F² dt²/2 (+ the dt³ term of δp ← δb_g), F of docs/navigation.md.
+    let rot = *q_mid.to_rotation_matrix().matrix();
+    let f_n = rot * (0.5 * (f0 + f1));
+    let fx = skew(&f_n);
+    let i3 = Matrix3::<f64>::identity();
+    let dt2 = dt * dt;
+    let mut phi = Mat15::identity();
+    phi.fixed_view_mut::<3, 3>(POS, VEL).copy_from(&(i3 * dt));
+    phi.fixed_view_mut::<3, 3>(POS, ATT)
+        .copy_from(&(-fx * (0.5 * dt2)));
+    phi.fixed_view_mut::<3, 3>(POS, BA)
+        .copy_from(&(-rot * (0.5 * dt2)));
+    phi.fixed_view_mut::<3, 3>(VEL, ATT).copy_from(&(-fx * dt));
+    phi.fixed_view_mut::<3, 3>(VEL, BA).copy_from(&(-rot * dt));
+    if !hold {
+        phi.fixed_view_mut::<3, 3>(ATT, BG).copy_from(&(-rot * dt));
+        phi.fixed_view_mut::<3, 3>(VEL, BG)
+            .copy_from(&(fx * rot * (0.5 * dt2)));
+        phi.fixed_view_mut::<3, 3>(POS, BG)
+            .copy_from(&(fx * rot * (dt2 * dt / 6.0)));
+    }
+    let pn = &config.process_noise;
+    let na2 = pn.accel_noise_mps2_per_sqrt_hz.powi(2);
+    let ng2 = if hold {
+        (config.zero_rate.residual_rate_dps_per_sqrt_hz * DEG).powi(2)
+    } else {
+        (pn.gyro_noise_dps_per_sqrt_hz * DEG).powi(2)
+    };
+    let nbg2 = (pn.gyro_bias_walk_dps_per_sqrt_s * DEG).powi(2);
+    let nba2 = pn.accel_bias_walk_mps2_per_sqrt_s.powi(2);
+    let mut p = phi * core.p * phi.transpose();
+    for i in 0..3 {
+        p[(POS + i, POS + i)] += na2 * dt2 * dt / 3.0;
+        p[(POS + i, VEL + i)] += na2 * dt2 / 2.0;
+        p[(VEL + i, POS + i)] += na2 * dt2 / 2.0;
+        p[(VEL + i, VEL + i)] += na2 * dt;
+        p[(ATT + i, ATT + i)] += ng2 * dt;
+        p[(BG + i, BG + i)] += nbg2 * dt;
+        p[(BA + i, BA + i)] += nba2 * dt;
+    }
+    core.p = p;
+}
+
+/// Coasting over `dt` seconds without IMU data: position at constant velocity, attitude and
+/// velocity held; the covariance grows as if an unknown constant rate and acceleration of the
+/// configured gap σ acted over the gap.
+fn coast(core: &mut Core, config: &Config, dt: f64) {
+    let p1 = core.x.p + core.x.v * dt;
+    if all_finite(p1.as_slice()) {
+        core.x.p = p1;
+    }
+    let mut phi = Mat15::identity();
+    phi.fixed_view_mut::<3, 3>(POS, VEL)
+        .copy_from(&(Matrix3::identity() * dt));
+    let mut p = phi * core.p * phi.transpose();
+    let pn = &config.process_noise;
+    let w = (pn.gap_rate_sigma_dps * DEG * dt).powi(2)
+        + (pn.gyro_noise_dps_per_sqrt_hz * DEG).powi(2) * dt;
+    let a2 = pn.gap_accel_sigma_mps2.powi(2);
+    for i in 0..3 {
+        p[(POS + i, POS + i)] += a2 * dt.powi(4) / 4.0;
+        p[(POS + i, VEL + i)] += a2 * dt.powi(3) / 2.0;
+        p[(VEL + i, POS + i)] += a2 * dt.powi(3) / 2.0;
+        p[(VEL + i, VEL + i)] += a2 * dt * dt;
+        p[(ATT + i, ATT + i)] += w;
+        p[(BG + i, BG + i)] += (pn.gyro_bias_walk_dps_per_sqrt_s * DEG).powi(2) * dt;
+        p[(BA + i, BA + i)] += pn.accel_bias_walk_mps2_per_sqrt_s.powi(2) * dt;
+    }
+    core.p = p;
+}
+
+/// Fig. 4.4 measurement update with the gate: `S = H P Hᵀ + R`, NIS = `yᵀ S⁻¹ y`; if within the
+/// gate, `K = P Hᵀ S⁻¹`, `δx = K y`, `P ← P − K S Kᵀ`, and `δx` is folded into the nominal state.
+fn kalman_update<const M: usize>(
+    core: &mut Core,
+    y: &SVector<f64, M>,
+    h: &SMatrix<f64, M, N>,
+    r: &SMatrix<f64, M, M>,
+    gate: f64,
+    nis_out: &mut f64,
+) -> Gate {
+    let pht = core.p * h.transpose();
+    let mut s = h * pht + r;
+    s = 0.5 * (s + s.transpose());
+    let Some(chol) = s.cholesky() else {
+        *nis_out = f64::NAN;
+        return Gate::Failed;
+    };
+    let s_inv_y = chol.solve(y);
+    let nis = y.dot(&s_inv_y);
+    *nis_out = nis;
+    if !nis.is_finite() {
+        return Gate::Failed;
+    }
+    if nis > gate {
+        return Gate::Rejected;
+    }
+    // K = P Hᵀ S⁻¹, as the transpose of S⁻¹ (P Hᵀ)ᵀ.
+    let k = chol.solve(&pht.transpose()).transpose();
+    let dx: Vec15 = k * y;
+    if !all_finite(dx.as_slice()) {
+        return Gate::Failed;
+    }
+    let mut p = core.p - k * pht.transpose();
+    p = 0.5 * (p + p.transpose());
+    core.p = p;
+    inject(&mut core.x, &dx);
+    Gate::Accepted
+}
+
+/// Folds an error-state correction into the nominal state.
+fn inject(x: &mut Nominal, dx: &Vec15) {
+    x.p += dx.fixed_rows::<3>(POS);
+    x.v += dx.fixed_rows::<3>(VEL);
+    let dtheta: Vector3<f64> = dx.fixed_rows::<3>(ATT).into();
+    x.q = UnitQuaternion::new_normalize(*(exp_rotation(&dtheta) * x.q).quaternion());
+    x.bg += dx.fixed_rows::<3>(BG);
+    x.ba += dx.fixed_rows::<3>(BA);
+}
+
+/// Sets the 3×3 block at `offset` to `r` and clears its correlations with everything else.
+fn reset_block(p: &mut Mat15, offset: usize, r: &Matrix3<f64>) {
+    for i in offset..offset + 3 {
+        for j in 0..N {
+            p[(i, j)] = 0.0;
+            p[(j, i)] = 0.0;
+        }
+    }
+    p.fixed_view_mut::<3, 3>(offset, offset).copy_from(r);
+}
+
+/// Sets the listed error states to independent variance `var`.
+fn reset_rows(p: &mut Mat15, rows: &[usize], var: f64) {
+    for &i in rows {
+        for j in 0..N {
+            p[(i, j)] = 0.0;
+            p[(j, i)] = 0.0;
+        }
+        p[(i, i)] = var;
+    }
+}
+
+/// Keeps the covariance usable: symmetric, finite, every variance within its floor and limit
+/// (a variance beyond its limit is scaled back with its row and column, which keeps `P` positive
+/// semi-definite). Returns true when something had to be changed beyond symmetrisation.
+fn repair(p: &mut Mat15) -> bool {
+    let mut repaired = false;
+    if !all_finite(p.as_slice()) {
+        *p = Mat15::zeros();
+        for i in 0..N {
+            p[(i, i)] = SIGMA_MAX[i / 3].powi(2);
+        }
+        return true;
+    }
+    for i in 0..N {
+        let max = SIGMA_MAX[i / 3].powi(2);
+        let d = p[(i, i)];
+        if d > max {
+            let scale = (max / d).sqrt();
+            for j in 0..N {
+                p[(i, j)] *= scale;
+                p[(j, i)] *= scale;
+            }
+            repaired = true;
+        } else if d < VARIANCE_FLOOR {
+            p[(i, i)] = VARIANCE_FLOOR;
+            repaired = d < 0.0;
+        }
+    }
+    repaired
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::alignment::heading_from_magnetic_field;
+
+    /// The heading measurement's Jacobian against a numerical derivative of the innovation.
+    #[test]
+    fn heading_jacobian_matches_finite_differences() {
+        let dec = -8.05 * DEG;
+        let field_n = Vector3::new(30.4, -4.3, 39.6);
+        let truth = quaternion_from_euler(12.0 * DEG, -7.0 * DEG, 100.0 * DEG);
+        let m_b = truth.inverse() * field_n;
+        let innovation = |q: &UnitQuaternion<f64>| {
+            let mn = q * m_b;
+            wrap_pi(dec - mn.y.atan2(mn.x))
+        };
+        let mn = truth * m_b;
+        let horizontal = mn.x.hypot(mn.y);
+        let alpha = mn.y.atan2(mn.x);
+        let tan_incl = mn.z / horizontal;
+        let h = Vector3::new(-tan_incl * alpha.cos(), -tan_incl * alpha.sin(), 1.0);
+        let eps = 1e-6;
+        for axis in 0..3 {
+            let mut d = Vector3::zeros();
+            d[axis] = eps;
+            // Estimate = Exp(−δθ) truth, so that truth = Exp(δθ) estimate.
+            let est_plus = exp_rotation(&-d) * truth;
+            let est_minus = exp_rotation(&d) * truth;
+            let numeric = (innovation(&est_plus) - innovation(&est_minus)) / (2.0 * eps);
+            assert!(
+                (numeric - h[axis]).abs() < 1e-6,
+                "axis {axis}: {numeric} vs {}",
+                h[axis]
+            );
+        }
+        // And the innovation is Eq. 33 with the estimated tilt minus the estimated yaw.
+        let est = quaternion_from_euler(13.0 * DEG, -6.0 * DEG, 97.0 * DEG);
+        let e = crate::math::euler_from_quaternion(&est);
+        let eq33 = heading_from_magnetic_field(&m_b, e.x, e.y, dec);
+        assert!((wrap_pi(eq33 - e.z) - innovation(&est)).abs() < 1e-12);
+    }
+
+    /// The gravity and DVL Jacobians against numerical derivatives of their predictions.
+    #[test]
+    fn gravity_and_dvl_jacobians_match_finite_differences() {
+        let g = Vector3::new(0.0, 0.0, 9.80665);
+        let q = quaternion_from_euler(20.0 * DEG, 10.0 * DEG, -60.0 * DEG);
+        let v = Vector3::new(1.2, -0.4, 0.3);
+        let mount = mounting_rotation([3.0, -2.0, 45.0]);
+        let lever = Vector3::new(0.4, -0.1, 0.2);
+        let rate = Vector3::new(0.1, -0.2, 0.3);
+        let grav = |q: &UnitQuaternion<f64>| -(q.inverse() * g);
+        let dvl = |q: &UnitQuaternion<f64>, v: &Vector3<f64>, bg: &Vector3<f64>| {
+            mount.inverse() * (q.inverse() * v + (rate - bg).cross(&lever))
+        };
+        let rot = *q.to_rotation_matrix().matrix();
+        let h_grav = -(rot.transpose() * skew(&g));
+        let mt = mount.matrix().transpose();
+        let h_att = mt * rot.transpose() * skew(&v);
+        let h_vel = mt * rot.transpose();
+        let h_bg = mt * skew(&lever);
+        let eps = 1e-6;
+        for axis in 0..3 {
+            let mut d = Vector3::zeros();
+            d[axis] = eps;
+            let (qp, qm) = (exp_rotation(&d) * q, exp_rotation(&-d) * q);
+            let num = (grav(&qp) - grav(&qm)) / (2.0 * eps);
+            assert!((num - h_grav.column(axis)).norm() < 1e-6);
+            let z = Vector3::zeros();
+            let num = (dvl(&qp, &v, &z) - dvl(&qm, &v, &z)) / (2.0 * eps);
+            assert!((num - h_att.column(axis)).norm() < 1e-6);
+            let num = (dvl(&q, &(v + d), &z) - dvl(&q, &(v - d), &z)) / (2.0 * eps);
+            assert!((num - h_vel.column(axis)).norm() < 1e-6);
+            // The state is the estimate; the true bias is b̂ + δb.
+            let num = (dvl(&q, &v, &d) - dvl(&q, &v, &-d)) / (2.0 * eps);
+            assert!((num - h_bg.column(axis)).norm() < 1e-6);
+        }
+    }
+}

@@ -1,0 +1,162 @@
+//! Fixed rings of the newest samples (no allocation): the rest detector's window for the
+//! zero-angular-rate update, and the window of gravity innovations.
+
+use nalgebra::Vector3;
+
+/// Ring capacity (samples): 1.28 s at 100 Hz.
+pub const CAPACITY: usize = 128;
+
+/// The newest samples: body rate, specific force, and the attitude increment the step would
+/// have applied (kept for the catch-up when a hold ends).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Window {
+    rate: [Vector3<f64>; CAPACITY],
+    force: [Vector3<f64>; CAPACITY],
+    increment: [Vector3<f64>; CAPACITY],
+    head: usize,
+    len: usize,
+}
+
+impl Default for Window {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Statistics of the newest `n` samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WindowStats {
+    pub n: usize,
+    /// Mean of `|ω − b|²` (rad²/s²).
+    pub rate_energy: f64,
+    /// Mean of `ω − b` (rad/s).
+    pub rate_mean: Vector3<f64>,
+    /// Mean of `|f − mean f|²` ((m/s²)²).
+    pub force_energy: f64,
+}
+
+impl Window {
+    pub const fn new() -> Self {
+        Self {
+            rate: [Vector3::new(0.0, 0.0, 0.0); CAPACITY],
+            force: [Vector3::new(0.0, 0.0, 0.0); CAPACITY],
+            increment: [Vector3::new(0.0, 0.0, 0.0); CAPACITY],
+            head: 0,
+            len: 0,
+        }
+    }
+
+    pub fn clear(&mut self) {
+        self.len = 0;
+    }
+
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    pub fn push(&mut self, rate: Vector3<f64>, force: Vector3<f64>, increment: Vector3<f64>) {
+        self.rate[self.head] = rate;
+        self.force[self.head] = force;
+        self.increment[self.head] = increment;
+        self.head = (self.head + 1) % CAPACITY;
+        self.len = (self.len + 1).min(CAPACITY);
+    }
+
+    /// Ring index of the `k`-th newest sample (0 = newest).
+    fn index(&self, k: usize) -> usize {
+        (self.head + CAPACITY - 1 - k) % CAPACITY
+    }
+
+    /// Statistics of the newest `n` samples (fewer if fewer are held), with the gyro bias `bias`
+    /// removed. Two passes, so the large constant in the specific force (gravity) costs no
+    /// precision.
+    pub fn stats(&self, n: usize, bias: &Vector3<f64>) -> WindowStats {
+        let n = n.min(self.len).max(1);
+        let mut rate_sum = Vector3::zeros();
+        let mut rate_sq = 0.0;
+        let mut force_sum = Vector3::zeros();
+        for k in 0..n {
+            let i = self.index(k);
+            let w = self.rate[i] - bias;
+            rate_sum += w;
+            rate_sq += w.norm_squared();
+            force_sum += self.force[i];
+        }
+        let nf = n as f64;
+        let force_mean = force_sum / nf;
+        let mut force_sq = 0.0;
+        for k in 0..n {
+            force_sq += (self.force[self.index(k)] - force_mean).norm_squared();
+        }
+        WindowStats {
+            n,
+            rate_energy: rate_sq / nf,
+            rate_mean: rate_sum / nf,
+            force_energy: force_sq / nf,
+        }
+    }
+
+    /// The attitude increment of the `k`-th newest sample (0 = newest).
+    pub fn increment(&self, k: usize) -> Vector3<f64> {
+        self.increment[self.index(k)]
+    }
+}
+
+/// The newest vectors, for windowed means.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VectorRing {
+    buf: [Vector3<f64>; CAPACITY],
+    head: usize,
+    len: usize,
+}
+
+impl Default for VectorRing {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl VectorRing {
+    pub const fn new() -> Self {
+        Self {
+            buf: [Vector3::new(0.0, 0.0, 0.0); CAPACITY],
+            head: 0,
+            len: 0,
+        }
+    }
+
+    pub fn clear(&mut self) {
+        self.len = 0;
+    }
+
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    pub fn push(&mut self, v: Vector3<f64>) {
+        self.buf[self.head] = v;
+        self.head = (self.head + 1) % CAPACITY;
+        self.len = (self.len + 1).min(CAPACITY);
+    }
+
+    /// Mean of the newest `n` (fewer if fewer are held; zero when empty) and how many.
+    pub fn mean(&self, n: usize) -> (Vector3<f64>, usize) {
+        let n = n.min(self.len);
+        if n == 0 {
+            return (Vector3::zeros(), 0);
+        }
+        let mut sum = Vector3::zeros();
+        for k in 0..n {
+            sum += self.buf[(self.head + CAPACITY - 1 - k) % CAPACITY];
+        }
+        (sum / n as f64, n)
+    }
+}

@@ -1,0 +1,114 @@
+//! Steady-state steps allocate nothing on the heap: IMU steps (prediction, zero-rate, gravity
+//! and heading updates), every aid update, and the outputs, counted with a global allocator.
+
+use auv_estimator::synthetic::{
+    DepthModel, DvlModel, DvlSpec, Gaussian, GpsModel, GpsSpec, ImuModel, ImuSpec, Path,
+};
+use auv_estimator::{Config, Estimator};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+thread_local! {
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+}
+
+struct CountingAllocator;
+
+fn count() {
+    let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
+}
+
+// SAFETY: forwards to the system allocator; counting touches only a const thread-local.
+unsafe impl GlobalAlloc for CountingAllocator {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        count();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        count();
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        count();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
+
+fn allocations() -> u64 {
+    ALLOCATIONS.with(Cell::get)
+}
+
+/// A deterministic, allocation-free noise source (the test's own, so the count is the filter's).
+struct Lcg(u64);
+
+impl Gaussian for Lcg {
+    fn standard_normal(&mut self) -> f64 {
+        // Sum of 12 uniforms − 6: close enough to N(0, 1) for sensor noise.
+        let mut sum = 0.0;
+        for _ in 0..12 {
+            self.0 = self
+                .0
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            sum += (self.0 >> 11) as f64 / (1u64 << 53) as f64;
+        }
+        sum - 6.0
+    }
+}
+
+#[test]
+fn steady_state_steps_do_not_allocate() {
+    let spec = ImuSpec::default();
+    let mut config = Config {
+        declination_deg: spec.declination_rad().to_degrees(),
+        ..Config::default()
+    };
+    config.initial.position_ned_m = [0.0, 0.0, 3.0];
+    let mut filter = Estimator::new(config).unwrap();
+    let path = Path::new([0.0, 0.0, 3.0], [0.0, 0.0, 0.0])
+        .hold(12.0)
+        .line_to([30.0, 0.0, 3.0], 1.0, 2.0)
+        .turn(90.0, 3.0)
+        .hold(3.0);
+    let mut imu = ImuModel::new(spec);
+    let mut noise = Lcg(1);
+    let mut gps = GpsModel::new(GpsSpec::default(), &mut noise);
+    let dvl = DvlModel::new(DvlSpec::default());
+    let depth = DepthModel::default();
+    let steps = (path.duration_s() * 100.0) as u64;
+    let mut counted = 0;
+    for k in 0..=steps {
+        let m = path.motion(k as f64 * 0.01);
+        let stamp = k * 10_000_000;
+        let imu_sample = imu.sample(&m, stamp, 0.01, &mut noise);
+        let fix = gps.sample(&m, stamp, &mut noise);
+        let dvl_sample = dvl.sample(&m, 5.0, stamp, &mut noise);
+        let depth_sample = depth.sample(&m, stamp, &mut noise);
+        let before = allocations();
+        filter.process_imu(&imu_sample).unwrap();
+        if k % 20 == 0 {
+            filter.update_gps(&fix);
+        }
+        if k % 20 == 10 {
+            filter.update_dvl(&dvl_sample);
+        }
+        if k % 5 == 0 {
+            filter.update_depth(&depth_sample);
+        }
+        let out = filter.output();
+        let ahead = filter.propagate_to(stamp + 20_000_000);
+        std::hint::black_box((out, ahead));
+        let spent = allocations() - before;
+        if k > 1100 {
+            assert_eq!(spent, 0, "step {k} allocated {spent} times");
+            counted += 1;
+        }
+    }
+    assert!(counted > 3000);
+}
