@@ -25,7 +25,7 @@ pub enum ControlMode {
 
 /// What control asks of the actuators, each `nav/state`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
-#[type_name("auv::Setpoint@1")]
+#[type_name("auv::Setpoint@2")]
 #[repr(C)]
 pub struct Setpoint {
     pub header: Header,
@@ -42,6 +42,25 @@ pub struct Setpoint {
     pub mode: ControlMode,
     /// Index of the waypoint being tracked (mission mode).
     pub waypoint_index: u32,
+    /// Waypoints reached so far, and in the loaded mission.
+    pub waypoints_reached: u32,
+    pub waypoints_total: u32,
+    /// Bits of [`setpoint_flags`].
+    pub flags: u32,
+    /// The loaded mission's id (0: none).
+    pub mission_id: u32,
+}
+
+/// Bits of [`Setpoint::flags`].
+pub mod setpoint_flags {
+    /// The loaded mission is complete.
+    pub const MISSION_COMPLETE: u32 = 1 << 0;
+    /// Navigation is stale or invalid: control is surfacing.
+    pub const NAV_FAULT: u32 = 1 << 1;
+    /// An abort is latched.
+    pub const ABORT_LATCHED: u32 = 1 << 2;
+    /// An obstacle is affecting the heading.
+    pub const AVOIDING: u32 = 1 << 3;
 }
 
 /// Mass-shifter controller kind.
@@ -81,7 +100,7 @@ pub struct MassShifterState {
 
 /// Rudder and thruster feedback, each setpoint.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
-#[type_name("auv::ActuatorState@1")]
+#[type_name("auv::ActuatorState@2")]
 #[repr(C)]
 pub struct ActuatorState {
     pub header: Header,
@@ -99,4 +118,7 @@ pub struct ActuatorState {
     pub setpoint_timed_out: bool,
     #[serde(skip)]
     pub reserved: [u8; 7],
+    /// End-to-end latency of the command just written: write time − the `origin_ns` of the
+    /// setpoint (the IMU sample behind it) (ns).
+    pub e2e_latency_ns: u64,
 }

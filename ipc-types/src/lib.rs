@@ -24,7 +24,9 @@ pub mod system;
 pub mod text;
 pub mod topics;
 
-pub use control::{ActuatorState, ControlMode, MassController, MassShifterState, Setpoint};
+pub use control::{
+    ActuatorState, ControlMode, MassController, MassShifterState, Setpoint, setpoint_flags,
+};
 pub use header::{Header, source, status};
 pub use iceoryx2::prelude::ZeroCopySend;
 pub use mission::{MissionItem, MissionItemKind, MissionPlan};

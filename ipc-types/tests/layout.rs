@@ -43,9 +43,9 @@ fn every_message_layout_is_pinned() {
     check::<DepthSample>(64, "DepthSample");
     check::<SonarContacts>(1080, "SonarContacts");
     check::<NavState>(376, "NavState");
-    check::<Setpoint>(96, "Setpoint");
+    check::<Setpoint>(112, "Setpoint");
     check::<MassShifterState>(80, "MassShifterState");
-    check::<ActuatorState>(88, "ActuatorState");
+    check::<ActuatorState>(96, "ActuatorState");
     check::<Health>(432, "Health");
     check::<Command>(112, "Command");
     check::<Abort>(176, "Abort");

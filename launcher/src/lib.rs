@@ -2,7 +2,11 @@
 //! read a running stack (`status`, `echo`, `topics`).
 
 pub mod config;
+pub mod metrics;
+pub mod mission;
+pub mod plots;
 pub mod process;
 pub mod restart;
+pub mod run;
 pub mod supervisor;
 pub mod tools;

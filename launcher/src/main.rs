@@ -6,6 +6,7 @@ use auv_launcher::supervisor::{Supervisor, UpOptions};
 use auv_launcher::tools;
 use auv_runtime::{DEFAULT_DOMAIN, Domain};
 use clap::{Parser, Subcommand};
+use std::io::Write;
 use std::path::PathBuf;
 
 #[derive(Debug, Parser)]
@@ -27,6 +28,30 @@ enum Commands {
         /// Stop by itself after this many seconds.
         #[arg(long)]
         run_for_s: Option<f64>,
+    },
+    /// Fly a mission: bring the simulated (or real) stack up, send the mission, watch it, bring
+    /// the stack down, write the run folder. Exits 0 when the mission completed.
+    Run {
+        /// The stack config.
+        #[arg(long, default_value = "configs/sim.toml")]
+        config: PathBuf,
+        /// The mission.
+        #[arg(long, default_value = "missions/default.toml")]
+        mission: PathBuf,
+        #[arg(long, default_value = DEFAULT_DOMAIN)]
+        domain: String,
+        /// Also write the summary (JSON) here.
+        #[arg(long)]
+        summary: Option<PathBuf>,
+        /// Run folders go under this directory.
+        #[arg(long, default_value = "runs")]
+        runs_dir: PathBuf,
+        /// How long to wait for every service to be ready (s).
+        #[arg(long, default_value_t = 90.0)]
+        ready_timeout_s: f64,
+        /// No live status line.
+        #[arg(long)]
+        quiet: bool,
     },
     /// Show the services of a running stack.
     Status {
@@ -94,6 +119,35 @@ fn main() -> anyhow::Result<()> {
             }
             if summary.abort_latched {
                 anyhow::bail!("the stack aborted: failed services {:?}", summary.failed);
+            }
+        }
+        Commands::Run {
+            config,
+            mission,
+            domain,
+            summary,
+            runs_dir,
+            ready_timeout_s,
+            quiet,
+        } => {
+            let domain = Domain::new(&domain)?;
+            let config = StackConfig::load(&config)?;
+            let options = auv_launcher::run::RunOptions {
+                mission,
+                summary,
+                runs_dir,
+                ready_timeout_s,
+                live: !quiet,
+            };
+            let summary = auv_launcher::run::run(config, domain, &options)?;
+            serde_json::to_writer_pretty(&mut stdout, &summary)?;
+            writeln!(stdout)?;
+            eprintln!("run folder: {}", summary.run_dir.display());
+            if !summary.completed {
+                anyhow::bail!(
+                    "mission not completed: {}",
+                    summary.abort_reason.as_deref().unwrap_or("unknown")
+                );
             }
         }
         Commands::Status { domain, json } => {

@@ -100,6 +100,8 @@ pub struct Supervisor {
     abort: Publisher<Abort>,
     abort_latched: bool,
     shutdown: Shutdown,
+    next_status_ns: u64,
+    announced: bool,
     // Declared last: dropped after the ports.
     _bus: Bus,
 }
@@ -169,6 +171,8 @@ impl Supervisor {
             abort,
             abort_latched: false,
             shutdown,
+            next_status_ns: 0,
+            announced: false,
             _bus: bus,
         })
     }
@@ -176,41 +180,100 @@ impl Supervisor {
     /// Runs the stack until SIGTERM/SIGINT (or `run_for_ns`), then stops it.
     pub fn run(mut self, options: &UpOptions) -> anyhow::Result<UpSummary> {
         let started = monotonic_ns();
-        let mut next_status_ns = 0;
+        loop {
+            if self.shutdown.requested() {
+                info!("stop requested");
+                break;
+            }
+            if options
+                .run_for_ns
+                .is_some_and(|d| monotonic_ns() - started >= d)
+            {
+                info!("run time over");
+                break;
+            }
+            self.poll()?;
+        }
+        Ok(self.stop())
+    }
+
+    fn announce(&self) {
         info!(
             domain = %self.domain,
             services = self.services.len(),
             config = %self.config.file.display(),
             "starting the stack"
         );
-        loop {
-            let now = monotonic_ns();
-            if self.shutdown.requested() {
-                info!("stop requested");
-                break;
-            }
-            if options.run_for_ns.is_some_and(|d| now - started >= d) {
-                info!("run time over");
-                break;
-            }
-            self.start_due(now);
-            self.wait(TICK_NS)?;
-            let now = monotonic_ns();
-            self.take_health(now);
-            self.reap_exits(now);
-            self.catch_hangs(now);
-            if self.abort_latched
-                && let Err(e) = self.abort.update_connections()
-            {
-                warn!(error = %e, "cannot hand the latched abort to new subscribers");
-            }
-            if now >= next_status_ns {
-                self.publish_status(now);
-                next_status_ns = now + STATUS_PERIOD_NS;
-            }
+    }
+
+    /// One turn of supervision: start what is due, wait up to one tick for an exit, a health
+    /// report or a stop request, then take the reports, reap exits, catch hangs and publish the
+    /// status when due. `auv up` and `auv run` call it in a loop.
+    pub fn poll(&mut self) -> anyhow::Result<()> {
+        if !self.announced {
+            self.announced = true;
+            self.announce();
         }
+        let now = monotonic_ns();
+        self.start_due(now);
+        self.wait(TICK_NS)?;
+        let now = monotonic_ns();
+        self.take_health(now);
+        self.reap_exits(now);
+        self.catch_hangs(now);
+        if self.abort_latched
+            && let Err(e) = self.abort.update_connections()
+        {
+            warn!(error = %e, "cannot hand the latched abort to new subscribers");
+        }
+        if now >= self.next_status_ns {
+            self.publish_status(now);
+            self.next_status_ns = now + STATUS_PERIOD_NS;
+        }
+        Ok(())
+    }
+
+    /// True once SIGTERM or SIGINT arrived.
+    pub fn shutdown_requested(&self) -> bool {
+        self.shutdown.requested()
+    }
+
+    /// True when every service has reported ready (or degraded) in its current run.
+    pub fn all_ready(&self) -> bool {
+        self.services.iter().all(|s| s.ready_this_run)
+    }
+
+    /// The services that are `failed`.
+    pub fn failed(&self) -> Vec<String> {
+        self.services
+            .iter()
+            .filter(|s| s.state == SupervisedState::Failed)
+            .map(|s| s.name.clone())
+            .collect()
+    }
+
+    pub fn abort_latched(&self) -> bool {
+        self.abort_latched
+    }
+
+    /// The status rows, as `launcher/status` carries them.
+    pub fn rows(&self) -> Vec<ServiceRow> {
+        self.services.iter().map(Supervised::row).collect()
+    }
+
+    /// The launcher's bus node, for a caller that needs ports of its own (`auv run`).
+    pub fn bus(&self) -> &Bus {
+        &self._bus
+    }
+
+    pub fn domain(&self) -> &Domain {
+        &self.domain
+    }
+
+    /// Stops the stack in reverse dependency order and checks that nothing is left.
+    pub fn stop(mut self) -> UpSummary {
         self.stop_all();
-        Ok(self.finish())
+        self.finish()
     }
 
     fn start_due(&mut self, now: u64) {
@@ -541,6 +604,31 @@ fn child_argv(name: &str, service: &crate::config::ServiceConfig, domain: &Domai
     if let Some(deadline) = service.deadline_us {
         argv.extend(["--deadline-us".to_owned(), deadline.to_string()]);
     }
-    argv.extend(service.args.iter().cloned());
+    // `{domain}` in an argument becomes the domain's name, so one config serves every domain
+    // (the simulator's pty directory, say).
+    argv.extend(service.args.iter().map(|a| a.replace("{domain}", domain.name())));
     argv
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn child_arguments_carry_the_runtime_options_and_expand_the_domain() {
+        let config = crate::config::StackConfig::parse(
+            std::path::Path::new("t.toml"),
+            "[service.imu]\nbinary = \"auv-imu\"\npriority = 80\ncpu = 1\nmlockall = true\nperiod_us = 5000\nargs = [\"--port\", \"/tmp/auv-sim/{domain}/imu\"]\n",
+        )
+        .unwrap();
+        let domain = Domain::new("blue").unwrap();
+        let argv = child_argv("imu", config.service("imu").unwrap(), &domain);
+        assert_eq!(
+            argv,
+            [
+                "--name", "imu", "--domain", "blue", "--rt-priority", "80", "--cpu", "1",
+                "--mlockall", "--period-us", "5000", "--port", "/tmp/auv-sim/blue/imu"
+            ]
+        );
+    }
 }

@@ -5,7 +5,7 @@
 use crate::autopilot::{Command as AutopilotCommand, ControlOutput, ManualCommand, Mode, NavState};
 use crate::avoidance::SonarContact;
 use crate::mission::{Mission, MissionError, SpeedRef, VerticalRef, Waypoint};
-use ipc_types::{ControlMode, MissionItemKind, MissionPlan, NavMode, Setpoint};
+use ipc_types::{ControlMode, MissionItemKind, MissionPlan, NavMode, Setpoint, setpoint_flags};
 
 /// The library's mode for a bus mode.
 pub fn mode_from_bus(mode: ControlMode) -> Mode {
@@ -104,6 +104,19 @@ pub fn command_from_bus(command: &ipc_types::Command, nav: &NavState) -> Autopil
 
 /// The bus setpoint for an autopilot output.
 pub fn setpoint_to_bus(output: &ControlOutput) -> Setpoint {
+    let mut flags = 0;
+    if output.mission_complete {
+        flags |= setpoint_flags::MISSION_COMPLETE;
+    }
+    if output.nav_fault {
+        flags |= setpoint_flags::NAV_FAULT;
+    }
+    if output.abort_latched {
+        flags |= setpoint_flags::ABORT_LATCHED;
+    }
+    if output.obstacles_counted > 0 || output.vertical_avoidance_active {
+        flags |= setpoint_flags::AVOIDING;
+    }
     Setpoint {
         rudder_rad: output.rudder_rad,
         thrust_n: output.thrust_n,
@@ -113,6 +126,9 @@ pub fn setpoint_to_bus(output: &ControlOutput) -> Setpoint {
         speed_ref_mps: output.speed_ref_mps,
         mode: mode_to_bus(output.mode),
         waypoint_index: output.waypoint_index,
+        waypoints_reached: output.waypoints_reached,
+        waypoints_total: output.waypoints_total,
+        flags,
         ..Setpoint::default()
     }
 }

@@ -40,13 +40,16 @@ impl DeviceFaults {
         self.active[kind_index(kind)] = Some(Active { until_s, value });
     }
 
-    /// Ends the faults whose time is up.
-    pub fn expire(&mut self, now_s: f64) {
+    /// Ends the faults whose time is up; returns how many ended.
+    pub fn expire(&mut self, now_s: f64) -> usize {
+        let mut ended = 0;
         for slot in &mut self.active {
             if slot.is_some_and(|a| now_s >= a.until_s) {
                 *slot = None;
+                ended += 1;
             }
         }
+        ended
     }
 
     /// True while `kind` is active.
@@ -106,10 +109,9 @@ impl Faults {
             .apply(fault.kind, fault.duration_s, fault.value, now_s);
     }
 
-    pub fn expire(&mut self, now_s: f64) {
-        for device in &mut self.devices {
-            device.expire(now_s);
-        }
+    /// Ends the faults whose time is up; returns how many ended.
+    pub fn expire(&mut self, now_s: f64) -> usize {
+        self.devices.iter_mut().map(|d| d.expire(now_s)).sum()
     }
 }
 

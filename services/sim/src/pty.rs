@@ -187,5 +187,6 @@ mod tests {
         assert!(!pty.connected());
         drop(pty);
         assert!(!link.exists(), "the link goes with the pty");
+        let _ = std::fs::remove_dir(&dir);
     }
 }

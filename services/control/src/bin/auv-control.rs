@@ -196,6 +196,7 @@ fn main() -> anyhow::Result<()> {
         last_step_ns = now;
         let output = autopilot.step(&nav, &contacts[..n], &command, dt_s.min(0.2));
         let mut setpoint = setpoint_to_bus(&output);
+        setpoint.mission_id = mission_id.unwrap_or(0);
         setpoint.header = Header {
             stamp_ns: now,
             origin_ns: if nav_sample.header.origin_ns != 0 {

@@ -1,0 +1,214 @@
+//! Mission files (TOML) and their bus form.
+//!
+//! ```toml
+//! name = "square at depth"
+//! acceptance_radius_m = 2.0     # default for every waypoint
+//! speed_mps = 1.5               # default for every waypoint
+//! time_limit_s = 240            # `auv run` aborts the mission after this long
+//!
+//! [[waypoint]]
+//! north_m = 0.0
+//! east_m = 40.0
+//! depth_m = 2.0                 # or altitude_m = 3.0
+//! # speed_mps, segment_time_s (timed arrival), acceptance_radius_m override the defaults
+//! ```
+
+use ipc_types::{MissionItem, MissionItemKind, MissionPlan};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WaypointFile {
+    pub north_m: f64,
+    pub east_m: f64,
+    pub depth_m: Option<f64>,
+    pub altitude_m: Option<f64>,
+    pub speed_mps: Option<f64>,
+    pub segment_time_s: Option<f64>,
+    pub acceptance_radius_m: Option<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MissionFile {
+    #[serde(default)]
+    pub name: String,
+    #[serde(default = "default_acceptance")]
+    pub acceptance_radius_m: f64,
+    #[serde(default = "default_speed")]
+    pub speed_mps: f64,
+    #[serde(default = "default_time_limit")]
+    pub time_limit_s: f64,
+    /// Surface at the end (default) or stop where the last waypoint is.
+    #[serde(default = "default_true")]
+    pub surface_at_end: bool,
+    #[serde(rename = "waypoint", default)]
+    pub waypoints: Vec<WaypointFile>,
+}
+
+fn default_acceptance() -> f64 {
+    2.0
+}
+fn default_speed() -> f64 {
+    1.5
+}
+fn default_time_limit() -> f64 {
+    600.0
+}
+fn default_true() -> bool {
+    true
+}
+
+/// A mission that was read and checked.
+#[derive(Debug, Clone)]
+pub struct Mission {
+    pub file: PathBuf,
+    pub spec: MissionFile,
+    pub plan: MissionPlan,
+}
+
+fn error(file: &Path, what: String) -> anyhow::Error {
+    anyhow::anyhow!("{}: {what}", file.display())
+}
+
+impl Mission {
+    pub fn load(file: &Path) -> anyhow::Result<Self> {
+        let text =
+            std::fs::read_to_string(file).map_err(|e| error(file, format!("cannot read: {e}")))?;
+        Self::parse(file, &text)
+    }
+
+    pub fn parse(file: &Path, text: &str) -> anyhow::Result<Self> {
+        let spec: MissionFile = toml::from_str(text).map_err(|e| error(file, e.to_string()))?;
+        if spec.waypoints.is_empty() {
+            return Err(error(file, "no [[waypoint]]".into()));
+        }
+        let limit = MissionPlan::CAPACITY - usize::from(spec.surface_at_end);
+        if spec.waypoints.len() > limit {
+            return Err(error(
+                file,
+                format!("{} waypoints; at most {limit}", spec.waypoints.len()),
+            ));
+        }
+        let mut plan = MissionPlan {
+            // Different for every load, so control takes it as a new mission.
+            mission_id: (auv_runtime::monotonic_ns() / 1_000_000) as u32 | 1,
+            ..MissionPlan::default()
+        };
+        for (i, w) in spec.waypoints.iter().enumerate() {
+            let at = |field: &str, why: &str| {
+                error(file, format!("waypoint {}: field `{field}`: {why}", i + 1))
+            };
+            let (depth_m, altitude_m) = match (w.depth_m, w.altitude_m) {
+                (Some(_), Some(_)) => {
+                    return Err(at("depth_m", "give depth_m or altitude_m, not both"));
+                }
+                (None, None) => return Err(at("depth_m", "give depth_m or altitude_m")),
+                (Some(d), None) if !(0.0..=300.0).contains(&d) => {
+                    return Err(at("depth_m", "must be 0-300 m"));
+                }
+                (None, Some(a)) if !(0.5..=100.0).contains(&a) => {
+                    return Err(at("altitude_m", "must be 0.5-100 m"));
+                }
+                (d, a) => (d.unwrap_or(f64::NAN), a.unwrap_or(f64::NAN)),
+            };
+            let speed_mps = w.speed_mps.unwrap_or(spec.speed_mps);
+            if !(0.0..=2.6).contains(&speed_mps) {
+                return Err(at("speed_mps", "must be 0-2.6 m/s (5 kn)"));
+            }
+            let acceptance_radius_m = w.acceptance_radius_m.unwrap_or(spec.acceptance_radius_m);
+            if acceptance_radius_m.is_nan() || acceptance_radius_m <= 0.0 {
+                return Err(at("acceptance_radius_m", "must be positive"));
+            }
+            let segment_time_s = w.segment_time_s.unwrap_or(0.0);
+            if segment_time_s.is_nan() || segment_time_s < 0.0 {
+                return Err(at("segment_time_s", "must not be negative"));
+            }
+            if !w.north_m.is_finite() || !w.east_m.is_finite() {
+                return Err(at("north_m", "must be finite"));
+            }
+            plan.items[i] = MissionItem {
+                kind: MissionItemKind::Waypoint,
+                reserved: 0,
+                north_m: w.north_m,
+                east_m: w.east_m,
+                depth_m,
+                altitude_m,
+                speed_mps,
+                segment_time_s,
+                acceptance_radius_m,
+            };
+        }
+        let mut count = spec.waypoints.len();
+        if spec.surface_at_end {
+            plan.items[count] = MissionItem {
+                kind: MissionItemKind::Surface,
+                depth_m: 0.0,
+                altitude_m: f64::NAN,
+                ..MissionItem::default()
+            };
+            count += 1;
+        }
+        plan.count = count as u32;
+        Ok(Self {
+            file: file.to_owned(),
+            spec,
+            plan,
+        })
+    }
+
+    /// Waypoints (north, east) in order.
+    pub fn waypoints(&self) -> Vec<[f64; 2]> {
+        self.spec
+            .waypoints
+            .iter()
+            .map(|w| [w.north_m, w.east_m])
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_defaults_overrides_and_the_surface_item() {
+        let mission = Mission::parse(
+            Path::new("m.toml"),
+            "acceptance_radius_m = 3.0\n[[waypoint]]\nnorth_m = 10\neast_m = 0\ndepth_m = 2\n[[waypoint]]\nnorth_m = 10\neast_m = 10\naltitude_m = 3\nspeed_mps = 1.0\n",
+        )
+        .unwrap();
+        assert_eq!(mission.plan.count, 3);
+        assert_eq!(mission.plan.items[0].acceptance_radius_m, 3.0);
+        assert_eq!(mission.plan.items[0].speed_mps, 1.5);
+        assert!(mission.plan.items[1].depth_m.is_nan());
+        assert_eq!(mission.plan.items[1].altitude_m, 3.0);
+        assert_eq!(mission.plan.items[2].kind, MissionItemKind::Surface);
+    }
+
+    #[test]
+    fn errors_name_the_file_the_waypoint_and_the_field() {
+        for (text, expected) in [
+            (
+                "[[waypoint]]\nnorth_m = 1\neast_m = 1\n",
+                "m.toml: waypoint 1: field `depth_m`: give depth_m or altitude_m",
+            ),
+            (
+                "[[waypoint]]\nnorth_m = 1\neast_m = 1\ndepth_m = 2\nspeed_mps = 9\n",
+                "waypoint 1: field `speed_mps`",
+            ),
+            (
+                "[[waypoint]]\nnorth_m = 1\neast_m = 1\ndepth_m = -1\n",
+                "field `depth_m`: must be 0-300 m",
+            ),
+            ("name = \"x\"\n", "no [[waypoint]]"),
+            ("[[waypoint]]\nnorth = 1\n", "unknown field `north`"),
+        ] {
+            let message = Mission::parse(Path::new("m.toml"), text)
+                .unwrap_err()
+                .to_string();
+            assert!(message.contains(expected), "{text:?}: {message}");
+        }
+    }
+}
