@@ -3,6 +3,7 @@
 
 mod ipc;
 mod loops;
+mod parse;
 mod report;
 
 use clap::{Parser, Subcommand};
@@ -45,6 +46,19 @@ enum Commands {
         #[arg(long, value_delimiter = ',', default_value = "64,1024,65536")]
         sizes: Vec<usize>,
     },
+    /// Throughput (MB/s) and per-frame parse time of every wire decoder; run it from a
+    /// release build.
+    Parse {
+        /// Bytes of encoded frames pushed per pass, per decoder.
+        #[arg(long, default_value_t = 8_000_000)]
+        bytes: usize,
+        /// Throughput passes per decoder (the best and the median are printed).
+        #[arg(long, default_value_t = 7)]
+        passes: u32,
+        /// Frames timed one by one per decoder.
+        #[arg(long, default_value_t = 200_000)]
+        frames: u64,
+    },
     /// The other side of `ipc`.
     #[command(hide = true)]
     IpcPeer {
@@ -73,6 +87,11 @@ fn main() -> anyhow::Result<()> {
             fifo_priority,
         })?,
         Commands::Ipc { round_trips, sizes } => ipc::run(round_trips, &sizes)?,
+        Commands::Parse {
+            bytes,
+            passes,
+            frames,
+        } => return parse::run(bytes, passes, frames, cli.json.as_deref()),
         Commands::IpcPeer { case, size, owner } => {
             let case =
                 ipc::Case::from_name(&case).ok_or_else(|| anyhow::anyhow!("no case {case}"))?;

@@ -32,7 +32,8 @@ pub struct ImuSample {
 #[repr(C)]
 pub struct DvlSample {
     pub header: Header,
-    /// Vehicle velocity over the ground in body axes (m/s), lever-arm corrected.
+    /// Vehicle velocity over the ground in body axes (m/s), at the DVL: rotated by its mounting;
+    /// the lever-arm term (ω × r, which needs the body rate) is left to the estimator.
     pub velocity_body_mps: [f64; 3],
     /// Altitude above the seafloor (m), the mean of the valid beams' ranges, slant-corrected.
     pub altitude_m: f64,
@@ -74,7 +75,8 @@ pub struct GpsFix {
     pub longitude_deg: f64,
     /// Antenna altitude above mean sea level (m).
     pub altitude_m: f64,
-    /// Position relative to the navigation origin in NED (m), antenna lever arm removed.
+    /// Position of the antenna relative to the navigation origin in NED (m); the antenna's
+    /// lever arm (which needs the attitude) is left to the estimator.
     pub position_ned_m: [f64; 3],
     /// Velocity over ground in NED (m/s), from speed and course over ground (down is 0).
     pub velocity_ned_mps: [f64; 3],

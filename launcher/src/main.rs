@@ -74,8 +74,33 @@ enum Commands {
         #[arg(long)]
         timeout_s: Option<f64>,
     },
+    /// Send an operator command to a running stack.
+    Command {
+        #[command(subcommand)]
+        what: CommandWhat,
+        #[arg(long, global = true, default_value = DEFAULT_DOMAIN)]
+        domain: String,
+    },
     /// List the topics of the bus.
     Topics,
+}
+
+#[derive(Debug, Subcommand)]
+enum CommandWhat {
+    /// Change the control mode (idle, manual, heading-hold, depth-hold, mission, surface).
+    Mode {
+        mode: String,
+        /// Heading to hold (degrees, from north); default: the current heading.
+        #[arg(long)]
+        heading_deg: Option<f64>,
+        /// Depth to hold (m); default: the current depth.
+        #[arg(long)]
+        depth_m: Option<f64>,
+        #[arg(long, default_value_t = 0.0)]
+        speed_mps: f64,
+    },
+    /// Switch a navigation aid (gps, dvl, depth) on or off.
+    Aid { aid: String, state: String },
 }
 
 fn init_logging() {
@@ -169,6 +194,59 @@ fn main() -> anyhow::Result<()> {
             )?;
         }
         Commands::Topics => tools::list_topics(&mut stdout)?,
+        Commands::Command { what, domain } => {
+            let domain = Domain::new(&domain)?;
+            let mut command = ipc_types::Command {
+                header: ipc_types::Header::stamped(
+                    auv_runtime::monotonic_ns(),
+                    ipc_types::source::TOOL,
+                ),
+                issuer: ipc_types::Name32::new("auv command"),
+                heading_rad: f64::NAN,
+                depth_m: f64::NAN,
+                speed_mps: f64::NAN,
+                ..ipc_types::Command::default()
+            };
+            match what {
+                CommandWhat::Mode {
+                    mode,
+                    heading_deg,
+                    depth_m,
+                    speed_mps,
+                } => {
+                    use ipc_types::ControlMode as M;
+                    command.kind = ipc_types::CommandKind::SetMode;
+                    command.mode = match mode.as_str() {
+                        "idle" => M::Idle,
+                        "manual" => M::Manual,
+                        "heading-hold" => M::HeadingHold,
+                        "depth-hold" => M::DepthHold,
+                        "mission" => M::Mission,
+                        "surface" => M::Surface,
+                        other => anyhow::bail!(
+                            "no mode `{other}`: idle, manual, heading-hold, depth-hold, mission, surface"
+                        ),
+                    };
+                    command.heading_rad = heading_deg.map_or(f64::NAN, f64::to_radians);
+                    command.depth_m = depth_m.unwrap_or(f64::NAN);
+                    command.speed_mps = speed_mps;
+                }
+                CommandWhat::Aid { aid, state } => {
+                    command.arg = match aid.as_str() {
+                        "gps" => ipc_types::aid::GPS as u32,
+                        "dvl" => ipc_types::aid::DVL as u32,
+                        "depth" => ipc_types::aid::DEPTH as u32,
+                        other => anyhow::bail!("no aid `{other}`: gps, dvl, depth"),
+                    };
+                    command.kind = match state.as_str() {
+                        "on" => ipc_types::CommandKind::EnableAid,
+                        "off" => ipc_types::CommandKind::DisableAid,
+                        other => anyhow::bail!("`{other}`: on or off"),
+                    };
+                }
+            }
+            tools::send_command(&domain, command)?;
+        }
     }
     Ok(())
 }

@@ -98,12 +98,56 @@ pub fn run(config: StackConfig, domain: Domain, options: &RunOptions) -> anyhow:
     let mut supervisor = Supervisor::new(config, domain)?;
 
     let bus = supervisor.bus();
-    let mut plans = bus.publisher(MISSION_PLAN)?;
-    let mut commands = bus.publisher(COMMAND)?;
-    let setpoints = bus.subscriber(SETPOINT)?;
-    let navs = bus.subscriber(NAV_STATE)?;
-    let truths = bus.subscriber(SIM_TRUTH)?;
-    let actuators = bus.subscriber(ACTUATORS)?;
+    let ports = Ports {
+        plans: bus.publisher(MISSION_PLAN)?,
+        commands: bus.publisher(COMMAND)?,
+        setpoints: bus.subscriber(SETPOINT)?,
+        navs: bus.subscriber(NAV_STATE)?,
+        truths: bus.subscriber(SIM_TRUTH)?,
+        actuators: bus.subscriber(ACTUATORS)?,
+    };
+    let result = fly(&mut supervisor, ports, &mission, options);
+    let (outcome, duration_s, metrics, track, reached, total) = match result {
+        Ok(flown) => flown,
+        Err(e) => {
+            supervisor.stop();
+            return Err(e);
+        }
+    };
+    finish(
+        supervisor, &mission, &run_dir, options, outcome, duration_s, &metrics, &track, reached,
+        total,
+    )
+}
+
+/// The bus ports `auv run` uses; dropped before the stack is stopped, so the launcher's check
+/// that the domain's shared memory is gone is not fooled by its own ports.
+struct Ports {
+    plans: auv_runtime::Publisher<ipc_types::MissionPlan>,
+    commands: auv_runtime::Publisher<Command>,
+    setpoints: auv_runtime::Subscriber<ipc_types::Setpoint>,
+    navs: auv_runtime::Subscriber<ipc_types::NavState>,
+    truths: auv_runtime::Subscriber<SimTruth>,
+    actuators: auv_runtime::Subscriber<ipc_types::ActuatorState>,
+}
+
+type Flown = (Outcome, f64, MissionMetrics, Vec<TrackPoint>, u32, u32);
+
+fn fly(
+    supervisor: &mut Supervisor,
+    ports: Ports,
+    mission: &Mission,
+    options: &RunOptions,
+) -> anyhow::Result<Flown> {
+    let Ports {
+        mut plans,
+        mut commands,
+        setpoints,
+        navs,
+        truths,
+        actuators,
+    } = ports;
+    let no_metrics = || MissionMetrics::new(vec![]);
 
     // 1. Up: every service ready.
     let up_since = monotonic_ns();
@@ -112,33 +156,18 @@ pub fn run(config: StackConfig, domain: Domain, options: &RunOptions) -> anyhow:
         supervisor.poll()?;
         let now = monotonic_ns();
         if supervisor.shutdown_requested() {
-            return finish(
-                supervisor,
-                &mission,
-                &run_dir,
-                options,
+            return Ok((
                 Outcome::aborted("interrupted before the stack was ready"),
                 0.0,
-                &MissionMetrics::new(vec![]),
-                &[],
+                no_metrics(),
+                vec![],
                 0,
                 0,
-            );
+            ));
         }
         if supervisor.abort_latched() || !supervisor.failed().is_empty() {
             let reason = format!("services failed while starting: {:?}", supervisor.failed());
-            return finish(
-                supervisor,
-                &mission,
-                &run_dir,
-                options,
-                Outcome::aborted(&reason),
-                0.0,
-                &MissionMetrics::new(vec![]),
-                &[],
-                0,
-                0,
-            );
+            return Ok((Outcome::aborted(&reason), 0.0, no_metrics(), vec![], 0, 0));
         }
         if now - up_since > (options.ready_timeout_s * 1e9) as u64 {
             let waiting: Vec<String> = supervisor
@@ -157,18 +186,7 @@ pub fn run(config: StackConfig, domain: Domain, options: &RunOptions) -> anyhow:
                 options.ready_timeout_s,
                 waiting.join(", ")
             );
-            return finish(
-                supervisor,
-                &mission,
-                &run_dir,
-                options,
-                Outcome::aborted(&reason),
-                0.0,
-                &MissionMetrics::new(vec![]),
-                &[],
-                0,
-                0,
-            );
+            return Ok((Outcome::aborted(&reason), 0.0, no_metrics(), vec![], 0, 0));
         }
         if options.live && now - last_line > S {
             last_line = now;
@@ -309,15 +327,12 @@ pub fn run(config: StackConfig, domain: Domain, options: &RunOptions) -> anyhow:
                 elapsed_s,
                 last_setpoint.as_ref(),
                 last_truth.as_ref(),
-                &supervisor,
+                supervisor,
             );
         }
     };
     let duration_s = (monotonic_ns() - mission_start) as f64 / 1e9;
-    finish(
-        supervisor, &mission, &run_dir, options, outcome, duration_s, &metrics, &track, reached,
-        total,
-    )
+    Ok((outcome, duration_s, metrics, track, reached, total))
 }
 
 struct Outcome {

@@ -606,7 +606,12 @@ fn child_argv(name: &str, service: &crate::config::ServiceConfig, domain: &Domai
     }
     // `{domain}` in an argument becomes the domain's name, so one config serves every domain
     // (the simulator's pty directory, say).
-    argv.extend(service.args.iter().map(|a| a.replace("{domain}", domain.name())));
+    argv.extend(
+        service
+            .args
+            .iter()
+            .map(|a| a.replace("{domain}", domain.name())),
+    );
     argv
 }
 
@@ -626,8 +631,19 @@ mod tests {
         assert_eq!(
             argv,
             [
-                "--name", "imu", "--domain", "blue", "--rt-priority", "80", "--cpu", "1",
-                "--mlockall", "--period-us", "5000", "--port", "/tmp/auv-sim/blue/imu"
+                "--name",
+                "imu",
+                "--domain",
+                "blue",
+                "--rt-priority",
+                "80",
+                "--cpu",
+                "1",
+                "--mlockall",
+                "--period-us",
+                "5000",
+                "--port",
+                "/tmp/auv-sim/blue/imu"
             ]
         );
     }

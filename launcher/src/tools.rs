@@ -200,3 +200,25 @@ pub fn list_topics(out: &mut impl Write) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+/// A mode change for `auv command mode`.
+#[derive(Debug, Clone, Copy)]
+pub struct ModeCommand {
+    pub mode: ipc_types::ControlMode,
+    pub heading_rad: f64,
+    pub depth_m: f64,
+    pub speed_mps: f64,
+}
+
+/// Sends one command on the `command` topic of `domain` (repeated for half a second so a
+/// subscriber that is just connecting gets it; control acts on the latest).
+pub fn send_command(domain: &Domain, command: ipc_types::Command) -> anyhow::Result<()> {
+    let bus = Bus::open(domain, "auv-command")?;
+    let mut publisher = bus.publisher(ipc_types::topics::COMMAND)?;
+    let end = monotonic_ns() + 500 * MS;
+    while monotonic_ns() < end {
+        publisher.publish(&command)?;
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    Ok(())
+}

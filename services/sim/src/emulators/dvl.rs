@@ -77,6 +77,11 @@ pub enum VelocitySign {
 pub struct DvlConfig {
     pub protocol: DvlProtocol,
     pub coordinates: Pd0Coordinates,
+    /// PD0 ship coordinates levelled with the vehicle's roll and pitch (RDI's "tilts used").
+    /// Off by default: the velocities stay in the vehicle's axes, which is what the DVL driver
+    /// (which has no attitude) and the estimator's body-velocity update expect. The encoder's
+    /// `EX` byte says "tilts used" either way (a limit of `auv-wire`'s encoder).
+    pub levelled: bool,
     pub velocity_sign: VelocitySign,
     /// The sensor model; `spec.rate_hz` is the report rate.
     pub spec: DvlSpec,
@@ -87,6 +92,7 @@ impl Default for DvlConfig {
         Self {
             protocol: DvlProtocol::Pd0,
             coordinates: Pd0Coordinates::Ship,
+            levelled: false,
             velocity_sign: VelocitySign::Bottom,
             spec: DvlSpec::default(),
         }
@@ -128,9 +134,13 @@ impl DvlEmulator {
             let euler = cx.truth.euler_rad;
             let ned = body_to_ned(euler) * Vector3::from(reading.velocity_body_mps);
             let (a, b, c) = match self.config.coordinates {
-                Pd0Coordinates::Ship => {
+                Pd0Coordinates::Ship if self.config.levelled => {
                     let level = Rotation3::from_euler_angles(0.0, 0.0, euler[2]).inverse() * ned;
                     (level.y, level.x, -level.z)
+                }
+                Pd0Coordinates::Ship => {
+                    let body = reading.velocity_body_mps;
+                    (body[1], body[0], -body[2])
                 }
                 Pd0Coordinates::Earth => (ned.y, ned.x, -ned.z),
             };

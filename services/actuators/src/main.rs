@@ -1,0 +1,274 @@
+//! `auv-actuators`: the rudder (Dynamixel RX-28, protocol 1.0) and thruster (auvbus) links.
+//! Wakes on every `control/setpoint`; when the setpoint is older than its time-out it commands
+//! thrust 0 and rudder 0 by itself. Publishes `actuator/state` with the end-to-end latency of
+//! each command (written − the setpoint's `origin_ns`), also recorded in its loop statistics.
+
+use anyhow::Context;
+use auv_actuators::{RudderLinkage, ThrustLimits};
+use auv_runtime::{CommonArgs, Input, Service, monotonic_ns};
+use auv_sensors::serial::{PortSettings, ReadOutcome, SerialLink};
+use auv_wire::auvbus::{self, AuvbusDecoder, Message, ThrusterCommand};
+use auv_wire::dynamixel::{self, Instruction, InstructionPacket, Params, StatusDecoder};
+use auv_wire::{Decoded, Decoder, DecoderExt};
+use clap::Parser;
+use ipc_types::topics::{ACTUATORS, SETPOINT};
+use ipc_types::{ActuatorState, Header, ServiceState, source, status};
+use serde::Deserialize;
+use std::path::PathBuf;
+use tracing::{info, warn};
+
+#[derive(Debug, Parser)]
+#[command(version, about = "Rudder and thruster links of the AUV")]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+    #[arg(long)]
+    rudder_port: Option<String>,
+    #[arg(long)]
+    thruster_port: Option<String>,
+    #[arg(long, default_value = "configs/actuators.toml")]
+    config: PathBuf,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct Config {
+    rudder_port: PortSettings,
+    thruster_port: PortSettings,
+    /// The servo's id on its bus.
+    rudder_id: u8,
+    rudder: RudderLinkage,
+    thrust: ThrustLimits,
+    /// A setpoint older than this is stale: thrust 0, rudder 0 (ms).
+    setpoint_timeout_ms: u64,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            rudder_port: PortSettings::with_baud(57_600),
+            thruster_port: PortSettings::default(),
+            rudder_id: 1,
+            rudder: RudderLinkage::default(),
+            thrust: ThrustLimits::default(),
+            setpoint_timeout_ms: 200,
+        }
+    }
+}
+
+fn load(args: &Args) -> anyhow::Result<Config> {
+    let mut config: Config = match std::fs::read_to_string(&args.config) {
+        Ok(text) => toml::from_str(&text).with_context(|| format!("{}", args.config.display()))?,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Config::default(),
+        Err(e) => return Err(e).with_context(|| format!("cannot read {}", args.config.display())),
+    };
+    if let Some(p) = &args.rudder_port {
+        config.rudder_port.path = p.clone();
+    }
+    if let Some(p) = &args.thruster_port {
+        config.thruster_port.path = p.clone();
+    }
+    for (section, port) in [
+        ("rudder_port", &config.rudder_port),
+        ("thruster_port", &config.thruster_port),
+    ] {
+        if port.path.is_empty() {
+            anyhow::bail!(
+                "{}: section [{section}], field `path`: no serial port (use --{})",
+                args.config.display(),
+                section.replace('_', "-")
+            );
+        }
+    }
+    Ok(config)
+}
+
+fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    let mut service = Service::start("auv-actuators", &args.common)?;
+    let config = match load(&args) {
+        Ok(config) => config,
+        Err(e) => {
+            service.fail(&format!("{e:#}"));
+            return Err(e);
+        }
+    };
+    let bus = service.bus();
+    let setpoints = bus.subscriber(SETPOINT)?;
+    let mut states = bus.publisher(ACTUATORS)?;
+    let timed_out = service.counter("setpoint_stale");
+    let rejected = service.counter("rejected");
+    let rudder_lost = service.counter("rudder_lost");
+    let thruster_lost = service.counter("thruster_lost");
+
+    let mut rudder = SerialLink::new(config.rudder_port.clone());
+    let mut thruster = SerialLink::new(config.thruster_port.clone());
+    let mut rudder_decoder = StatusDecoder::new();
+    let mut thruster_decoder = AuvbusDecoder::new();
+    let mut buffer = [0u8; 512];
+    let mut out = Vec::with_capacity(64);
+    let mut measured_rudder_rad = f64::NAN;
+    let mut measured_thrust_n = f64::NAN;
+    let mut rpm = f64::NAN;
+    let mut seq: u16 = 0;
+    let mut was_stale = false;
+    let id = config.rudder_id;
+
+    let deadline_ns = config.setpoint_timeout_ms * 1_000_000;
+    service.run_triggered(&setpoints, deadline_ns, |cycle, input| {
+        let now = cycle.now_ns;
+        let (rudder_cmd, thrust_cmd, origin_ns, stale) = match input {
+            Input::Sample(s) if now.saturating_sub(s.header.stamp_ns) <= deadline_ns => (
+                config
+                    .rudder
+                    .limit_rad
+                    .min(s.rudder_rad.abs())
+                    .copysign(s.rudder_rad),
+                config.thrust.clamp(s.thrust_n),
+                s.header.origin_ns,
+                false,
+            ),
+            _ => (0.0, 0.0, 0, true),
+        };
+        if stale != was_stale {
+            if stale {
+                cycle.status.count(timed_out);
+                warn!("setpoint stale: thrust 0, rudder 0");
+            } else {
+                info!("setpoint back");
+            }
+            was_stale = stale;
+        }
+        // Links: (re)open, take what the devices said.
+        if !rudder.is_open() && rudder.try_open(now) {
+            if rudder.opens > 1 {
+                cycle.status.count(rudder_lost);
+            }
+            rudder_decoder.reset();
+            out.clear();
+            let torque = Params::new(&[1]).unwrap_or_default();
+            let _ = dynamixel::encode_instruction(
+                &mut out,
+                &InstructionPacket {
+                    id,
+                    instruction: Instruction::Write {
+                        address: dynamixel::TORQUE_ENABLE,
+                        data: torque,
+                    },
+                },
+            );
+            rudder.write(&out, now);
+        }
+        if !thruster.is_open() && thruster.try_open(now) {
+            if thruster.opens > 1 {
+                cycle.status.count(thruster_lost);
+            }
+            thruster_decoder.reset();
+        }
+        while let ReadOutcome::Data(n) = rudder.read(&mut buffer, now) {
+            for &byte in &buffer[..n] {
+                let mut take = |d: Decoded<dynamixel::StatusPacket>| match d {
+                    Decoded::Frame(p) if p.id == id => {
+                        if let Some(position) = p.u16_at(0)
+                            && p.params.as_slice().len() == 2
+                        {
+                            measured_rudder_rad = config.rudder.rudder_rad(position);
+                        }
+                    }
+                    Decoded::Frame(_) => {}
+                    Decoded::Rejected(_) => cycle.status.count(rejected),
+                };
+                if let Some(d) = rudder_decoder.push(byte) {
+                    take(d);
+                }
+                while let Some(d) = rudder_decoder.poll() {
+                    take(d);
+                }
+            }
+            if n < buffer.len() {
+                break;
+            }
+        }
+        while let ReadOutcome::Data(n) = thruster.read(&mut buffer, now) {
+            for &byte in &buffer[..n] {
+                let mut take = |d: Decoded<Message>| match d {
+                    Decoded::Frame(Message::ThrusterStatus(s)) => {
+                        measured_thrust_n = s.thrust_n as f64;
+                        rpm = s.rpm as f64;
+                    }
+                    Decoded::Frame(_) => {}
+                    Decoded::Rejected(_) => cycle.status.count(rejected),
+                };
+                if let Some(d) = thruster_decoder.push(byte) {
+                    take(d);
+                }
+                while let Some(d) = thruster_decoder.poll() {
+                    take(d);
+                }
+            }
+            if n < buffer.len() {
+                break;
+            }
+        }
+        // Commands: rudder goal, then a read of the present position; thrust.
+        out.clear();
+        dynamixel::encode_goal_position(&mut out, id, config.rudder.goal_position(rudder_cmd));
+        let _ = dynamixel::encode_instruction(
+            &mut out,
+            &InstructionPacket {
+                id,
+                instruction: Instruction::Read {
+                    address: dynamixel::PRESENT_POSITION,
+                    length: 2,
+                },
+            },
+        );
+        rudder.write(&out, now);
+        seq = seq.wrapping_add(1);
+        out.clear();
+        auvbus::encode(
+            &mut out,
+            &Message::ThrusterCommand(ThrusterCommand {
+                thrust_n: thrust_cmd as f32,
+                seq,
+            }),
+        );
+        thruster.write(&out, now);
+        let written = monotonic_ns();
+        let e2e_latency_ns = if origin_ns > 0 {
+            written.saturating_sub(origin_ns)
+        } else {
+            0
+        };
+
+        let links_up = rudder.is_open() && thruster.is_open();
+        cycle.status.set_state(match (links_up, stale) {
+            (true, false) => ServiceState::Ready,
+            (true, true) if cycle.status.state() == ServiceState::Starting => ServiceState::Ready,
+            _ => ServiceState::Degraded,
+        });
+        let state = ActuatorState {
+            header: Header {
+                stamp_ns: written,
+                origin_ns: if origin_ns > 0 { origin_ns } else { written },
+                source: source::ACTUATORS,
+                status: if links_up {
+                    status::VALID
+                } else {
+                    status::DEGRADED
+                },
+                ..Header::default()
+            },
+            rudder_rad: measured_rudder_rad,
+            rudder_cmd_rad: rudder_cmd,
+            thrust_n: measured_thrust_n,
+            thrust_cmd_n: thrust_cmd,
+            propeller_rpm: rpm,
+            setpoint_timed_out: stale,
+            reserved: [0; 7],
+            e2e_latency_ns,
+        };
+        let _ = states.publish(&state);
+    })?;
+    Ok(())
+}

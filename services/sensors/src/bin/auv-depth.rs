@@ -1,0 +1,13 @@
+//! `auv-depth`: the depth driver (Keller bus pressure transmitter). See docs/drivers.md.
+
+use auv_sensors::app::{self, DriverArgs};
+use auv_sensors::depth::DepthDriver;
+
+fn main() -> anyhow::Result<()> {
+    let args = DriverArgs::parse_for(
+        "auv-depth",
+        "depth driver: Keller bus pressure transmitter on a serial port, samples on the bus",
+    );
+    app::main::<DepthDriver>(args)?;
+    Ok(())
+}

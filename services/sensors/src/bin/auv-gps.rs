@@ -1,0 +1,13 @@
+//! `auv-gps`: the GPS driver (NMEA 0183 GGA/RMC/VTG). See docs/drivers.md.
+
+use auv_sensors::app::{self, DriverArgs};
+use auv_sensors::gps::GpsDriver;
+
+fn main() -> anyhow::Result<()> {
+    let args = DriverArgs::parse_for(
+        "auv-gps",
+        "GPS driver: NMEA 0183 GGA/RMC/VTG on a serial port, samples on the bus",
+    );
+    app::main::<GpsDriver>(args)?;
+    Ok(())
+}

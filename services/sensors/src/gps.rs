@@ -1,0 +1,435 @@
+//! `auv-gps`: a GNSS receiver speaking NMEA 0183: GGA (position, fix quality, satellites,
+//! HDOP, altitude), RMC and VTG (speed and course over ground), from any talker (GP, GN, GL,
+//! GA, GB, …).
+//!
+//! One `GpsFix` is published per GGA, with the velocity of the latest RMC or VTG (at most
+//! `velocity_max_age_ms` old; a receiver sends them in the same epoch, before or after the
+//! GGA). The velocity is north = s·cos(course), east = s·sin(course), down 0. The NED position
+//! is relative to the configured origin through `ipc_types::geo::Origin`, the convention the
+//! simulator and the ground link share. The antenna lever arm (`lever_arm_m`) is not removed:
+//! that needs the attitude, which the estimator has.
+
+use crate::app::Driver;
+use crate::config::{FieldError, Validate, check_all, check_range};
+use crate::driver::{Device, DeviceIo, FrameOutcome, HealthLimits};
+use crate::geometry::{fingerprint, norm};
+use crate::serial::PortSettings;
+use auv_wire::Reject;
+use auv_wire::nmea::{self, Gga, NmeaDecoder, Sentence};
+use ipc_types::geo::Origin;
+use ipc_types::{GpsFix, GpsFixQuality, Header, Topic, source, status};
+use serde::Deserialize;
+
+const MS: u64 = 1_000_000;
+
+/// The `[gps]` section.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GpsConfig {
+    #[serde(deserialize_with = "patched_serial")]
+    pub serial: PortSettings,
+    #[serde(deserialize_with = "patched_health")]
+    pub health: HealthLimits,
+    /// The navigation origin, NED (0, 0, 0): WGS-84 latitude and longitude (degrees) and
+    /// height above mean sea level (m).
+    pub origin_latitude_deg: f64,
+    pub origin_longitude_deg: f64,
+    pub origin_altitude_m: f64,
+    /// The antenna's position in the body frame (m). Not applied here (see the module docs).
+    pub lever_arm_m: [f64; 3],
+    /// The velocity used with a GGA is at most this old (ms).
+    pub velocity_max_age_ms: u64,
+    /// A speed over ground above this is rejected as out of range (m/s).
+    pub max_speed_mps: f64,
+    /// A position farther than this from the origin is rejected as out of range (m): a
+    /// glitch, or an origin set for another area.
+    pub max_distance_from_origin_m: f64,
+}
+
+crate::config::patched_tables!(GpsConfig);
+
+impl Default for GpsConfig {
+    fn default() -> Self {
+        Self {
+            serial: PortSettings::with_baud(9600),
+            health: HealthLimits::with(2000, 10),
+            origin_latitude_deg: 35.1,
+            origin_longitude_deg: 129.1,
+            origin_altitude_m: 0.0,
+            lever_arm_m: [0.25, 0.0, -0.14],
+            velocity_max_age_ms: 1000,
+            max_speed_mps: 15.0,
+            max_distance_from_origin_m: 200_000.0,
+        }
+    }
+}
+
+impl Validate for GpsConfig {
+    fn validate(&self) -> Result<(), FieldError> {
+        self.serial
+            .validate(false)
+            .map_err(|e| e.within("serial"))?;
+        self.health.validate().map_err(|e| e.within("health"))?;
+        check_range(
+            "origin_latitude_deg",
+            self.origin_latitude_deg,
+            -89.0..=89.0,
+            "°",
+        )?;
+        check_range(
+            "origin_longitude_deg",
+            self.origin_longitude_deg,
+            -180.0..=180.0,
+            "°",
+        )?;
+        check_range(
+            "origin_altitude_m",
+            self.origin_altitude_m,
+            -500.0..=9000.0,
+            "m",
+        )?;
+        check_all("lever_arm_m", &self.lever_arm_m, -10.0..=10.0, "m")?;
+        check_range("max_speed_mps", self.max_speed_mps, 0.1..=1000.0, "m/s")?;
+        check_range(
+            "max_distance_from_origin_m",
+            self.max_distance_from_origin_m,
+            1.0..=2.0e7,
+            "m",
+        )?;
+        Ok(())
+    }
+}
+
+/// The GGA fix quality on the bus: 3 (PPS) counts as a GPS fix; 7 (manual input) and 8
+/// (simulation) are no fix.
+pub fn fix_quality(gga_quality: u8) -> GpsFixQuality {
+    match gga_quality {
+        1 | 3 => GpsFixQuality::Gps,
+        2 => GpsFixQuality::Dgps,
+        4 => GpsFixQuality::Rtk,
+        5 => GpsFixQuality::FloatRtk,
+        6 => GpsFixQuality::DeadReckoning,
+        _ => GpsFixQuality::NoFix,
+    }
+}
+
+/// Velocity over ground in NED from speed (m/s) and course over ground (degrees true).
+pub fn velocity_ned(speed_mps: f64, course_deg: f64) -> [f64; 3] {
+    let (s, c) = course_deg.to_radians().sin_cos();
+    [speed_mps * c, speed_mps * s, 0.0]
+}
+
+/// A fix from a GGA and the latest velocity. Fields the receiver left empty are NaN (0
+/// satellites); `status::VALID` is set for a GPS, DGPS or RTK fix with a position.
+pub fn fix_from_gga(
+    gga: &Gga,
+    origin: &Origin,
+    velocity_ned_mps: Option<[f64; 3]>,
+    stamp_ns: u64,
+) -> GpsFix {
+    let quality = fix_quality(gga.fix_quality);
+    let position = gga.latitude_deg.zip(gga.longitude_deg);
+    let valid = position.is_some()
+        && matches!(
+            quality,
+            GpsFixQuality::Gps | GpsFixQuality::Dgps | GpsFixQuality::Rtk | GpsFixQuality::FloatRtk
+        );
+    let mut header = Header::stamped(stamp_ns, source::GPS);
+    if valid {
+        header.status = status::VALID;
+    }
+    let position_ned_m = match position {
+        Some((lat, lon)) => {
+            let mut ned = origin.to_ned(lat, lon, gga.altitude_m.unwrap_or(f64::NAN));
+            if gga.altitude_m.is_none() {
+                ned[2] = f64::NAN;
+            }
+            ned
+        }
+        None => [f64::NAN; 3],
+    };
+    GpsFix {
+        header,
+        latitude_deg: gga.latitude_deg.unwrap_or(f64::NAN),
+        longitude_deg: gga.longitude_deg.unwrap_or(f64::NAN),
+        altitude_m: gga.altitude_m.unwrap_or(f64::NAN),
+        position_ned_m,
+        velocity_ned_mps: velocity_ned_mps.unwrap_or([f64::NAN; 3]),
+        hdop: gga.hdop.unwrap_or(f64::NAN),
+        fix_quality: quality,
+        satellites: gga.satellites.map_or(0, u32::from),
+    }
+}
+
+/// The GPS device logic.
+pub struct GpsDevice {
+    decoder: NmeaDecoder,
+    origin: Origin,
+    velocity: Option<([f64; 3], u64)>,
+    velocity_max_age_ns: u64,
+    max_speed_mps: f64,
+    max_distance_m: f64,
+}
+
+impl GpsDevice {
+    pub fn new(config: &GpsConfig) -> Self {
+        Self {
+            decoder: NmeaDecoder::new(),
+            origin: Origin {
+                latitude_deg: config.origin_latitude_deg,
+                longitude_deg: config.origin_longitude_deg,
+                altitude_m: config.origin_altitude_m,
+            },
+            velocity: None,
+            velocity_max_age_ns: config.velocity_max_age_ms * MS,
+            max_speed_mps: config.max_speed_mps,
+            max_distance_m: config.max_distance_from_origin_m,
+        }
+    }
+
+    /// A speed and course: the new velocity, out of range, or nothing usable.
+    fn course(
+        &mut self,
+        speed: Option<f64>,
+        course: Option<f64>,
+        now_ns: u64,
+    ) -> FrameOutcome<GpsFix> {
+        match (speed, course) {
+            (Some(s), _) if s > self.max_speed_mps => return FrameOutcome::Reject(Reject::Range),
+            (Some(s), Some(c)) => self.velocity = Some((velocity_ned(s, c), now_ns)),
+            // Receivers leave the course empty when not moving.
+            (Some(0.0), None) => self.velocity = Some(([0.0; 3], now_ns)),
+            _ => {}
+        }
+        FrameOutcome::Used
+    }
+}
+
+impl Device for GpsDevice {
+    type Decoder = NmeaDecoder;
+    type Message = GpsFix;
+
+    fn decoder(&mut self) -> &mut NmeaDecoder {
+        &mut self.decoder
+    }
+
+    fn is_frame_start(&self, byte: u8) -> bool {
+        byte == b'$'
+    }
+
+    fn max_frame_bytes(&self) -> usize {
+        nmea::MAX_SENTENCE_LEN
+    }
+
+    fn on_open(&mut self, _now_ns: u64, _io: &mut DeviceIo<'_>) {
+        self.velocity = None;
+    }
+
+    fn on_frame(
+        &mut self,
+        sentence: Sentence,
+        stamp_ns: u64,
+        now_ns: u64,
+        _io: &mut DeviceIo<'_>,
+    ) -> FrameOutcome<GpsFix> {
+        match sentence {
+            Sentence::Gga(gga) => {
+                let velocity = self
+                    .velocity
+                    .filter(|(_, at)| now_ns.saturating_sub(*at) <= self.velocity_max_age_ns)
+                    .map(|(v, _)| v);
+                let fix = fix_from_gga(&gga, &self.origin, velocity, stamp_ns);
+                let [n, e, _] = fix.position_ned_m;
+                if n.is_finite() && norm([n, e, 0.0]) > self.max_distance_m {
+                    return FrameOutcome::Reject(Reject::Range);
+                }
+                // The readings, not the time: a stuck receiver may keep its clock running.
+                let bits = [gga.latitude_deg, gga.longitude_deg, gga.altitude_m]
+                    .map(|x| x.map_or(u64::MAX, f64::to_bits));
+                FrameOutcome::Publish {
+                    message: fix,
+                    fingerprint: Some(fingerprint(bits)),
+                }
+            }
+            Sentence::Rmc(rmc) if rmc.valid => {
+                self.course(rmc.speed_mps(), rmc.course_true_deg, now_ns)
+            }
+            // A VTG whose mode says "not valid".
+            Sentence::Vtg(vtg) if vtg.mode == Some(b'N') => FrameOutcome::Used,
+            Sentence::Vtg(vtg) => self.course(vtg.speed_mps(), vtg.course_true_deg, now_ns),
+            Sentence::Rmc(_) => FrameOutcome::Used,
+            Sentence::Other(_) => FrameOutcome::Ignore,
+        }
+    }
+}
+
+/// The `auv-gps` driver.
+pub struct GpsDriver;
+
+impl Driver for GpsDriver {
+    const NAME: &'static str = "auv-gps";
+    const SECTION: &'static str = "gps";
+    type Config = GpsConfig;
+    type Device = GpsDevice;
+
+    fn serial(config: &mut GpsConfig) -> &mut PortSettings {
+        &mut config.serial
+    }
+
+    fn limits(config: &GpsConfig) -> HealthLimits {
+        config.health.clone()
+    }
+
+    fn topic() -> Topic<GpsFix> {
+        ipc_types::topics::GPS
+    }
+
+    fn tick_ns(_config: &GpsConfig) -> u64 {
+        20 * MS
+    }
+
+    fn device(config: &GpsConfig) -> GpsDevice {
+        GpsDevice::new(config)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use auv_wire::nmea::{Talker, Vtg};
+
+    fn gga(quality: u8, lat: Option<f64>, lon: Option<f64>) -> Gga {
+        Gga {
+            talker: Talker::GN,
+            time_s: Some(3600.0),
+            latitude_deg: lat,
+            longitude_deg: lon,
+            fix_quality: quality,
+            satellites: Some(9),
+            hdop: Some(0.9),
+            altitude_m: Some(-1.5),
+            geoid_separation_m: Some(25.0),
+            dgps_age_s: None,
+            dgps_station: None,
+        }
+    }
+
+    fn origin() -> Origin {
+        Origin {
+            latitude_deg: 35.1,
+            longitude_deg: 129.1,
+            altitude_m: 0.0,
+        }
+    }
+
+    #[test]
+    fn ned_position_from_latitude_and_longitude_matches_the_shared_origin() {
+        let o = origin();
+        let (lat, lon) = o.to_geodetic(1234.5, -678.9);
+        let fix = fix_from_gga(&gga(1, Some(lat), Some(lon)), &o, Some([1.0, 0.0, 0.0]), 9);
+        assert!((fix.position_ned_m[0] - 1234.5).abs() < 1e-6);
+        assert!((fix.position_ned_m[1] + 678.9).abs() < 1e-6);
+        assert!(
+            (fix.position_ned_m[2] - 1.5).abs() < 1e-9,
+            "1.5 m below MSL is 1.5 m down"
+        );
+        assert_eq!(fix.fix_quality, GpsFixQuality::Gps);
+        assert_eq!((fix.satellites, fix.hdop), (9, 0.9));
+        assert!(fix.header.has(status::VALID));
+        assert_eq!(
+            (fix.header.stamp_ns, fix.header.origin_ns, fix.header.source),
+            (9, 9, source::GPS)
+        );
+        // An independent check: 0.01° of latitude is about 1110.9 m at 35°.
+        let north = fix_from_gga(&gga(2, Some(35.11), Some(129.1)), &o, None, 0).position_ned_m[0];
+        assert!((north - 1109.4).abs() < 2.0, "{north}");
+    }
+
+    #[test]
+    fn no_fix_is_published_invalid_with_nan_for_what_is_missing() {
+        let fix = fix_from_gga(&gga(0, None, None), &origin(), None, 1);
+        assert!(!fix.header.has(status::VALID));
+        assert_eq!(fix.fix_quality, GpsFixQuality::NoFix);
+        assert!(
+            fix.latitude_deg.is_nan()
+                && fix.position_ned_m[0].is_nan()
+                && fix.velocity_ned_mps[0].is_nan()
+        );
+        for (q, valid) in [
+            (1, true),
+            (2, true),
+            (3, true),
+            (4, true),
+            (5, true),
+            (6, false),
+            (7, false),
+            (8, false),
+        ] {
+            let fix = fix_from_gga(&gga(q, Some(35.1), Some(129.1)), &origin(), None, 1);
+            assert_eq!(fix.header.has(status::VALID), valid, "quality {q}");
+        }
+    }
+
+    #[test]
+    fn velocity_from_speed_and_course_has_no_vertical_part() {
+        let v = velocity_ned(2.0, 90.0);
+        assert!(v[0].abs() < 1e-12 && (v[1] - 2.0).abs() < 1e-12 && v[2] == 0.0);
+        let v = velocity_ned(1.0, 225.0);
+        assert!((v[0] + 0.5f64.sqrt()).abs() < 1e-12 && (v[1] + 0.5f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_latest_rmc_or_vtg_velocity_goes_with_the_next_gga_while_fresh() {
+        let mut d = GpsDevice::new(&GpsConfig::default());
+        let mut requests = Vec::new();
+        let mut io = DeviceIo::new(&mut requests);
+        let vtg = Vtg {
+            talker: Talker::GP,
+            course_true_deg: Some(0.0),
+            course_magnetic_deg: None,
+            speed_knots: Some(2.0),
+            speed_kmh: None,
+            mode: Some(b'A'),
+        };
+        assert_eq!(
+            d.on_frame(Sentence::Vtg(vtg), 0, 0, &mut io),
+            FrameOutcome::Used
+        );
+        let FrameOutcome::Publish { message, .. } = d.on_frame(
+            Sentence::Gga(gga(1, Some(35.1), Some(129.1))),
+            5,
+            500 * MS,
+            &mut io,
+        ) else {
+            panic!()
+        };
+        assert!((message.velocity_ned_mps[0] - 2.0 * nmea::MPS_PER_KNOT).abs() < 1e-12);
+        let FrameOutcome::Publish { message, .. } = d.on_frame(
+            Sentence::Gga(gga(1, Some(35.1), Some(129.1))),
+            5,
+            1500 * MS,
+            &mut io,
+        ) else {
+            panic!()
+        };
+        assert!(message.velocity_ned_mps[0].is_nan(), "too old");
+        let fast = Vtg {
+            speed_knots: Some(40.0),
+            ..vtg
+        };
+        assert_eq!(
+            d.on_frame(Sentence::Vtg(fast), 0, 0, &mut io),
+            FrameOutcome::Reject(Reject::Range)
+        );
+        // Far from the origin: a glitch, or the wrong origin.
+        assert_eq!(
+            d.on_frame(
+                Sentence::Gga(gga(1, Some(40.0), Some(129.1))),
+                5,
+                0,
+                &mut io
+            ),
+            FrameOutcome::Reject(Reject::Range)
+        );
+    }
+}

@@ -1,0 +1,219 @@
+//! `auv-gps` against a pty: GGA + RMC + VTG epochs from a GN receiver (and corrupt sentences,
+//! and epochs without a fix), fixes read on the bus.
+
+mod common;
+
+use auv_wire::nmea::{self, Gga, NmeaFormat, Rmc, Talker, Vtg};
+use common::*;
+use ipc_types::geo::Origin;
+use ipc_types::topics::GPS;
+use ipc_types::{GpsFix, GpsFixQuality, status};
+use std::time::Duration;
+
+const ORIGIN: Origin = Origin {
+    latitude_deg: 35.1,
+    longitude_deg: 129.1,
+    altitude_m: 0.0,
+};
+
+/// One epoch: VTG (2 knots, course 90°), GGA at (100 + k) m north and 50 m west of the
+/// origin, then RMC. `fix = false`: a receiver without satellites (empty fields).
+fn epoch(k: u32, fix: bool) -> Vec<u8> {
+    let (lat, lon) = ORIGIN.to_geodetic(100.0 + f64::from(k), -50.0);
+    let time_s = 3.0 * 3600.0 + f64::from(k) * 0.2;
+    let mut out = Vec::new();
+    nmea::encode_vtg(
+        &mut out,
+        &Vtg {
+            talker: Talker::GN,
+            course_true_deg: Some(90.0),
+            course_magnetic_deg: Some(98.0),
+            speed_knots: Some(2.0),
+            speed_kmh: Some(3.704),
+            mode: Some(b'A'),
+        },
+        &NmeaFormat::PRECISE,
+    );
+    nmea::encode_gga(
+        &mut out,
+        &Gga {
+            talker: Talker::GN,
+            time_s: Some(time_s),
+            latitude_deg: fix.then_some(lat),
+            longitude_deg: fix.then_some(lon),
+            fix_quality: if fix { 2 } else { 0 },
+            satellites: Some(if fix { 11 } else { 0 }),
+            hdop: fix.then_some(0.8),
+            altitude_m: fix.then_some(0.5),
+            geoid_separation_m: fix.then_some(25.0),
+            dgps_age_s: None,
+            dgps_station: None,
+        },
+        &NmeaFormat::PRECISE,
+    );
+    nmea::encode_rmc(
+        &mut out,
+        &Rmc {
+            talker: Talker::GN,
+            time_s: Some(time_s),
+            valid: fix,
+            latitude_deg: fix.then_some(lat),
+            longitude_deg: fix.then_some(lon),
+            speed_knots: Some(2.0),
+            course_true_deg: Some(90.0),
+            date: Some(nmea::NmeaDate {
+                day: 15,
+                month: 6,
+                year_yy: 26,
+            }),
+            magnetic_variation_deg: Some(-8.0),
+            mode: Some(b'D'),
+            nav_status: None,
+        },
+        &NmeaFormat::PRECISE,
+    );
+    out
+}
+
+fn stream(
+    device: &DeviceEnd,
+    gps: &auv_runtime::Subscriber<GpsFix>,
+    frames: impl Iterator<Item = Vec<u8>>,
+    samples: &mut Vec<(GpsFix, u64)>,
+) {
+    for frame in frames {
+        device.write(&frame);
+        std::thread::sleep(Duration::from_millis(25));
+        drain(gps, samples);
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    drain(gps, samples);
+}
+
+#[test]
+fn gga_rmc_vtg_become_ned_fixes_without_fix_is_invalid_and_corrupt_sentences_are_counted() {
+    let dir = temp_dir("gps");
+    let link = dir.join("gps");
+    let domain = domain("gps");
+    let config = dir.join("drivers.toml");
+    std::fs::write(&config, "[gps]\norigin_latitude_deg = 35.1\norigin_longitude_deg = 129.1\norigin_altitude_m = 0.0\n").unwrap();
+    let bus = TestBus::open(&domain);
+    let gps = bus.bus.subscriber(GPS).unwrap();
+    let mut device = DeviceEnd::open(&link);
+    let driver = Driver::spawn(
+        "auv-gps",
+        &[
+            "--port",
+            link.to_str().unwrap(),
+            "--baud",
+            "115200",
+            "--domain",
+            &domain,
+            "--config",
+            config.to_str().unwrap(),
+        ],
+        &dir,
+    );
+    assert!(
+        device.wait_connected(Duration::from_secs(20)),
+        "{}",
+        driver.log()
+    );
+    let frames = (0..50u32).map(|k| match k {
+        7 => {
+            // A flipped bit in the GGA: its checksum fails.
+            let mut e = epoch(k, true);
+            let gga = e.windows(6).position(|w| w == b"$GNGGA").unwrap();
+            e[gga + 20] ^= 0x01;
+            e
+        }
+        20..=24 => epoch(k, false),
+        _ => epoch(k, true),
+    });
+    let mut samples = Vec::new();
+    stream(&device, &gps, frames, &mut samples);
+    assert!(
+        samples.len() >= 45,
+        "{} fixes: {}",
+        samples.len(),
+        driver.log()
+    );
+    let mut without_fix = 0;
+    for (f, _) in &samples {
+        if !f.header.has(status::VALID) {
+            without_fix += 1;
+            assert_eq!(f.fix_quality, GpsFixQuality::NoFix);
+            assert!(f.latitude_deg.is_nan() && f.position_ned_m[0].is_nan());
+            continue;
+        }
+        let k = (f.position_ned_m[0] - 100.0).round() as u32;
+        assert!(k != 7 && k < 50, "fix {k} must not be published");
+        assert!(
+            (f.position_ned_m[0] - (100.0 + f64::from(k))).abs() < 0.05,
+            "{:?}",
+            f.position_ned_m
+        );
+        assert!(
+            (f.position_ned_m[1] + 50.0).abs() < 0.05,
+            "{:?}",
+            f.position_ned_m
+        );
+        assert!(
+            (f.position_ned_m[2] + 0.5).abs() < 1e-9,
+            "0.5 m above MSL is −0.5 m down"
+        );
+        assert_eq!(f.fix_quality, GpsFixQuality::Dgps);
+        assert_eq!((f.satellites, f.hdop), (11, 0.8));
+        // 2 knots due east.
+        let v = f.velocity_ned_mps;
+        assert!(
+            v[0].abs() < 1e-9 && (v[1] - 2.0 * 1852.0 / 3600.0).abs() < 1e-9 && v[2] == 0.0,
+            "{v:?}"
+        );
+        assert_eq!(f.header.source, ipc_types::source::GPS);
+    }
+    assert_eq!(without_fix, 5);
+    check_stamps(&samples);
+    let health = bus
+        .wait_health(driver.pid(), Duration::from_secs(10), |h| {
+            counter(h, "checksum") >= 1
+        })
+        .unwrap();
+    assert_eq!(counter(&health, "checksum"), 1, "{:?}", health.counters());
+    // Per epoch: GGA published, RMC and VTG used.
+    assert!(
+        counter(&health, "accepted") >= 3 * samples.len() as u64 - 10,
+        "{:?}",
+        health.counters()
+    );
+    assert!(
+        driver.log().contains("baud=115200"),
+        "--baud overrides: {}",
+        driver.log()
+    );
+
+    device.replug(Duration::from_millis(300));
+    assert!(
+        device.wait_connected(Duration::from_secs(20)),
+        "{}",
+        driver.log()
+    );
+    let mut after = Vec::new();
+    stream(
+        &device,
+        &gps,
+        (100..120u32).map(|k| epoch(k, true)),
+        &mut after,
+    );
+    assert!(
+        after.len() >= 15,
+        "publishing did not resume: {}",
+        driver.log()
+    );
+    let health = bus
+        .wait_health(driver.pid(), Duration::from_secs(10), |h| {
+            counter(h, "reopened") >= 1
+        })
+        .unwrap();
+    assert_eq!(counter(&health, "reopened"), 1);
+}

@@ -1,0 +1,302 @@
+//! Whatever arrives on the wire, no driver panics, and what it publishes holds what its flags
+//! promise: every device's logic (the same code the processes run, through the same
+//! [`Engine`]) is fed valid frames, corrupted frames and random bytes, in random chunks, with
+//! ticks in between.
+
+use auv_sensors::depth::{DepthConfig, DepthDevice};
+use auv_sensors::driver::{Device, Engine, HealthLimits};
+use auv_sensors::dvl::{DvlConfig, DvlDevice, DvlProtocol};
+use auv_sensors::gps::{GpsConfig, GpsDevice};
+use auv_sensors::imu::{ImuConfig, ImuDevice};
+use auv_sensors::serial::PortSettings;
+use auv_sensors::sonar::{SonarConfig, SonarDevice};
+use auv_wire::{a50, keller, nmea, pd0, ping360, xsens};
+use ipc_types::{Message, status};
+use proptest::prelude::*;
+
+const MS: u64 = 1_000_000;
+
+/// Valid frames of every protocol, so that mutations of them reach deep into the parsers.
+fn seed_frames() -> Vec<Vec<u8>> {
+    let mut frames = Vec::new();
+    let mut out = Vec::new();
+    let mtdata = xsens::MtData2 {
+        packet_counter: Some(1),
+        acceleration_mps2: Some([0.0, 0.0, -9.8]),
+        rate_of_turn_radps: Some([0.1, 0.0, 0.0]),
+        magnetic_field_au: Some([0.5, 0.0, 0.8]),
+        ..Default::default()
+    };
+    xsens::encode_mtdata2(&mut out, &mtdata);
+    frames.push(std::mem::take(&mut out));
+    xsens::encode_ack(&mut out, xsens::mid::GO_TO_CONFIG, &[]).unwrap();
+    frames.push(std::mem::take(&mut out));
+    pd0::encode_ensemble(
+        &mut out,
+        &pd0::EnsembleSpec {
+            ensemble_number: 1,
+            time: pd0::RtcTime {
+                year: 2026,
+                month: 1,
+                day: 1,
+                hour: 0,
+                minute: 0,
+                second: 0,
+                hundredths: 0,
+            },
+            coordinates: pd0::Coordinates::Ship,
+            speed_of_sound_mps: 1500,
+            bottom_track: pd0::BottomTrack {
+                range_m: [Some(5.0); 4],
+                velocity_mps: [Some(0.1), Some(-1.0), Some(0.0), Some(0.0)],
+                ..Default::default()
+            },
+        },
+    );
+    frames.push(std::mem::take(&mut out));
+    frames.push(
+        b"wrz,0.120,-0.400,2.000,y,1.30,1.855,1e-07;0;1.4;0;1.2;0;0.2;0;1e+09,7,14,123.00,1*50\r\n"
+            .to_vec(),
+    );
+    frames.push(b"$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,*47\r\n".to_vec());
+    frames
+        .push(b"$GPRMC,123519,A,4807.038,N,01131.000,E,022.4,084.4,230394,003.1,W*6A\r\n".to_vec());
+    frames.push(b"$GPVTG,054.7,T,034.4,M,005.5,N,010.2,K*48\r\n".to_vec());
+    keller::encode_initialise_reply(&mut out, 1, &keller::DeviceInfo::default());
+    frames.push(std::mem::take(&mut out));
+    keller::encode_channel_reply(&mut out, 1, 2.0, 0);
+    frames.push(std::mem::take(&mut out));
+    keller::encode_exception_reply(&mut out, 1, 73, 32);
+    frames.push(std::mem::take(&mut out));
+    let samples: Vec<u8> = (0..300)
+        .map(|i| if (100..110).contains(&i) { 200 } else { 5 })
+        .collect();
+    ping360::encode(
+        &mut out,
+        &ping360::Packet {
+            src: 2,
+            dst: 0,
+            message: ping360::Message::DeviceData {
+                settings: ping360::PingSettings {
+                    mode: 1,
+                    gain_setting: 1,
+                    angle_grad: 200,
+                    transmit_duration_us: 100,
+                    sample_period_ticks: 800,
+                    transmit_frequency_khz: 750,
+                    number_of_samples: 300,
+                },
+                samples: ping360::Samples::new(&samples).unwrap(),
+            },
+        },
+    )
+    .unwrap();
+    frames.push(std::mem::take(&mut out));
+    frames
+}
+
+/// Input: a sequence of pieces, each a seed frame (maybe mutated) or random bytes.
+fn input() -> impl Strategy<Value = Vec<u8>> {
+    let seeds = seed_frames();
+    let n = seeds.len();
+    let piece = prop_oneof![
+        (0..n).prop_map(move |i| seed_frames()[i].clone()),
+        ((0..n), any::<u16>(), any::<u8>()).prop_map(move |(i, at, x)| {
+            let mut f = seed_frames()[i].clone();
+            let k = usize::from(at) % f.len();
+            f[k] ^= x | 1;
+            f
+        }),
+        ((0..n), any::<u16>()).prop_map(move |(i, at)| {
+            let mut f = seed_frames()[i].clone();
+            f.truncate(usize::from(at) % f.len());
+            f
+        }),
+        proptest::collection::vec(any::<u8>(), 0..64),
+    ];
+    drop(seeds);
+    proptest::collection::vec(piece, 0..24).prop_map(|pieces| pieces.concat())
+}
+
+/// The origin near the check vector's position (48° 07.038' N, 11° 31.000' E).
+fn gps_config() -> GpsConfig {
+    GpsConfig {
+        origin_latitude_deg: 48.1,
+        origin_longitude_deg: 11.5,
+        ..GpsConfig::default()
+    }
+}
+
+fn check_imu(s: &ipc_types::ImuSample) {
+    assert!(
+        s.angular_rate_radps
+            .iter()
+            .chain(&s.specific_force_mps2)
+            .all(|x| x.is_finite())
+    );
+}
+
+fn check_dvl(s: &ipc_types::DvlSample) {
+    if s.velocity_valid {
+        assert!(
+            s.velocity_body_mps
+                .iter()
+                .all(|x| x.is_finite() && x.abs() <= 10.3)
+        );
+        assert!(s.header.has(status::VALID) || s.header.status & status::VALID == 0);
+    }
+    if s.altitude_valid {
+        assert!(s.altitude_m.is_finite() && s.altitude_m >= 0.0);
+    }
+}
+
+fn check_gps(s: &ipc_types::GpsFix) {
+    if s.header.has(status::VALID) {
+        assert!(s.latitude_deg.is_finite() && s.longitude_deg.is_finite());
+        assert!(s.position_ned_m[0].is_finite() && s.position_ned_m[1].is_finite());
+    }
+}
+
+fn check_depth(s: &ipc_types::DepthSample) {
+    assert!(s.pressure_pa.is_finite() && s.depth_m.is_finite());
+    assert!((-5.0..=300.0).contains(&s.depth_m));
+}
+
+fn check_sonar(s: &ipc_types::SonarContacts) {
+    assert!(s.count as usize <= ipc_types::SonarContacts::CAPACITY);
+    assert!(
+        s.contacts().iter().all(|c| c.range_m.is_finite()
+            && c.range_m >= 0.0
+            && (0.0..=1.0).contains(&c.strength))
+    );
+    assert!(s.beam_bearing_rad.is_finite());
+}
+
+/// Feeds `bytes` in chunks of `chunk` bytes, a tick of `dt_ms` after each, through `device`.
+fn run<D: Device>(
+    device: D,
+    bytes: &[u8],
+    chunk: usize,
+    dt_ms: u64,
+    check: impl Fn(&D::Message),
+) -> usize {
+    let mut engine = Engine::new(
+        device,
+        HealthLimits::default(),
+        &PortSettings::with_baud(115_200),
+    );
+    let mut now = 1_000 * MS;
+    engine.on_open(now);
+    let mut published = 0usize;
+    let mut last_stamp = 0;
+    for piece in bytes.chunks(chunk.max(1)) {
+        let mut out = Vec::new();
+        engine.push_bytes(piece, now, &mut |m| out.push(m));
+        let read_at = now;
+        now += dt_ms * MS;
+        engine.tick(now, true, &mut |m| out.push(m));
+        engine.requests().clear();
+        for m in out {
+            check(&m);
+            let h = m.header();
+            assert!(
+                h.stamp_ns >= last_stamp && h.stamp_ns <= read_at.max(now),
+                "stamps never decrease nor lie ahead"
+            );
+            assert_eq!(h.origin_ns, h.stamp_ns);
+            last_stamp = h.stamp_ns;
+            published += 1;
+        }
+    }
+    let _ = engine.take_tally();
+    published
+}
+
+proptest! {
+    #[test]
+    fn no_driver_panics_on_anything_from_the_wire(bytes in input(), chunk in 1usize..300, dt_ms in 0u64..80) {
+        run(ImuDevice::new(&ImuConfig::default()), &bytes, chunk, dt_ms, check_imu);
+        run(DvlDevice::new(&DvlConfig::default()), &bytes, chunk, dt_ms, check_dvl);
+        run(DvlDevice::new(&DvlConfig { protocol: DvlProtocol::A50, ..DvlConfig::default() }), &bytes, chunk, dt_ms, check_dvl);
+        run(GpsDevice::new(&gps_config()), &bytes, chunk, dt_ms, check_gps);
+        run(DepthDevice::new(&DepthConfig::default()), &bytes, chunk, dt_ms, check_depth);
+        run(DepthDevice::new(&DepthConfig { address: keller::TRANSPARENT_ADDRESS, ..DepthConfig::default() }), &bytes, chunk, dt_ms, check_depth);
+        run(SonarDevice::new(&SonarConfig::default()), &bytes, chunk, dt_ms, check_sonar);
+    }
+}
+
+#[test]
+fn the_seed_frames_are_valid() {
+    // The property is only as deep as its seeds: each decodes in its protocol.
+    use auv_wire::{Decoded, DecoderExt};
+    let frames = seed_frames();
+    let count = |d: &mut dyn FnMut(&[u8]) -> usize| frames.iter().map(|f| d(f)).sum::<usize>();
+    let mut ok = 0;
+    ok += count(&mut |f| {
+        let mut n = 0;
+        xsens::XsensDecoder::new().feed(f, |r| n += matches!(r, Decoded::Frame(_)) as usize);
+        n
+    });
+    ok += count(&mut |f| {
+        let mut n = 0;
+        pd0::Pd0Decoder::new().feed(f, |r| n += matches!(r, Decoded::Frame(_)) as usize);
+        n
+    });
+    ok += count(&mut |f| {
+        let mut n = 0;
+        a50::A50Decoder::new().feed(f, |r| n += matches!(r, Decoded::Frame(_)) as usize);
+        n
+    });
+    ok += count(&mut |f| {
+        let mut n = 0;
+        nmea::NmeaDecoder::new().feed(f, |r| n += matches!(r, Decoded::Frame(_)) as usize);
+        n
+    });
+    ok += count(&mut |f| {
+        let mut n = 0;
+        ping360::PingDecoder::new().feed(f, |r| n += matches!(r, Decoded::Frame(_)) as usize);
+        n
+    });
+    let mut keller_ok = 0;
+    for f in &frames[7..10] {
+        keller::ReplyDecoder::new()
+            .feed(f, |r| keller_ok += matches!(r, Decoded::Frame(_)) as usize);
+    }
+    assert_eq!(ok, 8);
+    assert_eq!(keller_ok, 3);
+    // And the harness publishes from them: the property is not vacuous.
+    let all = frames.concat();
+    assert!(
+        run(
+            ImuDevice::new(&ImuConfig::default()),
+            &all,
+            64,
+            5,
+            check_imu
+        ) >= 1
+    );
+    assert!(
+        run(
+            DvlDevice::new(&DvlConfig::default()),
+            &all,
+            64,
+            5,
+            check_dvl
+        ) >= 1
+    );
+    let a50 = DvlConfig {
+        protocol: DvlProtocol::A50,
+        ..DvlConfig::default()
+    };
+    assert!(run(DvlDevice::new(&a50), &all, 64, 5, check_dvl) >= 1);
+    assert!(run(GpsDevice::new(&gps_config()), &all, 64, 5, check_gps) >= 1);
+    assert!(
+        run(
+            SonarDevice::new(&SonarConfig::default()),
+            &all,
+            64,
+            5,
+            check_sonar
+        ) >= 1
+    );
+}
