@@ -397,6 +397,25 @@ mod tests {
     }
 
     #[test]
+    fn the_shipped_stack_configs_are_valid() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        for (file, services) in [("sim.toml", 10), ("hardware.toml", 9), ("fixture.toml", 3)] {
+            let config = StackConfig::load(&root.join(file)).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(config.services.len(), services, "{file}");
+            for (index, (name, service)) in config.services.iter().enumerate() {
+                for dependency in &service.depends_on {
+                    let at = config
+                        .services
+                        .iter()
+                        .position(|(n, _)| n == dependency)
+                        .unwrap();
+                    assert!(at < index, "{file}: {name} starts before {dependency}");
+                }
+            }
+        }
+    }
+
+    #[test]
     fn errors_name_the_file_the_service_and_the_field() {
         let cases = [
             (

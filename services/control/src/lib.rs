@@ -11,6 +11,7 @@
 //! - [`avoidance`]: horizontal obstacle avoidance (Eq. 52-55) and the speed commands (Eq. 61-62).
 //! - [`vertical`]: vertical obstacle avoidance (section 5.4.3).
 //! - [`mission`]: waypoint missions and their file form.
+//! - [`file`]: `configs/control.toml` as the process reads it (also for the scenario runner).
 //! - [`autopilot`]: modes and the per-sample step that ties it together.
 //!
 //! Conventions: NED positions (m), depth positive down; Euler angles in radians, pitch
@@ -22,6 +23,7 @@ pub mod autopilot;
 pub mod avoidance;
 pub mod bus;
 pub mod error;
+pub mod file;
 pub mod gains;
 pub mod guidance;
 pub mod laws;

@@ -345,42 +345,94 @@ pub struct SonarDevice {
     warned_nack: bool,
 }
 
+impl SonarConfig {
+    /// How the head angles map to body bearings.
+    pub fn mounting(&self) -> HeadMounting {
+        HeadMounting {
+            yaw_rad: self.mounting_yaw_deg.to_radians(),
+            inverted: self.mounted_inverted,
+        }
+    }
+
+    /// The sweep across the configured sector, starting at its port edge.
+    pub fn sweep(&self) -> Sweep {
+        let half_width_grad = (self.sector_half_width_deg / 0.9).round() as u16;
+        let center_grad = self
+            .mounting()
+            .head_grad(self.sector_center_deg.to_radians());
+        Sweep::new(center_grad, half_width_grad, self.step_grad)
+    }
+
+    /// The transducer settings of every request (the angle is the sweep's).
+    pub fn ping_settings(&self) -> PingSettings {
+        let c = self.speed_of_sound_mps;
+        PingSettings {
+            mode: 1,
+            gain_setting: self.gain_setting,
+            angle_grad: 0,
+            transmit_duration_us: match self.transmit_duration_us {
+                0 => auto_transmit_duration_us(self.range_m, c),
+                d => d,
+            },
+            sample_period_ticks: sample_period_ticks(self.range_m, self.number_of_samples, c),
+            transmit_frequency_khz: self.transmit_frequency_khz,
+            number_of_samples: self.number_of_samples,
+        }
+    }
+
+    /// How profiles become contacts.
+    pub fn contact_params(&self) -> ContactParams {
+        ContactParams {
+            threshold: (self.threshold * 255.0).round().clamp(1.0, 255.0) as u8,
+            min_range_m: self.min_range_m,
+            max_gap_samples: usize::from(self.max_gap_samples),
+            min_cluster_samples: usize::from(self.min_cluster_samples),
+            speed_of_sound_mps: self.speed_of_sound_mps,
+        }
+    }
+}
+
+/// One profile as the driver publishes it: the contacts on the beam's body bearing, the range
+/// the profile covers, stamped `stamp_ns` (header status VALID). `None` for a profile without a
+/// sample period (nothing to range).
+pub fn contacts_from_profile(
+    settings: &PingSettings,
+    samples: &[u8],
+    mounting: &HeadMounting,
+    params: &ContactParams,
+    stamp_ns: u64,
+) -> Option<SonarContacts> {
+    if settings.sample_period_ticks == 0 {
+        return None;
+    }
+    let mut message = SonarContacts {
+        header: Header::stamped(stamp_ns, source::SONAR),
+        beam_bearing_rad: mounting.bearing_rad(settings.angle_grad) as f32,
+        max_range_m: ping360::sample_range_m(
+            samples.len(),
+            settings.sample_period_ticks,
+            params.speed_of_sound_mps,
+        ) as f32,
+        ..SonarContacts::default()
+    };
+    message.header.status = status::VALID;
+    extract_contacts(samples, settings.sample_period_ticks, params, &mut message);
+    let bearing = message.beam_bearing_rad;
+    let count = message.count as usize;
+    for c in message.contacts.iter_mut().take(count) {
+        c.bearing_rad = bearing;
+    }
+    Some(message)
+}
+
 impl SonarDevice {
     pub fn new(config: &SonarConfig) -> Self {
-        let mounting = HeadMounting {
-            yaw_rad: config.mounting_yaw_deg.to_radians(),
-            inverted: config.mounted_inverted,
-        };
-        let half_width_grad = (config.sector_half_width_deg / 0.9).round() as u16;
-        let center_grad = mounting.head_grad(config.sector_center_deg.to_radians());
-        let c = config.speed_of_sound_mps;
         Self {
             decoder: PingDecoder::new(),
-            settings: PingSettings {
-                mode: 1,
-                gain_setting: config.gain_setting,
-                angle_grad: 0,
-                transmit_duration_us: match config.transmit_duration_us {
-                    0 => auto_transmit_duration_us(config.range_m, c),
-                    d => d,
-                },
-                sample_period_ticks: sample_period_ticks(
-                    config.range_m,
-                    config.number_of_samples,
-                    c,
-                ),
-                transmit_frequency_khz: config.transmit_frequency_khz,
-                number_of_samples: config.number_of_samples,
-            },
-            contact_params: ContactParams {
-                threshold: (config.threshold * 255.0).round().clamp(1.0, 255.0) as u8,
-                min_range_m: config.min_range_m,
-                max_gap_samples: usize::from(config.max_gap_samples),
-                min_cluster_samples: usize::from(config.min_cluster_samples),
-                speed_of_sound_mps: c,
-            },
-            mounting,
-            sweep: Sweep::new(center_grad, half_width_grad, config.step_grad),
+            settings: config.ping_settings(),
+            contact_params: config.contact_params(),
+            mounting: config.mounting(),
+            sweep: config.sweep(),
             pending_since_ns: None,
             warned_nack: false,
             config: config.clone(),
@@ -415,31 +467,15 @@ impl SonarDevice {
         samples: &[u8],
         stamp_ns: u64,
     ) -> FrameOutcome<SonarContacts> {
-        if settings.sample_period_ticks == 0 {
-            return FrameOutcome::Reject(Reject::Range);
-        }
-        let mut message = SonarContacts {
-            header: Header::stamped(stamp_ns, source::SONAR),
-            beam_bearing_rad: self.mounting.bearing_rad(settings.angle_grad) as f32,
-            max_range_m: ping360::sample_range_m(
-                samples.len(),
-                settings.sample_period_ticks,
-                self.contact_params.speed_of_sound_mps,
-            ) as f32,
-            ..SonarContacts::default()
-        };
-        message.header.status = status::VALID;
-        extract_contacts(
+        let Some(message) = contacts_from_profile(
+            settings,
             samples,
-            settings.sample_period_ticks,
+            &self.mounting,
             &self.contact_params,
-            &mut message,
-        );
-        let bearing = message.beam_bearing_rad;
-        let count = message.count as usize;
-        for c in message.contacts.iter_mut().take(count) {
-            c.bearing_rad = bearing;
-        }
+            stamp_ns,
+        ) else {
+            return FrameOutcome::Reject(Reject::Range);
+        };
         // The profile's bytes (not its angle): a stuck sonar repeats its last profile.
         let bits = samples.chunks(8).map(|c| {
             let mut word = [0u8; 8];

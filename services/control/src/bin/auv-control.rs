@@ -4,17 +4,16 @@
 //! bus → surface, latched (even if its publisher dies).
 
 use anyhow::Context;
-use auv_control::autopilot::{Autopilot, AutopilotConfig, Command, Mode, NavState};
+use auv_control::autopilot::{Command, Mode, NavState};
 use auv_control::avoidance::SonarContact;
 use auv_control::bus::{
     SonarPicture, command_from_bus, mission_from_bus, nav_from_bus, setpoint_to_bus,
 };
-use auv_control::gains::LinearModel;
+use auv_control::file::ControlFile;
 use auv_runtime::{AbortLatch, CommonArgs, Input, Service};
 use clap::Parser;
 use ipc_types::topics::{COMMAND, MISSION_PLAN, NAV_STATE, SETPOINT, SONAR};
 use ipc_types::{CommandKind, Header, source, status};
-use serde::Deserialize;
 use std::path::PathBuf;
 use tracing::{info, warn};
 
@@ -28,54 +27,11 @@ struct Args {
     config: PathBuf,
 }
 
-/// Linear models for designed gains, as `auv-sim linearise` prints them.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Models {
-    steering_a: [[f64; 3]; 3],
-    steering_b: [f64; 3],
-    diving_a: [[f64; 3]; 3],
-    diving_b: [f64; 3],
-}
-
-impl Models {
-    fn linear(a: &[[f64; 3]; 3], b: &[f64; 3]) -> LinearModel {
-        LinearModel {
-            a: nalgebra::Matrix3::from_fn(|i, j| a[i][j]),
-            b: nalgebra::Vector3::from_column_slice(b),
-        }
-    }
-}
-
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-struct ProcessConfig {
-    /// No `nav/state` for this long: a cycle runs anyway, on stale navigation (ms).
-    nav_deadline_ms: u64,
-    /// How long a sonar contact is remembered (s).
-    sonar_memory_s: f64,
-}
-
-impl Default for ProcessConfig {
-    fn default() -> Self {
-        Self {
-            nav_deadline_ms: 50,
-            sonar_memory_s: 3.0,
-        }
-    }
-}
-
-#[derive(Debug, Clone, Default, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-struct ControlFile {
-    autopilot: AutopilotConfig,
-    process: ProcessConfig,
-    models: Option<Models>,
-}
-
 fn load(path: &PathBuf) -> anyhow::Result<ControlFile> {
     match std::fs::read_to_string(path) {
-        Ok(text) => toml::from_str(&text).with_context(|| format!("{}", path.display())),
+        Ok(text) => {
+            ControlFile::from_toml_str(&text).with_context(|| format!("{}", path.display()))
+        }
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             warn!(path = %path.display(), "no control config; using the defaults");
             Ok(ControlFile::default())
@@ -94,15 +50,9 @@ fn main() -> anyhow::Result<()> {
             return Err(e);
         }
     };
-    let models = file.models.as_ref().map(|m| {
-        (
-            Models::linear(&m.steering_a, &m.steering_b),
-            Models::linear(&m.diving_a, &m.diving_b),
-        )
-    });
-    let mut autopilot =
-        Autopilot::from_config(file.autopilot, models.as_ref().map(|(s, d)| (s, d)))
-            .context("cannot build the autopilot from the config")?;
+    let mut autopilot = file
+        .autopilot()
+        .context("cannot build the autopilot from the config")?;
     info!(gains = ?file.autopilot.gains, "autopilot ready");
 
     let bus = service.bus();

@@ -1,0 +1,121 @@
+//! `configs/control.toml`, the file the `auv-control` process reads, as a library type so the
+//! in-process scenario runner flies exactly what the process flies: `[autopilot]`
+//! ([`AutopilotConfig`]), `[process]` ([`ProcessConfig`]) and the optional `[models]` table
+//! (the plant's linearised models, as `auv-sim linearise` prints them) that designed gains need.
+
+use crate::autopilot::{Autopilot, AutopilotConfig};
+use crate::error::ControlError;
+use crate::gains::LinearModel;
+use serde::{Deserialize, Serialize};
+
+/// Linear models for designed gains: Eq. 15 (`x = [v r ψ]`, input δr in either sign) and
+/// Eq. 13 (`x = [q θ z]`, input `x_m`), row-major.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Models {
+    pub steering_a: [[f64; 3]; 3],
+    pub steering_b: [f64; 3],
+    pub diving_a: [[f64; 3]; 3],
+    pub diving_b: [f64; 3],
+}
+
+impl Models {
+    fn linear(a: &[[f64; 3]; 3], b: &[f64; 3]) -> LinearModel {
+        LinearModel {
+            a: nalgebra::Matrix3::from_fn(|i, j| a[i][j]),
+            b: nalgebra::Vector3::from_column_slice(b),
+        }
+    }
+
+    /// `(steering, diving)`.
+    pub fn linear_models(&self) -> (LinearModel, LinearModel) {
+        (
+            Self::linear(&self.steering_a, &self.steering_b),
+            Self::linear(&self.diving_a, &self.diving_b),
+        )
+    }
+
+    /// From `(steering, diving)`.
+    pub fn from_linear(steering: &LinearModel, diving: &LinearModel) -> Self {
+        let rows = |m: &LinearModel| [0, 1, 2].map(|i| [0, 1, 2].map(|j| m.a[(i, j)]));
+        Self {
+            steering_a: rows(steering),
+            steering_b: [steering.b[0], steering.b[1], steering.b[2]],
+            diving_a: rows(diving),
+            diving_b: [diving.b[0], diving.b[1], diving.b[2]],
+        }
+    }
+}
+
+/// `[process]`: the process's own settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ProcessConfig {
+    /// No `nav/state` for this long: a cycle runs anyway, on stale navigation (ms).
+    pub nav_deadline_ms: u64,
+    /// How long a sonar contact is remembered (s) by [`crate::bus::SonarPicture`].
+    pub sonar_memory_s: f64,
+}
+
+impl Default for ProcessConfig {
+    fn default() -> Self {
+        Self {
+            nav_deadline_ms: 50,
+            sonar_memory_s: 3.0,
+        }
+    }
+}
+
+/// The whole file; every table is optional.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlFile {
+    pub autopilot: AutopilotConfig,
+    pub process: ProcessConfig,
+    pub models: Option<Models>,
+}
+
+impl ControlFile {
+    /// Parses the TOML text of a control file.
+    pub fn from_toml_str(text: &str) -> Result<Self, toml::de::Error> {
+        toml::from_str(text)
+    }
+
+    /// The autopilot this file describes (designed gains from `[models]`).
+    pub fn autopilot(&self) -> Result<Autopilot, ControlError> {
+        let models = self.models.map(|m| m.linear_models());
+        Autopilot::from_config(self.autopilot, models.as_ref().map(|(s, d)| (s, d)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gains::GainPreset;
+
+    #[test]
+    fn the_shipped_file_parses_and_builds_an_autopilot() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/control.toml");
+        let text = std::fs::read_to_string(path).unwrap();
+        let file = ControlFile::from_toml_str(&text).unwrap();
+        file.autopilot().unwrap();
+        if file.autopilot.gains == GainPreset::Designed {
+            assert!(file.models.is_some(), "designed gains need [models]");
+        }
+    }
+
+    #[test]
+    fn models_round_trip_and_unknown_fields_are_refused() {
+        let m = Models {
+            steering_a: [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0], [7.0, 8.0, 9.0]],
+            steering_b: [0.1, 0.2, 0.3],
+            diving_a: [[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, -1.5, 0.0]],
+            diving_b: [-2.0, 0.0, 0.0],
+        };
+        let (s, d) = m.linear_models();
+        assert_eq!(s.a[(1, 2)], 6.0);
+        assert_eq!(Models::from_linear(&s, &d), m);
+        assert!(ControlFile::from_toml_str("[autopilot]\ngainz = 1\n").is_err());
+        assert!(ControlFile::from_toml_str("[process]\nsonar_memory_s = 2.0\n").is_ok());
+    }
+}

@@ -1,0 +1,557 @@
+//! The whole onboard stack in one process, stepped in simulated time: the plant at 1 kHz, the
+//! sensor models, the navigation filter (`auv-estimator`, on every 100 Hz IMU sample), the
+//! sonar chain (the Ping360 model answering the driver's sweep, the driver's profile → contacts
+//! logic from `auv-sensors`, the control process's [`SonarPicture`]), the autopilot
+//! (`auv-control`, 100 Hz, right after each navigation step, as the data-triggered processes
+//! run) and the 500 Hz mass-shifter servo. Nothing here touches a clock, a pty or the bus, so a
+//! run is deterministic per seed and runs much faster than real time.
+//!
+//! What the in-process chain leaves out of the process stack: the wire encodings (every value
+//! crosses as the drivers would decode it, the rudder through the RX-28's position
+//! quantisation), the bus latencies (a few ms), and the simulated devices' fault knobs.
+
+use crate::plant::{ActuatorInputs, Environment, Plant, PlantState, VehicleParams};
+use crate::sensors::{
+    DepthModel, DepthSpec, DvlModel, DvlSpec, GRAVITY_MPS2, GpsModel, GpsSpec, ImuModel, ImuSpec,
+    Noise,
+};
+use crate::sonar::{PingRequest, Pose, SonarModel, SonarSpec, nearest_obstacle_m};
+use auv_control::bus::SonarPicture;
+use auv_control::{
+    Autopilot, AutopilotConfig, Command, ControlOutput, MassShifterConfig, MassShifterServo,
+    NavState, SonarContact,
+};
+use auv_estimator::{Estimator, InitialState, Mode as NavMode, NavOutput};
+use auv_wire::ping360::PingSettings;
+use ipc_types::SimTruth;
+
+/// Noise streams (the same numbering as the device simulator's, so a seed means the same
+/// noise for the same device in both).
+mod stream {
+    pub const IMU: u64 = 0;
+    pub const GPS: u64 = 1;
+    pub const DVL: u64 = 2;
+    pub const DEPTH: u64 = 3;
+    pub const SONAR: u64 = 4;
+}
+
+const MS_NS: u64 = 1_000_000;
+
+/// Where the autopilot's navigation comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NavSource {
+    /// The filter, from the sensor models.
+    Estimator,
+    /// The plant's true state (`--truth-nav`); the filter still runs, for the record.
+    Truth,
+}
+
+/// How the filter starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FilterStart {
+    /// Its own alignment at rest (10 s by default), as the process does.
+    Align,
+    /// From the true state with the configured initial uncertainty (runs that start under
+    /// way, as the dissertation's simulations do).
+    FromTruth,
+}
+
+/// The sensors' figures.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SensorSpecs {
+    pub imu: ImuSpec,
+    pub gps: GpsSpec,
+    pub dvl: DvlSpec,
+    pub depth: DepthSpec,
+    pub sonar: SonarSpec,
+    /// The sonar driver's sweep and detection settings (`[sonar]` of the drivers' config).
+    pub sonar_driver: auv_sensors::sonar::SonarConfig,
+    /// Whether the sonar runs at all.
+    pub sonar_enabled: bool,
+}
+
+impl Default for SensorSpecs {
+    fn default() -> Self {
+        Self {
+            imu: ImuSpec::default(),
+            gps: GpsSpec::default(),
+            dvl: DvlSpec::default(),
+            depth: DepthSpec::default(),
+            sonar: SonarSpec::default(),
+            sonar_driver: auv_sensors::sonar::SonarConfig::default(),
+            sonar_enabled: true,
+        }
+    }
+}
+
+/// Everything a run is built from.
+#[derive(Debug, Clone)]
+pub struct StackSetup {
+    pub vehicle: VehicleParams,
+    pub environment: Environment,
+    pub initial: PlantState,
+    pub autopilot: auv_control::file::ControlFile,
+    pub servo: MassShifterConfig,
+    pub estimator: auv_estimator::Config,
+    pub sensors: SensorSpecs,
+    pub nav: NavSource,
+    pub filter_start: FilterStart,
+    pub seed: u64,
+}
+
+impl StackSetup {
+    /// The autopilot configuration (for scenarios that adjust it).
+    pub fn autopilot_mut(&mut self) -> &mut AutopilotConfig {
+        &mut self.autopilot.autopilot
+    }
+}
+
+/// Why a stack could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum StackError {
+    #[error("vehicle parameters: {0}")]
+    Vehicle(#[from] crate::plant::ParamsError),
+    #[error("environment: {0}")]
+    Environment(String),
+    #[error("autopilot: {0}")]
+    Control(#[from] auv_control::ControlError),
+    #[error("mass-shifter servo: {0}")]
+    Servo(#[from] auv_control::ConfigError),
+    #[error("estimator: {0}")]
+    Estimator(#[from] auv_estimator::ConfigError),
+}
+
+/// The sonar: the driver's sweep, one ping at a time, answered after the two-way travel time.
+struct SonarChain {
+    model: SonarModel,
+    settings: PingSettings,
+    sweep: auv_sensors::sonar::Sweep,
+    mounting: auv_sensors::sonar::HeadMounting,
+    params: auv_sensors::sonar::ContactParams,
+    profile: Vec<u8>,
+    /// The ping in flight: when its answer is due (ns) and its head angle.
+    pending: Option<(u64, u16)>,
+    picture: SonarPicture,
+    pings: u64,
+}
+
+impl SonarChain {
+    fn new(specs: &SensorSpecs, memory_s: f64, noise: Noise) -> Self {
+        let driver = &specs.sonar_driver;
+        let settings = driver.ping_settings();
+        Self {
+            model: SonarModel::new(specs.sonar.clone(), noise),
+            profile: vec![0; usize::from(settings.number_of_samples)],
+            settings,
+            sweep: driver.sweep(),
+            mounting: driver.mounting(),
+            params: driver.contact_params(),
+            pending: None,
+            picture: SonarPicture::new((memory_s * 1e9) as u64),
+            pings: 0,
+        }
+    }
+
+    fn request(&mut self, now_ns: u64, env: &Environment, truth: &SimTruth) {
+        let angle = self.sweep.angle_grad();
+        let request = PingRequest {
+            angle_grad: angle,
+            gain_setting: self.settings.gain_setting,
+            transmit_duration_us: self.settings.transmit_duration_us,
+            sample_period_ticks: self.settings.sample_period_ticks,
+            number_of_samples: self.settings.number_of_samples,
+        };
+        let pose = Pose {
+            position_ned_m: truth.position_ned_m,
+            euler_rad: truth.euler_rad,
+        };
+        self.model.ping(env, &pose, &request, &mut self.profile);
+        let due = now_ns + (request.duration_s() * 1e9).round() as u64;
+        self.pending = Some((due, angle));
+        self.pings += 1;
+    }
+
+    /// Delivers a due answer to the picture and asks for the next angle.
+    fn service(&mut self, now_ns: u64, env: &Environment, truth: &SimTruth, nav: &NavState) {
+        match self.pending {
+            None => self.request(now_ns, env, truth),
+            Some((due, angle)) if now_ns >= due => {
+                let settings = PingSettings {
+                    angle_grad: angle,
+                    ..self.settings
+                };
+                if let Some(ping) = auv_sensors::sonar::contacts_from_profile(
+                    &settings,
+                    &self.profile,
+                    &self.mounting,
+                    &self.params,
+                    now_ns,
+                ) {
+                    self.picture.add_ping(&ping, nav, now_ns);
+                }
+                self.sweep.advance();
+                self.request(now_ns, env, truth);
+            }
+            Some(_) => {}
+        }
+    }
+}
+
+/// The stack.
+pub struct Stack {
+    plant: Plant,
+    env: Environment,
+    imu: ImuModel,
+    gps: GpsModel,
+    dvl: DvlModel,
+    depth: DepthModel,
+    depth_spec: DepthSpec,
+    gps_origin: ipc_types::geo::Origin,
+    sonar: Option<SonarChain>,
+    filter: Estimator,
+    autopilot: Autopilot,
+    servo: MassShifterServo,
+    nav_source: NavSource,
+    truth: SimTruth,
+    nav: NavState,
+    nav_output: NavOutput,
+    output: ControlOutput,
+    contacts: [SonarContact; 64],
+    contact_count: usize,
+    mass_force_n: f64,
+    steps: u64,
+    last_imu_ns: Option<u64>,
+}
+
+impl Stack {
+    pub fn new(setup: StackSetup) -> Result<Self, StackError> {
+        setup
+            .environment
+            .validate()
+            .map_err(|e| StackError::Environment(e.to_string()))?;
+        let mut vehicle = setup.vehicle.clone();
+        vehicle.integration.rate_hz = 1000.0;
+        let mut plant = Plant::new(vehicle, setup.initial)?;
+        plant.set_current_ned_mps(setup.environment.current_ned_mps)?;
+        let noise = |s| Noise::new(setup.seed, s);
+        let autopilot = setup.autopilot.autopilot()?;
+        let servo = MassShifterServo::new(setup.servo)?;
+        let filter = Estimator::new(setup.estimator.clone())?;
+        let sensors = &setup.sensors;
+        let mut stack = Self {
+            imu: ImuModel::new(sensors.imu.clone(), noise(stream::IMU)),
+            gps: GpsModel::new(sensors.gps.clone(), noise(stream::GPS)),
+            dvl: DvlModel::new(sensors.dvl.clone(), noise(stream::DVL)),
+            depth: DepthModel::new(sensors.depth.clone(), noise(stream::DEPTH)),
+            depth_spec: sensors.depth.clone(),
+            gps_origin: sensors.gps.origin(),
+            sonar: sensors.sonar_enabled.then(|| {
+                SonarChain::new(
+                    sensors,
+                    setup.autopilot.process.sonar_memory_s,
+                    noise(stream::SONAR),
+                )
+            }),
+            plant,
+            env: setup.environment.clone(),
+            filter,
+            autopilot,
+            servo,
+            nav_source: setup.nav,
+            truth: SimTruth::default(),
+            nav: NavState::default(),
+            nav_output: Estimator::new(setup.estimator.clone())?.output(),
+            output: ControlOutput::default(),
+            contacts: [SonarContact::default(); 64],
+            contact_count: 0,
+            mass_force_n: 0.0,
+            steps: 0,
+            last_imu_ns: None,
+        };
+        stack.refresh_truth();
+        if setup.filter_start == FilterStart::FromTruth {
+            let t = &stack.truth;
+            let q = nalgebra::UnitQuaternion::from_euler_angles(
+                t.euler_rad[0],
+                t.euler_rad[1],
+                t.euler_rad[2],
+            );
+            let initial = InitialState {
+                stamp_ns: 0,
+                position_ned_m: t.position_ned_m,
+                velocity_ned_mps: t.velocity_ned_mps,
+                attitude_wxyz: [q.w, q.i, q.j, q.k],
+                gyro_bias_radps: [0.0; 3],
+                accel_bias_mps2: [0.0; 3],
+            };
+            stack.filter = Estimator::with_initial_state(setup.estimator, initial)?;
+        }
+        stack.nav_output = stack.filter.output();
+        Ok(stack)
+    }
+
+    /// Simulated time (s).
+    pub fn time_s(&self) -> f64 {
+        self.plant.time_s()
+    }
+
+    pub fn truth(&self) -> &SimTruth {
+        &self.truth
+    }
+
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+
+    pub fn environment(&self) -> &Environment {
+        &self.env
+    }
+
+    /// What the autopilot was given at the last control step.
+    pub fn nav(&self) -> &NavState {
+        &self.nav
+    }
+
+    /// The filter's output at the last IMU step.
+    pub fn nav_output(&self) -> &NavOutput {
+        &self.nav_output
+    }
+
+    /// The last control output.
+    pub fn output(&self) -> &ControlOutput {
+        &self.output
+    }
+
+    pub fn autopilot(&self) -> &Autopilot {
+        &self.autopilot
+    }
+
+    pub fn autopilot_mut(&mut self) -> &mut Autopilot {
+        &mut self.autopilot
+    }
+
+    /// The sonar picture handed to the autopilot at the last control step.
+    pub fn contacts(&self) -> &[SonarContact] {
+        &self.contacts[..self.contact_count]
+    }
+
+    /// Pings answered so far.
+    pub fn sonar_pings(&self) -> u64 {
+        self.sonar.as_ref().map_or(0, |s| s.pings)
+    }
+
+    /// The motor force the servo commands now (N).
+    pub fn mass_force_n(&self) -> f64 {
+        self.mass_force_n
+    }
+
+    /// The filter navigates (aligned, aided or dead reckoning): what the process's readiness
+    /// means.
+    pub fn filter_ready(&self) -> bool {
+        self.nav_output.mode == NavMode::Navigating
+    }
+
+    /// One 1 ms step with `command` in force.
+    pub fn step(&mut self, command: &Command) {
+        let k = self.steps;
+        let now_ns = k * MS_NS;
+        if k.is_multiple_of(10) {
+            self.navigate(now_ns);
+            if let Some(sonar) = &mut self.sonar {
+                sonar.service(now_ns, &self.env, &self.truth, &self.nav);
+                self.contact_count = sonar.picture.relative_to(&self.nav, &mut self.contacts);
+            }
+            self.output = self
+                .autopilot
+                .step(&self.nav, &self.contacts[..self.contact_count], command, 0.01);
+        } else if let Some(sonar) = &mut self.sonar {
+            sonar.service(now_ns, &self.env, &self.truth, &self.nav);
+        }
+        if k.is_multiple_of(2) {
+            let s = self.plant.state();
+            let pitch = self.nav.euler_rad[1];
+            self.mass_force_n = self
+                .servo
+                .update(
+                    self.output.mass_position_m,
+                    s.mass_position_m,
+                    s.mass_velocity_mps,
+                    pitch,
+                    0.002,
+                )
+                .force_n;
+        }
+        // The actuators process: bow-to-starboard setpoint → the RX-28's goal position with the
+        // linkage's sign (the plant takes δr in the REMUS sign), quantised as the servo is.
+        let goal = auv_wire::dynamixel::rad_to_position(-self.output.rudder_rad);
+        let inputs = ActuatorInputs {
+            rudder_cmd_rad: auv_wire::dynamixel::position_to_rad(goal),
+            thrust_cmd_n: self.output.thrust_n,
+            mass_motor_force_n: self.mass_force_n,
+        };
+        self.plant.step(inputs, 0.001);
+        self.steps += 1;
+        self.refresh_truth();
+    }
+
+    /// The IMU sample of this instant, the aids due at it, and the navigation the autopilot
+    /// gets.
+    fn navigate(&mut self, now_ns: u64) {
+        let k = self.steps;
+        let dt = self
+            .last_imu_ns
+            .map_or(0.01, |t| (now_ns - t) as f64 * 1e-9);
+        self.last_imu_ns = Some(now_ns);
+        let reading = self.imu.measure(&self.truth, dt);
+        let sample = auv_estimator::ImuSample {
+            stamp_ns: now_ns,
+            angular_rate_radps: reading.angular_rate_radps,
+            specific_force_mps2: reading.specific_force_mps2,
+            magnetic_field_ut: reading.magnetic_field_ut,
+        };
+        let _ = self.filter.process_imu(&sample);
+        if k.is_multiple_of(200)
+            && let Some(fix) = self.gps.measure(&self.truth, 0.2)
+        {
+            let ned = self
+                .gps_origin
+                .to_ned(fix.latitude_deg, fix.longitude_deg, fix.altitude_m);
+            self.filter.update_gps(&auv_estimator::GpsFix {
+                stamp_ns: now_ns,
+                position_ned_m: ned,
+                velocity_ned_mps: Some(fix.velocity_ned_mps),
+                quality: None,
+            });
+        } else if k.is_multiple_of(200) {
+            // The receiver's slow error evolves whether or not it has a fix.
+            let _ = self.gps.measure(&self.truth, 0.2);
+        }
+        if k % 200 == 100 {
+            let r = self.dvl.measure(&self.truth);
+            self.filter.update_dvl(&auv_estimator::DvlSample {
+                stamp_ns: now_ns,
+                velocity_mps: r.velocity_body_mps,
+                valid: r.bottom_lock,
+                altitude_m: r.bottom_lock.then_some(r.altitude_m),
+            });
+        }
+        if k.is_multiple_of(50) {
+            let r = self.depth.measure(&self.truth);
+            let d = &self.depth_spec;
+            let depth_m = (r.pressure_pa - d.atmospheric_pa) / (d.water_density_kgpm3 * GRAVITY_MPS2);
+            self.filter.update_depth(&auv_estimator::DepthSample {
+                stamp_ns: now_ns,
+                depth_m,
+            });
+        }
+        self.nav_output = self.filter.output();
+        let o = &self.nav_output;
+        self.nav = match self.nav_source {
+            NavSource::Estimator => NavState {
+                position_ned_m: o.position_ned_m,
+                euler_rad: o.euler_rad,
+                velocity_body_mps: o.velocity_body_mps,
+                body_rate_radps: o.body_rate_radps,
+                altitude_m: o.altitude_m.unwrap_or(f64::NAN),
+                valid: matches!(o.mode, NavMode::Navigating | NavMode::DeadReckoning),
+                age_s: 0.0,
+            },
+            NavSource::Truth => {
+                let t = &self.truth;
+                // Over-ground velocity in body axes (what a DVL-aided filter estimates).
+                let r = crate::sensors::body_to_ned(t.euler_rad);
+                let v = r.inverse() * nalgebra::Vector3::from(t.velocity_ned_mps);
+                NavState {
+                    position_ned_m: t.position_ned_m,
+                    euler_rad: t.euler_rad,
+                    velocity_body_mps: [v.x, v.y, v.z],
+                    body_rate_radps: t.body_rate_radps,
+                    altitude_m: t.altitude_m,
+                    valid: true,
+                    age_s: 0.0,
+                }
+            }
+        };
+    }
+
+    fn refresh_truth(&mut self) {
+        let s = self.plant.state();
+        let k = self.plant.kinematics();
+        let position = [s.eta[0], s.eta[1], s.eta[2]];
+        self.truth = SimTruth {
+            sim_time_s: self.plant.time_s(),
+            position_ned_m: position,
+            euler_rad: [s.eta[3], s.eta[4], s.eta[5]],
+            velocity_body_mps: [s.nu[0], s.nu[1], s.nu[2]],
+            velocity_ned_mps: k.velocity_ned_mps,
+            body_rate_radps: [s.nu[3], s.nu[4], s.nu[5]],
+            specific_force_body_mps2: k.specific_force_body_mps2,
+            altitude_m: self.env.altitude_m(position),
+            mass_position_m: s.mass_position_m,
+            mass_velocity_mps: s.mass_velocity_mps,
+            rudder_rad: s.rudder_rad,
+            thrust_n: s.thrust_n,
+            nearest_obstacle_m: nearest_obstacle_m(&self.env, position),
+            gps_antenna_dry: k.gps_antenna_out_of_water,
+            ..SimTruth::default()
+        };
+    }
+
+    /// The smallest distance from the hull (a 1.67 m × 0.18 m cylinder about the CB, sampled
+    /// along its axis) to an obstacle surface (m); negative inside.
+    pub fn hull_clearance_m(&self) -> f64 {
+        let p = self.plant.params();
+        let (half, radius) = (
+            0.5 * p.rigid_body.length_m,
+            0.5 * p.rigid_body.diameter_m,
+        );
+        let rot = crate::sensors::body_to_ned(self.truth.euler_rad);
+        let c = nalgebra::Vector3::from(self.truth.position_ned_m);
+        let mut best = f64::INFINITY;
+        for i in 0..=8 {
+            let x = -half + 2.0 * half * f64::from(i) / 8.0;
+            let q = c + rot * nalgebra::Vector3::new(x, 0.0, 0.0);
+            best = best.min(nearest_obstacle_m(&self.env, [q.x, q.y, q.z]) - radius);
+        }
+        best
+    }
+
+    /// The hull's lowest point's height above the seafloor (m): the smaller of the nose's and
+    /// the tail's, less the radius.
+    pub fn hull_altitude_m(&self) -> f64 {
+        let p = self.plant.params();
+        let (half, radius) = (
+            0.5 * p.rigid_body.length_m,
+            0.5 * p.rigid_body.diameter_m,
+        );
+        let rot = crate::sensors::body_to_ned(self.truth.euler_rad);
+        let c = nalgebra::Vector3::from(self.truth.position_ned_m);
+        [-half, 0.0, half]
+            .iter()
+            .map(|&x| {
+                let q = c + rot * nalgebra::Vector3::new(x, 0.0, 0.0);
+                self.env.altitude_m([q.x, q.y, q.z]) - radius
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+}
+
+/// The steady thrust for surge speed `u_mps` (N): `−X_u|u| u|u|` (Eq. 57 at equilibrium).
+pub fn cruise_thrust_n(params: &VehicleParams, u_mps: f64) -> f64 {
+    -params.hydrodynamics.x_uu * u_mps * u_mps.abs()
+}
+
+/// At `position`, under way at `speed_mps` along `heading_rad`, roll `roll_rad`, level, the
+/// thruster already delivering the cruise thrust: how the dissertation's runs start.
+pub fn under_way(
+    params: &VehicleParams,
+    position_ned_m: [f64; 3],
+    heading_rad: f64,
+    roll_rad: f64,
+    speed_mps: f64,
+) -> PlantState {
+    let mut s = PlantState::at_rest(position_ned_m, [roll_rad, 0.0, heading_rad]);
+    s.nu[0] = speed_mps;
+    s.thrust_n = cruise_thrust_n(params, speed_mps);
+    s
+}

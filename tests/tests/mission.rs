@@ -1,0 +1,215 @@
+//! The whole stack in the loop: `auv run` flies a short mission across real processes (the
+//! simulator, five drivers, the estimator, control, the servo, the actuators), and the same with
+//! the estimator killed in flight.
+
+use auv_tests::{bin, process_exists, unique_domain, wait_until};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+fn workspace_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_owned()
+}
+
+/// A short mission: two legs at 1 m, under a minute at 1.5 m/s.
+const SHORT_MISSION: &str = r#"
+name = "short test mission"
+acceptance_radius_m = 3.0
+speed_mps = 1.5
+time_limit_s = 120
+[[waypoint]]
+north_m = 25.0
+east_m = 0.0
+depth_m = 1.0
+[[waypoint]]
+north_m = 25.0
+east_m = 20.0
+depth_m = 1.0
+"#;
+
+/// One whole stack at a time: two at once would share the same two CPUs and priorities.
+static ONE_STACK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+struct Run {
+    child: Child,
+    summary: PathBuf,
+    log: PathBuf,
+    domain: String,
+}
+
+fn start_run(tag: &str) -> Run {
+    let domain = unique_domain(tag);
+    let dir = std::env::temp_dir().join(format!("auv-test-{domain}"));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mission = dir.join("mission.toml");
+    std::fs::write(&mission, SHORT_MISSION).unwrap();
+    let summary = dir.join("summary.json");
+    let log = dir.join("run.log");
+    let child = Command::new(bin("auv"))
+        .args([
+            "run",
+            "--config",
+            "configs/sim.toml",
+            "--quiet",
+            "--domain",
+            &domain,
+        ])
+        .arg("--mission")
+        .arg(&mission)
+        .arg("--summary")
+        .arg(&summary)
+        .arg("--runs-dir")
+        .arg(dir.join("runs"))
+        .current_dir(workspace_root())
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .unwrap();
+    Run {
+        child,
+        summary,
+        log,
+        domain,
+    }
+}
+
+impl Run {
+    fn finish(mut self, timeout: Duration) -> (serde_json::Value, String) {
+        let ended = wait_until(timeout, || matches!(self.child.try_wait(), Ok(Some(_))));
+        if !ended {
+            // SAFETY: SIGTERM to our own child: it stops the stack cleanly.
+            unsafe { libc::kill(self.child.id() as libc::pid_t, libc::SIGTERM) };
+            let _ = self.child.wait();
+        }
+        let log = std::fs::read_to_string(&self.log).unwrap_or_default();
+        let summary = std::fs::read_to_string(&self.summary)
+            .unwrap_or_else(|_| panic!("no summary (ended: {ended}):\n{log}"));
+        (serde_json::from_str(&summary).unwrap(), log)
+    }
+}
+
+fn service<'a>(summary: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
+    summary["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == name)
+        .unwrap_or_else(|| panic!("no service {name} in {summary}"))
+}
+
+#[test]
+fn a_short_mission_flies_across_processes() {
+    let _one = ONE_STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let run = start_run("mission");
+    let (summary, log) = run.finish(Duration::from_secs(300));
+    assert_eq!(summary["completed"], true, "{summary:#}\n{log}");
+    assert_eq!(summary["waypoints_reached"], 2);
+    assert_eq!(summary["waypoints_total"], 2);
+    let names: Vec<&str> = summary["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["name"].as_str().unwrap())
+        .collect();
+    for expected in [
+        "sim",
+        "imu",
+        "dvl",
+        "gps",
+        "depth",
+        "sonar",
+        "estimator",
+        "control",
+        "actuators",
+        "mass-shifter",
+    ] {
+        assert!(
+            names.contains(&expected),
+            "{expected} missing from {names:?}"
+        );
+    }
+    let duration = summary["duration_s"].as_f64().unwrap();
+    for s in summary["services"].as_array().unwrap() {
+        assert_eq!(s["restarts"], 0, "{} restarted:\n{log}", s["name"]);
+        // A loaded 2-core machine misses some deadlines; bound them at 2 % of the cycles.
+        let cycles = s["rate_hz"].as_f64().unwrap() * duration;
+        let misses = s["deadline_misses"].as_f64().unwrap();
+        assert!(
+            misses <= (0.02 * cycles).max(50.0),
+            "{}: {misses} misses in ~{cycles:.0} cycles",
+            s["name"]
+        );
+    }
+    let e2e = &summary["e2e_latency_us"];
+    assert!(e2e["samples"].as_u64().unwrap() > 1000, "{e2e}");
+    assert!(
+        e2e["p50"].as_f64().unwrap() > 0.0
+            && e2e["p99"].as_f64().unwrap() >= e2e["p50"].as_f64().unwrap()
+    );
+    assert!(
+        summary["nav_error_rms_m"].as_f64().unwrap() < 5.0,
+        "{summary:#}"
+    );
+    let run_dir = PathBuf::from(summary["run_dir"].as_str().unwrap());
+    for file in ["summary.json", "track.csv", "track.svg", "depth.svg"] {
+        assert!(
+            run_dir.join(file).is_file(),
+            "{file} missing from the run folder"
+        );
+    }
+}
+
+#[test]
+fn the_estimator_killed_in_flight_is_restarted_and_the_run_reports_it() {
+    let _one = ONE_STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let run = start_run("kill-est");
+    // Wait until the mission flies (every service ready and the mode is mission), then kill.
+    let domain = run.domain.clone();
+    let status = || -> Option<Vec<serde_json::Value>> {
+        let out = Command::new(bin("auv"))
+            .args(["status", "--json", "--domain", &domain])
+            .output()
+            .ok()?;
+        serde_json::from_slice(&out.stdout).ok()
+    };
+    let estimator_pid = || -> Option<u64> {
+        status()?.into_iter().find(|r| r["name"] == "estimator")?["pid"].as_u64()
+    };
+    assert!(
+        wait_until(Duration::from_secs(120), || status().is_some_and(
+            |rows| rows.len() == 10
+                && rows
+                    .iter()
+                    .all(|r| r["state"] == "ready" || r["state"] == "degraded")
+        )),
+        "the stack did not come up"
+    );
+    std::thread::sleep(Duration::from_secs(8));
+    let pid = estimator_pid().expect("the estimator runs");
+    // SAFETY: SIGKILL to the estimator the launcher started.
+    unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
+    assert!(wait_until(Duration::from_secs(10), || !process_exists(
+        pid as u32
+    )));
+    assert!(
+        wait_until(Duration::from_secs(30), || estimator_pid()
+            .is_some_and(|p| p != pid && p != 0)),
+        "the estimator was not restarted"
+    );
+    let (summary, log) = run.finish(Duration::from_secs(300));
+    let estimator = service(&summary, "estimator");
+    assert!(estimator["restarts"].as_u64().unwrap() >= 1, "{summary:#}");
+    // The safety chain: control surfaced while navigation was stale, then either flew on once
+    // the estimator was back (mission completed) or the run ended with the reason.
+    assert!(
+        log.contains("estimator") && log.contains("restarting"),
+        "{log}"
+    );
+    assert!(
+        summary["completed"] == true || summary["abort_reason"].is_string(),
+        "{summary:#}"
+    );
+}
