@@ -171,10 +171,10 @@ fn dvl_ins_lawn_mower_short() {
     check_long("dvl-ins-long (short)", &path, seeds().take(2));
 }
 
-/// The full ~2 km lawn-mower (8 legs of 225 m): `cargo test --release -p auv-estimator --test
-/// dvl_ins -- --ignored --nocapture`.
+/// The full ~2 km lawn-mower (8 legs of 225 m); about 2 s with the dev profile's optimised
+/// numeric crates (`cargo test -p auv-estimator --test dvl_ins -- --nocapture` prints the
+/// figures; `AUV_EST_SEEDS=40` runs more seeds).
 #[test]
-#[ignore = "long: run with --release -- --ignored"]
 fn dvl_ins_lawn_mower_2km() {
     let path = lawn_mower(8, 225.0);
     check_long("dvl-ins-long", &path, seeds());

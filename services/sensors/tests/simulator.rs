@@ -1,10 +1,6 @@
 //! The five drivers against the simulator's device emulators (`auv-sim`), compared with the
-//! simulator's truth (`sim/truth`). Ignored by default: it needs the `auv-sim` binary of
-//! another package, built into the same target directory:
-//!
-//! ```sh
-//! cargo build -p auv-sim && cargo test -p auv-sensors --test simulator -- --ignored
-//! ```
+//! simulator's truth (`sim/truth`). The `auv-sim` binary of the other package is built (with
+//! every workspace binary) by `auv_tests::bin` on first use.
 
 mod common;
 
@@ -14,16 +10,9 @@ use ipc_types::{ServiceState, SimTruth, status};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-/// `auv-sim` next to this package's binaries.
+/// `auv-sim`, built with the workspace's binaries.
 fn sim_binary() -> PathBuf {
-    let ours = PathBuf::from(bin("auv-imu"));
-    let path = ours.with_file_name("auv-sim");
-    assert!(
-        path.is_file(),
-        "{} is missing: run `cargo build -p auv-sim` first",
-        path.display()
-    );
-    path
+    auv_tests::bin("auv-sim")
 }
 
 fn mean(values: impl Iterator<Item = f64>) -> f64 {
@@ -32,7 +21,6 @@ fn mean(values: impl Iterator<Item = f64>) -> f64 {
 }
 
 #[test]
-#[ignore = "needs the auv-sim binary: cargo build -p auv-sim"]
 fn every_driver_reads_its_emulated_device_and_agrees_with_the_truth() {
     let dir = temp_dir("sim");
     let domain = domain("sim");

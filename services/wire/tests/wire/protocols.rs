@@ -504,8 +504,13 @@ protocol_tests!(a50_decoder, A50);
 /// Keller frames have no start marker: any address byte followed by a function code is a
 /// candidate. Garbage for the equality property leaves out the function codes (48, 73 and
 /// exceptions, ≥ 0x80), so that no candidate can begin inside it.
+/// Keller frames have no start marker: any address byte (1-250) can begin a candidate, and a
+/// candidate of garbage followed by the first bytes of a real frame passes the CRC-16 once in
+/// 65 536 tries (a long property run found one: `7D B0 80 B8 95`). The exact-equality property
+/// would then measure that collision rate, so its garbage holds no address bytes; the
+/// never-panics properties still get arbitrary bytes.
 fn keller_garbage_ok(b: u8) -> bool {
-    b != keller::FN_INITIALISE && b != keller::FN_READ_CHANNEL && b < 0x80
+    b == 0 || b > keller::TRANSPARENT_ADDRESS
 }
 
 pub struct KellerRequests;
