@@ -3,14 +3,15 @@
 
 use crate::angle::{angle_diff, wrap_pi};
 use crate::avoidance::{
-    HorizontalAvoidanceConfig, ObstacleTerm, SonarContact, SpeedConfig, obstacle_heading_term,
-    timed_arrival_speed,
+    AvoidanceRule, HorizontalAvoidanceConfig, ObstacleTerm, SonarContact, SpeedConfig,
+    obstacle_heading_term_by_object, obstacle_heading_term_edges, timed_arrival_speed,
 };
 use crate::error::{ConfigError, ControlError};
-use crate::gains::{ControlGains, GainPreset, LinearModel};
+use crate::gains::{ControlGains, GainPreset, LinearModel, VerticalModel, design_heave_integral};
 use crate::guidance::{LosConfig, LosGuidance, LosOutput};
 use crate::laws::{
-    DepthController, DivingConfig, HeadingController, SpeedController, SteeringConfig, SurgeConfig,
+    DepthController, DepthLaw, DivingConfig, HeadingController, SpeedController, SteeringConfig,
+    SurgeConfig,
 };
 use crate::mission::{Mission, SpeedRef, VerticalRef};
 use crate::vertical::{VerticalAvoidance, VerticalAvoidanceConfig, VerticalInput};
@@ -186,6 +187,8 @@ pub struct ControlOutput {
     /// Waypoint being tracked (0-based).
     pub waypoint_index: u32,
     pub waypoints_reached: u32,
+    /// Of the reached, passed along the leg outside the acceptance circle.
+    pub waypoints_passed: u32,
     pub waypoints_total: u32,
     pub mission_complete: bool,
     /// ε (m), positive right of the track.
@@ -234,11 +237,24 @@ pub struct Autopilot {
     altitude_base_m: Option<f64>,
     /// Time since an obstacle was last counted (s); `None` when none since the mission start.
     since_obstacle_s: Option<f64>,
+    /// ψ̄_oa through `horizontal_avoidance.filter_s` (rad).
+    obstacle_heading_filtered_rad: f64,
 }
 
 impl Autopilot {
-    /// With explicit gains.
+    /// With explicit gains (and, for the heave-integral depth law, the shipped plant's
+    /// vertical model at 1.5 m/s, [`VerticalModel::PLANT_1P5`]).
     pub fn new(config: AutopilotConfig, gains: ControlGains) -> Result<Self, ControlError> {
+        Self::with_vertical_model(config, gains, &VerticalModel::PLANT_1P5)
+    }
+
+    /// With explicit gains; the heave-integral depth law (when `config.diving.law` asks for it)
+    /// is designed on `vertical` with `config.diving.heave_poles`.
+    pub fn with_vertical_model(
+        config: AutopilotConfig,
+        gains: ControlGains,
+        vertical: &VerticalModel,
+    ) -> Result<Self, ControlError> {
         config.validate()?;
         if !(gains.steering.is_valid() && gains.diving.is_valid()) {
             return Err(ConfigError::Invalid {
@@ -247,11 +263,18 @@ impl Autopilot {
             }
             .into());
         }
+        let depth = match config.diving.law {
+            DepthLaw::Eq48 => DepthController::new(gains.diving, config.diving),
+            DepthLaw::HeaveIntegral => {
+                let heave = design_heave_integral(vertical, config.diving.heave_poles)?;
+                DepthController::with_heave(gains.diving, heave, config.diving)
+            }
+        };
         Ok(Self {
             config,
             gains,
             heading: HeadingController::new(gains.steering, config.steering),
-            depth: DepthController::new(gains.diving, config.diving),
+            depth,
             speed: SpeedController::new(config.surge),
             mission: Mission::empty(),
             los: LosGuidance::new(),
@@ -265,6 +288,7 @@ impl Autopilot {
             segment_elapsed_s: None,
             altitude_base_m: None,
             since_obstacle_s: None,
+            obstacle_heading_filtered_rad: 0.0,
         })
     }
 
@@ -274,6 +298,16 @@ impl Autopilot {
         config: AutopilotConfig,
         models: Option<(&LinearModel, &LinearModel)>,
     ) -> Result<Self, ControlError> {
+        Self::from_config_with_vertical(config, models, None)
+    }
+
+    /// [`Self::from_config`], with the vertical model for the heave-integral depth law
+    /// (`None`: [`VerticalModel::PLANT_1P5`]).
+    pub fn from_config_with_vertical(
+        config: AutopilotConfig,
+        models: Option<(&LinearModel, &LinearModel)>,
+        vertical: Option<&VerticalModel>,
+    ) -> Result<Self, ControlError> {
         let gains = match config.gains {
             GainPreset::Published => ControlGains::published(),
             GainPreset::Designed => {
@@ -281,7 +315,12 @@ impl Autopilot {
                 ControlGains::designed(s, config.steering.poles, d, config.diving.poles)?
             }
         };
-        Self::new(config, gains)
+        Self::with_vertical_model(config, gains, vertical.unwrap_or(&VerticalModel::PLANT_1P5))
+    }
+
+    /// The depth law in use.
+    pub fn depth_controller(&self) -> &DepthController {
+        &self.depth
     }
 
     pub fn config(&self) -> &AutopilotConfig {
@@ -310,6 +349,7 @@ impl Autopilot {
         self.segment_elapsed_s = None;
         self.altitude_base_m = None;
         self.since_obstacle_s = None;
+        self.obstacle_heading_filtered_rad = 0.0;
     }
 
     /// Latches [`Mode::Abort`].
@@ -381,10 +421,13 @@ impl Autopilot {
             mode = Mode::Surface;
         }
 
+        if mode != self.last_mode {
+            self.depth.reset();
+        }
         let mut out = match mode {
             Mode::Idle | Mode::Surface | Mode::Abort => self.safe_output(mode, requested, nav),
             Mode::Manual => self.manual(command, nav),
-            Mode::HeadingHold | Mode::DepthHold => self.hold(mode, command, nav),
+            Mode::HeadingHold | Mode::DepthHold => self.hold(mode, command, nav, dt),
             Mode::Mission => self.fly_mission(nav, contacts, dt),
         };
         out.requested_mode = requested;
@@ -394,6 +437,7 @@ impl Autopilot {
         if out.mode != Mode::Mission {
             out.waypoint_index = self.los.index().min(self.mission.len().saturating_sub(1)) as u32;
             out.waypoints_reached = self.los.reached() as u32;
+            out.waypoints_passed = self.los.passed() as u32;
             out.mission_complete = self.mission_complete;
         }
         self.last_mode = out.mode;
@@ -416,7 +460,7 @@ impl Autopilot {
         }
     }
 
-    fn hold(&mut self, mode: Mode, command: &Command, nav: &NavState) -> ControlOutput {
+    fn hold(&mut self, mode: Mode, command: &Command, nav: &NavState, dt: f64) -> ControlOutput {
         if self.last_mode != mode {
             self.hold_heading_rad = wrap_pi(nav.euler_rad[2]);
             self.hold_depth_m = nav.position_ned_m[2];
@@ -438,29 +482,34 @@ impl Autopilot {
             0.0
         };
         let err = angle_diff(psi_ref, nav.euler_rad[2]);
-        self.laws(nav, mode, err, z_ref, 0.0, u_ref)
+        let u_ref = u_ref * self.config.speed.turn_factor(err);
+        self.laws(nav, mode, err, z_ref, 0.0, u_ref, dt)
     }
 
     /// The three laws for the given heading error, depth reference and speed reference.
+    #[allow(clippy::too_many_arguments)]
     fn laws(
-        &self,
+        &mut self,
         nav: &NavState,
         mode: Mode,
         heading_error_rad: f64,
         depth_ref_m: f64,
         depth_ref_rate_mps: f64,
         speed_ref_mps: f64,
+        dt: f64,
     ) -> ControlOutput {
         let [_, theta, psi] = nav.euler_rad;
-        let [u, v, _] = nav.velocity_body_mps;
+        let [u, v, w] = nav.velocity_body_mps;
         let [_, q, r] = nav.body_rate_radps;
         let rud = self.heading.rudder(v, r, heading_error_rad);
-        let mass = self.depth.mass_position(
+        let mass = self.depth.update(
+            w,
             q,
             theta,
             nav.position_ned_m[2],
             depth_ref_m,
             depth_ref_rate_mps,
+            dt,
         );
         let thrust = self.speed.thrust(u, speed_ref_mps);
         ControlOutput {
@@ -489,6 +538,7 @@ impl Autopilot {
             let mut out = self.safe_output(Mode::Surface, Mode::Mission, nav);
             out.waypoint_index = los.index as u32;
             out.waypoints_reached = los.reached as u32;
+            out.waypoints_passed = los.passed as u32;
             out.mission_complete = true;
             return out;
         }
@@ -501,9 +551,31 @@ impl Autopilot {
         let Some(wp) = self.mission.get(los.index).copied() else {
             return self.safe_output(Mode::Surface, Mode::Mission, nav);
         };
-        let obstacle: ObstacleTerm =
-            obstacle_heading_term(contacts, theta, &self.config.horizontal_avoidance);
-        let hz = &self.config.horizontal_avoidance;
+        let hz = self.config.horizontal_avoidance;
+        let obstacle: ObstacleTerm = match hz.rule {
+            AvoidanceRule::Eq54 => obstacle_heading_term_by_object(
+                contacts,
+                theta,
+                &hz,
+                self.obstacle_heading_filtered_rad,
+            ),
+            AvoidanceRule::Edges => {
+                // The direction flown without obstacles: LOS, with the cross-track term unless
+                // it is being held off.
+                let held = hz.suspend_cross_track
+                    && self
+                        .since_obstacle_s
+                        .is_some_and(|t| t <= hz.cross_track_holdoff_s);
+                let ct = if held { 0.0 } else { los.cross_track_term_rad };
+                obstacle_heading_term_edges(
+                    contacts,
+                    theta,
+                    &hz,
+                    angle_diff(los.heading_wp_rad, psi) + ct,
+                    self.obstacle_heading_filtered_rad,
+                )
+            }
+        };
         self.since_obstacle_s = if obstacle.detected() {
             Some(0.0)
         } else {
@@ -518,10 +590,19 @@ impl Autopilot {
         } else {
             los.cross_track_term_rad
         };
+        // ψ̄_oa through its filter (a scanning sonar's picture changes one bearing at a time).
+        let oa = if hz.filter_s > 0.0 && dt > 0.0 {
+            let a = 1.0 - (-dt / hz.filter_s).exp();
+            self.obstacle_heading_filtered_rad +=
+                a * (obstacle.heading_rad - self.obstacle_heading_filtered_rad);
+            self.obstacle_heading_filtered_rad
+        } else {
+            self.obstacle_heading_filtered_rad = obstacle.heading_rad;
+            obstacle.heading_rad
+        };
         // Eq. 55: ψ̃ = (ψ_WP − ψ) − atan(ε/ρ) + ψ̄_oa (the cross-track term left out around
         // obstacles when `suspend_cross_track`).
-        let heading_error =
-            angle_diff(los.heading_wp_rad, psi) + cross_track_term + obstacle.heading_rad;
+        let heading_error = angle_diff(los.heading_wp_rad, psi) + cross_track_term + oa;
         let base_depth = match wp.vertical {
             VerticalRef::Depth(d) => d,
             VerticalRef::Altitude(a) => {
@@ -553,7 +634,7 @@ impl Autopilot {
             SpeedRef::Timed(t) => {
                 timed_arrival_speed(los.distance_m, t - elapsed, &obstacle, &self.config.speed)
             }
-        };
+        } * self.config.speed.turn_factor(heading_error);
         let mut out = self.laws(
             nav,
             Mode::Mission,
@@ -561,12 +642,14 @@ impl Autopilot {
             vert.depth_ref_m,
             vert.depth_ref_rate_mps,
             speed_ref,
+            dt,
         );
         out.waypoint_index = los.index as u32;
         out.waypoints_reached = los.reached as u32;
+        out.waypoints_passed = los.passed as u32;
         out.cross_track_m = los.cross_track_m;
         out.cross_track_suspended = cross_track_suspended;
-        out.obstacle_heading_rad = obstacle.heading_rad;
+        out.obstacle_heading_rad = oa;
         out.obstacles_counted = obstacle.count as u32;
         out.obstacle_weight = obstacle.mean_weight;
         out.vertical_avoidance_active = vert.active;
@@ -753,7 +836,10 @@ mod tests {
             "right of the held heading → port rudder"
         );
         assert!(o.mass_position_m < 0.0, "too deep → mass aft");
-        assert!((o.speed_ref_mps - 1.5).abs() < 1e-12 && o.thrust_n > 0.0);
+        // 0.2 rad of heading error slows the turn (speed.turn_slowdown).
+        let turn = a.config.speed.turn_factor(o.heading_error_rad);
+        assert!(turn < 1.0 && turn > 0.9, "{turn}");
+        assert!((o.speed_ref_mps - 1.5 * turn).abs() < 1e-12 && o.thrust_n > 0.0);
     }
 
     #[test]
@@ -1018,7 +1104,13 @@ mod tests {
             &cmd(Mode::Mission),
             0.0,
         );
-        assert!((o.speed_ref_mps - 0.5 * 60.0 / 50.0).abs() < 1e-6, "{o:?}");
+        // (scaled by the turn factor of the avoidance heading error it steers).
+        let turn = a.config.speed.turn_factor(o.heading_error_rad);
+        assert!(turn < 1.0, "{o:?}");
+        assert!(
+            (o.speed_ref_mps - 0.5 * 60.0 / 50.0 * turn).abs() < 1e-6,
+            "{o:?}"
+        );
         assert!((o.obstacle_weight - 0.5).abs() < 1e-12);
         let o = a.step(
             &nav_at(90.0, 0.0, 1.0, 0.0),
@@ -1035,12 +1127,18 @@ mod tests {
             0.01,
         );
         assert_eq!((o.waypoint_index, o.segment_time_s), (1, 0.0));
-        assert!((o.speed_ref_mps - 50.0f64.hypot(0.5) / 50.0).abs() < 1e-9);
-        // ψ_ref = LOS bearing + cross-track term (ε = +0.5 m: south, right of the eastward
-        // track). The obstacle 0.01 s ago suspends the cross-track term (hold-off 6 s).
+        let turn = a.config.speed.turn_factor(o.heading_error_rad);
+        assert!((o.speed_ref_mps - 50.0f64.hypot(0.5) / 50.0 * turn).abs() < 1e-9);
+        // ψ_ref = LOS bearing + the avoidance term, still decaying through its filter
+        // (ε = +0.5 m: south, right of the eastward track). The obstacle 0.01 s ago suspends
+        // the cross-track term (hold-off 6 s).
         assert!(o.cross_track_suspended);
         assert!(
-            (o.heading_ref_rad - 50.0f64.atan2(0.5)).abs() < 1e-9,
+            o.obstacles_counted == 0 && o.obstacle_heading_rad != 0.0,
+            "{o:?}"
+        );
+        assert!(
+            (o.heading_ref_rad - 50.0f64.atan2(0.5) - o.obstacle_heading_rad).abs() < 1e-9,
             "{o:?}"
         );
         assert!((o.cross_track_m - 0.5).abs() < 1e-9);
@@ -1054,7 +1152,9 @@ mod tests {
             );
         }
         assert!(!o.cross_track_suspended);
-        let want = 50.0f64.atan2(0.5) - (0.5f64 / 6.0).atan();
+        // The avoidance term has all but decayed (filter time constant 1 s).
+        assert!(o.obstacle_heading_rad.abs() < 0.01, "{o:?}");
+        let want = 50.0f64.atan2(0.5) - (0.5f64 / 6.0).atan() + o.obstacle_heading_rad;
         assert!((o.heading_ref_rad - want).abs() < 1e-9, "{o:?}");
     }
 

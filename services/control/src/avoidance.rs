@@ -142,6 +142,46 @@ pub struct HorizontalAvoidanceConfig {
     /// How long the cross-track term stays out after the last counted obstacle (s): 6 (about
     /// 9 m at 1.5 m/s, until the obstacle is abeam; chosen, not from the dissertation).
     pub cross_track_holdoff_s: f64,
+    /// Time constant of a first-order filter on ψ̄_oa (s): 1*; 0 uses Eq. 54 as it comes. A
+    /// scanning sonar adds and drops contacts one bearing at a time, so the average of Eq. 54
+    /// jumps by tens of degrees from one ping to the next; unfiltered, the rudder followed it
+    /// from stop to stop.
+    pub filter_s: f64,
+    /// Contacts closer than this to each other (horizontally) are one obstacle, and Eq. 54
+    /// averages over obstacles, as the dissertation's `i` and `n` count them (m): 3*; 0 treats
+    /// every contact as an obstacle. A scanning sonar returns one contact per beam, several per
+    /// obstacle; averaged per contact, the echoes of one obstacle straddling the bow pushed both
+    /// ways and cancelled until it was almost abeam.
+    pub cluster_radius_m: f64,
+    /// An obstacle whose echoes centre within this of dead ahead is passed on the side already
+    /// being turned to (rad): 3°* (no flip-flopping on the bearing noise).
+    pub side_deadband_rad: f64,
+    /// How the heading term of the counted obstacles is formed: `edges`* (default) or
+    /// `eq54` (the dissertation's Eq. 54 per obstacle, see [`obstacle_heading_term_by_object`]).
+    pub rule: AvoidanceRule,
+    /// `edges`: the clearance the path is to keep from every echo (m): 5.5*.
+    pub clearance_m: f64,
+    /// `edges`: the largest heading offset from the LOS direction (rad): 75°*.
+    pub max_offset_rad: f64,
+    /// `edges`: a way round on the side already being turned to is kept unless the other is
+    /// shorter by more than this (rad): 15°*.
+    pub side_hysteresis_rad: f64,
+}
+
+/// How the obstacle heading term is formed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AvoidanceRule {
+    /// Eq. 54 per obstacle: `π/6 · w1 w2` away from the obstacle's side, averaged.
+    Eq54,
+    /// The counted obstacles' echoes, widened by the clearance, block angular intervals of
+    /// directions relative to the LOS direction; if the LOS direction is blocked, the term is
+    /// the offset to the nearer free edge, scaled by the range weight w2 (Eq. 53) so far
+    /// obstacles bend the path gently. Not in the dissertation: Eq. 54's push fades with the
+    /// obstacle's bearing (w1), so it lets go while the obstacle is still ahead of the beam and
+    /// the LOS pulls the vehicle back onto it.
+    #[default]
+    Edges,
 }
 
 impl Default for HorizontalAvoidanceConfig {
@@ -158,6 +198,13 @@ impl Default for HorizontalAvoidanceConfig {
             min_strength: 0.0,
             suspend_cross_track: true,
             cross_track_holdoff_s: 6.0,
+            filter_s: 1.0,
+            cluster_radius_m: 3.0,
+            side_deadband_rad: 3f64.to_radians(),
+            rule: AvoidanceRule::Edges,
+            clearance_m: 5.5,
+            max_offset_rad: 75f64.to_radians(),
+            side_hysteresis_rad: 15f64.to_radians(),
         }
     }
 }
@@ -177,7 +224,19 @@ impl HorizontalAvoidanceConfig {
             && self.depth_band_m > 0.0
             && self.min_strength.is_finite()
             && self.cross_track_holdoff_s.is_finite()
-            && self.cross_track_holdoff_s >= 0.0;
+            && self.cross_track_holdoff_s >= 0.0
+            && self.filter_s.is_finite()
+            && self.filter_s >= 0.0
+            && self.cluster_radius_m.is_finite()
+            && self.cluster_radius_m >= 0.0
+            && self.side_deadband_rad.is_finite()
+            && self.side_deadband_rad >= 0.0
+            && self.clearance_m.is_finite()
+            && self.clearance_m >= 0.0
+            && self.max_offset_rad.is_finite()
+            && self.max_offset_rad >= 0.0
+            && self.side_hysteresis_rad.is_finite()
+            && self.side_hysteresis_rad >= 0.0;
         if ok {
             Ok(())
         } else {
@@ -259,28 +318,300 @@ pub fn obstacle_heading_term(
     }
 }
 
+/// Eq. 52-54 per obstacle: the usable contacts within the depth band are grouped into
+/// obstacles (contacts within `cluster_radius_m` of one another, transitively); an obstacle's
+/// weight is the largest `w1 w2` of its contacts (its most threatening part), it counts when that
+/// reaches the threshold, and it pushes `min(π/6 · w, max_per_object_rad)` away from the side its
+/// echoes centre on (their `w`-weighted mean bearing: to starboard → turn to port, to port or
+/// dead ahead → starboard; within `side_deadband_rad` of dead ahead, the side `prefer_rad`, the
+/// term being flown, already turns to). ψ̄_oa is the average over the counted obstacles.
+/// With `cluster_radius_m = 0` this is [`obstacle_heading_term`].
+pub fn obstacle_heading_term_by_object(
+    contacts: &[SonarContact],
+    pitch_rad: f64,
+    config: &HorizontalAvoidanceConfig,
+    prefer_rad: f64,
+) -> ObstacleTerm {
+    if !config.enabled {
+        return ObstacleTerm::default();
+    }
+    if config.cluster_radius_m <= 0.0 {
+        return obstacle_heading_term(contacts, pitch_rad, config);
+    }
+    // The usable contacts: horizontal position relative to the vehicle, bearing, weight.
+    let mut pts = [(0.0f64, 0.0f64, 0.0f64, 0.0f64); CONTACT_CAPACITY];
+    let mut n = 0;
+    let mut max_w = 0f64;
+    for c in contacts.iter().take(CONTACT_CAPACITY) {
+        if !c.usable(config.min_strength) {
+            continue;
+        }
+        let (h, down) = c.horizontal_and_down_m(pitch_rad);
+        if down.abs() > config.depth_band_m {
+            continue;
+        }
+        let w = config.weight(c.range_m, c.bearing_rad);
+        max_w = max_w.max(w);
+        pts[n] = (
+            h * c.bearing_rad.cos(),
+            h * c.bearing_rad.sin(),
+            c.bearing_rad,
+            w,
+        );
+        n += 1;
+    }
+    // Connected components under "closer than the radius" (labels merged pairwise).
+    let mut label = [0usize; CONTACT_CAPACITY];
+    for (i, l) in label.iter_mut().enumerate().take(n) {
+        *l = i;
+    }
+    let r2 = config.cluster_radius_m * config.cluster_radius_m;
+    for i in 0..n {
+        for j in 0..i {
+            let (dx, dy) = (pts[i].0 - pts[j].0, pts[i].1 - pts[j].1);
+            if dx * dx + dy * dy <= r2 && label[i] != label[j] {
+                let (from, to) = (label[i].max(label[j]), label[i].min(label[j]));
+                for l in label.iter_mut().take(n) {
+                    if *l == from {
+                        *l = to;
+                    }
+                }
+            }
+        }
+    }
+    let (mut sum_heading, mut sum_w, mut count) = (0.0, 0.0, 0usize);
+    for root in 0..n {
+        if label[root] != root {
+            continue;
+        }
+        let (mut w_obj, mut wb, mut ws) = (0f64, 0.0, 0.0);
+        for k in 0..n {
+            if label[k] == root {
+                let (_, _, b, w) = pts[k];
+                w_obj = w_obj.max(w);
+                wb += w * b;
+                ws += w;
+            }
+        }
+        if w_obj < config.threshold {
+            continue;
+        }
+        let centre = if ws > 0.0 { wb / ws } else { 0.0 };
+        let away = if centre.abs() <= config.side_deadband_rad && prefer_rad != 0.0 {
+            prefer_rad.signum()
+        } else if centre > 0.0 {
+            -1.0
+        } else {
+            1.0
+        };
+        sum_heading += away * (FRAC_PI_6 * w_obj).min(config.max_per_object_rad);
+        sum_w += w_obj;
+        count += 1;
+    }
+    if count == 0 {
+        return ObstacleTerm {
+            max_weight: max_w,
+            ..ObstacleTerm::default()
+        };
+    }
+    ObstacleTerm {
+        heading_rad: sum_heading / count as f64,
+        count,
+        mean_weight: sum_w / count as f64,
+        max_weight: max_w,
+    }
+}
+
+/// The `edges` rule ([`AvoidanceRule::Edges`]). `los_offset_rad` is the direction the vehicle is
+/// steered to without obstacles relative to its heading (`ψ_LOS − ψ`, with the cross-track
+/// term); `prefer_rad` the term being flown (its sign is the side being turned to).
+///
+/// Each obstacle (clustered as in [`obstacle_heading_term_by_object`], considered when its
+/// largest `w1 w2` reaches the threshold) blocks the directions within
+/// `asin(clearance / h)` of each of its echoes (h the horizontal range), taken relative to the
+/// LOS direction; overlapping intervals merge. If the LOS direction (0) is blocked, the term is
+/// the offset to the interval's nearer edge (the side being turned to unless the other is
+/// shorter by `side_hysteresis_rad`), times the obstacle's range weight `w2` (Eq. 53), within
+/// `±max_offset_rad`; otherwise 0. The obstacles that count (for the speed of Eq. 62 and the
+/// cross-track hold-off) are those in the blocked interval: the ones in the way.
+pub fn obstacle_heading_term_edges(
+    contacts: &[SonarContact],
+    pitch_rad: f64,
+    config: &HorizontalAvoidanceConfig,
+    los_offset_rad: f64,
+    prefer_rad: f64,
+) -> ObstacleTerm {
+    if !config.enabled {
+        return ObstacleTerm::default();
+    }
+    // Usable echoes: position, bearing relative to the LOS direction, margin, weights.
+    #[derive(Clone, Copy, Default)]
+    struct Echo {
+        x: f64,
+        y: f64,
+        lo: f64,
+        hi: f64,
+        w: f64,
+        w2: f64,
+    }
+    let mut e = [Echo::default(); CONTACT_CAPACITY];
+    let mut n = 0;
+    let mut max_w = 0f64;
+    for c in contacts.iter().take(CONTACT_CAPACITY) {
+        if !c.usable(config.min_strength) {
+            continue;
+        }
+        let (h, down) = c.horizontal_and_down_m(pitch_rad);
+        if down.abs() > config.depth_band_m || h <= 0.0 {
+            continue;
+        }
+        let w = config.weight(c.range_m, c.bearing_rad);
+        max_w = max_w.max(w);
+        let rel = crate::angle::wrap_pi(c.bearing_rad - los_offset_rad);
+        let margin = (config.clearance_m / h).min(1.0).asin();
+        e[n] = Echo {
+            x: h * c.bearing_rad.cos(),
+            y: h * c.bearing_rad.sin(),
+            lo: rel - margin,
+            hi: rel + margin,
+            w,
+            w2: zmf(c.range_m, config.range_a_m, config.range_b_m),
+        };
+        n += 1;
+    }
+    // Obstacles: connected components of echoes within the cluster radius.
+    let mut label = [0usize; CONTACT_CAPACITY];
+    for (i, l) in label.iter_mut().enumerate().take(n) {
+        *l = i;
+    }
+    let r2 = config.cluster_radius_m.max(0.0).powi(2);
+    for i in 0..n {
+        for j in 0..i {
+            let (dx, dy) = (e[i].x - e[j].x, e[i].y - e[j].y);
+            if dx * dx + dy * dy <= r2 && label[i] != label[j] {
+                let (from, to) = (label[i].max(label[j]), label[i].min(label[j]));
+                for l in label.iter_mut().take(n) {
+                    if *l == from {
+                        *l = to;
+                    }
+                }
+            }
+        }
+    }
+    // Counted obstacles' intervals (lo, hi, w, w2), at most one per obstacle.
+    let mut iv = [(0.0f64, 0.0f64, 0.0f64, 0.0f64); CONTACT_CAPACITY];
+    let mut m = 0;
+    for root in 0..n {
+        if label[root] != root {
+            continue;
+        }
+        let (mut lo, mut hi, mut w, mut w2) = (f64::INFINITY, f64::NEG_INFINITY, 0f64, 0f64);
+        for k in 0..n {
+            if label[k] == root {
+                lo = lo.min(e[k].lo);
+                hi = hi.max(e[k].hi);
+                w = w.max(e[k].w);
+                w2 = w2.max(e[k].w2);
+            }
+        }
+        if w < config.threshold {
+            continue;
+        }
+        iv[m] = (lo, hi, w, w2);
+        m += 1;
+    }
+    // Grow the blocked interval around 0 through every interval that overlaps it; the
+    // obstacles in it are the ones that count (they are in the way).
+    let (mut lo, mut hi, mut w2) = (0.0f64, 0.0f64, 0.0f64);
+    let mut in_way = [false; CONTACT_CAPACITY];
+    let mut blocked = false;
+    let mut grown = true;
+    while grown {
+        grown = false;
+        for (k, &(a, b, _, r)) in iv[..m].iter().enumerate() {
+            if in_way[k] {
+                continue;
+            }
+            let touches = if blocked {
+                a <= hi && b >= lo
+            } else {
+                a < 0.0 && b > 0.0
+            };
+            if touches {
+                if !blocked {
+                    (lo, hi) = (a, b);
+                    blocked = true;
+                } else {
+                    lo = lo.min(a);
+                    hi = hi.max(b);
+                }
+                w2 = w2.max(r);
+                in_way[k] = true;
+                grown = true;
+            }
+        }
+    }
+    let (count, sum_w) = iv[..m]
+        .iter()
+        .zip(&in_way)
+        .filter(|(_, w)| **w)
+        .fold((0usize, 0.0), |(n, s), (v, _)| (n + 1, s + v.2));
+    if !blocked {
+        return ObstacleTerm {
+            max_weight: max_w,
+            ..ObstacleTerm::default()
+        };
+    }
+    // Offsets to the two edges; keep turning the way already taken unless the other way is
+    // clearly shorter.
+    let (right, left) = (hi, lo);
+    let pick_right = if prefer_rad > 0.0 {
+        right <= -left + config.side_hysteresis_rad
+    } else if prefer_rad < 0.0 {
+        right + config.side_hysteresis_rad < -left
+    } else {
+        right <= -left
+    };
+    let edge = if pick_right { right } else { left };
+    ObstacleTerm {
+        heading_rad: (edge * w2).clamp(-config.max_offset_rad, config.max_offset_rad),
+        count,
+        mean_weight: sum_w / count as f64,
+        max_weight: max_w,
+    }
+}
+
 /// Speed command limits (Eq. 61-62).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SpeedConfig {
-    /// Upper limit with no obstacle (m/s): 5 kn.
+    /// Upper limit with no obstacle (m/s): 1.6* (Eq. 61's 5 kn, 2.57 m/s, is beyond what the
+    /// mass shifter can trim: at 2 m/s the mass already sits at −0.089 m of its ±0.1 m stroke
+    /// for level flight, and no trim exists above about 2.3 m/s; docs/control.md).
     pub max_free_mps: f64,
-    /// Upper limit when an obstacle is seen (m/s): 3 kn.
+    /// Upper limit when an obstacle is seen (m/s): 3 kn (1.543 m/s).
     pub max_obstacle_mps: f64,
     /// Lower limit (m/s): 0 kn.
     pub min_mps: f64,
     /// Also scale fixed-speed legs by `1 − Σw1w2/n` near obstacles (Eq. 62's factor) and cap
     /// them at `max_obstacle_mps`: false (section 6.5.1 flies at constant speed).
     pub slow_fixed_speed_near_obstacles: bool,
+    /// In a turn the speed reference is scaled by `1 − turn_slowdown · min(|ψ̃|, 90°)/90°`
+    /// (ψ̃ the heading error being steered): 0.4* (0 disables). A hard turn at full speed heels
+    /// the vehicle (the thruster's roll moment grows with the thrust the turn's drag asks for)
+    /// and, heeled, the turn pitches it nose down into a dive the mass shifter, already near its
+    /// aft stop to trim at 1.5 m/s, recovers from slowly. Not in the dissertation.
+    pub turn_slowdown: f64,
 }
 
 impl Default for SpeedConfig {
     fn default() -> Self {
         Self {
-            max_free_mps: 5.0 * KNOT_MPS,
+            max_free_mps: 1.6,
             max_obstacle_mps: 3.0 * KNOT_MPS,
             min_mps: 0.0,
             slow_fixed_speed_near_obstacles: false,
+            turn_slowdown: 0.4,
         }
     }
 }
@@ -289,6 +620,7 @@ impl SpeedConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         if self.min_mps.is_finite()
             && self.min_mps >= 0.0
+            && (0.0..=1.0).contains(&self.turn_slowdown)
             && self.max_obstacle_mps >= self.min_mps
             && self.max_free_mps >= self.max_obstacle_mps
             && self.max_free_mps.is_finite()
@@ -297,8 +629,19 @@ impl SpeedConfig {
         } else {
             Err(ConfigError::Invalid {
                 field: "speed",
-                why: "need 0 ≤ min_mps ≤ max_obstacle_mps ≤ max_free_mps",
+                why: "need 0 ≤ min_mps ≤ max_obstacle_mps ≤ max_free_mps, turn_slowdown in [0, 1]",
             })
+        }
+    }
+
+    /// The factor a heading error of `heading_error_rad` scales the speed by (see
+    /// [`Self::turn_slowdown`]).
+    pub fn turn_factor(&self, heading_error_rad: f64) -> f64 {
+        let e = heading_error_rad.abs().min(std::f64::consts::FRAC_PI_2);
+        if e.is_finite() {
+            1.0 - self.turn_slowdown * e / std::f64::consts::FRAC_PI_2
+        } else {
+            1.0
         }
     }
 
@@ -396,6 +739,113 @@ mod tests {
             assert!(y <= prev + 1e-15);
             prev = y;
         }
+    }
+
+    #[test]
+    fn the_edges_rule_steers_to_the_nearer_free_edge_of_a_blocked_path() {
+        let cfg = HorizontalAvoidanceConfig::default();
+        // A 4 m obstacle 10 m ahead, centred 1 m to port: echoes from −3 m to +1 m abeam.
+        let echoes: Vec<SonarContact> = (-3..=1)
+            .map(|k| {
+                let y = f64::from(k);
+                SonarContact {
+                    range_m: (100.0 + y * y).sqrt(),
+                    bearing_rad: y.atan2(10.0),
+                    elevation_rad: 0.0,
+                    strength: 1.0,
+                }
+            })
+            .collect();
+        let t = obstacle_heading_term_edges(&echoes, 0.0, &cfg, 0.0, 0.0);
+        assert_eq!(t.count, 1);
+        // Starboard edge, with the default 5.5 m clearance: atan(1/10) + asin(5.5/10.05)
+        // ≈ 38.9°; port edge: −atan(3/10) − asin(5.5/10.44) ≈ −48.5°: starboard.
+        assert_eq!(cfg.clearance_m, 5.5);
+        let right = (1f64).atan2(10.0) + (cfg.clearance_m / 101f64.sqrt()).asin();
+        assert!(
+            (t.heading_rad - right).abs() < 1e-9,
+            "{}",
+            t.heading_rad.to_degrees()
+        );
+        // Already turning to port, the port edge is kept (within the hysteresis of 15°).
+        let t = obstacle_heading_term_edges(&echoes, 0.0, &cfg, 0.0, -0.1);
+        assert!(t.heading_rad < 0.0, "{}", t.heading_rad.to_degrees());
+        // The LOS direction 40° to starboard of the bow is not blocked: no term, and the
+        // obstacle does not count (it is not in the way).
+        let t = obstacle_heading_term_edges(&echoes, 0.0, &cfg, 40f64.to_radians(), 0.0);
+        assert_eq!((t.count, t.heading_rad), (0, 0.0));
+        // Far away (40 m, w2 = 0.163, just over the 0.15 threshold): the same geometry bends the
+        // path by w2 of it only; at 45 m (w2 = 0.04) it does not count at all.
+        let far: Vec<SonarContact> = echoes
+            .iter()
+            .map(|c| SonarContact {
+                range_m: c.range_m * 4.0,
+                ..*c
+            })
+            .collect();
+        // (Only the echoes within ±6° of the bow clear the threshold there, each its own
+        // obstacle at 4 m apart, so both edges are equally far and either side may be taken.)
+        let t = obstacle_heading_term_edges(&far, 0.0, &cfg, 0.0, 0.0);
+        assert!(
+            t.count >= 1 && t.heading_rad != 0.0 && t.heading_rad.abs() < 0.1,
+            "{t:?}"
+        );
+        let farther: Vec<SonarContact> = echoes
+            .iter()
+            .map(|c| SonarContact {
+                range_m: c.range_m * 4.5,
+                ..*c
+            })
+            .collect();
+        let t = obstacle_heading_term_edges(&farther, 0.0, &cfg, 0.0, 0.0);
+        assert_eq!((t.count, t.heading_rad), (0, 0.0));
+    }
+
+    #[test]
+    fn echoes_of_one_obstacle_count_once_and_do_not_cancel() {
+        let cfg = HorizontalAvoidanceConfig::default();
+        // One 4 m wide obstacle 20 m ahead, a little to port: echoes at −6°…+4° (2° beams).
+        let echoes: Vec<SonarContact> = (-3..=2)
+            .map(|k| contact(20.0, 2.0 * f64::from(k)))
+            .collect();
+        let per_contact = obstacle_heading_term(
+            &echoes,
+            0.0,
+            &HorizontalAvoidanceConfig {
+                cluster_radius_m: 0.0,
+                ..cfg
+            },
+        );
+        let per_object = obstacle_heading_term_by_object(&echoes, 0.0, &cfg, 0.0);
+        assert_eq!(per_contact.count, 6);
+        assert_eq!(per_object.count, 1);
+        // Per contact, the starboard echoes push to port and the rest to starboard: they partly
+        // cancel; per object the whole obstacle pushes to starboard (its echoes centre to port).
+        assert!(per_object.heading_rad > 0.0);
+        assert!(
+            per_object.heading_rad > 2.0 * per_contact.heading_rad.abs(),
+            "{per_object:?} {per_contact:?}"
+        );
+        let w_max = cfg.weight(20.0, 0.0);
+        assert!((per_object.heading_rad - FRAC_PI_6 * w_max).abs() < 1e-12);
+        // Two obstacles far apart, one either side: they count twice and average.
+        let two = [contact(20.0, -15.0), contact(20.0, 15.0)];
+        let t = obstacle_heading_term_by_object(&two, 0.0, &cfg, 0.0);
+        assert_eq!(t.count, 2);
+        assert!(t.heading_rad.abs() < 1e-12);
+        // Centred dead ahead: the side being turned to wins.
+        let ahead = [contact(20.0, -1.0), contact(20.0, 1.0)];
+        assert!(obstacle_heading_term_by_object(&ahead, 0.0, &cfg, -0.1).heading_rad < 0.0);
+        assert!(obstacle_heading_term_by_object(&ahead, 0.0, &cfg, 0.1).heading_rad > 0.0);
+        // Disabled: nothing.
+        let off = HorizontalAvoidanceConfig {
+            enabled: false,
+            ..cfg
+        };
+        assert_eq!(
+            obstacle_heading_term_by_object(&echoes, 0.0, &off, 0.0).count,
+            0
+        );
     }
 
     #[test]
@@ -504,11 +954,16 @@ mod tests {
         assert!((timed_arrival_speed(200.0, 200.0, &none, &cfg) - 1.0).abs() < 1e-12);
         // 15.45 m in 15 s: 1.03 m/s (the run's 2 kn).
         assert!((timed_arrival_speed(15.45, 15.0, &none, &cfg) - 1.03).abs() < 1e-12);
-        // Too far for the time left: 5 kn = 2.5722 m/s.
-        assert!((timed_arrival_speed(100.0, 10.0, &none, &cfg) - 5.0 * KNOT_MPS).abs() < 1e-12);
-        assert!((5.0 * KNOT_MPS - 2.572_222).abs() < 1e-6);
+        // Too far for the time left: the free-speed cap (1.6 m/s here; Eq. 61's 5 kn =
+        // 2.5722 m/s when configured so).
+        assert!((timed_arrival_speed(100.0, 10.0, &none, &cfg) - 1.6).abs() < 1e-12);
+        let eq61 = SpeedConfig {
+            max_free_mps: 5.0 * KNOT_MPS,
+            ..cfg
+        };
+        assert!((timed_arrival_speed(100.0, 10.0, &none, &eq61) - 2.572_222).abs() < 1e-6);
         // Out of time: full (free) speed; already there: 0.
-        assert!((timed_arrival_speed(10.0, 0.0, &none, &cfg) - 5.0 * KNOT_MPS).abs() < 1e-12);
+        assert!((timed_arrival_speed(10.0, 0.0, &none, &cfg) - cfg.max_free_mps).abs() < 1e-12);
         assert_eq!(timed_arrival_speed(0.0, 50.0, &none, &cfg), 0.0);
         // Eq. 62: obstacle with mean w = 0.4: 200/200 · 0.6 = 0.6 m/s.
         let seen = ObstacleTerm {

@@ -153,6 +153,7 @@ pub struct SonarPicture {
     contacts: [Remembered; 64],
     len: usize,
     memory_ns: u64,
+    level_beam: bool,
 }
 
 impl SonarPicture {
@@ -161,7 +162,19 @@ impl SonarPicture {
             contacts: [Remembered::default(); 64],
             len: 0,
             memory_ns,
+            level_beam: false,
         }
+    }
+
+    /// For a sonar that measures no elevation (a single-beam scanner such as the Ping360,
+    /// whose 25-40° fan beam cannot tell where in it an echo came from; its driver reports
+    /// elevation 0): every echo is put at the vehicle's depth, at its range horizontally,
+    /// whatever the pitch. Taking elevation 0 along the tilted beam axis instead puts an echo
+    /// 30 m ahead 2.6 m above or below the vehicle at 5° of pitch, and the horizontal
+    /// avoidance's depth band then dropped obstacles the vehicle was about to hit.
+    pub fn with_level_beam(mut self, level: bool) -> Self {
+        self.level_beam = level;
+        self
     }
 
     pub fn len(&self) -> usize {
@@ -202,7 +215,11 @@ impl SonarPicture {
             let range = contact.range_m as f64;
             let bearing = yaw + contact.bearing_rad as f64;
             // Elevation is in body axes (positive down); below the horizon by elevation − θ.
-            let depression = contact.elevation_rad as f64 - pitch;
+            let depression = if self.level_beam {
+                0.0
+            } else {
+                contact.elevation_rad as f64 - pitch
+            };
             let horizontal = range * depression.cos();
             self.contacts[self.len] = Remembered {
                 north_m: here[0] + horizontal * bearing.cos(),
@@ -288,6 +305,31 @@ mod tests {
             3_000_000_000,
         );
         assert!(picture.is_empty());
+    }
+
+    #[test]
+    fn a_level_beam_puts_echoes_at_the_vehicle_depth_whatever_the_pitch() {
+        let mut ping = SonarContacts::default();
+        ping.push(ipc_types::SonarContact {
+            range_m: 30.0,
+            ..ipc_types::SonarContact::EMPTY
+        });
+        let mut nav = nav_at(0.0, 0.0, 0.0);
+        nav.euler_rad[1] = 5f64.to_radians();
+        let mut out = [SonarContact::default(); 4];
+        let mut tilted = SonarPicture::new(10_000_000_000);
+        tilted.add_ping(&ping, &nav, 0);
+        tilted.relative_to(&nav_at(0.0, 0.0, 0.0), &mut out);
+        let (_, down) = out[0].horizontal_and_down_m(0.0);
+        assert!(
+            (down + 30.0 * 5f64.to_radians().sin()).abs() < 1e-3,
+            "{down}"
+        );
+        let mut level = SonarPicture::new(10_000_000_000).with_level_beam(true);
+        level.add_ping(&ping, &nav, 0);
+        level.relative_to(&nav_at(0.0, 0.0, 0.0), &mut out);
+        let (h, down) = out[0].horizontal_and_down_m(0.0);
+        assert!(down.abs() < 1e-9 && (h - 30.0).abs() < 1e-6);
     }
 
     #[test]

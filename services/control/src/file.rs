@@ -5,11 +5,12 @@
 
 use crate::autopilot::{Autopilot, AutopilotConfig};
 use crate::error::ControlError;
-use crate::gains::LinearModel;
+use crate::gains::{LinearModel, VerticalModel};
 use serde::{Deserialize, Serialize};
 
 /// Linear models for designed gains: Eq. 15 (`x = [v r ψ]`, input δr in either sign) and
-/// Eq. 13 (`x = [q θ z]`, input `x_m`), row-major.
+/// Eq. 13 (`x = [q θ z]`, input `x_m`), row-major; optionally the plant's vertical plane with
+/// heave (`x = [w q θ z]`, input `x_m`, [`VerticalModel`]) for the heave-integral depth law.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Models {
@@ -17,6 +18,10 @@ pub struct Models {
     pub steering_b: [f64; 3],
     pub diving_a: [[f64; 3]; 3],
     pub diving_b: [f64; 3],
+    #[serde(default)]
+    pub vertical_a: Option<[[f64; 4]; 4]>,
+    #[serde(default)]
+    pub vertical_b: Option<[f64; 4]>,
 }
 
 impl Models {
@@ -43,7 +48,17 @@ impl Models {
             steering_b: [steering.b[0], steering.b[1], steering.b[2]],
             diving_a: rows(diving),
             diving_b: [diving.b[0], diving.b[1], diving.b[2]],
+            vertical_a: None,
+            vertical_b: None,
         }
+    }
+
+    /// The vertical model, when the table has both halves of it.
+    pub fn vertical(&self) -> Option<VerticalModel> {
+        Some(VerticalModel {
+            a: self.vertical_a?,
+            b: self.vertical_b?,
+        })
     }
 }
 
@@ -53,16 +68,30 @@ impl Models {
 pub struct ProcessConfig {
     /// No `nav/state` for this long: a cycle runs anyway, on stale navigation (ms).
     pub nav_deadline_ms: u64,
-    /// How long a sonar contact is remembered (s) by [`crate::bus::SonarPicture`].
+    /// How long a sonar contact is remembered (s) by [`crate::bus::SonarPicture`]: 6*. The
+    /// Ping360's sweep of ±60° in 1.8° steps takes about 4.5 s each way, so a bearing is seen
+    /// again after up to 9 s; with 3 s, obstacles left the picture between two passes.
     pub sonar_memory_s: f64,
+    /// The sonar measures no elevation: echoes are put at the vehicle's depth
+    /// ([`crate::bus::SonarPicture::with_level_beam`]): true (the Ping360).
+    pub sonar_level_beam: bool,
 }
 
 impl Default for ProcessConfig {
     fn default() -> Self {
         Self {
             nav_deadline_ms: 50,
-            sonar_memory_s: 3.0,
+            sonar_memory_s: 6.0,
+            sonar_level_beam: true,
         }
+    }
+}
+
+impl ProcessConfig {
+    /// The sonar picture these settings describe.
+    pub fn sonar_picture(&self) -> crate::bus::SonarPicture {
+        crate::bus::SonarPicture::new((self.sonar_memory_s.max(0.0) * 1e9) as u64)
+            .with_level_beam(self.sonar_level_beam)
     }
 }
 
@@ -81,10 +110,16 @@ impl ControlFile {
         toml::from_str(text)
     }
 
-    /// The autopilot this file describes (designed gains from `[models]`).
+    /// The autopilot this file describes (designed gains and the heave-integral law's model
+    /// from `[models]`; without them the built-in ones).
     pub fn autopilot(&self) -> Result<Autopilot, ControlError> {
         let models = self.models.map(|m| m.linear_models());
-        Autopilot::from_config(self.autopilot, models.as_ref().map(|(s, d)| (s, d)))
+        let vertical = self.models.and_then(|m| m.vertical());
+        Autopilot::from_config_with_vertical(
+            self.autopilot,
+            models.as_ref().map(|(s, d)| (s, d)),
+            vertical.as_ref(),
+        )
     }
 }
 
@@ -111,6 +146,8 @@ mod tests {
             steering_b: [0.1, 0.2, 0.3],
             diving_a: [[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, -1.5, 0.0]],
             diving_b: [-2.0, 0.0, 0.0],
+            vertical_a: None,
+            vertical_b: None,
         };
         let (s, d) = m.linear_models();
         assert_eq!(s.a[(1, 2)], 6.0);

@@ -17,7 +17,7 @@
 //!   positive), input the mass position `x_m` (m, positive forward, i.e. nose-down). Eq. 48
 //!   is already in this convention (`M_xm = −W m_m/m < 0`) and is used as printed.
 
-use crate::smc::{DesignError, SmcLaw, design_smc};
+use crate::smc::{DesignError, SmcLaw, SmcLawN, design_smc, design_smc_n};
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -118,6 +118,62 @@ impl Default for ControlGains {
     fn default() -> Self {
         Self::published()
     }
+}
+
+/// The plant's vertical plane linearised about trimmed straight flight, `ẋ = A x + B x_m` on
+/// `x = [w, q, θ, z]` (heave velocity, pitch rate, pitch, depth), input the mass position:
+/// what Eq. 13 leaves out. With the REMUS coefficients the heave velocity matters: the Munk
+/// moment `M_uw u w` makes the pitch/heave pair unstable above about 0.56 m/s, and the lift
+/// that carries the vehicle's excess buoyancy comes with an angle of attack whose Munk moment
+/// the mass must hold (docs/vehicle-model.md §5, docs/control.md). `auv-sim linearise` prints
+/// it (`[models] vertical_a`, `vertical_b`) by trimming and differentiating the nonlinear plant.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VerticalModel {
+    pub a: [[f64; 4]; 4],
+    pub b: [f64; 4],
+}
+
+impl VerticalModel {
+    /// The shipped plant (`configs/vehicle.toml`) at 1.5 m/s: `auv-sim linearise --speed 1.5`
+    /// (trim: w −0.0606 m/s, θ −2.3°, x_m −0.080 m). The default when no `[models]` table gives
+    /// one.
+    pub const PLANT_1P5: Self = Self {
+        a: [
+            [-0.993778, 0.600525, 0.016475, 0.0],
+            [3.665019, -0.382842, -0.577495, 0.0],
+            [0.0, 1.0, 0.0, 0.0],
+            [0.999184, 0.0, -1.501216, 0.0],
+        ],
+        b: [0.074586, -2.347801, 0.0, 0.0],
+    };
+
+    /// The model with the integral of the depth error appended, `x = [w, q, θ, z, ∫z̃ dt]`: the
+    /// state the heave-integral law is designed on.
+    pub fn augmented(&self) -> ([[f64; 5]; 5], [f64; 5]) {
+        let mut a = [[0.0; 5]; 5];
+        let mut b = [0.0; 5];
+        for i in 0..4 {
+            a[i][..4].copy_from_slice(&self.a[i]);
+            b[i] = self.b[i];
+        }
+        a[4][3] = 1.0;
+        (a, b)
+    }
+}
+
+/// Sliding poles of the heave-integral depth law (four on the surface, one zero): chosen on
+/// [`VerticalModel::PLANT_1P5`] so that, with the reaching rate η/φ = 2 s⁻¹ and a 0.25 s mass
+/// servo lag, every closed-loop mode is damped between 0.5 and 2 m/s (docs/control.md).
+pub const HEAVE_POLES: [f64; 5] = [-0.6, -0.5, -0.4, -0.3, 0.0];
+
+/// The heave-integral depth law: Eq. 34-44 on the augmented vertical model, input `x_m`.
+pub fn design_heave_integral(
+    model: &VerticalModel,
+    poles: [f64; 5],
+) -> Result<SmcLawN<5>, DesignError> {
+    let (a, b) = model.augmented();
+    design_smc_n(&a, &b, poles)
 }
 
 /// Models built from the REMUS coefficients of `vehicle-model.md` with this vehicle's mass
@@ -321,6 +377,34 @@ mod tests {
         assert!((r.steering.sb_inv - d.steering.sb_inv).abs() < 1e-9);
         // Bow-to-starboard law: positive error → positive rudder → switching gain negative.
         assert!(d.steering.sb_inv > 0.0 && ControlGains::published().steering.sb_inv > 0.0);
+    }
+
+    #[test]
+    fn the_heave_integral_law_stabilises_the_plant_model() {
+        let law = design_heave_integral(&VerticalModel::PLANT_1P5, HEAVE_POLES).unwrap();
+        println!(
+            "heave-integral law: k {:?} S {:?} (SB)^-1 {:.4}",
+            law.k, law.s, law.sb_inv
+        );
+        // Inside the boundary layer the law is u = −(k + (SB)⁻¹ (η/φ) S) x: the closed loop
+        // has the four sliding poles and −η/φ.
+        let (a, b) = VerticalModel::PLANT_1P5.augmented();
+        let lam = 2.0;
+        let am = nalgebra::SMatrix::<f64, 5, 5>::from_fn(|i, j| {
+            a[i][j] - b[i] * (law.k[j] + law.sb_inv * lam * law.s[j])
+        });
+        let mut eig: Vec<f64> = am.complex_eigenvalues().iter().map(|c| c.re).collect();
+        eig.sort_by(f64::total_cmp);
+        let mut expect = vec![-lam, -0.6, -0.5, -0.4, -0.3];
+        expect.sort_by(f64::total_cmp);
+        for (e, p) in eig.iter().zip(&expect) {
+            assert!((e - p).abs() < 1e-6, "{eig:?}");
+        }
+        // Heave feedback: w > 0 (nose-up Munk moment) → mass forward.
+        let gain_w = -(law.k[0] + law.sb_inv * lam * law.s[0]);
+        assert!(gain_w > 0.5, "{gain_w}");
+        // Deeper than the reference → mass aft (nose up).
+        assert!(law.k[3] + law.sb_inv * lam * law.s[3] > 0.0);
     }
 
     /// The plant's own linearised matrices at U = 1.543 m/s, as printed in docs/vehicle-model.md

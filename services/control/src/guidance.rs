@@ -21,6 +21,12 @@ pub struct LosConfig {
     pub lookahead_m: f64,
     /// Add `−atan(ε/ρ)` (Eq. 51) to the LOS heading error.
     pub cross_track: bool,
+    /// Also switch to the next waypoint when the vehicle has passed the current one along its
+    /// leg (the along-track distance to go is ≤ 0) within this distance of it (m): 8*; 0 keeps
+    /// Eq. 47's circle alone. A waypoint inside the turning circle cannot be captured with a
+    /// small ρ0: pure pursuit then orbits it for good (seen with ρ0 = 1 m at 1.5 m/s, whose
+    /// tightest turn is about 3.4 m in radius). Counted apart as `passed`.
+    pub pass_radius_m: f64,
 }
 
 impl Default for LosConfig {
@@ -29,6 +35,7 @@ impl Default for LosConfig {
             acceptance_radius_m: 1.0,
             lookahead_m: 6.0,
             cross_track: true,
+            pass_radius_m: 8.0,
         }
     }
 }
@@ -45,6 +52,12 @@ impl LosConfig {
             return Err(ConfigError::Invalid {
                 field: "los.lookahead_m",
                 why: "must be > 0",
+            });
+        }
+        if !(self.pass_radius_m.is_finite() && self.pass_radius_m >= 0.0) {
+            return Err(ConfigError::Invalid {
+                field: "los.pass_radius_m",
+                why: "must be ≥ 0",
             });
         }
         Ok(())
@@ -95,8 +108,10 @@ pub struct LosOutput {
     pub distance_m: f64,
     /// Index of the waypoint being tracked (the last one once complete).
     pub index: usize,
-    /// Waypoints reached so far.
+    /// Waypoints reached so far (captured in their circle or passed).
     pub reached: usize,
+    /// Of those, passed along the leg outside the circle (`pass_radius_m`).
+    pub passed: usize,
     /// A waypoint was reached this step.
     pub switched: bool,
     /// Every waypoint has been reached.
@@ -108,6 +123,7 @@ pub struct LosOutput {
 pub struct LosGuidance {
     index: usize,
     reached: usize,
+    passed: usize,
     leg_start: Option<[f64; 2]>,
 }
 
@@ -129,6 +145,11 @@ impl LosGuidance {
         self.reached
     }
 
+    /// Waypoints passed outside their circle ([`LosConfig::pass_radius_m`]).
+    pub fn passed(&self) -> usize {
+        self.passed
+    }
+
     /// Start of the current leg (the previous waypoint, or where the mission was started).
     pub fn leg_start(&self) -> Option<[f64; 2]> {
         self.leg_start
@@ -147,12 +168,26 @@ impl LosGuidance {
         self.leg_start.get_or_insert(pos);
         let mut switched = false;
         while let Some(w) = mission.get(self.index) {
-            if !within_acceptance(north_m, east_m, w.north_m, w.east_m, w.acceptance_radius_m) {
+            let inside =
+                within_acceptance(north_m, east_m, w.north_m, w.east_m, w.acceptance_radius_m);
+            let passed = !inside
+                && config.pass_radius_m > 0.0
+                && within_acceptance(north_m, east_m, w.north_m, w.east_m, config.pass_radius_m)
+                && self.leg_start.is_some_and(|from| {
+                    // Along-track distance to go: (wp − pos) · (wp − from).
+                    let (tn, te) = (w.north_m - from[0], w.east_m - from[1]);
+                    (tn * tn + te * te) > 1e-12
+                        && (w.north_m - north_m) * tn + (w.east_m - east_m) * te <= 0.0
+                });
+            if !(inside || passed) {
                 break;
             }
             self.leg_start = Some([w.north_m, w.east_m]);
             self.index += 1;
             self.reached += 1;
+            if passed {
+                self.passed += 1;
+            }
             switched = true;
         }
         let complete = !mission.is_empty() && self.index >= mission.len();
@@ -182,6 +217,7 @@ impl LosGuidance {
             distance_m: (dn * dn + de * de).sqrt(),
             index: self.index.min(mission.len() - 1),
             reached: self.reached,
+            passed: self.passed,
             switched,
             complete,
         }
@@ -252,6 +288,38 @@ mod tests {
             (out.cross_track_term_rad + FRAC_PI_4).abs() < 1e-12,
             "−atan(6/6) = −45°"
         );
+    }
+
+    #[test]
+    fn a_waypoint_passed_along_its_leg_is_reached_but_counted_apart() {
+        let mission = Mission::new(&[
+            Waypoint::at_depth(20.0, 0.0, 1.0, 1.5, 1.0),
+            Waypoint::at_depth(20.0, 20.0, 1.0, 1.5, 1.0),
+        ])
+        .unwrap();
+        let cfg = LosConfig::default();
+        let mut g = LosGuidance::new();
+        g.update(&mission, 0.0, 0.0, &cfg);
+        // 3 m abeam, not yet past: still the first waypoint.
+        let out = g.update(&mission, 19.5, 3.0, &cfg);
+        assert_eq!((out.index, out.reached), (0, 0));
+        // Past it along the leg, 3 m off: switched, counted as passed.
+        let out = g.update(&mission, 20.5, 3.0, &cfg);
+        assert_eq!((out.index, out.reached, out.passed), (1, 1, 1));
+        assert_eq!(g.leg_start(), Some([20.0, 0.0]));
+        // Eq. 47 alone: no switch outside the circle.
+        let strict = LosConfig {
+            pass_radius_m: 0.0,
+            ..cfg
+        };
+        let mut g = LosGuidance::new();
+        g.update(&mission, 0.0, 0.0, &strict);
+        let out = g.update(&mission, 20.5, 3.0, &strict);
+        assert_eq!((out.index, out.reached), (0, 0));
+        // Far past (beyond pass_radius_m): not switched either.
+        let mut g = LosGuidance::new();
+        g.update(&mission, 0.0, 0.0, &cfg);
+        assert_eq!(g.update(&mission, 25.0, 9.0, &cfg).index, 0);
     }
 
     #[test]

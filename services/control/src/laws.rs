@@ -2,8 +2,8 @@
 //! (Eq. 48) and surge speed → propeller thrust (Eq. 57-60).
 
 use crate::error::ConfigError;
-use crate::gains::{DIVING_POLES, STEERING_POLES};
-use crate::smc::SmcLaw;
+use crate::gains::{DIVING_POLES, HEAVE_POLES, STEERING_POLES};
+use crate::smc::{SmcLaw, SmcLawN};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::FRAC_PI_6;
@@ -42,6 +42,13 @@ pub struct SteeringConfig {
     pub poles: [f64; 3],
     /// Sign of the rudder output: bow to starboard (the setpoint contract).
     pub rudder_convention: RudderConvention,
+    /// The heading error is clamped so that on the sliding surface the yaw rate stays within
+    /// this (rad/s): 0.6* (above the 0.44 rad/s of a full-rudder turn at 1.5 m/s, so it only
+    /// bounds the error); `|ψ̃| ≤ r_max |s_r / s_ψ|`; 0 disables. Not in the dissertation; see
+    /// [`HeadingController::heading_error_limit_rad`].
+    pub max_turn_rate_radps: f64,
+    /// Feed the sway velocity back (`k_v v` and `s_v v` of Eq. 45): true (as Eq. 45).
+    pub sway_feedback: bool,
 }
 
 impl Default for SteeringConfig {
@@ -52,6 +59,8 @@ impl Default for SteeringConfig {
             rudder_limit_rad: FRAC_PI_6,
             poles: STEERING_POLES,
             rudder_convention: RudderConvention::BowToStarboard,
+            max_turn_rate_radps: 0.6,
+            sway_feedback: true,
         }
     }
 }
@@ -72,6 +81,11 @@ impl SteeringConfig {
             self.rudder_limit_rad > 0.0 && self.rudder_limit_rad <= std::f64::consts::FRAC_PI_2,
             "steering.rudder_limit_rad",
             "must be in (0, π/2]",
+        )?;
+        check(
+            self.max_turn_rate_radps.is_finite() && self.max_turn_rate_radps >= 0.0,
+            "steering.max_turn_rate_radps",
+            "must be ≥ 0",
         )
     }
 }
@@ -100,6 +114,25 @@ impl HeadingController {
         Self { law, config }
     }
 
+    /// The largest heading error the law acts on (rad): on the surface `S x̃ = 0` with `v = 0`,
+    /// `r = s_ψ ψ̃ / s_r`, so `|ψ̃| ≤ r_max |s_r / s_ψ|` keeps the commanded turn within
+    /// `max_turn_rate_radps`. Infinite when disabled.
+    ///
+    /// Why: the plant is yaw-unstable (docs/vehicle-model.md §5) and, with its quadratic
+    /// damping, holds a steady turn at zero rudder. With a large error the switching term
+    /// saturates and only `−k x` is left to damp the yaw rate; with Eq. 45's gains that is too
+    /// little, and the vehicle was seen circling a waypoint for good with the rudder near 0.
+    /// Keeping the error small keeps the law in its boundary layer, where the yaw-rate feedback
+    /// is strong: large turns become rate-limited ones.
+    pub fn heading_error_limit_rad(&self) -> f64 {
+        let [_, s_r, s_psi] = self.law.s;
+        if self.config.max_turn_rate_radps > 0.0 && s_psi.abs() > 1e-12 {
+            self.config.max_turn_rate_radps * (s_r / s_psi).abs()
+        } else {
+            f64::INFINITY
+        }
+    }
+
     /// Rudder for a heading error `ψ̃ = ψ_d − ψ` (Eq. 50, or Eq. 55 with the cross-track and
     /// obstacle terms already added), wrapped by the caller where it is a plain difference.
     ///
@@ -109,6 +142,13 @@ impl HeadingController {
     /// to starboard (positive in the default convention). The law itself is in the
     /// bow-to-starboard sign (as [`crate::ControlGains`] returns it).
     pub fn rudder(&self, v_mps: f64, r_radps: f64, heading_error_rad: f64) -> RudderCommand {
+        let lim = self.heading_error_limit_rad();
+        let heading_error_rad = heading_error_rad.clamp(-lim, lim);
+        let v_mps = if self.config.sway_feedback {
+            v_mps
+        } else {
+            0.0
+        };
         let x_err = Vector3::new(v_mps, r_radps, -heading_error_rad);
         let sign = match self.config.rudder_convention {
             RudderConvention::BowToStarboard => 1.0,
@@ -135,10 +175,29 @@ impl HeadingController {
     }
 }
 
-/// Diving SMC parameters (Eq. 48).
+/// Which depth law the autopilot flies.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DepthLaw {
+    /// Eq. 48 on `x = [q, θ, z]` (published, or designed on Eq. 13, per `gains`). Eq. 13 has no
+    /// heave velocity: on this plant, whose pitch/heave pair is unstable at speed (the Munk
+    /// moment), the law is stable only in theory and limit-cycles with the mass servo's lag and
+    /// the stroke (docs/control.md).
+    Eq48,
+    /// Eq. 34-44 designed on the plant's vertical model with heave and the integral of the depth
+    /// error, `x = [w, q, θ, z, ∫z̃]` ([`crate::gains::VerticalModel`], poles `heave_poles`):
+    /// the heave feedback holds the Munk moment, the integral finds the trim (the mass sits well
+    /// aft to carry the excess buoyancy). Not in the dissertation.
+    #[default]
+    HeaveIntegral,
+}
+
+/// Diving SMC parameters (Eq. 48, and the heave-integral law).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DivingConfig {
+    /// Which law: heave-integral* (default) or Eq. 48.
+    pub law: DepthLaw,
     /// η₁ (Eq. 48): 0.3.
     pub eta: f64,
     /// φ₁ (Eq. 48): 0.1.
@@ -147,18 +206,54 @@ pub struct DivingConfig {
     pub mass_limit_m: f64,
     /// |θ| limit (rad): 30° (chapter 6).
     pub pitch_limit_rad: f64,
-    /// Sliding poles for a designed law: (−0.6, −0.5, 0).
+    /// Sliding poles for a designed Eq. 48 law: (−0.6, −0.5, 0).
     pub poles: [f64; 3],
+    /// Sliding poles of the heave-integral law: (−0.6, −0.5, −0.4, −0.3, 0)*.
+    pub heave_poles: [f64; 5],
+    /// η of the heave-integral law: 0.15* (so `(S B)⁻¹ η` is about the stroke).
+    pub heave_eta: f64,
+    /// φ of the heave-integral law: 0.075* (reaching rate η/φ = 2 s⁻¹).
+    pub heave_phi: f64,
+    /// The glide the heave-integral law commands for a large depth error: the error is clamped
+    /// so that on the surface `|θ|` stays within this (rad): 15°*.
+    pub glide_pitch_rad: f64,
+    /// The depth error is integrated only while it is within this (m): 1*.
+    pub integral_band_m: f64,
+    /// The heave-integral law follows the depth reference through a rate limit: at most this
+    /// fast upwards (m/s): 0.05*. The buoyant vehicle climbs at about 0.16 m/s with the mass
+    /// against its aft stop (the trim at 1.5 m/s needs it at −0.08 m already), so a faster
+    /// climb would saturate the mass and leave nothing to stop the unstable pitch/heave mode.
+    pub max_climb_rate_mps: f64,
+    /// … and at most this fast downwards (m/s): 0.5*.
+    pub max_dive_rate_mps: f64,
+    /// Deeper than the reference by more than this, the heave-integral law acts as if it were
+    /// only this deep (m): 0.3*. A climb is the direction the mass has little stroke left for
+    /// (see `max_climb_rate_mps`); a dive is clamped by `glide_pitch_rad` only.
+    pub climb_error_limit_m: f64,
+    /// Time constant of the first-order filter on the pitch rate and heave velocity the
+    /// heave-integral law feeds back (s): 0.1* (the gyro's 0.9 °/s of white noise would
+    /// otherwise reach the mass; 0 disables).
+    pub rate_filter_s: f64,
 }
 
 impl Default for DivingConfig {
     fn default() -> Self {
         Self {
+            law: DepthLaw::default(),
             eta: 0.3,
             phi: 0.1,
             mass_limit_m: 0.1,
             pitch_limit_rad: FRAC_PI_6,
             poles: DIVING_POLES,
+            heave_poles: HEAVE_POLES,
+            heave_eta: 0.15,
+            heave_phi: 0.075,
+            glide_pitch_rad: 15f64.to_radians(),
+            integral_band_m: 1.0,
+            rate_filter_s: 0.1,
+            max_climb_rate_mps: 0.05,
+            max_dive_rate_mps: 0.5,
+            climb_error_limit_m: 0.3,
         }
     }
 }
@@ -184,6 +279,39 @@ impl DivingConfig {
             self.pitch_limit_rad > 0.0 && self.pitch_limit_rad < std::f64::consts::FRAC_PI_2,
             "diving.pitch_limit_rad",
             "must be in (0, π/2)",
+        )?;
+        check(
+            self.heave_eta.is_finite()
+                && self.heave_eta > 0.0
+                && self.heave_phi.is_finite()
+                && self.heave_phi > 0.0,
+            "diving.heave_eta/heave_phi",
+            "must be > 0",
+        )?;
+        check(
+            self.glide_pitch_rad > 0.0 && self.glide_pitch_rad <= self.pitch_limit_rad,
+            "diving.glide_pitch_rad",
+            "must be in (0, pitch_limit_rad]",
+        )?;
+        check(
+            self.integral_band_m.is_finite() && self.integral_band_m >= 0.0,
+            "diving.integral_band_m",
+            "must be ≥ 0",
+        )?;
+        check(
+            self.rate_filter_s.is_finite() && self.rate_filter_s >= 0.0,
+            "diving.rate_filter_s",
+            "must be ≥ 0",
+        )?;
+        check(
+            self.climb_error_limit_m > 0.0,
+            "diving.climb_error_limit_m",
+            "must be > 0",
+        )?;
+        check(
+            self.max_climb_rate_mps > 0.0 && self.max_dive_rate_mps > 0.0,
+            "diving.max_climb_rate_mps/max_dive_rate_mps",
+            "must be > 0",
         )
     }
 }
@@ -198,19 +326,174 @@ pub struct MassPositionCommand {
     pub surface: f64,
     /// The pitch guard overrode the law (|θ| beyond the limit).
     pub pitch_limited: bool,
+    /// The heave-integral law's ∫z̃ dt (m s); 0 for Eq. 48.
+    pub integral_m_s: f64,
 }
 
-/// Depth sliding-mode controller (Eq. 48) on `x = [q, θ, z]`, pitch reference held at zero
-/// (section 5.4.3).
+/// Depth sliding-mode controller, pitch reference held at zero (section 5.4.3): Eq. 48 on
+/// `x = [q, θ, z]` ([`Self::mass_position`]), or the heave-integral law on
+/// `x = [w, q, θ, z, ∫z̃]` ([`Self::update`], when it has one).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DepthController {
     pub law: SmcLaw,
+    /// The heave-integral law, when [`DivingConfig::law`] asks for it.
+    pub heave: Option<SmcLawN<5>>,
     pub config: DivingConfig,
+    integral_m_s: f64,
+    /// Filtered (w, q), `None` until the first update.
+    filtered: Option<(f64, f64)>,
+    /// The rate-limited depth reference, `None` until the first update (it starts at the
+    /// vehicle's depth).
+    shaped_ref_m: Option<f64>,
 }
 
 impl DepthController {
+    /// Eq. 48 only.
     pub fn new(law: SmcLaw, config: DivingConfig) -> Self {
-        Self { law, config }
+        Self {
+            law,
+            heave: None,
+            config,
+            integral_m_s: 0.0,
+            filtered: None,
+            shaped_ref_m: None,
+        }
+    }
+
+    /// With the heave-integral law too ([`Self::update`] uses it).
+    pub fn with_heave(law: SmcLaw, heave: SmcLawN<5>, config: DivingConfig) -> Self {
+        Self {
+            heave: Some(heave),
+            ..Self::new(law, config)
+        }
+    }
+
+    /// Clears the integral (at a mode change).
+    pub fn reset(&mut self) {
+        self.integral_m_s = 0.0;
+        self.filtered = None;
+        self.shaped_ref_m = None;
+    }
+
+    /// The rate-limited depth reference the heave-integral law follows (m).
+    pub fn shaped_reference_m(&self) -> Option<f64> {
+        self.shaped_ref_m
+    }
+
+    /// The depth error limit of the heave-integral law: on its surface with `q = 0`, `w` and
+    /// the integral left out, `θ = −s_z z̃ / s_θ`, so `|z̃| ≤ θ_glide |s_θ / s_z|`.
+    pub fn heave_depth_error_limit_m(&self) -> f64 {
+        match self.heave {
+            Some(h) if h.s[3].abs() > 1e-12 && h.s[2].abs() > 1e-12 => {
+                self.config.glide_pitch_rad * (h.s[2] / h.s[3]).abs()
+            }
+            _ => f64::INFINITY,
+        }
+    }
+
+    /// One step of the depth law in use: the heave-integral law when there is one, Eq. 48
+    /// otherwise. `w_mps` is the heave velocity (body z), `dt_s` the step for the integral.
+    #[allow(clippy::too_many_arguments)]
+    pub fn update(
+        &mut self,
+        w_mps: f64,
+        q_radps: f64,
+        pitch_rad: f64,
+        depth_m: f64,
+        depth_ref_m: f64,
+        depth_ref_rate_mps: f64,
+        dt_s: f64,
+    ) -> MassPositionCommand {
+        let Some(h) = self.heave else {
+            return self.mass_position(
+                q_radps,
+                pitch_rad,
+                depth_m,
+                depth_ref_m,
+                depth_ref_rate_mps,
+            );
+        };
+        let c = self.config;
+        let (w_mps, q_radps) = match self.filtered {
+            Some((wf, qf)) if c.rate_filter_s > 0.0 && dt_s.is_finite() && dt_s > 0.0 => {
+                let a = 1.0 - (-dt_s / c.rate_filter_s).exp();
+                let f = (wf + a * (w_mps - wf), qf + a * (q_radps - qf));
+                if f.0.is_finite() && f.1.is_finite() {
+                    f
+                } else {
+                    (w_mps, q_radps)
+                }
+            }
+            Some(f) if !(dt_s.is_finite() && dt_s > 0.0) => f,
+            _ => (w_mps, q_radps),
+        };
+        self.filtered = Some((w_mps, q_radps));
+        // The reference through the climb and dive rate limits; its rate is the feed-forward.
+        let (depth_ref_m, depth_ref_rate_mps) = {
+            let start = if depth_m.is_finite() {
+                depth_m
+            } else {
+                depth_ref_m
+            };
+            let z_r = *self.shaped_ref_m.get_or_insert(start);
+            if dt_s.is_finite() && dt_s > 0.0 && depth_ref_m.is_finite() {
+                let step = (depth_ref_m - z_r)
+                    .clamp(-c.max_climb_rate_mps * dt_s, c.max_dive_rate_mps * dt_s);
+                self.shaped_ref_m = Some(z_r + step);
+                (z_r + step, step / dt_s)
+            } else {
+                (
+                    z_r,
+                    depth_ref_rate_mps.clamp(-c.max_climb_rate_mps, c.max_dive_rate_mps),
+                )
+            }
+        };
+        let lim_z = self.heave_depth_error_limit_m();
+        let raw_err = depth_m - depth_ref_m;
+        let z_err = raw_err.clamp(-lim_z, lim_z.min(c.climb_error_limit_m));
+        let i_lim = if h.s[4].abs() > 1e-12 {
+            2.0 * c.heave_phi / h.s[4].abs()
+        } else {
+            0.0
+        };
+        let x = [w_mps, q_radps, pitch_rad, z_err, self.integral_m_s];
+        let x_d_dot = [0.0, 0.0, 0.0, depth_ref_rate_mps, 0.0];
+        let u = h.control(&x, &x, &x_d_dot, c.heave_eta, c.heave_phi);
+        let lim = c.mass_limit_m;
+        // Conditional integration: near the reference, and not while the output is saturated.
+        if dt_s.is_finite()
+            && dt_s > 0.0
+            && u.is_finite()
+            && raw_err.abs() <= c.integral_band_m
+            && u.abs() < lim
+        {
+            self.integral_m_s = (self.integral_m_s + z_err * dt_s).clamp(-i_lim, i_lim);
+        }
+        let mut m = if u.is_finite() {
+            u.clamp(-lim, lim)
+        } else {
+            0.0
+        };
+        let (m2, pitch_limited) = self.pitch_guard(m, pitch_rad);
+        m = m2;
+        MassPositionCommand {
+            mass_position_m: m,
+            unsaturated_m: u,
+            surface: h.surface(&x),
+            pitch_limited,
+            integral_m_s: self.integral_m_s,
+        }
+    }
+
+    /// Beyond ±θ_max the mass may not move further in the direction that pitches the vehicle
+    /// further (mass forward pitches nose-down).
+    fn pitch_guard(&self, m: f64, pitch_rad: f64) -> (f64, bool) {
+        let th = self.config.pitch_limit_rad;
+        if (pitch_rad > th && m < 0.0) || (pitch_rad < -th && m > 0.0) {
+            (0.0, true)
+        } else {
+            (m, false)
+        }
     }
 
     /// The depth error that puts the steady motion on the surface at the pitch limit:
@@ -250,26 +533,18 @@ impl DepthController {
             .law
             .control(&x_fb, &x_err, &x_d_dot, self.config.eta, self.config.phi);
         let lim = self.config.mass_limit_m;
-        let mut m = if u.is_finite() {
+        let m = if u.is_finite() {
             u.clamp(-lim, lim)
         } else {
             0.0
         };
-        let mut pitch_limited = false;
-        let th = self.config.pitch_limit_rad;
-        if pitch_rad > th && m < 0.0 {
-            // Nose up beyond the limit: no mass aft of centre.
-            m = 0.0;
-            pitch_limited = true;
-        } else if pitch_rad < -th && m > 0.0 {
-            m = 0.0;
-            pitch_limited = true;
-        }
+        let (m, pitch_limited) = self.pitch_guard(m, pitch_rad);
         MassPositionCommand {
             mass_position_m: m,
             unsaturated_m: u,
             surface: self.law.surface(&x_err),
             pitch_limited,
+            integral_m_s: 0.0,
         }
     }
 }

@@ -37,17 +37,18 @@ pub use autopilot::{
     Autopilot, AutopilotConfig, Command, ControlOutput, ManualCommand, Mode, NavState,
 };
 pub use avoidance::{
-    CONTACT_CAPACITY, HorizontalAvoidanceConfig, ObstacleTerm, SonarContact, SonarContacts,
-    SpeedConfig, gaussmf, obstacle_heading_term, timed_arrival_speed, zmf,
+    AvoidanceRule, CONTACT_CAPACITY, HorizontalAvoidanceConfig, ObstacleTerm, SonarContact,
+    SonarContacts, SpeedConfig, gaussmf, obstacle_heading_term, obstacle_heading_term_by_object,
+    obstacle_heading_term_edges, timed_arrival_speed, zmf,
 };
 pub use error::{ConfigError, ControlError};
 pub use gains::{
-    ControlGains, DIVING_POLES, GainPreset, LinearModel, PUBLISHED_DIVING_EQ48,
-    PUBLISHED_STEERING_EQ45, STEERING_POLES,
+    ControlGains, DIVING_POLES, GainPreset, HEAVE_POLES, LinearModel, PUBLISHED_DIVING_EQ48,
+    PUBLISHED_STEERING_EQ45, STEERING_POLES, VerticalModel, design_heave_integral,
 };
 pub use guidance::{LosConfig, LosGuidance, LosOutput, cross_track_error, los_heading};
 pub use laws::{
-    DepthController, DivingConfig, HeadingController, MassPositionCommand, RudderCommand,
+    DepthController, DepthLaw, DivingConfig, HeadingController, MassPositionCommand, RudderCommand,
     RudderConvention, SpeedController, SteeringConfig, SurgeConfig, ThrustCommand,
 };
 pub use mass_shifter::{
@@ -58,7 +59,10 @@ pub use mission::{
     MISSION_CAPACITY, Mission, MissionError, MissionSpec, SpeedRef, VerticalRef, Waypoint,
     WaypointSpec,
 };
-pub use smc::{DesignError, SmcDesign, SmcLaw, ackermann, design_smc, zero_left_eigenvector};
+pub use smc::{
+    DesignError, SmcDesign, SmcLaw, SmcLawN, ackermann, design_smc, design_smc_n,
+    zero_left_eigenvector,
+};
 pub use vertical::{
     OBSTACLE_MEMORY, VerticalAvoidance, VerticalAvoidanceConfig, VerticalInput, VerticalOutput,
 };

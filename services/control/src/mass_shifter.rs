@@ -67,16 +67,18 @@ impl Default for MassSmcConfig {
 /// `u = kp e + ki ∫e dt − kd ẋ − f`, `e = x_f − x`, derivative on the measurement, where `x_f`
 /// is the target through a first-order set-point filter with its pole at `ki/kp`, which cancels
 /// the PID's zero: the target-to-position response is `ki / (s³ + kd s² + kp s + ki)`. The
-/// defaults put the three poles at −6 s⁻¹ (kd = 3a, kp = 3a², ki = a³, a = 6): critically
-/// damped, no overshoot, about 1 s to settle. The filter starts at the measured position.
+/// defaults put the three poles at −15 s⁻¹ (kd = 3a, kp = 3a², ki = a³, a = 15): critically
+/// damped, no overshoot, a lag of about 3/a = 0.2 s. (The first tuning, a = 6, lagged 0.5 s:
+/// with the plant's unstable pitch/heave mode that lag alone made the depth loop limit-cycle.)
+/// The filter starts at the measured position.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MassPidConfig {
-    /// Proportional gain (1/s²): 108.
+    /// Proportional gain (1/s²): 675.
     pub kp: f64,
-    /// Integral gain (1/s³): 216.
+    /// Integral gain (1/s³): 3375.
     pub ki: f64,
-    /// Derivative gain (1/s): 18.
+    /// Derivative gain (1/s): 45.
     pub kd: f64,
     /// |ki ∫e| limit (m/s²): 6 (covers g sin 30° if the gravity term is off or wrong).
     pub integral_limit_mps2: f64,
@@ -87,9 +89,9 @@ pub struct MassPidConfig {
 impl Default for MassPidConfig {
     fn default() -> Self {
         Self {
-            kp: 108.0,
-            ki: 216.0,
-            kd: 18.0,
+            kp: 675.0,
+            ki: 3375.0,
+            kd: 45.0,
             integral_limit_mps2: 6.0,
             anti_windup: true,
         }
@@ -554,13 +556,17 @@ mod tests {
     }
 
     /// With a weak motor (1 N) the PID sits in saturation; conditional integration keeps the
-    /// integrator from winding up. The same run without it overshoots.
+    /// integrator from winding up. The same run without it overshoots. (Gains with the poles at
+    /// −6 s⁻¹: the default −15 s⁻¹ brakes too late for a 1 N motor whatever the integrator.)
     #[test]
     fn pid_anti_windup() {
         let run_aw = |anti_windup: bool| {
             let weak = MassShifterConfig {
                 force_limit_n: 1.0,
                 pid: MassPidConfig {
+                    kp: 108.0,
+                    ki: 216.0,
+                    kd: 18.0,
                     anti_windup,
                     ..MassPidConfig::default()
                 },

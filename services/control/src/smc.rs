@@ -36,6 +36,8 @@ pub enum DesignError {
     SurfaceNotUnique(usize),
     #[error("S·B = {0:e}: the input does not move the sliding surface")]
     SurfaceBlindToInput(f64),
+    #[error("the sliding poles must contain exactly one zero pole, got {0} zeros")]
+    ZeroPoles(usize),
 }
 
 /// The result of [`design_smc`].
@@ -239,10 +241,192 @@ impl SmcLaw {
     }
 }
 
+/// The coefficients `[c0, c1, …, c_{N−1}]` of `Π (s − p_i) = s^N + c_{N−1} s^{N−1} + … + c0`.
+pub fn characteristic_coefficients_n<const N: usize>(poles: [f64; N]) -> [f64; N] {
+    // Multiply out the monic polynomial, lowest power first.
+    let mut c = vec![1.0];
+    for p in poles {
+        let mut next = vec![0.0; c.len() + 1];
+        for (i, ci) in c.iter().enumerate() {
+            next[i + 1] += ci;
+            next[i] -= p * ci;
+        }
+        c = next;
+    }
+    let mut out = [0.0; N];
+    out.copy_from_slice(&c[..N]);
+    out
+}
+
+/// [`design_smc`] for a single-input model of any order `N` (the diving law on the plant's
+/// heave-pitch-depth model with an integral state, [`crate::gains::HeaveIntegralModel`], is
+/// fifth order). Design-time only (it allocates): Ackermann's formula
+/// `k = e_Nᵀ [B AB … A^{N−1}B]⁻¹ φ(A)`, and `S` the left singular vector of `A_c` for its
+/// smallest singular value, which must be the only one that vanishes (`S A_c = 0`, Eq. 42), unit
+/// length, largest component positive.
+pub fn design_smc_n<const N: usize>(
+    a: &[[f64; N]; N],
+    b: &[f64; N],
+    poles: [f64; N],
+) -> Result<SmcLawN<N>, DesignError> {
+    use nalgebra::{DMatrix, DVector};
+    if a.iter()
+        .flatten()
+        .chain(b.iter())
+        .chain(poles.iter())
+        .any(|v| !v.is_finite())
+    {
+        return Err(DesignError::NonFinite);
+    }
+    let zeros = poles.iter().filter(|p| p.abs() <= 1e-12).count();
+    if zeros != 1 {
+        return Err(DesignError::ZeroPoles(zeros));
+    }
+    if let Some(p) = poles.iter().find(|p| p.abs() > 1e-12 && **p >= 0.0) {
+        return Err(DesignError::UnstablePole(*p));
+    }
+    let am = DMatrix::from_fn(N, N, |i, j| a[i][j]);
+    let bm = DVector::from_column_slice(b);
+    let mut ctrb = DMatrix::zeros(N, N);
+    let mut col = bm.clone();
+    for j in 0..N {
+        ctrb.set_column(j, &col);
+        col = &am * col;
+    }
+    let det = ctrb.determinant();
+    let scale: f64 = ctrb.column_iter().map(|c| c.norm()).product();
+    if scale == 0.0 || det.abs() <= 1e-12 * scale {
+        return Err(DesignError::NotControllable(det));
+    }
+    let inv = ctrb
+        .try_inverse()
+        .ok_or(DesignError::NotControllable(det))?;
+    let c = characteristic_coefficients_n(poles);
+    // φ(A) = A^N + c_{N−1} A^{N−1} + … + c0 I, by Horner.
+    let mut phi = DMatrix::<f64>::identity(N, N);
+    for i in (0..N).rev() {
+        phi = &am * phi + DMatrix::<f64>::identity(N, N) * c[i];
+    }
+    let k = inv.row(N - 1) * phi;
+    let a_c = &am - &bm * &k;
+    let svd = a_c.clone().svd(true, false);
+    let u = svd.u.ok_or(DesignError::SurfaceNotUnique(N))?;
+    let mut order: Vec<usize> = (0..N).collect();
+    order.sort_by(|&i, &j| svd.singular_values[i].total_cmp(&svd.singular_values[j]));
+    let norm = a_c.norm().max(1e-300);
+    let (smallest, next) = (svd.singular_values[order[0]], svd.singular_values[order[1]]);
+    if smallest > 1e-7 * norm {
+        return Err(DesignError::SurfaceNotUnique(N));
+    }
+    if next <= 1e-9 * norm {
+        return Err(DesignError::SurfaceNotUnique(N - 2));
+    }
+    let mut s_vec = u.column(order[0]).into_owned();
+    let imax = s_vec.iamax();
+    if s_vec[imax] < 0.0 {
+        s_vec = -s_vec;
+    }
+    let sb = s_vec.dot(&bm);
+    if sb.abs() <= 1e-9 * bm.norm() {
+        return Err(DesignError::SurfaceBlindToInput(sb));
+    }
+    let mut law = SmcLawN {
+        k: [0.0; N],
+        s: [0.0; N],
+        sb_inv: 1.0 / sb,
+    };
+    for i in 0..N {
+        law.k[i] = k[i];
+        law.s[i] = s_vec[i];
+    }
+    Ok(law)
+}
+
+/// Eq. 40 for an `N`-state model: `u = −k x + (S B)⁻¹ [S ẋ_d − η tanh(S x̃ / φ)]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SmcLawN<const N: usize> {
+    pub k: [f64; N],
+    pub s: [f64; N],
+    pub sb_inv: f64,
+}
+
+impl<const N: usize> SmcLawN<N> {
+    /// `S x̃`.
+    pub fn surface(&self, x_err: &[f64; N]) -> f64 {
+        self.s.iter().zip(x_err).map(|(s, x)| s * x).sum()
+    }
+
+    /// The law, unsaturated; `x` enters `−k x`.
+    pub fn control(
+        &self,
+        x: &[f64; N],
+        x_err: &[f64; N],
+        x_d_dot: &[f64; N],
+        eta: f64,
+        phi: f64,
+    ) -> f64 {
+        let kx: f64 = self.k.iter().zip(x).map(|(k, x)| k * x).sum();
+        let sxd: f64 = self.s.iter().zip(x_d_dot).map(|(s, x)| s * x).sum();
+        -kx + self.sb_inv * (sxd - eta * (self.surface(x_err) / phi).tanh())
+    }
+
+    /// All numbers finite and `sb_inv ≠ 0`.
+    pub fn is_valid(&self) -> bool {
+        self.k.iter().chain(self.s.iter()).all(|v| v.is_finite())
+            && self.sb_inv.is_finite()
+            && self.sb_inv != 0.0
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use nalgebra::Complex;
+
+    #[test]
+    fn the_n_state_design_agrees_with_the_third_order_one() {
+        let a = Matrix3::new(-0.8, -0.6, 0.0, -4.6, -0.5, 0.0, 0.0, 1.0, 0.0);
+        let b = Vector3::new(0.29, -1.69, 0.0);
+        let poles = [-1.4, -1.55, 0.0];
+        let d3 = design_smc(&a, &b, poles).unwrap().law();
+        let rows = [0, 1, 2].map(|i| [a[(i, 0)], a[(i, 1)], a[(i, 2)]]);
+        let dn = design_smc_n(&rows, &[b[0], b[1], b[2]], poles).unwrap();
+        for i in 0..3 {
+            assert!((d3.k[i] - dn.k[i]).abs() < 1e-9, "{d3:?} {dn:?}");
+            assert!((d3.s[i] - dn.s[i]).abs() < 1e-9, "{d3:?} {dn:?}");
+        }
+        assert!((d3.sb_inv - dn.sb_inv).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_fifth_order_design_places_its_poles() {
+        // Four integrators in a chain behind the input, and one more: x1' = u, x2' = x1, …
+        let mut a = [[0.0; 5]; 5];
+        for i in 1..5 {
+            a[i][i - 1] = 1.0;
+        }
+        let b = [1.0, 0.0, 0.0, 0.0, 0.0];
+        let poles = [-1.0, -2.0, -3.0, -4.0, 0.0];
+        let law = design_smc_n(&a, &b, poles).unwrap();
+        // A − B k is the companion matrix of s (s+1)(s+2)(s+3)(s+4) = s⁵ + 10 s⁴ + 35 s³ + 50 s² + 24 s.
+        let expect = [10.0, 35.0, 50.0, 24.0, 0.0];
+        for (k, e) in law.k.iter().zip(expect) {
+            assert!((k - e).abs() < 1e-9, "{law:?}");
+        }
+        // S A_c = 0: S ∝ [1, 10, 35, 50, 24] (the surface's own dynamics are the four poles).
+        let n = (1.0f64 + 100.0 + 1225.0 + 2500.0 + 576.0).sqrt();
+        for (s, e) in law.s.iter().zip([1.0, 10.0, 35.0, 50.0, 24.0]) {
+            assert!((s - e / n).abs() < 1e-9, "{law:?}");
+        }
+        assert!(matches!(
+            design_smc_n(&a, &b, [-1.0, -2.0, -3.0, -4.0, -5.0]),
+            Err(DesignError::ZeroPoles(0))
+        ));
+        assert_eq!(
+            characteristic_coefficients_n([-1.0, -2.0, 0.0]),
+            [0.0, 2.0, 3.0]
+        );
+    }
 
     /// q̇ = u, θ̇ = q, ż = θ: a double integrator (θ) with an integrator (z) behind it.
     fn chain() -> (Matrix3<f64>, Vector3<f64>) {

@@ -12,16 +12,24 @@
 //! - [`sim`]: the vehicle and its devices stepped in simulated time; [`realtime`]: paced to
 //!   wall time on the bus (`sim/truth`, `sim/fault`); [`config`]: `configs/simulator.toml`.
 //!
-//! The `auv-sim` binary (`src/main.rs`) is a thin shell over [`realtime::run`].
+//! - [`scenario`]: the in-process scenario runner (plant, sensor models, the estimator, the
+//!   sonar chain, the autopilot and the mass-shifter servo in one process, faster than real
+//!   time); [`linearise`]: the `[models]` table of the plant's linearised models.
+//!
+//! The `auv-sim` binary (`src/main.rs`) is a thin shell over [`realtime::run`], and over
+//! [`scenario::run`] and [`linearise::models_toml`] for its `scenario` and `linearise`
+//! subcommands.
 //! See `docs/simulator.md`.
 
 pub mod config;
 pub mod emulators;
 pub mod faults;
+pub mod linearise;
 pub mod link;
 pub mod plant;
 pub mod pty;
 pub mod realtime;
+pub mod scenario;
 pub mod sensors;
 pub mod sim;
 pub mod sonar;

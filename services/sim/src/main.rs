@@ -1,6 +1,12 @@
 //! `auv-sim`: the simulated vehicle in real time, every device on a pseudo-terminal speaking its
 //! real wire protocol (`DIR/imu`, `DIR/dvl`, … with `--pty-dir DIR`), `sim/truth` on the bus.
 //! See docs/simulator.md.
+//!
+//! Subcommands (no bus, no ptys):
+//! - `auv-sim scenario NAME [--seed N] [--json FILE] [--plot DIR] [--truth-nav]`: the in-process
+//!   scenario runner (docs/results.md); `--list` lists the scenarios, `all` runs every one.
+//! - `auv-sim linearise [--speed U]`: the plant's linearised models as `configs/control.toml`'s
+//!   `[models]` table.
 
 use anyhow::Context as _;
 use auv_runtime::{CommonArgs, Domain, Service};
@@ -18,6 +24,8 @@ use tracing::info;
     about = "The simulated vehicle, its devices on pseudo-terminals"
 )]
 struct Args {
+    #[command(subcommand)]
+    command: Option<Sub>,
     #[command(flatten)]
     common: CommonArgs,
     /// The simulator's configuration (default: every default, see docs/simulator.md).
@@ -37,6 +45,167 @@ struct Args {
     run_for_s: Option<f64>,
 }
 
+#[derive(Debug, clap::Subcommand)]
+enum Sub {
+    /// Runs a scenario in-process (plant, sensors, estimator, sonar, control), faster than real
+    /// time.
+    Scenario(ScenarioArgs),
+    /// Prints the plant's linearised steering and diving models as control.toml's `[models]`.
+    Linearise(LineariseArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct ScenarioArgs {
+    /// The scenario (`--list` shows them; `all` runs every one).
+    name: Option<String>,
+    /// Noise seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Several seeds, `A-B` or `A,B,C` (overrides --seed).
+    #[arg(long)]
+    seeds: Option<String>,
+    /// Writes the figures as JSON (one report, or an array for several).
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Writes the SVG plots into this directory.
+    #[arg(long)]
+    plot: Option<PathBuf>,
+    /// Writes each run's records (CSV, 10 Hz) into this directory.
+    #[arg(long)]
+    trace: Option<PathBuf>,
+    /// Control from the true state instead of the filter.
+    #[arg(long)]
+    truth_nav: bool,
+    /// Where the stack's configs are (control.toml, mass-shifter.toml, estimator.toml,
+    /// vehicle.toml, simulator.toml).
+    #[arg(long, default_value = "configs")]
+    configs: PathBuf,
+    /// Where missions/default.toml is.
+    #[arg(long, default_value = "missions")]
+    missions: PathBuf,
+    /// Fraction of each scenario's full length to run.
+    #[arg(long, default_value_t = 1.0)]
+    length: f64,
+    /// Lists the scenarios.
+    #[arg(long)]
+    list: bool,
+}
+
+#[derive(Debug, clap::Args)]
+struct LineariseArgs {
+    /// Surge speed of the straight, level flight linearised about (m/s).
+    #[arg(long, default_value_t = 1.543)]
+    speed: f64,
+    /// The vehicle's parameters (default: the built-in copy of configs/vehicle.toml).
+    #[arg(long)]
+    vehicle: Option<PathBuf>,
+}
+
+fn seeds(args: &ScenarioArgs) -> anyhow::Result<Vec<u64>> {
+    let Some(text) = &args.seeds else {
+        return Ok(vec![args.seed]);
+    };
+    if let Some((a, b)) = text.split_once('-') {
+        let (a, b): (u64, u64) = (a.trim().parse()?, b.trim().parse()?);
+        anyhow::ensure!(a <= b, "--seeds {text}: empty range");
+        return Ok((a..=b).collect());
+    }
+    Ok(text
+        .split(',')
+        .map(|s| s.trim().parse())
+        .collect::<Result<_, _>>()?)
+}
+
+fn scenario(args: &ScenarioArgs) -> anyhow::Result<()> {
+    use auv_sim::scenario::{self, Configs, Options, SCENARIOS};
+    if args.list || args.name.is_none() {
+        for s in SCENARIOS {
+            println!("{:<16} {}", s.name, s.summary);
+        }
+        return Ok(());
+    }
+    let name = args.name.as_deref().unwrap_or_default();
+    let names: Vec<&str> = if name == "all" {
+        SCENARIOS.iter().map(|s| s.name).collect()
+    } else {
+        anyhow::ensure!(
+            scenario::find(name).is_some(),
+            "no scenario `{name}`; `auv-sim scenario --list` lists them"
+        );
+        vec![name]
+    };
+    let configs = Configs::load(&args.configs, &args.missions)?;
+    if let Some(dir) = &args.plot {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let seeds = seeds(args)?;
+    let several = seeds.len() > 1 || names.len() > 1;
+    let mut reports = Vec::new();
+    let mut all_passed = true;
+    for name in &names {
+        for &seed in &seeds {
+            let options = Options {
+                seed,
+                truth_nav: args.truth_nav,
+                length: args.length,
+                configs: configs.clone(),
+            };
+            let started = std::time::Instant::now();
+            let report = scenario::run(name, &options)?;
+            print!("{}", report.text());
+            println!("  ({:.1} s of computing)", started.elapsed().as_secs_f64());
+            all_passed &= report.passed();
+            if let Some(dir) = &args.plot {
+                for (stem, text) in &report.plots {
+                    let file = if several {
+                        dir.join(format!("{stem}-seed{seed}.svg"))
+                    } else {
+                        dir.join(format!("{stem}.svg"))
+                    };
+                    std::fs::write(&file, text)
+                        .with_context(|| format!("cannot write {}", file.display()))?;
+                }
+            }
+            if let Some(dir) = &args.trace {
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("cannot create {}", dir.display()))?;
+                for (stem, text) in &report.traces {
+                    let file = dir.join(format!("{stem}-seed{seed}.csv"));
+                    std::fs::write(&file, text)
+                        .with_context(|| format!("cannot write {}", file.display()))?;
+                }
+            }
+            reports.push(report.to_json());
+        }
+    }
+    if let Some(path) = &args.json {
+        let value = if reports.len() == 1 {
+            reports.remove(0)
+        } else {
+            serde_json::Value::Array(reports)
+        };
+        std::fs::write(path, serde_json::to_string_pretty(&value)? + "\n")
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if !all_passed {
+        eprintln!("some targets were missed");
+    }
+    Ok(())
+}
+
+fn linearise(args: &LineariseArgs) -> anyhow::Result<()> {
+    let params = match &args.vehicle {
+        Some(path) => VehicleParams::load(path)?,
+        None => VehicleParams::default(),
+    };
+    anyhow::ensure!(
+        args.speed.is_finite() && args.speed > 0.0,
+        "--speed must be a positive speed (m/s)"
+    );
+    print!("{}", auv_sim::linearise::models_toml(&params, args.speed));
+    Ok(())
+}
+
 fn setup(args: &Args) -> anyhow::Result<(SimConfig, VehicleParams)> {
     let mut config = match &args.config {
         Some(path) => SimConfig::load(path)?,
@@ -54,6 +223,11 @@ fn setup(args: &Args) -> anyhow::Result<(SimConfig, VehicleParams)> {
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
+    match &args.command {
+        Some(Sub::Scenario(s)) => return scenario(s),
+        Some(Sub::Linearise(l)) => return linearise(l),
+        None => {}
+    }
     let domain = Domain::new(&args.common.domain)?;
     let result = run(&args, &domain);
     // Standalone (no launcher alive in the domain): leave nothing in shared memory.

@@ -16,7 +16,8 @@
 //! One ping casts a fan of rays (`rays_vertical` across the vertical field × `rays_horizontal`
 //! across the beam width) through [`Environment::raycast`], plus the sea surface for rays going
 //! up. Each hit adds its target strength (obstacle, seafloor, surface; seafloor and surface
-//! scaled by the sine of the grazing angle, a Lambert-like law), divided by the number of
+//! scaled by the cosine of the incidence on the local surface, a Lambert-like law: on a flat
+//! bottom the sine of the grazing angle, on a profile's slope its normal's), divided by the number of
 //! rays and by `1 + range × attenuation_per_m`, to the bins from the hit out to one pulse
 //! length (`transmit_duration × c / 2`) plus half the ray's share of the vertical field times
 //! the range (the spread of range across the slice of beam the ray stands for, so that a
@@ -213,7 +214,13 @@ impl SonarModel {
                     let d = [dir.x, dir.y, dir.z];
                     let mut hit = env.raycast(o, d, max_range).map(|(r, kind)| match kind {
                         HitKind::Obstacle { .. } => (r, s.obstacle_strength, 0u8),
-                        HitKind::Seafloor => (r, s.seafloor_strength * d[2].abs(), 1u8),
+                        HitKind::Seafloor => {
+                            // Backscatter grows with the incidence on the local bottom: a
+                            // ridge's face returns a near-horizontal ray, a flat bottom does not.
+                            let n = env.seafloor_normal_ned(o[0] + d[0] * r, o[1] + d[1] * r);
+                            let incidence = (d[0] * n[0] + d[1] * n[1] + d[2] * n[2]).abs();
+                            (r, s.seafloor_strength * incidence, 1u8)
+                        }
                     });
                     if d[2] < 0.0 && o[2] > 0.0 {
                         let r = o[2] / -d[2];

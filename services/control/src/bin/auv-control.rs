@@ -6,9 +6,7 @@
 use anyhow::Context;
 use auv_control::autopilot::{Command, Mode, NavState};
 use auv_control::avoidance::SonarContact;
-use auv_control::bus::{
-    SonarPicture, command_from_bus, mission_from_bus, nav_from_bus, setpoint_to_bus,
-};
+use auv_control::bus::{command_from_bus, mission_from_bus, nav_from_bus, setpoint_to_bus};
 use auv_control::file::ControlFile;
 use auv_runtime::{AbortLatch, CommonArgs, Input, Service};
 use clap::Parser;
@@ -69,7 +67,7 @@ fn main() -> anyhow::Result<()> {
     let aborts = service.counter("aborts");
     let publish_errors = service.counter("publish_err");
 
-    let mut picture = SonarPicture::new((file.process.sonar_memory_s * 1e9) as u64);
+    let mut picture = file.process.sonar_picture();
     let mut contacts = [SonarContact::default(); 64];
     let mut command = Command::default(); // Idle: no thrust until told.
     let mut mission_id = None;

@@ -226,6 +226,33 @@ impl Environment {
         }
     }
 
+    /// The seafloor's unit normal at (`north_m`, `east_m`), pointing up into the water (NED, so
+    /// its down component is negative): `(0, 0, −1)` on a flat bottom; on a profile, tilted by
+    /// the local slope along the profile's azimuth (the slope of the segment on the far side of
+    /// a knot, at the knot itself).
+    pub fn seafloor_normal_ned(&self, north_m: f64, east_m: f64) -> [f64; 3] {
+        match &self.seafloor {
+            Seafloor::Flat { .. } => [0.0, 0.0, -1.0],
+            Seafloor::Profile {
+                azimuth_rad,
+                points,
+            } => {
+                let (sa, ca) = azimuth_rad.sin_cos();
+                let s = north_m * ca + east_m * sa;
+                let slope = points
+                    .windows(2)
+                    .find(|w| s < w[1][0] && w[1][0] > w[0][0])
+                    .map_or(0.0, |w| (w[1][1] - w[0][1]) / (w[1][0] - w[0][0]));
+                if !slope.is_finite() || s < points.first().map_or(0.0, |p| p[0]) {
+                    return [0.0, 0.0, -1.0];
+                }
+                // z = f(s) with f' = slope: the up normal is (f' ca, f' sa, −1) normalised.
+                let n = (1.0 + slope * slope).sqrt();
+                [slope * ca / n, slope * sa / n, -1.0 / n]
+            }
+        }
+    }
+
     /// Height of `position_ned` above the seafloor straight below it (seafloor depth minus the
     /// point's depth; negative if the point is below the seafloor), what a DVL's altitude reads.
     pub fn altitude_m(&self, position_ned: [f64; 3]) -> f64 {
@@ -443,6 +470,42 @@ mod tests {
 
     fn close(a: f64, b: f64) -> bool {
         (a - b).abs() < 1e-9
+    }
+
+    #[test]
+    fn seafloor_normals_follow_the_profile_slope() {
+        assert_eq!(
+            Environment::flat(20.0).seafloor_normal_ned(3.0, 4.0),
+            [0.0, 0.0, -1.0]
+        );
+        // A ridge along north: rising 1:2 from s = 60 to 74, flat top to 94, falling to 108.
+        let env = Environment {
+            seafloor: Seafloor::Profile {
+                azimuth_rad: 0.0,
+                points: vec![
+                    [-100.0, 20.0],
+                    [60.0, 20.0],
+                    [74.0, 13.0],
+                    [94.0, 13.0],
+                    [108.0, 20.0],
+                ],
+            },
+            ..Environment::flat(20.0)
+        };
+        let k = 1.25f64.sqrt();
+        let rising = env.seafloor_normal_ned(65.0, 0.0);
+        assert!((rising[0] + 0.5 / k).abs() < 1e-12 && (rising[2] + 1.0 / k).abs() < 1e-12);
+        assert_eq!(env.seafloor_normal_ned(80.0, 7.0), [0.0, 0.0, -1.0]);
+        let falling = env.seafloor_normal_ned(100.0, 0.0);
+        assert!((falling[0] - 0.5 / k).abs() < 1e-12);
+        assert_eq!(env.seafloor_normal_ned(30.0, 0.0), [0.0, 0.0, -1.0]);
+        assert_eq!(env.seafloor_normal_ned(500.0, 0.0), [0.0, 0.0, -1.0]);
+        // A level ray meets the rising face: |d·n| = 0.447, where the flat bottom gives 0.
+        let d = [1.0, 0.0, 0.0];
+        let (r, kind) = env.raycast([0.0, 0.0, 17.0], d, 200.0).unwrap();
+        assert_eq!(kind, HitKind::Seafloor);
+        let n = env.seafloor_normal_ned(r, 0.0);
+        assert!(((d[0] * n[0]).abs() - 0.5 / k).abs() < 1e-12);
     }
 
     #[test]

@@ -59,6 +59,8 @@ pub struct Panel {
     pub equal: bool,
     /// y grows downwards (depth).
     pub y_down: bool,
+    /// This panel's height (px), instead of the figure's default.
+    pub height: Option<f64>,
 }
 
 impl Panel {
@@ -90,6 +92,11 @@ impl Panel {
         self.y_down = true;
         self
     }
+
+    pub fn height(mut self, px: f64) -> Self {
+        self.height = Some(px);
+        self
+    }
 }
 
 /// Most points drawn per series (longer ones are thinned evenly; markers are kept).
@@ -99,19 +106,25 @@ fn finite(p: &[f64; 2]) -> bool {
     p[0].is_finite() && p[1].is_finite()
 }
 
-/// An SVG of `panels` stacked top to bottom (800 px wide, `panel_height` px each).
+/// An SVG of `panels` stacked top to bottom (800 px wide, `panel_height` px each unless a
+/// panel says otherwise).
 pub fn svg(panels: &[Panel], panel_height: f64) -> String {
     let (w, m) = (800.0, 60.0);
-    let h = panel_height * panels.len().max(1) as f64;
+    let heights: Vec<f64> = panels
+        .iter()
+        .map(|p| p.height.unwrap_or(panel_height))
+        .collect();
+    let h = heights.iter().sum::<f64>().max(panel_height);
     let mut out = String::new();
     let _ = writeln!(
         out,
         r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="11">"#
     );
     let _ = writeln!(out, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
-    for (k, panel) in panels.iter().enumerate() {
-        let top = panel_height * k as f64;
-        draw_panel(&mut out, panel, top, w, panel_height, m);
+    let mut top = 0.0;
+    for (panel, ph) in panels.iter().zip(&heights) {
+        draw_panel(&mut out, panel, top, w, *ph, m);
+        top += ph;
     }
     out.push_str("</svg>\n");
     out
@@ -212,10 +225,7 @@ fn draw_panel(out: &mut String, p: &Panel, top: f64, w: f64, h: f64, m: f64) {
             let _ = write!(d, "{}{x:.1},{y:.1} ", if i == 0 { "M" } else { "L" });
         }
         if !d.is_empty() {
-            let _ = writeln!(
-                out,
-                r##"<path d="{d}Z" fill="#bbbbbb" stroke="#555555"/>"##
-            );
+            let _ = writeln!(out, r##"<path d="{d}Z" fill="#bbbbbb" stroke="#555555"/>"##);
         }
     }
     for (index, s) in p.series.iter().enumerate() {

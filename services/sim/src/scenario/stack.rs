@@ -136,7 +136,7 @@ struct SonarChain {
 }
 
 impl SonarChain {
-    fn new(specs: &SensorSpecs, memory_s: f64, noise: Noise) -> Self {
+    fn new(specs: &SensorSpecs, process: &auv_control::file::ProcessConfig, noise: Noise) -> Self {
         let driver = &specs.sonar_driver;
         let settings = driver.ping_settings();
         Self {
@@ -147,7 +147,7 @@ impl SonarChain {
             mounting: driver.mounting(),
             params: driver.contact_params(),
             pending: None,
-            picture: SonarPicture::new((memory_s * 1e9) as u64),
+            picture: process.sonar_picture(),
             pings: 0,
         }
     }
@@ -236,7 +236,7 @@ impl Stack {
         let noise = |s| Noise::new(setup.seed, s);
         let autopilot = setup.autopilot.autopilot()?;
         let servo = MassShifterServo::new(setup.servo)?;
-        let filter = Estimator::new(setup.estimator.clone())?;
+        let filter = Estimator::new(setup.estimator)?;
         let sensors = &setup.sensors;
         let mut stack = Self {
             imu: ImuModel::new(sensors.imu.clone(), noise(stream::IMU)),
@@ -245,13 +245,9 @@ impl Stack {
             depth: DepthModel::new(sensors.depth.clone(), noise(stream::DEPTH)),
             depth_spec: sensors.depth.clone(),
             gps_origin: sensors.gps.origin(),
-            sonar: sensors.sonar_enabled.then(|| {
-                SonarChain::new(
-                    sensors,
-                    setup.autopilot.process.sonar_memory_s,
-                    noise(stream::SONAR),
-                )
-            }),
+            sonar: sensors
+                .sonar_enabled
+                .then(|| SonarChain::new(sensors, &setup.autopilot.process, noise(stream::SONAR))),
             plant,
             env: setup.environment.clone(),
             filter,
@@ -260,7 +256,7 @@ impl Stack {
             nav_source: setup.nav,
             truth: SimTruth::default(),
             nav: NavState::default(),
-            nav_output: Estimator::new(setup.estimator.clone())?.output(),
+            nav_output: Estimator::new(setup.estimator)?.output(),
             output: ControlOutput::default(),
             contacts: [SonarContact::default(); 64],
             contact_count: 0,
@@ -361,9 +357,12 @@ impl Stack {
                 sonar.service(now_ns, &self.env, &self.truth, &self.nav);
                 self.contact_count = sonar.picture.relative_to(&self.nav, &mut self.contacts);
             }
-            self.output = self
-                .autopilot
-                .step(&self.nav, &self.contacts[..self.contact_count], command, 0.01);
+            self.output = self.autopilot.step(
+                &self.nav,
+                &self.contacts[..self.contact_count],
+                command,
+                0.01,
+            );
         } else if let Some(sonar) = &mut self.sonar {
             sonar.service(now_ns, &self.env, &self.truth, &self.nav);
         }
@@ -438,7 +437,8 @@ impl Stack {
         if k.is_multiple_of(50) {
             let r = self.depth.measure(&self.truth);
             let d = &self.depth_spec;
-            let depth_m = (r.pressure_pa - d.atmospheric_pa) / (d.water_density_kgpm3 * GRAVITY_MPS2);
+            let depth_m =
+                (r.pressure_pa - d.atmospheric_pa) / (d.water_density_kgpm3 * GRAVITY_MPS2);
             self.filter.update_depth(&auv_estimator::DepthSample {
                 stamp_ns: now_ns,
                 depth_m,
@@ -446,7 +446,7 @@ impl Stack {
         }
         self.nav_output = self.filter.output();
         let o = &self.nav_output;
-        self.nav = match self.nav_source {
+        let nav = match self.nav_source {
             NavSource::Estimator => NavState {
                 position_ned_m: o.position_ned_m,
                 euler_rad: o.euler_rad,
@@ -472,6 +472,7 @@ impl Stack {
                 }
             }
         };
+        self.nav = nav;
     }
 
     fn refresh_truth(&mut self) {
@@ -501,10 +502,7 @@ impl Stack {
     /// along its axis) to an obstacle surface (m); negative inside.
     pub fn hull_clearance_m(&self) -> f64 {
         let p = self.plant.params();
-        let (half, radius) = (
-            0.5 * p.rigid_body.length_m,
-            0.5 * p.rigid_body.diameter_m,
-        );
+        let (half, radius) = (0.5 * p.rigid_body.length_m, 0.5 * p.rigid_body.diameter_m);
         let rot = crate::sensors::body_to_ned(self.truth.euler_rad);
         let c = nalgebra::Vector3::from(self.truth.position_ned_m);
         let mut best = f64::INFINITY;
@@ -516,21 +514,22 @@ impl Stack {
         best
     }
 
-    /// The hull's lowest point's height above the seafloor (m): the smaller of the nose's and
-    /// the tail's, less the radius.
+    /// The hull's height above whatever is straight below it, the seafloor or an obstacle's
+    /// top (m): the least over the nose, the CB and the tail, less the hull's radius.
     pub fn hull_altitude_m(&self) -> f64 {
         let p = self.plant.params();
-        let (half, radius) = (
-            0.5 * p.rigid_body.length_m,
-            0.5 * p.rigid_body.diameter_m,
-        );
+        let (half, radius) = (0.5 * p.rigid_body.length_m, 0.5 * p.rigid_body.diameter_m);
         let rot = crate::sensors::body_to_ned(self.truth.euler_rad);
         let c = nalgebra::Vector3::from(self.truth.position_ned_m);
         [-half, 0.0, half]
             .iter()
             .map(|&x| {
                 let q = c + rot * nalgebra::Vector3::new(x, 0.0, 0.0);
-                self.env.altitude_m([q.x, q.y, q.z]) - radius
+                let below = self
+                    .env
+                    .raycast([q.x, q.y, q.z], [0.0, 0.0, 1.0], 1000.0)
+                    .map_or(f64::INFINITY, |(range, _)| range);
+                below - radius
             })
             .fold(f64::INFINITY, f64::min)
     }

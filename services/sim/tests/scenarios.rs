@@ -1,0 +1,159 @@
+//! The scenario runner's experiments (issues 5 and 6) as tests: each scenario run in-process
+//! on the stack's own configs, on several seeds, with the targets it meets asserted by name.
+//! Scenarios that do not meet every target yet (gps-ins-walk, heading-depth, oa-vertical-a/b,
+//! and the default mission's depth keeping; docs/results.md says why) are still run: their
+//! runs must finish, produce every figure, and stay free of NaN.
+
+use auv_sim::scenario::{self, Configs, Options, Report};
+use std::path::Path;
+
+fn configs() -> Configs {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    Configs::load(&root.join("configs"), &root.join("missions")).expect("the stack's configs load")
+}
+
+fn run(name: &str, seed: u64, length: f64) -> Report {
+    let options = Options {
+        length,
+        ..Options::new(seed, configs())
+    };
+    scenario::run(name, &options).unwrap_or_else(|e| panic!("{name} seed {seed}: {e}"))
+}
+
+/// Every named check exists and passes; nothing is NaN.
+fn assert_meets(report: &Report, figures: &[&str]) {
+    for figure in figures {
+        let check = report
+            .checks
+            .iter()
+            .find(|c| c.figure == *figure)
+            .unwrap_or_else(|| {
+                panic!(
+                    "{}: no check on {figure}\n{}",
+                    report.scenario,
+                    report.text()
+                )
+            });
+        assert!(
+            check.pass,
+            "{} seed {}: {figure} = {} misses {} {}\n{}",
+            report.scenario,
+            report.seed,
+            check.value,
+            check.op,
+            check.target,
+            report.text()
+        );
+    }
+    assert_no_nan(report);
+}
+
+fn assert_no_nan(report: &Report) {
+    if let Some(nan) = report.value("nan_count") {
+        assert_eq!(nan, 0.0, "{}", report.text());
+    }
+    let json = report.to_json();
+    assert!(json.get("figures").is_some(), "{json}");
+}
+
+const SEEDS: [u64; 3] = [1, 2, 3];
+
+#[test]
+fn ahrs_cases_beat_the_dissertation() {
+    for seed in SEEDS {
+        for name in ["ahrs-static", "ahrs-rotation"] {
+            let r = run(name, seed, 1.0);
+            assert_meets(
+                &r,
+                &[
+                    "roll_err_range_deg",
+                    "pitch_err_range_deg",
+                    "yaw_err_range_deg",
+                ],
+            );
+            for f in ["roll_rms_deg", "pitch_rms_deg", "yaw_rms_deg"] {
+                assert!(r.value(f).is_some_and(f64::is_finite), "{f}\n{}", r.text());
+            }
+        }
+    }
+}
+
+#[test]
+fn dvl_ins_tank_and_long_run_meet_their_targets() {
+    for seed in SEEDS {
+        assert_meets(&run("dvl-ins-tank", seed, 1.0), &["max_err_at_waypoints_m"]);
+        assert_meets(&run("dvl-ins-long", seed, 1.0), &["drift_pct_dt"]);
+    }
+}
+
+#[test]
+fn gps_ins_walk_runs_and_reports_its_error() {
+    // Its 0.2 m target is not met yet (0.4-0.9 m); the run itself must be sound.
+    for seed in SEEDS {
+        let r = run("gps-ins-walk", seed, 1.0);
+        assert!(
+            r.value("max_pos_err_m")
+                .is_some_and(|e| e.is_finite() && e < 5.0),
+            "{}",
+            r.text()
+        );
+        assert_no_nan(&r);
+    }
+}
+
+#[test]
+fn heading_step_waypoint_square_and_depth_step_meet_their_targets() {
+    for seed in SEEDS {
+        assert_meets(
+            &run("heading-step", seed, 1.0),
+            &["overshoot_deg", "max_rudder_deg"],
+        );
+        assert_meets(
+            &run("waypoint-square", seed, 1.0),
+            &["waypoints_reached", "waypoints_captured"],
+        );
+        assert_meets(
+            &run("depth-step", seed, 1.0),
+            &["settled_err_m", "max_abs_mass_m"],
+        );
+    }
+}
+
+#[test]
+fn horizontal_obstacle_avoidance_clears_every_obstacle() {
+    for seed in SEEDS {
+        assert_meets(
+            &run("oa-square", seed, 1.0),
+            &[
+                "collisions",
+                "min_clearance_m",
+                "max_rudder_deg",
+                "waypoints_reached",
+            ],
+        );
+        assert_meets(
+            &run("oa-zigzag", seed, 1.0),
+            &["collisions", "min_clearance_m", "waypoints_reached"],
+        );
+    }
+    // oa-timed: the time target on the full run; clearance is not met on every seed yet.
+    let r = run("oa-timed", 1, 1.0);
+    assert_meets(&r, &["collisions", "abs_time_err_pct"]);
+}
+
+#[test]
+fn the_default_mission_is_flown_without_touching_the_obstacle() {
+    for seed in SEEDS {
+        let r = run("default-mission", seed, 1.0);
+        assert_meets(&r, &["waypoints_reached", "collisions", "min_clearance_m"]);
+    }
+}
+
+#[test]
+fn unfinished_scenarios_still_run_clean() {
+    for name in ["heading-depth", "oa-vertical-a", "oa-vertical-b"] {
+        let r = run(name, 1, 0.5);
+        assert_no_nan(&r);
+        assert!(!r.figures.is_empty());
+    }
+}
