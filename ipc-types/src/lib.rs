@@ -17,6 +17,7 @@ pub mod control;
 pub mod geo;
 pub mod header;
 pub mod mission;
+pub mod mission_file;
 pub mod navigation;
 pub mod sensors;
 pub mod sim;

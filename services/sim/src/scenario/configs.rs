@@ -20,73 +20,30 @@ struct MassShifterFile {
     servo: MassShifterConfig,
 }
 
-/// A waypoint of a mission file (`auv run`'s format, `launcher/src/mission.rs`).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct MissionWaypoint {
-    pub north_m: f64,
-    pub east_m: f64,
-    pub depth_m: Option<f64>,
-    pub altitude_m: Option<f64>,
-    pub speed_mps: Option<f64>,
-    pub segment_time_s: Option<f64>,
-    pub acceptance_radius_m: Option<f64>,
-}
+/// A mission file as `auv run` reads it (one definition: `ipc_types::mission_file`).
+pub use ipc_types::mission_file::{MissionFile, WaypointFile as MissionWaypoint};
 
-/// A mission file as `auv run` reads it.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct MissionFile {
-    #[serde(default)]
-    pub name: String,
-    #[serde(default = "default_acceptance")]
-    pub acceptance_radius_m: f64,
-    #[serde(default = "default_speed")]
-    pub speed_mps: f64,
-    #[serde(default = "default_time_limit")]
-    pub time_limit_s: f64,
-    #[serde(default = "default_true")]
-    pub surface_at_end: bool,
-    #[serde(rename = "waypoint", default)]
-    pub waypoints: Vec<MissionWaypoint>,
-}
-
-fn default_acceptance() -> f64 {
-    2.0
-}
-fn default_speed() -> f64 {
-    1.5
-}
-fn default_time_limit() -> f64 {
-    600.0
-}
-fn default_true() -> bool {
-    true
-}
-
-impl MissionFile {
-    /// The autopilot's mission, as `auv run` sends it and `auv-control` maps it
-    /// (`auv_control::bus::mission_from_bus`): depth or altitude, fixed speed or timed leg.
-    pub fn to_mission(&self) -> Result<Mission, ScenarioError> {
-        let waypoints: Vec<Waypoint> = self
-            .waypoints
-            .iter()
-            .map(|w| Waypoint {
-                north_m: w.north_m,
-                east_m: w.east_m,
-                vertical: match (w.depth_m, w.altitude_m) {
-                    (None, Some(a)) => VerticalRef::Altitude(a),
-                    (d, _) => VerticalRef::Depth(d.unwrap_or(0.0)),
-                },
-                speed: match w.segment_time_s {
-                    Some(t) if t > 0.0 => SpeedRef::Timed(t),
-                    _ => SpeedRef::Fixed(w.speed_mps.unwrap_or(self.speed_mps)),
-                },
-                acceptance_radius_m: w.acceptance_radius_m.unwrap_or(self.acceptance_radius_m),
-            })
-            .collect();
-        Mission::new(&waypoints).map_err(|e| ScenarioError::Setup(format!("mission: {e}")))
-    }
+/// The autopilot's mission from a mission file, as `auv run` sends it and `auv-control` maps
+/// it (`auv_control::bus::mission_from_bus`): depth or altitude, fixed speed or timed leg.
+pub fn mission_from_file(file: &MissionFile) -> Result<Mission, ScenarioError> {
+    let waypoints: Vec<Waypoint> = file
+        .waypoints
+        .iter()
+        .map(|w| Waypoint {
+            north_m: w.north_m,
+            east_m: w.east_m,
+            vertical: match (w.depth_m, w.altitude_m) {
+                (None, Some(a)) => VerticalRef::Altitude(a),
+                (d, _) => VerticalRef::Depth(d.unwrap_or(0.0)),
+            },
+            speed: match w.segment_time_s {
+                Some(t) if t > 0.0 => SpeedRef::Timed(t),
+                _ => SpeedRef::Fixed(w.speed_mps.unwrap_or(file.speed_mps)),
+            },
+            acceptance_radius_m: w.acceptance_radius_m.unwrap_or(file.acceptance_radius_m),
+        })
+        .collect();
+    Mission::new(&waypoints).map_err(|e| ScenarioError::Setup(format!("mission: {e}")))
 }
 
 /// Everything the processes would read.

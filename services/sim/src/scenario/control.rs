@@ -1264,7 +1264,7 @@ pub fn default_mission(options: &Options) -> Result<Report, ScenarioError> {
         ..SensorSpecs::default()
     };
     let mission_file = &c.default_mission;
-    let mission = mission_file.to_mission()?;
+    let mission = super::configs::mission_from_file(mission_file)?;
     let mut stack = Stack::new(su)?;
     stack.autopilot_mut().set_mission(mission);
     let limit = options.scaled(mission_file.time_limit_s, 60.0);
