@@ -14,6 +14,7 @@
 //! This crate does no I/O.
 
 pub mod control;
+pub mod fault;
 pub mod geo;
 pub mod header;
 pub mod mission;
@@ -28,6 +29,7 @@ pub mod topics;
 pub use control::{
     ActuatorState, ControlMode, MassController, MassShifterState, Setpoint, setpoint_flags,
 };
+pub use fault::{FaultInjection, FaultKind};
 pub use header::{Header, source, status};
 pub use iceoryx2::prelude::ZeroCopySend;
 pub use mission::{MissionItem, MissionItemKind, MissionPlan};
@@ -90,4 +92,5 @@ impl_message!(
     Tick,
     SimTruth,
     SimFault,
+    FaultInjection,
 );

@@ -267,11 +267,14 @@ pub struct ServiceRow {
     pub deadline_misses: u64,
     /// When the last health report arrived (CLOCK_MONOTONIC ns); 0 when none yet.
     pub last_health_ns: u64,
+    /// When the launcher last saw the service's process end, or killed it as hung
+    /// (CLOCK_MONOTONIC ns); 0 when it never ended. Fault tests time detection by it.
+    pub last_end_ns: u64,
 }
 
 /// The launcher's view of its stack, on `launcher/status` at 5 Hz (history 1).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("auv::StackStatus@1")]
+#[type_name("auv::StackStatus@2")]
 #[repr(C)]
 pub struct StackStatus {
     pub header: Header,

@@ -5,6 +5,7 @@
 
 use crate::Message;
 use crate::control::{ActuatorState, MassShifterState, Setpoint};
+use crate::fault::FaultInjection;
 use crate::mission::MissionPlan;
 use crate::navigation::NavState;
 use crate::sensors::{DepthSample, DvlSample, GpsFix, ImuSample, SonarContacts};
@@ -149,6 +150,9 @@ topic_table! {
     SIM_TRUTH: SimTruth = "sim/truth", Qos::latched(8, 100 * MS);
     /// Fault injections into the simulated devices (commands and the simulator's records).
     SIM_FAULT: SimFault = "sim/fault", Qos::stream(16, u64::MAX).publishers(8);
+    /// Every fault `auv inject` applied (what, when, target); the launcher acts on crash-loop
+    /// and clear.
+    FAULT_INJECTED: FaultInjection = "fault/injected", Qos::stream(16, u64::MAX).publishers(8);
     /// Diagnostic ticks (fixtures, benchmarks).
     TICK: Tick = "diag/tick", Qos::stream(16, 1000 * MS).publishers(8);
 }

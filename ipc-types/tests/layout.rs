@@ -50,10 +50,11 @@ fn every_message_layout_is_pinned() {
     check::<Command>(112, "Command");
     check::<Abort>(176, "Abort");
     check::<MissionPlan>(4144, "MissionPlan");
-    check::<StackStatus>(2616, "StackStatus");
+    check::<StackStatus>(2872, "StackStatus");
     check::<Tick>(64, "Tick");
     check::<SimTruth>(248, "SimTruth");
     check::<SimFault>(64, "SimFault");
+    check::<FaultInjection>(104, "FaultInjection");
 }
 
 #[test]

@@ -3,6 +3,7 @@
 //! ```toml
 //! [stack]
 //! stop_grace_ms = 3000
+//! priority = 30                 # the launcher's own SCHED_FIFO priority; absent: normal
 //!
 //! [service.estimator]
 //! binary = "auv-estimator"      # next to `auv`, else on PATH, else a path
@@ -72,6 +73,10 @@ pub struct StackSettings {
     pub restart_window_ms: u64,
     /// A run that stayed up this long resets the backoff (ms).
     pub backoff_reset_ms: u64,
+    /// SCHED_FIFO priority of the launcher itself (1-99), so it sees a death or a hang while
+    /// the flight processes keep the CPUs busy; absent: normal scheduling. Its children start
+    /// on normal scheduling whatever it runs at (SCHED_RESET_ON_FORK) and ask for their own.
+    pub priority: Option<u8>,
 }
 
 impl Default for StackSettings {
@@ -83,6 +88,7 @@ impl Default for StackSettings {
             max_restarts: 5,
             restart_window_ms: 30_000,
             backoff_reset_ms: 10_000,
+            priority: None,
         }
     }
 }

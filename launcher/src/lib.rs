@@ -1,7 +1,8 @@
 //! The `auv` launcher: start a stack from its config, supervise it, stop it; and the tools that
-//! read a running stack (`status`, `echo`, `topics`).
+//! read a running stack (`status`, `echo`, `topics`) or inject faults into it (`inject`).
 
 pub mod config;
+pub mod inject;
 pub mod metrics;
 pub mod mission;
 pub mod plots;
@@ -10,3 +11,4 @@ pub mod restart;
 pub mod run;
 pub mod supervisor;
 pub mod tools;
+pub mod watch;

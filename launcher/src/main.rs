@@ -83,6 +83,36 @@ enum Commands {
     },
     /// List the topics of the bus.
     Topics,
+    /// Inject a fault into a running stack; every injection is recorded on `fault/injected`.
+    ///
+    /// Process faults take a service (see `auv status`): kill, stop --for D, crash-loop,
+    /// slow --for D [--load F] [--priority P]. Sensor faults take a simulated device (imu, dvl,
+    /// gps, depth, sonar): dropout, corrupt --rate R, truncate, stuck, glitch --metres M,
+    /// bottom-lock-loss, nan, each lasting --for D or until `clear`.
+    Inject {
+        /// kill, stop, crash-loop, slow, dropout, corrupt, truncate, stuck, glitch,
+        /// bottom-lock-loss, nan, clear
+        fault: String,
+        /// The service, or the simulated device for a sensor fault.
+        target: String,
+        #[arg(long, default_value = DEFAULT_DOMAIN)]
+        domain: String,
+        /// How long the fault lasts (2s, 500ms, 1m); default: until cleared.
+        #[arg(long = "for", value_parser = auv_launcher::inject::parse_duration_s)]
+        for_s: Option<f64>,
+        /// slow: the fraction of the target CPU's time the competing load takes.
+        #[arg(long, default_value_t = 1.0)]
+        load: f64,
+        /// slow: SCHED_FIFO priority of the competing load (0: normal scheduling).
+        #[arg(long, default_value_t = 0)]
+        priority: i32,
+        /// corrupt: the probability that each byte is flipped.
+        #[arg(long, default_value_t = 0.01)]
+        rate: f64,
+        /// glitch: how far the GPS position jumps (m).
+        #[arg(long, default_value_t = 50.0)]
+        metres: f64,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -194,6 +224,37 @@ fn main() -> anyhow::Result<()> {
             )?;
         }
         Commands::Topics => tools::list_topics(&mut stdout)?,
+        Commands::Inject {
+            fault,
+            target,
+            domain,
+            for_s,
+            load,
+            priority,
+            rate,
+            metres,
+        } => {
+            let kind = ipc_types::FaultKind::from_name(&fault).ok_or_else(|| {
+                let names: Vec<&str> = ipc_types::FaultKind::ALL.iter().map(|k| k.name()).collect();
+                anyhow::anyhow!("no fault `{fault}`: {}", names.join(", "))
+            })?;
+            let value = match kind {
+                ipc_types::FaultKind::Slow => load,
+                ipc_types::FaultKind::Corrupt => rate,
+                ipc_types::FaultKind::Glitch => metres,
+                _ => 0.0,
+            };
+            let injection = auv_launcher::inject::Injection {
+                kind,
+                target,
+                duration_s: for_s.unwrap_or(0.0),
+                value,
+                priority,
+            };
+            let done = auv_launcher::inject::inject(&Domain::new(&domain)?, &injection)?;
+            serde_json::to_writer(&mut stdout, &done.record)?;
+            writeln!(stdout)?;
+        }
         Commands::Command { what, domain } => {
             let domain = Domain::new(&domain)?;
             let mut command = ipc_types::Command {

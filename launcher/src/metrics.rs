@@ -74,6 +74,22 @@ pub struct MissionMetrics {
     nav_error_samples: u64,
     pub max_nav_error_m: f64,
     pub e2e: Latency,
+    /// The faults injected during the mission, in order.
+    pub faults: Vec<InjectedFault>,
+}
+
+/// A fault injected during a run, from `fault/injected`, for the summary.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct InjectedFault {
+    /// Seconds after the mission started.
+    pub t_s: f64,
+    pub fault: &'static str,
+    pub target: String,
+    /// The target service's pid at the injection (0 for a simulated device).
+    pub target_pid: u32,
+    /// 0: until cleared (or not timed).
+    pub duration_s: f64,
+    pub value: f64,
 }
 
 impl MissionMetrics {
@@ -87,7 +103,20 @@ impl MissionMetrics {
             nav_error_samples: 0,
             max_nav_error_m: 0.0,
             e2e: Latency::default(),
+            faults: Vec::new(),
         }
+    }
+
+    /// An injection seen at `t_s` after the mission started.
+    pub fn on_fault(&mut self, t_s: f64, fault: &ipc_types::FaultInjection) {
+        self.faults.push(InjectedFault {
+            t_s: (t_s * 1000.0).round() / 1000.0,
+            fault: fault.kind.name(),
+            target: fault.target.as_str().to_owned(),
+            target_pid: fault.target_pid,
+            duration_s: fault.duration_s,
+            value: fault.value,
+        });
     }
 
     /// A true position while tracking waypoint `index` (the leg from the previous waypoint, or

@@ -91,10 +91,14 @@ impl ChildProcess {
     /// Starts `program` with `args`, in its own process group (so a Ctrl-C in the terminal
     /// reaches only the launcher, which stops the children in order), and with SIGTERM as its
     /// parent-death signal (so a killed launcher does not leave its stack running).
-    pub fn spawn(program: &Path, args: &[String]) -> std::io::Result<Self> {
+    pub fn spawn(program: &Path, args: &[String], env: &[(&str, &str)]) -> std::io::Result<Self> {
         let launcher_pid = std::process::id() as libc::pid_t;
         let mut command = Command::new(program);
-        command.args(args).stdin(Stdio::null()).process_group(0);
+        command
+            .args(args)
+            .envs(env.iter().copied())
+            .stdin(Stdio::null())
+            .process_group(0);
         // SAFETY: only async-signal-safe calls (prctl, getppid, _exit) between fork and exec.
         unsafe {
             command.pre_exec(move || {

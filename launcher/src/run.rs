@@ -77,6 +77,8 @@ pub struct Summary {
     pub services: Vec<StatusRow>,
     /// IMU frame arrival to actuator command written.
     pub e2e_latency_us: LatencySummary,
+    /// Every fault injected during the mission (`auv inject`), to line up with its effects.
+    pub faults: Vec<crate::metrics::InjectedFault>,
     pub run_dir: PathBuf,
 }
 
@@ -105,6 +107,7 @@ pub fn run(config: StackConfig, domain: Domain, options: &RunOptions) -> anyhow:
         navs: bus.subscriber(NAV_STATE)?,
         truths: bus.subscriber(SIM_TRUTH)?,
         actuators: bus.subscriber(ACTUATORS)?,
+        faults: bus.subscriber(ipc_types::topics::FAULT_INJECTED)?,
     };
     let result = fly(&mut supervisor, ports, &mission, options);
     let (outcome, duration_s, metrics, track, reached, total) = match result {
@@ -129,6 +132,7 @@ struct Ports {
     navs: auv_runtime::Subscriber<ipc_types::NavState>,
     truths: auv_runtime::Subscriber<SimTruth>,
     actuators: auv_runtime::Subscriber<ipc_types::ActuatorState>,
+    faults: auv_runtime::Subscriber<ipc_types::FaultInjection>,
 }
 
 type Flown = (Outcome, f64, MissionMetrics, Vec<TrackPoint>, u32, u32);
@@ -146,6 +150,7 @@ fn fly(
         navs,
         truths,
         actuators,
+        faults,
     } = ports;
     let no_metrics = || MissionMetrics::new(vec![]);
 
@@ -259,6 +264,10 @@ fn fly(
                 metrics.on_nav(nav.position_ned_m, truth.position_ned_m);
             }
             last_nav = Some(*nav);
+        }
+        while let Some(fault) = faults.receive()? {
+            let t_s = (fault.header.stamp_ns as f64 - mission_start as f64) / 1e9;
+            metrics.on_fault(t_s, &fault);
         }
         while let Some(state) = actuators.receive()? {
             if mission_seen && state.e2e_latency_ns > 0 {
@@ -452,6 +461,7 @@ fn finish(
         max_nav_error_m: finite(metrics.max_nav_error_m),
         services: rows,
         e2e_latency_us: metrics.e2e.percentiles_us().into(),
+        faults: metrics.faults.clone(),
         run_dir: run_dir.to_owned(),
     };
     write_run_dir(run_dir, &summary, mission, track)?;

@@ -8,7 +8,10 @@
 //!   `ready_timeout_ms`) is killed with SIGKILL; either way the restart policy, the backoff and
 //!   the intensity limit decide what follows, after the dead process's shared memory is cleaned;
 //! - a critical service that fails for good latches `command/abort`;
-//! - publish `launcher/status` at 5 Hz for `auv status`.
+//! - publish `launcher/status` at 5 Hz for `auv status`, and at once when a service's state
+//!   changes (so a watcher sees an exit within one supervision turn);
+//! - act on `fault/injected`: a `crash-loop` injection kills the service and starts it with
+//!   `AUV_INJECT_FAIL_AT_START` set until a `clear` of it arrives.
 //!
 //! On SIGTERM/SIGINT the services are stopped in reverse dependency order (SIGTERM, then SIGKILL
 //! after `stop_grace_ms`), and the domain's shared memory is checked to be gone.
@@ -18,10 +21,10 @@ use crate::process::{ChildProcess, resolve_binary};
 use crate::restart::{Decision, RestartTracker};
 use auv_runtime::shutdown::Shutdown;
 use auv_runtime::{Bus, Domain, Publisher, Subscriber, monotonic_ns};
-use ipc_types::topics::{ABORT, HEALTH, STACK_STATUS};
+use ipc_types::topics::{ABORT, FAULT_INJECTED, HEALTH, STACK_STATUS};
 use ipc_types::{
-    Abort, Header, Health, Name32, ServiceRow, ServiceState, StackStatus, SupervisedState, Text96,
-    source,
+    Abort, FaultInjection, FaultKind, Header, Health, Name32, ServiceRow, ServiceState,
+    StackStatus, SupervisedState, Text96, source,
 };
 use std::path::PathBuf;
 use tracing::{error, info, warn};
@@ -64,6 +67,10 @@ struct Supervised {
     ever_ready: bool,
     ready_this_run: bool,
     next_start_ns: Option<u64>,
+    /// When its process last ended (or was killed as hung); 0: never.
+    last_end_ns: u64,
+    /// Under `auv inject crash-loop`: every start fails until cleared.
+    crash_loop: bool,
 }
 
 impl Supervised {
@@ -86,6 +93,7 @@ impl Supervised {
             exec_p99_us: figures.exec_p99_us,
             deadline_misses: figures.deadline_misses,
             last_health_ns: self.last_health_ns,
+            last_end_ns: self.last_end_ns,
         }
     }
 }
@@ -96,11 +104,14 @@ pub struct Supervisor {
     domain: Domain,
     services: Vec<Supervised>,
     health: Subscriber<Health>,
+    faults: Subscriber<FaultInjection>,
     status: Publisher<StackStatus>,
     abort: Publisher<Abort>,
     abort_latched: bool,
     shutdown: Shutdown,
     next_status_ns: u64,
+    /// A service's state changed since the last `launcher/status`.
+    status_changed: bool,
     announced: bool,
     // Declared last: dropped after the ports.
     _bus: Bus,
@@ -111,6 +122,9 @@ impl Supervisor {
     /// domain left behind, and opens the launcher's ports. Starts nothing yet.
     pub fn new(config: StackConfig, domain: Domain) -> anyhow::Result<Self> {
         let shutdown = Shutdown::install()?;
+        if let Some(priority) = config.settings.priority {
+            set_own_priority(priority);
+        }
         if let Some((pid, _)) = domain
             .live_nodes()
             .into_iter()
@@ -156,10 +170,13 @@ impl Supervisor {
                 ever_ready: false,
                 ready_this_run: false,
                 next_start_ns: Some(0),
+                last_end_ns: 0,
+                crash_loop: false,
             });
         }
         let bus = Bus::open(&domain, LAUNCHER_NODE)?;
         let health = bus.subscriber(HEALTH)?;
+        let faults = bus.subscriber(FAULT_INJECTED)?;
         let status = bus.publisher(STACK_STATUS)?;
         let abort = bus.publisher(ABORT)?;
         Ok(Self {
@@ -167,11 +184,13 @@ impl Supervisor {
             domain,
             services,
             health,
+            faults,
             status,
             abort,
             abort_latched: false,
             shutdown,
             next_status_ns: 0,
+            status_changed: false,
             announced: false,
             _bus: bus,
         })
@@ -219,6 +238,7 @@ impl Supervisor {
         self.wait(TICK_NS)?;
         let now = monotonic_ns();
         self.take_health(now);
+        self.take_faults(now);
         self.reap_exits(now);
         self.catch_hangs(now);
         if self.abort_latched
@@ -226,7 +246,8 @@ impl Supervisor {
         {
             warn!(error = %e, "cannot hand the latched abort to new subscribers");
         }
-        if now >= self.next_status_ns {
+        if now >= self.next_status_ns || self.status_changed {
+            self.status_changed = false;
             self.publish_status(now);
             self.next_status_ns = now + STATUS_PERIOD_NS;
         }
@@ -292,11 +313,17 @@ impl Supervisor {
 
     fn spawn(&mut self, index: usize, now: u64) {
         let service = &mut self.services[index];
-        match ChildProcess::spawn(&service.program, &service.argv) {
+        let env: &[(&str, &str)] = if service.crash_loop {
+            &[(auv_runtime::INJECT_FAIL_AT_START, "1")]
+        } else {
+            &[]
+        };
+        match ChildProcess::spawn(&service.program, &service.argv, env) {
             Ok(child) => {
                 info!(service = %service.name, pid = child.pid(), "started");
                 service.child = Some(child);
                 service.state = SupervisedState::Starting;
+                self.status_changed = true;
                 service.started_ns = now;
                 service.last_health_ns = 0;
                 service.health = None;
@@ -316,7 +343,11 @@ impl Supervisor {
             .services
             .iter()
             .filter_map(|s| s.child.as_ref().and_then(ChildProcess::exit_fd))
-            .chain([self.health.wake_fd(), self.shutdown.wake_fd()])
+            .chain([
+                self.health.wake_fd(),
+                self.faults.wake_fd(),
+                self.shutdown.wake_fd(),
+            ])
             .map(|fd| libc::pollfd {
                 fd,
                 events: libc::POLLIN,
@@ -338,7 +369,55 @@ impl Supervisor {
             }
         }
         self.health.clear_wakeups();
+        self.faults.clear_wakeups();
         Ok(())
+    }
+
+    /// Logs every injection, and carries out the two the launcher owns: `crash-loop` (kill
+    /// the service now, and fail every start until cleared) and `clear`.
+    fn take_faults(&mut self, now: u64) {
+        loop {
+            let fault = match self.faults.receive() {
+                Ok(Some(sample)) => *sample,
+                Ok(None) => break,
+                Err(e) => {
+                    warn!(error = %e, "cannot read fault/injected");
+                    break;
+                }
+            };
+            let target = fault.target.as_str();
+            warn!(
+                fault = fault.kind.name(),
+                target,
+                pid = fault.target_pid,
+                duration_s = fault.duration_s,
+                value = fault.value,
+                injector = fault.injector_pid,
+                "fault injected"
+            );
+            let Some(index) = self.services.iter().position(|s| s.name == target) else {
+                continue;
+            };
+            match fault.kind {
+                FaultKind::CrashLoop => {
+                    let service = &mut self.services[index];
+                    service.crash_loop = true;
+                    if let Some(mut child) = service.child.take() {
+                        let ended = child.kill_and_reap();
+                        let reason = format!("injected crash-loop: killed ({ended})");
+                        self.on_end(index, now, true, &reason);
+                    }
+                }
+                FaultKind::Clear => {
+                    let service = &mut self.services[index];
+                    if service.crash_loop {
+                        info!(service = %service.name, "crash-loop cleared");
+                    }
+                    service.crash_loop = false;
+                }
+                _ => {}
+            }
+        }
     }
 
     fn take_health(&mut self, now: u64) {
@@ -389,6 +468,7 @@ impl Supervisor {
                     info!(service = %service.name, from = ?service.state, to = ?new_state, "state");
                 }
                 service.state = new_state;
+                self.status_changed = true;
             }
         }
     }
@@ -448,7 +528,9 @@ impl Supervisor {
             Ok(n) => info!(count = n, "cleaned the dead process's shared memory"),
             Err(e) => warn!(error = %e, "could not clean the dead process's shared memory"),
         }
+        self.status_changed = true;
         let service = &mut self.services[index];
+        service.last_end_ns = now;
         let ran_for = now.saturating_sub(service.started_ns);
         service.health = None;
         service.ready_this_run = false;
@@ -578,6 +660,30 @@ impl Drop for Supervisor {
                 child.kill_and_reap();
             }
         }
+    }
+}
+
+/// Puts the launcher on SCHED_FIFO `priority` with SCHED_RESET_ON_FORK, so the services it
+/// starts begin on normal scheduling and take only the priority their config gives them. A
+/// refusal leaves it on normal scheduling with one warning.
+fn set_own_priority(priority: u8) {
+    let param = libc::sched_param {
+        sched_priority: i32::from(priority.clamp(1, 99)),
+    };
+    // SAFETY: sched_setscheduler on the calling process with a valid sched_param.
+    let rc = unsafe {
+        libc::sched_setscheduler(0, libc::SCHED_FIFO | libc::SCHED_RESET_ON_FORK, &param)
+    };
+    if rc == 0 {
+        info!(priority, "launcher on SCHED_FIFO");
+    } else {
+        warn!(
+            priority,
+            error = %std::io::Error::last_os_error(),
+            "SCHED_FIFO refused for the launcher: it runs on normal scheduling and may see a \
+             death or a hang late under load. Fix: grant CAP_SYS_NICE or an rtprio limit \
+             (ulimit -r 99; systemd LimitRTPRIO=99)"
+        );
     }
 }
 

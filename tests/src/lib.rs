@@ -203,3 +203,110 @@ pub fn domain_files(domain: &str) -> Vec<PathBuf> {
         .map(|d| d.resource_files())
         .unwrap_or_default()
 }
+
+/// The workspace's root (where `configs/` and `missions/` are).
+pub fn workspace_root() -> PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("tests/ is inside the workspace")
+        .to_owned()
+}
+
+impl Stack {
+    /// Starts `auv up` on the workspace's config `config` (e.g. `configs/sim.toml`) in
+    /// `domain`, from the workspace root so the config's relative paths resolve.
+    pub fn up_workspace_config(domain: &str, config: &str) -> Self {
+        let dir = std::env::temp_dir().join(format!("auv-test-{domain}"));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let log_path = dir.join("launcher.log");
+        let log = std::fs::File::create(&log_path).expect("log file");
+        let child = Command::new(bin("auv"))
+            .args(["up", "--domain", domain, "--config", config])
+            .current_dir(workspace_root())
+            .env("AUV_LOG", "info")
+            .stdin(Stdio::null())
+            .stdout(log.try_clone().expect("log fd"))
+            .stderr(log)
+            .spawn()
+            .expect("auv up starts");
+        Self {
+            domain: domain.to_owned(),
+            child: Some(child),
+            log_path,
+            config_path: workspace_root().join(config),
+        }
+    }
+
+    /// Runs `auv inject ARGS --domain D` to the end and returns the record it printed.
+    pub fn inject(&self, args: &[&str]) -> serde_json::Value {
+        let output = Command::new(bin("auv"))
+            .arg("inject")
+            .args(args)
+            .args(["--domain", &self.domain])
+            .output()
+            .expect("auv inject runs");
+        assert!(
+            output.status.success(),
+            "auv inject {args:?} failed: {}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        serde_json::from_slice(&output.stdout).expect("auv inject prints its record")
+    }
+
+    /// Starts `auv inject ARGS --domain D` without waiting (for `stop --for`, `slow --for`).
+    pub fn inject_in_background(&self, args: &[&str]) -> Child {
+        Command::new(bin("auv"))
+            .arg("inject")
+            .args(args)
+            .args(["--domain", &self.domain])
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("auv inject starts")
+    }
+
+    /// Runs `auv command ARGS --domain D`.
+    pub fn command(&self, args: &[&str]) {
+        let status = Command::new(bin("auv"))
+            .arg("command")
+            .args(args)
+            .args(["--domain", &self.domain])
+            .status()
+            .expect("auv command runs");
+        assert!(status.success(), "auv command {args:?} failed");
+    }
+}
+
+/// The figures of one fault case, printed as a `FAULT` JSON line (and appended to the file
+/// `AUV_FAULT_REPORT` names, when set): times from the injection, in milliseconds.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct FaultFigures {
+    pub fault: String,
+    pub target: String,
+    pub detect_ms: Option<f64>,
+    pub safe_ms: Option<f64>,
+    pub recover_ms: Option<f64>,
+    /// What was lost, in words ("nothing", "mission progress kept", ...).
+    pub lost: String,
+}
+
+impl FaultFigures {
+    pub fn report(&self) {
+        let line = serde_json::to_string(self).expect("figures serialise");
+        println!("FAULT {line}");
+        if let Some(path) = std::env::var_os("AUV_FAULT_REPORT") {
+            use std::io::Write;
+            if let Ok(mut file) = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(path)
+            {
+                let _ = writeln!(file, "{line}");
+            }
+        }
+    }
+}
+
+/// Milliseconds from `from_ns` to `to_ns` (monotonic).
+pub fn ms_between(from_ns: u64, to_ns: u64) -> f64 {
+    to_ns.saturating_sub(from_ns) as f64 / 1e6
+}

@@ -189,8 +189,11 @@ fn the_estimator_killed_in_flight_is_restarted_and_the_run_reports_it() {
     );
     std::thread::sleep(Duration::from_secs(8));
     let pid = estimator_pid().expect("the estimator runs");
-    // SAFETY: SIGKILL to the estimator the launcher started.
-    unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
+    let injected = Command::new(bin("auv"))
+        .args(["inject", "kill", "estimator", "--domain", &domain])
+        .output()
+        .unwrap();
+    assert!(injected.status.success(), "{injected:?}");
     assert!(wait_until(Duration::from_secs(10), || !process_exists(
         pid as u32
     )));
@@ -202,6 +205,13 @@ fn the_estimator_killed_in_flight_is_restarted_and_the_run_reports_it() {
     let (summary, log) = run.finish(Duration::from_secs(300));
     let estimator = service(&summary, "estimator");
     assert!(estimator["restarts"].as_u64().unwrap() >= 1, "{summary:#}");
+    // The summary lines the injection up with the run.
+    let faults = summary["faults"].as_array().unwrap();
+    assert_eq!(faults.len(), 1, "{summary:#}");
+    assert_eq!(faults[0]["fault"], "kill");
+    assert_eq!(faults[0]["target"], "estimator");
+    assert_eq!(faults[0]["target_pid"].as_u64(), Some(pid));
+    assert!(faults[0]["t_s"].as_f64().unwrap() > 0.0);
     // The safety chain: control surfaced while navigation was stale, then either flew on once
     // the estimator was back (mission completed) or the run ended with the reason.
     assert!(

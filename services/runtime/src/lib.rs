@@ -25,4 +25,6 @@ pub use bus::{Bus, Publisher, Received, Subscriber};
 pub use clock::monotonic_ns;
 pub use domain::{DEFAULT_DOMAIN, Domain};
 pub use error::{BusError, RuntimeError};
-pub use service::{CommonArgs, CounterId, Cycle, Input, IoWake, Service, Status};
+pub use service::{
+    CommonArgs, CounterId, Cycle, INJECT_FAIL_AT_START, Input, IoWake, Service, Status,
+};

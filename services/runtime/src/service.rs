@@ -176,6 +176,10 @@ pub struct Service {
     args: CommonArgs,
 }
 
+/// Set by the launcher while a service is under `auv inject crash-loop`: [`Service::start`]
+/// exits with status 70 right after opening its node.
+pub const INJECT_FAIL_AT_START: &str = "AUV_INJECT_FAIL_AT_START";
+
 impl Service {
     /// Starts the process's runtime: signal handlers, real-time setup, bus node, first `Health`.
     pub fn start(default_name: &str, args: &CommonArgs) -> Result<Self, RuntimeError> {
@@ -208,6 +212,12 @@ impl Service {
         };
         service.publish_health(monotonic_ns());
         info!(domain = %domain, pid = std::process::id(), rt = %rt, "started");
+        if std::env::var_os(INJECT_FAIL_AT_START).is_some() {
+            // `auv inject crash-loop`: crash as a broken build would, after the node is open and
+            // without cleaning up, so the launcher's restart and clean-up paths are exercised.
+            tracing::error!("injected fault: failing at start ({INJECT_FAIL_AT_START} is set)");
+            std::process::exit(70);
+        }
         Ok(service)
     }
 
