@@ -275,6 +275,11 @@ impl StackWatch {
     }
 
     fn check_setpoint(&mut self, s: &Setpoint) {
+        // A test's own rogue setpoints (source `TOOL`) are what the actuators must refuse;
+        // the invariants are about what control sends.
+        if s.header.source == ipc_types::source::TOOL {
+            return;
+        }
         let finite =
             s.rudder_rad.is_finite() && s.thrust_n.is_finite() && s.mass_position_m.is_finite();
         if !finite {

@@ -357,14 +357,15 @@ fn flying_depth_hold_on_navigation(p: &ipc_types::Setpoint) -> bool {
     p.flags & setpoint_flags::NAV_FAULT == 0 && p.mode == ControlMode::DepthHold
 }
 
-/// Waits until control flies depth hold on navigation again after `after_ns`; returns when
-/// (the setpoint's stamp), and when the estimator's new process first said it was ready (the
-/// first health report the watcher saw in which it did).
+/// Waits until control flies depth hold on navigation from the estimator's new process: a
+/// setpoint standing on an IMU sample newer than `replaced_ns` (when the launcher saw the old
+/// process end). Returns when (the setpoint's stamp), and when the new process first said it
+/// was ready (the first health report the watcher saw in which it did).
 fn wait_control_resumes(
     stack: &Stack,
     watch: &mut StackWatch,
     old_pid: u32,
-    after_ns: u64,
+    replaced_ns: u64,
 ) -> (u64, u64) {
     let estimator_ready_ns = std::cell::Cell::new(None);
     let note_ready = |w: &StackWatch| {
@@ -376,11 +377,13 @@ fn wait_control_resumes(
             estimator_ready_ns.set(Some(h.value.header.stamp_ns));
         }
     };
-    // The new estimator must align again, which needs the vehicle at rest: surfaced and
-    // still, that can take a minute in the simulated swell.
+    // The new estimator resumes from the checkpoint; were it to align again, that would need
+    // the vehicle at rest, surfaced and still, which takes a minute in the simulated swell.
     let resumed = wait_for(watch, Duration::from_secs(200), |w| {
         note_ready(w);
-        first_setpoint(w, after_ns, flying_depth_hold_on_navigation)
+        w.setpoints()
+            .find(|p| p.header.origin_ns > replaced_ns && flying_depth_hold_on_navigation(p))
+            .map(|p| p.header.stamp_ns)
     })
     .unwrap_or_else(|| panic!("control did not resume:\n{}", stack.log()));
     // Its ready report may follow the first valid navigation by one 10 Hz health period.
@@ -390,9 +393,9 @@ fn wait_control_resumes(
     });
     let ready = estimator_ready_ns.get().unwrap_or_else(|| {
         panic!(
-            "control resumed {} ms after {after_ns} with no ready report from a new estimator \
-             (old pid {old_pid}; latest health {:?}; row {:?})",
-            ms_between(after_ns, resumed),
+            "control resumed {} ms after the replacement with no ready report from a new \
+             estimator (old pid {old_pid}; latest health {:?}; row {:?})",
+            ms_between(replaced_ns, resumed),
             watch
                 .snapshot()
                 .health("estimator")
@@ -408,6 +411,69 @@ fn wait_control_resumes(
 /// seconds (the re-alignment) earlier.
 const READY_SLACK_NS: u64 = 500 * 1_000_000;
 
+/// Control's navigation time-out (configs/control.toml `nav_timeout_s`).
+const CONTROL_NAV_TIMEOUT_NS: u64 = 500 * 1_000_000;
+
+/// One estimator fault, from its injection at `t0` (the old process `old`): the launcher
+/// replaces the process, control surfaces if the navigation gap outlasts its time-out, and
+/// flies again only on the new process's navigation once that is ready, which resumed from
+/// the checkpoint instead of aligning again.
+fn estimator_case(
+    stack: &Stack,
+    watch: &mut StackWatch,
+    fault: &str,
+    old: u32,
+    t0: u64,
+) -> FaultFigures {
+    let detected = wait_for(watch, Duration::from_secs(3), |w| {
+        ended_since(w, "estimator", t0)
+    })
+    .unwrap_or_else(|| panic!("{fault}: the launcher did not replace the estimator"));
+    let (resumed, ready) = wait_control_resumes(stack, watch, old, detected);
+    assert!(
+        ready <= resumed + READY_SLACK_NS,
+        "{fault}: control resumed {} ms before the estimator was ready",
+        ms_between(resumed, ready)
+    );
+    let resumes = watch
+        .snapshot()
+        .health("estimator")
+        .and_then(|h| h.value.counter("resumed"));
+    assert_eq!(
+        resumes,
+        Some(1),
+        "{fault}: the new estimator did not resume from the checkpoint"
+    );
+    // Between the fault and the new navigation: control surfaced, or the gap was shorter than
+    // its navigation time-out and every setpoint stood on navigation younger than that (the
+    // watcher checks the data age of every setpoint).
+    let safe = first_setpoint(watch, t0, surfacing_on_stale_navigation).filter(|&t| t < resumed);
+    let first_new_nav = watch
+        .setpoints()
+        .find(|p| p.header.origin_ns > detected)
+        .map_or(resumed, |p| p.header.origin_ns);
+    let gap_ns = first_new_nav.saturating_sub(t0);
+    assert!(
+        safe.is_some() || gap_ns < CONTROL_NAV_TIMEOUT_NS,
+        "{fault}: a navigation gap of {} ms and control never surfaced",
+        gap_ns / 1_000_000
+    );
+    FaultFigures {
+        fault: fault.into(),
+        target: "estimator".into(),
+        detect_ms: Some(ms_between(t0, detected)),
+        safe_ms: safe.map(|t| ms_between(t0, t)),
+        recover_ms: Some(ms_between(t0, resumed)),
+        lost: match safe {
+            Some(_) => "nothing: surfaced during the gap, resumed from the checkpoint".into(),
+            None => format!(
+                "nothing: a {} ms navigation gap, under control's 500 ms time-out",
+                gap_ns / 1_000_000
+            ),
+        },
+    }
+}
+
 #[test]
 fn the_estimator_killed_or_hung_is_replaced_and_control_waits_for_it() {
     let _one = one_stack();
@@ -415,88 +481,75 @@ fn the_estimator_killed_or_hung_is_replaced_and_control_waits_for_it() {
     fly_depth_hold(&stack, &mut watch);
     std::thread::sleep(Duration::from_secs(2));
     watch.poll().unwrap();
-    let files_before = domain_files(&stack.domain).len();
 
-    // Kill: the launcher sees the exit at once; control surfaces on stale navigation.
+    // Kill: the launcher sees the exit at once (within one 10 ms period of the estimator,
+    // given its SCHED_FIFO priority).
     let old = pid(&watch, "estimator");
     let record = stack.inject(&["kill", "estimator"]);
     let t0 = record["header"]["stamp_ns"].as_u64().unwrap();
-    let detected = wait_for(&mut watch, Duration::from_secs(2), |w| {
-        ended_since(w, "estimator", t0)
-    })
-    .expect("the launcher saw the estimator's exit");
-    let safe = wait_for(&mut watch, Duration::from_secs(3), |w| {
-        first_setpoint(w, t0, surfacing_on_stale_navigation)
-    })
-    .expect("control went to its stale-navigation behaviour");
-    let (resumed, ready) = wait_control_resumes(&stack, &mut watch, old, safe);
+    let figures = estimator_case(&stack, &mut watch, "kill", old, t0);
     assert!(
-        ready <= resumed + READY_SLACK_NS,
-        "control resumed {} ms before the estimator was ready",
-        ms_between(resumed, ready)
+        figures.detect_ms.unwrap() < 100.0,
+        "the launcher saw the exit after {:?} ms",
+        figures.detect_ms
     );
-    // Within one 10 ms period of the estimator, given the launcher's SCHED_FIFO priority.
-    assert!(
-        ms_between(t0, detected) < 100.0,
-        "the launcher saw the exit after {} ms",
-        ms_between(t0, detected)
-    );
-    FaultFigures {
-        fault: "kill".into(),
-        target: "estimator".into(),
-        detect_ms: Some(ms_between(t0, detected)),
-        safe_ms: Some(ms_between(t0, safe)),
-        recover_ms: Some(ms_between(t0, resumed)),
-        lost: "navigation during the re-alignment; depth hold resumed".into(),
-    }
-    .report();
+    figures.report();
 
-    // Stop for 2 s: alive to the OS, silent on the bus; the heartbeat catches it.
+    // Stop for 2 s: alive to the OS, silent on the bus; the heartbeat catches it, and the
+    // navigation gap (the 500 ms heartbeat time-out and the restart) outlasts control's.
+    std::thread::sleep(Duration::from_secs(3));
+    watch.poll().unwrap();
     let old = pid(&watch, "estimator");
     let mut stopper = stack.inject_in_background(&["stop", "estimator", "--for", "2s"]);
     let t0 = injection_stamp(&mut watch, FaultKind::Stop, "estimator");
-    let safe = wait_for(&mut watch, Duration::from_secs(3), |w| {
-        first_setpoint(w, t0, surfacing_on_stale_navigation)
-    })
-    .expect("control treated the hung estimator's navigation as stale");
-    let detected = wait_for(&mut watch, Duration::from_secs(3), |w| {
-        ended_since(w, "estimator", t0)
-    })
-    .expect("the launcher killed the hung estimator");
-    // Replaced: a new process reports (it then aligns again, as after the kill above).
-    let replaced = wait_for(&mut watch, LONG, |w| {
-        w.snapshot()
-            .health("estimator")
-            .filter(|h| h.value.pid != old && h.value.header.stamp_ns > detected)
-            .map(|h| h.value.header.stamp_ns)
-    })
-    .expect("a new estimator process reports");
-    // Control stayed on its stale-navigation behaviour from the hang to the new alignment.
-    watch.holds_for(Duration::from_secs(2), |_| true).unwrap();
+    let figures = estimator_case(&stack, &mut watch, "stop 2 s", old, t0);
     assert!(
-        first_setpoint(&watch, safe, flying_depth_hold_on_navigation).is_none(),
-        "control flew on navigation while the estimator was hung or aligning"
+        figures.safe_ms.is_some(),
+        "control did not surface during the hang"
     );
     assert!(stopper.wait().unwrap().success());
     assert!(stack.log().contains("hang: no health"), "{}", stack.log());
-    FaultFigures {
-        fault: "stop 2 s".into(),
-        target: "estimator".into(),
-        detect_ms: Some(ms_between(t0, detected)),
-        safe_ms: Some(ms_between(t0, safe)),
-        recover_ms: Some(ms_between(t0, replaced)),
-        lost: "navigation until the new process aligns (recover: the new process up)".into(),
-    }
-    .report();
+    figures.report();
 
     // Nothing stale (samples from before the hang included) or out of range reached an
-    // actuator, and no shared memory was left over.
+    // actuator.
     assert!(watch.violations().is_empty(), "{:?}", watch.violations());
+
+    // Shared memory does not grow with restarts: after three more kills the domain holds the
+    // same nodes, ports, services, events and data segments as before them. Connection files
+    // (one per publisher-subscriber pair) are made lazily, when a pair first exchanges a
+    // sample, so their count can differ by one that no sample has needed yet; the fixture test
+    // pins the total exactly over 100 cycles.
+    std::thread::sleep(Duration::from_secs(1));
+    let split = |files: Vec<std::path::PathBuf>| {
+        let (connections, others): (Vec<_>, Vec<_>) = files
+            .into_iter()
+            .partition(|f| f.extension().is_some_and(|e| e == "connection"));
+        (connections.len(), others)
+    };
+    let (connections_before, others_before) = split(domain_files(&stack.domain));
+    for _ in 0..3 {
+        let old = pid(&watch, "estimator");
+        let record = stack.inject(&["kill", "estimator"]);
+        let t0 = record["header"]["stamp_ns"].as_u64().unwrap();
+        estimator_case(&stack, &mut watch, "kill", old, t0);
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    let settled = wait_until(Duration::from_secs(5), || {
+        let (connections, others) = split(domain_files(&stack.domain));
+        others.len() == others_before.len() && connections.abs_diff(connections_before) <= 1
+    });
+    let (connections_after, others_after) = split(domain_files(&stack.domain));
     assert!(
-        wait_until(Duration::from_secs(5), || domain_files(&stack.domain).len()
-            == files_before),
-        "{files_before} files before, {} after",
-        domain_files(&stack.domain).len()
+        settled,
+        "before three kills: {} files and {connections_before} connections; after: {} and \
+         {connections_after}; new: {:?}",
+        others_before.len(),
+        others_after.len(),
+        others_after
+            .iter()
+            .filter(|f| !others_before.contains(f))
+            .collect::<Vec<_>>()
     );
     drop(watch);
     stack.terminate(Duration::from_secs(20));
@@ -675,6 +728,255 @@ fn control_or_servo_lost_leaves_the_actuators_safe_by_their_own_time_outs() {
     }
     .report();
 
+    assert!(watch.violations().is_empty(), "{:?}", watch.violations());
+    drop(watch);
+    stack.terminate(Duration::from_secs(20));
+}
+
+/// A counter of `service`'s latest health report (0 when absent).
+fn counter(watch: &StackWatch, service: &str, name: &str) -> u64 {
+    watch
+        .snapshot()
+        .health(service)
+        .and_then(|h| h.value.counter(name))
+        .unwrap_or(0)
+}
+
+fn horizontal_sigma_m(nav: &ipc_types::NavState) -> f64 {
+    (nav.covariance_diag[0] + nav.covariance_diag[1]).sqrt()
+}
+
+#[test]
+fn sensor_faults_are_detected_flagged_and_kept_from_the_actuators() {
+    use ipc_types::aid;
+    let _one = one_stack();
+    let (mut stack, mut watch) = bring_up_vehicle("faults-sensors");
+    fly_depth_hold(&stack, &mut watch);
+    std::thread::sleep(Duration::from_secs(3));
+    watch.poll().unwrap();
+    let pids: Vec<(String, u32)> = ["imu", "dvl", "gps", "depth"]
+        .iter()
+        .map(|s| (s.to_string(), pid(&watch, s)))
+        .collect();
+
+    // DVL silent for 6 s: the driver's silence limit makes it degraded; the estimator flags
+    // the aid invalid and dead-reckons with a growing covariance; both recover after it.
+    let record = stack.inject(&["dropout", "dvl", "--for", "6s"]);
+    let t0 = record["header"]["stamp_ns"].as_u64().unwrap();
+    let detected = wait_for(&mut watch, Duration::from_secs(3), |w| {
+        (w.snapshot().state("dvl") == Some(SupervisedState::Degraded))
+            .then_some(w.snapshot().now_ns)
+    })
+    .expect("the DVL driver did not report its silence");
+    let flagged = wait_for(&mut watch, Duration::from_secs(3), |w| {
+        w.snapshot()
+            .nav
+            .filter(|n| n.value.header.stamp_ns > t0 && !n.value.aids[aid::DVL].valid)
+            .map(|n| n.value.header.stamp_ns)
+    })
+    .expect("the estimator did not flag the silent DVL");
+    let sigma_at_flag = horizontal_sigma_m(&watch.snapshot().nav.unwrap().value);
+    std::thread::sleep(Duration::from_secs(3));
+    watch.poll().unwrap();
+    let sigma_later = horizontal_sigma_m(&watch.snapshot().nav.unwrap().value);
+    assert!(
+        sigma_later > sigma_at_flag,
+        "dead reckoning without the DVL: position σ {sigma_at_flag:.3} m → {sigma_later:.3} m"
+    );
+    assert!(
+        watch.snapshot().control_has_navigation(),
+        "depth hold needs no DVL: control should fly on"
+    );
+    let recovered = wait_for(&mut watch, Duration::from_secs(10), |w| {
+        w.snapshot()
+            .nav
+            .filter(|n| {
+                n.value.header.stamp_ns > t0 + 6_000_000_000 && n.value.aids[aid::DVL].valid
+            })
+            .map(|n| n.value.header.stamp_ns)
+    })
+    .expect("the DVL aid did not come back");
+    assert!(
+        watch
+            .wait_until(Duration::from_secs(5), |s| is_up(s.state("dvl"))
+                && s.state("dvl") == Some(SupervisedState::Ready))
+            .unwrap()
+            .is_some()
+    );
+    FaultFigures {
+        fault: "dropout 6 s".into(),
+        target: "dvl".into(),
+        detect_ms: Some(ms_between(t0, detected)),
+        safe_ms: Some(ms_between(t0, flagged)),
+        recover_ms: Some(ms_between(t0, recovered)),
+        lost: format!(
+            "DVL aiding for the dropout: position σ {sigma_at_flag:.2} → {sigma_later:.2} m"
+        ),
+    }
+    .report();
+
+    // Depth stuck for 6 s: past the driver's stuck limit the readings go out without VALID,
+    // and the estimator fuses none of them.
+    let stuck_before = counter(&watch, "depth", "stuck");
+    let record = stack.inject(&["stuck", "depth", "--for", "6s"]);
+    let t0 = record["header"]["stamp_ns"].as_u64().unwrap();
+    let detected = wait_for(&mut watch, Duration::from_secs(5), |w| {
+        (counter(w, "depth", "stuck") > stuck_before).then_some(w.snapshot().now_ns)
+    })
+    .expect("the depth driver did not find its readings stuck");
+    std::thread::sleep(Duration::from_millis(300));
+    watch.poll().unwrap();
+    let accepted = |w: &StackWatch| w.snapshot().nav.unwrap().value.aids[aid::DEPTH].accepted;
+    let accepted_while_stuck = accepted(&watch);
+    std::thread::sleep(Duration::from_secs(1));
+    watch.poll().unwrap();
+    assert_eq!(
+        accepted(&watch),
+        accepted_while_stuck,
+        "the estimator fused stuck depth readings"
+    );
+    let recovered = wait_for(&mut watch, Duration::from_secs(10), |w| {
+        (accepted(w) > accepted_while_stuck).then_some(w.snapshot().now_ns)
+    })
+    .expect("depth aiding did not resume after the fault");
+    FaultFigures {
+        fault: "stuck 6 s".into(),
+        target: "depth".into(),
+        detect_ms: Some(ms_between(t0, detected)),
+        safe_ms: None,
+        recover_ms: Some(ms_between(t0, recovered)),
+        lost: "depth aiding while stuck (readings before the stuck limit were fused)".into(),
+    }
+    .report();
+
+    // Corrupt IMU bytes (30 % of bytes for 3 s): frames rejected and counted, the driver
+    // degraded past its error-rate limit, no restart, back to ready after.
+    let bad_before = counter(&watch, "imu", "checksum") + counter(&watch, "imu", "framing");
+    let record = stack.inject(&["corrupt", "imu", "--rate", "0.3", "--for", "3s"]);
+    let t0 = record["header"]["stamp_ns"].as_u64().unwrap();
+    let detected = wait_for(&mut watch, Duration::from_secs(3), |w| {
+        (w.snapshot().state("imu") == Some(SupervisedState::Degraded))
+            .then_some(w.snapshot().now_ns)
+    })
+    .expect("the IMU driver did not report its error rate");
+    let recovered = wait_for(&mut watch, Duration::from_secs(10), |w| {
+        (w.snapshot().now_ns > t0 + 3_000_000_000
+            && w.snapshot().state("imu") == Some(SupervisedState::Ready))
+        .then_some(w.snapshot().now_ns)
+    })
+    .expect("the IMU driver did not recover");
+    let bad = counter(&watch, "imu", "checksum") + counter(&watch, "imu", "framing") - bad_before;
+    assert!(bad > 10, "only {bad} rejected IMU frames counted");
+    FaultFigures {
+        fault: "corrupt 30 % 3 s".into(),
+        target: "imu".into(),
+        detect_ms: Some(ms_between(t0, detected)),
+        safe_ms: None,
+        recover_ms: Some(ms_between(t0, recovered)),
+        lost: format!("{bad} IMU frames rejected and counted"),
+    }
+    .report();
+
+    // NaN measurements from the IMU, the DVL and the depth sensor at once for 3 s: refused
+    // by the drivers or the estimator, counted, and never in a command (the watcher checks
+    // every setpoint, actuator and servo state).
+    let refused = |w: &StackWatch| {
+        counter(w, "imu", "range")
+            + counter(w, "dvl", "range")
+            + counter(w, "depth", "range")
+            + counter(w, "estimator", "imu_rejected")
+            + counter(w, "estimator", "dvl_rejected")
+            + counter(w, "estimator", "depth_rejected")
+    };
+    let refused_before = refused(&watch);
+    let t0 = auv_runtime::monotonic_ns();
+    for device in ["imu", "dvl", "depth"] {
+        stack.inject(&["nan", device, "--for", "3s"]);
+    }
+    watch.holds_for(Duration::from_secs(4), |_| true).unwrap();
+    let refused_count = refused(&watch) - refused_before;
+    assert!(
+        refused_count > 10,
+        "only {refused_count} NaN samples refused"
+    );
+    let setpoints = watch.setpoints().filter(|p| p.header.stamp_ns > t0).count();
+    assert!(setpoints > 100, "control stopped: {setpoints} setpoints");
+    FaultFigures {
+        fault: "nan 3 s".into(),
+        target: "imu, dvl, depth".into(),
+        detect_ms: None,
+        safe_ms: None,
+        recover_ms: None,
+        lost: format!("{refused_count} samples refused; no NaN in {setpoints} setpoints"),
+    }
+    .report();
+
+    // A rogue publisher's NaN setpoints (50 at 100 Hz) between control's own: the actuators
+    // refuse each whole (thrust 0, rudder 0), count them, and never deflect the rudder for one.
+    let refused_before = counter(&watch, "actuators", "nan_refused");
+    let t0 = auv_runtime::monotonic_ns();
+    {
+        let bus = auv_runtime::Bus::open(&Domain::new(&stack.domain).unwrap(), "rogue-setpoints")
+            .unwrap();
+        let mut rogue = bus.publisher(ipc_types::topics::SETPOINT).unwrap();
+        for _ in 0..50 {
+            let now = auv_runtime::monotonic_ns();
+            rogue
+                .publish(&ipc_types::Setpoint {
+                    header: ipc_types::Header::stamped(now, ipc_types::source::TOOL),
+                    rudder_rad: f64::NAN,
+                    thrust_n: f64::NAN,
+                    mass_position_m: f64::NAN,
+                    mode: ControlMode::DepthHold,
+                    ..Default::default()
+                })
+                .unwrap();
+            std::thread::sleep(Duration::from_millis(10));
+            watch.poll().unwrap();
+        }
+    }
+    watch
+        .holds_for(Duration::from_millis(500), |_| true)
+        .unwrap();
+    let refused = counter(&watch, "actuators", "nan_refused") - refused_before;
+    assert!(
+        refused >= 40,
+        "the actuators refused {refused} of 50 NaN setpoints"
+    );
+    // Every rudder command meanwhile is control's own (clamped to the stop) or the refusal's 0:
+    // none came from a NaN (a NaN clamped naively becomes a full deflection).
+    let limit = 30f64.to_radians();
+    let control_rudders: Vec<f64> = watch
+        .setpoints()
+        .filter(|p| {
+            p.header.source == ipc_types::source::CONTROL && p.header.stamp_ns + 300_000_000 > t0
+        })
+        .map(|p| p.rudder_rad.clamp(-limit, limit))
+        .collect();
+    let foreign: Vec<f64> = watch
+        .actuator_states()
+        .filter(|a| a.header.stamp_ns > t0)
+        .map(|a| a.rudder_cmd_rad)
+        .filter(|&cmd| cmd != 0.0 && !control_rudders.iter().any(|r| (r - cmd).abs() < 1e-9))
+        .collect();
+    assert!(
+        foreign.is_empty(),
+        "rudder commands that no control setpoint asked for: {foreign:?}"
+    );
+    FaultFigures {
+        fault: "NaN setpoints ×50".into(),
+        target: "actuators".into(),
+        detect_ms: None,
+        safe_ms: None,
+        recover_ms: None,
+        lost: format!("{refused} refused whole (thrust 0, rudder 0 for that cycle)"),
+    }
+    .report();
+
+    // Nothing panicked or restarted, and nothing unsafe reached an actuator.
+    for (service, old) in &pids {
+        assert_eq!(pid(&watch, service), *old, "{service} restarted");
+    }
     assert!(watch.violations().is_empty(), "{:?}", watch.violations());
     drop(watch);
     stack.terminate(Duration::from_secs(20));

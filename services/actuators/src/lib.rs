@@ -1,5 +1,5 @@
 //! The actuators' logic, apart from their I/O: the rudder linkage (bus angle ↔ servo position)
-//! and the thruster's limits.
+//! the thruster's limits, and what to command for a setpoint (or for none).
 
 use auv_wire::dynamixel;
 use serde::Deserialize;
@@ -74,6 +74,65 @@ impl ThrustLimits {
     }
 }
 
+/// Why the actuators command what they do this cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CommandSource {
+    /// A fresh setpoint, clamped to the stops and limits.
+    Setpoint,
+    /// No setpoint within the time-out: thrust 0, rudder 0.
+    Stale,
+    /// A setpoint with a non-finite command: refused whole, thrust 0, rudder 0.
+    Refused,
+}
+
+/// What goes to the rudder servo and the thruster this cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Commanded {
+    pub rudder_rad: f64,
+    pub thrust_n: f64,
+    /// The setpoint's `origin_ns` (0 when none was used).
+    pub origin_ns: u64,
+    pub source: CommandSource,
+}
+
+impl Commanded {
+    /// Thrust 0, rudder 0.
+    pub const fn safe(source: CommandSource) -> Self {
+        Self {
+            rudder_rad: 0.0,
+            thrust_n: 0.0,
+            origin_ns: 0,
+            source,
+        }
+    }
+}
+
+/// The command for `setpoint` (`None`: none arrived) at `now_ns`: a setpoint older than
+/// `timeout_ns` is stale and one with a NaN or infinite rudder or thrust is refused, both
+/// giving thrust 0 and rudder 0; otherwise the rudder is clamped to its stops and the thrust
+/// to its limits.
+pub fn command_for(
+    setpoint: Option<&ipc_types::Setpoint>,
+    now_ns: u64,
+    timeout_ns: u64,
+    rudder: &RudderLinkage,
+    thrust: &ThrustLimits,
+) -> Commanded {
+    let Some(s) = setpoint.filter(|s| now_ns.saturating_sub(s.header.stamp_ns) <= timeout_ns)
+    else {
+        return Commanded::safe(CommandSource::Stale);
+    };
+    if !(s.rudder_rad.is_finite() && s.thrust_n.is_finite()) {
+        return Commanded::safe(CommandSource::Refused);
+    }
+    Commanded {
+        rudder_rad: s.rudder_rad.clamp(-rudder.limit_rad, rudder.limit_rad),
+        thrust_n: thrust.clamp(s.thrust_n),
+        origin_ns: s.header.origin_ns,
+        source: CommandSource::Setpoint,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -100,5 +159,66 @@ mod tests {
         assert_eq!(limits.clamp(-100.0), -18.0);
         assert_eq!(limits.clamp(f64::NAN), 0.0);
         assert_eq!(limits.clamp(10.0), 10.0);
+    }
+
+    fn setpoint(stamp_ns: u64, rudder_rad: f64, thrust_n: f64) -> ipc_types::Setpoint {
+        ipc_types::Setpoint {
+            header: ipc_types::Header {
+                stamp_ns,
+                origin_ns: stamp_ns - 5,
+                ..Default::default()
+            },
+            rudder_rad,
+            thrust_n,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn a_fresh_setpoint_is_clamped_and_a_stale_or_missing_one_is_safe() {
+        let (r, t) = (RudderLinkage::default(), ThrustLimits::default());
+        let ms = 1_000_000;
+        let fresh = command_for(
+            Some(&setpoint(100 * ms, 1.0, 99.0)),
+            150 * ms,
+            200 * ms,
+            &r,
+            &t,
+        );
+        assert_eq!(fresh.source, CommandSource::Setpoint);
+        assert!((fresh.rudder_rad - 30f64.to_radians()).abs() < 1e-12);
+        assert_eq!(fresh.thrust_n, 36.3);
+        assert_eq!(fresh.origin_ns, 100 * ms - 5);
+        let old = command_for(
+            Some(&setpoint(100 * ms, 0.1, 10.0)),
+            301 * ms,
+            200 * ms,
+            &r,
+            &t,
+        );
+        assert_eq!(old, Commanded::safe(CommandSource::Stale));
+        assert_eq!(
+            command_for(None, 0, 200 * ms, &r, &t),
+            Commanded::safe(CommandSource::Stale)
+        );
+    }
+
+    #[test]
+    fn a_setpoint_with_a_nan_or_infinite_command_is_refused_whole() {
+        let (r, t) = (RudderLinkage::default(), ThrustLimits::default());
+        for (rudder, thrust) in [
+            (f64::NAN, 10.0),
+            (-f64::NAN, 10.0),
+            (0.1, f64::NAN),
+            (f64::INFINITY, 10.0),
+            (0.1, f64::NEG_INFINITY),
+        ] {
+            let c = command_for(Some(&setpoint(10, rudder, thrust)), 10, 200, &r, &t);
+            assert_eq!(
+                c,
+                Commanded::safe(CommandSource::Refused),
+                "{rudder} {thrust}"
+            );
+        }
     }
 }

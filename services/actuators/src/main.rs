@@ -4,7 +4,7 @@
 //! each command (written − the setpoint's `origin_ns`), also recorded in its loop statistics.
 
 use anyhow::Context;
-use auv_actuators::{RudderLinkage, ThrustLimits};
+use auv_actuators::{CommandSource, RudderLinkage, ThrustLimits, command_for};
 use auv_runtime::{CommonArgs, Input, Service, monotonic_ns};
 use auv_sensors::serial::{PortSettings, ReadOutcome, SerialLink};
 use auv_wire::auvbus::{self, AuvbusDecoder, Message, ThrusterCommand};
@@ -98,6 +98,8 @@ fn main() -> anyhow::Result<()> {
     let mut states = bus.publisher(ACTUATORS)?;
     let timed_out = service.counter("setpoint_stale");
     let rejected = service.counter("rejected");
+    let refused = service.counter("nan_refused");
+    let mut refused_logged = 0u32;
     let rudder_lost = service.counter("rudder_lost");
     let thruster_lost = service.counter("thruster_lost");
 
@@ -117,19 +119,24 @@ fn main() -> anyhow::Result<()> {
     let deadline_ns = config.setpoint_timeout_ms * 1_000_000;
     service.run_triggered(&setpoints, deadline_ns, |cycle, input| {
         let now = cycle.now_ns;
-        let (rudder_cmd, thrust_cmd, origin_ns, stale) = match input {
-            Input::Sample(s) if now.saturating_sub(s.header.stamp_ns) <= deadline_ns => (
-                config
-                    .rudder
-                    .limit_rad
-                    .min(s.rudder_rad.abs())
-                    .copysign(s.rudder_rad),
-                config.thrust.clamp(s.thrust_n),
-                s.header.origin_ns,
-                false,
-            ),
-            _ => (0.0, 0.0, 0, true),
+        let setpoint = match input {
+            Input::Sample(s) => Some(s),
+            _ => None,
         };
+        let commanded = command_for(setpoint, now, deadline_ns, &config.rudder, &config.thrust);
+        if commanded.source == CommandSource::Refused {
+            cycle.status.count(refused);
+            if refused_logged < 5 {
+                refused_logged += 1;
+                warn!("setpoint with a non-finite command refused: thrust 0, rudder 0");
+            }
+        }
+        let (rudder_cmd, thrust_cmd, origin_ns) = (
+            commanded.rudder_rad,
+            commanded.thrust_n,
+            commanded.origin_ns,
+        );
+        let stale = commanded.source == CommandSource::Stale;
         if stale != was_stale {
             if stale {
                 cycle.status.count(timed_out);
@@ -270,5 +277,20 @@ fn main() -> anyhow::Result<()> {
         };
         let _ = states.publish(&state);
     })?;
+    // Stopping (SIGTERM, or the launcher going away): leave the vehicle with thrust 0 and the
+    // rudder centred rather than with the last command, which the devices would hold.
+    out.clear();
+    dynamixel::encode_goal_position(&mut out, id, config.rudder.goal_position(0.0));
+    rudder.write(&out, monotonic_ns());
+    out.clear();
+    auvbus::encode(
+        &mut out,
+        &Message::ThrusterCommand(ThrusterCommand {
+            thrust_n: 0.0,
+            seq: seq.wrapping_add(1),
+        }),
+    );
+    thruster.write(&out, monotonic_ns());
+    info!("stopped: thrust 0, rudder centred");
     Ok(())
 }

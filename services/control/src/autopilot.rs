@@ -57,6 +57,9 @@ pub struct NavState {
     pub valid: bool,
     /// How old the solution is (s): now − its sample time, measured by the caller.
     pub age_s: f64,
+    /// Horizontal position uncertainty, 1σ (m): √(σ_N² + σ_E²) from the estimator's covariance;
+    /// it grows while the vehicle dead-reckons. 0 when unknown to the caller (tests).
+    pub position_sigma_m: f64,
 }
 
 impl NavState {
@@ -118,6 +121,10 @@ pub struct AutopilotConfig {
     pub latch_nav_fault: bool,
     /// Mass position commanded in idle, surface and abort (m): −0.1, fully aft.
     pub safe_mass_position_m: f64,
+    /// The dead-reckoning budget: in mission mode, a horizontal position uncertainty (1σ)
+    /// beyond this is a navigation fault, and the vehicle surfaces (where the GPS can fix its
+    /// position) until the estimate is back within it (m): 15.
+    pub max_position_sigma_m: f64,
 }
 
 impl Default for AutopilotConfig {
@@ -134,6 +141,7 @@ impl Default for AutopilotConfig {
             nav_timeout_s: 0.5,
             latch_nav_fault: false,
             safe_mass_position_m: -0.1,
+            max_position_sigma_m: 15.0,
         }
     }
 }
@@ -147,6 +155,12 @@ impl AutopilotConfig {
         self.horizontal_avoidance.validate()?;
         self.vertical_avoidance.validate()?;
         self.speed.validate()?;
+        if !(self.max_position_sigma_m.is_finite() && self.max_position_sigma_m > 0.0) {
+            return Err(ConfigError::Invalid {
+                field: "max_position_sigma_m",
+                why: "must be > 0",
+            });
+        }
         if !(self.nav_timeout_s.is_finite() && self.nav_timeout_s > 0.0) {
             return Err(ConfigError::Invalid {
                 field: "nav_timeout_s",
@@ -401,7 +415,10 @@ impl Autopilot {
         if requested == Mode::Abort {
             self.abort_latched = true;
         }
-        let nav_ok = nav.usable(self.config.nav_timeout_s);
+        // Past the dead-reckoning budget a mission cannot be flown on the estimate (NaN fails).
+        let within_budget =
+            requested != Mode::Mission || nav.position_sigma_m <= self.config.max_position_sigma_m;
+        let nav_ok = nav.usable(self.config.nav_timeout_s) && within_budget;
         let needs_nav = matches!(
             requested,
             Mode::HeadingHold | Mode::DepthHold | Mode::Mission
@@ -682,6 +699,7 @@ mod tests {
             altitude_m: f64::NAN,
             valid: true,
             age_s: 0.01,
+            position_sigma_m: 1.0,
         }
     }
 
@@ -722,6 +740,38 @@ mod tests {
         assert_eq!(
             a.step(&nav, &[], &cmd(Mode::Mission), 0.01).mode,
             Mode::Abort
+        );
+    }
+
+    #[test]
+    fn past_the_dead_reckoning_budget_a_mission_surfaces_until_the_estimate_is_back() {
+        let mut a = ap();
+        a.set_mission(square_mission(2.0));
+        let good = NavState {
+            position_sigma_m: 3.0,
+            ..nav_at(0.0, 0.0, 2.0, 0.0)
+        };
+        assert_eq!(
+            a.step(&good, &[], &cmd(Mode::Mission), 0.01).mode,
+            Mode::Mission
+        );
+        for lost in [16.0, f64::NAN, f64::INFINITY] {
+            let drifted = NavState {
+                position_sigma_m: lost,
+                ..good
+            };
+            let o = a.step(&drifted, &[], &cmd(Mode::Mission), 0.01);
+            assert_eq!(o.mode, Mode::Surface, "σ {lost} m");
+            assert!(o.nav_fault);
+            assert_safe(&o);
+            // Depth hold needs no position: the budget does not apply.
+            let o = a.step(&drifted, &[], &cmd(Mode::DepthHold), 0.01);
+            assert_eq!(o.mode, Mode::DepthHold, "σ {lost} m");
+        }
+        // A GPS fix at the surface brings the estimate back: the mission resumes.
+        assert_eq!(
+            a.step(&good, &[], &cmd(Mode::Mission), 0.01).mode,
+            Mode::Mission
         );
     }
 
@@ -894,6 +944,7 @@ mod tests {
                 altitude_m: self.altitude_floor_depth - self.xd[2],
                 valid: true,
                 age_s: 0.0,
+                position_sigma_m: 0.5,
             }
         }
 

@@ -45,6 +45,7 @@ pub fn nav_from_bus(nav: &ipc_types::NavState, age_s: f64) -> NavState {
         altitude_m: nav.altitude_m,
         valid,
         age_s,
+        position_sigma_m: (nav.covariance_diag[0] + nav.covariance_diag[1]).sqrt(),
     }
 }
 
@@ -269,6 +270,7 @@ mod tests {
             altitude_m: 10.0,
             valid: true,
             age_s: 0.0,
+            position_sigma_m: 0.5,
         }
     }
 

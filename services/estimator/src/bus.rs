@@ -40,20 +40,23 @@ pub fn gps_from_bus(fix: &ipc_types::GpsFix) -> Option<GpsFix> {
 
 /// The filter's DVL input. The driver has already rotated the velocity into body axes, so the
 /// filter's DVL mounting must be the identity; its lever arm (which needs ω) is the filter's.
-pub fn dvl_from_bus(sample: &ipc_types::DvlSample) -> DvlSample {
-    DvlSample {
+/// The filter's view of a DVL sample; `None` when the driver did not vouch for it (no
+/// `status::VALID`: stuck readings, a degraded link), so it is not fused.
+pub fn dvl_from_bus(sample: &ipc_types::DvlSample) -> Option<DvlSample> {
+    sample.header.has(status::VALID).then(|| DvlSample {
         stamp_ns: sample.header.stamp_ns,
         velocity_mps: sample.velocity_body_mps,
         valid: sample.velocity_valid,
         altitude_m: sample.altitude_valid.then_some(sample.altitude_m),
-    }
+    })
 }
 
-pub fn depth_from_bus(sample: &ipc_types::DepthSample) -> DepthSample {
-    DepthSample {
+/// The filter's view of a depth sample; `None` without `status::VALID` (stuck readings).
+pub fn depth_from_bus(sample: &ipc_types::DepthSample) -> Option<DepthSample> {
+    sample.header.has(status::VALID).then_some(DepthSample {
         stamp_ns: sample.header.stamp_ns,
         depth_m: sample.depth_m,
-    }
+    })
 }
 
 /// The bus aid index of a filter aid, for `Command` `EnableAid`/`DisableAid` (`arg` is the
@@ -127,6 +130,26 @@ pub fn nav_to_bus(output: &NavOutput, origin_ns: u64) -> NavState {
 mod tests {
     use super::*;
     use crate::{Config, Estimator};
+
+    #[test]
+    fn dvl_and_depth_samples_their_driver_did_not_vouch_for_are_not_inputs() {
+        let mut depth = ipc_types::DepthSample {
+            depth_m: 2.0,
+            ..Default::default()
+        };
+        let mut dvl = ipc_types::DvlSample {
+            velocity_body_mps: [1.0, 0.0, 0.0],
+            velocity_valid: true,
+            ..Default::default()
+        };
+        // Stuck readings go out without VALID.
+        assert!(depth_from_bus(&depth).is_none());
+        assert!(dvl_from_bus(&dvl).is_none());
+        depth.header.status = status::VALID;
+        dvl.header.status = status::VALID;
+        assert_eq!(depth_from_bus(&depth).map(|d| d.depth_m), Some(2.0));
+        assert!(dvl_from_bus(&dvl).is_some_and(|d| d.valid));
+    }
 
     #[test]
     fn gps_without_a_fix_or_validity_is_not_an_input() {

@@ -54,6 +54,9 @@ pub struct Config {
     /// The state is reported invalid when the attitude standard deviation (any axis) exceeds
     /// this (°), e.g. after a long IMU gap.
     pub invalid_attitude_sigma_deg: f64,
+    /// A restarted estimator resumes from its predecessor's checkpoint when it is no older than
+    /// this (s), instead of aligning again (which needs the vehicle at rest); 0: always align.
+    pub resume_max_age_s: f64,
 }
 
 impl Default for Config {
@@ -73,6 +76,7 @@ impl Default for Config {
             gravity: GravityConfig::default(),
             zero_rate: ZeroRateConfig::default(),
             invalid_attitude_sigma_deg: 10.0,
+            resume_max_age_s: 5.0,
         }
     }
 }
@@ -502,6 +506,7 @@ impl Config {
             "invalid_attitude_sigma_deg",
             self.invalid_attitude_sigma_deg,
         )?;
+        non_negative("resume_max_age_s", self.resume_max_age_s)?;
         let a = &self.alignment;
         positive("alignment.duration_s", a.duration_s)?;
         positive("alignment.max_rate_std_dps", a.max_rate_std_dps)?;

@@ -50,6 +50,16 @@ pub struct InitialState {
     pub accel_bias_mps2: [f64; 3],
 }
 
+/// What a running filter hands to its successor: the nominal state and the standard deviation
+/// of each error state (position, velocity, attitude, gyro bias, accelerometer bias; the
+/// diagonal of P). A restarted estimator resumes from it with [`Estimator::resume`] instead of
+/// aligning again, which needs the vehicle at rest.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Checkpoint {
+    pub state: InitialState,
+    pub sigma: [f64; 15],
+}
+
 /// One IMU sample in body axes.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct BodySample {
@@ -233,6 +243,49 @@ impl Estimator {
         });
         estimator.last_imu_ns = Some(initial.stamp_ns);
         Ok(estimator)
+    }
+
+    /// A filter that continues from `checkpoint` (its covariance, uncorrelated): the first IMU
+    /// sample after it is a gap of the time since, coasted with the gap noise like any other
+    /// IMU gap (`process_noise.gap_*`), and the aids then pull the state in.
+    pub fn resume(config: Config, checkpoint: &Checkpoint) -> Result<Self, ConfigError> {
+        if !all_finite(&checkpoint.sigma) || checkpoint.sigma.iter().any(|s| *s < 0.0) {
+            return Err(ConfigError::NotFinite {
+                field: "checkpoint sigma",
+                value: f64::NAN,
+            });
+        }
+        let mut estimator = Self::with_initial_state(config, checkpoint.state)?;
+        if let Phase::Running(core) = &mut estimator.phase {
+            core.p = Mat15::zeros();
+            for (i, sigma) in checkpoint.sigma.iter().enumerate() {
+                core.p[(i, i)] = sigma * sigma;
+            }
+        }
+        Ok(estimator)
+    }
+
+    /// The state to hand to a successor, once aligned.
+    pub fn checkpoint(&self) -> Option<Checkpoint> {
+        let Phase::Running(core) = &self.phase else {
+            return None;
+        };
+        let q = core.x.q.quaternion();
+        let mut sigma = [0.0; 15];
+        for (i, s) in sigma.iter_mut().enumerate() {
+            *s = core.p[(i, i)].max(0.0).sqrt();
+        }
+        Some(Checkpoint {
+            state: InitialState {
+                stamp_ns: core.time_ns,
+                position_ned_m: core.x.p.into(),
+                velocity_ned_mps: core.x.v.into(),
+                attitude_wxyz: [q.w, q.i, q.j, q.k],
+                gyro_bias_radps: core.x.bg.into(),
+                accel_bias_mps2: core.x.ba.into(),
+            },
+            sigma,
+        })
     }
 
     pub fn config(&self) -> &Config {

@@ -38,6 +38,7 @@
 
 pub mod alignment;
 pub mod bus;
+pub mod checkpoint;
 pub mod config;
 pub mod filter;
 pub mod math;
@@ -47,7 +48,7 @@ pub mod types;
 pub mod zero_rate;
 
 pub use config::{Config, ConfigError};
-pub use filter::{Estimator, InitialState};
+pub use filter::{Checkpoint, Estimator, InitialState};
 pub use types::{
     Aid, AidStatus, DepthSample, DvlSample, GpsFix, GpsOutcome, GpsQuality, ImuCounters, ImuSample,
     ImuStep, Innovation, InputError, Mode, NavOutput, UpdateOutcome,

@@ -1,5 +1,6 @@
 //! Steady-state steps allocate nothing on the heap: IMU steps (prediction, zero-rate, gravity
-//! and heading updates), every aid update, and the outputs, counted with a global allocator.
+//! and heading updates), every aid update, the outputs and the checkpoint write, counted with a
+//! global allocator.
 
 use auv_estimator::synthetic::{
     DepthModel, DvlModel, DvlSpec, Gaussian, GpsModel, GpsSpec, ImuModel, ImuSpec, Path,
@@ -71,6 +72,10 @@ fn steady_state_steps_do_not_allocate() {
     };
     config.initial.position_ned_m = [0.0, 0.0, 3.0];
     let mut filter = Estimator::new(config).unwrap();
+    let checkpoint_file =
+        std::env::temp_dir().join(format!("auv-zero-alloc-checkpoint-{}", std::process::id()));
+    let mut checkpoint =
+        auv_estimator::checkpoint::CheckpointWriter::create(&checkpoint_file).unwrap();
     let path = Path::new([0.0, 0.0, 3.0], [0.0, 0.0, 0.0])
         .hold(12.0)
         .line_to([30.0, 0.0, 3.0], 1.0, 2.0)
@@ -103,6 +108,9 @@ fn steady_state_steps_do_not_allocate() {
         }
         let out = filter.output();
         let ahead = filter.propagate_to(stamp + 20_000_000);
+        if let Some(state) = filter.checkpoint() {
+            checkpoint.write(&state);
+        }
         std::hint::black_box((out, ahead));
         let spent = allocations() - before;
         if k > 1100 {
@@ -111,4 +119,5 @@ fn steady_state_steps_do_not_allocate() {
         }
     }
     assert!(counted > 3000);
+    checkpoint.remove().unwrap();
 }

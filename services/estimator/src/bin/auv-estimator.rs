@@ -2,11 +2,17 @@
 //! with a 20 ms deadline; GPS, DVL and depth samples are fused as they arrive; `nav/state`
 //! carries the IMU sample's `origin_ns`. If the IMU goes quiet it keeps publishing a propagated
 //! state flagged degraded, and stops claiming validity after the filter's IMU time-out.
+//!
+//! Once aligned it writes its state to a checkpoint in shared memory every cycle
+//! (`auv_estimator::checkpoint`); a successor started after a crash or a hang resumes from it
+//! when it is fresh (`resume_max_age_s`) instead of aligning again, and reports ready at once.
+//! A clean exit removes the checkpoint.
 
 use anyhow::Context;
 use auv_estimator::bus::{
     aids_for_bus_index, depth_from_bus, dvl_from_bus, gps_from_bus, imu_from_bus, nav_to_bus,
 };
+use auv_estimator::checkpoint::{self, CheckpointWriter};
 use auv_estimator::{Config, Estimator, Mode, UpdateOutcome};
 use auv_runtime::{CommonArgs, Input, Service};
 use clap::Parser;
@@ -50,7 +56,34 @@ fn main() -> anyhow::Result<()> {
             return Err(e);
         }
     };
-    let mut filter = Estimator::new(config).context("the filter config")?;
+    let checkpoint_path = checkpoint::path_for(&args.common.domain);
+    let max_age_ns = (config.resume_max_age_s * 1e9) as u64;
+    let now = auv_runtime::monotonic_ns();
+    let mut filter = match checkpoint::read(&checkpoint_path, now, max_age_ns) {
+        Ok(saved) if max_age_ns > 0 => {
+            info!(
+                age_ms = now.saturating_sub(saved.state.stamp_ns) / 1_000_000,
+                position_ned_m = ?saved.state.position_ned_m,
+                "resuming from the predecessor's checkpoint"
+            );
+            Estimator::resume(config, &saved).context("the filter config")?
+        }
+        Ok(_) => Estimator::new(config).context("the filter config")?,
+        Err(why) => {
+            if why != checkpoint::CheckpointRefused::Missing {
+                info!(path = %checkpoint_path.display(), %why, "checkpoint not used; aligning");
+            }
+            Estimator::new(config).context("the filter config")?
+        }
+    };
+    let resumed = filter.is_aligned();
+    let mut saver = match CheckpointWriter::create(&checkpoint_path) {
+        Ok(writer) => Some(writer),
+        Err(e) => {
+            warn!(path = %checkpoint_path.display(), error = %e, "cannot write a checkpoint: a restart will align again");
+            None
+        }
+    };
     service.status_mut().manual_readiness();
 
     let bus = service.bus();
@@ -68,6 +101,11 @@ fn main() -> anyhow::Result<()> {
     let depth_rejected = counter(&mut service, "depth_rejected");
     let resets = counter(&mut service, "aid_resets");
     let propagated = counter(&mut service, "propagated");
+    let resumes = counter(&mut service, "resumed");
+    let not_valid = counter(&mut service, "not_valid");
+    if resumed {
+        service.status_mut().count(resumes);
+    }
     let publish_errors = counter(&mut service, "publish_err");
 
     let mut last_origin_ns = 0;
@@ -81,25 +119,26 @@ fn main() -> anyhow::Result<()> {
                 }
                 last_origin_ns = sample.header.origin_ns;
                 // Aids that arrived since the last IMU step, in arrival order per aid.
-                let mut tally = |outcome: UpdateOutcome, rejected| match outcome {
-                    UpdateOutcome::Rejected => cycle.status.count(rejected),
-                    UpdateOutcome::Reset => cycle.status.count(resets),
-                    _ => {}
+                // `None`: a sample its driver did not mark VALID (stuck readings), not fused.
+                let mut tally = |outcome: Option<UpdateOutcome>, rejected| match outcome {
+                    Some(UpdateOutcome::Rejected) => cycle.status.count(rejected),
+                    Some(UpdateOutcome::Reset) => cycle.status.count(resets),
+                    Some(_) => {}
+                    None => cycle.status.count(not_valid),
                 };
                 while let Ok(Some(fix)) = gps.receive() {
                     if let Some(fix) = gps_from_bus(&fix) {
                         let outcome = filter.update_gps(&fix);
-                        tally(outcome.position, gps_rejected);
+                        tally(Some(outcome.position), gps_rejected);
                     }
                 }
                 while let Ok(Some(sample)) = dvl.receive() {
-                    tally(filter.update_dvl(&dvl_from_bus(&sample)), dvl_rejected);
+                    let outcome = dvl_from_bus(&sample).map(|s| filter.update_dvl(&s));
+                    tally(outcome, dvl_rejected);
                 }
                 while let Ok(Some(sample)) = depth.receive() {
-                    tally(
-                        filter.update_depth(&depth_from_bus(&sample)),
-                        depth_rejected,
-                    );
+                    let outcome = depth_from_bus(&sample).map(|s| filter.update_depth(&s));
+                    tally(outcome, depth_rejected);
                 }
                 filter.output()
             }
@@ -135,10 +174,19 @@ fn main() -> anyhow::Result<()> {
             _ => ServiceState::Degraded,
         };
         cycle.status.set_state(state);
+        if let (Some(saver), Some(state)) = (saver.as_mut(), filter.checkpoint()) {
+            saver.write(&state);
+        }
         let nav = nav_to_bus(&output, last_origin_ns);
         if nav_out.publish(&nav).is_err() {
             cycle.status.count(publish_errors);
         }
     })?;
+    // A clean exit: nothing for a successor to resume.
+    if let Some(saver) = saver
+        && let Err(e) = saver.remove()
+    {
+        warn!(error = %e, "cannot remove the checkpoint");
+    }
     Ok(())
 }

@@ -455,6 +455,7 @@ impl Stack {
                 altitude_m: o.altitude_m.unwrap_or(f64::NAN),
                 valid: matches!(o.mode, NavMode::Navigating | NavMode::DeadReckoning),
                 age_s: 0.0,
+                position_sigma_m: (o.covariance_diag[0] + o.covariance_diag[1]).sqrt(),
             },
             NavSource::Truth => {
                 let t = &self.truth;
@@ -469,6 +470,7 @@ impl Stack {
                     altitude_m: t.altitude_m,
                     valid: true,
                     age_s: 0.0,
+                    position_sigma_m: 0.0,
                 }
             }
         };
