@@ -551,6 +551,98 @@ fn the_estimator_killed_or_hung_is_replaced_and_control_waits_for_it() {
             .filter(|f| !others_before.contains(f))
             .collect::<Vec<_>>()
     );
+
+    // Competing CPU load on control's core (CPU 1, with the estimator and the IMU driver).
+    // At normal priority it takes nothing from the SCHED_FIFO flight loops: control keeps its
+    // rate and misses no more deadlines. Above them (SCHED_FIFO 90) for 300 ms it starves the
+    // chain, and the misses are counted, not hidden, with no restart (under the heartbeat).
+    let misses =
+        |w: &StackWatch, service: &str| w.snapshot().row(service).map_or(0, |r| r.deadline_misses);
+    let control_rate = |w: &StackWatch, from: u64, to: u64| {
+        w.setpoints()
+            .filter(|p| {
+                p.header.source == ipc_types::source::CONTROL
+                    && (from..to).contains(&p.header.stamp_ns)
+            })
+            .count()
+    };
+    watch.holds_for(Duration::from_secs(1), |_| true).unwrap();
+    let chain = ["imu", "estimator", "control", "mass-shifter"];
+    let pids_before: Vec<u32> = chain.iter().map(|s| pid(&watch, s)).collect();
+    // The same 4 s without the load first: the baseline of this loaded machine.
+    let quiet_start: Vec<u64> = chain.iter().map(|s| misses(&watch, s)).collect();
+    watch.holds_for(Duration::from_secs(4), |_| true).unwrap();
+    let baseline: Vec<u64> = chain
+        .iter()
+        .zip(&quiet_start)
+        .map(|(s, b)| misses(&watch, s) - b)
+        .collect();
+    let before: Vec<u64> = chain.iter().map(|s| misses(&watch, s)).collect();
+    let mut load = stack.inject_in_background(&["slow", "control", "--for", "3s", "--load", "1"]);
+    let t0 = injection_stamp(&mut watch, FaultKind::Slow, "control");
+    watch.holds_for(Duration::from_secs(4), |_| true).unwrap();
+    assert!(load.wait().unwrap().success());
+    let cycles = control_rate(&watch, t0, t0 + 3_000_000_000);
+    let added: Vec<u64> = chain
+        .iter()
+        .zip(&before)
+        .map(|(s, b)| misses(&watch, s) - b)
+        .collect();
+    assert!(
+        cycles >= 270,
+        "control ran {cycles} cycles in 3 s under a normal-priority load"
+    );
+    assert!(
+        added.iter().zip(&baseline).all(|(&m, &b)| m <= b + 3),
+        "misses under a normal-priority load {added:?}, in the same time without it \
+         {baseline:?} (imu, estimator, control, servo)"
+    );
+    FaultFigures {
+        fault: "slow 3 s, normal priority".into(),
+        target: "control (CPU 1)".into(),
+        detect_ms: None,
+        safe_ms: None,
+        recover_ms: None,
+        lost: format!(
+            "nothing: {cycles} control cycles in 3 s; misses {added:?}, without the load {baseline:?}"
+        ),
+    }
+    .report();
+
+    let before: Vec<u64> = chain.iter().map(|s| misses(&watch, s)).collect();
+    let mut load = stack.inject_in_background(&[
+        "slow",
+        "control",
+        "--for",
+        "300ms",
+        "--load",
+        "1",
+        "--priority",
+        "90",
+    ]);
+    injection_stamp(&mut watch, FaultKind::Slow, "control");
+    watch.holds_for(Duration::from_secs(2), |_| true).unwrap();
+    assert!(load.wait().unwrap().success());
+    let added: Vec<u64> = chain
+        .iter()
+        .zip(&before)
+        .map(|(s, b)| misses(&watch, s) - b)
+        .collect();
+    assert!(
+        added.iter().any(|&m| m > 0),
+        "300 ms of starvation and no miss counted (imu, estimator, control, servo): {added:?}"
+    );
+    let pids_after: Vec<u32> = chain.iter().map(|s| pid(&watch, s)).collect();
+    assert_eq!(pids_before, pids_after, "a starved service was restarted");
+    FaultFigures {
+        fault: "slow 300 ms, SCHED_FIFO 90".into(),
+        target: "control (CPU 1)".into(),
+        detect_ms: None,
+        safe_ms: None,
+        recover_ms: None,
+        lost: format!("misses counted (imu, estimator, control, servo): {added:?}; no restart"),
+    }
+    .report();
     drop(watch);
     stack.terminate(Duration::from_secs(20));
 }
@@ -980,4 +1072,158 @@ fn sensor_faults_are_detected_flagged_and_kept_from_the_actuators() {
     assert!(watch.violations().is_empty(), "{:?}", watch.violations());
     drop(watch);
     stack.terminate(Duration::from_secs(20));
+}
+
+#[test]
+fn a_killed_launcher_leaves_the_rudder_centred_and_a_new_launcher_takes_the_domain() {
+    let _one = one_stack();
+    let domain = unique_domain("launcher-kill");
+    let root = auv_tests::workspace_root();
+    let pty_dir = std::env::temp_dir().join(format!("auv-sim-{domain}"));
+    // The simulated vehicle outside the stack, so it outlives the launcher and shows what the
+    // devices were last told.
+    let mut sim = std::process::Command::new(auv_tests::bin("auv-sim"))
+        .args(["--domain", &domain, "--name", "sim", "--pty-dir"])
+        .arg(&pty_dir)
+        .args([
+            "--config",
+            "configs/simulator.toml",
+            "--vehicle",
+            "configs/vehicle.toml",
+        ])
+        .current_dir(&root)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    assert!(wait_until(LONG, || pty_dir.join("rudder").exists()));
+    let config = format!(
+        r#"
+[service.actuators]
+binary = "auv-actuators"
+args = ["--rudder-port", "{dir}/rudder", "--thruster-port", "{dir}/thruster", "--config", "{root}/configs/actuators.toml"]
+trigger = "control/setpoint"
+restart = "on-failure"
+"#,
+        dir = pty_dir.display(),
+        root = root.display()
+    );
+    let bus = auv_runtime::Bus::open(&Domain::new(&domain).unwrap(), "test-helm").unwrap();
+    let truth = bus.subscriber(ipc_types::topics::SIM_TRUTH).unwrap();
+    let rudder_now = || {
+        let mut latest = None;
+        while let Ok(Some(t)) = truth.receive() {
+            latest = Some(t.rudder_rad);
+        }
+        latest
+    };
+    // The helm: 0.3 rad of rudder and 10 N at 50 Hz, whoever listens. (The simulator's truth
+    // gives the rudder angle with the opposite sign, so the test compares magnitudes.)
+    let helm_stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let helm = {
+        let stop = helm_stop.clone();
+        let domain = domain.clone();
+        std::thread::spawn(move || {
+            let bus =
+                auv_runtime::Bus::open(&Domain::new(&domain).unwrap(), "test-helm-pub").unwrap();
+            let mut setpoints = bus.publisher(ipc_types::topics::SETPOINT).unwrap();
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                let _ = setpoints.publish(&ipc_types::Setpoint {
+                    header: ipc_types::Header::stamped(
+                        auv_runtime::monotonic_ns(),
+                        ipc_types::source::TOOL,
+                    ),
+                    rudder_rad: 0.3,
+                    thrust_n: 10.0,
+                    mode: ControlMode::Manual,
+                    ..Default::default()
+                });
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        })
+    };
+    let mut first = Stack::up(&domain, &config);
+    let deflected = || {
+        let mut last = None;
+        let held = wait_until(LONG, || {
+            last = rudder_now().or(last);
+            last.is_some_and(|r| (r.abs() - 0.3).abs() < 0.03)
+        });
+        if !held {
+            eprintln!("the rudder is at {last:?} rad");
+        }
+        held
+    };
+    assert!(
+        deflected(),
+        "the rudder never followed the helm:\n{}",
+        first.log()
+    );
+    let mut first_watch = watch(&first);
+    first_watch
+        .wait_until(LONG, |s| is_up(s.state("actuators")))
+        .unwrap();
+    let actuators = pid(&first_watch, "actuators");
+    drop(first_watch);
+
+    // SIGKILL to the launcher: its children get SIGTERM (their parent-death signal), and the
+    // actuators' last act is to centre the rudder and stop the thruster, while the helm still
+    // asks for 0.3 rad: a servo keeps its last goal, so without that the rudder would stay over.
+    let killed_at = std::time::Instant::now();
+    let mut launcher = first.child.take().unwrap();
+    launcher.kill().unwrap();
+    launcher.wait().unwrap();
+    assert!(
+        wait_until(Duration::from_secs(5), || !auv_tests::process_exists(
+            actuators
+        )),
+        "the actuators outlived their launcher"
+    );
+    let mut last = None;
+    assert!(
+        wait_until(Duration::from_secs(3), || {
+            last = rudder_now().or(last);
+            last.is_some_and(|r| r.abs() < 0.02)
+        }),
+        "the rudder stayed at {last:?} rad after the launcher died"
+    );
+    FaultFigures {
+        fault: "kill".into(),
+        target: "launcher".into(),
+        detect_ms: None,
+        safe_ms: Some(killed_at.elapsed().as_secs_f64() * 1e3),
+        recover_ms: None,
+        lost: "the stack: its services stop; rudder centred, thrust 0".into(),
+    }
+    .report();
+
+    // A new launcher in the same domain cleans what the dead one left and runs the stack again.
+    let second = Stack::up(&domain, &config);
+    let mut watch = watch(&second);
+    assert!(
+        watch
+            .wait_until(LONG, |s| is_up(s.state("actuators")))
+            .unwrap()
+            .is_some(),
+        "the new launcher did not bring the stack up:\n{}",
+        second.log()
+    );
+    // The dead launcher's node is gone (cleaned by the new launcher, or by the first node
+    // created after the death, as iceoryx2 does): one launcher, the new one.
+    let launchers: Vec<u32> = Domain::new(&domain)
+        .unwrap()
+        .live_nodes()
+        .into_iter()
+        .filter(|(_, name)| name == auv_launcher::supervisor::LAUNCHER_NODE)
+        .map(|(pid, _)| pid)
+        .collect();
+    assert_eq!(launchers, [second.pid()], "{}", second.log());
+    assert!(deflected(), "the new stack does not steer");
+    drop(watch);
+    drop(second);
+    helm_stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    helm.join().unwrap();
+    // SAFETY: SIGTERM to the simulator this test started.
+    unsafe { libc::kill(sim.id() as libc::pid_t, libc::SIGTERM) };
+    let _ = sim.wait();
 }
