@@ -1,6 +1,7 @@
 //! The `auv` launcher: start a stack from its config, supervise it, stop it; and the tools that
 //! read a running stack (`status`, `echo`, `topics`) or inject faults into it (`inject`).
 
+pub mod chaos;
 pub mod config;
 pub mod inject;
 pub mod metrics;

@@ -83,6 +83,31 @@ enum Commands {
     },
     /// List the topics of the bus.
     Topics,
+    /// Fly the default mission on the simulated vehicle while injecting random faults; check
+    /// the invariants throughout and report each fault's detection, safe-state and recovery
+    /// times. Exits non-zero when an invariant broke.
+    Chaos {
+        /// How long to inject faults for (2m, 600s, ...).
+        #[arg(long, default_value = "10m", value_parser = auv_launcher::inject::parse_duration_s)]
+        duration: f64,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Also write the report (JSON) here.
+        #[arg(long)]
+        report: Option<PathBuf>,
+        #[arg(long, default_value = "configs/sim.toml")]
+        config: PathBuf,
+        #[arg(long, default_value = "missions/default.toml")]
+        mission: PathBuf,
+        /// Default: a fresh `chaos-<pid>` domain.
+        #[arg(long)]
+        domain: Option<String>,
+        /// Seconds between one fault's recovery and the next: uniform in MIN..MAX.
+        #[arg(long, default_value_t = 5.0)]
+        min_gap_s: f64,
+        #[arg(long, default_value_t = 15.0)]
+        max_gap_s: f64,
+    },
     /// Inject a fault into a running stack; every injection is recorded on `fault/injected`.
     ///
     /// Process faults take a service (see `auv status`): kill, stop --for D, crash-loop,
@@ -224,6 +249,49 @@ fn main() -> anyhow::Result<()> {
             )?;
         }
         Commands::Topics => tools::list_topics(&mut stdout)?,
+        Commands::Chaos {
+            duration,
+            seed,
+            report,
+            config,
+            mission,
+            domain,
+            min_gap_s,
+            max_gap_s,
+        } => {
+            let domain =
+                Domain::new(&domain.unwrap_or_else(|| format!("chaos-{}", std::process::id())))?;
+            let options = auv_launcher::chaos::ChaosOptions {
+                duration_s: duration,
+                seed,
+                config,
+                mission,
+                domain,
+                min_gap_s,
+                max_gap_s: max_gap_s.max(min_gap_s),
+            };
+            let outcome = auv_launcher::chaos::chaos(&options)?;
+            let json = serde_json::to_string_pretty(&outcome)?;
+            if let Some(path) = &report {
+                std::fs::write(path, &json)
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+            }
+            writeln!(stdout, "{json}")?;
+            eprintln!(
+                "{} faults; detect p50 {:.1} ms, safe p50 {:.1} ms, recover p50 {:.0} ms (p90 {:.0}, max {:.0}); {} missions completed; {} invariants broken",
+                outcome.faults.len(),
+                outcome.detect_ms.p50,
+                outcome.safe_ms.p50,
+                outcome.recover_ms.p50,
+                outcome.recover_ms.p90,
+                outcome.recover_ms.max,
+                outcome.missions_completed,
+                outcome.violations.len()
+            );
+            if !outcome.violations.is_empty() {
+                anyhow::bail!("invariants broken: {:#?}", outcome.violations);
+            }
+        }
         Commands::Inject {
             fault,
             target,

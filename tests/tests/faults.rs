@@ -1082,7 +1082,15 @@ fn a_killed_launcher_leaves_the_rudder_centred_and_a_new_launcher_takes_the_doma
     let pty_dir = std::env::temp_dir().join(format!("auv-sim-{domain}"));
     // The simulated vehicle outside the stack, so it outlives the launcher and shows what the
     // devices were last told.
-    let mut sim = std::process::Command::new(auv_tests::bin("auv-sim"))
+    /// Stops the simulator whatever the test does (it is this test's child, not the stack's).
+    struct Sim(std::process::Child);
+    impl Drop for Sim {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+    let _sim = Sim(std::process::Command::new(auv_tests::bin("auv-sim"))
         .args(["--domain", &domain, "--name", "sim", "--pty-dir"])
         .arg(&pty_dir)
         .args([
@@ -1095,7 +1103,7 @@ fn a_killed_launcher_leaves_the_rudder_centred_and_a_new_launcher_takes_the_doma
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .spawn()
-        .unwrap();
+        .unwrap());
     assert!(wait_until(LONG, || pty_dir.join("rudder").exists()));
     let config = format!(
         r#"
@@ -1223,7 +1231,4 @@ restart = "on-failure"
     drop(second);
     helm_stop.store(true, std::sync::atomic::Ordering::Relaxed);
     helm.join().unwrap();
-    // SAFETY: SIGTERM to the simulator this test started.
-    unsafe { libc::kill(sim.id() as libc::pid_t, libc::SIGTERM) };
-    let _ = sim.wait();
 }

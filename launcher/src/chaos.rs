@@ -1,0 +1,462 @@
+//! `auv chaos`: fly the default mission on the simulated vehicle while injecting random faults,
+//! and check the invariants throughout.
+//!
+//! The stack runs under its own `auv up` (a child process) in a fresh domain; this process is
+//! the operator: it sends the mission (again when it completes, and after a control restart,
+//! whose new process starts idle), injects a fault every `min_gap_s`..`max_gap_s`, and watches
+//! the bus with [`StackWatch`]. Invariants:
+//! - no non-finite or out-of-range command reaches an actuator, and no setpoint without a
+//!   navigation fault stands on stale data (checked on every sample);
+//! - on the loss of control the actuators are safe (thrust 0, rudder 0) within 1 s, and on a
+//!   navigation gap longer than control's time-out control surfaces within 1 s of its start;
+//! - every service is back to `ready` within 30 s of each fault's end;
+//! - the domain's shared-memory file count stays within 10 % of its count at the start.
+//!
+//! The report lists every fault with its detection, safe-state and recovery times, and the
+//! percentiles of each over the run.
+
+use crate::inject::{Injection, inject};
+use crate::mission::Mission;
+use crate::watch::{Snapshot, StackWatch};
+use auv_runtime::{Bus, Domain, monotonic_ns};
+use ipc_types::topics::{COMMAND, MISSION_PLAN};
+use ipc_types::{
+    Command, CommandKind, ControlMode, FaultKind, Header, Name32, SupervisedState, setpoint_flags,
+    source,
+};
+use serde::Serialize;
+use std::path::PathBuf;
+use std::time::Duration;
+use tracing::{info, warn};
+
+const S: u64 = 1_000_000_000;
+const MS: u64 = 1_000_000;
+
+/// What `auv chaos` was asked.
+#[derive(Debug, Clone)]
+pub struct ChaosOptions {
+    pub duration_s: f64,
+    pub seed: u64,
+    pub config: PathBuf,
+    pub mission: PathBuf,
+    pub domain: Domain,
+    /// Seconds between one fault's recovery and the next injection: uniform in this range.
+    pub min_gap_s: f64,
+    pub max_gap_s: f64,
+}
+
+/// One fault of the run.
+#[derive(Debug, Clone, Serialize)]
+pub struct ChaosFault {
+    /// Seconds after the stack was up.
+    pub t_s: f64,
+    pub fault: String,
+    pub target: String,
+    pub detect_ms: Option<f64>,
+    pub safe_ms: Option<f64>,
+    pub recover_ms: Option<f64>,
+    /// Invariants this fault broke (empty: none).
+    pub broken: Vec<String>,
+}
+
+/// Percentiles of one figure over the run (ms).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Percentiles {
+    pub count: usize,
+    pub p50: f64,
+    pub p90: f64,
+    pub max: f64,
+}
+
+impl Percentiles {
+    fn of(mut values: Vec<f64>) -> Self {
+        if values.is_empty() {
+            return Self::default();
+        }
+        values.sort_by(f64::total_cmp);
+        let at = |q: f64| values[((values.len() - 1) as f64 * q).round() as usize];
+        Self {
+            count: values.len(),
+            p50: at(0.5),
+            p90: at(0.9),
+            max: values[values.len() - 1],
+        }
+    }
+}
+
+/// The report of one run.
+#[derive(Debug, Clone, Serialize)]
+pub struct ChaosReport {
+    pub seed: u64,
+    pub duration_s: f64,
+    pub faults: Vec<ChaosFault>,
+    pub detect_ms: Percentiles,
+    pub safe_ms: Percentiles,
+    pub recover_ms: Percentiles,
+    pub missions_completed: u32,
+    pub waypoints_reached: u32,
+    pub shared_memory_files_start: usize,
+    pub shared_memory_files_max: usize,
+    /// Every broken invariant, with the time (s) it was seen.
+    pub violations: Vec<String>,
+}
+
+/// The faults chaos draws from: every row of the fault table that the stack survives without
+/// an abort (a crash loop of a critical service ends the mission by design).
+const MENU: &[(&str, &str, f64, f64)] = &[
+    // (fault, target, duration s, value)
+    ("kill", "estimator", 0.0, 0.0),
+    ("kill", "control", 0.0, 0.0),
+    ("kill", "mass-shifter", 0.0, 0.0),
+    ("kill", "actuators", 0.0, 0.0),
+    ("kill", "imu", 0.0, 0.0),
+    ("kill", "dvl", 0.0, 0.0),
+    ("kill", "gps", 0.0, 0.0),
+    ("kill", "depth", 0.0, 0.0),
+    ("kill", "sonar", 0.0, 0.0),
+    ("stop", "estimator", 1.5, 0.0),
+    ("stop", "control", 1.0, 0.0),
+    ("dropout", "dvl", 4.0, 0.0),
+    ("dropout", "depth", 2.0, 0.0),
+    ("corrupt", "imu", 3.0, 0.1),
+    ("truncate", "gps", 3.0, 0.0),
+    ("stuck", "depth", 3.0, 0.0),
+    ("nan", "dvl", 2.0, 0.0),
+    ("glitch", "gps", 0.0, 30.0),
+    ("bottom-lock-loss", "dvl", 3.0, 0.0),
+];
+
+/// xorshift64*: a seeded, dependency-free draw.
+struct Draw(u64);
+
+impl Draw {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * (self.next() >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+fn all_ready(s: &Snapshot) -> bool {
+    !s.rows.is_empty()
+        && s.rows
+            .iter()
+            .all(|r| matches!(r.state, SupervisedState::Ready | SupervisedState::Degraded))
+}
+
+/// Runs the soak; the report is returned whether or not invariants held.
+pub fn chaos(options: &ChaosOptions) -> anyhow::Result<ChaosReport> {
+    let domain = &options.domain;
+    let exe = std::env::current_exe()?;
+    let mut stack = std::process::Command::new(&exe)
+        .args(["up", "--domain", domain.name(), "--config"])
+        .arg(&options.config)
+        .stdin(std::process::Stdio::null())
+        .spawn()?;
+    let result = soak(options);
+    // SAFETY: SIGTERM to the `auv up` this function started: it stops the stack in order.
+    unsafe { libc::kill(stack.id() as libc::pid_t, libc::SIGTERM) };
+    let _ = stack.wait();
+    result
+}
+
+/// The operator's part: keeps the mission flying (again once complete, and after a control
+/// restart, whose new process starts idle).
+struct Operator {
+    plans: auv_runtime::Publisher<ipc_types::MissionPlan>,
+    commands: auv_runtime::Publisher<Command>,
+    mission: Mission,
+    next_command_ns: u64,
+    missions_completed: u32,
+    waypoints_reached: u32,
+}
+
+impl Operator {
+    fn fly(&mut self, watch: &StackWatch, now: u64) -> anyhow::Result<()> {
+        let setpoint = watch.snapshot().setpoint.map(|p| p.value);
+        if let Some(p) = setpoint
+            && p.mission_id == self.mission.plan.mission_id
+            && p.flags & setpoint_flags::MISSION_COMPLETE != 0
+        {
+            self.missions_completed += 1;
+            self.waypoints_reached += p.waypoints_reached;
+            info!(
+                missions_completed = self.missions_completed,
+                "mission complete; flying it again"
+            );
+            self.mission.plan.mission_id = self.mission.plan.mission_id.wrapping_add(2) | 1;
+            self.next_command_ns = 0;
+        }
+        let flying = setpoint.is_some_and(|p| {
+            p.mode == ControlMode::Mission && p.mission_id == self.mission.plan.mission_id
+        });
+        if !flying && now >= self.next_command_ns {
+            self.next_command_ns = now + S;
+            self.plans.publish(&self.mission.plan)?;
+            self.commands.publish(&Command {
+                header: Header::stamped(now, source::TOOL),
+                kind: CommandKind::SetMode,
+                mode: ControlMode::Mission,
+                heading_rad: f64::NAN,
+                depth_m: f64::NAN,
+                speed_mps: f64::NAN,
+                issuer: Name32::new("auv chaos"),
+                ..Command::default()
+            })?;
+        }
+        Ok(())
+    }
+}
+
+fn soak(options: &ChaosOptions) -> anyhow::Result<ChaosReport> {
+    let domain = &options.domain;
+    let mut watch = StackWatch::open(domain)?;
+    let bus = Bus::open(domain, &format!("auv-chaos-{}", std::process::id()))?;
+    let mut operator = Operator {
+        plans: bus.publisher(MISSION_PLAN)?,
+        commands: bus.publisher(COMMAND)?,
+        mission: Mission::load(&options.mission)?,
+        next_command_ns: 0,
+        missions_completed: 0,
+        waypoints_reached: 0,
+    };
+    if watch
+        .wait_until(Duration::from_secs(180), all_ready)?
+        .is_none()
+    {
+        anyhow::bail!("the stack did not come up within 180 s");
+    }
+    let up_ns = monotonic_ns();
+    let files_start = domain.resource_files().len();
+    let mut files_max = files_start;
+    let mut draw = Draw(options.seed.max(1).wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
+    let mut faults: Vec<ChaosFault> = Vec::new();
+    let mut violations: Vec<String> = Vec::new();
+    let end_ns = up_ns + (options.duration_s * 1e9) as u64;
+    let mut next_fault_ns = up_ns + 10 * S;
+    let mut seen_violations = 0;
+    let mut next_files_ns = 0;
+
+    while monotonic_ns() < end_ns {
+        let now = monotonic_ns();
+        watch.poll()?;
+        operator.fly(&watch, now)?;
+        if now >= next_files_ns {
+            next_files_ns = now + S;
+            files_max = files_max.max(domain.resource_files().len());
+        }
+        if watch.violations().len() > seen_violations {
+            for v in &watch.violations()[seen_violations..] {
+                violations.push(format!("{:.1} s: {v}", (now - up_ns) as f64 / 1e9));
+            }
+            seen_violations = watch.violations().len();
+        }
+        if now < next_fault_ns {
+            std::thread::sleep(Duration::from_millis(5));
+            continue;
+        }
+        let (fault, target, duration_s, value) = MENU[(draw.next() % MENU.len() as u64) as usize];
+        info!(fault, target, "injecting");
+        let record = run_fault(
+            &mut watch,
+            &mut operator,
+            domain,
+            (fault, target, duration_s, value),
+            up_ns,
+        )?;
+        for broken in &record.broken {
+            violations.push(format!("{:.1} s: {fault} {target}: {broken}", record.t_s));
+        }
+        info!(?record, "fault done");
+        faults.push(record);
+        next_fault_ns =
+            monotonic_ns() + (draw.uniform(options.min_gap_s, options.max_gap_s) * 1e9) as u64;
+    }
+    watch.poll()?;
+    for v in &watch.violations()[seen_violations..] {
+        violations.push(format!("end: {v}"));
+    }
+    let waypoints_reached = operator.waypoints_reached
+        + watch
+            .snapshot()
+            .setpoint
+            .filter(|p| p.value.mission_id == operator.mission.plan.mission_id)
+            .map_or(0, |p| p.value.waypoints_reached);
+    let figure =
+        |f: fn(&ChaosFault) -> Option<f64>| Percentiles::of(faults.iter().filter_map(f).collect());
+    if files_max > files_start + files_start / 10 {
+        violations.push(format!(
+            "shared-memory files grew from {files_start} to {files_max}"
+        ));
+    }
+    Ok(ChaosReport {
+        seed: options.seed,
+        duration_s: options.duration_s,
+        detect_ms: figure(|f| f.detect_ms),
+        safe_ms: figure(|f| f.safe_ms),
+        recover_ms: figure(|f| f.recover_ms),
+        faults,
+        missions_completed: operator.missions_completed,
+        waypoints_reached,
+        shared_memory_files_start: files_start,
+        shared_memory_files_max: files_max,
+        violations,
+    })
+}
+
+/// Injects one fault and follows it to recovery (every service ready again; control flying
+/// the mission again), measuring its times and checking its bounds.
+fn run_fault(
+    watch: &mut StackWatch,
+    operator: &mut Operator,
+    domain: &Domain,
+    (fault, target, duration_s, value): (&str, &str, f64, f64),
+    up_ns: u64,
+) -> anyhow::Result<ChaosFault> {
+    let kind = FaultKind::from_name(fault).expect("the menu names known faults");
+    let injection = Injection {
+        kind,
+        target: target.to_owned(),
+        duration_s,
+        value,
+        priority: 0,
+    };
+    let started_ns = monotonic_ns();
+    // `stop` blocks for its duration: inject from a thread and keep watching.
+    let worker = {
+        let domain = domain.clone();
+        std::thread::spawn(move || inject(&domain, &injection))
+    };
+    // Times count from the injection's own record (stamped just before the signal, or when
+    // the simulator applied a device fault), not from the tool's start.
+    let mut t0 = None;
+    while t0.is_none() && monotonic_ns() < started_ns + 10 * S {
+        watch.poll()?;
+        operator.fly(watch, monotonic_ns())?;
+        t0 = watch
+            .injections()
+            .iter()
+            .rev()
+            .find(|i| {
+                i.value.kind == kind
+                    && i.value.target.as_str() == target
+                    && i.value.header.stamp_ns >= started_ns
+            })
+            .map(|i| i.value.header.stamp_ns);
+        if t0.is_none() && worker.is_finished() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let t0 = t0.unwrap_or(started_ns);
+    let mut broken = Vec::new();
+    let mut detect_ns = None;
+    let mut safe_ns = None;
+    let fault_end_ns = t0 + (duration_s * 1e9) as u64;
+    let process_fault = kind.is_process_fault();
+    let recover_deadline = fault_end_ns + 30 * S;
+    let mut recovered_ns = None;
+    let mut injected = false;
+    while monotonic_ns() < recover_deadline {
+        let now = monotonic_ns();
+        watch.poll()?;
+        operator.fly(watch, now)?;
+        let s = watch.snapshot();
+        if process_fault
+            && detect_ns.is_none()
+            && let Some(row) = s.row(target)
+            && row.last_end_ns >= t0
+        {
+            detect_ns = Some(row.last_end_ns);
+        }
+        if safe_ns.is_none() {
+            safe_ns = match target {
+                "control" | "actuators" => watch
+                    .actuator_states()
+                    .find(|a| {
+                        a.header.stamp_ns > t0 && a.thrust_cmd_n == 0.0 && a.rudder_cmd_rad == 0.0
+                    })
+                    .map(|a| a.header.stamp_ns),
+                "estimator" => watch
+                    .setpoints()
+                    .find(|p| p.header.stamp_ns > t0 && p.flags & setpoint_flags::NAV_FAULT != 0)
+                    .map(|p| p.header.stamp_ns),
+                _ => None,
+            };
+        }
+        if worker.is_finished() && !injected {
+            injected = true;
+        }
+        let flying = s.setpoint.is_some_and(|p| {
+            p.value.mode == ControlMode::Mission && p.value.flags & setpoint_flags::NAV_FAULT == 0
+        });
+        if injected && now >= fault_end_ns && all_ready(s) && flying {
+            recovered_ns = Some(now);
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    match worker.join() {
+        Ok(Ok(_)) => {}
+        Ok(Err(e)) => broken.push(format!("the injection failed: {e:#}")),
+        Err(_) => broken.push("the injection thread panicked".into()),
+    }
+    // Bounds: control lost → actuators safe within 1 s (their 200 ms time-out, or the new
+    // control's idle); the estimator lost past control's time-out → surfacing within 1 s.
+    if target == "control" && kind == FaultKind::Stop {
+        match safe_ns {
+            Some(t) if t - t0 <= S => {}
+            Some(t) => broken.push(format!("actuators safe only after {} ms", (t - t0) / MS)),
+            None => broken.push("actuators never safe".into()),
+        }
+    }
+    if target == "estimator" && kind == FaultKind::Stop {
+        match safe_ns {
+            Some(t) if t - t0 <= S => {}
+            Some(t) => broken.push(format!("surfaced only after {} ms", (t - t0) / MS)),
+            None => broken.push("control never surfaced on stale navigation".into()),
+        }
+    }
+    if recovered_ns.is_none() {
+        let waiting: Vec<String> = watch
+            .snapshot()
+            .rows
+            .iter()
+            .filter(|r| !matches!(r.state, SupervisedState::Ready | SupervisedState::Degraded))
+            .map(|r| format!("{} {:?}", r.name.as_str(), r.state))
+            .collect();
+        let s = watch.snapshot();
+        let control = s.setpoint.map(|p| {
+            format!(
+                "mode {:?}, flags {:#x}, waypoint {}/{}",
+                p.value.mode, p.value.flags, p.value.waypoint_index, p.value.waypoints_total
+            )
+        });
+        let nav = s.nav.map(|n| {
+            format!(
+                "{:?}, position σ {:.1} m",
+                n.value.mode,
+                (n.value.covariance_diag[0] + n.value.covariance_diag[1]).sqrt()
+            )
+        });
+        broken.push(format!(
+            "not recovered within 30 s of the fault's end (not ready: {waiting:?}; control: \
+             {control:?}; navigation: {nav:?})"
+        ));
+        warn!(fault, target, "no recovery");
+    }
+    let ms = |t: Option<u64>| t.map(|t| t.saturating_sub(t0) as f64 / 1e6);
+    Ok(ChaosFault {
+        t_s: (t0 - up_ns) as f64 / 1e9,
+        fault: fault.to_owned(),
+        target: target.to_owned(),
+        detect_ms: ms(detect_ns),
+        safe_ms: ms(safe_ns),
+        recover_ms: ms(recovered_ns),
+        broken,
+    })
+}
