@@ -360,7 +360,6 @@ fn run_fault(
     let process_fault = kind.is_process_fault();
     let recover_deadline = fault_end_ns + 30 * S;
     let mut recovered_ns = None;
-    let mut injected = false;
     while monotonic_ns() < recover_deadline {
         let now = monotonic_ns();
         watch.poll()?;
@@ -388,13 +387,10 @@ fn run_fault(
                 _ => None,
             };
         }
-        if worker.is_finished() && !injected {
-            injected = true;
-        }
         let flying = s.setpoint.is_some_and(|p| {
             p.value.mode == ControlMode::Mission && p.value.flags & setpoint_flags::NAV_FAULT == 0
         });
-        if injected && now >= fault_end_ns && all_ready(s) && flying {
+        if worker.is_finished() && now >= fault_end_ns && all_ready(s) && flying {
             recovered_ns = Some(now);
             break;
         }

@@ -74,6 +74,13 @@ pub fn process_exists(pid: u32) -> bool {
     unsafe { libc::kill(pid as libc::pid_t, 0) == 0 }
 }
 
+/// The directory of `domain`'s test files (created).
+fn test_dir(domain: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("auv-test-{domain}"));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
+
 /// A stack run by `auv up` for a test: its log goes to a file, and it is stopped (SIGTERM, then
 /// SIGKILL) when dropped, whatever the test did.
 pub struct Stack {
@@ -86,27 +93,9 @@ pub struct Stack {
 impl Stack {
     /// Writes `config` to a file and starts `auv up` on it in `domain`.
     pub fn up(domain: &str, config: &str) -> Self {
-        let dir = std::env::temp_dir().join(format!("auv-test-{domain}"));
-        std::fs::create_dir_all(&dir).expect("temp dir");
-        let config_path = dir.join("stack.toml");
+        let config_path = test_dir(domain).join("stack.toml");
         std::fs::write(&config_path, config).expect("write config");
-        let log_path = dir.join("launcher.log");
-        let log = std::fs::File::create(&log_path).expect("log file");
-        let child = Command::new(bin("auv"))
-            .args(["up", "--domain", domain, "--config"])
-            .arg(&config_path)
-            .env("AUV_LOG", "info")
-            .stdin(Stdio::null())
-            .stdout(log.try_clone().expect("log fd"))
-            .stderr(log)
-            .spawn()
-            .expect("auv up starts");
-        Self {
-            domain: domain.to_owned(),
-            child: Some(child),
-            log_path,
-            config_path,
-        }
+        Self::spawn(domain, config_path)
     }
 
     /// The launcher's log so far.
@@ -216,12 +205,17 @@ impl Stack {
     /// Starts `auv up` on the workspace's config `config` (e.g. `configs/sim.toml`) in
     /// `domain`, from the workspace root so the config's relative paths resolve.
     pub fn up_workspace_config(domain: &str, config: &str) -> Self {
-        let dir = std::env::temp_dir().join(format!("auv-test-{domain}"));
-        std::fs::create_dir_all(&dir).expect("temp dir");
-        let log_path = dir.join("launcher.log");
+        Self::spawn(domain, workspace_root().join(config))
+    }
+
+    /// `auv up --config CONFIG_PATH` in `domain`, run from the workspace root, its log in the
+    /// test's directory.
+    fn spawn(domain: &str, config_path: PathBuf) -> Self {
+        let log_path = test_dir(domain).join("launcher.log");
         let log = std::fs::File::create(&log_path).expect("log file");
         let child = Command::new(bin("auv"))
-            .args(["up", "--domain", domain, "--config", config])
+            .args(["up", "--domain", domain, "--config"])
+            .arg(&config_path)
             .current_dir(workspace_root())
             .env("AUV_LOG", "info")
             .stdin(Stdio::null())
@@ -233,7 +227,7 @@ impl Stack {
             domain: domain.to_owned(),
             child: Some(child),
             log_path,
-            config_path: workspace_root().join(config),
+            config_path,
         }
     }
 

@@ -890,8 +890,8 @@ fn sensor_faults_are_detected_flagged_and_kept_from_the_actuators() {
     .expect("the DVL aid did not come back");
     assert!(
         watch
-            .wait_until(Duration::from_secs(5), |s| is_up(s.state("dvl"))
-                && s.state("dvl") == Some(SupervisedState::Ready))
+            .wait_until(Duration::from_secs(5), |s| s.state("dvl")
+                == Some(SupervisedState::Ready))
             .unwrap()
             .is_some()
     );
