@@ -38,6 +38,15 @@ macro_rules! payload {
                 self.header.serialize(s)
             }
         }
+        /// The header only (the payload bytes are not part of the JSON form).
+        impl<'de> serde::Deserialize<'de> for $name {
+            fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+                Ok(Self {
+                    header: Header::deserialize(d)?,
+                    ..Self::default()
+                })
+            }
+        }
         impl Message for $name {
             fn header(&self) -> &Header {
                 &self.header

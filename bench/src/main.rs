@@ -4,6 +4,7 @@
 mod ipc;
 mod loops;
 mod parse;
+mod recorder;
 mod report;
 
 use clap::{Parser, Subcommand};
@@ -59,6 +60,16 @@ enum Commands {
         #[arg(long, default_value_t = 200_000)]
         frames: u64,
     },
+    /// The flight loops with and without the flight recorder (two runs of the simulated
+    /// stack, the same length after every service is ready).
+    Recorder {
+        /// Seconds measured per run.
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+        /// The stack config.
+        #[arg(long, default_value = "configs/sim.toml")]
+        config: PathBuf,
+    },
     /// The other side of `ipc`.
     #[command(hide = true)]
     IpcPeer {
@@ -99,6 +110,9 @@ fn main() -> anyhow::Result<()> {
             return Ok(());
         }
         Commands::Burn { cpu } => loops::burn(cpu),
+        Commands::Recorder { seconds, config } => {
+            return recorder::run(seconds, &config, cli.json.as_deref());
+        }
     };
     if let Some(path) = cli.json {
         std::fs::write(&path, serde_json::to_string_pretty(&rows)?)?;

@@ -2,10 +2,10 @@
 
 use crate::header::Header;
 use iceoryx2::prelude::ZeroCopySend;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The control mode of the vehicle.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub enum ControlMode {
     /// No thrust, rudder centred, mass at the safe (aft) position.
@@ -24,7 +24,7 @@ pub enum ControlMode {
 }
 
 /// What control asks of the actuators, each `nav/state`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("auv::Setpoint@2")]
 #[repr(C)]
 pub struct Setpoint {
@@ -64,7 +64,7 @@ pub mod setpoint_flags {
 }
 
 /// Mass-shifter controller kind.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub enum MassController {
     #[default]
@@ -74,7 +74,7 @@ pub enum MassController {
 }
 
 /// Mass-shifter feedback, 500 Hz.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("auv::MassShifterState@1")]
 #[repr(C)]
 pub struct MassShifterState {
@@ -99,7 +99,7 @@ pub struct MassShifterState {
 }
 
 /// Rudder and thruster feedback, each setpoint.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("auv::ActuatorState@2")]
 #[repr(C)]
 pub struct ActuatorState {

@@ -8,10 +8,10 @@ use crate::header::Header;
 use crate::sim::SimFaultKind;
 use crate::text::Name32;
 use iceoryx2::prelude::ZeroCopySend;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The kinds of fault `auv inject` knows.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 #[repr(C)]
 pub enum FaultKind {
@@ -103,7 +103,7 @@ impl FaultKind {
 }
 
 /// One injection, on `fault/injected`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("auv::FaultInjection@1")]
 #[repr(C)]
 pub struct FaultInjection {

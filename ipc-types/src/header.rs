@@ -1,12 +1,12 @@
 //! The header every message on the bus starts with.
 
 use iceoryx2::prelude::ZeroCopySend;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Common header of every bus message.
 ///
 /// Times are CLOCK_MONOTONIC nanoseconds, comparable across processes on one machine.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct Header {
     /// Per-publisher sequence number, starting at 1; set by the runtime on publish. A gap means

@@ -17,6 +17,7 @@ pub mod control;
 pub mod fault;
 pub mod geo;
 pub mod header;
+pub mod json;
 pub mod mission;
 pub mod mission_file;
 pub mod navigation;
@@ -47,7 +48,14 @@ pub use topics::{Qos, Topic};
 
 /// What every bus message is: a self-contained `#[repr(C)]` value with a [`Header`].
 pub trait Message:
-    ZeroCopySend + Copy + Default + core::fmt::Debug + serde::Serialize + Send + 'static
+    ZeroCopySend
+    + Copy
+    + Default
+    + core::fmt::Debug
+    + serde::Serialize
+    + serde::de::DeserializeOwned
+    + Send
+    + 'static
 {
     fn header(&self) -> &Header;
     fn header_mut(&mut self) -> &mut Header;
@@ -57,10 +65,16 @@ pub trait Message:
         // SAFETY: only reads the name the derive generated from `#[type_name]`.
         unsafe { <Self as ZeroCopySend>::type_name() }
     }
+
+    /// A message whose JSON form shows every field (one entry in each variable-length list);
+    /// what [`json::schema`] is inferred from.
+    fn schema_example() -> Self {
+        Self::default()
+    }
 }
 
 macro_rules! impl_message {
-    ($($ty:ty),* $(,)?) => {
+    ($($ty:ty $({ example: $example:expr })?),* $(,)?) => {
         $(
             impl Message for $ty {
                 fn header(&self) -> &Header {
@@ -69,6 +83,14 @@ macro_rules! impl_message {
                 fn header_mut(&mut self) -> &mut Header {
                     &mut self.header
                 }
+                $(
+                    fn schema_example() -> Self {
+                        let fill: fn(&mut Self) = $example;
+                        let mut example = Self::default();
+                        fill(&mut example);
+                        example
+                    }
+                )?
             }
         )*
     };
@@ -79,16 +101,24 @@ impl_message!(
     DvlSample,
     GpsFix,
     DepthSample,
-    SonarContacts,
+    SonarContacts {
+        example: |m| m.count = 1
+    },
     NavState,
     Setpoint,
     MassShifterState,
     ActuatorState,
-    Health,
+    Health {
+        example: |m| m.counter_count = 1
+    },
     Command,
     Abort,
-    MissionPlan,
-    StackStatus,
+    MissionPlan {
+        example: |m| m.count = 1
+    },
+    StackStatus {
+        example: |m| m.count = 1
+    },
     Tick,
     SimTruth,
     SimFault,

@@ -2,10 +2,10 @@
 
 use crate::header::Header;
 use iceoryx2::prelude::ZeroCopySend;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// What a mission item asks.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 #[repr(C)]
 pub enum MissionItemKind {
@@ -17,7 +17,7 @@ pub enum MissionItemKind {
 }
 
 /// One mission item. Positions are NED relative to the navigation origin.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct MissionItem {
     pub kind: MissionItemKind,
@@ -85,5 +85,24 @@ impl Serialize for MissionPlan {
             items: self.items(),
         }
         .serialize(serializer)
+    }
+}
+
+impl<'de> Deserialize<'de> for MissionPlan {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        struct Owned {
+            header: Header,
+            mission_id: u32,
+            items: Vec<MissionItem>,
+        }
+        let owned = Owned::deserialize(deserializer)?;
+        let mut plan = Self {
+            header: owned.header,
+            mission_id: owned.mission_id,
+            ..Self::default()
+        };
+        plan.count = crate::json::fill("items", &mut plan.items, &owned.items)?;
+        Ok(plan)
     }
 }

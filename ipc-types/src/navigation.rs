@@ -2,10 +2,10 @@
 
 use crate::header::Header;
 use iceoryx2::prelude::ZeroCopySend;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// What the estimator is doing.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub enum NavMode {
     /// Initial alignment: averaging accelerometer and magnetometer at rest (section 4.1.2).
@@ -20,7 +20,7 @@ pub enum NavMode {
 }
 
 /// Status of one navigation aid.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct AidStatus {
     /// Selected by config or by command.
@@ -46,7 +46,7 @@ pub mod aid {
 }
 
 /// The vehicle's estimated state, 100 Hz.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("auv::NavState@1")]
 #[repr(C)]
 pub struct NavState {

@@ -3,10 +3,10 @@
 
 use crate::header::Header;
 use iceoryx2::prelude::ZeroCopySend;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// One IMU measurement (Xsens MTi), 100 Hz.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("auv::ImuSample@1")]
 #[repr(C)]
 pub struct ImuSample {
@@ -27,7 +27,7 @@ pub struct ImuSample {
 }
 
 /// One DVL bottom-track ensemble (Teledyne PD0 or Water Linked A50), about 5 Hz.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("auv::DvlSample@1")]
 #[repr(C)]
 pub struct DvlSample {
@@ -50,7 +50,7 @@ pub struct DvlSample {
 }
 
 /// GGA fix quality.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub enum GpsFixQuality {
     /// No fix (underwater, or no satellites).
@@ -64,7 +64,7 @@ pub enum GpsFixQuality {
 }
 
 /// One GNSS fix (NMEA GGA + RMC/VTG), about 5 Hz, surfaced only.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("auv::GpsFix@1")]
 #[repr(C)]
 pub struct GpsFix {
@@ -88,7 +88,7 @@ pub struct GpsFix {
 }
 
 /// One pressure-sensor reading (Keller), 20 Hz polled.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("auv::DepthSample@1")]
 #[repr(C)]
 pub struct DepthSample {
@@ -103,7 +103,7 @@ pub struct DepthSample {
 }
 
 /// One echo turned into a contact by the sonar driver.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct SonarContact {
     /// Slant range from the transducer (m).
@@ -193,5 +193,26 @@ impl Serialize for SonarContacts {
             contacts: self.contacts(),
         }
         .serialize(serializer)
+    }
+}
+
+impl<'de> Deserialize<'de> for SonarContacts {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        struct Owned {
+            header: Header,
+            beam_bearing_rad: f32,
+            max_range_m: f32,
+            contacts: Vec<SonarContact>,
+        }
+        let owned = Owned::deserialize(deserializer)?;
+        let mut ping = Self {
+            header: owned.header,
+            beam_bearing_rad: owned.beam_bearing_rad,
+            max_range_m: owned.max_range_m,
+            ..Self::default()
+        };
+        ping.count = crate::json::fill("contacts", &mut ping.contacts, &owned.contacts)?;
+        Ok(ping)
     }
 }

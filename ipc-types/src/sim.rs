@@ -2,11 +2,11 @@
 
 use crate::header::Header;
 use iceoryx2::prelude::ZeroCopySend;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The simulated vehicle's true state, on `sim/truth` (100 Hz), to score the estimator and the
 /// mission against.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("auv::SimTruth@1")]
 #[repr(C)]
 pub struct SimTruth {
@@ -40,7 +40,7 @@ pub struct SimTruth {
 }
 
 /// A simulated device.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 #[repr(C)]
 pub enum SimDevice {
@@ -87,7 +87,7 @@ impl SimDevice {
 }
 
 /// A fault a simulated device can show.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 #[repr(C)]
 pub enum SimFaultKind {
@@ -111,7 +111,7 @@ pub enum SimFaultKind {
 }
 
 /// A fault injection, on `sim/fault`; the simulator applies it and republishes it as a record.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("auv::SimFault@1")]
 #[repr(C)]
 pub struct SimFault {

@@ -4,10 +4,10 @@ use crate::control::ControlMode;
 use crate::header::Header;
 use crate::text::{Name16, Name32, Text96};
 use iceoryx2::prelude::ZeroCopySend;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The state a service reports about itself.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 #[repr(C)]
 pub enum ServiceState {
@@ -25,7 +25,7 @@ pub enum ServiceState {
 }
 
 /// Whether each real-time request was granted (`true`) or refused/not asked (`false`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct RtStatus {
     /// SCHED_FIFO was asked for.
@@ -68,7 +68,7 @@ impl RtStatus {
 }
 
 /// One named error or event counter of a service.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct Counter {
     pub name: Name16,
@@ -76,7 +76,7 @@ pub struct Counter {
 }
 
 /// Loop figures of one service.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct LoopFigures {
     /// Cycles since start.
@@ -171,8 +171,36 @@ impl Serialize for Health {
     }
 }
 
+impl<'de> Deserialize<'de> for Health {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        struct Owned {
+            header: Header,
+            service: Name32,
+            pid: u32,
+            state: ServiceState,
+            rt: RtStatus,
+            figures: LoopFigures,
+            counters: Vec<Counter>,
+        }
+        let owned = Owned::deserialize(deserializer)?;
+        let mut health = Self {
+            header: owned.header,
+            service: owned.service,
+            pid: owned.pid,
+            state: owned.state,
+            rt: owned.rt,
+            figures: owned.figures,
+            ..Self::default()
+        };
+        health.counter_count =
+            crate::json::fill("counters", &mut health.counters, &owned.counters)?;
+        Ok(health)
+    }
+}
+
 /// What a [`Command`] asks.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 #[repr(C)]
 pub enum CommandKind {
@@ -195,7 +223,7 @@ pub enum CommandKind {
 }
 
 /// An operator or tool command on the `command` topic.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("auv::Command@2")]
 #[repr(C)]
 pub struct Command {
@@ -217,7 +245,7 @@ pub struct Command {
 
 /// The latched abort, on `command/abort` (history 1, so a late subscriber sees it at once).
 /// Every consumer that has seen `active` keeps obeying it even if its publisher dies.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("auv::Abort@1")]
 #[repr(C)]
 pub struct Abort {
@@ -232,7 +260,7 @@ pub struct Abort {
 }
 
 /// Supervision state of a service, as the launcher reports it.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 #[repr(C)]
 pub enum SupervisedState {
@@ -248,7 +276,7 @@ pub enum SupervisedState {
 }
 
 /// One row of [`StackStatus`].
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct ServiceRow {
     pub name: Name32,
@@ -329,9 +357,30 @@ impl Serialize for StackStatus {
     }
 }
 
+impl<'de> Deserialize<'de> for StackStatus {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        struct Owned {
+            header: Header,
+            launcher_pid: u32,
+            abort_latched: bool,
+            services: Vec<ServiceRow>,
+        }
+        let owned = Owned::deserialize(deserializer)?;
+        let mut status = Self {
+            header: owned.header,
+            launcher_pid: owned.launcher_pid,
+            abort_latched: owned.abort_latched,
+            ..Self::default()
+        };
+        status.count = crate::json::fill("services", &mut status.services, &owned.services)?;
+        Ok(status)
+    }
+}
+
 /// A diagnostic tick on `diag/tick`: what the fixture services and the IPC benchmarks pass
 /// around.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("auv::Tick@1")]
 #[repr(C)]
 pub struct Tick {

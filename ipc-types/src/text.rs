@@ -4,7 +4,7 @@
 //! [`FixedText::new`], which cuts at a character boundary.
 
 use iceoryx2::prelude::ZeroCopySend;
-use serde::{Serialize, Serializer};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 macro_rules! fixed_text {
     ($(#[$doc:meta])* $name:ident, $cap:literal) => {
@@ -69,6 +69,17 @@ macro_rules! fixed_text {
         impl Serialize for $name {
             fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
                 serializer.serialize_str(self.as_str())
+            }
+        }
+
+        impl<'de> Deserialize<'de> for $name {
+            /// Text longer than the capacity is an error, not cut: what was serialized fitted.
+            fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+                let text = <std::borrow::Cow<'de, str>>::deserialize(deserializer)?;
+                if text.len() > $cap {
+                    return Err(serde::de::Error::invalid_length(text.len(), &concat!("at most ", $cap, " bytes")));
+                }
+                Ok(Self::new(&text))
             }
         }
 

@@ -28,6 +28,10 @@ pub struct Qos {
     pub max_nodes: usize,
     /// A consumer treats a sample older than this (by `header.stamp_ns`) as stale.
     pub max_age_ns: u64,
+    /// The buffer of the flight recorder's subscriber (at least `subscriber_buffer`): about a
+    /// quarter of a second of samples, so a recorder on normal scheduling, preempted by the
+    /// flight processes, loses none. The topic's maximum buffer is the larger of the two.
+    pub record_buffer: usize,
 }
 
 impl Qos {
@@ -40,6 +44,24 @@ impl Qos {
             max_subscribers: 16,
             max_nodes: 32,
             max_age_ns,
+            record_buffer: subscriber_buffer,
+        }
+    }
+
+    /// The recorder's buffer for a fast topic (see [`Qos::record_buffer`]).
+    pub const fn recorded(mut self, record_buffer: usize) -> Self {
+        if record_buffer > self.subscriber_buffer {
+            self.record_buffer = record_buffer;
+        }
+        self
+    }
+
+    /// The most samples any subscriber may buffer: what the iceoryx2 service is created with.
+    pub const fn max_buffer(&self) -> usize {
+        if self.record_buffer > self.subscriber_buffer {
+            self.record_buffer
+        } else {
+            self.subscriber_buffer
         }
     }
 
@@ -128,16 +150,17 @@ macro_rules! topic_table {
 
 topic_table! {
     /// IMU at 100 Hz; the estimator wakes on each sample.
-    IMU: ImuSample = "sensor/imu", Qos::stream(16, 50 * MS);
+    IMU: ImuSample = "sensor/imu", Qos::stream(16, 50 * MS).recorded(32);
     DVL: DvlSample = "sensor/dvl", Qos::stream(4, 1000 * MS);
     GPS: GpsFix = "sensor/gps", Qos::stream(4, 1000 * MS);
     DEPTH: DepthSample = "sensor/depth", Qos::stream(8, 250 * MS);
     SONAR: SonarContacts = "sensor/sonar", Qos::stream(8, 2000 * MS);
     /// The navigation solution at 100 Hz; control wakes on each sample.
-    NAV_STATE: NavState = "nav/state", Qos::latched(4, 50 * MS);
-    SETPOINT: Setpoint = "control/setpoint", Qos::latched(4, 200 * MS);
-    MASS_SHIFTER: MassShifterState = "actuator/mass", Qos::latched(4, 100 * MS);
-    ACTUATORS: ActuatorState = "actuator/state", Qos::latched(4, 200 * MS);
+    NAV_STATE: NavState = "nav/state", Qos::latched(4, 50 * MS).recorded(32);
+    SETPOINT: Setpoint = "control/setpoint", Qos::latched(4, 200 * MS).recorded(32);
+    /// The servo's state at its 500 Hz loop rate.
+    MASS_SHIFTER: MassShifterState = "actuator/mass", Qos::latched(4, 100 * MS).recorded(128);
+    ACTUATORS: ActuatorState = "actuator/state", Qos::latched(4, 200 * MS).recorded(32);
     /// Heartbeats of every process: one publisher each.
     HEALTH: Health = "health", Qos::stream(8, 500 * MS).publishers(48);
     COMMAND: Command = "command", Qos::stream(16, 1000 * MS).publishers(8);
@@ -147,7 +170,7 @@ topic_table! {
     /// The launcher's table of its services.
     STACK_STATUS: StackStatus = "launcher/status", Qos::latched(2, 1000 * MS);
     /// The simulator's true plant state.
-    SIM_TRUTH: SimTruth = "sim/truth", Qos::latched(8, 100 * MS);
+    SIM_TRUTH: SimTruth = "sim/truth", Qos::latched(8, 100 * MS).recorded(32);
     /// Fault injections into the simulated devices (commands and the simulator's records).
     SIM_FAULT: SimFault = "sim/fault", Qos::stream(16, u64::MAX).publishers(8);
     /// Every fault `auv inject` applied (what, when, target); the launcher acts on crash-loop

@@ -126,6 +126,16 @@ pub struct ServiceConfig {
     pub critical: bool,
 }
 
+/// In a service's `args`: the run folder (`auv run`'s, or `auv up --run-dir`).
+pub const RUN_DIR: &str = "{run_dir}";
+
+impl ServiceConfig {
+    /// True when an argument names the run folder: the service runs only when there is one.
+    pub fn writes_run_dir(&self) -> bool {
+        self.args.iter().any(|a| a.contains(RUN_DIR))
+    }
+}
+
 fn default_heartbeat_timeout_ms() -> u64 {
     500
 }
@@ -202,6 +212,33 @@ impl StackConfig {
             settings: layout.stack,
             services,
         })
+    }
+
+    /// Puts `run_dir` where a service's arguments say `{run_dir}`; with none (`auv up` without
+    /// `--run-dir`), the services that write into it (the recorder) are left out, and their
+    /// names returned.
+    pub fn with_run_dir(&mut self, run_dir: Option<&Path>) -> Vec<String> {
+        match run_dir {
+            Some(dir) => {
+                let dir = dir.display().to_string();
+                for (_, service) in &mut self.services {
+                    for arg in &mut service.args {
+                        *arg = arg.replace(RUN_DIR, &dir);
+                    }
+                }
+                Vec::new()
+            }
+            None => {
+                let left_out: Vec<String> = self
+                    .services
+                    .iter()
+                    .filter(|(_, s)| s.writes_run_dir())
+                    .map(|(n, _)| n.clone())
+                    .collect();
+                self.services.retain(|(_, s)| !s.writes_run_dir());
+                left_out
+            }
+        }
     }
 
     pub fn service(&self, name: &str) -> Option<&ServiceConfig> {
@@ -292,6 +329,29 @@ fn validate_service(
     }
     if service.ready_timeout_ms == 0 {
         return Err(("ready_timeout_ms", "must be positive".into()));
+    }
+    if service.writes_run_dir() {
+        if service.critical {
+            return Err((
+                "critical",
+                format!(
+                    "a service that writes into {RUN_DIR} runs only when there is a run folder, \
+                     so it cannot be critical"
+                ),
+            ));
+        }
+        if let Some((dependent, _)) = all
+            .iter()
+            .find(|(_, s)| s.depends_on.iter().any(|d| d == name))
+        {
+            return Err((
+                "args",
+                format!(
+                    "`{dependent}` depends on this service, which writes into {RUN_DIR} and runs \
+                     only when there is a run folder"
+                ),
+            ));
+        }
     }
     for dependency in &service.depends_on {
         if dependency == name {
@@ -405,7 +465,7 @@ mod tests {
     #[test]
     fn the_shipped_stack_configs_are_valid() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
-        for (file, services) in [("sim.toml", 10), ("hardware.toml", 9), ("fixture.toml", 3)] {
+        for (file, services) in [("sim.toml", 12), ("hardware.toml", 11), ("fixture.toml", 3)] {
             let config = StackConfig::load(&root.join(file)).unwrap_or_else(|e| panic!("{e}"));
             assert_eq!(config.services.len(), services, "{file}");
             for (index, (name, service)) in config.services.iter().enumerate() {
@@ -419,6 +479,21 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn services_that_write_into_the_run_folder_run_only_with_one() {
+        let text = "[service.a]\nbinary = \"x\"\n[service.rec]\nbinary = \"r\"\nargs = [\"--output-dir\", \"{run_dir}/recording\"]\n";
+        let mut with = parse(text).unwrap();
+        assert!(with.with_run_dir(Some(Path::new("/runs/run-1"))).is_empty());
+        assert_eq!(
+            with.service("rec").unwrap().args,
+            ["--output-dir", "/runs/run-1/recording"]
+        );
+        let mut without = parse(text).unwrap();
+        assert_eq!(without.with_run_dir(None), ["rec"]);
+        assert!(without.service("rec").is_none());
+        assert!(without.service("a").is_some());
     }
 
     #[test]
@@ -459,6 +534,14 @@ mod tests {
             (
                 "[service.a]\nbinary = \"x\"\ntrigger = \"sensor/imuu\"\n",
                 "service `a`, field `trigger`: no topic `sensor/imuu`",
+            ),
+            (
+                "[service.rec]\nbinary = \"x\"\nargs = [\"{run_dir}/r\"]\ncritical = true\n",
+                "service `rec`, field `critical`: a service that writes into {run_dir}",
+            ),
+            (
+                "[service.rec]\nbinary = \"x\"\nargs = [\"{run_dir}\"]\n[service.b]\nbinary = \"x\"\ndepends_on = [\"rec\"]\n",
+                "service `rec`, field `args`: `b` depends on this service",
             ),
             (
                 "[stack]\ngrace = 1\n[service.a]\nbinary = \"x\"\n",

@@ -8,6 +8,7 @@ pub mod metrics;
 pub mod mission;
 pub mod plots;
 pub mod process;
+pub mod replay;
 pub mod restart;
 pub mod run;
 pub mod supervisor;

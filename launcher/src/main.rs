@@ -28,6 +28,30 @@ enum Commands {
         /// Stop by itself after this many seconds.
         #[arg(long)]
         run_for_s: Option<f64>,
+        /// A folder for the services that write files (the flight recorder); without one they
+        /// are not started.
+        #[arg(long)]
+        run_dir: Option<PathBuf>,
+    },
+    /// Play a recording (an MCAP file from the flight recorder) back onto the bus, with its
+    /// original timing or faster; prints what it played as JSON.
+    Replay {
+        /// The MCAP file (e.g. runs/run-…/recording/recording-000.mcap).
+        file: PathBuf,
+        #[arg(long, default_value = DEFAULT_DOMAIN)]
+        domain: String,
+        /// Playback speed (2: twice as fast).
+        #[arg(long, default_value_t = 1.0, conflicts_with = "as_fast_as_possible")]
+        speed: f64,
+        /// No pauses between messages (as fast as the subscribers' buffers allow).
+        #[arg(long)]
+        as_fast_as_possible: bool,
+        /// Only these topics (comma separated; default: every recorded topic).
+        #[arg(long, value_delimiter = ',')]
+        topics: Vec<String>,
+        /// Start this many seconds into the recording.
+        #[arg(long, default_value_t = 0.0)]
+        from_s: f64,
     },
     /// Fly a mission: bring the simulated (or real) stack up, send the mission, watch it, bring
     /// the stack down, write the run folder. Exits 0 when the mission completed.
@@ -182,9 +206,15 @@ fn main() -> anyhow::Result<()> {
             config,
             domain,
             run_for_s,
+            run_dir,
         } => {
             let domain = Domain::new(&domain)?;
-            let config = StackConfig::load(&config)?;
+            let mut config = StackConfig::load(&config)?;
+            if let Some(dir) = &run_dir {
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("cannot create the run folder {}", dir.display()))?;
+                config.with_run_dir(Some(dir));
+            }
             let supervisor = Supervisor::new(config, domain).context("cannot start the stack")?;
             let options = UpOptions {
                 run_for_ns: run_for_s.map(|s| (s.max(0.0) * 1e9) as u64),
@@ -200,6 +230,26 @@ fn main() -> anyhow::Result<()> {
             if summary.abort_latched {
                 anyhow::bail!("the stack aborted: failed services {:?}", summary.failed);
             }
+        }
+        Commands::Replay {
+            file,
+            domain,
+            speed,
+            as_fast_as_possible,
+            topics,
+            from_s,
+        } => {
+            let domain = Domain::new(&domain)?;
+            let options = auv_launcher::replay::ReplayOptions {
+                file,
+                speed: (!as_fast_as_possible).then_some(speed),
+                topics,
+                from_s,
+            };
+            let summary = auv_launcher::replay::replay(&domain, &options)?;
+            let mut out = std::io::stdout().lock();
+            serde_json::to_writer_pretty(&mut out, &summary)?;
+            writeln!(out)?;
         }
         Commands::Run {
             config,

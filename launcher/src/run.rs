@@ -80,6 +80,8 @@ pub struct Summary {
     /// Every fault injected during the mission (`auv inject`), to line up with its effects.
     pub faults: Vec<crate::metrics::InjectedFault>,
     pub run_dir: PathBuf,
+    /// The flight recorder's MCAP files in the run folder (empty when the stack has none).
+    pub recording: Vec<PathBuf>,
 }
 
 struct TrackPoint {
@@ -93,9 +95,14 @@ struct TrackPoint {
 
 /// Runs `config` with the mission in `options` and returns the summary (the run folder is
 /// written whatever the outcome).
-pub fn run(config: StackConfig, domain: Domain, options: &RunOptions) -> anyhow::Result<Summary> {
+pub fn run(
+    mut config: StackConfig,
+    domain: Domain,
+    options: &RunOptions,
+) -> anyhow::Result<Summary> {
     let mission = Mission::load(&options.mission)?;
     let run_dir = make_run_dir(&options.runs_dir)?;
+    config.with_run_dir(Some(&run_dir));
     info!(mission = %mission.file.display(), run_dir = %run_dir.display(), "auv run");
     let mut supervisor = Supervisor::new(config, domain)?;
 
@@ -463,12 +470,27 @@ fn finish(
         e2e_latency_us: metrics.e2e.percentiles_us().into(),
         faults: metrics.faults.clone(),
         run_dir: run_dir.to_owned(),
+        recording: recording_files(run_dir),
     };
     write_run_dir(run_dir, &summary, mission, track)?;
     if let Some(path) = &options.summary {
         std::fs::write(path, serde_json::to_string_pretty(&summary)?)?;
     }
     Ok(summary)
+}
+
+/// The MCAP files under the run folder, sorted (the recorder has stopped by now).
+fn recording_files(run_dir: &Path) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(run_dir.join("recording"))
+        .map(|entries| {
+            entries
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+                .collect()
+        })
+        .unwrap_or_default();
+    files.sort();
+    files
 }
 
 fn write_run_dir(

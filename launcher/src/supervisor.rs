@@ -120,7 +120,12 @@ pub struct Supervisor {
 impl Supervisor {
     /// Prepares `config` in `domain`: resolves every binary, cleans what dead processes of the
     /// domain left behind, and opens the launcher's ports. Starts nothing yet.
-    pub fn new(config: StackConfig, domain: Domain) -> anyhow::Result<Self> {
+    /// Starts `config`'s services. Those that write into a run folder run only when
+    /// [`StackConfig::with_run_dir`] gave them one.
+    pub fn new(mut config: StackConfig, domain: Domain) -> anyhow::Result<Self> {
+        for name in config.with_run_dir(None) {
+            info!(service = %name, "not started: it writes into a run folder and there is none (auv up --run-dir)");
+        }
         let shutdown = Shutdown::install()?;
         if let Some(priority) = config.settings.priority {
             set_own_priority(priority);

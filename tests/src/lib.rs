@@ -211,11 +211,25 @@ impl Stack {
     /// `auv up --config CONFIG_PATH` in `domain`, run from the workspace root, its log in the
     /// test's directory.
     fn spawn(domain: &str, config_path: PathBuf) -> Self {
+        Self::spawn_with(domain, config_path, &[])
+    }
+
+    /// Writes `config` to a file and starts `auv up --run-dir RUN_DIR` on it: the services that
+    /// write into a run folder (the recorder) run too.
+    pub fn up_with_run_dir(domain: &str, config: &str, run_dir: &std::path::Path) -> Self {
+        let config_path = test_dir(domain).join("stack.toml");
+        std::fs::write(&config_path, config).expect("write config");
+        let run_dir = run_dir.display().to_string();
+        Self::spawn_with(domain, config_path, &["--run-dir", &run_dir])
+    }
+
+    fn spawn_with(domain: &str, config_path: PathBuf, extra: &[&str]) -> Self {
         let log_path = test_dir(domain).join("launcher.log");
         let log = std::fs::File::create(&log_path).expect("log file");
         let child = Command::new(bin("auv"))
             .args(["up", "--domain", domain, "--config"])
             .arg(&config_path)
+            .args(extra)
             .current_dir(workspace_root())
             .env("AUV_LOG", "info")
             .stdin(Stdio::null())
@@ -303,4 +317,186 @@ impl FaultFigures {
 /// Milliseconds from `from_ns` to `to_ns` (monotonic).
 pub fn ms_between(from_ns: u64, to_ns: u64) -> f64 {
     to_ns.saturating_sub(from_ns) as f64 / 1e6
+}
+
+/// How closely a re-run estimator followed a recorded one: recorded `nav/state` samples paired
+/// with the re-run's by stamp (less the replay's stamp offset).
+#[derive(Debug, Clone, Copy)]
+pub struct NavReplayMatch {
+    pub recorded: usize,
+    pub matched: usize,
+    /// Of the matched pairs more than `settle_s` after the first.
+    pub compared: usize,
+    pub max_position_diff_m: f64,
+    pub p95_position_diff_m: f64,
+    pub max_heading_diff_deg: f64,
+}
+
+/// Pairs the `nav/state` of two recordings: `rerun`'s stamps are `recorded`'s plus `offset_ns`.
+pub fn match_nav_states(
+    recorded: &std::path::Path,
+    rerun: &[std::path::PathBuf],
+    offset_ns: i64,
+    settle_s: f64,
+) -> NavReplayMatch {
+    use ipc_types::NavState;
+    let read = |path: &std::path::Path| -> Vec<NavState> {
+        auv_recorder::Recording::open(path)
+            .expect("a recording")
+            .contents()
+            .expect("readable")
+            .messages
+            .iter()
+            .filter(|m| m.topic == "nav/state")
+            .filter_map(|m| ipc_types::json::from_json::<NavState>(&m.data).ok())
+            .collect()
+    };
+    let original = read(recorded);
+    let mut by_stamp = std::collections::HashMap::new();
+    for file in rerun {
+        for nav in read(file) {
+            by_stamp.insert(
+                (nav.header.stamp_ns as i128 - offset_ns as i128) as u64,
+                nav,
+            );
+        }
+    }
+    let first = original.first().map_or(0, |n| n.header.stamp_ns);
+    let mut matched = 0;
+    let mut diffs = Vec::new();
+    let mut max_heading_diff_deg: f64 = 0.0;
+    for nav in &original {
+        let Some(again) = by_stamp.get(&nav.header.stamp_ns) else {
+            continue;
+        };
+        matched += 1;
+        if (nav.header.stamp_ns - first) as f64 / 1e9 < settle_s {
+            continue;
+        }
+        let d: f64 = (0..3)
+            .map(|i| (nav.position_ned_m[i] - again.position_ned_m[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        diffs.push(d);
+        let dh = (nav.euler_rad[2] - again.euler_rad[2] + std::f64::consts::PI)
+            .rem_euclid(2.0 * std::f64::consts::PI)
+            - std::f64::consts::PI;
+        max_heading_diff_deg = max_heading_diff_deg.max(dh.abs().to_degrees());
+    }
+    diffs.sort_by(f64::total_cmp);
+    let p95 = diffs
+        .get(((diffs.len() as f64 * 0.95) as usize).min(diffs.len().saturating_sub(1)))
+        .copied()
+        .unwrap_or(f64::NAN);
+    NavReplayMatch {
+        recorded: original.len(),
+        matched,
+        compared: diffs.len(),
+        max_position_diff_m: diffs.last().copied().unwrap_or(f64::NAN),
+        p95_position_diff_m: p95,
+        max_heading_diff_deg,
+    }
+}
+
+/// The estimator alone, fed by `auv replay`, and the recorder: what re-runs navigation on a
+/// recording.
+pub const ESTIMATOR_REPLAY_STACK: &str = r#"
+[stack]
+stop_grace_ms = 3000
+
+[service.estimator]
+binary = "auv-estimator"
+args = ["--config", "configs/estimator.toml"]
+trigger = "sensor/imu"
+deadline_us = 20000
+ready_timeout_ms = 180000
+
+[service.recorder]
+binary = "auv-recorder"
+args = ["--output-dir", "{run_dir}/recording", "--topics", "nav/state,health"]
+period_us = 10000
+"#;
+
+/// Seconds from the start of `recording` to the IMU sample its estimator started from (the
+/// origin of its first `nav/state`), less half an IMU period: where a re-run starts so that it
+/// sees the same samples from the first.
+pub fn estimator_start_s(recording: &std::path::Path) -> f64 {
+    let messages = auv_recorder::Recording::open(recording)
+        .expect("a recording")
+        .contents()
+        .expect("readable")
+        .messages;
+    let first_nav: ipc_types::NavState = messages
+        .iter()
+        .find(|m| m.topic == "nav/state")
+        .map(|m| ipc_types::json::from_json(&m.data).expect("a nav/state"))
+        .expect("the recording has nav/state");
+    let imu = messages
+        .iter()
+        .find(|m| {
+            m.topic == "sensor/imu"
+                && ipc_types::json::from_json::<ipc_types::ImuSample>(&m.data)
+                    .is_ok_and(|s| s.header.stamp_ns == first_nav.header.origin_ns)
+        })
+        .expect("the IMU sample behind the first nav/state is recorded");
+    (imu.log_time_ns - messages[0].log_time_ns) as f64 / 1e9 - 0.005
+}
+
+/// Replays the sensor topics of `recording` at `speed` into a fresh domain where only the
+/// estimator (and a recorder) run, from the IMU sample the recorded estimator started from, and
+/// pairs the re-run `nav/state` with the recorded one.
+pub fn rerun_estimator(recording: &std::path::Path, tag: &str, speed: f64) -> NavReplayMatch {
+    let from_s = estimator_start_s(recording);
+    let domain = unique_domain(tag);
+    let run_dir = test_dir(&domain).join("run");
+    let _ = std::fs::remove_dir_all(&run_dir);
+    let config = ESTIMATOR_REPLAY_STACK.replace(
+        "configs/estimator.toml",
+        &workspace_root()
+            .join("configs/estimator.toml")
+            .display()
+            .to_string(),
+    );
+    let mut stack = Stack::up_with_run_dir(&domain, &config, &run_dir);
+    assert!(
+        wait_until(Duration::from_secs(30), || stack
+            .service("recorder")
+            .is_some_and(|r| r["state"] == "ready")
+            && stack
+                .service("estimator")
+                .is_some_and(|r| r["pid"].as_u64() > Some(0))),
+        "the replay stack did not start:\n{}",
+        stack.log()
+    );
+    // Give the estimator time to open its subscribers before the first sample.
+    std::thread::sleep(Duration::from_secs(1));
+    let output = Command::new(bin("auv"))
+        .arg("replay")
+        .arg(recording)
+        .args(["--domain", &domain, "--speed", &speed.to_string()])
+        .args(["--topics", "sensor/imu,sensor/dvl,sensor/gps,sensor/depth"])
+        .args(["--from-s", &format!("{from_s:.6}")])
+        .output()
+        .expect("auv replay runs");
+    assert!(
+        output.status.success(),
+        "auv replay failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&output.stdout).expect("replay prints its summary");
+    std::thread::sleep(Duration::from_millis(500));
+    assert_eq!(
+        stack.terminate(Duration::from_secs(20)),
+        Some(0),
+        "{}",
+        stack.log()
+    );
+    let offset_ns = summary["stamp_offset_ns"].as_i64().expect("stamp offset");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(run_dir.join("recording"))
+        .expect("the replay stack recorded")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .collect();
+    files.sort();
+    match_nav_states(recording, &files, offset_ns, 20.0)
 }

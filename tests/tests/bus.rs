@@ -118,7 +118,7 @@ fn ticks_from_a_service_process_arrive_in_order_and_wake_the_subscriber() {
 }
 
 /// The same topic name as `sensor/imu`, with the layout a later build might have.
-#[derive(Debug, Clone, Copy, Default, ZeroCopySend, serde::Serialize)]
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 #[type_name("auv::ImuSample@2")]
 #[repr(C)]
 struct ImuSampleV2 {

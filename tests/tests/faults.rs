@@ -268,7 +268,7 @@ fn inject_refuses_what_it_cannot_do_with_a_clear_error() {
 // ---------------------------------------------------------------------------------------------
 // The simulated vehicle.
 
-const SIM_SERVICES: usize = 10;
+const SIM_SERVICES: usize = 11;
 
 fn bring_up_vehicle(tag: &str) -> (Stack, StackWatch) {
     let domain = unique_domain(tag);
@@ -773,10 +773,12 @@ fn control_or_servo_lost_leaves_the_actuators_safe_by_their_own_time_outs() {
         .rev()
         .find(|m| m.header.stamp_ns < t0)
         .expect("the old servo's last state");
+    // Its first valid state: before its first reply from the motor board a servo does not know
+    // the position and says so (NaN, not VALID).
     let after = watch
         .mass_states()
-        .find(|m| m.header.stamp_ns > detected)
-        .expect("the new servo's first state");
+        .find(|m| m.header.stamp_ns > detected && m.header.has(ipc_types::status::VALID))
+        .expect("the new servo's first valid state");
     assert!(
         (after.position_m - before.position_m).abs() < 0.02,
         "the new servo starts at {} m, the mass was at {} m",

@@ -125,6 +125,8 @@ fn a_short_mission_flies_across_processes() {
         "control",
         "actuators",
         "mass-shifter",
+        "recorder",
+        "telemetry",
     ] {
         assert!(
             names.contains(&expected),
@@ -160,6 +162,87 @@ fn a_short_mission_flies_across_processes() {
             "{file} missing from the run folder"
         );
     }
+    let recording = check_recording(&summary);
+    // Re-running the estimator on the recorded sensors reproduces the recorded navigation.
+    let rerun = auv_tests::rerun_estimator(&recording, "mission-replay", 2.0);
+    eprintln!("estimator re-run on the recording: {rerun:?}");
+    assert!(
+        rerun.matched as f64 >= 0.95 * rerun.recorded as f64 && rerun.compared > 1000,
+        "{rerun:?}"
+    );
+    assert!(rerun.p95_position_diff_m < 0.1, "{rerun:?}");
+    assert!(rerun.max_position_diff_m < 1.0, "{rerun:?}");
+    assert!(rerun.max_heading_diff_deg < 1.0, "{rerun:?}");
+}
+
+/// The run folder's recording: one closed file, every flight topic in it at its rate, nothing
+/// lost by the recorder. Returns its path.
+fn check_recording(summary: &serde_json::Value) -> PathBuf {
+    let files = summary["recording"].as_array().expect("summary.recording");
+    assert_eq!(files.len(), 1, "{summary:#}");
+    let path = PathBuf::from(files[0].as_str().unwrap());
+    let recording = auv_recorder::Recording::open(&path).unwrap();
+    assert!(recording.is_complete(), "{} was not closed", path.display());
+    let contents = recording.contents().unwrap();
+    assert!(contents.truncated.is_none());
+    let span = |topic: &str| {
+        let stamps: Vec<u64> = contents
+            .messages
+            .iter()
+            .filter(|m| m.topic == topic)
+            .map(|m| m.log_time_ns)
+            .collect();
+        let seconds = (stamps.last().unwrap_or(&0) - stamps.first().unwrap_or(&0)) as f64 / 1e9;
+        (stamps.len(), seconds)
+    };
+    let duration_s = summary["duration_s"].as_f64().unwrap();
+    // Rates from configs/simulator.toml and the services' loops.
+    for (topic, rate_hz) in [
+        ("sensor/imu", 100.0),
+        ("sensor/dvl", 5.0),
+        ("sensor/gps", 5.0),
+        ("sensor/depth", 20.0),
+        ("nav/state", 100.0),
+        ("sim/truth", 100.0),
+    ] {
+        let (count, seconds) = span(topic);
+        assert!(
+            seconds > duration_s,
+            "{topic}: recorded over {seconds:.1} s of a {duration_s} s mission"
+        );
+        let measured = (count.saturating_sub(1)) as f64 / seconds;
+        assert!(
+            (measured - rate_hz).abs() <= 0.05 * rate_hz,
+            "{topic}: {count} messages over {seconds:.1} s is {measured:.2} Hz, not {rate_hz} Hz"
+        );
+    }
+    for topic in [
+        "control/setpoint",
+        "actuator/state",
+        "actuator/mass",
+        "health",
+        "mission/plan",
+        "launcher/status",
+    ] {
+        assert!(span(topic).0 > 0, "nothing on {topic} in the recording");
+    }
+    // The recorder's own count of samples it missed (sequence gaps), in its last heartbeat.
+    let last_health = contents
+        .messages
+        .iter()
+        .rev()
+        .filter(|m| m.topic == "health")
+        .filter_map(|m| ipc_types::json::from_json::<ipc_types::Health>(&m.data).ok())
+        .find(|h| h.service.as_str() == "recorder")
+        .expect("the recorder's heartbeat is recorded");
+    let recorded = last_health.counter("recorded").unwrap();
+    let gaps = last_health.counter("gaps").unwrap();
+    assert!(recorded > 10_000, "{last_health:?}");
+    assert!(
+        gaps * 1000 <= recorded,
+        "{gaps} samples missed of {recorded}"
+    );
+    path
 }
 
 #[test]
@@ -180,7 +263,7 @@ fn the_estimator_killed_in_flight_is_restarted_and_the_run_reports_it() {
     };
     assert!(
         wait_until(Duration::from_secs(120), || status().is_some_and(
-            |rows| rows.len() == 10
+            |rows| rows.len() == 12
                 && rows
                     .iter()
                     .all(|r| r["state"] == "ready" || r["state"] == "degraded")

@@ -68,7 +68,7 @@ impl Bus {
         self.node
             .service_builder(&Self::service_name(topic)?)
             .publish_subscribe::<T>()
-            .subscriber_max_buffer_size(qos.subscriber_buffer)
+            .subscriber_max_buffer_size(qos.max_buffer())
             .history_size(qos.history)
             .max_publishers(qos.max_publishers)
             .max_subscribers(qos.max_subscribers)
@@ -134,6 +134,25 @@ impl Bus {
 
     /// A subscriber on `topic`, with the topic's buffer size.
     pub fn subscriber<T: Message>(&self, topic: Topic<T>) -> Result<Subscriber<T>, BusError> {
+        self.subscriber_with(topic, topic.qos.subscriber_buffer, true)
+    }
+
+    /// A subscriber for the flight recorder: the recorder's buffer (`Qos::record_buffer`) and
+    /// no listener. It polls, so publishers are not asked to wake it: a listener would cost every
+    /// publish of the topic one more notification that nobody reads.
+    pub fn recording_subscriber<T: Message>(
+        &self,
+        topic: Topic<T>,
+    ) -> Result<Subscriber<T>, BusError> {
+        self.subscriber_with(topic, topic.qos.record_buffer, false)
+    }
+
+    fn subscriber_with<T: Message>(
+        &self,
+        topic: Topic<T>,
+        buffer: usize,
+        with_listener: bool,
+    ) -> Result<Subscriber<T>, BusError> {
         let open_error = |what, e: String| BusError::Open {
             topic: topic.name,
             what,
@@ -142,14 +161,19 @@ impl Bus {
         let subscriber = self
             .pubsub(&topic)?
             .subscriber_builder()
-            .buffer_size(topic.qos.subscriber_buffer)
+            .buffer_size(buffer)
             .create()
             .map_err(|e| open_error("subscriber", format!("{e:?}")))?;
-        let listener = self
-            .event(&topic)?
-            .listener_builder()
-            .create()
-            .map_err(|e| open_error("listener", format!("{e:?}")))?;
+        let listener = if with_listener {
+            Some(
+                self.event(&topic)?
+                    .listener_builder()
+                    .create()
+                    .map_err(|e| open_error("listener", format!("{e:?}")))?,
+            )
+        } else {
+            None
+        };
         Ok(Subscriber {
             topic,
             subscriber,
@@ -240,7 +264,8 @@ impl<T: Message> Publisher<T> {
 pub struct Subscriber<T: Message> {
     topic: Topic<T>,
     subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
-    listener: Listener<ipc::Service>,
+    /// None for a polling subscriber (the recorder's).
+    listener: Option<Listener<ipc::Service>>,
 }
 
 /// A received sample, read in place in shared memory; dereferences to the message. The slot is
@@ -288,13 +313,18 @@ impl<T: Message> Subscriber<T> {
 
     /// The listener's file descriptor: readable when a publisher has notified.
     pub fn wake_fd(&self) -> i32 {
-        // SAFETY: only read to put into poll(); the listener owns and closes it.
-        unsafe { self.listener.file_descriptor().native_handle() }
+        // SAFETY: only read to put into poll(); the listener owns and closes it. Without a
+        // listener, -1: poll() skips negative descriptors.
+        self.listener
+            .as_ref()
+            .map_or(-1, |l| unsafe { l.file_descriptor().native_handle() })
     }
 
     /// Consumes pending wake-ups (the samples stay in the queue).
     pub fn clear_wakeups(&self) {
-        let _ = self.listener.try_wait(|_| {});
+        if let Some(listener) = &self.listener {
+            let _ = listener.try_wait(|_| {});
+        }
     }
 
     /// True when `message` is older than the topic's max age at `now_ns`.

@@ -1,0 +1,279 @@
+//! `auv-telemetry`: the vehicle's MAVLink 2 ground link over UDP. See `auv_telemetry` and
+//! docs/telemetry.md.
+
+use anyhow::Context;
+use auv_runtime::{CommonArgs, Service, monotonic_ns};
+use auv_telemetry::config::TelemetryConfig;
+use auv_telemetry::inbound::{Action, GroundLink, message_name};
+use auv_telemetry::link::UdpLink;
+use auv_telemetry::outbound::{self, VehicleView};
+use clap::Parser;
+use ipc_types::geo::Origin;
+use ipc_types::topics::{
+    ABORT, ACTUATORS, COMMAND, FAULT_INJECTED, MASS_SHIFTER, MISSION_PLAN, NAV_STATE, SETPOINT,
+    STACK_STATUS,
+};
+use mavlink::dialects::common::{MavMessage, MavSeverity};
+use mavlink::{MavHeader, MavlinkReader};
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use tracing::{info, warn};
+
+#[derive(Debug, Parser)]
+#[command(version, about = "MAVLink 2 ground link of the AUV")]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+    #[arg(long, default_value = "configs/telemetry.toml")]
+    config: PathBuf,
+    /// Overrides `udp.bind`.
+    #[arg(long)]
+    udp_bind: Option<SocketAddr>,
+    /// Overrides `udp.remote`.
+    #[arg(long)]
+    udp_remote: Option<SocketAddr>,
+}
+
+/// When each stream is next due.
+struct Schedule {
+    period_ns: u64,
+    next_ns: u64,
+}
+
+impl Schedule {
+    fn new(rate_hz: f64, now_ns: u64) -> Self {
+        let period_ns = if rate_hz > 0.0 {
+            (1e9 / rate_hz) as u64
+        } else {
+            u64::MAX
+        };
+        Self {
+            period_ns,
+            next_ns: now_ns,
+        }
+    }
+
+    fn due(&mut self, now_ns: u64) -> bool {
+        if self.period_ns == u64::MAX || now_ns < self.next_ns {
+            return false;
+        }
+        self.next_ns = (self.next_ns + self.period_ns).max(now_ns);
+        true
+    }
+}
+
+struct Sender {
+    link: UdpLink,
+    header: MavHeader,
+    buffer: Vec<u8>,
+}
+
+impl Sender {
+    fn send(&mut self, message: &MavMessage, now_ns: u64) {
+        self.buffer.clear();
+        if mavlink::write_v2_msg(&mut self.buffer, self.header, message).is_ok() {
+            self.link.send(&self.buffer, now_ns);
+        }
+        self.header.sequence = self.header.sequence.wrapping_add(1);
+    }
+}
+
+fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    let config = TelemetryConfig::load(&args.config)?;
+    let mut service = Service::start("auv-telemetry", &args.common)?;
+    let bind = args.udp_bind.unwrap_or(config.udp.bind);
+    let remote = args.udp_remote.unwrap_or(config.udp.remote);
+    let link = UdpLink::open(bind, remote)
+        .with_context(|| format!("cannot open the UDP link on {bind}"))?;
+    info!(bind = %link.local_addr()?, %remote, system_id = config.system_id, "ground link up");
+    let origin = Origin {
+        latitude_deg: config.origin.latitude_deg,
+        longitude_deg: config.origin.longitude_deg,
+        altitude_m: config.origin.altitude_m,
+    };
+    let mut ground = GroundLink::new(
+        config.system_id,
+        config.component_id,
+        config.gcs_system_id,
+        origin,
+        config.mission,
+    );
+    let mut sender = Sender {
+        link,
+        header: MavHeader {
+            system_id: u32::from(config.system_id),
+            component_id: config.component_id,
+            sequence: 0,
+        },
+        buffer: Vec::with_capacity(300),
+    };
+
+    let bus = service.bus();
+    let navs = bus.subscriber(NAV_STATE)?;
+    let setpoints = bus.subscriber(SETPOINT)?;
+    let actuators = bus.subscriber(ACTUATORS)?;
+    let masses = bus.subscriber(MASS_SHIFTER)?;
+    let statuses = bus.subscriber(STACK_STATUS)?;
+    let aborts = bus.subscriber(ABORT)?;
+    let plans = bus.subscriber(MISSION_PLAN)?;
+    let faults = bus.subscriber(FAULT_INJECTED)?;
+    let mut commands_out = bus.publisher(COMMAND)?;
+    let mut aborts_out = bus.publisher(ABORT)?;
+    let mut plans_out = bus.publisher(MISSION_PLAN)?;
+
+    let received = service.counter("rx_frames");
+    let refused = service.counter("refused");
+    let commands = service.counter("commands");
+    let missions = service.counter("missions");
+    let sent = service.counter("tx_datagrams");
+    let send_errors = service.counter("tx_err");
+    let rates = config.rates_hz.clone();
+    let now = monotonic_ns();
+    let mut heartbeat = Schedule::new(rates.heartbeat, now);
+    let mut sys_status = Schedule::new(rates.sys_status, now);
+    let mut attitude = Schedule::new(rates.attitude, now);
+    let mut position = Schedule::new(rates.position, now);
+    let mut vfr_hud = Schedule::new(rates.vfr_hud, now);
+    let mut named_values = Schedule::new(rates.named_values, now);
+    let mut mission_current = Schedule::new(rates.mission_current, now);
+    let mut view = VehicleView::default();
+    let mut datagram = vec![0u8; 2048];
+    let mut last_reached = 0u32;
+    let max_thrust_n = config.max_thrust_n;
+    let period_ns = service.period_ns(20_000_000);
+    let deadline_ns = service.deadline_ns(100_000_000);
+
+    service.run_periodic(period_ns, deadline_ns, |cycle| {
+        let now = cycle.now_ns;
+        // 1. The bus.
+        if let Ok(Some(nav)) = navs.latest() {
+            view.nav = Some(nav);
+        }
+        if let Ok(Some(setpoint)) = setpoints.latest() {
+            if setpoint.waypoints_reached > last_reached && setpoint.waypoints_total > 0 {
+                for seq in last_reached..setpoint.waypoints_reached {
+                    sender.send(
+                        &MavMessage::MISSION_ITEM_REACHED(
+                            mavlink::dialects::common::MISSION_ITEM_REACHED_DATA { seq: seq as u16 },
+                        ),
+                        now,
+                    );
+                }
+            }
+            last_reached = setpoint.waypoints_reached;
+            view.setpoint = Some(setpoint);
+        }
+        if let Ok(Some(state)) = actuators.latest() {
+            view.actuators = Some(state);
+        }
+        if let Ok(Some(state)) = masses.latest() {
+            view.mass = Some(state);
+        }
+        if let Ok(Some(status)) = statuses.latest() {
+            if let Some(before) = &view.status {
+                for text in outbound::stack_events(before, &status) {
+                    sender.send(&text, now);
+                }
+            }
+            view.status = Some(status);
+        }
+        while let Ok(Some(abort)) = aborts.receive() {
+            if abort.active && !view.abort_latched {
+                let text = format!("ABORT: {}", abort.reason.as_str());
+                sender.send(&outbound::status_text(MavSeverity::MAV_SEVERITY_EMERGENCY, &text), now);
+            }
+            view.abort_latched = abort.active;
+        }
+        while let Ok(Some(plan)) = plans.receive() {
+            ground.plan_seen(&plan);
+        }
+        while let Ok(Some(fault)) = faults.receive() {
+            let text = format!("fault injected: {} {}", fault.kind.name(), fault.target.as_str());
+            sender.send(&outbound::status_text(MavSeverity::MAV_SEVERITY_WARNING, &text), now);
+        }
+
+        // 2. The ground station.
+        let mut actions = Vec::new();
+        while let Some(n) = sender.link.receive(&mut datagram, now) {
+            let mut reader = MavlinkReader::new(&datagram[..n]);
+            while let Ok((header, message)) = reader.read_any_message::<MavMessage>() {
+                cycle.status.count(received);
+                actions.extend(ground.handle(&header, &message, now).into_iter().map(|a| (message_name(&message), a)));
+            }
+        }
+        actions.extend(ground.tick(now).into_iter().map(|a| ("tick", a)));
+        for (from, action) in actions {
+            match action {
+                Action::Reply(reply) => sender.send(&reply, now),
+                Action::Command(command) => {
+                    cycle.status.count(commands);
+                    info!(message = from, kind = ?command.kind, mode = ?command.mode, "command from the ground station");
+                    if let Err(error) = commands_out.publish(&command) {
+                        warn!(%error, "cannot publish the command");
+                    }
+                }
+                Action::Abort(abort) => {
+                    cycle.status.count(commands);
+                    warn!("abort from the ground station");
+                    if let Err(error) = aborts_out.publish(&abort) {
+                        warn!(%error, "cannot publish the abort");
+                    }
+                }
+                Action::Plan(plan) => {
+                    cycle.status.count(missions);
+                    info!(items = plan.count, mission_id = plan.mission_id, "mission from the ground station");
+                    if let Err(error) = plans_out.publish(&plan) {
+                        warn!(%error, "cannot publish the mission");
+                    }
+                }
+                Action::Refused(why) => {
+                    cycle.status.count(refused);
+                    warn!(message = from, %why, "refused");
+                    sender.send(&outbound::status_text(MavSeverity::MAV_SEVERITY_WARNING, &format!("refused: {why}")), now);
+                }
+            }
+        }
+
+        // 3. Telemetry.
+        if heartbeat.due(now) {
+            sender.send(&view.heartbeat(), now);
+        }
+        if sys_status.due(now) {
+            let status = view.status;
+            let message = view.sys_status(|name| status.as_ref().and_then(|s| outbound::service_state(s, name)));
+            sender.send(&message, now);
+        }
+        if attitude.due(now)
+            && let Some(message) = view.attitude()
+        {
+            sender.send(&message, now);
+        }
+        if position.due(now) {
+            if let Some(message) = view.local_position() {
+                sender.send(&message, now);
+            }
+            if let Some(message) = view.global_position(&origin) {
+                sender.send(&message, now);
+            }
+        }
+        if vfr_hud.due(now)
+            && let Some(message) = view.vfr_hud(max_thrust_n)
+        {
+            sender.send(&message, now);
+        }
+        if named_values.due(now) {
+            for message in view.named_values() {
+                sender.send(&message, now);
+            }
+        }
+        if mission_current.due(now)
+            && let Some(message) = view.mission_current()
+        {
+            sender.send(&message, now);
+        }
+        cycle.status.set(sent, sender.link.sent);
+        cycle.status.set(send_errors, sender.link.send_errors);
+    })?;
+    Ok(())
+}

@@ -1,0 +1,820 @@
+//! MAVLink from the ground station → bus commands, missions and replies: COMMAND_LONG (arm,
+//! disarm, mode changes, mission start, abort) answered with COMMAND_ACK, SET_MODE, and the
+//! mission protocol (upload, download, clear) for waypoints with depth.
+//!
+//! Pure logic: [`GroundLink::handle`] takes a message and returns what to do; the process shell
+//! sends the replies and publishes the bus messages.
+
+// SET_MODE, MISSION_REQUEST and MISSION_ITEM are deprecated in the dialect, but ground stations
+// in the field still send them.
+#![allow(deprecated)]
+
+use crate::config::MissionDefaults;
+use crate::outbound::control_mode;
+use ipc_types::geo::Origin;
+use ipc_types::{
+    Abort, Command, CommandKind, ControlMode, Header, MissionItem, MissionItemKind, MissionPlan,
+    Name32, Text96, source,
+};
+use mavlink::MavHeader;
+use mavlink::dialects::common::*;
+
+/// What a received message asks of the shell.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    /// Send this to the ground station.
+    Reply(MavMessage),
+    Command(Command),
+    Abort(Abort),
+    /// A whole uploaded mission (or an empty one: cleared).
+    Plan(Box<MissionPlan>),
+    /// Not obeyed: not from the ground station, or not for this vehicle; counted and logged.
+    Refused(String),
+}
+
+/// A mission upload in progress.
+#[derive(Debug, Clone)]
+struct Upload {
+    count: u16,
+    items: Vec<MISSION_ITEM_INT_DATA>,
+    requested_ns: u64,
+    retries: u32,
+}
+
+/// Re-request a missing item after this long, this many times.
+const UPLOAD_RETRY_NS: u64 = 1_500_000_000;
+const UPLOAD_RETRIES: u32 = 5;
+
+pub struct GroundLink {
+    pub system_id: u8,
+    pub component_id: u8,
+    pub gcs_system_id: u8,
+    pub origin: Origin,
+    pub defaults: MissionDefaults,
+    upload: Option<Upload>,
+    /// The plan the vehicle holds (for downloads), and the next mission id.
+    plan: MissionPlan,
+    next_mission_id: u32,
+}
+
+impl GroundLink {
+    pub fn new(
+        system_id: u8,
+        component_id: u8,
+        gcs_system_id: u8,
+        origin: Origin,
+        defaults: MissionDefaults,
+    ) -> Self {
+        Self {
+            system_id,
+            component_id,
+            gcs_system_id,
+            origin,
+            defaults,
+            upload: None,
+            plan: MissionPlan::default(),
+            next_mission_id: 0x4d00_0001,
+        }
+    }
+
+    /// The plan on the bus changed (from `auv run` or a tool): downloads return it.
+    pub fn plan_seen(&mut self, plan: &MissionPlan) {
+        self.plan = *plan;
+    }
+
+    fn for_us(&self, target_system: u8) -> bool {
+        target_system == 0 || target_system == self.system_id
+    }
+
+    /// Handles one message from `header.system_id` at `now_ns`.
+    pub fn handle(&mut self, header: &MavHeader, message: &MavMessage, now_ns: u64) -> Vec<Action> {
+        // Heartbeats and telemetry from anyone are fine; what changes the vehicle is not.
+        let commanding = matches!(
+            message,
+            MavMessage::COMMAND_LONG(_)
+                | MavMessage::COMMAND_INT(_)
+                | MavMessage::SET_MODE(_)
+                | MavMessage::MISSION_COUNT(_)
+                | MavMessage::MISSION_ITEM_INT(_)
+                | MavMessage::MISSION_ITEM(_)
+                | MavMessage::MISSION_CLEAR_ALL(_)
+                | MavMessage::MISSION_SET_CURRENT(_)
+                | MavMessage::MANUAL_CONTROL(_)
+                | MavMessage::PARAM_SET(_)
+        );
+        if commanding && header.system_id != u32::from(self.gcs_system_id) {
+            return vec![Action::Refused(format!(
+                "{} from system {} (only {} may command this vehicle)",
+                message_name(message),
+                header.system_id,
+                self.gcs_system_id
+            ))];
+        }
+        match message {
+            MavMessage::COMMAND_LONG(command) => {
+                if !self.for_us(command.target_system) {
+                    return Vec::new();
+                }
+                self.command_long(command, now_ns)
+            }
+            MavMessage::SET_MODE(set) => {
+                if !self.for_us(set.target_system) {
+                    return Vec::new();
+                }
+                match control_mode(set.custom_mode) {
+                    Some(mode) => vec![Action::Command(self.set_mode(
+                        mode,
+                        f64::NAN,
+                        f64::NAN,
+                        f64::NAN,
+                        now_ns,
+                    ))],
+                    None => vec![Action::Refused(format!(
+                        "SET_MODE to unknown custom mode {}",
+                        set.custom_mode
+                    ))],
+                }
+            }
+            MavMessage::MISSION_COUNT(count) if self.for_us(count.target_system) => {
+                self.mission_count(count.count, now_ns)
+            }
+            MavMessage::MISSION_ITEM_INT(item) if self.for_us(item.target_system) => {
+                self.mission_item(item, now_ns)
+            }
+            MavMessage::MISSION_CLEAR_ALL(clear) if self.for_us(clear.target_system) => {
+                self.upload = None;
+                let plan = self.make_plan(&[], now_ns);
+                vec![
+                    Action::Plan(Box::new(plan)),
+                    self.mission_ack(MavMissionResult::MAV_MISSION_ACCEPTED),
+                ]
+            }
+            MavMessage::MISSION_REQUEST_LIST(list) if self.for_us(list.target_system) => {
+                vec![self.reply(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                    count: self.plan.items().len() as u16,
+                    target_system: header.system_id as u8,
+                    target_component: header.component_id,
+                }))]
+            }
+            MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+                seq,
+                target_system,
+                ..
+            })
+            | MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
+                seq, target_system, ..
+            }) if self.for_us(*target_system) => match self.plan.items().get(*seq as usize) {
+                Some(item) => vec![self.reply(self.item_to_mavlink(*seq, item, header))],
+                None => vec![self.mission_ack(MavMissionResult::MAV_MISSION_INVALID_SEQUENCE)],
+            },
+            _ => Vec::new(),
+        }
+    }
+
+    /// Re-requests a missing upload item, or gives the upload up.
+    pub fn tick(&mut self, now_ns: u64) -> Vec<Action> {
+        let Some(upload) = &mut self.upload else {
+            return Vec::new();
+        };
+        if now_ns.saturating_sub(upload.requested_ns) < UPLOAD_RETRY_NS {
+            return Vec::new();
+        }
+        if upload.retries >= UPLOAD_RETRIES {
+            self.upload = None;
+            return vec![
+                self.mission_ack(MavMissionResult::MAV_MISSION_OPERATION_CANCELLED),
+                Action::Refused(
+                    "mission upload timed out: the ground station stopped sending items".into(),
+                ),
+            ];
+        }
+        upload.retries += 1;
+        upload.requested_ns = now_ns;
+        let next = upload.items.len() as u16;
+        vec![self.request_item(next)]
+    }
+
+    fn reply(&self, message: MavMessage) -> Action {
+        Action::Reply(message)
+    }
+
+    fn mission_ack(&self, result: MavMissionResult) -> Action {
+        Action::Reply(MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+            target_system: self.gcs_system_id,
+            target_component: 0,
+            mavtype: result,
+        }))
+    }
+
+    fn request_item(&self, seq: u16) -> Action {
+        Action::Reply(MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+            seq,
+            target_system: self.gcs_system_id,
+            target_component: 0,
+        }))
+    }
+
+    fn command_ack(&self, command: MavCmd, result: MavResult) -> Action {
+        Action::Reply(MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+            command,
+            result,
+        }))
+    }
+
+    fn set_mode(
+        &self,
+        mode: ControlMode,
+        heading_deg: f64,
+        depth_m: f64,
+        speed_mps: f64,
+        now_ns: u64,
+    ) -> Command {
+        Command {
+            header: Header::stamped(now_ns, source::TOOL),
+            kind: CommandKind::SetMode,
+            mode,
+            heading_rad: heading_deg.to_radians(),
+            depth_m,
+            speed_mps,
+            issuer: Name32::new("auv-telemetry"),
+            ..Command::default()
+        }
+    }
+
+    fn plain(&self, kind: CommandKind, now_ns: u64) -> Command {
+        Command {
+            header: Header::stamped(now_ns, source::TOOL),
+            kind,
+            heading_rad: f64::NAN,
+            depth_m: f64::NAN,
+            speed_mps: f64::NAN,
+            issuer: Name32::new("auv-telemetry"),
+            ..Command::default()
+        }
+    }
+
+    fn command_long(&mut self, command: &COMMAND_LONG_DATA, now_ns: u64) -> Vec<Action> {
+        let nan_if_zero = |v: f32| {
+            if v.is_finite() && v != 0.0 {
+                f64::from(v)
+            } else {
+                f64::NAN
+            }
+        };
+        let accepted = |s: &Self, action: Action| {
+            vec![
+                action,
+                s.command_ack(command.command, MavResult::MAV_RESULT_ACCEPTED),
+            ]
+        };
+        match command.command {
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
+                if command.param1 >= 0.5 {
+                    accepted(self, Action::Command(self.plain(CommandKind::Arm, now_ns)))
+                } else {
+                    // Disarmed is idle: no thrust, rudder centred, mass aft.
+                    accepted(
+                        self,
+                        Action::Command(self.set_mode(
+                            ControlMode::Idle,
+                            f64::NAN,
+                            f64::NAN,
+                            f64::NAN,
+                            now_ns,
+                        )),
+                    )
+                }
+            }
+            MavCmd::MAV_CMD_DO_SET_MODE => {
+                let custom = command.param2 as u32;
+                let custom_flag = (command.param1 as u32)
+                    & u32::from(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits())
+                    != 0;
+                match control_mode(custom).filter(|_| custom_flag) {
+                    // param3: heading to hold (deg), param4: depth (m), param5: speed (m/s);
+                    // 0 or NaN: keep the current one.
+                    Some(mode) => accepted(
+                        self,
+                        Action::Command(self.set_mode(
+                            mode,
+                            nan_if_zero(command.param3),
+                            nan_if_zero(command.param4),
+                            nan_if_zero(command.param5),
+                            now_ns,
+                        )),
+                    ),
+                    None => vec![self.command_ack(command.command, MavResult::MAV_RESULT_DENIED)],
+                }
+            }
+            MavCmd::MAV_CMD_MISSION_START => {
+                if self.plan.items().is_empty() {
+                    vec![self.command_ack(command.command, MavResult::MAV_RESULT_DENIED)]
+                } else {
+                    accepted(
+                        self,
+                        Action::Command(self.set_mode(
+                            ControlMode::Mission,
+                            f64::NAN,
+                            f64::NAN,
+                            f64::NAN,
+                            now_ns,
+                        )),
+                    )
+                }
+            }
+            MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH | MavCmd::MAV_CMD_NAV_LAND => accepted(
+                self,
+                Action::Command(self.set_mode(
+                    ControlMode::Surface,
+                    f64::NAN,
+                    f64::NAN,
+                    f64::NAN,
+                    now_ns,
+                )),
+            ),
+            MavCmd::MAV_CMD_DO_FLIGHTTERMINATION if command.param1 >= 0.5 => accepted(
+                self,
+                Action::Abort(Abort {
+                    header: Header::stamped(now_ns, source::TOOL),
+                    active: true,
+                    issuer: Name32::new("auv-telemetry"),
+                    reason: Text96::new(
+                        "abort from the ground station (MAV_CMD_DO_FLIGHTTERMINATION)",
+                    ),
+                    ..Abort::default()
+                }),
+            ),
+            _ => vec![self.command_ack(command.command, MavResult::MAV_RESULT_UNSUPPORTED)],
+        }
+    }
+
+    fn mission_count(&mut self, count: u16, now_ns: u64) -> Vec<Action> {
+        if count == 0 {
+            self.upload = None;
+            let plan = self.make_plan(&[], now_ns);
+            return vec![
+                Action::Plan(Box::new(plan)),
+                self.mission_ack(MavMissionResult::MAV_MISSION_ACCEPTED),
+            ];
+        }
+        if count as usize > MissionPlan::CAPACITY * 2 {
+            return vec![self.mission_ack(MavMissionResult::MAV_MISSION_NO_SPACE)];
+        }
+        self.upload = Some(Upload {
+            count,
+            items: Vec::with_capacity(count as usize),
+            requested_ns: now_ns,
+            retries: 0,
+        });
+        vec![self.request_item(0)]
+    }
+
+    fn mission_item(&mut self, item: &MISSION_ITEM_INT_DATA, now_ns: u64) -> Vec<Action> {
+        let Some(upload) = &mut self.upload else {
+            return vec![self.mission_ack(MavMissionResult::MAV_MISSION_DENIED)];
+        };
+        let next = upload.items.len() as u16;
+        if item.seq != next {
+            // A duplicate or one ahead: ask again for the one we need.
+            upload.requested_ns = now_ns;
+            return vec![self.request_item(next)];
+        }
+        upload.items.push(item.clone());
+        upload.requested_ns = now_ns;
+        upload.retries = 0;
+        if upload.items.len() < upload.count as usize {
+            return vec![self.request_item(next + 1)];
+        }
+        let items = std::mem::take(&mut upload.items);
+        self.upload = None;
+        match self.convert(&items) {
+            Ok(converted) => {
+                let plan = self.make_plan(&converted, now_ns);
+                vec![
+                    Action::Plan(Box::new(plan)),
+                    self.mission_ack(MavMissionResult::MAV_MISSION_ACCEPTED),
+                ]
+            }
+            Err((result, why)) => vec![self.mission_ack(result), Action::Refused(why)],
+        }
+    }
+
+    fn make_plan(&mut self, items: &[MissionItem], now_ns: u64) -> MissionPlan {
+        let mut plan = MissionPlan {
+            header: Header::stamped(now_ns, source::TOOL),
+            mission_id: self.next_mission_id,
+            ..MissionPlan::default()
+        };
+        self.next_mission_id = self.next_mission_id.wrapping_add(1);
+        for (slot, item) in plan.items.iter_mut().zip(items) {
+            *slot = *item;
+        }
+        plan.count = items.len().min(MissionPlan::CAPACITY) as u32;
+        self.plan = plan;
+        plan
+    }
+
+    /// MISSION_ITEM_INTs → mission items: NAV_WAYPOINT in a global frame (altitude below the
+    /// surface is depth) or LOCAL_NED (z is depth), DO_CHANGE_SPEED for the legs after it,
+    /// NAV_LAND or NAV_RETURN_TO_LAUNCH as a surface item.
+    fn convert(
+        &self,
+        items: &[MISSION_ITEM_INT_DATA],
+    ) -> Result<Vec<MissionItem>, (MavMissionResult, String)> {
+        let mut speed = self.defaults.speed_mps;
+        let mut out = Vec::with_capacity(items.len());
+        for item in items {
+            match item.command {
+                MavCmd::MAV_CMD_NAV_WAYPOINT => {
+                    let (north_m, east_m, depth_m) = match item.frame {
+                        MavFrame::MAV_FRAME_GLOBAL
+                        | MavFrame::MAV_FRAME_GLOBAL_INT
+                        | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
+                        | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT => {
+                            let ned = self.origin.to_ned(
+                                f64::from(item.x) / 1e7,
+                                f64::from(item.y) / 1e7,
+                                self.origin.altitude_m,
+                            );
+                            (ned[0], ned[1], -f64::from(item.z))
+                        }
+                        MavFrame::MAV_FRAME_LOCAL_NED => (
+                            f64::from(item.x) / 1e4,
+                            f64::from(item.y) / 1e4,
+                            f64::from(item.z),
+                        ),
+                        other => {
+                            return Err((
+                                MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME,
+                                format!("item {}: frame {other:?} is not supported", item.seq),
+                            ));
+                        }
+                    };
+                    if !(depth_m.is_finite() && depth_m >= 0.0) {
+                        return Err((
+                            MavMissionResult::MAV_MISSION_INVALID_PARAM7,
+                            format!(
+                                "item {}: {depth_m} m is not a depth (altitude must be ≤ 0)",
+                                item.seq
+                            ),
+                        ));
+                    }
+                    let acceptance = if item.param2 > 0.0 {
+                        f64::from(item.param2)
+                    } else {
+                        self.defaults.acceptance_radius_m
+                    };
+                    out.push(MissionItem {
+                        kind: MissionItemKind::Waypoint,
+                        north_m,
+                        east_m,
+                        depth_m,
+                        altitude_m: f64::NAN,
+                        speed_mps: speed,
+                        segment_time_s: 0.0,
+                        acceptance_radius_m: acceptance,
+                        ..MissionItem::default()
+                    });
+                }
+                MavCmd::MAV_CMD_DO_CHANGE_SPEED => {
+                    if item.param2 > 0.0 {
+                        speed = f64::from(item.param2);
+                    }
+                }
+                MavCmd::MAV_CMD_NAV_LAND | MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => {
+                    out.push(MissionItem {
+                        kind: MissionItemKind::Surface,
+                        depth_m: 0.0,
+                        altitude_m: f64::NAN,
+                        speed_mps: speed,
+                        acceptance_radius_m: self.defaults.acceptance_radius_m,
+                        ..MissionItem::default()
+                    });
+                }
+                other => {
+                    return Err((
+                        MavMissionResult::MAV_MISSION_UNSUPPORTED,
+                        format!("item {}: {other:?} is not supported", item.seq),
+                    ));
+                }
+            }
+        }
+        if out.len() > MissionPlan::CAPACITY {
+            return Err((
+                MavMissionResult::MAV_MISSION_NO_SPACE,
+                format!(
+                    "{} items; the vehicle holds {}",
+                    out.len(),
+                    MissionPlan::CAPACITY
+                ),
+            ));
+        }
+        Ok(out)
+    }
+
+    /// A held item as the ground station reads it back: global frame, altitude = -depth.
+    fn item_to_mavlink(&self, seq: u16, item: &MissionItem, to: &MavHeader) -> MavMessage {
+        let (command, x, y, z) = match item.kind {
+            MissionItemKind::Waypoint => {
+                let (lat, lon) = self.origin.to_geodetic(item.north_m, item.east_m);
+                let depth = if item.depth_m.is_finite() {
+                    item.depth_m
+                } else {
+                    0.0
+                };
+                (
+                    MavCmd::MAV_CMD_NAV_WAYPOINT,
+                    (lat * 1e7).round() as i32,
+                    (lon * 1e7).round() as i32,
+                    -depth as f32,
+                )
+            }
+            MissionItemKind::Surface => (MavCmd::MAV_CMD_NAV_LAND, 0, 0, 0.0),
+        };
+        MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+            param1: 0.0,
+            param2: item.acceptance_radius_m as f32,
+            param3: 0.0,
+            param4: f32::NAN,
+            x,
+            y,
+            z,
+            seq,
+            command,
+            target_system: to.system_id as u8,
+            target_component: to.component_id,
+            frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            current: u8::from(seq == 0),
+            autocontinue: 1,
+        })
+    }
+}
+
+/// The message's MAVLink name, for logs.
+pub fn message_name(message: &MavMessage) -> &'static str {
+    use mavlink::Message;
+    message.message_name()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn link() -> GroundLink {
+        GroundLink::new(
+            1,
+            1,
+            255,
+            Origin {
+                latitude_deg: 35.1,
+                longitude_deg: 129.1,
+                altitude_m: 0.0,
+            },
+            MissionDefaults::default(),
+        )
+    }
+
+    fn from(system_id: u32) -> MavHeader {
+        MavHeader {
+            system_id,
+            component_id: 190,
+            sequence: 0,
+        }
+    }
+
+    fn item(seq: u16, command: MavCmd, frame: MavFrame, x: i32, y: i32, z: f32) -> MavMessage {
+        MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+            param1: 0.0,
+            param2: 0.0,
+            param3: 0.0,
+            param4: 0.0,
+            x,
+            y,
+            z,
+            seq,
+            command,
+            target_system: 1,
+            target_component: 1,
+            frame,
+            current: 0,
+            autocontinue: 1,
+        })
+    }
+
+    fn count(n: u16) -> MavMessage {
+        MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: n,
+            target_system: 1,
+            target_component: 1,
+        })
+    }
+
+    fn requested(actions: &[Action]) -> Option<u16> {
+        actions.iter().find_map(|a| match a {
+            Action::Reply(MavMessage::MISSION_REQUEST_INT(r)) => Some(r.seq),
+            _ => None,
+        })
+    }
+
+    fn acked(actions: &[Action]) -> Option<MavMissionResult> {
+        actions.iter().find_map(|a| match a {
+            Action::Reply(MavMessage::MISSION_ACK(a)) => Some(a.mavtype),
+            _ => None,
+        })
+    }
+
+    #[test]
+    fn an_upload_in_local_and_global_frames_becomes_a_plan_with_depths_and_speeds() {
+        let mut link = link();
+        let gcs = from(255);
+        assert_eq!(requested(&link.handle(&gcs, &count(4), 0)), Some(0));
+        let actions = link.handle(
+            &gcs,
+            &item(
+                0,
+                MavCmd::MAV_CMD_NAV_WAYPOINT,
+                MavFrame::MAV_FRAME_LOCAL_NED,
+                250_000,
+                -100_000,
+                2.0,
+            ),
+            1,
+        );
+        assert_eq!(requested(&actions), Some(1));
+        // DO_CHANGE_SPEED: 0.8 m/s for the legs after it.
+        let mut speed = item(
+            1,
+            MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+            MavFrame::MAV_FRAME_MISSION,
+            0,
+            0,
+            0.0,
+        );
+        if let MavMessage::MISSION_ITEM_INT(i) = &mut speed {
+            i.param2 = 0.8;
+        }
+        assert_eq!(requested(&link.handle(&gcs, &speed, 2)), Some(2));
+        let (lat, lon) = link.origin.to_geodetic(30.0, 40.0);
+        let global = item(
+            2,
+            MavCmd::MAV_CMD_NAV_WAYPOINT,
+            MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            (lat * 1e7).round() as i32,
+            (lon * 1e7).round() as i32,
+            -3.5,
+        );
+        assert_eq!(requested(&link.handle(&gcs, &global, 3)), Some(3));
+        let actions = link.handle(
+            &gcs,
+            &item(
+                3,
+                MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
+                MavFrame::MAV_FRAME_MISSION,
+                0,
+                0,
+                0.0,
+            ),
+            4,
+        );
+        assert_eq!(
+            acked(&actions),
+            Some(MavMissionResult::MAV_MISSION_ACCEPTED)
+        );
+        let plan = actions
+            .iter()
+            .find_map(|a| match a {
+                Action::Plan(p) => Some(**p),
+                _ => None,
+            })
+            .unwrap();
+        let items = plan.items();
+        assert_eq!(items.len(), 3);
+        assert_eq!(
+            (items[0].north_m, items[0].east_m, items[0].depth_m),
+            (25.0, -10.0, 2.0)
+        );
+        assert_eq!(items[0].speed_mps, 1.5);
+        assert!((items[1].north_m - 30.0).abs() < 0.02 && (items[1].east_m - 40.0).abs() < 0.02);
+        assert_eq!(items[1].depth_m, 3.5);
+        assert!((items[1].speed_mps - 0.8).abs() < 1e-6);
+        assert_eq!(items[1].acceptance_radius_m, 3.0);
+        assert_eq!(items[2].kind, MissionItemKind::Surface);
+        // Read back: the count, then items in the global frame.
+        let back = link.handle(
+            &gcs,
+            &MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+                target_system: 1,
+                target_component: 1,
+            }),
+            5,
+        );
+        assert!(matches!(&back[0], Action::Reply(MavMessage::MISSION_COUNT(c)) if c.count == 3));
+    }
+
+    #[test]
+    fn foreign_systems_are_refused_and_bad_items_reject_the_upload() {
+        let mut link = link();
+        let set_mode = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: 1.0,
+            param2: 4.0,
+            param3: 0.0,
+            param4: 0.0,
+            param5: 0.0,
+            param6: 0.0,
+            param7: 0.0,
+            command: MavCmd::MAV_CMD_DO_SET_MODE,
+            target_system: 1,
+            target_component: 1,
+            confirmation: 0,
+        });
+        let actions = link.handle(&from(42), &set_mode, 0);
+        assert!(matches!(&actions[..], [Action::Refused(why)] if why.contains("system 42")));
+        assert!(matches!(
+            link.handle(&from(42), &count(2), 0)[..],
+            [Action::Refused(_)]
+        ));
+        // The ground station's is obeyed and acked.
+        let actions = link.handle(&from(255), &set_mode, 0);
+        assert!(matches!(&actions[0], Action::Command(c) if c.mode == ControlMode::Mission));
+        assert!(
+            matches!(&actions[1], Action::Reply(MavMessage::COMMAND_ACK(a)) if a.result == MavResult::MAV_RESULT_ACCEPTED)
+        );
+        // A positive altitude is not a depth; an unknown frame is refused.
+        link.handle(&from(255), &count(1), 0);
+        let actions = link.handle(
+            &from(255),
+            &item(
+                0,
+                MavCmd::MAV_CMD_NAV_WAYPOINT,
+                MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                351_000_000,
+                1_291_000_000,
+                5.0,
+            ),
+            1,
+        );
+        assert_eq!(
+            acked(&actions),
+            Some(MavMissionResult::MAV_MISSION_INVALID_PARAM7)
+        );
+        link.handle(&from(255), &count(1), 0);
+        let actions = link.handle(
+            &from(255),
+            &item(
+                0,
+                MavCmd::MAV_CMD_NAV_WAYPOINT,
+                MavFrame::MAV_FRAME_BODY_FRD,
+                0,
+                0,
+                1.0,
+            ),
+            1,
+        );
+        assert_eq!(
+            acked(&actions),
+            Some(MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME)
+        );
+        // MISSION_START with nothing loaded is denied.
+        let mut start = set_mode.clone();
+        if let MavMessage::COMMAND_LONG(c) = &mut start {
+            c.command = MavCmd::MAV_CMD_MISSION_START;
+        }
+        let actions = link.handle(&from(255), &start, 2);
+        assert!(
+            matches!(&actions[..], [Action::Reply(MavMessage::COMMAND_ACK(a))] if a.result == MavResult::MAV_RESULT_DENIED)
+        );
+    }
+
+    #[test]
+    fn a_stalled_upload_is_re_requested_then_cancelled() {
+        let mut link = link();
+        assert_eq!(requested(&link.handle(&from(255), &count(2), 0)), Some(0));
+        assert!(link.tick(1_000_000_000).is_empty());
+        let mut now = 0;
+        for _ in 0..UPLOAD_RETRIES {
+            now += UPLOAD_RETRY_NS;
+            assert_eq!(requested(&link.tick(now)), Some(0));
+        }
+        now += UPLOAD_RETRY_NS;
+        let actions = link.tick(now);
+        assert_eq!(
+            acked(&actions),
+            Some(MavMissionResult::MAV_MISSION_OPERATION_CANCELLED)
+        );
+        assert!(link.tick(now + 10 * UPLOAD_RETRY_NS).is_empty());
+        // An item after the cancel is denied.
+        let actions = link.handle(
+            &from(255),
+            &item(
+                0,
+                MavCmd::MAV_CMD_NAV_WAYPOINT,
+                MavFrame::MAV_FRAME_LOCAL_NED,
+                0,
+                0,
+                1.0,
+            ),
+            now,
+        );
+        assert_eq!(acked(&actions), Some(MavMissionResult::MAV_MISSION_DENIED));
+    }
+}

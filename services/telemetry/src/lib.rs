@@ -1,0 +1,16 @@
+//! The ground link of the AUV stack: MAVLink 2 (common dialect) so that a stock ground station
+//! (QGroundControl, MAVProxy, a pymavlink script) sees the vehicle and can command it.
+//!
+//! - [`config`]: ids, links, rates, the navigation origin (`configs/telemetry.toml`);
+//! - [`outbound`]: bus state → HEARTBEAT (MAV_TYPE_SUBMARINE), SYS_STATUS, ATTITUDE,
+//!   LOCAL_POSITION_NED, GLOBAL_POSITION_INT, VFR_HUD, NAMED_VALUE_FLOAT, MISSION_CURRENT,
+//!   STATUSTEXT;
+//! - [`inbound`]: COMMAND_LONG, SET_MODE and the mission protocol → bus commands and plans;
+//! - [`link`]: UDP and serial transports.
+//!
+//! The process shell is `src/bin/auv-telemetry.rs`.
+
+pub mod config;
+pub mod inbound;
+pub mod link;
+pub mod outbound;
