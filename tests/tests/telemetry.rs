@@ -4,7 +4,10 @@
 
 use auv_tests::{Stack, unique_domain, workspace_root};
 use mavlink::dialects::common::*;
-use mavlink::{MavHeader, MavlinkReader};
+use mavlink::{
+    MAVLinkMessageRaw, MavHeader, MavlinkReader, MavlinkVersion, Message, SigningConfig,
+    SigningData,
+};
 use std::collections::BTreeMap;
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
@@ -16,6 +19,10 @@ struct Peer {
     sequence: u8,
     /// Every message received, with when.
     log: Vec<(Instant, MavHeader, MavMessage)>,
+    /// Signs what it sends, and checks what it receives, with the vehicle's key.
+    signing: SigningData,
+    /// Received frames without a valid signature.
+    unsigned: usize,
 }
 
 impl Peer {
@@ -29,6 +36,8 @@ impl Peer {
             vehicle: None,
             sequence: 0,
             log: Vec::new(),
+            signing: SigningData::from_config(SigningConfig::new(key(), 1, true, false)),
+            unsigned: 0,
         }
     }
 
@@ -61,7 +70,25 @@ impl Peer {
             };
             self.vehicle = Some(from);
             let mut reader = MavlinkReader::new(&buf[..n]);
-            while let Ok((header, message)) = reader.read_any_message::<MavMessage>() {
+            while let Ok(raw) = reader.read_any_raw_message::<MavMessage>() {
+                let (version, signed) = match &raw {
+                    MAVLinkMessageRaw::V1(_) => (MavlinkVersion::V1, false),
+                    MAVLinkMessageRaw::V2(v2) => {
+                        (MavlinkVersion::V2, self.signing.verify_signature(v2))
+                    }
+                };
+                if !signed {
+                    self.unsigned += 1;
+                }
+                let Ok(message) = MavMessage::parse(version, raw.message_id(), raw.payload())
+                else {
+                    continue;
+                };
+                let header = MavHeader {
+                    system_id: raw.system_id(),
+                    component_id: raw.component_id(),
+                    sequence: raw.sequence(),
+                };
                 self.log.push((Instant::now(), header, message.clone()));
                 if stop(&message) {
                     return Some(message);
@@ -72,6 +99,10 @@ impl Peer {
     }
 
     fn send_as(&mut self, system_id: u32, message: &MavMessage) {
+        self.send_with(system_id, message, true);
+    }
+
+    fn send_with(&mut self, system_id: u32, message: &MavMessage, signed: bool) {
         let header = MavHeader {
             system_id,
             component_id: 190,
@@ -79,7 +110,8 @@ impl Peer {
         };
         self.sequence = self.sequence.wrapping_add(1);
         let mut bytes = Vec::new();
-        mavlink::write_v2_msg(&mut bytes, header, message).unwrap();
+        let signing = signed.then_some(&self.signing);
+        mavlink::write_v2_msg_signed(&mut bytes, header, message, signing).unwrap();
         self.socket
             .send_to(&bytes, self.vehicle.expect("heard from the vehicle"))
             .unwrap();
@@ -107,19 +139,37 @@ fn command(command: MavCmd, params: [f32; 7]) -> MavMessage {
 }
 
 fn name(message: &MavMessage) -> &'static str {
-    use mavlink::Message;
     message.message_name()
 }
 
-/// The simulated stack with its ground link pointed at `port`.
-fn stack_config(port: u16) -> String {
+const PASSPHRASE: &str = "a test passphrase for the ground link";
+
+/// The key QGroundControl and MAVProxy derive from the passphrase: its SHA-256.
+fn key() -> [u8; 32] {
+    use sha2::Digest;
+    sha2::Sha256::digest(PASSPHRASE.as_bytes()).into()
+}
+
+/// The simulated stack with its ground link pointed at `port`, signing with the test's key (a
+/// copy of configs/telemetry.toml with a [signing] table and a key file).
+fn stack_config(domain: &str, port: u16) -> String {
+    let dir = std::env::temp_dir().join(format!("auv-test-{domain}"));
+    std::fs::create_dir_all(&dir).unwrap();
+    let key_file = dir.join("signing.key");
+    std::fs::write(&key_file, format!("{PASSPHRASE}\n")).unwrap();
+    let telemetry = dir.join("telemetry.toml");
+    let mut config =
+        std::fs::read_to_string(workspace_root().join("configs/telemetry.toml")).unwrap();
+    config += &format!("\n[signing]\nkey_file = \"{}\"\n", key_file.display());
+    std::fs::write(&telemetry, config).unwrap();
     let text = std::fs::read_to_string(workspace_root().join("configs/sim.toml")).unwrap();
     let from = r#"args = ["--config", "configs/telemetry.toml"]"#;
     assert!(text.contains(from));
     text.replace(
         from,
         &format!(
-            r#"args = ["--config", "configs/telemetry.toml", "--udp-remote", "127.0.0.1:{port}"]"#
+            r#"args = ["--config", "{}", "--udp-remote", "127.0.0.1:{port}"]"#,
+            telemetry.display()
         ),
     )
 }
@@ -128,7 +178,7 @@ fn stack_config(port: u16) -> String {
 fn a_ground_station_sees_the_vehicle_uploads_a_mission_it_flies_and_commands_it() {
     let mut peer = Peer::new();
     let domain = unique_domain("telemetry");
-    let stack = Stack::up(&domain, &stack_config(peer.port()));
+    let stack = Stack::up(&domain, &stack_config(&domain, peer.port()));
     assert!(
         stack.wait_ready(
             &["telemetry", "estimator", "control"],
@@ -230,6 +280,24 @@ fn a_ground_station_sees_the_vehicle_uploads_a_mission_it_flies_and_commands_it(
     assert!(
         matches!(reply, Some(MavMessage::STATUSTEXT(_))),
         "a foreign command was not refused: {reply:?}"
+    );
+
+    // An unsigned command from the ground station's own id is refused too.
+    peer.send_with(
+        255,
+        &command(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, 2.0, 90.0, 0.0, 1.0, 0.0, 0.0],
+        ),
+        false,
+    );
+    let reply = peer.receive_until(Duration::from_secs(3), |m| {
+        matches!(m, MavMessage::COMMAND_ACK(_))
+            || matches!(m, MavMessage::STATUSTEXT(t) if t.text.to_str().unwrap_or("").contains("unsigned"))
+    });
+    assert!(
+        matches!(reply, Some(MavMessage::STATUSTEXT(_))),
+        "an unsigned command was not refused: {reply:?}"
     );
 
     // 3. Mission upload: two waypoints at 1 m depth, in the global frame.
@@ -352,10 +420,11 @@ fn a_ground_station_sees_the_vehicle_uploads_a_mission_it_flies_and_commands_it(
             .is_some(),
         "the abort did not show in the heartbeat"
     );
+    assert_eq!(peer.unsigned, 0, "the vehicle sent unsigned frames");
     let refused = stack
         .log()
         .lines()
         .filter(|l| l.contains("refused") && l.contains("telemetry"))
         .count();
-    assert!(refused >= 1, "the refusal was not logged:\n{}", stack.log());
+    assert!(refused >= 2, "the refusal was not logged:\n{}", stack.log());
 }

@@ -31,6 +31,9 @@ pub struct TelemetryConfig {
     pub origin: OriginConfig,
     #[serde(default)]
     pub mission: MissionDefaults,
+    /// MAVLink 2 message signing: with it, telemetry goes out signed and only correctly signed
+    /// commands are obeyed.
+    pub signing: Option<SigningSettings>,
     /// Full forward thrust (N): VFR_HUD's throttle is thrust over this, in percent.
     #[serde(default = "max_thrust")]
     pub max_thrust_n: f64,
@@ -55,6 +58,43 @@ pub struct UdpConfig {
     /// Where telemetry goes (ground stations listen on 14550). Every peer that sends to the
     /// vehicle gets it too.
     pub remote: SocketAddr,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SigningSettings {
+    /// The secret: 64 hex digits (the 32-byte key), or a passphrase whose SHA-256 is the key (as
+    /// QGroundControl and MAVProxy's `signing setup` derive it). Relative to the working
+    /// directory.
+    pub key_file: PathBuf,
+    /// The link id the vehicle signs with.
+    #[serde(default)]
+    pub link_id: u8,
+}
+
+impl SigningSettings {
+    /// The 32-byte key from `key_file`.
+    pub fn key(&self) -> Result<[u8; 32], String> {
+        let text = std::fs::read_to_string(&self.key_file)
+            .map_err(|e| format!("cannot read {}: {e}", self.key_file.display()))?;
+        key_from_secret(text.trim())
+    }
+}
+
+/// 64 hex digits as the key itself, anything else as a passphrase (SHA-256).
+pub fn key_from_secret(secret: &str) -> Result<[u8; 32], String> {
+    if secret.is_empty() {
+        return Err("the key file is empty".into());
+    }
+    if secret.len() == 64 && secret.bytes().all(|b| b.is_ascii_hexdigit()) {
+        let mut key = [0u8; 32];
+        for (i, byte) in key.iter_mut().enumerate() {
+            *byte = u8::from_str_radix(&secret[2 * i..2 * i + 2], 16).map_err(|e| e.to_string())?;
+        }
+        return Ok(key);
+    }
+    use sha2::Digest;
+    Ok(sha2::Sha256::digest(secret.as_bytes()).into())
 }
 
 /// Messages per second of each stream; 0 turns one off.
@@ -119,7 +159,13 @@ impl TelemetryConfig {
             message,
         };
         let text = std::fs::read_to_string(file).map_err(|e| error("-", e.to_string()))?;
-        Self::parse(&text).map_err(|(field, message)| error(&field, message))
+        let config = Self::parse(&text).map_err(|(field, message)| error(&field, message))?;
+        if let Some(signing) = &config.signing {
+            signing
+                .key()
+                .map_err(|message| error("signing.key_file", message))?;
+        }
+        Ok(config)
     }
 
     /// Parses and checks `text`; an error names the field.
@@ -183,5 +229,29 @@ mod tests {
         );
         let bad = text.replace("system_id = 1", "system_id = 300");
         assert_eq!(TelemetryConfig::parse(&bad).unwrap_err().0, "system_id");
+    }
+
+    #[test]
+    fn signing_keys_are_hex_or_the_sha256_of_a_passphrase() {
+        let hex = "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff";
+        let key = key_from_secret(hex).unwrap();
+        assert_eq!(key[1], 0x11);
+        assert_eq!(key[31], 0xff);
+        // SHA-256("abc"), the FIPS 180-2 check value.
+        let key = key_from_secret("abc").unwrap();
+        assert_eq!(&key[..4], &[0xba, 0x78, 0x16, 0xbf]);
+        assert!(key_from_secret("").is_err());
+        let dir = std::env::temp_dir().join(format!("auv-telemetry-key-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let config = dir.join("telemetry.toml");
+        std::fs::write(
+            &config,
+            "[udp]\nbind = \"127.0.0.1:0\"\nremote = \"127.0.0.1:14550\"\n[origin]\nlatitude_deg = 0.0\nlongitude_deg = 0.0\n[signing]\nkey_file = \"/nonexistent/key\"\n",
+        )
+        .unwrap();
+        let error = TelemetryConfig::load(&config).unwrap_err();
+        assert_eq!(error.field, "signing.key_file");
+        assert!(error.message.contains("cannot read"), "{error}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -51,6 +51,8 @@ pub struct GroundLink {
     pub gcs_system_id: u8,
     pub origin: Origin,
     pub defaults: MissionDefaults,
+    /// Obey only messages signed with the vehicle's key (MAVLink 2 message signing).
+    pub require_signature: bool,
     upload: Option<Upload>,
     /// The plan the vehicle holds (for downloads), and the next mission id.
     plan: MissionPlan,
@@ -71,6 +73,7 @@ impl GroundLink {
             gcs_system_id,
             origin,
             defaults,
+            require_signature: false,
             upload: None,
             plan: MissionPlan::default(),
             next_mission_id: 0x4d00_0001,
@@ -86,8 +89,15 @@ impl GroundLink {
         target_system == 0 || target_system == self.system_id
     }
 
-    /// Handles one message from `header.system_id` at `now_ns`.
-    pub fn handle(&mut self, header: &MavHeader, message: &MavMessage, now_ns: u64) -> Vec<Action> {
+    /// Handles one message from `header.system_id` at `now_ns`; `signed`: it carries a valid
+    /// signature with the vehicle's key.
+    pub fn handle(
+        &mut self,
+        header: &MavHeader,
+        message: &MavMessage,
+        signed: bool,
+        now_ns: u64,
+    ) -> Vec<Action> {
         // Heartbeats and telemetry from anyone are fine; what changes the vehicle is not.
         let commanding = matches!(
             message,
@@ -103,11 +113,19 @@ impl GroundLink {
                 | MavMessage::PARAM_SET(_)
         );
         if commanding && header.system_id != u32::from(self.gcs_system_id) {
+            // Short: the ground station sees it as a STATUSTEXT (50 characters).
             return vec![Action::Refused(format!(
-                "{} from system {} (only {} may command this vehicle)",
+                "{} from system {}, not {}",
                 message_name(message),
                 header.system_id,
                 self.gcs_system_id
+            ))];
+        }
+        if commanding && self.require_signature && !signed {
+            return vec![Action::Refused(format!(
+                "unsigned {} from system {}",
+                message_name(message),
+                header.system_id
             ))];
         }
         match message {
@@ -560,6 +578,15 @@ pub fn message_name(message: &MavMessage) -> &'static str {
 mod tests {
     use super::*;
 
+    fn handle(
+        link: &mut GroundLink,
+        header: &MavHeader,
+        message: &MavMessage,
+        now_ns: u64,
+    ) -> Vec<Action> {
+        link.handle(header, message, false, now_ns)
+    }
+
     fn link() -> GroundLink {
         GroundLink::new(
             1,
@@ -627,8 +654,9 @@ mod tests {
     fn an_upload_in_local_and_global_frames_becomes_a_plan_with_depths_and_speeds() {
         let mut link = link();
         let gcs = from(255);
-        assert_eq!(requested(&link.handle(&gcs, &count(4), 0)), Some(0));
-        let actions = link.handle(
+        assert_eq!(requested(&handle(&mut link, &gcs, &count(4), 0)), Some(0));
+        let actions = handle(
+            &mut link,
             &gcs,
             &item(
                 0,
@@ -653,7 +681,7 @@ mod tests {
         if let MavMessage::MISSION_ITEM_INT(i) = &mut speed {
             i.param2 = 0.8;
         }
-        assert_eq!(requested(&link.handle(&gcs, &speed, 2)), Some(2));
+        assert_eq!(requested(&handle(&mut link, &gcs, &speed, 2)), Some(2));
         let (lat, lon) = link.origin.to_geodetic(30.0, 40.0);
         let global = item(
             2,
@@ -663,8 +691,9 @@ mod tests {
             (lon * 1e7).round() as i32,
             -3.5,
         );
-        assert_eq!(requested(&link.handle(&gcs, &global, 3)), Some(3));
-        let actions = link.handle(
+        assert_eq!(requested(&handle(&mut link, &gcs, &global, 3)), Some(3));
+        let actions = handle(
+            &mut link,
             &gcs,
             &item(
                 3,
@@ -700,7 +729,8 @@ mod tests {
         assert_eq!(items[1].acceptance_radius_m, 3.0);
         assert_eq!(items[2].kind, MissionItemKind::Surface);
         // Read back: the count, then items in the global frame.
-        let back = link.handle(
+        let back = handle(
+            &mut link,
             &gcs,
             &MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
                 target_system: 1,
@@ -727,21 +757,22 @@ mod tests {
             target_component: 1,
             confirmation: 0,
         });
-        let actions = link.handle(&from(42), &set_mode, 0);
+        let actions = handle(&mut link, &from(42), &set_mode, 0);
         assert!(matches!(&actions[..], [Action::Refused(why)] if why.contains("system 42")));
         assert!(matches!(
-            link.handle(&from(42), &count(2), 0)[..],
+            handle(&mut link, &from(42), &count(2), 0)[..],
             [Action::Refused(_)]
         ));
         // The ground station's is obeyed and acked.
-        let actions = link.handle(&from(255), &set_mode, 0);
+        let actions = handle(&mut link, &from(255), &set_mode, 0);
         assert!(matches!(&actions[0], Action::Command(c) if c.mode == ControlMode::Mission));
         assert!(
             matches!(&actions[1], Action::Reply(MavMessage::COMMAND_ACK(a)) if a.result == MavResult::MAV_RESULT_ACCEPTED)
         );
         // A positive altitude is not a depth; an unknown frame is refused.
-        link.handle(&from(255), &count(1), 0);
-        let actions = link.handle(
+        handle(&mut link, &from(255), &count(1), 0);
+        let actions = handle(
+            &mut link,
             &from(255),
             &item(
                 0,
@@ -757,8 +788,9 @@ mod tests {
             acked(&actions),
             Some(MavMissionResult::MAV_MISSION_INVALID_PARAM7)
         );
-        link.handle(&from(255), &count(1), 0);
-        let actions = link.handle(
+        handle(&mut link, &from(255), &count(1), 0);
+        let actions = handle(
+            &mut link,
             &from(255),
             &item(
                 0,
@@ -779,16 +811,38 @@ mod tests {
         if let MavMessage::COMMAND_LONG(c) = &mut start {
             c.command = MavCmd::MAV_CMD_MISSION_START;
         }
-        let actions = link.handle(&from(255), &start, 2);
+        let actions = handle(&mut link, &from(255), &start, 2);
         assert!(
             matches!(&actions[..], [Action::Reply(MavMessage::COMMAND_ACK(a))] if a.result == MavResult::MAV_RESULT_DENIED)
         );
     }
 
     #[test]
+    fn with_signing_required_only_signed_commands_are_obeyed() {
+        let mut link = link();
+        link.require_signature = true;
+        let arm = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: 1.0,
+            command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            target_system: 1,
+            ..COMMAND_LONG_DATA::default()
+        });
+        let actions = link.handle(&from(255), &arm, false, 0);
+        assert!(matches!(&actions[..], [Action::Refused(why)] if why.starts_with("unsigned")));
+        let actions = link.handle(&from(255), &arm, true, 0);
+        assert!(matches!(&actions[0], Action::Command(c) if c.kind == CommandKind::Arm));
+        // Heartbeats and requests for telemetry need no signature.
+        let heartbeat = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
+        assert!(link.handle(&from(255), &heartbeat, false, 0).is_empty());
+    }
+
+    #[test]
     fn a_stalled_upload_is_re_requested_then_cancelled() {
         let mut link = link();
-        assert_eq!(requested(&link.handle(&from(255), &count(2), 0)), Some(0));
+        assert_eq!(
+            requested(&handle(&mut link, &from(255), &count(2), 0)),
+            Some(0)
+        );
         assert!(link.tick(1_000_000_000).is_empty());
         let mut now = 0;
         for _ in 0..UPLOAD_RETRIES {
@@ -803,7 +857,8 @@ mod tests {
         );
         assert!(link.tick(now + 10 * UPLOAD_RETRY_NS).is_empty());
         // An item after the cancel is denied.
-        let actions = link.handle(
+        let actions = handle(
+            &mut link,
             &from(255),
             &item(
                 0,

@@ -6,11 +6,13 @@
 //!   LOCAL_POSITION_NED, GLOBAL_POSITION_INT, VFR_HUD, NAMED_VALUE_FLOAT, MISSION_CURRENT,
 //!   STATUSTEXT;
 //! - [`inbound`]: COMMAND_LONG, SET_MODE and the mission protocol → bus commands and plans;
-//! - [`link`]: UDP and serial transports.
+//! - [`frames`]: MAVLink frames in and out of datagrams, signed (MAVLink 2 message signing);
+//! - [`link`]: the UDP transport.
 //!
 //! The process shell is `src/bin/auv-telemetry.rs`.
 
 pub mod config;
+pub mod frames;
 pub mod inbound;
 pub mod link;
 pub mod outbound;

@@ -4,6 +4,7 @@
 use anyhow::Context;
 use auv_runtime::{CommonArgs, Service, monotonic_ns};
 use auv_telemetry::config::TelemetryConfig;
+use auv_telemetry::frames;
 use auv_telemetry::inbound::{Action, GroundLink, message_name};
 use auv_telemetry::link::UdpLink;
 use auv_telemetry::outbound::{self, VehicleView};
@@ -14,7 +15,7 @@ use ipc_types::topics::{
     STACK_STATUS,
 };
 use mavlink::dialects::common::{MavMessage, MavSeverity};
-use mavlink::{MavHeader, MavlinkReader};
+use mavlink::{MavHeader, SigningConfig, SigningData};
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use tracing::{info, warn};
@@ -66,12 +67,18 @@ struct Sender {
     link: UdpLink,
     header: MavHeader,
     buffer: Vec<u8>,
+    signing: Option<SigningData>,
 }
 
 impl Sender {
     fn send(&mut self, message: &MavMessage, now_ns: u64) {
         self.buffer.clear();
-        if mavlink::write_v2_msg(&mut self.buffer, self.header, message).is_ok() {
+        if frames::encode(
+            &mut self.buffer,
+            self.header,
+            message,
+            self.signing.as_ref(),
+        ) {
             self.link.send(&self.buffer, now_ns);
         }
         self.header.sequence = self.header.sequence.wrapping_add(1);
@@ -99,6 +106,25 @@ fn main() -> anyhow::Result<()> {
         origin,
         config.mission,
     );
+    let signing = match &config.signing {
+        Some(settings) => {
+            let key = settings
+                .key()
+                .map_err(|e| anyhow::anyhow!("{}: signing.key_file: {e}", args.config.display()))?;
+            ground.require_signature = true;
+            info!(
+                link_id = settings.link_id,
+                "MAVLink 2 signing: telemetry signed, only signed commands obeyed"
+            );
+            Some(SigningData::from_config(SigningConfig::new(
+                key,
+                settings.link_id,
+                true,
+                false,
+            )))
+        }
+        None => None,
+    };
     let mut sender = Sender {
         link,
         header: MavHeader {
@@ -107,6 +133,7 @@ fn main() -> anyhow::Result<()> {
             sequence: 0,
         },
         buffer: Vec::with_capacity(300),
+        signing,
     };
 
     let bus = service.bus();
@@ -123,6 +150,7 @@ fn main() -> anyhow::Result<()> {
     let mut plans_out = bus.publisher(MISSION_PLAN)?;
 
     let received = service.counter("rx_frames");
+    let unknown = service.counter("rx_unknown");
     let refused = service.counter("refused");
     let commands = service.counter("commands");
     let missions = service.counter("missions");
@@ -196,10 +224,17 @@ fn main() -> anyhow::Result<()> {
         // 2. The ground station.
         let mut actions = Vec::new();
         while let Some(n) = sender.link.receive(&mut datagram, now) {
-            let mut reader = MavlinkReader::new(&datagram[..n]);
-            while let Ok((header, message)) = reader.read_any_message::<MavMessage>() {
+            let (frames, undecodable) = frames::decode(&datagram[..n], sender.signing.as_ref());
+            cycle.status.add(unknown, u64::from(undecodable));
+            for frame in frames {
                 cycle.status.count(received);
-                actions.extend(ground.handle(&header, &message, now).into_iter().map(|a| (message_name(&message), a)));
+                let from = message_name(&frame.message);
+                actions.extend(
+                    ground
+                        .handle(&frame.header, &frame.message, frame.signed, now)
+                        .into_iter()
+                        .map(|a| (from, a)),
+                );
             }
         }
         actions.extend(ground.tick(now).into_iter().map(|a| ("tick", a)));
