@@ -150,9 +150,88 @@ fn key() -> [u8; 32] {
     sha2::Sha256::digest(PASSPHRASE.as_bytes()).into()
 }
 
-/// The simulated stack with its ground link pointed at `port`, signing with the test's key (a
-/// copy of configs/telemetry.toml with a [signing] table and a key file).
-fn stack_config(domain: &str, port: u16) -> String {
+/// A pseudo-terminal standing in for the RF modem: the vehicle opens the slave by its path, the
+/// test reads and writes the master.
+struct Modem {
+    master: i32,
+    slave: i32,
+    path: String,
+}
+
+impl Modem {
+    fn open() -> Self {
+        let (mut master, mut slave) = (0, 0);
+        // SAFETY: openpty writes two descriptors; the name, termios and winsize are not asked.
+        let rc = unsafe {
+            libc::openpty(
+                &mut master,
+                &mut slave,
+                std::ptr::null_mut(),
+                std::ptr::null(),
+                std::ptr::null(),
+            )
+        };
+        assert_eq!(rc, 0, "openpty");
+        // SAFETY: ttyname on the slave descriptor just opened; the result is copied at once.
+        let path = unsafe { std::ffi::CStr::from_ptr(libc::ttyname(slave)) }
+            .to_string_lossy()
+            .into_owned();
+        // SAFETY: fcntl on our own descriptor.
+        unsafe { libc::fcntl(master, libc::F_SETFL, libc::O_NONBLOCK) };
+        Self {
+            master,
+            slave,
+            path,
+        }
+    }
+
+    /// Everything that arrives within `duration`.
+    fn read_for(&self, duration: Duration) -> Vec<u8> {
+        let start = Instant::now();
+        let mut out = Vec::new();
+        let mut buf = [0u8; 4096];
+        while start.elapsed() < duration {
+            // SAFETY: reading into a local buffer of its size.
+            let n = unsafe { libc::read(self.master, buf.as_mut_ptr().cast(), buf.len()) };
+            if n > 0 {
+                out.extend_from_slice(&buf[..n as usize]);
+            } else {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        }
+        out
+    }
+
+    fn write(&self, bytes: &[u8]) {
+        // SAFETY: writing a local buffer.
+        let n = unsafe { libc::write(self.master, bytes.as_ptr().cast(), bytes.len()) };
+        assert_eq!(n, bytes.len() as isize);
+    }
+}
+
+impl Drop for Modem {
+    fn drop(&mut self) {
+        // SAFETY: closing our own descriptors once.
+        unsafe {
+            libc::close(self.master);
+            libc::close(self.slave);
+        }
+    }
+}
+
+/// The messages in a byte stream.
+fn parse_stream(bytes: &[u8]) -> Vec<MavMessage> {
+    let mut reader = MavlinkReader::new(bytes);
+    let mut out = Vec::new();
+    while let Ok((_, message)) = reader.read_any_message::<MavMessage>() {
+        out.push(message);
+    }
+    out
+}
+
+/// The simulated stack with its ground link pointed at `port` and at the modem `serial`,
+/// signing with the test's key (a copy of configs/telemetry.toml with [signing] and [serial]).
+fn stack_config(domain: &str, port: u16, serial: &str) -> String {
     let dir = std::env::temp_dir().join(format!("auv-test-{domain}"));
     std::fs::create_dir_all(&dir).unwrap();
     let key_file = dir.join("signing.key");
@@ -160,7 +239,10 @@ fn stack_config(domain: &str, port: u16) -> String {
     let telemetry = dir.join("telemetry.toml");
     let mut config =
         std::fs::read_to_string(workspace_root().join("configs/telemetry.toml")).unwrap();
-    config += &format!("\n[signing]\nkey_file = \"{}\"\n", key_file.display());
+    config += &format!(
+        "\n[signing]\nkey_file = \"{}\"\n\n[serial]\npath = \"{serial}\"\nbaud = 57600\n",
+        key_file.display()
+    );
     std::fs::write(&telemetry, config).unwrap();
     let text = std::fs::read_to_string(workspace_root().join("configs/sim.toml")).unwrap();
     let from = r#"args = ["--config", "configs/telemetry.toml"]"#;
@@ -178,7 +260,8 @@ fn stack_config(domain: &str, port: u16) -> String {
 fn a_ground_station_sees_the_vehicle_uploads_a_mission_it_flies_and_commands_it() {
     let mut peer = Peer::new();
     let domain = unique_domain("telemetry");
-    let stack = Stack::up(&domain, &stack_config(&domain, peer.port()));
+    let modem = Modem::open();
+    let stack = Stack::up(&domain, &stack_config(&domain, peer.port(), &modem.path));
     assert!(
         stack.wait_ready(
             &["telemetry", "estimator", "control"],
@@ -421,6 +504,41 @@ fn a_ground_station_sees_the_vehicle_uploads_a_mission_it_flies_and_commands_it(
         "the abort did not show in the heartbeat"
     );
     assert_eq!(peer.unsigned, 0, "the vehicle sent unsigned frames");
+
+    // 6. The same link on the RF modem (a pty): telemetry out, a signed command in and acked.
+    let heard = parse_stream(&modem.read_for(Duration::from_secs(3)));
+    let count = |name: &str| heard.iter().filter(|m| m.message_name() == name).count();
+    assert!(
+        count("HEARTBEAT") >= 2,
+        "{} messages on the modem",
+        heard.len()
+    );
+    assert!(
+        count("ATTITUDE") >= 20,
+        "{} ATTITUDE on the modem",
+        count("ATTITUDE")
+    );
+    let mut bytes = Vec::new();
+    let header = MavHeader {
+        system_id: 255,
+        component_id: 190,
+        sequence: 0,
+    };
+    mavlink::write_v2_msg_signed(
+        &mut bytes,
+        header,
+        &command(MavCmd::MAV_CMD_DO_SET_SERVO, [0.0; 7]),
+        Some(&peer.signing),
+    )
+    .unwrap();
+    modem.write(&bytes);
+    let replies = parse_stream(&modem.read_for(Duration::from_secs(2)));
+    assert!(
+        replies.iter().any(|m| matches!(m, MavMessage::COMMAND_ACK(a)
+            if a.command == MavCmd::MAV_CMD_DO_SET_SERVO && a.result == MavResult::MAV_RESULT_UNSUPPORTED)),
+        "no COMMAND_ACK on the modem ({} messages)",
+        replies.len()
+    );
     let refused = stack
         .log()
         .lines()

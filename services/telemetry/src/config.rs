@@ -26,6 +26,9 @@ pub struct TelemetryConfig {
     #[serde(default = "gcs")]
     pub gcs_system_id: u8,
     pub udp: UdpConfig,
+    /// The RF modem, as the drivers open their ports (path, baud, parity, …, reopen backoff);
+    /// telemetry goes out on both links at once.
+    pub serial: Option<auv_sensors::serial::PortSettings>,
     #[serde(default)]
     pub rates_hz: Rates,
     pub origin: OriginConfig,
@@ -174,6 +177,11 @@ impl TelemetryConfig {
             toml::de::Deserializer::parse(text).map_err(|e| ("-".into(), e.to_string()))?;
         let config: Self = serde_path_to_error::deserialize(deserializer)
             .map_err(|e| (e.path().to_string(), e.inner().message().to_owned()))?;
+        if let Some(serial) = &config.serial {
+            serial
+                .validate(true)
+                .map_err(|e| (format!("serial.{}", e.field), e.message.clone()))?;
+        }
         let rates = &config.rates_hz;
         for (name, rate) in [
             ("heartbeat", rates.heartbeat),

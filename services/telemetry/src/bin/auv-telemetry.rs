@@ -3,8 +3,9 @@
 
 use anyhow::Context;
 use auv_runtime::{CommonArgs, Service, monotonic_ns};
+use auv_sensors::serial::{ReadOutcome, SerialLink, WriteOutcome};
 use auv_telemetry::config::TelemetryConfig;
-use auv_telemetry::frames;
+use auv_telemetry::frames::{self, StreamFramer};
 use auv_telemetry::inbound::{Action, GroundLink, message_name};
 use auv_telemetry::link::UdpLink;
 use auv_telemetry::outbound::{self, VehicleView};
@@ -65,9 +66,12 @@ impl Schedule {
 
 struct Sender {
     link: UdpLink,
+    /// The RF modem, when configured.
+    serial: Option<SerialLink>,
     header: MavHeader,
     buffer: Vec<u8>,
     signing: Option<SigningData>,
+    serial_dropped: u64,
 }
 
 impl Sender {
@@ -80,6 +84,13 @@ impl Sender {
             self.signing.as_ref(),
         ) {
             self.link.send(&self.buffer, now_ns);
+            if let Some(serial) = &mut self.serial
+                && serial.is_open()
+                && let WriteOutcome::Dropped(n) = serial.write(&self.buffer, now_ns)
+            {
+                // A modem that cannot keep up drops whole messages' worth, not the link.
+                self.serial_dropped += n as u64;
+            }
         }
         self.header.sequence = self.header.sequence.wrapping_add(1);
     }
@@ -134,7 +145,14 @@ fn main() -> anyhow::Result<()> {
         },
         buffer: Vec::with_capacity(300),
         signing,
+        serial: config.serial.clone().map(SerialLink::new),
+        serial_dropped: 0,
     };
+    if let Some(serial) = &config.serial {
+        info!(port = %serial.path, baud = serial.baud, "serial link configured");
+    }
+    let mut framer = StreamFramer::default();
+    let mut serial_bytes = vec![0u8; 1024];
 
     let bus = service.bus();
     let navs = bus.subscriber(NAV_STATE)?;
@@ -156,6 +174,7 @@ fn main() -> anyhow::Result<()> {
     let missions = service.counter("missions");
     let sent = service.counter("tx_datagrams");
     let send_errors = service.counter("tx_err");
+    let serial_dropped = service.counter("serial_drop");
     let rates = config.rates_hz.clone();
     let now = monotonic_ns();
     let mut heartbeat = Schedule::new(rates.heartbeat, now);
@@ -225,6 +244,24 @@ fn main() -> anyhow::Result<()> {
         let mut actions = Vec::new();
         while let Some(n) = sender.link.receive(&mut datagram, now) {
             let (frames, undecodable) = frames::decode(&datagram[..n], sender.signing.as_ref());
+            cycle.status.add(unknown, u64::from(undecodable));
+            for frame in frames {
+                cycle.status.count(received);
+                let from = message_name(&frame.message);
+                actions.extend(
+                    ground
+                        .handle(&frame.header, &frame.message, frame.signed, now)
+                        .into_iter()
+                        .map(|a| (from, a)),
+                );
+            }
+        }
+        if let Some(serial) = &mut sender.serial {
+            serial.try_open(now);
+            while let ReadOutcome::Data(n) = serial.read(&mut serial_bytes, now) {
+                framer.push(&serial_bytes[..n]);
+            }
+            let (frames, undecodable) = framer.frames(sender.signing.as_ref());
             cycle.status.add(unknown, u64::from(undecodable));
             for frame in frames {
                 cycle.status.count(received);
@@ -309,6 +346,7 @@ fn main() -> anyhow::Result<()> {
         }
         cycle.status.set(sent, sender.link.sent);
         cycle.status.set(send_errors, sender.link.send_errors);
+        cycle.status.set(serial_dropped, sender.serial_dropped);
     })?;
     Ok(())
 }
