@@ -220,11 +220,14 @@ pub enum CommandKind {
     Arm = 6,
     /// Disarm the actuators.
     Disarm = 7,
+    /// Joystick input for the manual mode: `rudder_rad`, `thrust_n`, `mass_position_m`. Control
+    /// obeys it only while it is fresh (`manual_input_timeout_s`).
+    ManualInput = 8,
 }
 
 /// An operator or tool command on the `command` topic.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("auv::Command@2")]
+#[type_name("auv::Command@3")]
 #[repr(C)]
 pub struct Command {
     pub header: Header,
@@ -239,6 +242,11 @@ pub struct Command {
     pub heading_rad: f64,
     pub depth_m: f64,
     pub speed_mps: f64,
+    /// `ManualInput`: rudder deflection (rad, positive turns to starboard), propeller thrust
+    /// (N), mass-shifter position (m, positive forward: nose down).
+    pub rudder_rad: f64,
+    pub thrust_n: f64,
+    pub mass_position_m: f64,
     /// Who sent it.
     pub issuer: Name32,
 }

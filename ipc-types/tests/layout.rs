@@ -47,7 +47,7 @@ fn every_message_layout_is_pinned() {
     check::<MassShifterState>(80, "MassShifterState");
     check::<ActuatorState>(96, "ActuatorState");
     check::<Health>(432, "Health");
-    check::<Command>(112, "Command");
+    check::<Command>(136, "Command");
     check::<Abort>(176, "Abort");
     check::<MissionPlan>(4144, "MissionPlan");
     check::<StackStatus>(2872, "StackStatus");

@@ -480,7 +480,89 @@ fn a_ground_station_sees_the_vehicle_uploads_a_mission_it_flies_and_commands_it(
         "{p:?}"
     );
 
-    // 5. An unsupported command is answered, a mode change is acked, an abort surfaces it.
+    // 5. Manual mode from a joystick: full ahead and full right rudder while the input comes,
+    // then, when it stops, control's time-out stops the thruster and centres the rudder.
+    peer.send(&command(
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        [1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    ));
+    match peer.receive_until(Duration::from_secs(3), |m| {
+        matches!(m, MavMessage::COMMAND_ACK(_))
+    }) {
+        Some(MavMessage::COMMAND_ACK(a)) => assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED),
+        other => panic!("no COMMAND_ACK: {other:?}"),
+    }
+    let stick = MavMessage::MANUAL_CONTROL(MANUAL_CONTROL_DATA {
+        x: 1000,
+        y: 0,
+        z: 0,
+        r: 1000,
+        buttons: 0,
+        target: 1,
+    });
+    let throttle = |log: &[(Instant, MavHeader, MavMessage)], since: Instant| -> Vec<u16> {
+        log.iter()
+            .filter(|(t, _, _)| *t >= since)
+            .filter_map(|(_, _, m)| match m {
+                MavMessage::VFR_HUD(h) => Some(h.throttle),
+                _ => None,
+            })
+            .collect()
+    };
+    let rudder = |log: &[(Instant, MavHeader, MavMessage)], since: Instant| -> Vec<f32> {
+        log.iter()
+            .filter(|(t, _, _)| *t >= since)
+            .filter_map(|(_, _, m)| match m {
+                MavMessage::NAMED_VALUE_FLOAT(v)
+                    if v.name.to_str().unwrap_or("").trim_end_matches('\0') == "rudder_deg" =>
+                {
+                    Some(v.value)
+                }
+                _ => None,
+            })
+            .collect()
+    };
+    let driving = Instant::now();
+    while driving.elapsed() < Duration::from_secs(3) {
+        peer.send(&stick);
+        peer.receive_until(Duration::from_millis(50), |_| false);
+    }
+    let late = driving + Duration::from_secs(2);
+    assert!(
+        throttle(&peer.log, late).iter().all(|&t| t >= 90),
+        "throttle under the joystick: {:?}",
+        throttle(&peer.log, late)
+    );
+    assert!(
+        rudder(&peer.log, late).iter().all(|&r| r > 20.0),
+        "rudder under the joystick: {:?}",
+        rudder(&peer.log, late)
+    );
+    assert!(
+        peer.log.iter().any(|(t, _, m)| *t >= driving
+            && matches!(m, MavMessage::HEARTBEAT(h) if h.custom_mode == 1))
+    );
+    let released = Instant::now();
+    peer.receive_until(Duration::from_secs(3), |_| false);
+    let settled = released + Duration::from_millis(2000);
+    assert!(
+        !throttle(&peer.log, settled).is_empty()
+            && throttle(&peer.log, settled).iter().all(|&t| t == 0),
+        "throttle after the joystick stopped: {:?}",
+        throttle(&peer.log, released)
+    );
+    assert!(
+        rudder(&peer.log, settled).iter().all(|&r| r.abs() < 5.0),
+        "rudder after the joystick stopped: {:?}",
+        rudder(&peer.log, released)
+    );
+    assert!(
+        stack.log().contains("manual input timed out"),
+        "{}",
+        stack.log()
+    );
+
+    // 6. An unsupported command is answered, a mode change is acked, an abort surfaces it.
     peer.send(&command(MavCmd::MAV_CMD_DO_SET_SERVO, [0.0; 7]));
     match peer.receive_until(Duration::from_secs(3), |m| {
         matches!(m, MavMessage::COMMAND_ACK(_))
@@ -505,7 +587,7 @@ fn a_ground_station_sees_the_vehicle_uploads_a_mission_it_flies_and_commands_it(
     );
     assert_eq!(peer.unsigned, 0, "the vehicle sent unsigned frames");
 
-    // 6. The same link on the RF modem (a pty): telemetry out, a signed command in and acked.
+    // 7. The same link on the RF modem (a pty): telemetry out, a signed command in and acked.
     let heard = parse_stream(&modem.read_for(Duration::from_secs(3)));
     let count = |name: &str| heard.iter().filter(|m| m.message_name() == name).count();
     assert!(

@@ -103,6 +103,40 @@ pub fn command_from_bus(command: &ipc_types::Command, nav: &NavState) -> Autopil
     }
 }
 
+/// A joystick input from the bus (`CommandKind::ManualInput`) and when it was sent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ManualInput {
+    pub command: ManualCommand,
+    pub stamp_ns: u64,
+}
+
+impl ManualInput {
+    pub fn from_bus(command: &ipc_types::Command) -> Self {
+        Self {
+            command: ManualCommand {
+                rudder_rad: command.rudder_rad,
+                thrust_n: command.thrust_n,
+                mass_position_m: command.mass_position_m,
+            },
+            stamp_ns: command.header.stamp_ns,
+        }
+    }
+}
+
+/// What manual mode obeys at `now_ns`: the latest input while it is at most `timeout_ns` old,
+/// else the safe command (no thrust, rudder centred, mass aft: the vehicle floats up).
+pub fn manual_command(latest: Option<ManualInput>, now_ns: u64, timeout_ns: u64) -> ManualCommand {
+    match latest {
+        Some(input) if now_ns.saturating_sub(input.stamp_ns) <= timeout_ns => input.command,
+        _ => ManualCommand {
+            rudder_rad: 0.0,
+            thrust_n: 0.0,
+            // Saturated to the aft limit by the autopilot.
+            mass_position_m: -1.0,
+        },
+    }
+}
+
 /// The bus setpoint for an autopilot output.
 pub fn setpoint_to_bus(output: &ControlOutput) -> Setpoint {
     let mut flags = 0;
@@ -259,6 +293,31 @@ impl SonarPicture {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn manual_input_is_obeyed_while_fresh_then_the_vehicle_is_made_safe() {
+        let input = ManualInput {
+            command: ManualCommand {
+                rudder_rad: 0.2,
+                thrust_n: 20.0,
+                mass_position_m: 0.05,
+            },
+            stamp_ns: 1_000_000_000,
+        };
+        let timeout = 1_000_000_000;
+        assert_eq!(
+            manual_command(Some(input), 1_500_000_000, timeout),
+            input.command
+        );
+        assert_eq!(
+            manual_command(Some(input), 2_000_000_000, timeout),
+            input.command
+        );
+        let safe = manual_command(Some(input), 2_000_000_001, timeout);
+        assert_eq!((safe.rudder_rad, safe.thrust_n), (0.0, 0.0));
+        assert!(safe.mass_position_m < 0.0);
+        assert_eq!(manual_command(None, 0, timeout), safe);
+    }
     use ipc_types::{MissionItem, SonarContacts};
 
     fn nav_at(north: f64, east: f64, yaw: f64) -> NavState {

@@ -75,6 +75,9 @@ pub struct ProcessConfig {
     /// The sonar measures no elevation: echoes are put at the vehicle's depth
     /// ([`crate::bus::SonarPicture::with_level_beam`]): true (the Ping360).
     pub sonar_level_beam: bool,
+    /// Manual mode obeys a joystick input (`ManualInput` on `command`) this long (s); older:
+    /// no thrust, rudder centred, mass aft, until the next input.
+    pub manual_input_timeout_s: f64,
 }
 
 impl Default for ProcessConfig {
@@ -83,6 +86,7 @@ impl Default for ProcessConfig {
             nav_deadline_ms: 50,
             sonar_memory_s: 6.0,
             sonar_level_beam: true,
+            manual_input_timeout_s: 1.0,
         }
     }
 }

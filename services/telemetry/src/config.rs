@@ -37,6 +37,10 @@ pub struct TelemetryConfig {
     /// MAVLink 2 message signing: with it, telemetry goes out signed and only correctly signed
     /// commands are obeyed.
     pub signing: Option<SigningSettings>,
+    #[serde(default)]
+    pub manual: ManualSettings,
+    #[serde(default)]
+    pub gcs_link: GcsLinkSettings,
     /// Full forward thrust (N): VFR_HUD's throttle is thrust over this, in percent.
     #[serde(default = "max_thrust")]
     pub max_thrust_n: f64,
@@ -98,6 +102,57 @@ pub fn key_from_secret(secret: &str) -> Result<[u8; 32], String> {
     }
     use sha2::Digest;
     Ok(sha2::Sha256::digest(secret.as_bytes()).into())
+}
+
+/// MANUAL_CONTROL (a joystick) → manual-mode input: full forward stick (x = 1000) is
+/// `max_thrust_n`, full twist (r = ±1000) is ±`rudder_limit_deg` (positive: to starboard), the
+/// slider (z = ±1000, positive up) is the mass ∓`mass_limit_m` (aft rises, forward dives).
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ManualSettings {
+    pub rudder_limit_deg: f64,
+    pub mass_limit_m: f64,
+}
+
+impl Default for ManualSettings {
+    fn default() -> Self {
+        Self {
+            rudder_limit_deg: 30.0,
+            mass_limit_m: 0.1,
+        }
+    }
+}
+
+/// What the vehicle does when the ground station's heartbeat stops while it is at the surface.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TimeoutAction {
+    /// Nothing (log it).
+    None,
+    /// No thrust, rudder centred, mass aft.
+    Idle,
+    /// Surface mode.
+    Surface,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GcsLinkSettings {
+    /// No HEARTBEAT from `gcs_system_id` for this long (s), once one was heard, while the
+    /// vehicle is shallower than `surfaced_depth_m`: `action`.
+    pub timeout_s: f64,
+    pub action: TimeoutAction,
+    pub surfaced_depth_m: f64,
+}
+
+impl Default for GcsLinkSettings {
+    fn default() -> Self {
+        Self {
+            timeout_s: 10.0,
+            action: TimeoutAction::Idle,
+            surfaced_depth_m: 0.5,
+        }
+    }
 }
 
 /// Messages per second of each stream; 0 turns one off.
@@ -202,6 +257,12 @@ impl TelemetryConfig {
         if !(config.origin.latitude_deg.abs() <= 90.0 && config.origin.longitude_deg.abs() <= 180.0)
         {
             return Err(("origin".into(), "latitude ±90°, longitude ±180°".into()));
+        }
+        if !(config.gcs_link.timeout_s.is_finite() && config.gcs_link.timeout_s > 0.0) {
+            return Err(("gcs_link.timeout_s".into(), "must be positive".into()));
+        }
+        if !(config.manual.rudder_limit_deg > 0.0 && config.manual.mass_limit_m > 0.0) {
+            return Err(("manual".into(), "limits must be positive".into()));
         }
         if !(config.max_thrust_n.is_finite() && config.max_thrust_n > 0.0) {
             return Err(("max_thrust_n".into(), "must be positive".into()));

@@ -9,7 +9,7 @@
 // in the field still send them.
 #![allow(deprecated)]
 
-use crate::config::MissionDefaults;
+use crate::config::{GcsLinkSettings, ManualSettings, MissionDefaults, TimeoutAction};
 use crate::outbound::control_mode;
 use ipc_types::geo::Origin;
 use ipc_types::{
@@ -30,6 +30,8 @@ pub enum Action {
     Plan(Box<MissionPlan>),
     /// Not obeyed: not from the ground station, or not for this vehicle; counted and logged.
     Refused(String),
+    /// Something the operator should know (logged, and sent as a STATUSTEXT).
+    Notice(String),
 }
 
 /// A mission upload in progress.
@@ -53,6 +55,12 @@ pub struct GroundLink {
     pub defaults: MissionDefaults,
     /// Obey only messages signed with the vehicle's key (MAVLink 2 message signing).
     pub require_signature: bool,
+    pub manual: ManualSettings,
+    pub max_thrust_n: f64,
+    pub gcs_link: GcsLinkSettings,
+    /// When the ground station's last HEARTBEAT came; None: never heard.
+    last_gcs_heartbeat_ns: Option<u64>,
+    gcs_timed_out: bool,
     upload: Option<Upload>,
     /// The plan the vehicle holds (for downloads), and the next mission id.
     plan: MissionPlan,
@@ -74,6 +82,11 @@ impl GroundLink {
             origin,
             defaults,
             require_signature: false,
+            manual: ManualSettings::default(),
+            max_thrust_n: 36.3,
+            gcs_link: GcsLinkSettings::default(),
+            last_gcs_heartbeat_ns: None,
+            gcs_timed_out: false,
             upload: None,
             plan: MissionPlan::default(),
             next_mission_id: 0x4d00_0001,
@@ -129,6 +142,19 @@ impl GroundLink {
             ))];
         }
         match message {
+            MavMessage::HEARTBEAT(_) if header.system_id == u32::from(self.gcs_system_id) => {
+                self.last_gcs_heartbeat_ns = Some(now_ns);
+                if std::mem::take(&mut self.gcs_timed_out) {
+                    return vec![Action::Notice("ground station heard again".into())];
+                }
+                Vec::new()
+            }
+            MavMessage::MANUAL_CONTROL(input) => {
+                if !self.for_us(input.target) {
+                    return Vec::new();
+                }
+                vec![Action::Command(self.manual_input(input, now_ns))]
+            }
             MavMessage::COMMAND_LONG(command) => {
                 if !self.for_us(command.target_system) {
                     return Vec::new();
@@ -186,6 +212,49 @@ impl GroundLink {
                 None => vec![self.mission_ack(MavMissionResult::MAV_MISSION_INVALID_SEQUENCE)],
             },
             _ => Vec::new(),
+        }
+    }
+
+    /// The ground station's heartbeat time-out: once a HEARTBEAT was heard, none for
+    /// `gcs_link.timeout_s` while the vehicle is at the surface (`depth_m` below
+    /// `surfaced_depth_m`) takes `gcs_link.action`, once per silence.
+    pub fn check_gcs_link(&mut self, now_ns: u64, depth_m: Option<f64>) -> Vec<Action> {
+        let Some(last) = self.last_gcs_heartbeat_ns else {
+            return Vec::new();
+        };
+        let silent_ns = now_ns.saturating_sub(last);
+        let surfaced = depth_m.is_some_and(|d| d < self.gcs_link.surfaced_depth_m);
+        if self.gcs_timed_out || !surfaced || (silent_ns as f64) < self.gcs_link.timeout_s * 1e9 {
+            return Vec::new();
+        }
+        self.gcs_timed_out = true;
+        let why = format!("ground station silent {:.0} s", silent_ns as f64 / 1e9);
+        let mode = match self.gcs_link.action {
+            TimeoutAction::None => return vec![Action::Notice(why)],
+            TimeoutAction::Idle => ControlMode::Idle,
+            TimeoutAction::Surface => ControlMode::Surface,
+        };
+        vec![
+            Action::Notice(format!("{why}: {mode:?}")),
+            Action::Command(self.set_mode(mode, f64::NAN, f64::NAN, f64::NAN, now_ns)),
+        ]
+    }
+
+    fn manual_input(&self, input: &MANUAL_CONTROL_DATA, now_ns: u64) -> Command {
+        // INT16_MAX: the axis is not given.
+        let axis = |v: i16| {
+            if v == i16::MAX {
+                0.0
+            } else {
+                f64::from(v.clamp(-1000, 1000)) / 1000.0
+            }
+        };
+        Command {
+            kind: CommandKind::ManualInput,
+            rudder_rad: axis(input.r) * self.manual.rudder_limit_deg.to_radians(),
+            thrust_n: axis(input.x) * self.max_thrust_n,
+            mass_position_m: -axis(input.z) * self.manual.mass_limit_m,
+            ..self.plain(CommandKind::ManualInput, now_ns)
         }
     }
 
@@ -834,6 +903,53 @@ mod tests {
         // Heartbeats and requests for telemetry need no signature.
         let heartbeat = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
         assert!(link.handle(&from(255), &heartbeat, false, 0).is_empty());
+    }
+
+    #[test]
+    fn joystick_input_becomes_manual_commands_in_si_units() {
+        let mut link = link();
+        let stick = MavMessage::MANUAL_CONTROL(MANUAL_CONTROL_DATA {
+            x: 500,
+            y: 0,
+            z: -1000,
+            r: i16::MAX,
+            buttons: 0,
+            target: 1,
+        });
+        let actions = handle(&mut link, &from(255), &stick, 7);
+        let [Action::Command(c)] = &actions[..] else {
+            panic!("{actions:?}")
+        };
+        assert_eq!(c.kind, CommandKind::ManualInput);
+        assert!((c.thrust_n - 0.5 * 36.3).abs() < 1e-9);
+        assert_eq!(c.rudder_rad, 0.0); // INT16_MAX: axis not given
+        assert!((c.mass_position_m - 0.1).abs() < 1e-9); // slider down: mass forward, dive
+        assert_eq!(c.header.stamp_ns, 7);
+        assert!(matches!(
+            handle(&mut link, &from(9), &stick, 7)[..],
+            [Action::Refused(_)]
+        ));
+    }
+
+    #[test]
+    fn a_silent_ground_station_at_the_surface_idles_the_vehicle_once() {
+        let mut link = link();
+        let s = 1_000_000_000u64;
+        // Never heard: nothing to time out.
+        assert!(link.check_gcs_link(100 * s, Some(0.0)).is_empty());
+        let heartbeat = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
+        handle(&mut link, &from(255), &heartbeat, 100 * s);
+        assert!(link.check_gcs_link(109 * s, Some(0.0)).is_empty());
+        // Silent past 10 s, but diving: no radio is expected down there.
+        assert!(link.check_gcs_link(111 * s, Some(2.0)).is_empty());
+        let actions = link.check_gcs_link(112 * s, Some(0.1));
+        assert!(matches!(&actions[0], Action::Notice(n) if n.contains("silent")));
+        assert!(matches!(&actions[1], Action::Command(c) if c.mode == ControlMode::Idle));
+        assert!(link.check_gcs_link(130 * s, Some(0.1)).is_empty());
+        // Heard again: a notice, and the next silence counts anew.
+        let back = handle(&mut link, &from(255), &heartbeat, 131 * s);
+        assert!(matches!(&back[..], [Action::Notice(_)]));
+        assert_eq!(link.check_gcs_link(142 * s, Some(0.0)).len(), 2);
     }
 
     #[test]

@@ -6,7 +6,9 @@
 use anyhow::Context;
 use auv_control::autopilot::{Command, Mode, NavState};
 use auv_control::avoidance::SonarContact;
-use auv_control::bus::{command_from_bus, mission_from_bus, nav_from_bus, setpoint_to_bus};
+use auv_control::bus::{
+    ManualInput, command_from_bus, manual_command, mission_from_bus, nav_from_bus, setpoint_to_bus,
+};
 use auv_control::file::ControlFile;
 use auv_runtime::{AbortLatch, CommonArgs, Input, Service};
 use clap::Parser;
@@ -74,6 +76,10 @@ fn main() -> anyhow::Result<()> {
     let mut last_nav: Option<ipc_types::NavState> = None;
     let mut last_step_ns = 0u64;
     let mut abort_seen = false;
+    let mut manual_input: Option<ManualInput> = None;
+    let mut manual_fresh = false;
+    let manual_timeouts = service.counter("manual_timeout");
+    let manual_timeout_ns = (file.process.manual_input_timeout_s.max(0.0) * 1e9) as u64;
 
     let deadline_ns = file.process.nav_deadline_ms * 1_000_000;
     service.run_triggered(&nav_input, deadline_ns, |cycle, input| {
@@ -118,6 +124,7 @@ fn main() -> anyhow::Result<()> {
             cycle.status.count(commands_taken);
             match received.kind {
                 CommandKind::SetMode => command = command_from_bus(&received, &nav),
+                CommandKind::ManualInput => manual_input = Some(ManualInput::from_bus(&received)),
                 CommandKind::ResumeMission => command.mode = Mode::Mission,
                 CommandKind::PauseMission => {
                     command = Command {
@@ -142,6 +149,13 @@ fn main() -> anyhow::Result<()> {
             (now - last_step_ns) as f64 * 1e-9
         };
         last_step_ns = now;
+        command.manual = manual_command(manual_input, now, manual_timeout_ns);
+        let fresh = manual_input.is_some_and(|i| now.saturating_sub(i.stamp_ns) <= manual_timeout_ns);
+        if command.mode == Mode::Manual && manual_fresh && !fresh {
+            warn!("manual input timed out: no thrust, rudder centred, mass aft");
+            cycle.status.count(manual_timeouts);
+        }
+        manual_fresh = fresh;
         let output = autopilot.step(&nav, &contacts[..n], &command, dt_s.min(0.2));
         let mut setpoint = setpoint_to_bus(&output);
         setpoint.mission_id = mission_id.unwrap_or(0);

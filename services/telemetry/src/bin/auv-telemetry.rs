@@ -117,6 +117,9 @@ fn main() -> anyhow::Result<()> {
         origin,
         config.mission,
     );
+    ground.manual = config.manual;
+    ground.max_thrust_n = config.max_thrust_n;
+    ground.gcs_link = config.gcs_link;
     let signing = match &config.signing {
         Some(settings) => {
             let key = settings
@@ -275,12 +278,17 @@ fn main() -> anyhow::Result<()> {
             }
         }
         actions.extend(ground.tick(now).into_iter().map(|a| ("tick", a)));
+        let depth_m = view.nav.map(|n| n.position_ned_m[2]);
+        actions.extend(ground.check_gcs_link(now, depth_m).into_iter().map(|a| ("gcs link", a)));
         for (from, action) in actions {
             match action {
                 Action::Reply(reply) => sender.send(&reply, now),
                 Action::Command(command) => {
                     cycle.status.count(commands);
-                    info!(message = from, kind = ?command.kind, mode = ?command.mode, "command from the ground station");
+                    // Joystick input comes at 10-50 Hz: not logged one by one.
+                    if command.kind != ipc_types::CommandKind::ManualInput {
+                        info!(message = from, kind = ?command.kind, mode = ?command.mode, "command from the ground station");
+                    }
                     if let Err(error) = commands_out.publish(&command) {
                         warn!(%error, "cannot publish the command");
                     }
@@ -298,6 +306,10 @@ fn main() -> anyhow::Result<()> {
                     if let Err(error) = plans_out.publish(&plan) {
                         warn!(%error, "cannot publish the mission");
                     }
+                }
+                Action::Notice(text) => {
+                    warn!(%text, "ground link");
+                    sender.send(&outbound::status_text(MavSeverity::MAV_SEVERITY_NOTICE, &text), now);
                 }
                 Action::Refused(why) => {
                     cycle.status.count(refused);
