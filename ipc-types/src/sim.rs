@@ -110,6 +110,20 @@ pub enum SimFaultKind {
     Nan = 7,
 }
 
+impl SimFaultKind {
+    /// Whether this fault means anything for `device`: a glitch is a GPS jump, a bottom-lock loss
+    /// a DVL's, and the sonar and the rudder have no measurement to make NaN. The simulator
+    /// ignores the others and `auv inject` refuses them.
+    pub fn applies_to(self, device: SimDevice) -> bool {
+        match self {
+            Self::Glitch => device == SimDevice::Gps,
+            Self::BottomLockLoss => device == SimDevice::Dvl,
+            Self::Nan => !matches!(device, SimDevice::Sonar | SimDevice::Rudder),
+            _ => true,
+        }
+    }
+}
+
 /// A fault injection, on `sim/fault`; the simulator applies it and republishes it as a record.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("auv::SimFault@1")]
@@ -122,4 +136,22 @@ pub struct SimFault {
     pub duration_s: f64,
     /// The kind's parameter (corruption probability, glitch metres); 0 for the others.
     pub value: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn device_faults_apply_where_the_device_has_the_quantity() {
+        assert!(SimFaultKind::Glitch.applies_to(SimDevice::Gps));
+        assert!(!SimFaultKind::Glitch.applies_to(SimDevice::Imu));
+        assert!(SimFaultKind::BottomLockLoss.applies_to(SimDevice::Dvl));
+        assert!(!SimFaultKind::BottomLockLoss.applies_to(SimDevice::Gps));
+        assert!(!SimFaultKind::Nan.applies_to(SimDevice::Sonar));
+        assert!(SimFaultKind::Nan.applies_to(SimDevice::Depth));
+        for device in SimDevice::ALL {
+            assert!(SimFaultKind::Dropout.applies_to(device));
+        }
+    }
 }

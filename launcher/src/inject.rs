@@ -128,6 +128,20 @@ pub fn inject(domain: &Domain, injection: &Injection) -> anyhow::Result<Injected
                 names.join(", ")
             )
         })?;
+        let sim_kind = injection.kind.sim_kind().unwrap_or_default();
+        if !sim_kind.applies_to(device) {
+            let devices: Vec<&str> = SimDevice::ALL
+                .iter()
+                .filter(|d| sim_kind.applies_to(**d))
+                .map(|d| d.name())
+                .collect();
+            anyhow::bail!(
+                "{} means nothing for the {}; it applies to: {}",
+                injection.kind.name(),
+                device.name(),
+                devices.join(", ")
+            );
+        }
         let fault = SimFault {
             header: Header::stamped(monotonic_ns(), source::TOOL),
             device,

@@ -259,6 +259,12 @@ fn inject_refuses_what_it_cannot_do_with_a_clear_error() {
     assert!(error.contains("--for"), "{error}");
     let error = run(&["explode", "relay"]);
     assert!(error.contains("no fault `explode`"), "{error}");
+    // A fault the device cannot have is refused before anything is sent.
+    let error = run(&["glitch", "imu", "--metres", "10"]);
+    assert!(
+        error.contains("glitch means nothing for the imu") && error.contains("gps"),
+        "{error}"
+    );
     // Nothing was harmed.
     watch.poll().unwrap();
     assert!(all_up(watch.snapshot(), 2));

@@ -257,13 +257,8 @@ impl Simulator {
     /// [`Simulator::drain_fault_records`].
     pub fn apply_fault(&mut self, fault: &SimFault) {
         let now = self.time_s();
-        let effective = match fault.kind {
-            SimFaultKind::Glitch => fault.device == SimDevice::Gps,
-            SimFaultKind::BottomLockLoss => fault.device == SimDevice::Dvl,
-            SimFaultKind::Nan => !matches!(fault.device, SimDevice::Sonar | SimDevice::Rudder),
-            SimFaultKind::Corrupt => (0.0..=1.0).contains(&fault.value),
-            _ => true,
-        };
+        let effective = fault.kind.applies_to(fault.device)
+            && (fault.kind != SimFaultKind::Corrupt || (0.0..=1.0).contains(&fault.value));
         if effective {
             info!(
                 device = fault.device.name(),

@@ -161,6 +161,27 @@ impl GroundLink {
                 }
                 self.command_long(command, now_ns)
             }
+            // The same commands in COMMAND_INT's shape (no command here uses its frame or
+            // position; param5 of DO_SET_MODE, the speed, is x).
+            MavMessage::COMMAND_INT(command) => {
+                if !self.for_us(command.target_system) {
+                    return Vec::new();
+                }
+                let long = COMMAND_LONG_DATA {
+                    param1: command.param1,
+                    param2: command.param2,
+                    param3: command.param3,
+                    param4: command.param4,
+                    param5: command.x as f32,
+                    param6: command.y as f32,
+                    param7: command.z,
+                    command: command.command,
+                    target_system: command.target_system,
+                    target_component: command.target_component,
+                    confirmation: 0,
+                };
+                self.command_long(&long, now_ns)
+            }
             MavMessage::SET_MODE(set) => {
                 if !self.for_us(set.target_system) {
                     return Vec::new();
@@ -903,6 +924,26 @@ mod tests {
         // Heartbeats and requests for telemetry need no signature.
         let heartbeat = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
         assert!(link.handle(&from(255), &heartbeat, false, 0).is_empty());
+    }
+
+    #[test]
+    fn command_int_is_obeyed_as_command_long() {
+        let mut link = link();
+        let surface = MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+            command: MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
+            target_system: 1,
+            ..COMMAND_INT_DATA::default()
+        });
+        let actions = handle(&mut link, &from(255), &surface, 0);
+        assert!(matches!(&actions[0], Action::Command(c) if c.mode == ControlMode::Surface));
+        assert!(
+            matches!(&actions[1], Action::Reply(MavMessage::COMMAND_ACK(a))
+            if a.command == MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH && a.result == MavResult::MAV_RESULT_ACCEPTED)
+        );
+        assert!(matches!(
+            handle(&mut link, &from(3), &surface, 0)[..],
+            [Action::Refused(_)]
+        ));
     }
 
     #[test]
