@@ -187,14 +187,7 @@ fn recorded(dir: &Path) -> anyhow::Result<(u64, u64, u64)> {
         bytes += std::fs::metadata(&path)?.len();
         let contents = auv_recorder::Recording::open(&path)?.contents()?;
         messages += contents.messages.len() as u64;
-        if let Some(health) = contents
-            .messages
-            .iter()
-            .rev()
-            .filter(|m| m.topic == "health")
-            .filter_map(|m| ipc_types::json::from_json::<ipc_types::Health>(&m.data).ok())
-            .find(|h| h.service.as_str() == "recorder")
-        {
+        if let Some(health) = contents.last_health("recorder") {
             gaps += health.counter("gaps").unwrap_or(0);
         }
     }

@@ -228,12 +228,7 @@ fn check_recording(summary: &serde_json::Value) -> PathBuf {
     }
     // The recorder's own count of samples it missed (sequence gaps), in its last heartbeat.
     let last_health = contents
-        .messages
-        .iter()
-        .rev()
-        .filter(|m| m.topic == "health")
-        .filter_map(|m| ipc_types::json::from_json::<ipc_types::Health>(&m.data).ok())
-        .find(|h| h.service.as_str() == "recorder")
+        .last_health("recorder")
         .expect("the recorder's heartbeat is recorded");
     let recorded = last_health.counter("recorded").unwrap();
     let gaps = last_health.counter("gaps").unwrap();

@@ -47,6 +47,18 @@ pub struct Contents {
     pub truncated: Option<String>,
 }
 
+impl Contents {
+    /// The last heartbeat of `service` in the recording (its counters as it last reported).
+    pub fn last_health(&self, service: &str) -> Option<ipc_types::Health> {
+        self.messages
+            .iter()
+            .rev()
+            .filter(|m| m.topic == "health")
+            .filter_map(|m| ipc_types::json::from_json::<ipc_types::Health>(&m.data).ok())
+            .find(|h| h.service.as_str() == service)
+    }
+}
+
 impl Recording {
     pub fn open(path: &Path) -> Result<Self, ReadError> {
         let bytes = std::fs::read(path).map_err(|source| ReadError::Io {

@@ -155,8 +155,13 @@ impl VehicleView {
         })
     }
 
+    /// The navigation state, unless there is none or it must not be used.
+    fn valid_nav(&self) -> Option<NavState> {
+        self.nav.filter(|n| n.mode != NavMode::Invalid)
+    }
+
     pub fn attitude(&self) -> Option<MavMessage> {
-        let nav = self.nav.filter(|n| n.mode != NavMode::Invalid)?;
+        let nav = self.valid_nav()?;
         Some(MavMessage::ATTITUDE(ATTITUDE_DATA {
             time_boot_ms: ms(nav.header.stamp_ns),
             roll: nav.euler_rad[0] as f32,
@@ -169,7 +174,7 @@ impl VehicleView {
     }
 
     pub fn local_position(&self) -> Option<MavMessage> {
-        let nav = self.nav.filter(|n| n.mode != NavMode::Invalid)?;
+        let nav = self.valid_nav()?;
         Some(MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
             time_boot_ms: ms(nav.header.stamp_ns),
             x: nav.position_ned_m[0] as f32,
@@ -182,7 +187,7 @@ impl VehicleView {
     }
 
     pub fn global_position(&self, origin: &Origin) -> Option<MavMessage> {
-        let nav = self.nav.filter(|n| n.mode != NavMode::Invalid)?;
+        let nav = self.valid_nav()?;
         let (lat, lon) = origin.to_geodetic(nav.position_ned_m[0], nav.position_ned_m[1]);
         let altitude_m = origin.altitude_m - nav.position_ned_m[2];
         let cm = |v: f64| (v * 100.0).clamp(i16::MIN as f64, i16::MAX as f64) as i16;
@@ -201,7 +206,7 @@ impl VehicleView {
 
     /// Speed through the water (DVL-aided body surge), heading, depth as negative altitude.
     pub fn vfr_hud(&self, max_thrust_n: f64) -> Option<MavMessage> {
-        let nav = self.nav.filter(|n| n.mode != NavMode::Invalid)?;
+        let nav = self.valid_nav()?;
         let ground = nav.velocity_ned_mps[0].hypot(nav.velocity_ned_mps[1]);
         let throttle = self
             .actuators

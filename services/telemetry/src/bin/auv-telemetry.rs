@@ -244,38 +244,34 @@ fn main() -> anyhow::Result<()> {
         }
 
         // 2. The ground station.
-        let mut actions = Vec::new();
+        // Frames from both links, handled alike.
+        let mut arrived = Vec::new();
+        let mut undecodable = 0;
         while let Some(n) = sender.link.receive(&mut datagram, now) {
-            let (frames, undecodable) = frames::decode(&datagram[..n], sender.signing.as_ref());
-            cycle.status.add(unknown, u64::from(undecodable));
-            for frame in frames {
-                cycle.status.count(received);
-                let from = message_name(&frame.message);
-                actions.extend(
-                    ground
-                        .handle(&frame.header, &frame.message, frame.signed, now)
-                        .into_iter()
-                        .map(|a| (from, a)),
-                );
-            }
+            let (frames, bad) = frames::decode(&datagram[..n], sender.signing.as_ref());
+            arrived.extend(frames);
+            undecodable += bad;
         }
         if let Some(serial) = &mut sender.serial {
             serial.try_open(now);
             while let ReadOutcome::Data(n) = serial.read(&mut serial_bytes, now) {
                 framer.push(&serial_bytes[..n]);
             }
-            let (frames, undecodable) = framer.frames(sender.signing.as_ref());
-            cycle.status.add(unknown, u64::from(undecodable));
-            for frame in frames {
-                cycle.status.count(received);
-                let from = message_name(&frame.message);
-                actions.extend(
-                    ground
-                        .handle(&frame.header, &frame.message, frame.signed, now)
-                        .into_iter()
-                        .map(|a| (from, a)),
-                );
-            }
+            let (frames, bad) = framer.frames(sender.signing.as_ref());
+            arrived.extend(frames);
+            undecodable += bad;
+        }
+        cycle.status.add(unknown, u64::from(undecodable));
+        let mut actions = Vec::new();
+        for frame in arrived {
+            cycle.status.count(received);
+            let from = message_name(&frame.message);
+            actions.extend(
+                ground
+                    .handle(&frame.header, &frame.message, frame.signed, now)
+                    .into_iter()
+                    .map(|a| (from, a)),
+            );
         }
         actions.extend(ground.tick(now).into_iter().map(|a| ("tick", a)));
         let depth_m = view.nav.map(|n| n.position_ned_m[2]);
