@@ -60,12 +60,15 @@ enum Commands {
         #[arg(long, default_value_t = 200_000)]
         frames: u64,
     },
-    /// The flight loops with and without the flight recorder (two runs of the simulated
-    /// stack, the same length after every service is ready).
+    /// The flight loops with and without the flight recorder: one simulated stack, the
+    /// recorder started and stopped so that windows without and with it alternate.
     Recorder {
-        /// Seconds measured per run.
-        #[arg(long, default_value_t = 60.0)]
+        /// Seconds per window.
+        #[arg(long, default_value_t = 20.0)]
         seconds: f64,
+        /// Pairs of windows (without, with).
+        #[arg(long, default_value_t = 6)]
+        pairs: usize,
         /// The stack config.
         #[arg(long, default_value = "configs/sim.toml")]
         config: PathBuf,
@@ -110,8 +113,12 @@ fn main() -> anyhow::Result<()> {
             return Ok(());
         }
         Commands::Burn { cpu } => loops::burn(cpu),
-        Commands::Recorder { seconds, config } => {
-            return recorder::run(seconds, &config, cli.json.as_deref());
+        Commands::Recorder {
+            seconds,
+            pairs,
+            config,
+        } => {
+            return recorder::run(seconds, pairs, &config, cli.json.as_deref());
         }
     };
     if let Some(path) = cli.json {

@@ -1,51 +1,68 @@
 //! `auv-bench recorder`: what the flight recorder costs the flight loops.
 //!
-//! Runs the simulated stack twice in the same invocation, the same number of seconds after
-//! every service is ready: without the recorder (`auv up`), then with it (`auv up --run-dir`).
-//! For every service it prints the deadline misses over the measured window and the wake-up and
-//! execution p99 of its loop at the end of each run; for the recorder, what it wrote, what it
-//! missed and the CPU it used.
+//! One simulated stack (`auv up`, which starts no recorder without a run folder) runs the whole
+//! time; the bench itself starts and stops `auv-recorder` on the stack's domain (normal
+//! scheduling, CPU 0, as configs/sim.toml places it) so that windows without and with the
+//! recorder alternate: off, on, off, on, ... each `seconds` long, with a settling pause after
+//! every start and stop. Every service's deadline misses are counted per window (from `auv
+//! status`), so the recorder's effect is compared pair by pair on the same stack instead of
+//! across two stacks whose run-to-run spread is as large as the effect.
 
 use anyhow::Context;
 use serde::Serialize;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// One service in one run.
+/// Services whose deadlines are the vehicle's: everything but the simulator and the recorder.
+const FLIGHT_SERVICES: [&str; 9] = [
+    "imu",
+    "dvl",
+    "gps",
+    "depth",
+    "sonar",
+    "estimator",
+    "control",
+    "actuators",
+    "mass-shifter",
+];
+
+/// One window: each service's deadline misses in it.
 #[derive(Debug, Clone, Serialize)]
-pub struct ServiceFigures {
-    pub name: String,
-    pub deadline_misses: u64,
-    pub rate_hz: f64,
-    pub wake_p99_us: f64,
-    pub exec_p99_us: f64,
+pub struct Window {
+    pub recorder: bool,
+    pub seconds: f64,
+    pub misses: BTreeMap<String, u64>,
 }
 
-/// The recorder in the run with it.
+/// The recorder over all its windows.
 #[derive(Debug, Clone, Serialize)]
 pub struct RecorderFigures {
     pub messages_per_s: f64,
     pub kib_per_s: f64,
     pub gaps: u64,
     pub cpu_percent: f64,
-    pub deadline_misses: u64,
 }
 
 #[derive(Debug, Clone, Serialize)]
 pub struct Report {
-    pub seconds: f64,
-    pub without: Vec<ServiceFigures>,
-    pub with: Vec<ServiceFigures>,
+    pub window_s: f64,
+    pub pairs: usize,
+    pub windows: Vec<Window>,
+    /// Per service: misses summed over the windows without, and with, the recorder.
+    pub totals: BTreeMap<String, (u64, u64)>,
+    /// Pairs (off, on) in which the flight services missed more with the recorder, fewer, the same.
+    pub flight_pairs_more_less_same: (usize, usize, usize),
     pub recorder: Option<RecorderFigures>,
     pub load: String,
 }
 
-fn auv() -> anyhow::Result<PathBuf> {
+fn sibling(name: &str) -> anyhow::Result<PathBuf> {
     let exe = std::env::current_exe()?;
     let path = exe
         .parent()
-        .map(|dir| dir.join("auv"))
+        .map(|dir| dir.join(name))
         .context("no directory of auv-bench")?;
     anyhow::ensure!(
         path.is_file(),
@@ -63,8 +80,19 @@ fn status(auv: &Path, domain: &str) -> Option<Vec<serde_json::Value>> {
     serde_json::from_slice(&output.stdout).ok()
 }
 
+fn misses(rows: &[serde_json::Value]) -> BTreeMap<String, u64> {
+    rows.iter()
+        .filter_map(|r| {
+            Some((
+                r["name"].as_str()?.to_owned(),
+                r["deadline_misses"].as_u64()?,
+            ))
+        })
+        .collect()
+}
+
 /// utime + stime of `pid` in clock ticks.
-fn cpu_ticks(pid: u64) -> Option<u64> {
+fn cpu_ticks(pid: u32) -> Option<u64> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     // Fields after the parenthesised command name: state is field 3, utime 14, stime 15.
     let after = stat.rsplit_once(')')?.1;
@@ -72,109 +100,15 @@ fn cpu_ticks(pid: u64) -> Option<u64> {
     Some(fields.get(11)?.parse::<u64>().ok()? + fields.get(12)?.parse::<u64>().ok()?)
 }
 
-struct Run {
-    child: Child,
-}
+/// A child stopped with SIGTERM (and waited for) when dropped.
+struct Stopped(Child);
 
-impl Drop for Run {
+impl Drop for Stopped {
     fn drop(&mut self) {
-        // SAFETY: SIGTERM to our own child, the launcher: it stops its stack.
-        unsafe { libc::kill(self.child.id() as libc::pid_t, libc::SIGTERM) };
-        let _ = self.child.wait();
+        // SAFETY: SIGTERM to our own child.
+        unsafe { libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM) };
+        let _ = self.0.wait();
     }
-}
-
-fn one_run(
-    auv: &Path,
-    config: &Path,
-    seconds: f64,
-    run_dir: Option<&Path>,
-) -> anyhow::Result<(Vec<ServiceFigures>, Option<RecorderFigures>)> {
-    let domain = format!(
-        "bench-rec-{}-{}",
-        std::process::id(),
-        if run_dir.is_some() { "with" } else { "without" }
-    );
-    let mut command = Command::new(auv);
-    command
-        .args(["up", "--domain", &domain, "--config"])
-        .arg(config)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null());
-    if let Some(dir) = run_dir {
-        command.arg("--run-dir").arg(dir);
-    }
-    let mut run = Run {
-        child: command.spawn().context("cannot start auv up")?,
-    };
-    let started = Instant::now();
-    let ready = loop {
-        if let Some(rows) = status(auv, &domain)
-            && !rows.is_empty()
-            && rows.iter().all(|r| r["state"] == "ready")
-        {
-            break rows;
-        }
-        anyhow::ensure!(
-            started.elapsed() < Duration::from_secs(240),
-            "the stack in {domain} was not ready within 240 s"
-        );
-        if let Ok(Some(exit)) = run.child.try_wait() {
-            anyhow::bail!("auv up exited early: {exit}");
-        }
-        std::thread::sleep(Duration::from_millis(500));
-    };
-    let recorder_pid = ready
-        .iter()
-        .find(|r| r["name"] == "recorder")
-        .and_then(|r| r["pid"].as_u64());
-    let ticks_before = recorder_pid.and_then(cpu_ticks);
-    let window_start = Instant::now();
-    std::thread::sleep(Duration::from_secs_f64(seconds));
-    let end = status(auv, &domain).context("no status at the end of the window")?;
-    let window_s = window_start.elapsed().as_secs_f64();
-    let ticks_after = recorder_pid.and_then(cpu_ticks);
-    let misses_at = |rows: &[serde_json::Value], name: &str| {
-        rows.iter()
-            .find(|r| r["name"] == name)
-            .and_then(|r| r["deadline_misses"].as_u64())
-            .unwrap_or(0)
-    };
-    let figures: Vec<ServiceFigures> = end
-        .iter()
-        .map(|row| {
-            let name = row["name"].as_str().unwrap_or("?").to_owned();
-            ServiceFigures {
-                deadline_misses: misses_at(&end, &name).saturating_sub(misses_at(&ready, &name)),
-                rate_hz: row["rate_hz"].as_f64().unwrap_or(0.0),
-                wake_p99_us: row["wake_p99_us"].as_f64().unwrap_or(0.0),
-                exec_p99_us: row["exec_p99_us"].as_f64().unwrap_or(0.0),
-                name,
-            }
-        })
-        .collect();
-    drop(run);
-    let recorder = match (run_dir, ticks_before, ticks_after) {
-        (Some(dir), Some(before), Some(after)) => {
-            let (messages, gaps, bytes) = recorded(&dir.join("recording"))?;
-            // SAFETY: sysconf has no preconditions.
-            let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
-            let misses = figures
-                .iter()
-                .find(|f| f.name == "recorder")
-                .map_or(0, |f| f.deadline_misses);
-            let total_s = started.elapsed().as_secs_f64();
-            Some(RecorderFigures {
-                messages_per_s: messages as f64 / total_s,
-                kib_per_s: bytes as f64 / 1024.0 / total_s,
-                gaps,
-                cpu_percent: 100.0 * (after - before) as f64 / hz / window_s,
-                deadline_misses: misses,
-            })
-        }
-        _ => None,
-    };
-    Ok((figures, recorder))
 }
 
 /// Messages, the recorder's own gap count and bytes, from its files.
@@ -187,56 +121,191 @@ fn recorded(dir: &Path) -> anyhow::Result<(u64, u64, u64)> {
         bytes += std::fs::metadata(&path)?.len();
         let contents = auv_recorder::Recording::open(&path)?.contents()?;
         messages += contents.messages.len() as u64;
-        if let Some(health) = contents.last_health("recorder") {
+        if let Some(health) = contents.last_health("bench-recorder") {
             gaps += health.counter("gaps").unwrap_or(0);
         }
     }
     Ok((messages, gaps, bytes))
 }
 
-pub fn run(seconds: f64, config: &Path, json: Option<&Path>) -> anyhow::Result<()> {
-    let auv = auv()?;
-    let run_dir = std::env::temp_dir().join(format!("auv-bench-recorder-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&run_dir);
-    std::fs::create_dir_all(&run_dir)?;
-    println!("# {seconds} s after every service is ready, without and then with the recorder");
-    let (without, _) = one_run(&auv, config, seconds, None)?;
-    let (with, recorder) = one_run(&auv, config, seconds, Some(&run_dir))?;
-    println!(
-        "{:<14} {:>12} {:>12} {:>14} {:>14} {:>14} {:>14}",
-        "service",
-        "misses w/o",
-        "misses with",
-        "wake p99 w/o",
-        "wake p99 with",
-        "exec p99 w/o",
-        "exec p99 with"
+fn flight_sum(window: &Window) -> u64 {
+    FLIGHT_SERVICES
+        .iter()
+        .map(|s| window.misses.get(*s).copied().unwrap_or(0))
+        .sum()
+}
+
+pub fn run(window_s: f64, pairs: usize, config: &Path, json: Option<&Path>) -> anyhow::Result<()> {
+    anyhow::ensure!(pairs >= 1, "--pairs must be at least 1");
+    let auv = sibling("auv")?;
+    let recorder_bin = sibling("auv-recorder")?;
+    let out_dir = std::env::temp_dir().join(format!("auv-bench-recorder-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out_dir);
+    std::fs::create_dir_all(&out_dir)?;
+    let domain = format!("bench-rec-{}", std::process::id());
+    let stack = Stopped(
+        Command::new(&auv)
+            .args(["up", "--domain", &domain, "--config"])
+            .arg(config)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .context("cannot start auv up")?,
     );
-    for before in &without {
-        let Some(after) = with.iter().find(|w| w.name == before.name) else {
-            continue;
+    let started = Instant::now();
+    loop {
+        if let Some(rows) = status(&auv, &domain)
+            && !rows.is_empty()
+            && rows.iter().all(|r| r["state"] == "ready")
+        {
+            break;
+        }
+        anyhow::ensure!(
+            started.elapsed() < Duration::from_secs(240),
+            "the stack in {domain} was not ready within 240 s"
+        );
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    println!(
+        "# one stack; {pairs} pairs of {window_s} s windows, without then with the recorder, 3 s settling between"
+    );
+    let settle = Duration::from_secs(3);
+    let mut windows = Vec::new();
+    let mut recorder_ticks = 0u64;
+    let mut recorder_s = 0.0;
+    for pair in 0..pairs {
+        for with in [false, true] {
+            let recorder = if with {
+                let child = Command::new(&recorder_bin)
+                    .args([
+                        "--name",
+                        "bench-recorder",
+                        "--domain",
+                        &domain,
+                        "--cpu",
+                        "0",
+                        "--period-us",
+                        "10000",
+                        "--output-dir",
+                    ])
+                    .arg(out_dir.join(format!("pair-{pair}")))
+                    .stdout(Stdio::null())
+                    .stderr(Stdio::null())
+                    .spawn()
+                    .context("cannot start auv-recorder")?;
+                Some(Stopped(child))
+            } else {
+                None
+            };
+            std::thread::sleep(settle);
+            let before = status(&auv, &domain).context("no status")?;
+            let ticks_before = recorder.as_ref().and_then(|r| cpu_ticks(r.0.id()));
+            let t0 = Instant::now();
+            std::thread::sleep(Duration::from_secs_f64(window_s));
+            let after = status(&auv, &domain).context("no status")?;
+            let seconds = t0.elapsed().as_secs_f64();
+            if let (Some(r), Some(t)) = (&recorder, ticks_before)
+                && let Some(now) = cpu_ticks(r.0.id())
+            {
+                recorder_ticks += now.saturating_sub(t);
+                recorder_s += seconds;
+            }
+            drop(recorder);
+            let (b, a) = (misses(&before), misses(&after));
+            let delta = a
+                .iter()
+                .map(|(name, n)| (name.clone(), n.saturating_sub(*b.get(name).unwrap_or(n))))
+                .collect();
+            let window = Window {
+                recorder: with,
+                seconds,
+                misses: delta,
+            };
+            println!(
+                "pair {pair} {:<4} flight misses {:>4}  sim {:>4}",
+                if with { "on" } else { "off" },
+                flight_sum(&window),
+                window.misses.get("sim").copied().unwrap_or(0)
+            );
+            windows.push(window);
+            if !with {
+                continue;
+            }
+            std::thread::sleep(settle);
+        }
+    }
+    let total_s = recorder_s.max(1e-9);
+    drop(stack);
+    let mut totals: BTreeMap<String, (u64, u64)> = BTreeMap::new();
+    for w in &windows {
+        for (name, n) in &w.misses {
+            let slot = totals.entry(name.clone()).or_default();
+            if w.recorder {
+                slot.1 += n;
+            } else {
+                slot.0 += n;
+            }
+        }
+    }
+    let (mut more, mut less, mut same) = (0, 0, 0);
+    for pair in windows.chunks(2) {
+        if let [off, on] = pair {
+            match flight_sum(on).cmp(&flight_sum(off)) {
+                std::cmp::Ordering::Greater => more += 1,
+                std::cmp::Ordering::Less => less += 1,
+                std::cmp::Ordering::Equal => same += 1,
+            }
+        }
+    }
+    println!("{:<14} {:>14} {:>14}", "service", "misses off", "misses on");
+    for (name, (off, on)) in &totals {
+        println!("{name:<14} {off:>14} {on:>14}");
+    }
+    println!(
+        "flight services: {} misses without, {} with; pairs with more / fewer / the same with the recorder: {more} / {less} / {same}",
+        FLIGHT_SERVICES
+            .iter()
+            .map(|s| totals.get(*s).map_or(0, |t| t.0))
+            .sum::<u64>(),
+        FLIGHT_SERVICES
+            .iter()
+            .map(|s| totals.get(*s).map_or(0, |t| t.1))
+            .sum::<u64>(),
+    );
+    let mut recorder = None;
+    let (mut messages, mut gaps, mut bytes) = (0, 0, 0);
+    for pair in 0..pairs {
+        let dir = out_dir.join(format!("pair-{pair}"));
+        if dir.is_dir() {
+            let (m, g, b) = recorded(&dir)?;
+            messages += m;
+            gaps += g;
+            bytes += b;
+        }
+    }
+    if messages > 0 {
+        // SAFETY: sysconf has no preconditions.
+        let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+        // Each recording also spans its settling pause.
+        let recorded_s = total_s + pairs as f64 * settle.as_secs_f64();
+        let figures = RecorderFigures {
+            messages_per_s: messages as f64 / recorded_s,
+            kib_per_s: bytes as f64 / 1024.0 / recorded_s,
+            gaps,
+            cpu_percent: 100.0 * recorder_ticks as f64 / hz / total_s,
         };
         println!(
-            "{:<14} {:>12} {:>12} {:>11.1} µs {:>11.1} µs {:>11.1} µs {:>11.1} µs",
-            before.name,
-            before.deadline_misses,
-            after.deadline_misses,
-            before.wake_p99_us,
-            after.wake_p99_us,
-            before.exec_p99_us,
-            after.exec_p99_us
+            "recorder: {:.0} messages/s, {:.0} KiB/s to disk, {} samples missed, {:.1} % of a CPU",
+            figures.messages_per_s, figures.kib_per_s, figures.gaps, figures.cpu_percent
         );
-    }
-    if let Some(r) = &recorder {
-        println!(
-            "recorder: {:.0} messages/s, {:.0} KiB/s to disk, {} samples missed, {:.1} % of a CPU, {} deadline misses",
-            r.messages_per_s, r.kib_per_s, r.gaps, r.cpu_percent, r.deadline_misses
-        );
+        recorder = Some(figures);
     }
     let report = Report {
-        seconds,
-        without,
-        with,
+        window_s,
+        pairs,
+        windows,
+        totals,
+        flight_pairs_more_less_same: (more, less, same),
         recorder,
         load: crate::report::machine_load(),
     };
@@ -245,6 +314,6 @@ pub fn run(seconds: f64, config: &Path, json: Option<&Path>) -> anyhow::Result<(
         std::fs::write(path, serde_json::to_string_pretty(&report)?)?;
         println!("# report written to {}", path.display());
     }
-    let _ = std::fs::remove_dir_all(&run_dir);
+    let _ = std::fs::remove_dir_all(&out_dir);
     Ok(())
 }

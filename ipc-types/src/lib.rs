@@ -21,6 +21,7 @@ pub mod json;
 pub mod mission;
 pub mod mission_file;
 pub mod navigation;
+pub mod param;
 pub mod sensors;
 pub mod sim;
 pub mod system;
@@ -35,6 +36,7 @@ pub use header::{Header, source, status};
 pub use iceoryx2::prelude::ZeroCopySend;
 pub use mission::{MissionItem, MissionItemKind, MissionPlan};
 pub use navigation::{AidStatus, NavMode, NavState, aid};
+pub use param::{ParamEntry, ParamKind, ParamSet, ParamSetResult, ParamTable};
 pub use sensors::{
     DepthSample, DvlSample, GpsFix, GpsFixQuality, ImuSample, SonarContact, SonarContacts,
 };
@@ -123,4 +125,8 @@ impl_message!(
     SimTruth,
     SimFault,
     FaultInjection,
+    ParamTable {
+        example: |m| m.count = 1
+    },
+    ParamSet,
 );

@@ -223,17 +223,20 @@ pub enum CommandKind {
     /// Joystick input for the manual mode: `rudder_rad`, `thrust_n`, `mass_position_m`. Control
     /// obeys it only while it is fresh (`manual_input_timeout_s`).
     ManualInput = 8,
+    /// Go on with the loaded mission from waypoint `Command::arg` (0-based), the way there
+    /// starting where the vehicle is (MAVLink MISSION_SET_CURRENT).
+    SetWaypoint = 9,
 }
 
 /// An operator or tool command on the `command` topic.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("auv::Command@3")]
+#[type_name("auv::Command@4")]
 #[repr(C)]
 pub struct Command {
     pub header: Header,
     pub kind: CommandKind,
     pub mode: ControlMode,
-    /// The aid of `EnableAid`/`DisableAid`.
+    /// The aid of `EnableAid`/`DisableAid`; the waypoint of `SetWaypoint`.
     pub arg: u32,
     #[serde(skip)]
     pub reserved: u32,

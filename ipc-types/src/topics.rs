@@ -8,6 +8,7 @@ use crate::control::{ActuatorState, MassShifterState, Setpoint};
 use crate::fault::FaultInjection;
 use crate::mission::MissionPlan;
 use crate::navigation::NavState;
+use crate::param::{ParamSet, ParamTable};
 use crate::sensors::{DepthSample, DvlSample, GpsFix, ImuSample, SonarContacts};
 use crate::sim::{SimFault, SimTruth};
 use crate::system::{Abort, Command, Health, StackStatus, Tick};
@@ -176,6 +177,11 @@ topic_table! {
     /// Every fault `auv inject` applied (what, when, target); the launcher acts on crash-loop
     /// and clear.
     FAULT_INJECTED: FaultInjection = "fault/injected", Qos::stream(16, u64::MAX).publishers(8);
+    /// Every parameter owner's table (latched per publisher: a late subscriber gets each
+    /// owner's latest).
+    PARAM_TABLE: ParamTable = "param/table", Qos::latched(4, u64::MAX).publishers(4);
+    /// Requests to change one parameter (the ground link, `auv param set`).
+    PARAM_SET: ParamSet = "param/set", Qos::stream(8, 5000 * MS).publishers(4);
     /// Diagnostic ticks (fixtures, benchmarks).
     TICK: Tick = "diag/tick", Qos::stream(16, 1000 * MS).publishers(8);
 }

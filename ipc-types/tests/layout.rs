@@ -55,6 +55,8 @@ fn every_message_layout_is_pinned() {
     check::<SimTruth>(248, "SimTruth");
     check::<SimFault>(64, "SimFault");
     check::<FaultInjection>(104, "FaultInjection");
+    check::<ParamTable>(2312, "ParamTable");
+    check::<ParamSet>(72, "ParamSet");
 }
 
 #[test]

@@ -129,6 +129,27 @@ pub struct ServiceConfig {
 /// In a service's `args`: the run folder (`auv run`'s, or `auv up --run-dir`).
 pub const RUN_DIR: &str = "{run_dir}";
 
+/// In a service's `args`: the folder where the services of the domain keep what outlives a
+/// restart of the process or of the vehicle (their parameter files); see [`state_dir`].
+pub const STATE_DIR: &str = "{state_dir}";
+
+/// The state folder of `domain`: `$AUV_STATE_DIR` when set (taken as it is), else
+/// `$XDG_STATE_HOME/auv/<domain>`, else `$HOME/.local/state/auv/<domain>`, else
+/// `/var/tmp/auv/<domain>`.
+pub fn state_dir(domain: &str) -> std::path::PathBuf {
+    let set = |name| std::env::var_os(name).filter(|v| !v.is_empty());
+    if let Some(dir) = set("AUV_STATE_DIR") {
+        return dir.into();
+    }
+    let base = set("XDG_STATE_HOME")
+        .map(std::path::PathBuf::from)
+        .or_else(|| set("HOME").map(|h| std::path::PathBuf::from(h).join(".local/state")));
+    match base {
+        Some(base) => base.join("auv").join(domain),
+        None => std::path::PathBuf::from("/var/tmp/auv").join(domain),
+    }
+}
+
 impl ServiceConfig {
     /// True when an argument names the run folder: the service runs only when there is one.
     pub fn writes_run_dir(&self) -> bool {

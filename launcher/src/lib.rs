@@ -6,6 +6,7 @@ pub mod config;
 pub mod inject;
 pub mod metrics;
 pub mod mission;
+pub mod param;
 pub mod plots;
 pub mod process;
 pub mod replay;

@@ -105,6 +105,14 @@ enum Commands {
         #[arg(long, global = true, default_value = DEFAULT_DOMAIN)]
         domain: String,
     },
+    /// Read or change the services' tunable parameters (what a ground station's PARAM
+    /// protocol reaches; docs/telemetry.md lists them).
+    Param {
+        #[command(subcommand)]
+        what: ParamWhat,
+        #[arg(long, global = true, default_value = DEFAULT_DOMAIN)]
+        domain: String,
+    },
     /// List the topics of the bus.
     Topics,
     /// Fly the default mission on the simulated vehicle while injecting random faults; check
@@ -165,6 +173,20 @@ enum Commands {
 }
 
 #[derive(Debug, Subcommand)]
+enum ParamWhat {
+    /// Every parameter: owner, value (`*`: changed from the config), the config's value, range.
+    List {
+        /// Only the parameters whose names start with this (STR_, NAV_, ...).
+        prefix: Option<String>,
+        /// The owners' tables as JSON lines.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Change one parameter; it applies at once and is saved for the next start.
+    Set { id: String, value: f64 },
+}
+
+#[derive(Debug, Subcommand)]
 enum CommandWhat {
     /// Change the control mode (idle, manual, heading-hold, depth-hold, mission, surface).
     Mode {
@@ -180,6 +202,8 @@ enum CommandWhat {
     },
     /// Switch a navigation aid (gps, dvl, depth) on or off.
     Aid { aid: String, state: String },
+    /// Go on with the loaded mission from waypoint N (0-based).
+    Waypoint { index: u32 },
 }
 
 fn init_logging() {
@@ -299,6 +323,17 @@ fn main() -> anyhow::Result<()> {
             )?;
         }
         Commands::Topics => tools::list_topics(&mut stdout)?,
+        Commands::Param { what, domain } => {
+            let domain = Domain::new(&domain)?;
+            match what {
+                ParamWhat::List { prefix, json } => {
+                    auv_launcher::param::list(&domain, prefix.as_deref(), json, &mut stdout)?
+                }
+                ParamWhat::Set { id, value } => {
+                    auv_launcher::param::set(&domain, &id, value, &mut stdout)?
+                }
+            }
+        }
         Commands::Chaos {
             duration,
             seed,
@@ -422,6 +457,10 @@ fn main() -> anyhow::Result<()> {
                         "off" => ipc_types::CommandKind::DisableAid,
                         other => anyhow::bail!("`{other}`: on or off"),
                     };
+                }
+                CommandWhat::Waypoint { index } => {
+                    command.kind = ipc_types::CommandKind::SetWaypoint;
+                    command.arg = index;
                 }
             }
             tools::send_command(&domain, command)?;

@@ -716,13 +716,13 @@ fn child_argv(name: &str, service: &crate::config::ServiceConfig, domain: &Domai
         argv.extend(["--deadline-us".to_owned(), deadline.to_string()]);
     }
     // `{domain}` in an argument becomes the domain's name, so one config serves every domain
-    // (the simulator's pty directory, say).
-    argv.extend(
-        service
-            .args
-            .iter()
-            .map(|a| a.replace("{domain}", domain.name())),
-    );
+    // (the simulator's pty directory, say); `{state_dir}` the domain's state folder.
+    let state_dir = crate::config::state_dir(domain.name());
+    let state_dir = state_dir.to_string_lossy();
+    argv.extend(service.args.iter().map(|a| {
+        a.replace("{domain}", domain.name())
+            .replace(crate::config::STATE_DIR, &state_dir)
+    }));
     argv
 }
 
@@ -757,5 +757,14 @@ mod tests {
                 "/tmp/auv-sim/blue/imu"
             ]
         );
+        let config = crate::config::StackConfig::parse(
+            std::path::Path::new("t.toml"),
+            "[service.control]\nbinary = \"auv-control\"\nargs = [\"--params\", \"{state_dir}/control.params.toml\"]\n",
+        )
+        .unwrap();
+        let argv = child_argv("control", config.service("control").unwrap(), &domain);
+        let expected = crate::config::state_dir("blue").join("control.params.toml");
+        assert_eq!(argv.last().map(String::as_str), expected.to_str());
+        assert!(!argv.iter().any(|a| a.contains("{state_dir}")));
     }
 }

@@ -81,6 +81,12 @@ fn test_dir(domain: &str) -> PathBuf {
     dir
 }
 
+/// The state folder (`AUV_STATE_DIR`: the parameter files) of `domain`'s stacks in the tests,
+/// so no test reads or leaves parameters in the user's `~/.local/state/auv`.
+pub fn state_dir(domain: &str) -> PathBuf {
+    test_dir(domain).join("state")
+}
+
 /// A stack run by `auv up` for a test: its log goes to a file, and it is stopped (SIGTERM, then
 /// SIGKILL) when dropped, whatever the test did.
 pub struct Stack {
@@ -232,6 +238,7 @@ impl Stack {
             .args(extra)
             .current_dir(workspace_root())
             .env("AUV_LOG", "info")
+            .env("AUV_STATE_DIR", state_dir(domain))
             .stdin(Stdio::null())
             .stdout(log.try_clone().expect("log fd"))
             .stderr(log)

@@ -24,6 +24,7 @@ fn a_short_chaos_soak_breaks_no_invariant_and_recovers_from_every_fault() {
             "--report",
         ])
         .arg(&report)
+        .env("AUV_STATE_DIR", auv_tests::state_dir(&domain))
         .current_dir(workspace_root())
         .output()
         .expect("auv chaos runs");

@@ -63,6 +63,7 @@ fn start_run(tag: &str) -> Run {
         .arg(&summary)
         .arg("--runs-dir")
         .arg(dir.join("runs"))
+        .env("AUV_STATE_DIR", auv_tests::state_dir(&domain))
         .current_dir(workspace_root())
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(&log).unwrap())

@@ -172,8 +172,14 @@ impl Modem {
             )
         };
         assert_eq!(rc, 0, "openpty");
-        // SAFETY: ttyname on the slave descriptor just opened; the result is copied at once.
-        let path = unsafe { std::ffi::CStr::from_ptr(libc::ttyname(slave)) }
+        // ttyname_r, not ttyname: the tests of this file run in parallel, and ttyname's static
+        // buffer would hand two of them the same name.
+        let mut name = [0 as libc::c_char; 128];
+        // SAFETY: ttyname_r on the slave descriptor just opened, into a local buffer of its size.
+        let rc = unsafe { libc::ttyname_r(slave, name.as_mut_ptr(), name.len()) };
+        assert_eq!(rc, 0, "ttyname_r");
+        // SAFETY: ttyname_r wrote a NUL-terminated name into `name`.
+        let path = unsafe { std::ffi::CStr::from_ptr(name.as_ptr()) }
             .to_string_lossy()
             .into_owned();
         // SAFETY: fcntl on our own descriptor.
@@ -475,6 +481,33 @@ fn a_ground_station_sees_the_vehicle_uploads_a_mission_it_flies_and_commands_it(
         _ => None,
     });
     let p = near_last.unwrap();
+
+    // MISSION_SET_CURRENT after the end: answered with MISSION_CURRENT, and the vehicle goes
+    // on from there, back to waypoint 0 (reported reached again, as seq 0).
+    // Deprecated in the dialect for MAV_CMD_DO_SET_MISSION_CURRENT, still what stations send.
+    #[allow(deprecated)]
+    let set_current = MavMessage::MISSION_SET_CURRENT(MISSION_SET_CURRENT_DATA {
+        seq: 0,
+        target_system: 1,
+        target_component: 1,
+    });
+    peer.send(&set_current);
+    assert!(
+        peer.receive_until(Duration::from_secs(3), |m| matches!(
+            m,
+            MavMessage::MISSION_CURRENT(c) if c.seq == 0
+        ))
+        .is_some(),
+        "no MISSION_CURRENT 0"
+    );
+    let again = peer.receive_until(Duration::from_secs(90), |m| {
+        matches!(m, MavMessage::MISSION_ITEM_REACHED(_))
+    });
+    assert!(
+        matches!(&again, Some(MavMessage::MISSION_ITEM_REACHED(r)) if r.seq == 0),
+        "{again:?}\n{}",
+        stack.log()
+    );
     assert!(
         (p.x - 20.0).abs() < 6.0 && (p.y - 15.0).abs() < 6.0,
         "{p:?}"
@@ -627,4 +660,254 @@ fn a_ground_station_sees_the_vehicle_uploads_a_mission_it_flies_and_commands_it(
         .filter(|l| l.contains("refused") && l.contains("telemetry"))
         .count();
     assert!(refused >= 2, "the refusal was not logged:\n{}", stack.log());
+}
+
+/// Every PARAM_VALUE in `peer`'s log, by name: (value, index, count).
+fn param_values(peer: &Peer) -> BTreeMap<String, (f32, u16, u16)> {
+    peer.log
+        .iter()
+        .filter_map(|(_, _, m)| match m {
+            MavMessage::PARAM_VALUE(v) => Some((
+                v.param_id
+                    .to_str()
+                    .unwrap_or("")
+                    .trim_end_matches('\0')
+                    .to_owned(),
+                (v.param_value, v.param_index, v.param_count),
+            )),
+            _ => None,
+        })
+        .collect()
+}
+
+fn param_set(id: &str, value: f32) -> MavMessage {
+    MavMessage::PARAM_SET(PARAM_SET_DATA {
+        param_value: value,
+        target_system: 1,
+        target_component: 1,
+        param_id: id.into(),
+        param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+    })
+}
+
+/// Sends a PARAM_SET and returns the PARAM_VALUE that answers it, and the STATUSTEXTs
+/// received meanwhile.
+fn set_param(peer: &mut Peer, id: &str, value: f32) -> (Option<f32>, Vec<String>) {
+    peer.log.clear();
+    peer.send(&param_set(id, value));
+    let answer = peer.receive_until(Duration::from_secs(5), |m| {
+        matches!(m, MavMessage::PARAM_VALUE(v) if v.param_id.to_str().unwrap_or("").trim_end_matches('\0') == id)
+    });
+    // A refusal's STATUSTEXT goes out in the same cycle as the PARAM_VALUE.
+    peer.receive_until(Duration::from_millis(300), |_| false);
+    let texts = peer
+        .log
+        .iter()
+        .filter_map(|(_, _, m)| match m {
+            MavMessage::STATUSTEXT(t) => Some(t.text.to_str().unwrap_or("").to_owned()),
+            _ => None,
+        })
+        .collect();
+    let value = match answer {
+        Some(MavMessage::PARAM_VALUE(v)) => Some(v.param_value),
+        _ => None,
+    };
+    (value, texts)
+}
+
+fn read_param(peer: &mut Peer, id: &str) -> Option<f32> {
+    peer.send(&MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+        param_index: -1,
+        target_system: 1,
+        target_component: 1,
+        param_id: id.into(),
+    }));
+    match peer.receive_until(Duration::from_secs(5), |m| {
+        matches!(m, MavMessage::PARAM_VALUE(v) if v.param_id.to_str().unwrap_or("").trim_end_matches('\0') == id)
+    }) {
+        Some(MavMessage::PARAM_VALUE(v)) => Some(v.param_value),
+        _ => None,
+    }
+}
+
+#[test]
+fn a_ground_station_tunes_parameters_live_and_they_outlive_a_restart() {
+    let mut peer = Peer::new();
+    let domain = unique_domain("params");
+    let modem = Modem::open();
+    let stack = Stack::up(&domain, &stack_config(&domain, peer.port(), &modem.path));
+    assert!(
+        stack.wait_ready(
+            &["telemetry", "estimator", "control"],
+            Duration::from_secs(180)
+        ),
+        "{}",
+        stack.log()
+    );
+    assert!(
+        peer.receive_until(Duration::from_secs(10), |m| matches!(
+            m,
+            MavMessage::HEARTBEAT(_)
+        ))
+        .is_some()
+    );
+
+    // 1. The whole list: control's and the estimator's parameters, indexed 0..count.
+    peer.drain();
+    peer.log.clear();
+    peer.send(&MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+        target_system: 1,
+        target_component: 1,
+    }));
+    let mut expected = usize::MAX;
+    peer.receive_until(Duration::from_secs(10), |m| {
+        if let MavMessage::PARAM_VALUE(v) = m {
+            expected = v.param_count as usize;
+        }
+        false
+    });
+    let list = param_values(&peer);
+    assert_eq!(list.len(), expected, "{list:?}");
+    assert_eq!(
+        expected, 34,
+        "26 control + 8 estimator parameters: {list:?}"
+    );
+    let mut indices: Vec<u16> = list.values().map(|v| v.1).collect();
+    indices.sort_unstable();
+    assert_eq!(indices, (0..34).collect::<Vec<u16>>());
+    assert_eq!(list["STR_ETA"].1, 0, "control's table comes first");
+    assert!((list["STR_RUDDER_MAX"].0 - std::f32::consts::FRAC_PI_6).abs() < 1e-6);
+    assert_eq!(list["NAV_USE_DVL"].0, 1.0);
+
+    // 2. A change applies at once: heading hold 90° off the current heading saturates the
+    // rudder at the new 0.3 rad limit instead of π/6.
+    let (value, texts) = set_param(&mut peer, "STR_RUDDER_MAX", 0.3);
+    assert_eq!(value, Some(0.3), "{texts:?}\n{}", stack.log());
+    let nav = stack.echo("nav/state", 1, 5.0);
+    let heading_deg = nav[0]["euler_rad"][2].as_f64().unwrap().to_degrees();
+    stack.command(&[
+        "mode",
+        "heading-hold",
+        "--heading-deg",
+        &format!("{}", heading_deg + 90.0),
+        "--depth-m",
+        "0",
+        "--speed-mps",
+        "1",
+    ]);
+    let mut rudders = Vec::new();
+    let start = Instant::now();
+    while rudders.len() < 20 && start.elapsed() < Duration::from_secs(10) {
+        for setpoint in stack.echo("control/setpoint", 10, 2.0) {
+            if setpoint["mode"] == "HeadingHold" {
+                rudders.push(setpoint["rudder_rad"].as_f64().unwrap());
+            }
+        }
+    }
+    assert!(
+        rudders.len() >= 10,
+        "no heading-hold setpoints: {rudders:?}"
+    );
+    let largest = rudders.iter().fold(0.0f64, |m, r| m.max(r.abs()));
+    assert!(
+        (largest - 0.3).abs() < 1e-3,
+        "the rudder is not held at the new 0.3 rad limit: {rudders:?}"
+    );
+
+    // 3. Refused changes come back with the value in force and a STATUSTEXT saying why.
+    let (value, texts) = set_param(&mut peer, "STR_RUDDER_MAX", 5.0);
+    assert_eq!(value, Some(0.3));
+    assert!(
+        texts.iter().any(|t| t.contains("STR_RUDDER_MAX: outside")),
+        "{texts:?}"
+    );
+    // In range, but the safe mass position (−0.1 m) would fall outside a 0.05 m stroke.
+    let (value, texts) = set_param(&mut peer, "DIV_MASS_MAX", 0.05);
+    assert_eq!(value, Some(0.1));
+    assert!(
+        texts.iter().any(|t| t.contains("config check")),
+        "{texts:?}"
+    );
+    // Not signed, or not from the ground station: not obeyed at all.
+    peer.log.clear();
+    peer.send_with(255, &param_set("STR_ETA", 1.0), false);
+    peer.send_as(42, &param_set("STR_ETA", 1.0));
+    peer.receive_until(Duration::from_secs(2), |_| false);
+    assert!(!param_values(&peer).contains_key("STR_ETA"));
+    assert_eq!(read_param(&mut peer, "STR_ETA"), Some(0.5));
+
+    // 4. Navigation aid selection goes to the estimator.
+    let (value, texts) = set_param(&mut peer, "NAV_USE_DVL", 0.0);
+    assert_eq!(value, Some(0.0), "{texts:?}");
+
+    // A change from a shell (`auv param set`) reaches the ground station as a PARAM_VALUE; a
+    // refused one fails with the reason.
+    let auv_param = |args: &[&str]| {
+        std::process::Command::new(auv_tests::bin("auv"))
+            .arg("param")
+            .args(args)
+            .args(["--domain", &domain])
+            .output()
+            .unwrap()
+    };
+    peer.log.clear();
+    let set = auv_param(&["set", "STR_ETA", "0.7"]);
+    assert!(set.status.success(), "{set:?}");
+    assert!(String::from_utf8_lossy(&set.stdout).contains("STR_ETA = 0.7"));
+    let pushed = peer.receive_until(Duration::from_secs(3), |m| {
+        matches!(m, MavMessage::PARAM_VALUE(v) if v.param_id.to_str().unwrap_or("").trim_end_matches('\0') == "STR_ETA")
+    });
+    assert!(
+        matches!(&pushed, Some(MavMessage::PARAM_VALUE(v)) if (v.param_value - 0.7).abs() < 1e-6),
+        "{pushed:?}"
+    );
+    let refused = auv_param(&["set", "STR_ETA", "99"]);
+    assert!(!refused.status.success());
+    assert!(
+        String::from_utf8_lossy(&refused.stderr).contains("outside [0, 5]"),
+        "{refused:?}"
+    );
+    let list = auv_param(&["list", "STR_"]);
+    let list = String::from_utf8_lossy(&list.stdout);
+    assert!(
+        list.lines()
+            .any(|l| l.contains("STR_ETA") && l.contains("0.7*")),
+        "{list}"
+    );
+
+    // 5. Saved: the state folder holds the changes, and a restarted control starts with them.
+    let state = auv_tests::state_dir(&domain);
+    let saved_in = |file: &str, line: &str| {
+        auv_tests::wait_until(Duration::from_secs(5), || {
+            std::fs::read_to_string(state.join(file)).is_ok_and(|t| t.contains(line))
+        })
+    };
+    assert!(saved_in("control.params.toml", "STR_RUDDER_MAX = 0.3"));
+    assert!(saved_in("estimator.params.toml", "NAV_USE_DVL = 0.0"));
+    let old_pid = stack.service("control").unwrap()["pid"].as_u64().unwrap();
+    stack.inject(&["kill", "control"]);
+    assert!(
+        auv_tests::wait_until(Duration::from_secs(30), || {
+            stack
+                .service("control")
+                .is_some_and(|row| row["state"] == "ready" && row["pid"].as_u64() != Some(old_pid))
+        }),
+        "control was not restarted:\n{}",
+        stack.log()
+    );
+    let tables = stack.echo("param/table", 4, 5.0);
+    let restarted = tables
+        .iter()
+        .find(|t| t["owner"] == "control")
+        .unwrap_or_else(|| panic!("no table from control after the restart: {tables:?}"));
+    let rudder = restarted["entries"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["id"] == "STR_RUDDER_MAX")
+        .unwrap()
+        .clone();
+    assert_eq!(rudder["value"].as_f64(), Some(0.3), "{rudder}");
+    assert!((rudder["config_value"].as_f64().unwrap() - std::f64::consts::FRAC_PI_6).abs() < 1e-12);
+    assert_eq!(read_param(&mut peer, "STR_RUDDER_MAX"), Some(0.3));
 }

@@ -332,6 +332,35 @@ impl Autopilot {
         Self::with_vertical_model(config, gains, vertical.unwrap_or(&VerticalModel::PLANT_1P5))
     }
 
+    /// Takes new settings while running (a parameter change from the ground): η, φ, limits,
+    /// speeds, guidance radii. The laws' gains and every state (integrals, mission progress,
+    /// remembered obstacles) stay. What is designed at start cannot change here: the gain
+    /// preset, the poles and the depth law.
+    pub fn retune(&mut self, config: AutopilotConfig) -> Result<(), ControlError> {
+        config.validate()?;
+        let designed = |c: &AutopilotConfig| {
+            (
+                c.gains,
+                c.steering.poles,
+                c.diving.poles,
+                c.diving.heave_poles,
+                c.diving.law,
+            )
+        };
+        if designed(&config) != designed(&self.config) {
+            return Err(ConfigError::Invalid {
+                field: "gains",
+                why: "the gain preset, poles and depth law are fixed at start",
+            }
+            .into());
+        }
+        self.config = config;
+        self.heading.config = config.steering;
+        self.depth.config = config.diving;
+        self.speed.config = config.surge;
+        Ok(())
+    }
+
     /// The depth law in use.
     pub fn depth_controller(&self) -> &DepthController {
         &self.depth
@@ -364,6 +393,20 @@ impl Autopilot {
         self.altitude_base_m = None;
         self.since_obstacle_s = None;
         self.obstacle_heading_filtered_rad = 0.0;
+    }
+
+    /// Goes on with the mission from waypoint `index` (0-based); the way there starts where
+    /// the vehicle is. Obstacles stay remembered. False (and nothing changes) when the mission
+    /// has no such waypoint.
+    pub fn set_current_waypoint(&mut self, index: usize) -> bool {
+        if index >= self.mission.len() {
+            return false;
+        }
+        self.los.jump_to(index);
+        self.mission_complete = false;
+        self.segment_elapsed_s = None;
+        self.altitude_base_m = None;
+        true
     }
 
     /// Latches [`Mode::Abort`].
@@ -830,6 +873,59 @@ mod tests {
             l.step(&good, &[], &cmd(Mode::HeadingHold), 0.01).mode,
             Mode::HeadingHold
         );
+    }
+
+    #[test]
+    fn retune_takes_new_limits_at_once_and_keeps_the_mission_progress() {
+        let mut a = ap();
+        a.set_mission(square_mission(2.0));
+        // Fly to the first waypoint's acceptance circle so the mission moves on.
+        // At the first waypoint (0, 0) heading north: the next one, (0, 12), is 90° to
+        // starboard, which asks for full rudder: π/6 before the change, 0.2 rad after.
+        let far_off = nav_at(0.0, 0.0, 2.0, 0.0);
+        let before = a.step(&far_off, &[], &cmd(Mode::Mission), 0.01);
+        assert!(before.waypoints_reached >= 1, "{before:?}");
+        let full = a.step(&far_off, &[], &cmd(Mode::Mission), 0.01);
+        assert!((full.rudder_rad.abs() - FRAC_PI_6).abs() < 1e-9, "{full:?}");
+        let mut config = *a.config();
+        config.steering.rudder_limit_rad = 0.2;
+        a.retune(config).unwrap();
+        let limited = a.step(&far_off, &[], &cmd(Mode::Mission), 0.01);
+        assert!((limited.rudder_rad.abs() - 0.2).abs() < 1e-9, "{limited:?}");
+        assert_eq!(limited.waypoints_reached, before.waypoints_reached);
+        // What is designed at start is refused, and changes nothing.
+        let mut redesign = *a.config();
+        redesign.gains = GainPreset::Designed;
+        assert!(a.retune(redesign).is_err());
+        let mut unsafe_mass = *a.config();
+        unsafe_mass.diving.mass_limit_m = 0.05; // the safe position −0.1 is now outside it
+        assert!(a.retune(unsafe_mass).is_err());
+        assert_eq!(a.config().steering.rudder_limit_rad, 0.2);
+        assert_eq!(a.config().diving.mass_limit_m, 0.1);
+    }
+
+    #[test]
+    fn the_current_waypoint_can_be_set_and_a_missing_one_is_refused() {
+        let mut a = ap();
+        a.set_mission(square_mission(2.0));
+        let start = nav_at(0.0, 0.0, 2.0, 0.0);
+        let o = a.step(&start, &[], &cmd(Mode::Mission), 0.01);
+        assert_eq!(o.waypoint_index, 1, "{o:?}");
+        assert!(a.set_current_waypoint(3));
+        // Waypoint 3 is (12, 0), due north: the way there starts here, heading 0.
+        let o = a.step(&nav_at(1.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        assert_eq!(o.waypoint_index, 3, "{o:?}");
+        assert!(o.heading_ref_rad.abs() < 1e-9, "{o:?}");
+        assert!(!a.set_current_waypoint(4));
+        let o = a.step(&nav_at(1.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        assert_eq!(o.waypoint_index, 3);
+        // A completed mission goes on again from a waypoint set after its end.
+        let o = a.step(&nav_at(12.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        assert!(o.mission_complete, "{o:?}");
+        assert!(a.set_current_waypoint(2));
+        let o = a.step(&nav_at(12.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        assert!(!o.mission_complete && o.waypoint_index == 2, "{o:?}");
+        assert!(o.speed_ref_mps > 0.0, "{o:?}");
     }
 
     #[test]

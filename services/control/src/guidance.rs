@@ -141,6 +141,13 @@ impl LosGuidance {
         self.index
     }
 
+    /// Makes waypoint `index` the current one; its leg starts where the vehicle is at the next
+    /// update. The count of waypoints reached stays.
+    pub fn jump_to(&mut self, index: usize) {
+        self.index = index;
+        self.leg_start = None;
+    }
+
     pub fn reached(&self) -> usize {
         self.reached
     }

@@ -29,6 +29,7 @@ pub mod guidance;
 pub mod laws;
 pub mod mass_shifter;
 pub mod mission;
+pub mod params;
 pub mod smc;
 pub mod vertical;
 

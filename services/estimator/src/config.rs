@@ -27,6 +27,11 @@ pub enum ConfigError {
     ZeroCount { field: &'static str },
     #[error("`imu.timeout_s` ({timeout_s}) must not be shorter than `imu.max_dt_s` ({max_dt_s})")]
     TimeoutShorterThanStep { timeout_s: f64, max_dt_s: f64 },
+    #[error("`{field}`: {why}")]
+    Fixed {
+        field: &'static str,
+        why: &'static str,
+    },
 }
 
 /// Everything the filter is tuned with. `Config::default()` is the tuning for the simulator's

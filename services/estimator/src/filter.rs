@@ -292,6 +292,45 @@ impl Estimator {
         &self.config
     }
 
+    /// Takes a changed config while running (a parameter change from the ground): aids switched
+    /// on or off as [`Self::set_aid_enabled`] does, new measurement noise from the next update.
+    /// The state and its covariance stay. The mountings, declination and gravity are read at
+    /// start and must not change here.
+    pub fn retune(&mut self, config: Config) -> Result<(), ConfigError> {
+        config.validate()?;
+        let fixed = |c: &Config| {
+            (
+                c.imu.mounting_rpy_deg,
+                c.dvl.mounting_rpy_deg,
+                c.dvl.lever_arm_m,
+                c.declination_deg,
+                c.gravity_mps2,
+            )
+        };
+        if fixed(&config) != fixed(&self.config) {
+            return Err(ConfigError::Fixed {
+                field: "mounting",
+                why: "mountings, declination and gravity are fixed at start",
+            });
+        }
+        let enabled = [
+            config.gps_position.enabled,
+            config.gps_velocity.enabled,
+            config.dvl.enabled,
+            config.depth.enabled,
+            config.heading.enabled,
+            config.gravity.enabled,
+            config.zero_rate.enabled,
+        ];
+        for (aid, on) in Aid::ALL.into_iter().zip(enabled) {
+            if self.aid_enabled(aid) != on {
+                self.set_aid_enabled(aid, on);
+            }
+        }
+        self.config = config;
+        Ok(())
+    }
+
     /// Switches an aid on or off at run time (the operator's command). Its counters are kept; a
     /// disabled aid's samples are counted as skipped.
     pub fn set_aid_enabled(&mut self, aid: Aid, enabled: bool) {
@@ -1586,5 +1625,32 @@ mod tests {
             let num = (dvl(&q, &v, &d) - dvl(&q, &v, &-d)) / (2.0 * eps);
             assert!((num - h_bg.column(axis)).norm() < 1e-6);
         }
+    }
+}
+
+#[cfg(test)]
+mod retune_tests {
+    use super::*;
+
+    #[test]
+    fn retune_switches_aids_and_refuses_what_is_fixed_at_start() {
+        let mut filter = Estimator::new(Config::default()).unwrap();
+        assert!(filter.aid_enabled(Aid::Dvl));
+        let mut config = *filter.config();
+        config.dvl.enabled = false;
+        config.depth.sigma_m = 0.2;
+        filter.retune(config).unwrap();
+        assert!(!filter.aid_enabled(Aid::Dvl));
+        assert_eq!(filter.config().depth.sigma_m, 0.2);
+        let mut turned = *filter.config();
+        turned.imu.mounting_rpy_deg = [0.0, 0.0, 90.0];
+        assert!(matches!(
+            filter.retune(turned),
+            Err(ConfigError::Fixed { .. })
+        ));
+        let mut bad = *filter.config();
+        bad.depth.sigma_m = -1.0;
+        assert!(filter.retune(bad).is_err());
+        assert_eq!(filter.config().depth.sigma_m, 0.2);
     }
 }

@@ -43,6 +43,7 @@ pub mod config;
 pub mod filter;
 pub mod math;
 pub mod metrics;
+pub mod params;
 pub mod synthetic;
 pub mod types;
 pub mod zero_rate;

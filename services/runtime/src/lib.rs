@@ -14,6 +14,7 @@ pub mod clock;
 pub mod domain;
 pub mod error;
 pub mod logging;
+pub mod params;
 pub mod rt;
 pub mod service;
 pub mod shutdown;

@@ -32,6 +32,8 @@ pub enum Action {
     Refused(String),
     /// Something the operator should know (logged, and sent as a STATUSTEXT).
     Notice(String),
+    /// A parameter change for its owner (PARAM_SET).
+    ParamSet(ipc_types::ParamSet),
 }
 
 /// A mission upload in progress.
@@ -65,6 +67,8 @@ pub struct GroundLink {
     /// The plan the vehicle holds (for downloads), and the next mission id.
     plan: MissionPlan,
     next_mission_id: u32,
+    /// The services' parameter tables (the PARAM protocol).
+    pub params: crate::params::ParamMirror,
 }
 
 impl GroundLink {
@@ -90,6 +94,7 @@ impl GroundLink {
             upload: None,
             plan: MissionPlan::default(),
             next_mission_id: 0x4d00_0001,
+            params: crate::params::ParamMirror::new(),
         }
     }
 
@@ -214,6 +219,17 @@ impl GroundLink {
                     self.mission_ack(MavMissionResult::MAV_MISSION_ACCEPTED),
                 ]
             }
+            MavMessage::MISSION_SET_CURRENT(set) if self.for_us(set.target_system) => {
+                match self.set_current(set.seq, now_ns) {
+                    Ok(command) => vec![
+                        Action::Command(command),
+                        self.reply(MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+                            seq: set.seq,
+                        })),
+                    ],
+                    Err(why) => vec![Action::Refused(why)],
+                }
+            }
             MavMessage::MISSION_REQUEST_LIST(list) if self.for_us(list.target_system) => {
                 vec![self.reply(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
                     count: self.plan.items().len() as u16,
@@ -232,6 +248,15 @@ impl GroundLink {
                 Some(item) => vec![self.reply(self.item_to_mavlink(*seq, item, header))],
                 None => vec![self.mission_ack(MavMissionResult::MAV_MISSION_INVALID_SEQUENCE)],
             },
+            MavMessage::PARAM_REQUEST_LIST(list) if self.for_us(list.target_system) => {
+                self.params.request_list()
+            }
+            MavMessage::PARAM_REQUEST_READ(read) if self.for_us(read.target_system) => {
+                self.params.request_read(read)
+            }
+            MavMessage::PARAM_SET(set) if self.for_us(set.target_system) => {
+                self.params.set(set, now_ns)
+            }
             _ => Vec::new(),
         }
     }
@@ -281,6 +306,12 @@ impl GroundLink {
 
     /// Re-requests a missing upload item, or gives the upload up.
     pub fn tick(&mut self, now_ns: u64) -> Vec<Action> {
+        let mut actions = self.params.tick(now_ns);
+        actions.extend(self.tick_upload(now_ns));
+        actions
+    }
+
+    fn tick_upload(&mut self, now_ns: u64) -> Vec<Action> {
         let Some(upload) = &mut self.upload else {
             return Vec::new();
         };
@@ -361,6 +392,24 @@ impl GroundLink {
         }
     }
 
+    /// The command that makes waypoint `seq` the current one, if the plan has it (items after
+    /// a surface item are not flown).
+    fn set_current(&self, seq: u16, now_ns: u64) -> Result<Command, String> {
+        let flown = self
+            .plan
+            .items()
+            .iter()
+            .take_while(|i| i.kind != MissionItemKind::Surface)
+            .count();
+        if usize::from(seq) >= flown {
+            return Err(format!("no waypoint {seq} (the plan flies {flown})"));
+        }
+        Ok(Command {
+            arg: u32::from(seq),
+            ..self.plain(CommandKind::SetWaypoint, now_ns)
+        })
+    }
+
     fn command_long(&mut self, command: &COMMAND_LONG_DATA, now_ns: u64) -> Vec<Action> {
         let nan_if_zero = |v: f32| {
             if v.is_finite() && v != 0.0 {
@@ -412,6 +461,14 @@ impl GroundLink {
                         )),
                     ),
                     None => vec![self.command_ack(command.command, MavResult::MAV_RESULT_DENIED)],
+                }
+            }
+            MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT => {
+                let seq = command.param1;
+                let valid = seq.is_finite() && seq >= 0.0 && seq < f32::from(u16::MAX);
+                match valid.then(|| self.set_current(seq as u16, now_ns)) {
+                    Some(Ok(set)) => accepted(self, Action::Command(set)),
+                    _ => vec![self.command_ack(command.command, MavResult::MAV_RESULT_DENIED)],
                 }
             }
             MavCmd::MAV_CMD_MISSION_START => {
@@ -1028,5 +1085,85 @@ mod tests {
             now,
         );
         assert_eq!(acked(&actions), Some(MavMissionResult::MAV_MISSION_DENIED));
+    }
+}
+
+#[cfg(test)]
+mod set_current_tests {
+    use super::*;
+
+    #[test]
+    fn the_current_waypoint_is_set_by_message_and_by_command_within_the_flown_plan() {
+        let mut link = GroundLink::new(
+            1,
+            1,
+            255,
+            Origin {
+                latitude_deg: 35.1,
+                longitude_deg: 129.1,
+                altitude_m: 0.0,
+            },
+            MissionDefaults::default(),
+        );
+        let mut plan = MissionPlan {
+            count: 3,
+            ..MissionPlan::default()
+        };
+        plan.items[0].kind = MissionItemKind::Waypoint;
+        plan.items[1].kind = MissionItemKind::Waypoint;
+        plan.items[2].kind = MissionItemKind::Surface;
+        link.plan_seen(&plan);
+        let gcs = MavHeader {
+            system_id: 255,
+            component_id: 190,
+            sequence: 0,
+        };
+        let set = |seq| {
+            MavMessage::MISSION_SET_CURRENT(MISSION_SET_CURRENT_DATA {
+                seq,
+                target_system: 1,
+                target_component: 1,
+            })
+        };
+        let actions = link.handle(&gcs, &set(1), false, 5);
+        assert!(
+            matches!(&actions[..], [Action::Command(c), Action::Reply(MavMessage::MISSION_CURRENT(m))]
+                if c.kind == CommandKind::SetWaypoint && c.arg == 1 && m.seq == 1),
+            "{actions:?}"
+        );
+        // The surface item is not a waypoint to fly to.
+        assert!(matches!(
+            &link.handle(&gcs, &set(2), false, 6)[..],
+            [Action::Refused(_)]
+        ));
+        let command = |seq: f32| {
+            MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+                param1: seq,
+                command: MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT,
+                target_system: 1,
+                target_component: 1,
+                ..COMMAND_LONG_DATA::default()
+            })
+        };
+        let actions = link.handle(&gcs, &command(0.0), false, 7);
+        assert!(
+            matches!(&actions[..], [Action::Command(c), Action::Reply(MavMessage::COMMAND_ACK(a))]
+                if c.arg == 0 && a.result == MavResult::MAV_RESULT_ACCEPTED),
+            "{actions:?}"
+        );
+        let actions = link.handle(&gcs, &command(5.0), false, 8);
+        assert!(
+            matches!(&actions[..], [Action::Reply(MavMessage::COMMAND_ACK(a))] if a.result == MavResult::MAV_RESULT_DENIED),
+            "{actions:?}"
+        );
+        // From another system: refused like every command.
+        let foreign = MavHeader {
+            system_id: 42,
+            ..gcs
+        };
+        assert!(matches!(
+            &link.handle(&foreign, &set(0), false, 9)[..],
+            [Action::Refused(_)]
+        ));
     }
 }

@@ -6,6 +6,7 @@
 //!   LOCAL_POSITION_NED, GLOBAL_POSITION_INT, VFR_HUD, NAMED_VALUE_FLOAT, MISSION_CURRENT,
 //!   STATUSTEXT;
 //! - [`inbound`]: COMMAND_LONG, SET_MODE and the mission protocol → bus commands and plans;
+//! - [`params`]: the PARAM protocol over the services' parameter tables;
 //! - [`frames`]: MAVLink frames in and out of datagrams, signed (MAVLink 2 message signing);
 //! - [`link`]: the UDP transport.
 //!
@@ -16,3 +17,4 @@ pub mod frames;
 pub mod inbound;
 pub mod link;
 pub mod outbound;
+pub mod params;

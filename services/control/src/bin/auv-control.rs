@@ -10,10 +10,13 @@ use auv_control::bus::{
     ManualInput, command_from_bus, manual_command, mission_from_bus, nav_from_bus, setpoint_to_bus,
 };
 use auv_control::file::ControlFile;
-use auv_runtime::{AbortLatch, CommonArgs, Input, Service};
+use auv_runtime::params::{LoadNote, Params};
+use auv_runtime::{AbortLatch, CommonArgs, Input, Service, monotonic_ns};
 use clap::Parser;
-use ipc_types::topics::{COMMAND, MISSION_PLAN, NAV_STATE, SETPOINT, SONAR};
-use ipc_types::{CommandKind, Header, source, status};
+use ipc_types::topics::{
+    COMMAND, MISSION_PLAN, NAV_STATE, PARAM_SET, PARAM_TABLE, SETPOINT, SONAR,
+};
+use ipc_types::{CommandKind, Header, ParamSetResult, source, status};
 use std::path::PathBuf;
 use tracing::{info, warn};
 
@@ -25,6 +28,10 @@ struct Args {
     /// The control config (`[autopilot]`, `[process]`, optional `[models]`).
     #[arg(long, default_value = "configs/control.toml")]
     config: PathBuf,
+    /// The parameter file: changes from the ground (PARAM_SET) are saved here and applied on
+    /// top of the config at the next start. Absent: changes last until the process exits.
+    #[arg(long)]
+    params: Option<PathBuf>,
 }
 
 fn load(path: &PathBuf) -> anyhow::Result<ControlFile> {
@@ -50,6 +57,24 @@ fn main() -> anyhow::Result<()> {
             return Err(e);
         }
     };
+    let (mut params, notes) = match Params::load("control", file.autopilot, args.params.as_deref())
+    {
+        Ok(loaded) => loaded,
+        Err(e) => {
+            service.fail(&format!("{e:#}"));
+            return Err(e.into());
+        }
+    };
+    for note in notes {
+        match note {
+            LoadNote::Applied { id, value } => {
+                info!(%id, value, "parameter from the parameter file")
+            }
+            other => warn!(note = ?other, "parameter file entry ignored"),
+        }
+    }
+    let mut file = file;
+    file.autopilot = *params.current();
     let mut autopilot = file
         .autopilot()
         .context("cannot build the autopilot from the config")?;
@@ -62,12 +87,19 @@ fn main() -> anyhow::Result<()> {
     let commands = bus.subscriber(COMMAND)?;
     let mut abort = AbortLatch::new(bus)?;
     let mut setpoints = bus.publisher(SETPOINT)?;
+    let param_requests = bus.subscriber(PARAM_SET)?;
+    let mut param_tables = bus.publisher(PARAM_TABLE)?;
+    param_tables.publish(&params.stamped_table(monotonic_ns(), source::CONTROL))?;
 
     let stale_nav = service.counter("nav_stale");
     let rejected_missions = service.counter("bad_mission");
     let commands_taken = service.counter("commands");
     let aborts = service.counter("aborts");
     let publish_errors = service.counter("publish_err");
+    // The table is published only when it changes: a late subscriber (a ground link or
+    // `auv echo` started later) gets it from the history, handed over here once a second.
+    let mut next_param_handover_ns = 0u64;
+    let param_sets = service.counter("param_sets");
 
     let mut picture = file.process.sonar_picture();
     let mut contacts = [SonarContact::default(); 64];
@@ -126,6 +158,14 @@ fn main() -> anyhow::Result<()> {
                 CommandKind::SetMode => command = command_from_bus(&received, &nav),
                 CommandKind::ManualInput => manual_input = Some(ManualInput::from_bus(&received)),
                 CommandKind::ResumeMission => command.mode = Mode::Mission,
+                CommandKind::SetWaypoint => {
+                    if autopilot.set_current_waypoint(received.arg as usize) {
+                        info!(waypoint = received.arg, "current waypoint set");
+                    } else {
+                        warn!(waypoint = received.arg, "no such waypoint in the mission: ignored");
+                        cycle.status.count(rejected_missions);
+                    }
+                }
                 CommandKind::PauseMission => {
                     command = Command {
                         mode: Mode::HeadingHold,
@@ -136,6 +176,28 @@ fn main() -> anyhow::Result<()> {
                     }
                 }
                 _ => {}
+            }
+        }
+        if now >= next_param_handover_ns {
+            next_param_handover_ns = now + 1_000_000_000;
+            if param_tables.update_connections().is_err() {
+                cycle.status.count(publish_errors);
+            }
+        }
+        while let Ok(Some(request)) = param_requests.receive() {
+            let Some(result) = params.handle(&request) else {
+                continue; // another service's parameter
+            };
+            cycle.status.count(param_sets);
+            if matches!(result, ParamSetResult::Applied | ParamSetResult::NotSaved) {
+                // Checked by the same validation as `retune`: it cannot refuse here.
+                if let Err(error) = autopilot.retune(*params.current()) {
+                    warn!(%error, "parameter change not taken by the autopilot");
+                }
+            }
+            info!(id = %request.id, value = request.value, ?result, "parameter change");
+            if param_tables.publish(&params.stamped_table(now, source::CONTROL)).is_err() {
+                cycle.status.count(publish_errors);
             }
         }
         while let Ok(Some(ping)) = sonar.receive() {

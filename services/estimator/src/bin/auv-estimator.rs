@@ -13,11 +13,13 @@ use auv_estimator::bus::{
     aids_for_bus_index, depth_from_bus, dvl_from_bus, gps_from_bus, imu_from_bus, nav_to_bus,
 };
 use auv_estimator::checkpoint::{self, CheckpointWriter};
+use auv_estimator::params::index_of_aid;
 use auv_estimator::{Config, Estimator, Mode, UpdateOutcome};
+use auv_runtime::params::{LoadNote, Params};
 use auv_runtime::{CommonArgs, Input, Service};
 use clap::Parser;
-use ipc_types::topics::{COMMAND, DEPTH, DVL, GPS, IMU, NAV_STATE};
-use ipc_types::{CommandKind, ServiceState};
+use ipc_types::topics::{COMMAND, DEPTH, DVL, GPS, IMU, NAV_STATE, PARAM_SET, PARAM_TABLE};
+use ipc_types::{CommandKind, ParamSetResult, ServiceState, source};
 use std::path::PathBuf;
 use tracing::{info, warn};
 
@@ -29,6 +31,10 @@ struct Args {
     /// The filter's config (TOML); absent: the defaults.
     #[arg(long, default_value = "configs/estimator.toml")]
     config: PathBuf,
+    /// The parameter file: changes from the ground (PARAM_SET, aid commands) are saved here and
+    /// applied on top of the config at the next start. Absent: they last until the exit.
+    #[arg(long)]
+    params: Option<PathBuf>,
 }
 
 fn load(path: &PathBuf) -> anyhow::Result<Config> {
@@ -56,6 +62,22 @@ fn main() -> anyhow::Result<()> {
             return Err(e);
         }
     };
+    let (mut params, notes) = match Params::load("estimator", config, args.params.as_deref()) {
+        Ok(loaded) => loaded,
+        Err(e) => {
+            service.fail(&format!("{e:#}"));
+            return Err(e.into());
+        }
+    };
+    for note in notes {
+        match note {
+            LoadNote::Applied { id, value } => {
+                info!(%id, value, "parameter from the parameter file")
+            }
+            other => warn!(note = ?other, "parameter file entry ignored"),
+        }
+    }
+    let config = *params.current();
     let checkpoint_path = checkpoint::path_for(&args.common.domain);
     let max_age_ns = (config.resume_max_age_s * 1e9) as u64;
     let now = auv_runtime::monotonic_ns();
@@ -93,6 +115,9 @@ fn main() -> anyhow::Result<()> {
     let depth = bus.subscriber(DEPTH)?;
     let commands = bus.subscriber(COMMAND)?;
     let mut nav_out = bus.publisher(NAV_STATE)?;
+    let param_requests = bus.subscriber(PARAM_SET)?;
+    let mut param_tables = bus.publisher(PARAM_TABLE)?;
+    param_tables.publish(&params.stamped_table(auv_runtime::monotonic_ns(), source::ESTIMATOR))?;
 
     let counter = |service: &mut Service, name| service.counter(name);
     let imu_bad = counter(&mut service, "imu_rejected");
@@ -107,6 +132,10 @@ fn main() -> anyhow::Result<()> {
         service.status_mut().count(resumes);
     }
     let publish_errors = counter(&mut service, "publish_err");
+    // The table is published only when it changes: a late subscriber (a ground link or
+    // `auv echo` started later) gets it from the history, handed over here once a second.
+    let mut next_param_handover_ns = 0u64;
+    let param_sets = counter(&mut service, "param_sets");
 
     let mut last_origin_ns = 0;
     let mut was_mode = Mode::Aligning;
@@ -147,19 +176,56 @@ fn main() -> anyhow::Result<()> {
                 filter.propagate_to(cycle.now_ns)
             }
         };
+        let mut table_changed = false;
         while let Ok(Some(command)) = commands.receive() {
             let enable = match command.kind {
                 CommandKind::EnableAid => true,
                 CommandKind::DisableAid => false,
                 _ => continue,
             };
+            // Through the parameters, so the ground station's table shows it (and it is saved).
             for &aid in aids_for_bus_index(command.arg) {
-                filter.set_aid_enabled(aid, enable);
+                match index_of_aid(aid) {
+                    Some(index) => {
+                        params.set(index, if enable { 1.0 } else { 0.0 });
+                        table_changed = true;
+                    }
+                    None => filter.set_aid_enabled(aid, enable),
+                }
+            }
+            if let Err(error) = filter.retune(*params.current()) {
+                warn!(%error, "aid command not taken by the filter");
             }
             info!(
                 aid = command.arg,
                 enable, "navigation aid switched by command"
             );
+        }
+        if cycle.now_ns >= next_param_handover_ns {
+            next_param_handover_ns = cycle.now_ns + 1_000_000_000;
+            if param_tables.update_connections().is_err() {
+                cycle.status.count(publish_errors);
+            }
+        }
+        while let Ok(Some(request)) = param_requests.receive() {
+            let Some(result) = params.handle(&request) else {
+                continue; // another service's parameter
+            };
+            cycle.status.count(param_sets);
+            table_changed = true;
+            if matches!(result, ParamSetResult::Applied | ParamSetResult::NotSaved)
+                && let Err(error) = filter.retune(*params.current())
+            {
+                warn!(%error, "parameter change not taken by the filter");
+            }
+            info!(id = %request.id, value = request.value, ?result, "parameter change");
+        }
+        if table_changed
+            && param_tables
+                .publish(&params.stamped_table(cycle.now_ns, source::ESTIMATOR))
+                .is_err()
+        {
+            cycle.status.count(publish_errors);
         }
         if output.mode != was_mode {
             info!(from = ?was_mode, to = ?output.mode, "navigation mode");

@@ -12,8 +12,8 @@ use auv_telemetry::outbound::{self, VehicleView};
 use clap::Parser;
 use ipc_types::geo::Origin;
 use ipc_types::topics::{
-    ABORT, ACTUATORS, COMMAND, FAULT_INJECTED, MASS_SHIFTER, MISSION_PLAN, NAV_STATE, SETPOINT,
-    STACK_STATUS,
+    ABORT, ACTUATORS, COMMAND, FAULT_INJECTED, MASS_SHIFTER, MISSION_PLAN, NAV_STATE, PARAM_SET,
+    PARAM_TABLE, SETPOINT, STACK_STATUS,
 };
 use mavlink::dialects::common::{MavMessage, MavSeverity};
 use mavlink::{MavHeader, SigningConfig, SigningData};
@@ -169,12 +169,15 @@ fn main() -> anyhow::Result<()> {
     let mut commands_out = bus.publisher(COMMAND)?;
     let mut aborts_out = bus.publisher(ABORT)?;
     let mut plans_out = bus.publisher(MISSION_PLAN)?;
+    let param_tables = bus.subscriber(PARAM_TABLE)?;
+    let mut param_sets_out = bus.publisher(PARAM_SET)?;
 
     let received = service.counter("rx_frames");
     let unknown = service.counter("rx_unknown");
     let refused = service.counter("refused");
     let commands = service.counter("commands");
     let missions = service.counter("missions");
+    let param_sets = service.counter("param_sets");
     let sent = service.counter("tx_datagrams");
     let send_errors = service.counter("tx_err");
     let serial_dropped = service.counter("serial_drop");
@@ -190,6 +193,7 @@ fn main() -> anyhow::Result<()> {
     let mut view = VehicleView::default();
     let mut datagram = vec![0u8; 2048];
     let mut last_reached = 0u32;
+    let mut last_index = 0u32;
     let max_thrust_n = config.max_thrust_n;
     let period_ns = service.period_ns(20_000_000);
     let deadline_ns = service.deadline_ns(100_000_000);
@@ -202,7 +206,10 @@ fn main() -> anyhow::Result<()> {
         }
         if let Ok(Some(setpoint)) = setpoints.latest() {
             if setpoint.waypoints_reached > last_reached && setpoint.waypoints_total > 0 {
-                for seq in last_reached..setpoint.waypoints_reached {
+                // The waypoints reached are the ones from the previous current one on (not
+                // the count: MISSION_SET_CURRENT may have skipped some).
+                let newly = setpoint.waypoints_reached - last_reached;
+                for seq in last_index..last_index + newly {
                     sender.send(
                         &MavMessage::MISSION_ITEM_REACHED(
                             mavlink::dialects::common::MISSION_ITEM_REACHED_DATA { seq: seq as u16 },
@@ -212,6 +219,7 @@ fn main() -> anyhow::Result<()> {
                 }
             }
             last_reached = setpoint.waypoints_reached;
+            last_index = setpoint.waypoint_index;
             view.setpoint = Some(setpoint);
         }
         if let Ok(Some(state)) = actuators.latest() {
@@ -263,6 +271,9 @@ fn main() -> anyhow::Result<()> {
         }
         cycle.status.add(unknown, u64::from(undecodable));
         let mut actions = Vec::new();
+        while let Ok(Some(table)) = param_tables.receive() {
+            actions.extend(ground.params.table_seen(&table).into_iter().map(|a| ("param/table", a)));
+        }
         for frame in arrived {
             cycle.status.count(received);
             let from = message_name(&frame.message);
@@ -301,6 +312,13 @@ fn main() -> anyhow::Result<()> {
                     info!(items = plan.count, mission_id = plan.mission_id, "mission from the ground station");
                     if let Err(error) = plans_out.publish(&plan) {
                         warn!(%error, "cannot publish the mission");
+                    }
+                }
+                Action::ParamSet(request) => {
+                    cycle.status.count(param_sets);
+                    info!(id = %request.id, value = request.value, "parameter change from the ground station");
+                    if let Err(error) = param_sets_out.publish(&request) {
+                        warn!(%error, "cannot publish the parameter change");
                     }
                 }
                 Action::Notice(text) => {
