@@ -261,7 +261,7 @@ fn spawn_peer(case: Case, size: usize, piped: bool) -> std::io::Result<Child> {
     command.spawn()
 }
 
-fn measure(
+pub(crate) fn measure(
     case: Case,
     size: usize,
     round_trips: u64,

@@ -1,6 +1,7 @@
 //! `auv-bench`: latency benchmarks of the AUV stack. Every figure printed is measured in the same
 //! run as its baseline; nothing is asserted on wall-clock time.
 
+mod e2e;
 mod ipc;
 mod loops;
 mod parse;
@@ -73,6 +74,16 @@ enum Commands {
         #[arg(long, default_value = "configs/sim.toml")]
         config: PathBuf,
     },
+    /// The whole simulated stack: IMU frame arrival to actuator command, per hop and end to
+    /// end, idle and with every CPU loaded; CPU time per cycle and memory of every service.
+    E2e {
+        /// Seconds measured per phase (idle, loaded).
+        #[arg(long, default_value_t = 30.0)]
+        seconds: f64,
+        /// The stack config.
+        #[arg(long, default_value = "configs/sim.toml")]
+        config: PathBuf,
+    },
     /// The other side of `ipc`.
     #[command(hide = true)]
     IpcPeer {
@@ -113,6 +124,9 @@ fn main() -> anyhow::Result<()> {
             return Ok(());
         }
         Commands::Burn { cpu } => loops::burn(cpu),
+        Commands::E2e { seconds, config } => {
+            return e2e::run(seconds, &config, cli.json.as_deref());
+        }
         Commands::Recorder {
             seconds,
             pairs,

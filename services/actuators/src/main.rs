@@ -17,6 +17,10 @@ use serde::Deserialize;
 use std::path::PathBuf;
 use tracing::{info, warn};
 
+/// Counts heap allocations: `heap_allocs` in this service's health (`auv-bench e2e`).
+#[global_allocator]
+static ALLOCATOR: auv_runtime::alloc::CountingAllocator = auv_runtime::alloc::CountingAllocator;
+
 #[derive(Debug, Parser)]
 #[command(version, about = "Rudder and thruster links of the AUV")]
 struct Args {

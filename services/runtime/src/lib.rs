@@ -9,6 +9,7 @@
 //! - [`shutdown`]: SIGTERM/SIGINT to a clean exit (ports closed, node dropped).
 
 pub mod abort;
+pub mod alloc;
 pub mod bus;
 pub mod clock;
 pub mod domain;

@@ -174,6 +174,7 @@ pub struct Service {
     next_health_ns: u64,
     health_errors: u64,
     args: CommonArgs,
+    alloc_counter: Option<CounterId>,
 }
 
 /// Set by the launcher while a service is under `auv inject crash-loop`: [`Service::start`]
@@ -209,7 +210,13 @@ impl Service {
             next_health_ns: 0,
             health_errors: 0,
             args: args.clone(),
+            alloc_counter: None,
         };
+        // With the counting allocator installed (`crate::alloc`), health carries the process's
+        // allocations so far.
+        if crate::alloc::allocations().is_some() {
+            service.alloc_counter = Some(service.counter("heap_allocs"));
+        }
         service.publish_health(monotonic_ns());
         info!(domain = %domain, pid = std::process::id(), rt = %rt, "started");
         if std::env::var_os(INJECT_FAIL_AT_START).is_some() {
@@ -296,6 +303,9 @@ impl Service {
     /// Publishes `Health` now and schedules the next report.
     pub fn publish_health(&mut self, now_ns: u64) {
         self.stats.update_rate(now_ns);
+        if let (Some(id), Some(n)) = (self.alloc_counter, crate::alloc::allocations()) {
+            self.status.set(id, n);
+        }
         let mut health = Health {
             header: ipc_types::Header::stamped(now_ns, source::UNKNOWN),
             service: self.name,

@@ -18,6 +18,10 @@ use clap::Parser;
 use std::path::PathBuf;
 use tracing::info;
 
+/// Counts heap allocations: `heap_allocs` in this service's health (`auv-bench e2e`).
+#[global_allocator]
+static ALLOCATOR: auv_runtime::alloc::CountingAllocator = auv_runtime::alloc::CountingAllocator;
+
 #[derive(Debug, Parser)]
 #[command(
     version,

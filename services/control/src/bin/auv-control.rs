@@ -20,6 +20,10 @@ use ipc_types::{CommandKind, Header, ParamSetResult, source, status};
 use std::path::PathBuf;
 use tracing::{info, warn};
 
+/// Counts heap allocations: `heap_allocs` in this service's health (`auv-bench e2e`).
+#[global_allocator]
+static ALLOCATOR: auv_runtime::alloc::CountingAllocator = auv_runtime::alloc::CountingAllocator;
+
 #[derive(Debug, Parser)]
 #[command(version, about = "Guidance and control of the AUV")]
 struct Args {

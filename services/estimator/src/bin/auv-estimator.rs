@@ -23,6 +23,10 @@ use ipc_types::{CommandKind, ParamSetResult, ServiceState, source};
 use std::path::PathBuf;
 use tracing::{info, warn};
 
+/// Counts heap allocations: `heap_allocs` in this service's health (`auv-bench e2e`).
+#[global_allocator]
+static ALLOCATOR: auv_runtime::alloc::CountingAllocator = auv_runtime::alloc::CountingAllocator;
+
 #[derive(Debug, Parser)]
 #[command(version, about = "Navigation estimator of the AUV")]
 struct Args {

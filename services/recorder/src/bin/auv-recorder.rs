@@ -14,6 +14,10 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use tracing::{info, warn};
 
+/// Counts heap allocations: `heap_allocs` in this service's health (`auv-bench e2e`).
+#[global_allocator]
+static ALLOCATOR: auv_runtime::alloc::CountingAllocator = auv_runtime::alloc::CountingAllocator;
+
 #[derive(Debug, Parser)]
 #[command(version, about = "Record the bus of a domain to MCAP")]
 struct Args {

@@ -3,6 +3,10 @@
 use auv_sensors::app::{self, DriverArgs};
 use auv_sensors::gps::GpsDriver;
 
+/// Counts heap allocations: `heap_allocs` in this service's health (`auv-bench e2e`).
+#[global_allocator]
+static ALLOCATOR: auv_runtime::alloc::CountingAllocator = auv_runtime::alloc::CountingAllocator;
+
 fn main() -> anyhow::Result<()> {
     let args = DriverArgs::parse_for(
         "auv-gps",

@@ -21,6 +21,10 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use tracing::{info, warn};
 
+/// Counts heap allocations: `heap_allocs` in this service's health (`auv-bench e2e`).
+#[global_allocator]
+static ALLOCATOR: auv_runtime::alloc::CountingAllocator = auv_runtime::alloc::CountingAllocator;
+
 #[derive(Debug, Parser)]
 #[command(version, about = "MAVLink 2 ground link of the AUV")]
 struct Args {

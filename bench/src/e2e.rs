@@ -1,0 +1,407 @@
+//! `auv-bench e2e`: the whole simulated stack (`configs/sim.toml`), from an IMU frame's arrival
+//! to the actuator command written, per hop and end to end, idle and with both CPUs loaded by
+//! normal-priority spinners; CPU time per cycle and resident memory of every service.
+//!
+//! The hops come from the headers the chain already carries: every message behind one IMU
+//! frame has that frame's arrival as its `origin_ns`, and each publisher stamps `sent_ns`:
+//!
+//! - driver: IMU frame arrival → `sensor/imu` sent (serial read, parse, publish);
+//! - estimator: `sensor/imu` sent → `nav/state` sent (its wake-up and the filter step);
+//! - control: `nav/state` sent → `control/setpoint` sent;
+//! - actuators: `control/setpoint` sent → both commands written (`actuator/state` stamp);
+//! - the bus chain: `sensor/imu` sent → written (the three bus hops together);
+//! - end to end: `actuator/state.e2e_latency_ns` (frame arrival → written).
+//!
+//! `origin_ns` is the arrival of the frame's first byte, so the driver's hop holds the frame's
+//! time on the wire (an Xsens MTData2 frame at 115200 baud: about 5 ms), which no software
+//! can shorten.
+//!
+//! The bench reads the four topics with listener-less subscribers (as the flight recorder
+//! does), so it adds no wake-up to the chain. The figure to compare with: one bare iceoryx2
+//! event hop between two processes (`bench ipc`'s sleeping case), measured in the same run
+//! before the stack starts; the bus chain has three.
+
+use crate::ipc;
+use crate::report::{self, Row};
+use anyhow::Context;
+use auv_runtime::{Bus, Domain, monotonic_ns};
+use hdrhistogram::Histogram;
+use ipc_types::Health;
+use ipc_types::topics::{ACTUATORS, HEALTH, IMU, NAV_STATE, SETPOINT};
+use serde::Serialize;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const HOPS: [&str; 6] = [
+    "driver (frame's first byte → published)",
+    "estimator",
+    "control",
+    "actuators",
+    "bus chain (IMU published → written)",
+    "end to end (first byte → written)",
+];
+
+/// The bus hops of the chain (driver → estimator → control → actuators), each a wake-up.
+pub const BUS_HOPS: u64 = 3;
+
+/// One service over one phase.
+#[derive(Debug, Clone, Serialize)]
+pub struct ServiceCost {
+    pub name: String,
+    pub rate_hz: f64,
+    /// CPU time (user + system) per loop cycle (µs).
+    pub cpu_us_per_cycle: f64,
+    /// CPU share of one core (%).
+    pub cpu_percent: f64,
+    /// Resident memory: all of it, the private part (heap, stacks), and the shared memory of
+    /// the bus mapped in (the same pages in every process that maps them).
+    pub rss_kib: u64,
+    pub rss_anon_kib: u64,
+    pub rss_shmem_kib: u64,
+    pub deadline_misses: u64,
+    /// Heap allocations per loop cycle over the window (every thread of the process), from its
+    /// health's `heap_allocs` and `cycles`; `None` without the counting allocator.
+    pub allocs_per_cycle: Option<f64>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Phase {
+    pub name: String,
+    pub seconds: f64,
+    pub hops: Vec<Row>,
+    pub services: Vec<ServiceCost>,
+    /// Chains seen whole (all four messages of one IMU frame).
+    pub chains: u64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    pub bare_event_hop: Row,
+    pub bus_hops: u64,
+    pub phases: Vec<Phase>,
+    pub load: String,
+}
+
+fn sibling(name: &str) -> anyhow::Result<PathBuf> {
+    let exe = std::env::current_exe()?;
+    let path = exe
+        .parent()
+        .map(|dir| dir.join(name))
+        .context("no directory of auv-bench")?;
+    anyhow::ensure!(
+        path.is_file(),
+        "{} is missing: build the workspace's binaries (cargo build --release --workspace)",
+        path.display()
+    );
+    Ok(path)
+}
+
+fn status(auv: &Path, domain: &str) -> Option<Vec<serde_json::Value>> {
+    let output = Command::new(auv)
+        .args(["status", "--json", "--domain", domain])
+        .output()
+        .ok()?;
+    serde_json::from_slice(&output.stdout).ok()
+}
+
+/// utime + stime of `pid` in clock ticks.
+fn cpu_ticks(pid: u64) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let after = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = after.split_whitespace().collect();
+    Some(fields.get(11)?.parse::<u64>().ok()? + fields.get(12)?.parse::<u64>().ok()?)
+}
+
+/// A `/proc/PID/status` field in KiB (`VmRSS`, `RssAnon`, `RssShmem`).
+fn status_kib(pid: u64, field: &str) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix(field)?.strip_prefix(':'))
+        .and_then(|v| v.split_whitespace().next()?.parse().ok())
+}
+
+/// A child stopped with SIGTERM (SIGKILL for spinners) and waited for when dropped.
+struct Stopped(Child, i32);
+
+impl Drop for Stopped {
+    fn drop(&mut self) {
+        // SAFETY: a signal to our own child.
+        unsafe { libc::kill(self.0.id() as libc::pid_t, self.1) };
+        let _ = self.0.wait();
+    }
+}
+
+/// The latest health of every service heard within `wait`.
+fn healths(
+    subscriber: &auv_runtime::Subscriber<Health>,
+    wait: Duration,
+) -> anyhow::Result<HashMap<String, Health>> {
+    let mut latest = HashMap::new();
+    let start = Instant::now();
+    while start.elapsed() < wait {
+        while let Some(h) = subscriber.receive()? {
+            latest.insert(h.service.as_str().to_owned(), *h);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    Ok(latest)
+}
+
+/// Allocations per cycle between two health reports of one service.
+fn allocs_per_cycle(before: Option<&Health>, after: Option<&Health>) -> Option<f64> {
+    let (b, a) = (before?, after?);
+    let allocs = a
+        .counter("heap_allocs")?
+        .checked_sub(b.counter("heap_allocs")?)?;
+    let cycles = a.figures.cycles.checked_sub(b.figures.cycles)?;
+    (cycles > 0).then(|| allocs as f64 / cycles as f64)
+}
+
+/// The messages of one IMU frame seen so far: their `sent_ns`.
+#[derive(Debug, Default, Clone, Copy)]
+struct Chain {
+    imu_sent_ns: u64,
+    nav_sent_ns: u64,
+    setpoint_sent_ns: u64,
+}
+
+fn phase(
+    auv: &Path,
+    domain_name: &str,
+    bus: &Bus,
+    name: &str,
+    seconds: f64,
+) -> anyhow::Result<Phase> {
+    let imu = bus.recording_subscriber(IMU)?;
+    let nav = bus.recording_subscriber(NAV_STATE)?;
+    let setpoint = bus.recording_subscriber(SETPOINT)?;
+    let actuators = bus.recording_subscriber(ACTUATORS)?;
+    let mut hists: Vec<Histogram<u64>> = HOPS.iter().map(|_| report::histogram()).collect();
+    let mut chains: HashMap<u64, Chain> = HashMap::with_capacity(1024);
+    let health = bus.subscriber(HEALTH)?;
+    let health_before = healths(&health, Duration::from_millis(400))?;
+    let before = status(auv, domain_name).context("no status")?;
+    let ticks_before: HashMap<String, u64> = before
+        .iter()
+        .filter_map(|r| {
+            let pid = r["pid"].as_u64()?;
+            Some((r["name"].as_str()?.to_owned(), cpu_ticks(pid)?))
+        })
+        .collect();
+    let start = Instant::now();
+    let mut whole = 0u64;
+    while start.elapsed().as_secs_f64() < seconds {
+        while let Some(s) = imu.receive()? {
+            chains.entry(s.header.origin_ns).or_default().imu_sent_ns = s.header.sent_ns;
+            hists[0].saturating_record(s.header.sent_ns.saturating_sub(s.header.origin_ns).max(1));
+        }
+        while let Some(s) = nav.receive()? {
+            if let Some(c) = chains.get_mut(&s.header.origin_ns) {
+                c.nav_sent_ns = s.header.sent_ns;
+            }
+        }
+        while let Some(s) = setpoint.receive()? {
+            if let Some(c) = chains.get_mut(&s.header.origin_ns) {
+                c.setpoint_sent_ns = s.header.sent_ns;
+            }
+        }
+        while let Some(s) = actuators.receive()? {
+            if s.e2e_latency_ns == 0 {
+                continue;
+            }
+            hists[5].saturating_record(s.e2e_latency_ns.max(1));
+            if let Some(c) = chains.remove(&s.header.origin_ns)
+                && c.imu_sent_ns > 0
+                && c.nav_sent_ns >= c.imu_sent_ns
+                && c.setpoint_sent_ns >= c.nav_sent_ns
+            {
+                whole += 1;
+                hists[1].saturating_record((c.nav_sent_ns - c.imu_sent_ns).max(1));
+                hists[2].saturating_record((c.setpoint_sent_ns - c.nav_sent_ns).max(1));
+                hists[3]
+                    .saturating_record(s.header.stamp_ns.saturating_sub(c.setpoint_sent_ns).max(1));
+                hists[4].saturating_record(s.header.stamp_ns.saturating_sub(c.imu_sent_ns).max(1));
+            }
+        }
+        // Frames whose chain never completed (a setpoint built on an older state) go after 1 s.
+        let now = monotonic_ns();
+        chains.retain(|origin, _| now.saturating_sub(*origin) < 1_000_000_000);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let window_s = start.elapsed().as_secs_f64();
+    let after = status(auv, domain_name).context("no status")?;
+    let health_after = healths(&health, Duration::from_millis(400))?;
+    // SAFETY: sysconf has no preconditions.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+    let misses_before: HashMap<String, u64> = before
+        .iter()
+        .filter_map(|r| {
+            Some((
+                r["name"].as_str()?.to_owned(),
+                r["deadline_misses"].as_u64()?,
+            ))
+        })
+        .collect();
+    let services = after
+        .iter()
+        .filter_map(|r| {
+            let name = r["name"].as_str()?.to_owned();
+            let pid = r["pid"].as_u64()?;
+            let rate_hz = r["rate_hz"].as_f64().unwrap_or(0.0);
+            let used_s = cpu_ticks(pid)?.saturating_sub(*ticks_before.get(&name)?) as f64 / hz;
+            Some(ServiceCost {
+                cpu_us_per_cycle: if rate_hz > 0.0 {
+                    used_s * 1e6 / (rate_hz * window_s)
+                } else {
+                    0.0
+                },
+                cpu_percent: 100.0 * used_s / window_s,
+                rss_kib: status_kib(pid, "VmRSS").unwrap_or(0),
+                rss_anon_kib: status_kib(pid, "RssAnon").unwrap_or(0),
+                rss_shmem_kib: status_kib(pid, "RssShmem").unwrap_or(0),
+                deadline_misses: r["deadline_misses"]
+                    .as_u64()
+                    .unwrap_or(0)
+                    .saturating_sub(misses_before.get(&name).copied().unwrap_or(0)),
+                allocs_per_cycle: allocs_per_cycle(
+                    health_before.get(&name),
+                    health_after.get(&name),
+                ),
+                rate_hz,
+                name,
+            })
+        })
+        .collect();
+    let hops = HOPS
+        .iter()
+        .zip(&hists)
+        .map(|(hop, h)| Row::from_histogram(format!("{name}: {hop}"), h, None))
+        .collect();
+    Ok(Phase {
+        name: name.to_owned(),
+        seconds: window_s,
+        hops,
+        services,
+        chains: whole,
+    })
+}
+
+pub fn run(seconds: f64, config: &Path, json: Option<&Path>) -> anyhow::Result<()> {
+    let auv = sibling("auv")?;
+    let bench = std::env::current_exe()?;
+    println!("# auv-bench e2e: {seconds} s per phase after every service is ready");
+    println!("# {}", report::machine_load());
+    let hop = ipc::measure(ipc::Case::Iox2Event, 128, 20_000)?;
+    let bare_event_hop = Row::from_histogram(
+        "bare iceoryx2 event hop, two processes (bench ipc, 128 B)",
+        &hop,
+        None,
+    );
+    let domain_name = format!("bench-e2e-{}", std::process::id());
+    let domain = Domain::new(&domain_name)?;
+    let stack = Stopped(
+        Command::new(&auv)
+            .args(["up", "--domain", &domain_name, "--config"])
+            .arg(config)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .context("cannot start auv up")?,
+        libc::SIGTERM,
+    );
+    let started = Instant::now();
+    loop {
+        if let Some(rows) = status(&auv, &domain_name)
+            && !rows.is_empty()
+            && rows.iter().all(|r| r["state"] == "ready")
+        {
+            break;
+        }
+        anyhow::ensure!(
+            started.elapsed() < Duration::from_secs(240),
+            "the stack in {domain_name} was not ready within 240 s"
+        );
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    let bus = Bus::open(&domain, "auv-bench-e2e")?;
+    let mut phases = vec![phase(&auv, &domain_name, &bus, "idle", seconds)?];
+    {
+        let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let _spinners: Vec<Stopped> = (0..cpus)
+            .map(|cpu| {
+                Command::new(&bench)
+                    .args(["burn", "--cpu", &cpu.to_string()])
+                    .stdout(Stdio::null())
+                    .spawn()
+                    .map(|c| Stopped(c, libc::SIGKILL))
+            })
+            .collect::<Result<_, _>>()
+            .context("cannot start the spinners")?;
+        std::thread::sleep(Duration::from_secs(1));
+        println!("# loaded: {cpus} normal-priority spinners, one per CPU");
+        phases.push(phase(&auv, &domain_name, &bus, "loaded", seconds)?);
+    }
+    drop(bus);
+    drop(stack);
+
+    report::print_header();
+    report::print_row(&bare_event_hop);
+    for p in &phases {
+        for row in &p.hops {
+            report::print_row(row);
+        }
+        let chain = &p.hops[4];
+        println!(
+            "# {}: {} whole chains; bus chain p99 {:.1} µs = {:.2} × the bare hop's p99 (target ≤ {BUS_HOPS}×, one per bus hop); \
+             the driver's hop is mostly the frame's time on the wire (first byte to last)",
+            p.name,
+            p.chains,
+            chain.p99_us,
+            chain.p99_us / bare_event_hop.p99_us.max(1e-9),
+        );
+        println!(
+            "{:<14} {:>9} {:>14} {:>8} {:>10} {:>10} {:>10} {:>8} {:>14}",
+            "service",
+            "rate Hz",
+            "CPU µs/cycle",
+            "CPU %",
+            "RSS KiB",
+            "private",
+            "bus shm",
+            "misses",
+            "allocs/cycle"
+        );
+        for s in &p.services {
+            let allocs = s
+                .allocs_per_cycle
+                .map_or_else(|| "-".to_owned(), |a| format!("{a:.3}"));
+            println!(
+                "{:<14} {:>9.1} {:>14.1} {:>8.2} {:>10} {:>10} {:>10} {:>8} {:>14}",
+                s.name,
+                s.rate_hz,
+                s.cpu_us_per_cycle,
+                s.cpu_percent,
+                s.rss_kib,
+                s.rss_anon_kib,
+                s.rss_shmem_kib,
+                s.deadline_misses,
+                allocs
+            );
+        }
+    }
+    let report = Report {
+        bare_event_hop,
+        bus_hops: BUS_HOPS,
+        phases,
+        load: report::machine_load(),
+    };
+    println!("# {}", report.load);
+    if let Some(path) = json {
+        std::fs::write(path, serde_json::to_string_pretty(&report)?)?;
+        println!("# report written to {}", path.display());
+    }
+    Ok(())
+}
