@@ -290,11 +290,22 @@ fn phase(
 }
 
 pub fn run(seconds: f64, config: &Path, json: Option<&Path>) -> anyhow::Result<()> {
+    let report = measure(seconds, config, 20_000)?;
+    if let Some(path) = json {
+        std::fs::write(path, serde_json::to_string_pretty(&report)?)?;
+        println!("# report written to {}", path.display());
+    }
+    Ok(())
+}
+
+/// Runs the stack, measures both phases, prints the tables; the bare hop over
+/// `hop_round_trips` round trips first.
+pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Result<Report> {
     let auv = sibling("auv")?;
     let bench = std::env::current_exe()?;
     println!("# auv-bench e2e: {seconds} s per phase after every service is ready");
     println!("# {}", report::machine_load());
-    let hop = ipc::measure(ipc::Case::Iox2Event, 128, 20_000)?;
+    let hop = ipc::measure(ipc::Case::Iox2Event, 128, hop_round_trips)?;
     let bare_event_hop = Row::from_histogram(
         "bare iceoryx2 event hop, two processes (bench ipc, 128 B)",
         &hop,
@@ -399,9 +410,5 @@ pub fn run(seconds: f64, config: &Path, json: Option<&Path>) -> anyhow::Result<(
         load: report::machine_load(),
     };
     println!("# {}", report.load);
-    if let Some(path) = json {
-        std::fs::write(path, serde_json::to_string_pretty(&report)?)?;
-        println!("# report written to {}", path.display());
-    }
-    Ok(())
+    Ok(report)
 }

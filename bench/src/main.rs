@@ -1,6 +1,7 @@
 //! `auv-bench`: latency benchmarks of the AUV stack. Every figure printed is measured in the same
 //! run as its baseline; nothing is asserted on wall-clock time.
 
+mod all;
 mod e2e;
 mod ipc;
 mod loops;
@@ -84,6 +85,23 @@ enum Commands {
         #[arg(long, default_value = "configs/sim.toml")]
         config: PathBuf,
     },
+    /// loop, ipc and e2e in one run: one JSON file (`--json`) with the machine, and a markdown
+    /// report with ratios against the baselines and latency plots (SVG) beside it.
+    All {
+        /// Every case briefly: checks the harness, not the figures.
+        #[arg(long)]
+        quick: bool,
+        /// IPC round trips per case (polling cases on a VM whose vCPUs take turns cost a
+        /// time slice each).
+        #[arg(long, default_value_t = 20_000)]
+        round_trips: u64,
+        /// The markdown report (its plots go beside it as <stem>-loop.svg, -ipc.svg, -e2e.svg).
+        #[arg(long)]
+        report: Option<PathBuf>,
+        /// The stack config of the e2e part.
+        #[arg(long, default_value = "configs/sim.toml")]
+        config: PathBuf,
+    },
     /// The other side of `ipc`.
     #[command(hide = true)]
     IpcPeer {
@@ -124,6 +142,20 @@ fn main() -> anyhow::Result<()> {
             return Ok(());
         }
         Commands::Burn { cpu } => loops::burn(cpu),
+        Commands::All {
+            quick,
+            round_trips,
+            report,
+            config,
+        } => {
+            return all::run(
+                quick,
+                round_trips,
+                &config,
+                cli.json.as_deref(),
+                report.as_deref(),
+            );
+        }
         Commands::E2e { seconds, config } => {
             return e2e::run(seconds, &config, cli.json.as_deref());
         }

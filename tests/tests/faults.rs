@@ -760,8 +760,30 @@ fn control_or_servo_lost_leaves_the_actuators_safe_by_their_own_time_outs() {
     }
     .report();
 
-    // Killed servo: restarted, and it reads the board's position back before it moves.
+    // Killed servo: restarted, and it reads the board's position back before it moves. The
+    // motor board keeps driving to its last goal while no servo runs, so the position to read
+    // back is where the mass truly is then (the simulator's truth), not where it was at the kill.
     std::thread::sleep(Duration::from_secs(2));
+    let truth_stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let truth_log = {
+        let stop = truth_stop.clone();
+        let domain = stack.domain.clone();
+        std::thread::spawn(move || {
+            let bus = auv_runtime::Bus::open(&Domain::new(&domain).unwrap(), "test-truth").unwrap();
+            let truth = bus
+                .recording_subscriber(ipc_types::topics::SIM_TRUTH)
+                .unwrap();
+            let mut log: Vec<(u64, f64)> = Vec::new();
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                while let Ok(Some(t)) = truth.receive() {
+                    log.push((t.header.stamp_ns, t.mass_position_m));
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            log
+        })
+    };
+    std::thread::sleep(Duration::from_millis(300));
     let record = stack.inject(&["kill", "mass-shifter"]);
     let t0 = record["header"]["stamp_ns"].as_u64().unwrap();
     let detected = wait_for(&mut watch, Duration::from_secs(2), |w| {
@@ -785,9 +807,20 @@ fn control_or_servo_lost_leaves_the_actuators_safe_by_their_own_time_outs() {
         .mass_states()
         .find(|m| m.header.stamp_ns > detected && m.header.has(ipc_types::status::VALID))
         .expect("the new servo's first valid state");
+    truth_stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let truth = truth_log.join().unwrap();
+    let (truth_ns, truth_m) = truth
+        .iter()
+        .min_by_key(|(stamp, _)| stamp.abs_diff(after.header.stamp_ns))
+        .copied()
+        .expect("the simulator's truth during the restart");
     assert!(
-        (after.position_m - before.position_m).abs() < 0.02,
-        "the new servo starts at {} m, the mass was at {} m",
+        truth_ns.abs_diff(after.header.stamp_ns) < 50_000_000,
+        "no truth sample within 50 ms of the new servo's first state"
+    );
+    assert!(
+        (after.position_m - truth_m).abs() < 0.01,
+        "the new servo starts at {} m, the mass is at {truth_m} m (it was at {} m at the kill)",
         after.position_m,
         before.position_m
     );

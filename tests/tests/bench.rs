@@ -1,0 +1,139 @@
+//! `auv-bench all --quick` (loop, ipc, and e2e against the whole simulated stack): the harness
+//! runs every case and writes its JSON, its markdown report and its plots; the e2e part sees
+//! whole IMU → actuator chains in both phases; and every service's heap allocations per cycle
+//! are exactly what iceoryx2 costs per publish (one block per loaned sample, see
+//! services/runtime/tests/zero_alloc.rs) plus its 10 Hz health, nothing of our own. No timing
+//! is asserted.
+
+use auv_tests::{bin, workspace_root};
+use std::process::Command;
+
+/// Samples each service publishes per loop cycle in the shipped stack (besides its health):
+/// the data-triggered chain one per cycle, the IMU driver 100 Hz of its 150 Hz loop.
+const PUBLISHES_PER_CYCLE: [(&str, f64); 5] = [
+    ("estimator", 1.0),
+    ("control", 1.0),
+    ("actuators", 1.0),
+    ("mass-shifter", 1.0),
+    ("imu", 100.0 / 150.0),
+];
+
+#[test]
+fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_only_iceoryx2s_blocks() {
+    let dir = std::env::temp_dir().join(format!("auv-bench-all-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let report = dir.join("bench.json");
+    let markdown = dir.join("bench.md");
+    let output = Command::new(bin("auv-bench"))
+        .arg("--json")
+        .arg(&report)
+        .args(["all", "--quick", "--report"])
+        .arg(&markdown)
+        .env(
+            "AUV_STATE_DIR",
+            std::env::temp_dir().join("auv-bench-e2e-state"),
+        )
+        .current_dir(workspace_root())
+        .output()
+        .expect("auv-bench runs");
+    assert!(
+        output.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+
+    // The machine, and every loop and IPC case with its percentiles in order.
+    let machine = &json["machine"];
+    assert!(machine["cores"].as_u64().unwrap() >= 1, "{machine}");
+    assert!(!machine["kernel"].as_str().unwrap().is_empty(), "{machine}");
+    assert!(machine["sched_fifo_granted"].is_boolean(), "{machine}");
+    let cases = json["cases"].as_array().unwrap();
+    let group = |g: &str| cases.iter().filter(|c| c["group"] == g).count();
+    // 3 rates × 2 loops × (normal, FIFO where granted) × (idle, loaded); 5 transports × 3
+    // sizes less two, plus the crossbeam channel and the cache-line floor.
+    let policies = if machine["sched_fifo_granted"] == true {
+        2
+    } else {
+        1
+    };
+    assert_eq!(group("loop"), 12 * policies, "{cases:?}");
+    assert!(group("ipc") >= 14, "{cases:?}");
+    for c in cases {
+        let p = |k: &str| c[k].as_u64().unwrap();
+        assert!(p("samples") > 0, "{c}");
+        assert!(
+            p("p50_ns") <= p("p99_ns")
+                && p("p99_ns") <= p("p999_ns")
+                && p("p999_ns") <= p("max_ns"),
+            "{c}"
+        );
+        if c["group"] == "loop" {
+            assert!(
+                c["cycles"].as_u64().unwrap() > 0 && c["deadline_misses"].is_u64(),
+                "{c}"
+            );
+        }
+    }
+    assert!(cases.iter().any(|c| c["size_bytes"] == 65536), "{cases:?}");
+
+    // The report, with ratios against the baselines, and its three plots.
+    let md = std::fs::read_to_string(&markdown).unwrap();
+    for section in [
+        "## Loops",
+        "## IPC",
+        "## End to end",
+        "÷ reference",
+        "÷ floor",
+        "÷ bare hop",
+    ] {
+        assert!(md.contains(section), "no {section:?} in the report:\n{md}");
+    }
+    for plot in ["bench-loop.svg", "bench-ipc.svg", "bench-e2e.svg"] {
+        let svg = std::fs::read_to_string(dir.join(plot)).unwrap();
+        assert!(
+            svg.starts_with("<svg") && svg.contains("<polyline"),
+            "{plot}"
+        );
+        assert!(md.contains(plot), "the report does not show {plot}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+
+    let phases = json["e2e"]["phases"].as_array().unwrap();
+    assert_eq!(phases.len(), 2, "idle and loaded");
+    for phase in phases {
+        let name = phase["name"].as_str().unwrap();
+        // 5 s of a 100 Hz chain: 500; a loaded VM may lose some, never most.
+        let chains = phase["chains"].as_u64().unwrap();
+        assert!(chains >= 200, "{name}: {chains} whole chains");
+        for hop in phase["hops"].as_array().unwrap() {
+            assert!(hop["samples"].as_u64().unwrap() >= 200, "{name}: {hop}");
+            let (p50, p99) = (
+                hop["p50_us"].as_f64().unwrap(),
+                hop["p99_us"].as_f64().unwrap(),
+            );
+            assert!(p50 > 0.0 && p50 <= p99, "{name}: {hop}");
+        }
+        let services = phase["services"].as_array().unwrap();
+        for (service, publishes) in PUBLISHES_PER_CYCLE {
+            let row = services
+                .iter()
+                .find(|s| s["name"] == service)
+                .unwrap_or_else(|| panic!("{name}: no {service} in {services:?}"));
+            let allocs = row["allocs_per_cycle"]
+                .as_f64()
+                .unwrap_or_else(|| panic!("{name}: {service} reports no allocations: {row}"));
+            let rate = row["rate_hz"].as_f64().unwrap();
+            // One block per publish, its health at 10 Hz; 0.05 per cycle of slack for a log
+            // line or a reconnect in the window, far below one allocation per cycle.
+            let expected = publishes + 10.0 / rate;
+            assert!(
+                (allocs - expected).abs() < 0.05,
+                "{name}: {service} allocates {allocs:.3} per cycle, iceoryx2 accounts for {expected:.3}"
+            );
+        }
+    }
+}
