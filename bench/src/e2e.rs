@@ -23,6 +23,7 @@
 
 use crate::ipc;
 use crate::report::{self, Row};
+use crate::stack::{Stopped, cpu_ticks, sibling, status, up};
 use anyhow::Context;
 use auv_runtime::{Bus, Domain, monotonic_ns};
 use hdrhistogram::Histogram;
@@ -30,8 +31,8 @@ use ipc_types::Health;
 use ipc_types::topics::{ACTUATORS, HEALTH, IMU, NAV_STATE, SETPOINT};
 use serde::Serialize;
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::Path;
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 const HOPS: [&str; 6] = [
@@ -84,36 +85,6 @@ pub struct Report {
     pub load: String,
 }
 
-fn sibling(name: &str) -> anyhow::Result<PathBuf> {
-    let exe = std::env::current_exe()?;
-    let path = exe
-        .parent()
-        .map(|dir| dir.join(name))
-        .context("no directory of auv-bench")?;
-    anyhow::ensure!(
-        path.is_file(),
-        "{} is missing: build the workspace's binaries (cargo build --release --workspace)",
-        path.display()
-    );
-    Ok(path)
-}
-
-fn status(auv: &Path, domain: &str) -> Option<Vec<serde_json::Value>> {
-    let output = Command::new(auv)
-        .args(["status", "--json", "--domain", domain])
-        .output()
-        .ok()?;
-    serde_json::from_slice(&output.stdout).ok()
-}
-
-/// utime + stime of `pid` in clock ticks.
-fn cpu_ticks(pid: u64) -> Option<u64> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    let after = stat.rsplit_once(')')?.1;
-    let fields: Vec<&str> = after.split_whitespace().collect();
-    Some(fields.get(11)?.parse::<u64>().ok()? + fields.get(12)?.parse::<u64>().ok()?)
-}
-
 /// A `/proc/PID/status` field in KiB (`VmRSS`, `RssAnon`, `RssShmem`).
 fn status_kib(pid: u64, field: &str) -> Option<u64> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
@@ -121,17 +92,6 @@ fn status_kib(pid: u64, field: &str) -> Option<u64> {
         .lines()
         .find_map(|l| l.strip_prefix(field)?.strip_prefix(':'))
         .and_then(|v| v.split_whitespace().next()?.parse().ok())
-}
-
-/// A child stopped with SIGTERM (SIGKILL for spinners) and waited for when dropped.
-struct Stopped(Child, i32);
-
-impl Drop for Stopped {
-    fn drop(&mut self) {
-        // SAFETY: a signal to our own child.
-        unsafe { libc::kill(self.0.id() as libc::pid_t, self.1) };
-        let _ = self.0.wait();
-    }
 }
 
 /// The latest health of every service heard within `wait`.
@@ -313,30 +273,7 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
     );
     let domain_name = format!("bench-e2e-{}", std::process::id());
     let domain = Domain::new(&domain_name)?;
-    let stack = Stopped(
-        Command::new(&auv)
-            .args(["up", "--domain", &domain_name, "--config"])
-            .arg(config)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .context("cannot start auv up")?,
-        libc::SIGTERM,
-    );
-    let started = Instant::now();
-    loop {
-        if let Some(rows) = status(&auv, &domain_name)
-            && !rows.is_empty()
-            && rows.iter().all(|r| r["state"] == "ready")
-        {
-            break;
-        }
-        anyhow::ensure!(
-            started.elapsed() < Duration::from_secs(240),
-            "the stack in {domain_name} was not ready within 240 s"
-        );
-        std::thread::sleep(Duration::from_millis(500));
-    }
+    let stack = up(&auv, &domain_name, config)?;
     let bus = Bus::open(&domain, "auv-bench-e2e")?;
     let mut phases = vec![phase(&auv, &domain_name, &bus, "idle", seconds)?];
     {

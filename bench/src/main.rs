@@ -8,6 +8,7 @@ mod loops;
 mod parse;
 mod recorder;
 mod report;
+mod stack;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;

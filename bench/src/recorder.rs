@@ -8,11 +8,12 @@
 //! status`), so the recorder's effect is compared pair by pair on the same stack instead of
 //! across two stacks whose run-to-run spread is as large as the effect.
 
+use crate::stack::{Stopped, cpu_ticks, sibling, status, up};
 use anyhow::Context;
 use serde::Serialize;
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::Path;
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// Services whose deadlines are the vehicle's: everything but the simulator and the recorder.
@@ -58,28 +59,6 @@ pub struct Report {
     pub load: String,
 }
 
-fn sibling(name: &str) -> anyhow::Result<PathBuf> {
-    let exe = std::env::current_exe()?;
-    let path = exe
-        .parent()
-        .map(|dir| dir.join(name))
-        .context("no directory of auv-bench")?;
-    anyhow::ensure!(
-        path.is_file(),
-        "{} is missing: build the workspace's binaries (cargo build --release --workspace)",
-        path.display()
-    );
-    Ok(path)
-}
-
-fn status(auv: &Path, domain: &str) -> Option<Vec<serde_json::Value>> {
-    let output = Command::new(auv)
-        .args(["status", "--json", "--domain", domain])
-        .output()
-        .ok()?;
-    serde_json::from_slice(&output.stdout).ok()
-}
-
 fn misses(rows: &[serde_json::Value]) -> BTreeMap<String, u64> {
     rows.iter()
         .filter_map(|r| {
@@ -89,26 +68,6 @@ fn misses(rows: &[serde_json::Value]) -> BTreeMap<String, u64> {
             ))
         })
         .collect()
-}
-
-/// utime + stime of `pid` in clock ticks.
-fn cpu_ticks(pid: u32) -> Option<u64> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // Fields after the parenthesised command name: state is field 3, utime 14, stime 15.
-    let after = stat.rsplit_once(')')?.1;
-    let fields: Vec<&str> = after.split_whitespace().collect();
-    Some(fields.get(11)?.parse::<u64>().ok()? + fields.get(12)?.parse::<u64>().ok()?)
-}
-
-/// A child stopped with SIGTERM (and waited for) when dropped.
-struct Stopped(Child);
-
-impl Drop for Stopped {
-    fn drop(&mut self) {
-        // SAFETY: SIGTERM to our own child.
-        unsafe { libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM) };
-        let _ = self.0.wait();
-    }
 }
 
 /// Messages, the recorder's own gap count and bytes, from its files.
@@ -143,29 +102,7 @@ pub fn run(window_s: f64, pairs: usize, config: &Path, json: Option<&Path>) -> a
     let _ = std::fs::remove_dir_all(&out_dir);
     std::fs::create_dir_all(&out_dir)?;
     let domain = format!("bench-rec-{}", std::process::id());
-    let stack = Stopped(
-        Command::new(&auv)
-            .args(["up", "--domain", &domain, "--config"])
-            .arg(config)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .context("cannot start auv up")?,
-    );
-    let started = Instant::now();
-    loop {
-        if let Some(rows) = status(&auv, &domain)
-            && !rows.is_empty()
-            && rows.iter().all(|r| r["state"] == "ready")
-        {
-            break;
-        }
-        anyhow::ensure!(
-            started.elapsed() < Duration::from_secs(240),
-            "the stack in {domain} was not ready within 240 s"
-        );
-        std::thread::sleep(Duration::from_millis(500));
-    }
+    let stack = up(&auv, &domain, config)?;
     println!(
         "# one stack; {pairs} pairs of {window_s} s windows, without then with the recorder, 3 s settling between"
     );
@@ -193,19 +130,21 @@ pub fn run(window_s: f64, pairs: usize, config: &Path, json: Option<&Path>) -> a
                     .stderr(Stdio::null())
                     .spawn()
                     .context("cannot start auv-recorder")?;
-                Some(Stopped(child))
+                Some(Stopped(child, libc::SIGTERM))
             } else {
                 None
             };
             std::thread::sleep(settle);
             let before = status(&auv, &domain).context("no status")?;
-            let ticks_before = recorder.as_ref().and_then(|r| cpu_ticks(r.0.id()));
+            let ticks_before = recorder
+                .as_ref()
+                .and_then(|r| cpu_ticks(u64::from(r.0.id())));
             let t0 = Instant::now();
             std::thread::sleep(Duration::from_secs_f64(window_s));
             let after = status(&auv, &domain).context("no status")?;
             let seconds = t0.elapsed().as_secs_f64();
             if let (Some(r), Some(t)) = (&recorder, ticks_before)
-                && let Some(now) = cpu_ticks(r.0.id())
+                && let Some(now) = cpu_ticks(u64::from(r.0.id()))
             {
                 recorder_ticks += now.saturating_sub(t);
                 recorder_s += seconds;

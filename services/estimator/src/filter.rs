@@ -147,19 +147,24 @@ pub struct Estimator {
     last_imu_ns: Option<u64>,
 }
 
+/// Which aids `config` switches on, in [`Aid::ALL`] order.
+fn enabled_aids(config: &Config) -> [bool; Aid::COUNT] {
+    [
+        config.gps_position.enabled,
+        config.gps_velocity.enabled,
+        config.dvl.enabled,
+        config.depth.enabled,
+        config.heading.enabled,
+        config.gravity.enabled,
+        config.zero_rate.enabled,
+    ]
+}
+
 impl Estimator {
     /// A filter that starts by aligning on the first `alignment.duration_s` of IMU samples.
     pub fn new(config: Config) -> Result<Self, ConfigError> {
         config.validate()?;
-        let enabled = [
-            config.gps_position.enabled,
-            config.gps_velocity.enabled,
-            config.dvl.enabled,
-            config.depth.enabled,
-            config.heading.enabled,
-            config.gravity.enabled,
-            config.zero_rate.enabled,
-        ];
+        let enabled = enabled_aids(&config);
         let mut status = [AidStatus::default(); Aid::COUNT];
         for (s, e) in status.iter_mut().zip(enabled) {
             s.enabled = e;
@@ -313,16 +318,7 @@ impl Estimator {
                 why: "mountings, declination and gravity are fixed at start",
             });
         }
-        let enabled = [
-            config.gps_position.enabled,
-            config.gps_velocity.enabled,
-            config.dvl.enabled,
-            config.depth.enabled,
-            config.heading.enabled,
-            config.gravity.enabled,
-            config.zero_rate.enabled,
-        ];
-        for (aid, on) in Aid::ALL.into_iter().zip(enabled) {
+        for (aid, on) in Aid::ALL.into_iter().zip(enabled_aids(&config)) {
             if self.aid_enabled(aid) != on {
                 self.set_aid_enabled(aid, on);
             }

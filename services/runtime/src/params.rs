@@ -232,6 +232,25 @@ impl<T: Tunable> Params<T> {
         Ok((params, notes))
     }
 
+    /// [`Params::load`], logging what the parameter file did: applied entries at info, the
+    /// ignored ones as warnings.
+    pub fn load_logged(
+        owner: &str,
+        config: T,
+        file: Option<&Path>,
+    ) -> Result<Self, ParamFileError> {
+        let (params, notes) = Self::load(owner, config, file)?;
+        for note in notes {
+            match note {
+                LoadNote::Applied { id, value } => {
+                    tracing::info!(%id, value, "parameter from the parameter file")
+                }
+                other => tracing::warn!(note = ?other, "parameter file entry ignored"),
+            }
+        }
+        Ok(params)
+    }
+
     /// The config in force.
     pub fn current(&self) -> &T {
         &self.current

@@ -1086,25 +1086,10 @@ mod tests {
         );
         assert_eq!(acked(&actions), Some(MavMissionResult::MAV_MISSION_DENIED));
     }
-}
-
-#[cfg(test)]
-mod set_current_tests {
-    use super::*;
 
     #[test]
     fn the_current_waypoint_is_set_by_message_and_by_command_within_the_flown_plan() {
-        let mut link = GroundLink::new(
-            1,
-            1,
-            255,
-            Origin {
-                latitude_deg: 35.1,
-                longitude_deg: 129.1,
-                altitude_m: 0.0,
-            },
-            MissionDefaults::default(),
-        );
+        let mut link = link();
         let mut plan = MissionPlan {
             count: 3,
             ..MissionPlan::default()
@@ -1113,11 +1098,7 @@ mod set_current_tests {
         plan.items[1].kind = MissionItemKind::Waypoint;
         plan.items[2].kind = MissionItemKind::Surface;
         link.plan_seen(&plan);
-        let gcs = MavHeader {
-            system_id: 255,
-            component_id: 190,
-            sequence: 0,
-        };
+        let gcs = from(255);
         let set = |seq| {
             MavMessage::MISSION_SET_CURRENT(MISSION_SET_CURRENT_DATA {
                 seq,
@@ -1157,10 +1138,7 @@ mod set_current_tests {
             "{actions:?}"
         );
         // From another system: refused like every command.
-        let foreign = MavHeader {
-            system_id: 42,
-            ..gcs
-        };
+        let foreign = from(42);
         assert!(matches!(
             &link.handle(&foreign, &set(0), false, 9)[..],
             [Action::Refused(_)]

@@ -10,7 +10,7 @@ use auv_control::bus::{
     ManualInput, command_from_bus, manual_command, mission_from_bus, nav_from_bus, setpoint_to_bus,
 };
 use auv_control::file::ControlFile;
-use auv_runtime::params::{LoadNote, Params};
+use auv_runtime::params::Params;
 use auv_runtime::{AbortLatch, CommonArgs, Input, Service, monotonic_ns};
 use clap::Parser;
 use ipc_types::topics::{
@@ -61,22 +61,13 @@ fn main() -> anyhow::Result<()> {
             return Err(e);
         }
     };
-    let (mut params, notes) = match Params::load("control", file.autopilot, args.params.as_deref())
-    {
-        Ok(loaded) => loaded,
+    let mut params = match Params::load_logged("control", file.autopilot, args.params.as_deref()) {
+        Ok(params) => params,
         Err(e) => {
             service.fail(&format!("{e:#}"));
             return Err(e.into());
         }
     };
-    for note in notes {
-        match note {
-            LoadNote::Applied { id, value } => {
-                info!(%id, value, "parameter from the parameter file")
-            }
-            other => warn!(note = ?other, "parameter file entry ignored"),
-        }
-    }
     let mut file = file;
     file.autopilot = *params.current();
     let mut autopilot = file

@@ -15,7 +15,7 @@ use auv_estimator::bus::{
 use auv_estimator::checkpoint::{self, CheckpointWriter};
 use auv_estimator::params::index_of_aid;
 use auv_estimator::{Config, Estimator, Mode, UpdateOutcome};
-use auv_runtime::params::{LoadNote, Params};
+use auv_runtime::params::Params;
 use auv_runtime::{CommonArgs, Input, Service};
 use clap::Parser;
 use ipc_types::topics::{COMMAND, DEPTH, DVL, GPS, IMU, NAV_STATE, PARAM_SET, PARAM_TABLE};
@@ -66,21 +66,13 @@ fn main() -> anyhow::Result<()> {
             return Err(e);
         }
     };
-    let (mut params, notes) = match Params::load("estimator", config, args.params.as_deref()) {
-        Ok(loaded) => loaded,
+    let mut params = match Params::load_logged("estimator", config, args.params.as_deref()) {
+        Ok(params) => params,
         Err(e) => {
             service.fail(&format!("{e:#}"));
             return Err(e.into());
         }
     };
-    for note in notes {
-        match note {
-            LoadNote::Applied { id, value } => {
-                info!(%id, value, "parameter from the parameter file")
-            }
-            other => warn!(note = ?other, "parameter file entry ignored"),
-        }
-    }
     let config = *params.current();
     let checkpoint_path = checkpoint::path_for(&args.common.domain);
     let max_age_ns = (config.resume_max_age_s * 1e9) as u64;
