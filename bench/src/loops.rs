@@ -4,7 +4,6 @@
 //! SCHED_FIFO, idle and with the other core loaded by a busy process.
 
 use crate::report::{self, Row};
-use auv_runtime::clock::{monotonic_ns, sleep_until_ns};
 use auv_runtime::rt::{self, RtRequest};
 use auv_runtime::{CommonArgs, Service};
 use std::process::{Child, Command, Stdio};
@@ -12,21 +11,9 @@ use std::process::{Child, Command, Stdio};
 /// The reference loop: sleep to absolute deadlines, record lateness, nothing else.
 fn reference_loop(period_ns: u64, cycles: u64) -> (hdrhistogram::Histogram<u64>, u64) {
     let mut h = report::histogram();
-    let mut misses = 0;
-    let mut next = monotonic_ns() + period_ns;
-    for _ in 0..cycles {
-        sleep_until_ns(next);
-        let now = monotonic_ns();
-        let late = now.saturating_sub(next);
+    let misses = auv_runtime::clock::reference_loop(period_ns, cycles, |late| {
         h.saturating_record(late.max(1));
-        if late > period_ns {
-            misses += 1;
-        }
-        next += period_ns;
-        if next <= now {
-            next = now + period_ns;
-        }
-    }
+    });
     (h, misses)
 }
 

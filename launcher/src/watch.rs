@@ -94,6 +94,7 @@ pub struct StackWatch {
     setpoints: VecDeque<Setpoint>,
     actuator_states: VecDeque<ActuatorState>,
     mass_states: VecDeque<MassShifterState>,
+    nav_states: VecDeque<NavState>,
     injections: Vec<Seen<FaultInjection>>,
     violations: Vec<String>,
     // Dropped last.
@@ -115,6 +116,7 @@ impl StackWatch {
             setpoints: VecDeque::with_capacity(HISTORY),
             actuator_states: VecDeque::with_capacity(HISTORY),
             mass_states: VecDeque::with_capacity(HISTORY),
+            nav_states: VecDeque::with_capacity(HISTORY),
             injections: Vec::new(),
             violations: Vec::new(),
             _bus: bus,
@@ -143,6 +145,11 @@ impl StackWatch {
     /// The servo states received lately, oldest first.
     pub fn mass_states(&self) -> impl DoubleEndedIterator<Item = &MassShifterState> {
         self.mass_states.iter()
+    }
+
+    /// The navigation states received lately, oldest first.
+    pub fn nav_states(&self) -> impl DoubleEndedIterator<Item = &NavState> {
+        self.nav_states.iter()
     }
 
     /// Every broken invariant seen so far, described.
@@ -199,6 +206,7 @@ impl StackWatch {
             });
         }
         while let Some(sample) = self.nav.receive()? {
+            keep(&mut self.nav_states, *sample);
             self.snapshot.nav = Some(Seen {
                 at_ns: now,
                 value: *sample,

@@ -280,6 +280,25 @@ impl Stack {
     }
 
     /// Runs `auv command ARGS --domain D`.
+    /// `auv param set ID VALUE` in this stack's domain; panics when it is refused.
+    pub fn param_set(&self, id: &str, value: f64) {
+        let output = Command::new(bin("auv"))
+            .args([
+                "param",
+                "set",
+                id,
+                &value.to_string(),
+                "--domain",
+                &self.domain,
+            ])
+            .output()
+            .expect("auv param runs");
+        assert!(
+            output.status.success(),
+            "auv param set {id} {value}: {output:?}"
+        );
+    }
+
     pub fn command(&self, args: &[&str]) {
         let status = Command::new(bin("auv"))
             .arg("command")

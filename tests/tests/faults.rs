@@ -560,8 +560,10 @@ fn the_estimator_killed_or_hung_is_replaced_and_control_waits_for_it() {
 
     // Competing CPU load on control's core (CPU 1, with the estimator and the IMU driver).
     // At normal priority it does not stop the SCHED_FIFO flight loops: control keeps its rate,
-    // and nothing restarts. Above them (SCHED_FIFO 90) for 300 ms it starves the
-    // chain, and the misses are counted, not hidden, with no restart (under the heartbeat).
+    // nothing restarts, and no loop misses more deadlines than a bare reference loop run at
+    // the same time on the same CPU at the servo's period and priority (the machine's floor).
+    // Above them (SCHED_FIFO 90) for 300 ms it starves the chain, and the misses are
+    // counted, not hidden, with no restart (under the heartbeat).
     let misses =
         |w: &StackWatch, service: &str| w.snapshot().row(service).map_or(0, |r| r.deadline_misses);
     let control_rate = |w: &StackWatch, from: u64, to: u64| {
@@ -575,9 +577,14 @@ fn the_estimator_killed_or_hung_is_replaced_and_control_waits_for_it() {
     watch.holds_for(Duration::from_secs(1), |_| true).unwrap();
     let chain = ["imu", "estimator", "control", "mass-shifter"];
     let pids_before: Vec<u32> = chain.iter().map(|s| pid(&watch, s)).collect();
-    // The same 4 s without the load first: the baseline of this loaded machine.
+    // The same 3 s without the load first: the baseline of this loaded machine.
     let quiet_start: Vec<u64> = chain.iter().map(|s| misses(&watch, s)).collect();
-    watch.holds_for(Duration::from_secs(4), |_| true).unwrap();
+    let floor = reference_floor(3);
+    watch.holds_for(Duration::from_secs(3), |_| true).unwrap();
+    let floor_quiet = floor.join().unwrap();
+    watch
+        .holds_for(Duration::from_millis(500), |_| true)
+        .unwrap();
     let baseline: Vec<u64> = chain
         .iter()
         .zip(&quiet_start)
@@ -586,7 +593,10 @@ fn the_estimator_killed_or_hung_is_replaced_and_control_waits_for_it() {
     let before: Vec<u64> = chain.iter().map(|s| misses(&watch, s)).collect();
     let mut load = stack.inject_in_background(&["slow", "control", "--for", "3s", "--load", "1"]);
     let t0 = injection_stamp(&mut watch, FaultKind::Slow, "control");
-    watch.holds_for(Duration::from_secs(4), |_| true).unwrap();
+    let floor = reference_floor(3);
+    watch.holds_for(Duration::from_secs(3), |_| true).unwrap();
+    let floor_loaded = floor.join().unwrap();
+    watch.holds_for(Duration::from_secs(1), |_| true).unwrap();
     assert!(load.wait().unwrap().success());
     let cycles = control_rate(&watch, t0, t0 + 3_000_000_000);
     let added: Vec<u64> = chain
@@ -598,10 +608,23 @@ fn the_estimator_killed_or_hung_is_replaced_and_control_waits_for_it() {
         cycles >= 270,
         "control ran {cycles} cycles in 3 s under a normal-priority load"
     );
-    // The misses themselves are reported, not asserted: on this shared VM a busy vCPU can
-    // delay even SCHED_FIFO wake-ups (one clean-clone run counted 64 servo misses under the
-    // load and none without it; local runs counted none either way). Whether the loops stay
-    // at the machine's floor is `auv-bench loop`'s comparison with a reference loop.
+    // On this shared VM a busy vCPU can delay even SCHED_FIFO wake-ups (one clean-clone run
+    // counted 64 servo misses in 3 s under the load and none without it), so the loops are
+    // held to the floor measured beside them, with an allowance for counts this small:
+    // twice the reference loop's misses plus 10 (0.7 % of its 1500 cycles).
+    let floor_text = match (floor_quiet, floor_loaded) {
+        (Some(quiet), Some(loaded)) => {
+            for (service, &m) in chain.iter().zip(&added) {
+                assert!(
+                    m <= 2 * loaded + 10,
+                    "{service} missed {m} deadlines under a normal-priority load, the reference \
+                     loop beside it {loaded} (without the load: {baseline:?} and {quiet})"
+                );
+            }
+            format!("reference loop {loaded} (without the load {quiet})")
+        }
+        _ => "no reference loop: SCHED_FIFO or pinning refused to the test".to_owned(),
+    };
     FaultFigures {
         fault: "slow 3 s, normal priority".into(),
         target: "control (CPU 1)".into(),
@@ -609,7 +632,8 @@ fn the_estimator_killed_or_hung_is_replaced_and_control_waits_for_it() {
         safe_ms: None,
         recover_ms: None,
         lost: format!(
-            "nothing: {cycles} control cycles in 3 s; misses {added:?}, without the load {baseline:?}"
+            "nothing: {cycles} control cycles in 3 s; misses (imu, estimator, control, servo) \
+             {added:?}, without the load {baseline:?}; {floor_text}"
         ),
     }
     .report();
@@ -718,9 +742,55 @@ fn control_or_servo_lost_leaves_the_actuators_safe_by_their_own_time_outs() {
         "the restarted control gave thrust without a command"
     );
 
-    // Killed control: safe again by the time-outs, restarted idle, flies when commanded.
-    fly_depth_hold(&stack, &mut watch);
+    // Killed control in a mission: safe again by the time-outs, restarted idle, and once the
+    // mission is resumed it goes on from the waypoint it was flying to, its count kept.
+    let bus =
+        auv_runtime::Bus::open(&Domain::new(&stack.domain).unwrap(), "test-operator").unwrap();
+    let mut plans = bus.publisher(ipc_types::topics::MISSION_PLAN).unwrap();
+    let mission = auv_launcher::mission::Mission::load(
+        &auv_tests::workspace_root().join("missions/default.toml"),
+    )
+    .unwrap();
+    let mission_id = mission.plan.mission_id;
+    assert!(
+        mission.plan.count >= 3,
+        "the default mission has at least 3 waypoints"
+    );
+    plans.publish(&mission.plan).unwrap();
+    stack.command(&["mode", "mission"]);
+    let in_mission = |p: &ipc_types::Setpoint, index: u32| {
+        p.mission_id == mission_id
+            && p.mode == ControlMode::Mission
+            && p.waypoint_index == index
+            && p.thrust_n > 0.0
+    };
+    assert!(
+        watch
+            .wait_until(LONG, |s| s
+                .setpoint
+                .is_some_and(|p| in_mission(&p.value, 0)))
+            .unwrap()
+            .is_some(),
+        "control does not fly the mission:\n{}",
+        stack.log()
+    );
+    // Skipping ahead stands for the waypoints a long flight would have reached.
+    stack.command(&["waypoint", "2"]);
+    assert!(
+        watch
+            .wait_until(LONG, |s| s
+                .setpoint
+                .is_some_and(|p| in_mission(&p.value, 2)))
+            .unwrap()
+            .is_some(),
+        "control does not fly to waypoint 2:\n{}",
+        stack.log()
+    );
     std::thread::sleep(Duration::from_secs(1));
+    let before = *watch
+        .setpoints()
+        .last()
+        .expect("a setpoint before the kill");
     let record = stack.inject(&["kill", "control"]);
     let t0 = record["header"]["stamp_ns"].as_u64().unwrap();
     let detected = wait_for(&mut watch, Duration::from_secs(2), |w| {
@@ -742,23 +812,114 @@ fn control_or_servo_lost_leaves_the_actuators_safe_by_their_own_time_outs() {
             .unwrap()
             .is_some()
     );
-    watch.holds_for(Duration::from_secs(2), |_| true).unwrap();
+    // The plan is latched: handed to the new subscriber by the publisher's next connection
+    // update, as `auv run` does every cycle.
+    for _ in 0..20 {
+        plans.update_connections().unwrap();
+        watch
+            .holds_for(Duration::from_millis(100), |_| true)
+            .unwrap();
+    }
     let moving = first_setpoint(&watch, t0, |p| p.thrust_n != 0.0);
     assert!(
         moving.is_none(),
         "the restarted control gave thrust without a command"
     );
-    fly_depth_hold(&stack, &mut watch);
-    let resumed = first_setpoint(&watch, t0, |p| p.thrust_n > 0.0).expect("flying again");
+    let idle = *watch
+        .setpoints()
+        .last()
+        .expect("the new control's setpoints");
+    assert!(idle.header.stamp_ns > detected);
+    assert_eq!(
+        (idle.mode, idle.mission_id, idle.waypoint_index),
+        (ControlMode::Idle, mission_id, 2),
+        "the new control holds the mission's progress while idle: {idle:?}"
+    );
+    assert_eq!(counter(&watch, "control", "resumed"), 1);
+    stack.command(&["mode", "mission"]);
+    let resumed = wait_for(&mut watch, LONG, |w| {
+        first_setpoint(w, t0, |p| p.thrust_n > 0.0)
+    })
+    .expect("flying again");
+    let first = watch
+        .setpoints()
+        .find(|p| p.header.stamp_ns >= resumed)
+        .copied()
+        .unwrap();
+    assert!(
+        in_mission(&first, 2) && first.waypoints_reached == before.waypoints_reached,
+        "the resumed mission starts over: before the kill {before:?}, after {first:?}"
+    );
     FaultFigures {
         fault: "kill".into(),
         target: "control".into(),
         detect_ms: Some(ms_between(t0, detected)),
         safe_ms: Some(ms_between(t0, safe)),
         recover_ms: Some(ms_between(t0, resumed)),
-        lost: "the mode: idle until commanded again (the test waits 2 s to show it)".into(),
+        lost: "the mode: idle until resumed (the test waits 2 s to show it), then on to the same waypoint (2) with the count kept".into(),
     }
     .report();
+
+    // Dead reckoning past its budget: with the budget set just above the present position σ
+    // (0.5 m at least) and the DVL silent, σ grows past it; the mission surfaces for a fix and goes on once
+    // the fixes have brought σ back under it.
+    watch.poll().unwrap();
+    let sigma_now = horizontal_sigma_m(&watch.snapshot().nav.expect("navigation").value);
+    // 0.5 m is the lowest budget MIS_MAX_SIGMA_M takes.
+    let budget_m = (((sigma_now + 0.1) * 100.0).ceil() / 100.0).max(0.5);
+    stack.param_set("MIS_MAX_SIGMA_M", budget_m);
+    let record = stack.inject(&["dropout", "dvl", "--for", "15s"]);
+    let t0 = record["header"]["stamp_ns"].as_u64().unwrap();
+    let past = wait_for(&mut watch, Duration::from_secs(20), |w| {
+        w.nav_states()
+            .find(|n| n.header.stamp_ns > t0 && horizontal_sigma_m(n) > budget_m)
+            .map(|n| n.header.stamp_ns)
+    })
+    .unwrap_or_else(|| panic!("σ {sigma_now:.2} m did not pass {budget_m} m without the DVL"));
+    let surfacing = wait_for(&mut watch, Duration::from_secs(5), |w| {
+        first_setpoint(w, past, |p| {
+            p.mode == ControlMode::Surface
+                && p.flags & setpoint_flags::NAV_FAULT != 0
+                && p.thrust_n == 0.0
+        })
+    })
+    .expect("past the dead-reckoning budget the mission did not surface");
+    let mission_again = wait_for(&mut watch, Duration::from_secs(90), |w| {
+        first_setpoint(w, surfacing, |p| {
+            p.mode == ControlMode::Mission
+                && p.mission_id == mission_id
+                && p.flags & setpoint_flags::NAV_FAULT == 0
+        })
+    })
+    .unwrap_or_else(|| {
+        panic!(
+            "no fix brought the mission back under its budget:\n{}",
+            stack.log()
+        )
+    });
+    let fixed = watch
+        .nav_states()
+        .rev()
+        .find(|n| n.header.stamp_ns <= mission_again)
+        .copied()
+        .expect("the navigation the mission went on with");
+    assert!(
+        horizontal_sigma_m(&fixed) <= budget_m,
+        "the mission went on at σ {:.2} m, over its budget {budget_m} m",
+        horizontal_sigma_m(&fixed)
+    );
+    stack.param_set("MIS_MAX_SIGMA_M", 15.0);
+    FaultFigures {
+        fault: format!("dropout 15 s, budget {budget_m} m"),
+        target: "dvl (dead-reckoning budget)".into(),
+        detect_ms: Some(ms_between(t0, past)),
+        safe_ms: Some(ms_between(t0, surfacing)),
+        recover_ms: Some(ms_between(t0, mission_again)),
+        lost: "time: the mission surfaced for a fix, then went on".into(),
+    }
+    .report();
+    drop(plans);
+    fly_depth_hold(&stack, &mut watch);
 
     // Killed servo: restarted, and it reads the board's position back before it moves. The
     // motor board keeps driving to its last goal while no servo runs, so the position to read
@@ -863,6 +1024,24 @@ fn control_or_servo_lost_leaves_the_actuators_safe_by_their_own_time_outs() {
     assert!(watch.violations().is_empty(), "{:?}", watch.violations());
     drop(watch);
     stack.terminate(Duration::from_secs(20));
+}
+
+/// A bare reference loop (`auv_runtime::clock::reference_loop`) for `seconds` in a thread of
+/// this process, on the servo's CPU (1), at its SCHED_FIFO priority (76, the lowest of the
+/// flight loops on that CPU) and period (2 ms): its deadline misses, counted as the runtime
+/// counts a loop's, or None when the pinning or SCHED_FIFO was refused.
+fn reference_floor(seconds: u64) -> std::thread::JoinHandle<Option<u64>> {
+    const PERIOD_NS: u64 = 2_000_000;
+    std::thread::spawn(move || {
+        let granted = auv_runtime::rt::apply(&auv_runtime::rt::RtRequest {
+            fifo_priority: Some(76),
+            cpu: Some(1),
+            mlockall: false,
+        });
+        let cycles = seconds * 1_000_000_000 / PERIOD_NS;
+        let misses = auv_runtime::clock::reference_loop(PERIOD_NS, cycles, |_| {});
+        (granted.fifo_granted && granted.affinity_granted).then_some(misses)
+    })
 }
 
 /// A counter of `service`'s latest health report (0 when absent).
@@ -1006,6 +1185,40 @@ fn sensor_faults_are_detected_flagged_and_kept_from_the_actuators() {
         safe_ms: None,
         recover_ms: Some(ms_between(t0, recovered)),
         lost: format!("{bad} IMU frames rejected and counted"),
+    }
+    .report();
+
+    // Truncated depth frames for 3 s (each cut after its first half): rejected and counted,
+    // the driver degraded, no restart (the process ids are checked at the end), ready after.
+    let bad_before = counter(&watch, "depth", "checksum") + counter(&watch, "depth", "framing");
+    let record = stack.inject(&["truncate", "depth", "--for", "3s"]);
+    let t0 = record["header"]["stamp_ns"].as_u64().unwrap();
+    let detected = wait_for(&mut watch, Duration::from_secs(3), |w| {
+        (w.snapshot().state("depth") == Some(SupervisedState::Degraded))
+            .then_some(w.snapshot().now_ns)
+    })
+    .expect("the depth driver did not report the truncated frames");
+    let recovered = wait_for(&mut watch, Duration::from_secs(10), |w| {
+        (w.snapshot().now_ns > t0 + 3_000_000_000
+            && w.snapshot().state("depth") == Some(SupervisedState::Ready))
+        .then_some(w.snapshot().now_ns)
+    })
+    .expect("the depth driver did not recover");
+    let bad =
+        counter(&watch, "depth", "checksum") + counter(&watch, "depth", "framing") - bad_before;
+    // 20 Hz for 3 s is 60 frames; a cut frame and the next may be rejected as one.
+    assert!(bad >= 20, "only {bad} truncated depth frames counted");
+    assert!(
+        watch.snapshot().control_has_navigation(),
+        "depth hold flies on the estimate through 3 s without depth readings"
+    );
+    FaultFigures {
+        fault: "truncate 3 s".into(),
+        target: "depth".into(),
+        detect_ms: Some(ms_between(t0, detected)),
+        safe_ms: None,
+        recover_ms: Some(ms_between(t0, recovered)),
+        lost: format!("{bad} truncated frames rejected and counted"),
     }
     .report();
 

@@ -14,6 +14,7 @@ use crate::laws::{
     SurgeConfig,
 };
 use crate::mission::{Mission, SpeedRef, VerticalRef};
+use crate::progress::MissionProgress;
 use crate::vertical::{VerticalAvoidance, VerticalAvoidanceConfig, VerticalInput};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -406,6 +407,38 @@ impl Autopilot {
         self.mission_complete = false;
         self.segment_elapsed_s = None;
         self.altitude_base_m = None;
+        true
+    }
+
+    /// Where the mission stands, for a successor process ([`crate::progress`]).
+    pub fn progress(&self, mission_id: u32) -> MissionProgress {
+        MissionProgress {
+            mission_id,
+            waypoint_index: self.los.index().min(self.mission.len().saturating_sub(1)) as u32,
+            waypoints_reached: self.los.reached() as u32,
+            waypoints_passed: self.los.passed() as u32,
+            complete: u32::from(self.mission_complete),
+        }
+    }
+
+    /// Goes on from a predecessor's `saved` progress when it is of the loaded mission
+    /// (`mission_id`) and fits it: the same waypoint, counts and completion; the way there
+    /// starts where the vehicle is. False (and nothing changes) otherwise.
+    pub fn resume_progress(&mut self, saved: &MissionProgress, mission_id: u32) -> bool {
+        let index = saved.waypoint_index as usize;
+        if saved.mission_id != mission_id
+            || index >= self.mission.len()
+            || saved.waypoints_reached as usize > self.mission.len()
+        {
+            return false;
+        }
+        self.restart_mission();
+        self.los.restore(
+            index,
+            saved.waypoints_reached as usize,
+            saved.waypoints_passed as usize,
+        );
+        self.mission_complete = saved.complete != 0;
         true
     }
 
@@ -926,6 +959,61 @@ mod tests {
         let o = a.step(&nav_at(12.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
         assert!(!o.mission_complete && o.waypoint_index == 2, "{o:?}");
         assert!(o.speed_ref_mps > 0.0, "{o:?}");
+    }
+
+    #[test]
+    fn a_successor_goes_on_from_the_saved_progress_of_the_same_mission_only() {
+        let mut first = ap();
+        first.set_mission(square_mission(2.0));
+        first.step(&nav_at(0.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        assert!(first.set_current_waypoint(2));
+        let o = first.step(&nav_at(6.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        let saved = first.progress(41);
+        assert_eq!(saved.waypoint_index, 2, "{o:?}");
+        assert_eq!(saved.waypoints_reached, o.waypoints_reached);
+        assert!(saved.waypoints_reached >= 1, "{saved:?}");
+
+        let mut next = ap();
+        next.set_mission(square_mission(2.0));
+        assert!(!next.resume_progress(&saved, 42), "another mission");
+        let beyond = MissionProgress {
+            waypoint_index: 9,
+            ..saved
+        };
+        assert!(!next.resume_progress(&beyond, 41), "no such waypoint");
+        assert_eq!(
+            next.progress(41).waypoint_index,
+            0,
+            "refusals change nothing"
+        );
+        assert!(next.resume_progress(&saved, 41));
+        // Idle until told: no thrust, but the progress is the predecessor's.
+        let idle = next.step(&nav_at(6.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Idle), 0.01);
+        assert_eq!(idle.thrust_n, 0.0, "{idle:?}");
+        assert_eq!(idle.waypoint_index, 2, "{idle:?}");
+        let o = next.step(&nav_at(6.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        assert_eq!(
+            (o.waypoint_index, o.waypoints_reached),
+            (2, saved.waypoints_reached),
+            "{o:?}"
+        );
+        assert!(o.speed_ref_mps > 0.0 && !o.mission_complete, "{o:?}");
+
+        // A completed mission stays complete in the successor.
+        next.step(
+            &nav_at(12.0, 12.0, 2.0, 0.0),
+            &[],
+            &cmd(Mode::Mission),
+            0.01,
+        );
+        let done = next.step(&nav_at(12.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        let saved = next.progress(41);
+        assert_eq!(saved.complete, 1, "{done:?}");
+        let mut last = ap();
+        last.set_mission(square_mission(2.0));
+        assert!(last.resume_progress(&saved, 41));
+        let o = last.step(&nav_at(12.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        assert!(o.mission_complete && o.thrust_n == 0.0, "{o:?}");
     }
 
     #[test]

@@ -78,6 +78,9 @@ pub struct ProcessConfig {
     /// Manual mode obeys a joystick input (`ManualInput` on `command`) this long (s); older:
     /// no thrust, rudder centred, mass aft, until the next input.
     pub manual_input_timeout_s: f64,
+    /// A predecessor's mission progress ([`crate::progress`]) older than this (s) is not taken
+    /// up: the new process starts a loaded mission from its first waypoint. 0: never taken up.
+    pub resume_max_age_s: f64,
 }
 
 impl Default for ProcessConfig {
@@ -87,6 +90,7 @@ impl Default for ProcessConfig {
             sonar_memory_s: 6.0,
             sonar_level_beam: true,
             manual_input_timeout_s: 1.0,
+            resume_max_age_s: 60.0,
         }
     }
 }

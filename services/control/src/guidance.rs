@@ -148,6 +148,17 @@ impl LosGuidance {
         self.leg_start = None;
     }
 
+    /// Takes up a mission where another process left it: tracking waypoint `index`, with
+    /// `reached` and `passed` counted; the leg starts where the vehicle is at the next update.
+    pub fn restore(&mut self, index: usize, reached: usize, passed: usize) {
+        *self = Self {
+            index,
+            reached,
+            passed: passed.min(reached),
+            leg_start: None,
+        };
+    }
+
     pub fn reached(&self) -> usize {
         self.reached
     }

@@ -13,6 +13,7 @@
 //! - [`mission`]: waypoint missions and their file form.
 //! - [`file`]: `configs/control.toml` as the process reads it (also for the scenario runner).
 //! - [`autopilot`]: modes and the per-sample step that ties it together.
+//! - [`progress`]: mission progress kept for a restarted control process.
 //!
 //! Conventions: NED positions (m), depth positive down; Euler angles in radians, pitch
 //! positive nose up, heading from north clockwise in (−π, π]; rudder positive turns the bow to
@@ -30,6 +31,7 @@ pub mod laws;
 pub mod mass_shifter;
 pub mod mission;
 pub mod params;
+pub mod progress;
 pub mod smc;
 pub mod vertical;
 

@@ -31,6 +31,32 @@ pub fn sleep_until_ns(deadline_ns: u64) -> bool {
     rc != libc::EINTR
 }
 
+/// The reference periodic loop, written the way cyclictest measures: sleep to absolute
+/// deadlines, nothing else, for `cycles` cycles. `on_wake` gets each wake's lateness (ns).
+/// Returns the deadline misses counted as the runtime's periodic loop counts its own
+/// ([`crate::Service::run_periodic`] with the deadline at one period): a cycle ending more
+/// than a period after its intended wake, and every period skipped. It is the floor the flight loops are
+/// compared with (`auv-bench loop`, and the competing-load fault case).
+pub fn reference_loop(period_ns: u64, cycles: u64, mut on_wake: impl FnMut(u64)) -> u64 {
+    let mut misses = 0;
+    let mut next = monotonic_ns() + period_ns;
+    for _ in 0..cycles {
+        sleep_until_ns(next);
+        on_wake(monotonic_ns().saturating_sub(next));
+        let end = monotonic_ns();
+        if end.saturating_sub(next) > period_ns {
+            misses += 1;
+        }
+        next += period_ns;
+        if next <= end {
+            let skipped = (end - next) / period_ns + 1;
+            misses += skipped;
+            next += skipped * period_ns;
+        }
+    }
+    misses
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -44,5 +70,25 @@ mod tests {
         assert!(end >= deadline, "woke {} ns early", deadline - end);
         // A deadline in the past returns at once.
         assert!(sleep_until_ns(start));
+    }
+
+    #[test]
+    fn the_reference_loop_keeps_its_period_and_counts_a_stall_as_the_runtime_does() {
+        let start = monotonic_ns();
+        let mut wakes = 0;
+        let misses = reference_loop(1_000_000, 20, |_| wakes += 1);
+        assert_eq!(wakes, 20);
+        assert!(monotonic_ns() - start >= 20_000_000, "20 periods of 1 ms");
+        assert!(misses <= 20, "{misses}");
+        // A 10 ms stall in a 1 ms loop: that wake is late and about nine periods were slept
+        // through (on a loaded machine a few more).
+        let mut first = true;
+        let misses = reference_loop(1_000_000, 2, |_| {
+            if first {
+                first = false;
+                std::thread::sleep(std::time::Duration::from_millis(10));
+            }
+        });
+        assert!(misses >= 9, "a 10 ms stall counted {misses} misses");
     }
 }

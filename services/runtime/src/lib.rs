@@ -6,7 +6,8 @@
 //!   that sleep until their input arrives, with per-loop accounting ([`stats`]) published in
 //!   `Health` at 10 Hz;
 //! - [`rt`]: SCHED_FIFO, CPU affinity and mlockall, degrading gracefully when refused;
-//! - [`shutdown`]: SIGTERM/SIGINT to a clean exit (ports closed, node dropped).
+//! - [`shutdown`]: SIGTERM/SIGINT to a clean exit (ports closed, node dropped);
+//! - [`state_file`]: a service's state in shared memory for the process that replaces it.
 
 pub mod abort;
 pub mod alloc;
@@ -19,6 +20,7 @@ pub mod params;
 pub mod rt;
 pub mod service;
 pub mod shutdown;
+pub mod state_file;
 pub mod stats;
 pub mod waiter;
 

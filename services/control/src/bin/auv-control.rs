@@ -1,7 +1,9 @@
 //! `auv-control`: guidance and control on the bus. Wakes on every `nav/state`; reads the sonar,
 //! the mission, operator commands and the latched abort; publishes `control/setpoint` carrying
 //! the navigation sample's `origin_ns`. Navigation stale or invalid → surface; an abort on the
-//! bus → surface, latched (even if its publisher dies).
+//! bus → surface, latched (even if its publisher dies). Mission progress is kept in a state
+//! file every cycle (`auv_control::progress`): a successor goes on from the same waypoint of the
+//! same mission once resumed; a clean exit removes it.
 
 use anyhow::Context;
 use auv_control::autopilot::{Command, Mode, NavState};
@@ -10,7 +12,9 @@ use auv_control::bus::{
     ManualInput, command_from_bus, manual_command, mission_from_bus, nav_from_bus, setpoint_to_bus,
 };
 use auv_control::file::ControlFile;
+use auv_control::progress::{self, MissionProgress};
 use auv_runtime::params::Params;
+use auv_runtime::state_file::{self, StateRefused, StateWriter};
 use auv_runtime::{AbortLatch, CommonArgs, Input, Service, monotonic_ns};
 use clap::Parser;
 use ipc_types::topics::{
@@ -74,6 +78,38 @@ fn main() -> anyhow::Result<()> {
         .autopilot()
         .context("cannot build the autopilot from the config")?;
     info!(gains = ?file.autopilot.gains, "autopilot ready");
+
+    // A predecessor's progress, read before this process's first write replaces it.
+    let progress_path = progress::path_for(&args.common.domain);
+    let max_age_ns = (file.process.resume_max_age_s.max(0.0) * 1e9) as u64;
+    let mut saved_progress = match state_file::read::<MissionProgress>(
+        &progress_path,
+        monotonic_ns(),
+        max_age_ns,
+    ) {
+        Ok((stamp_ns, saved)) => {
+            info!(
+                mission = saved.mission_id,
+                waypoint = saved.waypoint_index,
+                age_ms = monotonic_ns().saturating_sub(stamp_ns) / 1_000_000,
+                "the predecessor's mission progress: going on from it once the mission is loaded"
+            );
+            Some(saved)
+        }
+        Err(StateRefused::Missing) => None,
+        Err(why) => {
+            info!(path = %progress_path.display(), %why, "mission progress not taken up");
+            None
+        }
+    };
+    let mut progress_file = match StateWriter::<MissionProgress>::create(&progress_path) {
+        Ok(writer) => Some(writer),
+        Err(e) => {
+            warn!(path = %progress_path.display(), error = %e, "cannot keep the mission progress: a restart will start missions again");
+            None
+        }
+    };
+    let resumed = service.counter("resumed");
 
     let bus = service.bus();
     let nav_input = bus.subscriber(NAV_STATE)?;
@@ -140,6 +176,14 @@ fn main() -> anyhow::Result<()> {
                 Ok(mission) => {
                     info!(mission = plan.mission_id, waypoints = mission.len(), "mission loaded");
                     autopilot.set_mission(mission);
+                    if let Some(saved) = saved_progress.take() {
+                        if autopilot.resume_progress(&saved, plan.mission_id) {
+                            info!(waypoint = saved.waypoint_index, "mission progress taken up");
+                            cycle.status.count(resumed);
+                        } else {
+                            info!(saved = saved.mission_id, "another mission: starting it at its first waypoint");
+                        }
+                    }
                 }
                 Err(e) => {
                     warn!(error = %e, "mission refused");
@@ -230,6 +274,15 @@ fn main() -> anyhow::Result<()> {
         if setpoints.publish(&setpoint).is_err() {
             cycle.status.count(publish_errors);
         }
+        if let (Some(file), Some(id)) = (progress_file.as_mut(), mission_id) {
+            file.write(now, &autopilot.progress(id));
+        }
     })?;
+    // A clean exit: nothing for a successor to go on from.
+    if let Some(file) = progress_file
+        && let Err(e) = file.remove()
+    {
+        warn!(error = %e, "cannot remove the mission progress file");
+    }
     Ok(())
 }

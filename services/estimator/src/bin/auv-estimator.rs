@@ -88,7 +88,7 @@ fn main() -> anyhow::Result<()> {
         }
         Ok(_) => Estimator::new(config).context("the filter config")?,
         Err(why) => {
-            if why != checkpoint::CheckpointRefused::Missing {
+            if !why.is_missing() {
                 info!(path = %checkpoint_path.display(), %why, "checkpoint not used; aligning");
             }
             Estimator::new(config).context("the filter config")?
