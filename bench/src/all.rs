@@ -1,10 +1,10 @@
-//! `auv-bench all`: the loop, IPC and end-to-end benchmarks in one run, one JSON file with the
+//! `auv-bench all`: the loop, IPC, end-to-end and spin-then-sleep benchmarks in one run, one JSON file with the
 //! machine they ran on, and a markdown report whose tables show each case against the
 //! baseline measured in the same run, with latency-by-percentile plots (SVG) beside it.
 //! `--quick` runs every case briefly: it checks the harness, not the figures.
 
 use crate::report::Row;
-use crate::{e2e, ipc, loops};
+use crate::{e2e, ipc, loops, spin};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -24,7 +24,7 @@ pub struct Machine {
 /// One case, in nanoseconds.
 #[derive(Debug, Clone, Serialize)]
 pub struct Case {
-    /// `loop`, `ipc` or `e2e`.
+    /// `loop`, `ipc` or `spin` (the e2e hops are in `Report::e2e`).
     pub group: String,
     pub name: String,
     /// The payload (IPC), where the case has one.
@@ -45,6 +45,8 @@ pub struct Report {
     pub machine: Machine,
     pub cases: Vec<Case>,
     pub e2e: e2e::Report,
+    /// The event wait against spin-then-sleep on the expected arrival.
+    pub spin: Vec<spin::SpinCase>,
     pub seconds: f64,
 }
 
@@ -261,23 +263,56 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
         writeln!(md, "\n{}: per service\n", p.name)?;
         writeln!(
             md,
-            "| service | rate Hz | CPU µs/cycle | RSS KiB | private KiB | misses | allocations/cycle |"
+            "| service | rate Hz | CPU µs/cycle | RSS KiB | PSS KiB | private KiB | misses | allocations/cycle |"
         )?;
-        writeln!(md, "|---|---|---|---|---|---|---|")?;
+        writeln!(md, "|---|---|---|---|---|---|---|---|")?;
         for s in &p.services {
             writeln!(
                 md,
-                "| {} | {:.1} | {:.1} | {} | {} | {} | {} |",
+                "| {} | {:.1} | {:.1} | {} | {} | {} | {} | {} |",
                 s.name,
                 s.rate_hz,
                 s.cpu_us_per_cycle,
                 s.rss_kib,
+                s.pss_kib,
                 s.rss_anon_kib,
                 s.deadline_misses,
                 s.allocs_per_cycle
                     .map_or_else(|| "-".to_owned(), |a| format!("{a:.3}"))
             )?;
         }
+    }
+
+    writeln!(
+        md,
+        "\n## Spin-then-sleep: what waiting on the expected arrival would buy\n"
+    )?;
+    writeln!(
+        md,
+        "A {} Hz publisher in another process; the receiver sleeps on the event (as the flight loops do) or sleeps until a margin before the expected arrival and then spins. Latency from the send stamp; CPU of the receiving thread.\n",
+        1_000_000_000 / spin::PERIOD_NS
+    )?;
+    writeln!(
+        md,
+        "| case | samples | p50 | p99 | p99.9 | max | p99 ÷ event | CPU µs/sample | CPU % | fallbacks |"
+    )?;
+    writeln!(md, "|---|---|---|---|---|---|---|---|---|---|")?;
+    let event_p99 = report.spin.first().map_or(1.0, |c| c.row.p99_us.max(1e-9));
+    for c in &report.spin {
+        writeln!(
+            md,
+            "| {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.1} | {:.2} | {} |",
+            c.row.case,
+            c.row.samples,
+            c.row.p50_us,
+            c.row.p99_us,
+            c.row.p999_us,
+            c.row.max_us,
+            c.row.p99_us / event_p99,
+            c.cpu_us_per_sample,
+            c.cpu_percent,
+            c.fallbacks
+        )?;
     }
 
     // Plots: latency by percentile, one line per case, log scale.
@@ -317,6 +352,15 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
                 .collect(),
         ),
         ("e2e", e2e_cases),
+        (
+            "spin",
+            report
+                .cases
+                .iter()
+                .filter(|c| c.group == "spin")
+                .cloned()
+                .collect(),
+        ),
     ] {
         let file = dir.join(format!("{stem}-{group}.svg"));
         std::fs::write(&file, percentile_plot(group, &cases))?;
@@ -425,7 +469,7 @@ pub fn run(
     report_path: Option<&Path>,
 ) -> anyhow::Result<()> {
     let started = Instant::now();
-    let steps = 3;
+    let steps = 4;
     let machine = machine();
     let mut cases = Vec::new();
     progress(
@@ -459,11 +503,20 @@ pub fn run(
     } else {
         e2e::measure(30.0, config, 20_000)?
     };
+    progress(
+        4,
+        steps,
+        "spin: the event wait against spin-then-sleep",
+        started,
+    );
+    let spin = spin::measure(if quick { 0.5 } else { 20.0 })?;
+    cases.extend(spin.iter().map(|c| case("spin", &c.row, false)));
     let report = Report {
         quick,
         machine,
         cases,
         e2e,
+        spin,
         seconds: started.elapsed().as_secs_f64(),
     };
     if let Some(path) = json {

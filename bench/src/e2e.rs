@@ -61,6 +61,9 @@ pub struct ServiceCost {
     pub rss_kib: u64,
     pub rss_anon_kib: u64,
     pub rss_shmem_kib: u64,
+    /// Proportional set size: each shared page (libc, the bus) divided among the processes
+    /// that map it, so the services' figures add up to what they take together.
+    pub pss_kib: u64,
     pub deadline_misses: u64,
     /// Heap allocations per loop cycle over the window (every thread of the process), from its
     /// health's `heap_allocs` and `cycles`; `None` without the counting allocator.
@@ -87,7 +90,12 @@ pub struct Report {
 
 /// A `/proc/PID/status` field in KiB (`VmRSS`, `RssAnon`, `RssShmem`).
 fn status_kib(pid: u64, field: &str) -> Option<u64> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    proc_kib(pid, "status", field)
+}
+
+/// A field in KiB of `/proc/PID/<file>`.
+fn proc_kib(pid: u64, file: &str, field: &str) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/{file}")).ok()?;
     status
         .lines()
         .find_map(|l| l.strip_prefix(field)?.strip_prefix(':'))
@@ -222,6 +230,7 @@ fn phase(
                 rss_kib: status_kib(pid, "VmRSS").unwrap_or(0),
                 rss_anon_kib: status_kib(pid, "RssAnon").unwrap_or(0),
                 rss_shmem_kib: status_kib(pid, "RssShmem").unwrap_or(0),
+                pss_kib: proc_kib(pid, "smaps_rollup", "Pss").unwrap_or(0),
                 deadline_misses: r["deadline_misses"]
                     .as_u64()
                     .unwrap_or(0)
@@ -311,12 +320,13 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
             chain.p99_us / bare_event_hop.p99_us.max(1e-9),
         );
         println!(
-            "{:<14} {:>9} {:>14} {:>8} {:>10} {:>10} {:>10} {:>8} {:>14}",
+            "{:<14} {:>9} {:>14} {:>8} {:>10} {:>10} {:>10} {:>10} {:>8} {:>14}",
             "service",
             "rate Hz",
             "CPU µs/cycle",
             "CPU %",
             "RSS KiB",
+            "PSS KiB",
             "private",
             "bus shm",
             "misses",
@@ -327,12 +337,13 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
                 .allocs_per_cycle
                 .map_or_else(|| "-".to_owned(), |a| format!("{a:.3}"));
             println!(
-                "{:<14} {:>9.1} {:>14.1} {:>8.2} {:>10} {:>10} {:>10} {:>8} {:>14}",
+                "{:<14} {:>9.1} {:>14.1} {:>8.2} {:>10} {:>10} {:>10} {:>10} {:>8} {:>14}",
                 s.name,
                 s.rate_hz,
                 s.cpu_us_per_cycle,
                 s.cpu_percent,
                 s.rss_kib,
+                s.pss_kib,
                 s.rss_anon_kib,
                 s.rss_shmem_kib,
                 s.deadline_misses,

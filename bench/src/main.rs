@@ -8,6 +8,7 @@ mod loops;
 mod parse;
 mod recorder;
 mod report;
+mod spin;
 mod stack;
 
 use clap::{Parser, Subcommand};
@@ -86,7 +87,14 @@ enum Commands {
         #[arg(long, default_value = "configs/sim.toml")]
         config: PathBuf,
     },
-    /// loop, ipc and e2e in one run: one JSON file (`--json`) with the machine, and a markdown
+    /// What a spin-then-sleep wait on the expected arrival would buy over the flight loops'
+    /// event wait (a 100 Hz publisher in another process), and its CPU cost.
+    Spin {
+        /// Seconds per case.
+        #[arg(long, default_value_t = 20.0)]
+        seconds: f64,
+    },
+    /// loop, ipc, e2e and spin in one run: one JSON file (`--json`) with the machine, and a markdown
     /// report with ratios against the baselines and latency plots (SVG) beside it.
     All {
         /// Every case briefly: checks the harness, not the figures.
@@ -96,7 +104,8 @@ enum Commands {
         /// time slice each).
         #[arg(long, default_value_t = 20_000)]
         round_trips: u64,
-        /// The markdown report (its plots go beside it as <stem>-loop.svg, -ipc.svg, -e2e.svg).
+        /// The markdown report (its plots go beside it as <stem>-loop.svg, -ipc.svg, -e2e.svg,
+        /// -spin.svg).
         #[arg(long)]
         report: Option<PathBuf>,
         /// The stack config of the e2e part.
@@ -110,6 +119,9 @@ enum Commands {
         size: usize,
         owner: u32,
     },
+    /// The publisher of `spin`.
+    #[command(hide = true)]
+    SpinPeer { owner: u32, period_ns: u64 },
     /// Spin on a CPU (the load of `loop`).
     #[command(hide = true)]
     Burn {
@@ -143,6 +155,8 @@ fn main() -> anyhow::Result<()> {
             return Ok(());
         }
         Commands::Burn { cpu } => loops::burn(cpu),
+        Commands::Spin { seconds } => return spin::run(seconds, cli.json.as_deref()),
+        Commands::SpinPeer { owner, period_ns } => return spin::peer(owner, period_ns),
         Commands::All {
             quick,
             round_trips,

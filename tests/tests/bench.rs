@@ -1,4 +1,4 @@
-//! `auv-bench all --quick` (loop, ipc, and e2e against the whole simulated stack): the harness
+//! `auv-bench all --quick` (loop, ipc, e2e against the whole simulated stack, spin-then-sleep): the harness
 //! runs every case and writes its JSON, its markdown report and its plots; the e2e part sees
 //! whole IMU → actuator chains in both phases; and every service's heap allocations per cycle
 //! are exactly what iceoryx2 costs per publish (one block per loaned sample, see
@@ -62,6 +62,8 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_only_iceoryx2s_
     };
     assert_eq!(group("loop"), 12 * policies, "{cases:?}");
     assert!(group("ipc") >= 14, "{cases:?}");
+    // The event wait, four spin margins, the event wait again.
+    assert_eq!(group("spin"), 6, "{cases:?}");
     for c in cases {
         let p = |k: &str| c[k].as_u64().unwrap();
         assert!(p("samples") > 0, "{c}");
@@ -89,10 +91,17 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_only_iceoryx2s_
         "÷ reference",
         "÷ floor",
         "÷ bare hop",
+        "## Spin-then-sleep",
+        "÷ event",
     ] {
         assert!(md.contains(section), "no {section:?} in the report:\n{md}");
     }
-    for plot in ["bench-loop.svg", "bench-ipc.svg", "bench-e2e.svg"] {
+    for plot in [
+        "bench-loop.svg",
+        "bench-ipc.svg",
+        "bench-e2e.svg",
+        "bench-spin.svg",
+    ] {
         let svg = std::fs::read_to_string(dir.join(plot)).unwrap();
         assert!(
             svg.starts_with("<svg") && svg.contains("<polyline"),
@@ -101,6 +110,25 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_only_iceoryx2s_
         assert!(md.contains(plot), "the report does not show {plot}");
     }
     let _ = std::fs::remove_dir_all(&dir);
+
+    // Spinning costs CPU the event wait does not: with a 2 ms margin at 100 Hz the receiver
+    // spins up to 2 ms of every 10 ms, against a few µs per sample to wake and take one.
+    let spin = json["spin"].as_array().unwrap();
+    let cpu = |margin: Option<u64>| {
+        spin.iter()
+            .find(|c| c["margin_us"].as_u64() == margin)
+            .and_then(|c| c["cpu_us_per_sample"].as_f64())
+            .unwrap()
+    };
+    assert!(
+        cpu(Some(2000)) > cpu(None),
+        "spinning 2 ms per sample cost {} µs of CPU, the event wait {} µs: {spin:?}",
+        cpu(Some(2000)),
+        cpu(None)
+    );
+    for c in spin {
+        assert!(c["fallbacks"].is_u64() && c["cpu_percent"].is_f64(), "{c}");
+    }
 
     let phases = json["e2e"]["phases"].as_array().unwrap();
     assert_eq!(phases.len(), 2, "idle and loaded");
@@ -126,9 +154,18 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_only_iceoryx2s_
             let allocs = row["allocs_per_cycle"]
                 .as_f64()
                 .unwrap_or_else(|| panic!("{name}: {service} reports no allocations: {row}"));
+            let (rss, pss) = (
+                row["rss_kib"].as_u64().unwrap(),
+                row["pss_kib"].as_u64().unwrap(),
+            );
+            assert!(
+                pss > 0 && pss <= rss,
+                "{name}: {service}: RSS {rss} KiB, PSS {pss} KiB"
+            );
             let rate = row["rate_hz"].as_f64().unwrap();
             // One block per publish, its health at 10 Hz; 0.05 per cycle of slack for a log
-            // line or a reconnect in the window, far below one allocation per cycle.
+            // line or a reconnect in the window, far below one allocation per cycle. (This
+            // check found the serial link's empty reads allocating: the servo at 1.03-1.31.)
             let expected = publishes + 10.0 / rate;
             assert!(
                 (allocs - expected).abs() < 0.05,

@@ -348,6 +348,9 @@ impl<T: Tunable> Params<T> {
     }
 }
 
+/// The saver thread's stack: a TOML file of at most 40 entries, written through `std::fs`.
+const SAVER_STACK_BYTES: usize = 256 * 1024;
+
 /// The saver: a thread on normal scheduling that writes each snapshot it gets.
 fn spawn_saver(
     owner: String,
@@ -359,6 +362,10 @@ fn spawn_saver(
     let thread_errors = errors.clone();
     let spawned = std::thread::Builder::new()
         .name("param-saver".into())
+        // A flight process locks its memory (mlockall MCL_FUTURE), which makes a thread's
+        // whole stack resident: the default 2 MiB would be 2 MiB of RAM for a thread that
+        // writes a small TOML file now and then.
+        .stack_size(SAVER_STACK_BYTES)
         .spawn(move || {
             normal_scheduling();
             while let Ok(first) = receiver.recv() {

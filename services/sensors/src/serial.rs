@@ -5,7 +5,6 @@
 use crate::config::FieldError;
 use serde::Deserialize;
 use serialport::{DataBits, FlowControl, Parity, SerialPort, StopBits, TTYPort};
-use std::io::{Read, Write};
 use std::os::fd::AsRawFd;
 use std::time::Duration;
 use tracing::{info, warn};
@@ -298,61 +297,128 @@ impl SerialLink {
     }
 
     /// Reads what is waiting, without blocking.
+    ///
+    /// Straight `poll(2)` and `read(2)` on the port's descriptor: serialport's `Read` reports
+    /// "no data" as a freshly boxed `io::Error` (three heap allocations each time), which in a
+    /// 500 Hz loop that finds nothing now and then was the only allocation of our own per cycle.
     pub fn read(&mut self, buffer: &mut [u8], now_ns: u64) -> ReadOutcome {
-        let Some(port) = self.port.as_mut() else {
+        let Some(port) = self.port.as_ref() else {
             return ReadOutcome::Lost;
         };
-        match port.read(buffer) {
-            Ok(0) => {
+        let fd = port.as_raw_fd();
+        match poll_now(fd, libc::POLLIN) {
+            Poll::NotReady | Poll::Interrupted => return ReadOutcome::Nothing,
+            Poll::Ready => {}
+            Poll::Failed(why) => {
+                self.close(now_ns, &why);
+                return ReadOutcome::Lost;
+            }
+        }
+        // SAFETY: reads at most `buffer.len()` bytes into `buffer`, from a descriptor this
+        // link owns.
+        let n = unsafe { libc::read(fd, buffer.as_mut_ptr().cast(), buffer.len()) };
+        match n {
+            0 => {
                 // End of file: the other side (a pty's master) is gone.
                 self.close(now_ns, "end of file");
                 ReadOutcome::Lost
             }
-            Ok(n) => ReadOutcome::Data(n),
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::TimedOut
-                        | std::io::ErrorKind::WouldBlock
-                        | std::io::ErrorKind::Interrupted
-                ) =>
-            {
-                ReadOutcome::Nothing
-            }
-            Err(e) => {
-                self.close(now_ns, &e.to_string());
-                ReadOutcome::Lost
+            n if n > 0 => ReadOutcome::Data(n as usize),
+            _ => {
+                let error = std::io::Error::last_os_error();
+                match error.kind() {
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::Interrupted => {
+                        ReadOutcome::Nothing
+                    }
+                    _ => {
+                        self.close(now_ns, &error.to_string());
+                        ReadOutcome::Lost
+                    }
+                }
             }
         }
     }
 
     /// Writes `bytes` (a request to the device) without blocking. Returns how it went: a full
     /// output buffer (nobody reading the other end) drops what did not fit, like a UART whose
-    /// peer asserts no CTS; only an error closes the port.
+    /// peer asserts no CTS; only an error closes the port. `poll(2)` and `write(2)` on the
+    /// descriptor, allocation-free like [`read`](Self::read).
     pub fn write(&mut self, bytes: &[u8], now_ns: u64) -> WriteOutcome {
-        let Some(port) = self.port.as_mut() else {
+        let Some(port) = self.port.as_ref() else {
             return WriteOutcome::Lost;
         };
+        let fd = port.as_raw_fd();
         let mut rest = bytes;
         while !rest.is_empty() {
-            match port.write(rest) {
-                Ok(0) => return WriteOutcome::Dropped(rest.len()),
-                Ok(n) => rest = rest.get(n..).unwrap_or(&[]),
-                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        std::io::ErrorKind::TimedOut | std::io::ErrorKind::WouldBlock
-                    ) =>
-                {
-                    return WriteOutcome::Dropped(rest.len());
+            match poll_now(fd, libc::POLLOUT) {
+                Poll::Interrupted => continue,
+                Poll::NotReady => return WriteOutcome::Dropped(rest.len()),
+                Poll::Ready => {}
+                Poll::Failed(why) => {
+                    self.close(now_ns, &why);
+                    return WriteOutcome::Lost;
                 }
-                Err(e) => {
-                    self.close(now_ns, &e.to_string());
+            }
+            // SAFETY: writes `rest`, a live slice, to a descriptor this link owns.
+            let n = unsafe { libc::write(fd, rest.as_ptr().cast(), rest.len()) };
+            if n > 0 {
+                rest = rest.get(n as usize..).unwrap_or(&[]);
+                continue;
+            }
+            if n == 0 {
+                return WriteOutcome::Dropped(rest.len());
+            }
+            let error = std::io::Error::last_os_error();
+            match error.kind() {
+                std::io::ErrorKind::Interrupted => {}
+                std::io::ErrorKind::WouldBlock => return WriteOutcome::Dropped(rest.len()),
+                _ => {
+                    self.close(now_ns, &error.to_string());
                     return WriteOutcome::Lost;
                 }
             }
         }
         WriteOutcome::Written
+    }
+}
+
+/// What a zero-timeout `poll(2)` said of one descriptor.
+enum Poll {
+    Ready,
+    NotReady,
+    Interrupted,
+    /// Hung up, in error or not open (or poll itself failed): why, for the log.
+    Failed(String),
+}
+
+/// Polls `fd` for `events` without waiting. Data waiting with a hang-up is still `Ready`, so
+/// it is read before the hang-up closes the port.
+fn poll_now(fd: i32, events: libc::c_short) -> Poll {
+    let mut pollfd = libc::pollfd {
+        fd,
+        events,
+        revents: 0,
+    };
+    // SAFETY: one valid pollfd, no wait.
+    let rc = unsafe { libc::poll(&mut pollfd, 1, 0) };
+    if rc < 0 {
+        let error = std::io::Error::last_os_error();
+        return if error.kind() == std::io::ErrorKind::Interrupted {
+            Poll::Interrupted
+        } else {
+            Poll::Failed(error.to_string())
+        };
+    }
+    if rc == 0 {
+        return Poll::NotReady;
+    }
+    if pollfd.revents & events != 0 {
+        Poll::Ready
+    } else if pollfd.revents & libc::POLLNVAL != 0 {
+        Poll::Failed("descriptor not open".to_owned())
+    } else if pollfd.revents & (libc::POLLHUP | libc::POLLERR) != 0 {
+        Poll::Failed("hang-up".to_owned())
+    } else {
+        Poll::NotReady
     }
 }

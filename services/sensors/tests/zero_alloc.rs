@@ -321,3 +321,53 @@ fn sonar_steady_state_allocates_nothing() {
     assert!(published >= 540, "{published}");
     assert_eq!(allocated, 0);
 }
+
+/// The serial link itself, on a real pseudo-terminal: reading when nothing is waiting (what a
+/// 500 Hz servo loop does whenever the board's reply is late), reading data, and writing
+/// requests, thousands of times, allocate nothing. Through serialport's `Read` every empty
+/// read cost three allocations (a boxed "Operation timed out" error, converted twice), which
+/// `auv-bench e2e` showed as the servo allocating 1.03-1.31 blocks per cycle against
+/// iceoryx2's 1.02.
+#[test]
+fn the_serial_link_reads_and_writes_a_pty_without_allocating() {
+    use auv_sensors::serial::{ReadOutcome, SerialLink, WriteOutcome};
+    let pty = auv_sim::pty::Pty::open(None).expect("a pseudo-terminal");
+    let settings = PortSettings {
+        path: pty.slave_path().display().to_string(),
+        ..PortSettings::with_baud(115_200)
+    };
+    let mut link = SerialLink::new(settings);
+    assert!(link.try_open(0), "{:?}", link.last_error());
+    let mut buffer = [0u8; 512];
+    let request = [0xA5u8; 12];
+    let mut from_link = [0u8; 64];
+    // Warm-up: the first calls may set up what tracing or the port keep.
+    for _ in 0..10 {
+        let _ = link.read(&mut buffer, 0);
+        assert_eq!(link.write(&request, 0), WriteOutcome::Written);
+        while pty.read(&mut from_link) > 0 {}
+    }
+    let before = allocations();
+    let (mut empty, mut data) = (0, 0);
+    for i in 0..2000u32 {
+        match link.read(&mut buffer, 0) {
+            ReadOutcome::Nothing => empty += 1,
+            ReadOutcome::Data(_) => data += 1,
+            ReadOutcome::Lost => panic!("the pty was lost"),
+        }
+        if i % 2 == 0 {
+            assert_eq!(pty.write(&request), request.len());
+        }
+        assert_eq!(link.write(&request, 0), WriteOutcome::Written);
+        while pty.read(&mut from_link) > 0 {}
+    }
+    let allocated = allocations() - before;
+    assert!(
+        empty > 100 && data > 100,
+        "{empty} empty reads, {data} with data"
+    );
+    assert_eq!(
+        allocated, 0,
+        "{allocated} allocations in 2000 reads and writes"
+    );
+}
