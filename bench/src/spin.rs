@@ -18,6 +18,7 @@
 
 use crate::ipc::Small;
 use crate::report::{self, Row};
+use crate::stack::Stopped;
 use auv_runtime::bus::{Publisher, Subscriber};
 use auv_runtime::clock::{monotonic_ns, sleep_until_ns};
 use auv_runtime::rt::{self, RtRequest};
@@ -25,7 +26,7 @@ use auv_runtime::shutdown::Shutdown;
 use auv_runtime::{Bus, Domain};
 use ipc_types::{Message, Qos, Topic};
 use serde::Serialize;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
 /// The period of the publisher (the IMU's 100 Hz).
@@ -167,26 +168,17 @@ fn wait_case(
     })
 }
 
-struct Peer(Child);
-
-impl Drop for Peer {
-    fn drop(&mut self) {
-        // SAFETY: SIGTERM to our own child, which exits cleanly on it.
-        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
-        let _ = self.0.wait();
-    }
-}
-
 /// Every case, `seconds` each, on a receiver thread of its own (so this process keeps its
 /// scheduling); prints the table.
 pub fn measure(seconds: f64) -> anyhow::Result<Vec<SpinCase>> {
     let owner = std::process::id();
-    let _peer = Peer(
+    let _peer = Stopped(
         Command::new(std::env::current_exe()?)
             .args(["spin-peer", &owner.to_string(), &PERIOD_NS.to_string()])
             .stdout(Stdio::null())
             .stderr(Stdio::inherit())
             .spawn()?,
+        libc::SIGTERM,
     );
     let samples = ((seconds * 1e9 / PERIOD_NS as f64) as u64).max(20);
     let cases = std::thread::spawn(move || -> anyhow::Result<Vec<SpinCase>> {
