@@ -139,11 +139,13 @@ fn a_short_mission_flies_across_processes() {
         assert_eq!(s["restarts"], 0, "{} restarted:\n{log}", s["name"]);
         // A loaded 2-core machine misses some deadlines; bound them at 2 % of the cycles for
         // the flight software. The simulator's 1 kHz plant loop runs below every driver on
-        // CPU 0 and gets 5 %: one full-suite run measured 3.3 % there (1154 of 35 465); run
-        // alone it passed under 2 %.
+        // CPU 0 and misses more (3.3 % in one full-suite run here, 8.4 % on a slower CI
+        // machine); a late plant cycle catches up its steps, so what matters there is that no
+        // simulated time was dropped, checked from its heartbeat below. Its bound here only
+        // catches a loop that no longer keeps its period.
         let cycles = s["rate_hz"].as_f64().unwrap() * duration;
         let misses = s["deadline_misses"].as_f64().unwrap();
-        let share = if s["name"] == "sim" { 0.05 } else { 0.02 };
+        let share = if s["name"] == "sim" { 0.25 } else { 0.02 };
         assert!(
             misses <= (share * cycles).max(50.0),
             "{}: {misses} misses in ~{cycles:.0} cycles",
@@ -168,6 +170,7 @@ fn a_short_mission_flies_across_processes() {
         );
     }
     let recording = check_recording(&summary);
+    check_plant_kept_wall_time(&recording, duration);
     // Re-running the estimator on the recorded sensors reproduces the recorded navigation.
     let rerun = auv_tests::rerun_estimator(&recording, "mission-replay", 2.0);
     eprintln!("estimator re-run on the recording: {rerun:?}");
@@ -243,6 +246,36 @@ fn check_recording(summary: &serde_json::Value) -> PathBuf {
         "{gaps} samples missed of {recorded}"
     );
     path
+}
+
+/// The simulator's last heartbeat in the recording: the plant kept level with wall time,
+/// dropping (after stalls longer than its catch-up) at most 2 % of the mission's time.
+fn check_plant_kept_wall_time(recording: &Path, duration_s: f64) {
+    let contents = auv_recorder::Recording::open(recording)
+        .unwrap()
+        .contents()
+        .unwrap();
+    let sim = contents
+        .last_health("sim")
+        .expect("the simulator's heartbeat is recorded");
+    let counter = |name: &str| {
+        sim.counter(name)
+            .unwrap_or_else(|| panic!("no {name} in {sim:?}"))
+    };
+    let (sim_time_ms, lag_ms) = (counter("sim_time_ms"), counter("lag_ms"));
+    eprintln!(
+        "plant: {sim_time_ms} ms simulated, {lag_ms} ms dropped, {} overruns",
+        counter("overruns")
+    );
+    assert!(
+        sim_time_ms as f64 >= duration_s * 1e3,
+        "{sim_time_ms} ms simulated in a {duration_s} s mission"
+    );
+    assert!(
+        lag_ms as f64 <= 0.02 * duration_s * 1e3,
+        "the plant dropped {lag_ms} ms of simulated time ({} overruns) in {duration_s} s",
+        counter("overruns")
+    );
 }
 
 #[test]
