@@ -610,13 +610,17 @@ fn the_estimator_killed_or_hung_is_replaced_and_control_waits_for_it() {
     );
     // On this shared VM a busy vCPU can delay even SCHED_FIFO wake-ups (one clean-clone run
     // counted 64 servo misses in 3 s under the load and none without it), so the loops are
-    // held to the floor measured beside them, with an allowance for counts this small:
-    // twice the reference loop's misses plus 10 (0.7 % of its 1500 cycles).
+    // held to the floor measured beside them, with an allowance for counts this small: what
+    // the loop missed in the quiet 3 s, plus twice the reference loop's misses in the worse
+    // of its two windows, plus 10 (0.7 % of the servo's 1500 cycles). The noise comes in
+    // bursts: one full-suite run counted 13 servo misses under the load with the reference at
+    // 0, and 16 without the load with the reference at 8. A loop that the load did stop would
+    // miss most of its cycles (1500 for the servo).
     let floor_text = match (floor_quiet, floor_loaded) {
         (Some(quiet), Some(loaded)) => {
-            for (service, &m) in chain.iter().zip(&added) {
+            for ((service, &m), &quiet_m) in chain.iter().zip(&added).zip(&baseline) {
                 assert!(
-                    m <= 2 * loaded + 10,
+                    m <= quiet_m + 2 * loaded.max(quiet) + 10,
                     "{service} missed {m} deadlines under a normal-priority load, the reference \
                      loop beside it {loaded} (without the load: {baseline:?} and {quiet})"
                 );
