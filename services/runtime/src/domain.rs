@@ -7,6 +7,18 @@ use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use std::path::{Path, PathBuf};
 
+/// How many connections of publishers that have gone each subscriber keeps while they still
+/// hold samples it has not taken, or has borrowed (iceoryx2's
+/// `subscriber_expired_connection_buffer`; its default is 128). Every subscriber preallocates a
+/// slot per connection, about 3.4 KiB each, which mlockall makes resident: at the default, 440
+/// KiB more per subscriber (`services/runtime/tests/subscriber_memory.rs`), a third of the
+/// estimator's resident memory with its six subscribers. A gone publisher's connection is freed
+/// once the subscriber has taken what it left, which every loop does within a cycle or two; a
+/// subscriber borrows at most 2 samples (iceoryx2's limit), so 8 slots always have room for the
+/// ones with borrows. Past 8 gone publishers with samples not yet taken, iceoryx2 drops the
+/// oldest such samples with a warning.
+pub const EXPIRED_CONNECTION_BUFFER: usize = 8;
+
 /// The default domain.
 pub const DEFAULT_DOMAIN: &str = "auv";
 
@@ -44,13 +56,18 @@ impl Domain {
         format!("auv_{}_", self.name)
     }
 
-    /// The iceoryx2 configuration of this domain: defaults, with the domain's prefix.
+    /// The iceoryx2 configuration of this domain: defaults, with the domain's prefix and a
+    /// smaller expired-connection buffer ([`EXPIRED_CONNECTION_BUFFER`]).
     pub fn iceoryx_config(&self) -> Config {
         let mut config = Config::default();
         // The prefix is ASCII and at most 37 bytes, a valid file name.
         if let Ok(prefix) = FileName::new(self.prefix().as_bytes()) {
             config.global.prefix = prefix;
         }
+        config
+            .defaults
+            .publish_subscribe
+            .subscriber_expired_connection_buffer = EXPIRED_CONNECTION_BUFFER;
         config
     }
 

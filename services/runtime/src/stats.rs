@@ -7,11 +7,13 @@ use ipc_types::LoopFigures;
 const MAX_NS: u64 = 10_000_000_000;
 
 /// Figures of one loop, in nanoseconds. Recording never allocates: the histograms are sized at
-/// creation for 1 ns to 10 s at 3 significant digits.
+/// creation for 1 ns to 10 s at 3 significant digits, with 32-bit counts (102 KiB each instead
+/// of 205, resident under mlockall; a count saturates after 4.29e9 cycles of one value, 50
+/// days of a 1 kHz loop all in one bucket).
 #[derive(Debug, Clone)]
 pub struct LoopStats {
-    wake_ns: Histogram<u64>,
-    exec_ns: Histogram<u64>,
+    wake_ns: Histogram<u32>,
+    exec_ns: Histogram<u32>,
     cycles: u64,
     deadline_misses: u64,
     rate_window_cycles: u64,
@@ -28,7 +30,7 @@ impl Default for LoopStats {
 impl LoopStats {
     pub fn new() -> Self {
         let histogram = || {
-            let mut h = Histogram::<u64>::new_with_bounds(1, MAX_NS, 3)
+            let mut h = Histogram::<u32>::new_with_bounds(1, MAX_NS, 3)
                 .expect("constant histogram bounds are valid");
             h.auto(false);
             h
@@ -101,7 +103,7 @@ impl LoopStats {
     /// The figures as `Health` carries them.
     pub fn figures(&self) -> LoopFigures {
         let us = |ns: u64| ns as f32 / 1000.0;
-        let max = |h: &Histogram<u64>| if h.is_empty() { 0 } else { h.max() };
+        let max = |h: &Histogram<u32>| if h.is_empty() { 0 } else { h.max() };
         LoopFigures {
             cycles: self.cycles,
             deadline_misses: self.deadline_misses,
