@@ -709,6 +709,12 @@ impl Autopilot {
             }
         }
         .max(0.0);
+        let speed_ref = match wp.speed {
+            SpeedRef::Fixed(s) => self.config.speed.fixed_speed(s, &obstacle),
+            SpeedRef::Timed(t) => {
+                timed_arrival_speed(los.distance_m, t - elapsed, &obstacle, &self.config.speed)
+            }
+        } * self.config.speed.turn_factor(heading_error);
         let vin = VerticalInput {
             north_m: north,
             east_m: east,
@@ -718,16 +724,16 @@ impl Autopilot {
             speed_mps: nav.velocity_body_mps[0] * theta.cos(),
             altitude_m: nav.altitude_m,
             base_depth_ref_m: base_depth,
+            base_follows_altitude: matches!(wp.vertical, VerticalRef::Altitude(_)),
+            base_speed_ref_mps: speed_ref,
+            dt_s: dt,
         };
         let vert = self
             .vertical
             .update(contacts, &vin, &self.config.vertical_avoidance);
-        let speed_ref = match wp.speed {
-            SpeedRef::Fixed(s) => self.config.speed.fixed_speed(s, &obstacle),
-            SpeedRef::Timed(t) => {
-                timed_arrival_speed(los.distance_m, t - elapsed, &obstacle, &self.config.speed)
-            }
-        } * self.config.speed.turn_factor(heading_error);
+        let speed_ref = vert
+            .speed_limit_mps
+            .map_or(speed_ref, |limit| speed_ref.min(limit));
         let mut out = self.laws(
             nav,
             Mode::Mission,
@@ -1421,10 +1427,16 @@ mod tests {
         assert_eq!(o.obstacles_dead_reckoned, 1);
         assert!(o.mass_position_m < 0.0, "climb → mass aft");
         assert_eq!(o.pitch_ref_rad, 0.0);
-        // Altitude lost: the last altitude-derived reference is held.
+        // Past the hump, altitude lost: the reference goes back down at the return rate
+        // (0.15 m/s) to the last altitude-derived reference, and holds it.
         nav.altitude_m = f64::NAN;
         nav.position_ned_m[0] = 60.0;
         let o = a.step(&nav, &[], &cmd(Mode::Mission), 0.01);
+        assert!((o.depth_ref_m - 15.0015).abs() < 1e-9, "{o:?}");
+        let mut o = o;
+        for _ in 0..1400 {
+            o = a.step(&nav, &[], &cmd(Mode::Mission), 0.01);
+        }
         assert!((o.depth_ref_m - 17.0).abs() < 1e-9, "{o:?}");
     }
 

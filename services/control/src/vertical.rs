@@ -48,6 +48,27 @@ pub struct VerticalAvoidanceConfig {
     pub min_altitude_m: f64,
     /// Echoes weaker than this are ignored: 0.
     pub min_strength: f64,
+    /// The climb rate the avoidance plans for (m/s): 0.08. While an obstacle that can be
+    /// climbed over (its target depth `z_c` below the surface) lies ahead, the speed is
+    /// limited so that reaching `z_c` over it needs no faster climb: `u ≤ climb_rate / s`,
+    /// `s = (z − z_c) / d` recomputed every step (so a vehicle that falls behind its ramp
+    /// slows further). Not in the dissertation, whose runs keep 1.5 m/s: the buoyant plant's
+    /// mass shifter, trimmed near its aft stop, cannot climb faster than about 0.05-0.1 m/s
+    /// (docs/results.md), and slowing down lets the buoyancy help. 0 disables.
+    pub climb_rate_mps: f64,
+    /// The speed limit never goes below this (m/s): 0.3.
+    pub min_speed_mps: f64,
+    /// Once nothing ahead needs it, the speed limit is raised at this rate until it reaches
+    /// the mission's speed (m/s²): 0.05. A step back to cruise speed changes the hydrodynamic
+    /// pitch moments (∝ u²) faster than the depth law follows (measured: a pitch of −22° and a
+    /// dive onto the seafloor after a step from 0.46 to 1.5 m/s).
+    pub speed_recovery_mps2: f64,
+    /// Once past an obstacle, and whenever an altitude reference deepens (the bottom falling
+    /// away behind an obstacle's far edge), the depth reference goes down at most this fast
+    /// (m/s): 0.15 (a 6° glide at 1.5 m/s). Not in the dissertation; a jump back to the
+    /// original depth made the depth law pitch the vehicle 27° nose-down and overshoot by
+    /// 1.7 m. 0 disables.
+    pub return_rate_mps: f64,
 }
 
 impl Default for VerticalAvoidanceConfig {
@@ -63,6 +84,10 @@ impl Default for VerticalAvoidanceConfig {
             min_slope_distance_m: 1.0,
             min_altitude_m: 1.5,
             min_strength: 0.0,
+            climb_rate_mps: 0.08,
+            min_speed_mps: 0.3,
+            speed_recovery_mps2: 0.05,
+            return_rate_mps: 0.15,
         }
     }
 }
@@ -79,13 +104,17 @@ impl VerticalAvoidanceConfig {
             && self.min_slope_distance_m.is_finite()
             && self.min_slope_distance_m > 0.0
             && nonneg(self.min_altitude_m)
-            && self.min_strength.is_finite();
+            && self.min_strength.is_finite()
+            && nonneg(self.climb_rate_mps)
+            && nonneg(self.min_speed_mps)
+            && nonneg(self.speed_recovery_mps2)
+            && nonneg(self.return_rate_mps);
         if ok {
             Ok(())
         } else {
             Err(ConfigError::Invalid {
                 field: "vertical_avoidance",
-                why: "distances must be finite and ≥ 0, min_slope_distance_m > 0",
+                why: "distances and speeds must be finite and ≥ 0, min_slope_distance_m > 0",
             })
         }
     }
@@ -105,6 +134,12 @@ pub struct VerticalInput {
     pub altitude_m: f64,
     /// The depth the mission asks for without obstacles (m).
     pub base_depth_ref_m: f64,
+    /// The base reference follows the DVL altitude (an altitude waypoint).
+    pub base_follows_altitude: bool,
+    /// The speed the mission asks for without the climb's limit (m/s).
+    pub base_speed_ref_mps: f64,
+    /// Time since the previous step (s; non-finite or negative counts as 0).
+    pub dt_s: f64,
 }
 
 /// The avoidance result.
@@ -124,6 +159,9 @@ pub struct VerticalOutput {
     pub in_view: usize,
     /// Slope a of the limiting ramp (m/m), 0 when none.
     pub slope: f64,
+    /// The speed to stay under to climb over what lies ahead (m/s), see
+    /// [`VerticalAvoidanceConfig::climb_rate_mps`]; `None` when nothing limits it.
+    pub speed_limit_mps: Option<f64>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -141,6 +179,10 @@ struct Remembered {
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct VerticalAvoidance {
     memory: [Option<Remembered>; OBSTACLE_MEMORY],
+    /// The speed limit of the previous step, while one applies or is being raised.
+    speed_limit_mps: Option<f64>,
+    /// The depth reference of the previous step, and whether it was above the base reference.
+    previous_ref: Option<(f64, bool)>,
 }
 
 impl VerticalAvoidance {
@@ -268,6 +310,7 @@ impl VerticalAvoidance {
         let mut cmd = base;
         let mut rate = 0.0;
         let mut slope_out = 0.0;
+        let mut speed_limit: Option<f64> = None;
         let (mut tracked, mut in_view) = (0, 0);
         for m in self.memory.iter_mut() {
             let Some(r) = m else { continue };
@@ -280,6 +323,14 @@ impl VerticalAvoidance {
             in_view += r.in_view as usize;
             if across.abs() > cfg.corridor_half_width_m {
                 continue;
+            }
+            let z_c = r.top_depth_m - cfg.safe_height_m;
+            if cfg.climb_rate_mps > 0.0 && along > 0.0 && z_c >= 0.0 {
+                let climb_slope = (input.depth_m - z_c) / along.max(cfg.min_slope_distance_m);
+                if climb_slope > 0.0 {
+                    let limit = (cfg.climb_rate_mps / climb_slope).max(cfg.min_speed_mps);
+                    speed_limit = Some(speed_limit.map_or(limit, |s: f64| s.min(limit)));
+                }
             }
             let l = Self::limit(cfg, r, along);
             // ≤: a ramp that starts exactly at the base reference is reported (and its rate
@@ -303,15 +354,41 @@ impl VerticalAvoidance {
                 altitude_floor = true;
             }
         }
-        let cmd = cmd.max(0.0);
+        let mut cmd = cmd.max(0.0);
+        let dt = if input.dt_s.is_finite() && input.dt_s > 0.0 {
+            input.dt_s
+        } else {
+            0.0
+        };
+        // Back down towards the base reference no faster than the return rate.
+        if let Some((previous, raised)) = self.previous_ref
+            && (raised || input.base_follows_altitude)
+            && cfg.return_rate_mps > 0.0
+            && cmd > previous + cfg.return_rate_mps * dt
+        {
+            cmd = previous + cfg.return_rate_mps * dt;
+            rate = cfg.return_rate_mps;
+        }
+        let active = cmd < base - 1e-9;
+        self.previous_ref = Some((cmd, active));
+        self.speed_limit_mps = match (speed_limit, self.speed_limit_mps) {
+            (Some(limit), Some(previous)) => {
+                Some(limit.min(previous + cfg.speed_recovery_mps2 * dt))
+            }
+            (Some(limit), None) => Some(limit),
+            (None, Some(previous)) => Some(previous + cfg.speed_recovery_mps2 * dt)
+                .filter(|raised| *raised < input.base_speed_ref_mps),
+            (None, None) => None,
+        };
         VerticalOutput {
             depth_ref_m: cmd,
             depth_ref_rate_mps: rate,
-            active: cmd < base - 1e-9,
+            active,
             altitude_floor,
             tracked,
             in_view,
             slope: slope_out,
+            speed_limit_mps: self.speed_limit_mps,
         }
     }
 }
@@ -340,6 +417,9 @@ mod tests {
             speed_mps: 1.5,
             altitude_m: f64::NAN,
             base_depth_ref_m: 17.0,
+            base_follows_altitude: false,
+            base_speed_ref_mps: 1.5,
+            dt_s: 0.01,
         }
     }
 
@@ -398,10 +478,11 @@ mod tests {
             assert_eq!((out.tracked, out.in_view), (1, 0), "dead-reckoned");
             assert!(out.active);
         }
+        // Forgotten: the reference goes back down at the return rate (0.15 m/s).
         let out = v.update(&[], &at(35.1, 13.0), &cfg);
         assert_eq!(out.tracked, 0);
-        assert_eq!(out.depth_ref_m, 17.0);
-        assert!(!out.active);
+        assert!((out.depth_ref_m - 13.0015).abs() < 1e-9, "{out:?}");
+        assert!(out.active);
     }
 
     /// A higher top seen later steepens the ramp from the current command (no jump); a second
@@ -427,6 +508,101 @@ mod tests {
             (out.depth_ref_m - (12.0 + want * 10.0)).abs() < 1e-9,
             "first still limits"
         );
+    }
+
+    /// Top 1 m above the vehicle 30 m ahead from 17 m: z_c = 13, the climb needs 4 m in 30 m
+    /// (s = 0.1333), so 0.08 m/s of climb allows 0.6 m/s; 20 m on, 4 m in 10 m → 0.3 m/s (the
+    /// floor; 0.2 unfloored). An obstacle too tall to climb over (z_c above the surface) does
+    /// not slow the vehicle.
+    #[test]
+    fn the_speed_is_limited_to_what_the_climb_rate_allows() {
+        let cfg = VerticalAvoidanceConfig::default();
+        let mut v = VerticalAvoidance::new();
+        let out = v.update(&[echo(30.0, 1.0, 0.0)], &at(0.0, 17.0), &cfg);
+        let limit = out.speed_limit_mps.expect("a limit");
+        assert!((limit - 0.6).abs() < 1e-9, "{out:?}");
+        let out = v.update(&[], &at(20.0, 17.0), &cfg);
+        assert!((out.speed_limit_mps.unwrap() - 0.3).abs() < 1e-9, "{out:?}");
+
+        let mut v = VerticalAvoidance::new();
+        let tall = v.update(&[echo(30.0, 16.0, 0.0)], &at(0.0, 17.0), &cfg);
+        assert!(tall.speed_limit_mps.is_none(), "{tall:?}");
+        let tall = v.update(&[], &at(15.0, 17.0), &cfg);
+        assert!(tall.active && tall.speed_limit_mps.is_none(), "{tall:?}");
+
+        let off = VerticalAvoidanceConfig {
+            climb_rate_mps: 0.0,
+            ..cfg
+        };
+        let mut v = VerticalAvoidance::new();
+        let out = v.update(&[echo(30.0, 1.0, 0.0)], &at(0.0, 17.0), &off);
+        assert!(out.speed_limit_mps.is_none(), "{out:?}");
+    }
+
+    /// Once the vehicle is at z_c the limit no longer applies, and it is raised at 0.05 m/s²
+    /// (0.0005 per 10 ms step) until it reaches the mission's 1.5 m/s, then released.
+    #[test]
+    fn the_speed_limit_is_raised_gradually_then_released() {
+        let cfg = VerticalAvoidanceConfig::default();
+        let mut v = VerticalAvoidance::new();
+        let first = v.update(&[echo(30.0, 1.0, 0.0)], &at(0.0, 17.0), &cfg);
+        assert!((first.speed_limit_mps.unwrap() - 0.6).abs() < 1e-9);
+        let level = v.update(&[], &at(1.0, 13.0), &cfg);
+        assert!(
+            (level.speed_limit_mps.unwrap() - 0.6005).abs() < 1e-9,
+            "{level:?}"
+        );
+        let mut steps = 1;
+        let mut last = level;
+        while last.speed_limit_mps.is_some() && steps < 10_000 {
+            last = v.update(&[], &at(1.0, 13.0), &cfg);
+            steps += 1;
+        }
+        // (1.5 − 0.6) / 0.0005 = 1800 steps.
+        assert!((1799..=1801).contains(&steps), "{steps} steps");
+    }
+
+    /// Past the obstacle the reference goes back down at 0.15 m/s (0.0015 per step), with
+    /// that rate fed forward; an altitude reference that deepens is ramped the same way,
+    /// a depth waypoint's is not.
+    #[test]
+    fn the_reference_returns_down_at_the_return_rate() {
+        let cfg = VerticalAvoidanceConfig::default();
+        let mut v = VerticalAvoidance::new();
+        v.update(&[echo(30.0, 1.0, 0.0)], &at(0.0, 17.0), &cfg);
+        let over = v.update(&[], &at(30.0, 13.0), &cfg);
+        assert!((over.depth_ref_m - 13.0).abs() < 1e-9, "{over:?}");
+        // 36 m: more than pass_margin_m past the point, forgotten.
+        let after = v.update(&[], &at(36.0, 13.0), &cfg);
+        assert_eq!(after.tracked, 0);
+        assert!(
+            (after.depth_ref_m - 13.0015).abs() < 1e-9 && after.active,
+            "{after:?}"
+        );
+        assert!((after.depth_ref_rate_mps - 0.15).abs() < 1e-12);
+
+        let following = VerticalInput {
+            base_follows_altitude: true,
+            base_depth_ref_m: 11.0,
+            ..at(0.0, 11.0)
+        };
+        let mut v = VerticalAvoidance::new();
+        v.update(&[], &following, &cfg);
+        let bottom_falls_away = VerticalInput {
+            base_depth_ref_m: 17.0,
+            ..following
+        };
+        let out = v.update(&[], &bottom_falls_away, &cfg);
+        assert!((out.depth_ref_m - 11.0015).abs() < 1e-9, "{out:?}");
+
+        let depth_waypoint = VerticalInput {
+            base_depth_ref_m: 11.0,
+            ..at(0.0, 11.0)
+        };
+        let mut v = VerticalAvoidance::new();
+        v.update(&[], &depth_waypoint, &cfg);
+        let out = v.update(&[], &at(0.0, 11.0), &cfg);
+        assert_eq!(out.depth_ref_m, 17.0);
     }
 
     #[test]

@@ -150,8 +150,24 @@ fn the_default_mission_is_flown_without_touching_the_obstacle() {
 }
 
 #[test]
+fn vertical_obstacle_avoidance_climbs_over_every_block() {
+    for seed in SEEDS {
+        let r = run("oa-vertical-a", seed, 1.0);
+        assert_meets(&r, &["collisions", "min_altitude_m"]);
+        for case in ["single", "multiple"] {
+            let complete = &r.figures[&format!("{case}_complete")];
+            assert!(
+                complete.as_bool() == Some(true),
+                "{case} did not reach its waypoint\n{}",
+                r.text()
+            );
+        }
+    }
+}
+
+#[test]
 fn unfinished_scenarios_still_run_clean() {
-    for name in ["heading-depth", "oa-vertical-a", "oa-vertical-b"] {
+    for name in ["heading-depth", "oa-vertical-b"] {
         let r = run(name, 1, 0.5);
         assert_no_nan(&r);
         assert!(!r.figures.is_empty());

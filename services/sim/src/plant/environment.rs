@@ -253,10 +253,17 @@ impl Environment {
         }
     }
 
-    /// Height of `position_ned` above the seafloor straight below it (seafloor depth minus the
-    /// point's depth; negative if the point is below the seafloor), what a DVL's altitude reads.
+    /// Height of `position_ned` above whatever is straight below it, the seafloor or an
+    /// obstacle's top, what a DVL's altitude reads (its beams echo off the first surface they
+    /// meet). Below the seafloor: the seafloor depth minus the point's depth, negative.
     pub fn altitude_m(&self, position_ned: [f64; 3]) -> f64 {
-        self.seafloor_depth_m(position_ned[0], position_ned[1]) - position_ned[2]
+        let above_seafloor =
+            self.seafloor_depth_m(position_ned[0], position_ned[1]) - position_ned[2];
+        if self.obstacles.is_empty() || above_seafloor.is_nan() || above_seafloor <= 0.0 {
+            return above_seafloor;
+        }
+        self.raycast(position_ned, [0.0, 0.0, 1.0], above_seafloor)
+            .map_or(above_seafloor, |(range, _)| range.min(above_seafloor))
     }
 
     /// The nearest thing a ray from `origin_ned` along `direction_ned_unit` meets within
@@ -506,6 +513,30 @@ mod tests {
         assert_eq!(kind, HitKind::Seafloor);
         let n = env.seafloor_normal_ned(r, 0.0);
         assert!(((d[0] * n[0]).abs() - 0.5 / k).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_altitude_is_to_an_obstacle_top_when_one_is_below() {
+        let env = Environment {
+            obstacles: vec![Obstacle::Box {
+                min_ned: [60.0, -10.0, 14.0],
+                max_ned: [70.0, 10.0, 20.0],
+            }],
+            ..Environment::flat(20.0)
+        };
+        assert!(
+            close(env.altitude_m([50.0, 0.0, 11.0]), 9.0),
+            "before the block"
+        );
+        assert!(
+            close(env.altitude_m([65.0, 0.0, 11.0]), 3.0),
+            "over its top"
+        );
+        assert!(close(env.altitude_m([65.0, 15.0, 11.0]), 9.0), "beside it");
+        assert!(
+            close(env.altitude_m([65.0, 0.0, 21.0]), -1.0),
+            "below the seafloor"
+        );
     }
 
     #[test]

@@ -1054,9 +1054,11 @@ fn vertical_run(
     let mission = Mission::new(&[wp]).map_err(|e| ScenarioError::Setup(e.to_string()))?;
     let mut stack = Stack::new(su)?;
     stack.autopilot_mut().set_mission(mission);
+    // The vertical avoidance slows the vehicle to 0.3-0.5 m/s over each obstacle
+    // (`climb_rate_mps`), so the time allowed is that of the whole run at 0.5 m/s.
     Ok(fly(
         &mut stack,
-        length_m / 1.5 + 60.0,
+        length_m / 0.5 + 60.0,
         |_, _| mission_command(),
         |s| s.output().mission_complete,
     ))
@@ -1127,6 +1129,9 @@ fn vertical(
         r.number(&format!("{case}_max_pitch_deg"), flight.max_pitch_deg);
         r.number(&format!("{case}_max_abs_mass_m"), flight.max_abs_mass_m);
         r.figure(&format!("{case}_complete"), flight.completed_at_s.is_some());
+        if let Some(t) = flight.completed_at_s {
+            r.number(&format!("{case}_time_s"), t);
+        }
         collisions += f64::from(flight.collisions);
         min_alt = min_alt.min(flight.min_altitude_m);
         min_clear = min_clear.min(flight.min_clearance_m);
