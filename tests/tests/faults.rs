@@ -608,28 +608,23 @@ fn the_estimator_killed_or_hung_is_replaced_and_control_waits_for_it() {
         cycles >= 270,
         "control ran {cycles} cycles in 3 s under a normal-priority load"
     );
-    // The loops are held to the floor measured beside them, with an allowance: what the loop
-    // missed in the quiet 3 s, plus twice the reference loop's misses in the worse of its two
-    // windows, plus 5 % of the loop's own cycles in the window (10 at least). A loop that the
-    // load did stop would miss nearly all of them. Why not closer: the servo (the lowest
-    // SCHED_FIFO loop on CPU 1, its motor board behind a pty) misses more under the load than
-    // the bare reference loop at its period and priority does, and more than a run without
-    // the load: 64 in one clean-clone run (before the reference loop was added), 13 and 22
-    // in two others with the reference at 0 (1500 cycles; docs/faults.md, "Limits of what is
-    // shown"). Not explained yet.
+    // The loops are held to the floor measured beside them: twice the reference loop's misses
+    // in the worse of its two windows, plus 5 cycles (a stall of this VM's CPU costs the
+    // reference and a loop of another phase or period a different one or two cycles each).
+    // The servo, the lowest SCHED_FIFO loop on CPU 1 with its motor board behind a pty, once
+    // missed 13-64 here while the reference missed none: its zero-time-out poll of the pty
+    // waited for the tty's receive work, a kworker at normal priority that the load delayed
+    // (traced with perf; `auv_runtime::readiness`, docs/faults.md). Its link now learns of
+    // input from the tty's wake-ups and no longer enters that wait.
     let floor_text = match (floor_quiet, floor_loaded) {
         (Some(quiet), Some(loaded)) => {
-            for ((service, &m), &quiet_m) in chain.iter().zip(&added).zip(&baseline) {
-                let rate_hz = watch
-                    .snapshot()
-                    .row(service)
-                    .map_or(0.0, |r| f64::from(r.rate_hz));
-                let share = ((0.05 * rate_hz * 3.0) as u64).max(10);
+            let allowed = 2 * loaded.max(quiet) + 5;
+            for (service, &m) in chain.iter().zip(&added) {
                 assert!(
-                    m <= quiet_m + 2 * loaded.max(quiet) + share,
-                    "{service} missed {m} deadlines under a normal-priority load (allowed \
-                     {share} over its quiet {quiet_m} and twice the reference's), the reference \
-                     loop beside it {loaded} (without the load: {baseline:?} and {quiet})"
+                    m <= allowed,
+                    "{service} missed {m} deadlines in 3 s under a normal-priority load, more \
+                     than the {allowed} allowed by the reference loop beside it: {loaded} with \
+                     the load, {quiet} without (the loops without the load: {baseline:?})"
                 );
             }
             format!("reference loop {loaded} (without the load {quiet})")

@@ -7,7 +7,9 @@
 //!   `Health` at 10 Hz;
 //! - [`rt`]: SCHED_FIFO, CPU affinity and mlockall, degrading gracefully when refused;
 //! - [`shutdown`]: SIGTERM/SIGINT to a clean exit (ports closed, node dropped);
-//! - [`state_file`]: a service's state in shared memory for the process that replaces it.
+//! - [`state_file`]: a service's state in shared memory for the process that replaces it;
+//! - [`readiness`]: a terminal's input known from its wake-ups, so a real-time loop never waits
+//!   in the tty's normal-priority receive work.
 
 pub mod abort;
 pub mod alloc;
@@ -17,6 +19,7 @@ pub mod domain;
 pub mod error;
 pub mod logging;
 pub mod params;
+pub mod readiness;
 pub mod rt;
 pub mod service;
 pub mod shutdown;

@@ -3,6 +3,7 @@
 //! (adapter unplugged, simulator restarted), and read without blocking.
 
 use crate::config::FieldError;
+use auv_runtime::readiness::EdgeReadiness;
 use serde::Deserialize;
 use serialport::{DataBits, FlowControl, Parity, SerialPort, StopBits, TTYPort};
 use std::os::fd::AsRawFd;
@@ -202,6 +203,8 @@ pub enum WriteOutcome {
 pub struct SerialLink {
     settings: PortSettings,
     port: Option<TTYPort>,
+    /// Input and hang-up of the open port, from its wake-ups.
+    readiness: Option<EdgeReadiness>,
     next_attempt_ns: u64,
     backoff_ns: u64,
     /// Times the port was (re)opened.
@@ -217,6 +220,7 @@ impl SerialLink {
         Self {
             settings,
             port: None,
+            readiness: None,
             next_attempt_ns: 0,
             backoff_ns,
             opens: 0,
@@ -256,21 +260,28 @@ impl SerialLink {
             .stop_bits(s.stop_bits().unwrap_or(StopBits::One))
             .flow_control(s.flow_control().unwrap_or(FlowControl::None))
             .timeout(Duration::ZERO);
-        match builder.open_native() {
-            Ok(port) => {
+        let opened = builder
+            .open_native()
+            .map_err(|e| e.to_string())
+            .and_then(|port| {
+                // Whatever a device sent before we listened is stale.
+                let _ = port.clear(serialport::ClearBuffer::Input);
+                let readiness = nonblocking(port.as_raw_fd())
+                    .and_then(|()| EdgeReadiness::new(port.as_raw_fd()))
+                    .map_err(|e| format!("cannot watch the port: {e}"))?;
+                Ok((port, readiness))
+            });
+        match opened {
+            Ok((port, readiness)) => {
                 info!(port = %s.path, baud = s.baud, "serial port open");
                 self.port = Some(port);
+                self.readiness = Some(readiness);
                 self.opens += 1;
                 self.last_error = None;
                 self.backoff_ns = self.settings.reopen_initial_ms * MS;
-                // Whatever a device sent before we listened is stale.
-                if let Some(port) = &self.port {
-                    let _ = port.clear(serialport::ClearBuffer::Input);
-                }
                 true
             }
-            Err(error) => {
-                let text = error.to_string();
+            Err(text) => {
                 if self.last_error.as_deref() != Some(text.as_str()) {
                     warn!(
                         port = %s.path,
@@ -289,6 +300,7 @@ impl SerialLink {
 
     /// Closes the port (it is reopened by the next `try_open` after the backoff).
     pub fn close(&mut self, now_ns: u64, reason: &str) {
+        self.readiness = None;
         if self.port.take().is_some() {
             self.losses += 1;
             warn!(port = %self.settings.path, reason, "serial port lost; reopening");
@@ -298,22 +310,25 @@ impl SerialLink {
 
     /// Reads what is waiting, without blocking.
     ///
-    /// Straight `poll(2)` and `read(2)` on the port's descriptor: serialport's `Read` reports
-    /// "no data" as a freshly boxed `io::Error` (three heap allocations each time), which in a
-    /// 500 Hz loop that finds nothing now and then was the only allocation of our own per cycle.
+    /// The port is read only when its wake-ups said input arrived (an edge-triggered epoll,
+    /// [`EdgeReadiness`]): a tty's `poll(2)` or `read(2)` that finds nothing first waits for
+    /// the tty's normal-priority receive work, which a real-time loop must not do (see
+    /// `auv_runtime::readiness`). Straight `read(2)` on the descriptor, not serialport's
+    /// `Read`, which reports "no data" as a freshly boxed `io::Error` (three heap allocations
+    /// each time).
     pub fn read(&mut self, buffer: &mut [u8], now_ns: u64) -> ReadOutcome {
-        let Some(port) = self.port.as_ref() else {
+        let (Some(port), Some(readiness)) = (self.port.as_ref(), self.readiness.as_mut()) else {
             return ReadOutcome::Lost;
         };
-        let fd = port.as_raw_fd();
-        match poll_now(fd, libc::POLLIN) {
-            Poll::NotReady | Poll::Interrupted => return ReadOutcome::Nothing,
-            Poll::Ready => {}
-            Poll::Failed(why) => {
-                self.close(now_ns, &why);
+        readiness.refresh();
+        if !readiness.readable() {
+            if readiness.hung_up() {
+                self.close(now_ns, "hang-up");
                 return ReadOutcome::Lost;
             }
+            return ReadOutcome::Nothing;
         }
+        let fd = port.as_raw_fd();
         // SAFETY: reads at most `buffer.len()` bytes into `buffer`, from a descriptor this
         // link owns.
         let n = unsafe { libc::read(fd, buffer.as_mut_ptr().cast(), buffer.len()) };
@@ -323,13 +338,20 @@ impl SerialLink {
                 self.close(now_ns, "end of file");
                 ReadOutcome::Lost
             }
-            n if n > 0 => ReadOutcome::Data(n as usize),
+            n if n > 0 => {
+                if (n as usize) < buffer.len() {
+                    readiness.drained();
+                }
+                ReadOutcome::Data(n as usize)
+            }
             _ => {
                 let error = std::io::Error::last_os_error();
                 match error.kind() {
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::Interrupted => {
+                    std::io::ErrorKind::WouldBlock => {
+                        readiness.drained();
                         ReadOutcome::Nothing
                     }
+                    std::io::ErrorKind::Interrupted => ReadOutcome::Nothing,
                     _ => {
                         self.close(now_ns, &error.to_string());
                         ReadOutcome::Lost
@@ -341,8 +363,9 @@ impl SerialLink {
 
     /// Writes `bytes` (a request to the device) without blocking. Returns how it went: a full
     /// output buffer (nobody reading the other end) drops what did not fit, like a UART whose
-    /// peer asserts no CTS; only an error closes the port. `poll(2)` and `write(2)` on the
-    /// descriptor, allocation-free like [`read`](Self::read).
+    /// peer asserts no CTS; only an error (a hung-up port answers EIO) closes the port.
+    /// Straight non-blocking `write(2)`, with no `poll(2)` first (a tty's poll can wait for its
+    /// receive work, see [`read`](Self::read)), allocation-free like it.
     pub fn write(&mut self, bytes: &[u8], now_ns: u64) -> WriteOutcome {
         let Some(port) = self.port.as_ref() else {
             return WriteOutcome::Lost;
@@ -350,15 +373,6 @@ impl SerialLink {
         let fd = port.as_raw_fd();
         let mut rest = bytes;
         while !rest.is_empty() {
-            match poll_now(fd, libc::POLLOUT) {
-                Poll::Interrupted => continue,
-                Poll::NotReady => return WriteOutcome::Dropped(rest.len()),
-                Poll::Ready => {}
-                Poll::Failed(why) => {
-                    self.close(now_ns, &why);
-                    return WriteOutcome::Lost;
-                }
-            }
             // SAFETY: writes `rest`, a live slice, to a descriptor this link owns.
             let n = unsafe { libc::write(fd, rest.as_ptr().cast(), rest.len()) };
             if n > 0 {
@@ -382,43 +396,14 @@ impl SerialLink {
     }
 }
 
-/// What a zero-timeout `poll(2)` said of one descriptor.
-enum Poll {
-    Ready,
-    NotReady,
-    Interrupted,
-    /// Hung up, in error or not open (or poll itself failed): why, for the log.
-    Failed(String),
-}
-
-/// Polls `fd` for `events` without waiting. Data waiting with a hang-up is still `Ready`, so
-/// it is read before the hang-up closes the port.
-fn poll_now(fd: i32, events: libc::c_short) -> Poll {
-    let mut pollfd = libc::pollfd {
-        fd,
-        events,
-        revents: 0,
-    };
-    // SAFETY: one valid pollfd, no wait.
-    let rc = unsafe { libc::poll(&mut pollfd, 1, 0) };
-    if rc < 0 {
-        let error = std::io::Error::last_os_error();
-        return if error.kind() == std::io::ErrorKind::Interrupted {
-            Poll::Interrupted
-        } else {
-            Poll::Failed(error.to_string())
-        };
+/// Puts `fd` in non-blocking mode (serialport leaves its ports blocking).
+fn nonblocking(fd: i32) -> std::io::Result<()> {
+    // SAFETY: fcntl on a descriptor the caller owns.
+    unsafe {
+        let flags = libc::fcntl(fd, libc::F_GETFL);
+        if flags < 0 || libc::fcntl(fd, libc::F_SETFL, flags | libc::O_NONBLOCK) < 0 {
+            return Err(std::io::Error::last_os_error());
+        }
     }
-    if rc == 0 {
-        return Poll::NotReady;
-    }
-    if pollfd.revents & events != 0 {
-        Poll::Ready
-    } else if pollfd.revents & libc::POLLNVAL != 0 {
-        Poll::Failed("descriptor not open".to_owned())
-    } else if pollfd.revents & (libc::POLLHUP | libc::POLLERR) != 0 {
-        Poll::Failed("hang-up".to_owned())
-    } else {
-        Poll::NotReady
-    }
+    Ok(())
 }

@@ -7,7 +7,14 @@
 //! While no driver has the slave open the master reports a hang-up; writes are then skipped,
 //! like a device talking to an unplugged cable, so a driver that connects later does not read a
 //! backlog of stale frames.
+//!
+//! The simulator's 1 kHz plant loop services every pty each cycle, so it asks the tty nothing
+//! that could wait on the tty's normal-priority receive work (`auv_runtime::readiness`): input
+//! and the driver's hang-up come from an edge-triggered epoll, and the master is polled only
+//! while no driver is connected, when no receive work can be in flight.
 
+use auv_runtime::readiness::EdgeReadiness;
+use std::cell::{Cell, RefCell};
 use std::ffi::CStr;
 use std::io;
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
@@ -19,6 +26,10 @@ pub struct Pty {
     master: OwnedFd,
     slave_path: PathBuf,
     link: Option<PathBuf>,
+    /// The driver's input and hang-up, from the master's wake-ups.
+    readiness: RefCell<EdgeReadiness>,
+    /// A driver had the slave open at the last look.
+    connected: Cell<bool>,
 }
 
 fn check(rc: libc::c_int) -> io::Result<libc::c_int> {
@@ -61,10 +72,13 @@ impl Pty {
             }
             None => None,
         };
+        let readiness = RefCell::new(EdgeReadiness::new(master.as_raw_fd())?);
         Ok(Self {
             master,
             slave_path,
             link,
+            readiness,
+            connected: Cell::new(false),
         })
     }
 
@@ -79,15 +93,22 @@ impl Pty {
     }
 
     /// True while some process has the slave open.
+    ///
+    /// While connected, the driver's hang-up is an edge of the master's readiness; while not,
+    /// a plain `poll(2)` of the master tells when one connects (with nobody on the slave side
+    /// no receive work is in flight, so the tty's poll has nothing to wait for).
     pub fn connected(&self) -> bool {
-        let mut poll = libc::pollfd {
-            fd: self.master.as_raw_fd(),
-            events: libc::POLLOUT,
-            revents: 0,
-        };
-        // SAFETY: one valid pollfd, zero timeout.
-        let rc = unsafe { libc::poll(&mut poll, 1, 0) };
-        rc >= 0 && poll.revents & libc::POLLHUP == 0
+        let mut readiness = self.readiness.borrow_mut();
+        if self.connected.get() {
+            readiness.refresh();
+            if readiness.hung_up() {
+                self.connected.set(false);
+            }
+        } else if !master_hung_up(self.master.as_raw_fd()) {
+            readiness.rearm();
+            self.connected.set(true);
+        }
+        self.connected.get()
     }
 
     /// Writes what the device sends. Returns the bytes written: 0 when nobody is connected,
@@ -103,8 +124,14 @@ impl Pty {
         rc.max(0) as usize
     }
 
-    /// Reads what the driver sent, without blocking. Returns 0 when nothing is waiting.
+    /// Reads what the driver sent, without blocking. Returns 0 when nothing is waiting. The
+    /// master is read only when its wake-ups said the driver sent something.
     pub fn read(&self, buffer: &mut [u8]) -> usize {
+        let mut readiness = self.readiness.borrow_mut();
+        readiness.refresh();
+        if !readiness.readable() {
+            return 0;
+        }
         // SAFETY: reads into a valid buffer from our master descriptor.
         let rc = unsafe {
             libc::read(
@@ -114,6 +141,9 @@ impl Pty {
             )
         };
         // EAGAIN (nothing waiting) and EIO (no slave open) both mean: nothing to read.
+        if rc < buffer.len() as isize {
+            readiness.drained();
+        }
         rc.max(0) as usize
     }
 
@@ -129,6 +159,18 @@ impl Drop for Pty {
             let _ = std::fs::remove_file(link);
         }
     }
+}
+
+/// The master reports a hang-up: no process has the slave open.
+fn master_hung_up(master: i32) -> bool {
+    let mut poll = libc::pollfd {
+        fd: master,
+        events: libc::POLLOUT,
+        revents: 0,
+    };
+    // SAFETY: one valid pollfd, zero timeout.
+    let rc = unsafe { libc::poll(&mut poll, 1, 0) };
+    rc < 0 || poll.revents & libc::POLLHUP != 0
 }
 
 /// Opens the slave once to put it in raw mode; the setting stays with the pty.
