@@ -105,6 +105,9 @@ struct Step<'a> {
     t_s: f64,
     truth: &'a Motion,
     out: &'a NavOutput,
+    /// When a GPS fix was fused in this step: its horizontal distance from the estimate just
+    /// before (the innovation, m).
+    gps_innovation_m: Option<f64>,
 }
 
 /// Feeds `path` through `rig` into `filter` at the sensors' rates (IMU 100 Hz, GPS and DVL
@@ -130,14 +133,18 @@ fn drive(
             specific_force_mps2: r.specific_force_mps2,
             magnetic_field_ut: r.magnetic_field_ut,
         });
+        let mut gps_innovation_m = None;
         if let Some(gps) = &mut rig.gps
             && k % 20 == 0
             && let Some(fix) = gps.measure(&truth, 0.2)
             && gps_on(t)
         {
+            let fix_ned = origin.to_ned(fix.latitude_deg, fix.longitude_deg, fix.altitude_m);
+            let before = filter.output().position_ned_m;
+            gps_innovation_m = Some((fix_ned[0] - before[0]).hypot(fix_ned[1] - before[1]));
             filter.update_gps(&auv_estimator::GpsFix {
                 stamp_ns: stamp,
-                position_ned_m: origin.to_ned(fix.latitude_deg, fix.longitude_deg, fix.altitude_m),
+                position_ned_m: fix_ned,
                 velocity_ned_mps: Some(fix.velocity_ned_mps),
                 quality: None,
             });
@@ -168,6 +175,7 @@ fn drive(
             t_s: t,
             truth: &motion,
             out: &out,
+            gps_innovation_m,
         });
     }
 }
@@ -319,6 +327,9 @@ pub fn gps_ins_walk(options: &Options) -> Result<Report, ScenarioError> {
     let gps_on = |t: f64| !(off_from..off_to).contains(&t);
     let (mut max_on, mut err_at_off, mut err_end_off, mut max_off, mut max_after) =
         (0f64, 0.0, 0.0, 0f64, 0f64);
+    // The estimate against the receiver's own fixes, where the error against the truth is
+    // taken: the only reference a cart test with a 1.7 m GPS has.
+    let mut max_innovation = 0f64;
     let mut at_marks = Vec::new();
     let mut sigma_end_off = 0.0;
     let (mut track_t, mut track_e, mut track_truth, mut track_est) =
@@ -328,6 +339,11 @@ pub fn gps_ins_walk(options: &Options) -> Result<Report, ScenarioError> {
             return;
         }
         let err = horizontal_error_m(s.out, s.truth);
+        if let Some(innovation) = s.gps_innovation_m
+            && (s.t_s < off_from || s.t_s > off_to + 3.0)
+        {
+            max_innovation = max_innovation.max(innovation);
+        }
         if s.t_s < off_from {
             max_on = max_on.max(err);
             err_at_off = err;
@@ -366,6 +382,7 @@ pub fn gps_ins_walk(options: &Options) -> Result<Report, ScenarioError> {
     r.number("gps_off_sigma_m", sigma_end_off);
     r.number("gps_off_duration_s", off_to - off_from);
     r.number("max_err_after_gps_back_m", max_after);
+    r.number("max_gps_innovation_m", max_innovation);
     r.check("max_pos_err_m", "<", 0.2, Some("0.2 m max dynamic error"));
     r.settings = rig.settings();
     let panels = vec![
