@@ -341,11 +341,29 @@ fn the_serial_link_reads_and_writes_a_pty_without_allocating() {
     let mut buffer = [0u8; 512];
     let request = [0xA5u8; 12];
     let mut from_link = [0u8; 64];
+    // The device end takes each request before the next is written, as a board would: the
+    // pty's kernel buffers fill when the kworker that moves the bytes falls behind a tight
+    // loop on a loaded machine, and a full buffer is a dropped write (which the link reports).
+    let take_request = |from_link: &mut [u8]| {
+        let since = std::time::Instant::now();
+        let mut taken = 0;
+        while taken < request.len() {
+            let n = pty.read(from_link);
+            if n == 0 {
+                assert!(
+                    since.elapsed() < std::time::Duration::from_secs(5),
+                    "the request did not reach the device end"
+                );
+                std::thread::yield_now();
+            }
+            taken += n;
+        }
+    };
     // Warm-up: the first calls may set up what tracing or the port keep.
     for _ in 0..10 {
         let _ = link.read(&mut buffer, 0);
         assert_eq!(link.write(&request, 0), WriteOutcome::Written);
-        while pty.read(&mut from_link) > 0 {}
+        take_request(&mut from_link);
     }
     let before = allocations();
     let (mut empty, mut data) = (0, 0);
@@ -359,7 +377,7 @@ fn the_serial_link_reads_and_writes_a_pty_without_allocating() {
             assert_eq!(pty.write(&request), request.len());
         }
         assert_eq!(link.write(&request, 0), WriteOutcome::Written);
-        while pty.read(&mut from_link) > 0 {}
+        take_request(&mut from_link);
     }
     let allocated = allocations() - before;
     assert!(
