@@ -92,6 +92,30 @@ impl EdgeReadiness {
         self.readable = false;
     }
 
+    /// Reads `fd` (the watched descriptor) into `buffer` if input arrived: `None` when nothing
+    /// did (no system call on `fd`), else what `read(2)` returned. A short read, and an error
+    /// other than EINTR, mark the input [`drained`](Self::drained); a full one leaves it readable, since more
+    /// may wait with no new edge to say so.
+    pub fn read(&mut self, fd: RawFd, buffer: &mut [u8]) -> Option<isize> {
+        self.refresh();
+        if !self.readable {
+            return None;
+        }
+        // SAFETY: reads at most `buffer.len()` bytes into `buffer`, from a descriptor the
+        // caller keeps open while this watches it.
+        let n = unsafe { libc::read(fd, buffer.as_mut_ptr().cast(), buffer.len()) };
+        let drained = if n < 0 {
+            // EAGAIN: nothing after all; any other error but EINTR ends the reading too.
+            io::Error::last_os_error().kind() != io::ErrorKind::Interrupted
+        } else {
+            (n as usize) < buffer.len()
+        };
+        if drained {
+            self.drained();
+        }
+        Some(n)
+    }
+
     /// Forgets a reported hang-up (the other end is back) and whatever was queued before.
     pub fn rearm(&mut self) {
         self.refresh();
@@ -158,5 +182,19 @@ mod tests {
         assert!(readiness.hung_up());
         readiness.refresh();
         assert!(readiness.hung_up(), "a hang-up is kept until rearmed");
+    }
+
+    #[test]
+    fn read_touches_the_descriptor_only_after_an_arrival() {
+        let (reader, writer) = pipe();
+        let mut readiness = EdgeReadiness::new(reader.as_raw_fd()).unwrap();
+        let mut buffer = [0u8; 4];
+        assert_eq!(readiness.read(reader.as_raw_fd(), &mut buffer), None);
+        write(&writer, b"abcdef");
+        assert_eq!(readiness.read(reader.as_raw_fd(), &mut buffer), Some(4));
+        assert!(readiness.readable(), "a full read leaves the rest to read");
+        assert_eq!(readiness.read(reader.as_raw_fd(), &mut buffer), Some(2));
+        assert!(!readiness.readable(), "a short read drains");
+        assert_eq!(readiness.read(reader.as_raw_fd(), &mut buffer), None);
     }
 }

@@ -320,38 +320,27 @@ impl SerialLink {
         let (Some(port), Some(readiness)) = (self.port.as_ref(), self.readiness.as_mut()) else {
             return ReadOutcome::Lost;
         };
-        readiness.refresh();
-        if !readiness.readable() {
+        let fd = port.as_raw_fd();
+        let Some(n) = readiness.read(fd, buffer) else {
             if readiness.hung_up() {
                 self.close(now_ns, "hang-up");
                 return ReadOutcome::Lost;
             }
             return ReadOutcome::Nothing;
-        }
-        let fd = port.as_raw_fd();
-        // SAFETY: reads at most `buffer.len()` bytes into `buffer`, from a descriptor this
-        // link owns.
-        let n = unsafe { libc::read(fd, buffer.as_mut_ptr().cast(), buffer.len()) };
+        };
         match n {
             0 => {
                 // End of file: the other side (a pty's master) is gone.
                 self.close(now_ns, "end of file");
                 ReadOutcome::Lost
             }
-            n if n > 0 => {
-                if (n as usize) < buffer.len() {
-                    readiness.drained();
-                }
-                ReadOutcome::Data(n as usize)
-            }
+            n if n > 0 => ReadOutcome::Data(n as usize),
             _ => {
                 let error = std::io::Error::last_os_error();
                 match error.kind() {
-                    std::io::ErrorKind::WouldBlock => {
-                        readiness.drained();
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::Interrupted => {
                         ReadOutcome::Nothing
                     }
-                    std::io::ErrorKind::Interrupted => ReadOutcome::Nothing,
                     _ => {
                         self.close(now_ns, &error.to_string());
                         ReadOutcome::Lost

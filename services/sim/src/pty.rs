@@ -127,24 +127,12 @@ impl Pty {
     /// Reads what the driver sent, without blocking. Returns 0 when nothing is waiting. The
     /// master is read only when its wake-ups said the driver sent something.
     pub fn read(&self, buffer: &mut [u8]) -> usize {
-        let mut readiness = self.readiness.borrow_mut();
-        readiness.refresh();
-        if !readiness.readable() {
-            return 0;
-        }
-        // SAFETY: reads into a valid buffer from our master descriptor.
-        let rc = unsafe {
-            libc::read(
-                self.master.as_raw_fd(),
-                buffer.as_mut_ptr().cast(),
-                buffer.len(),
-            )
-        };
+        let read = self
+            .readiness
+            .borrow_mut()
+            .read(self.master.as_raw_fd(), buffer);
         // EAGAIN (nothing waiting) and EIO (no slave open) both mean: nothing to read.
-        if rc < buffer.len() as isize {
-            readiness.drained();
-        }
-        rc.max(0) as usize
+        read.map_or(0, |rc| rc.max(0) as usize)
     }
 
     /// The master descriptor, for poll().
