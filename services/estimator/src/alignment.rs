@@ -67,6 +67,9 @@ pub struct AlignmentResult {
     pub gyro_std_radps: Vector3<f64>,
     /// Standard deviation of the specific-force magnitude over the window (m/s²).
     pub specific_force_norm_std_mps2: f64,
+    /// Standard deviation of the specific force per body axis over the window (m/s²): the
+    /// accelerometer's noise, and the tilt changing while the average was taken.
+    pub specific_force_std_mps2: Vector3<f64>,
 }
 
 /// Running averages over the alignment window: the "low-pass filter" of Fig. 4.7. Sums are
@@ -83,6 +86,7 @@ pub struct Aligner {
     gyro_sum: Vector3<f64>,
     gyro_sum_sq: Vector3<f64>,
     force_sum: Vector3<f64>,
+    force_sum_sq: Vector3<f64>,
     norm_ref: f64,
     norm_sum: f64,
     norm_sum_sq: f64,
@@ -107,6 +111,7 @@ impl Aligner {
             gyro_sum: Vector3::new(0.0, 0.0, 0.0),
             gyro_sum_sq: Vector3::new(0.0, 0.0, 0.0),
             force_sum: Vector3::new(0.0, 0.0, 0.0),
+            force_sum_sq: Vector3::new(0.0, 0.0, 0.0),
             norm_ref: 0.0,
             norm_sum: 0.0,
             norm_sum_sq: 0.0,
@@ -133,7 +138,9 @@ impl Aligner {
         let dw = rate_radps - self.gyro_ref;
         self.gyro_sum += dw;
         self.gyro_sum_sq += dw.component_mul(&dw);
-        self.force_sum += force_mps2 - self.force_ref;
+        let df = force_mps2 - self.force_ref;
+        self.force_sum += df;
+        self.force_sum_sq += df.component_mul(&df);
         let dn = force_mps2.norm() - self.norm_ref;
         self.norm_sum += dn;
         self.norm_sum_sq += dn * dn;
@@ -174,7 +181,10 @@ impl Aligner {
         let norm_mean_dev = self.norm_sum / n;
         let norm_var = (self.norm_sum_sq / n - norm_mean_dev * norm_mean_dev).max(0.0) * n
             / (n - 1.0).max(1.0);
-        let force = self.force_ref + self.force_sum / n;
+        let force_mean_dev = self.force_sum / n;
+        let force_var = (self.force_sum_sq / n - force_mean_dev.component_mul(&force_mean_dev))
+            .map(|v| v.max(0.0) * n / (n - 1.0).max(1.0));
+        let force = self.force_ref + force_mean_dev;
         let (roll, pitch) = tilt_from_specific_force(&force);
         let (field, yaw, from_mag) = if self.n_mag > 0 {
             let field = self.mag_sum / f64::from(self.n_mag);
@@ -193,6 +203,7 @@ impl Aligner {
             magnetometer_samples: self.n_mag,
             gyro_std_radps: gyro_var.map(f64::sqrt),
             specific_force_norm_std_mps2: norm_var.sqrt(),
+            specific_force_std_mps2: force_var.map(f64::sqrt),
         })
     }
 }

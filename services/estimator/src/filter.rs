@@ -508,8 +508,28 @@ impl Estimator {
         } else {
             core::f64::consts::PI.powi(2)
         };
-        let ptheta =
-            j * pba * j.transpose() + Matrix3::from_diagonal(&Vector3::new(tilt, tilt, heading));
+        // The tilt changing while the average was taken (the hull rocking as the mass shifter
+        // drives to its stop at power-up): the mean is then not the attitude at the window's
+        // end. The force's spread beyond the accelerometer's noise measures it, per body axis
+        // (x: pitch, y: roll), and the tilt starts that uncertain instead of overconfident;
+        // the gyro mean, taken as the bias, then also holds up to that rotation over the window.
+        let accel_sample_var = self
+            .config
+            .process_noise
+            .accel_noise_mps2_per_sqrt_hz
+            .powi(2)
+            / nominal_dt;
+        let spread = result
+            .specific_force_std_mps2
+            .map(|s| (s * s - accel_sample_var).max(0.0) / (g * g));
+        let rocking_body = Matrix3::from_diagonal(&Vector3::new(spread.y, spread.x, 0.0));
+        let duration_s = elapsed_s.max(nominal_dt);
+        for (i, v) in [spread.y, spread.x].into_iter().enumerate() {
+            p[(BG + i, BG + i)] += v / (duration_s * duration_s);
+        }
+        let ptheta = j * pba * j.transpose()
+            + Matrix3::from_diagonal(&Vector3::new(tilt, tilt, heading))
+            + rot * rocking_body * rot.transpose();
         p.fixed_view_mut::<3, 3>(ATT, ATT).copy_from(&ptheta);
         p.fixed_view_mut::<3, 3>(BA, BA).copy_from(&pba);
         let cross = j * pba;

@@ -181,3 +181,52 @@ fn the_imu_mounting_rotation_is_applied() {
         );
     }
 }
+
+/// The hull pitching while the window is averaged (as it does at power-up, when the mass
+/// shifter drives to its stop), slowly enough to pass the still check: the window's mean tilt
+/// is not the tilt at its end. The filter must start as uncertain as that, not 0.05° sure of
+/// the mean: an overconfident tilt made it reject the DVL once the vehicle moved off, take the
+/// acceleration for tilt, and lose its velocity (the default mission's first dive, 48° of pitch).
+#[test]
+fn a_tilt_that_changes_while_aligning_is_reported_as_uncertain() {
+    let spec = ImuSpec::default();
+    for seed in seeds() {
+        for amplitude_deg in [2.0, 4.0] {
+            let mut filter = Estimator::new(config_for(&spec)).unwrap();
+            // Up and back through half a 20 s cycle in the window, still after it.
+            let path = Path::new([0.0; 3], [0.0, 0.0, 30.0])
+                .rock(RockAxis::Pitch, amplitude_deg, 20.0, 1)
+                .hold(10.0);
+            let mut imu = ImuModel::new(spec);
+            let mut noise = Rng::new(seed);
+            let mut aligned_at = None;
+            for k in 0..3000u64 {
+                let t = k as f64 * 0.01;
+                let sample = imu.sample(&path.motion(t), k * IMU_DT_NS, 0.01, &mut noise);
+                if filter.process_imu(&sample).unwrap() == ImuStep::Aligned {
+                    aligned_at = Some(t);
+                    break;
+                }
+            }
+            let t = aligned_at.expect("aligns: the rocking passes the still check");
+            assert_eq!(filter.output().imu.alignment_restarts, 0);
+            let out = filter.output();
+            let truth = path.motion(t).euler_rad;
+            let error_deg = err_deg(out.euler_rad[1], truth.y);
+            // Pitch with the heading at 30°: the tilt about N and E together.
+            let [sn, se, _] = out.attitude_sigma_rad();
+            let sigma_deg = sn.hypot(se) / DEG;
+            println!(
+                "seed {seed}, ±{amplitude_deg}°: pitch error {error_deg:.2}°, reported σ {sigma_deg:.2}°"
+            );
+            assert!(
+                error_deg > 0.3,
+                "the case must hold a real error: {error_deg}°"
+            );
+            assert!(
+                error_deg <= 3.0 * sigma_deg,
+                "seed {seed}, ±{amplitude_deg}°: error {error_deg:.2}° against σ {sigma_deg:.2}°"
+            );
+        }
+    }
+}
