@@ -252,6 +252,9 @@ pub struct Autopilot {
     altitude_base_m: Option<f64>,
     /// Time since an obstacle was last counted (s); `None` when none since the mission start.
     since_obstacle_s: Option<f64>,
+    /// Where (north, east) the nearest echo of the last picture with a counted obstacle was;
+    /// forgotten at a new leg (see `HorizontalAvoidanceConfig::cross_track_holdoff_s`).
+    obstacle_seen_ne_m: Option<[f64; 2]>,
     /// ψ̄_oa through `horizontal_avoidance.filter_s` (rad).
     obstacle_heading_filtered_rad: f64,
 }
@@ -303,6 +306,7 @@ impl Autopilot {
             segment_elapsed_s: None,
             altitude_base_m: None,
             since_obstacle_s: None,
+            obstacle_seen_ne_m: None,
             obstacle_heading_filtered_rad: 0.0,
         })
     }
@@ -393,6 +397,7 @@ impl Autopilot {
         self.segment_elapsed_s = None;
         self.altitude_base_m = None;
         self.since_obstacle_s = None;
+        self.obstacle_seen_ne_m = None;
         self.obstacle_heading_filtered_rad = 0.0;
     }
 
@@ -596,6 +601,7 @@ impl Autopilot {
         let [_, q, r] = nav.body_rate_radps;
         let rud = self.heading.rudder(v, r, heading_error_rad);
         let mass = self.depth.update(
+            u,
             w,
             q,
             theta,
@@ -645,6 +651,16 @@ impl Autopilot {
             return self.safe_output(Mode::Surface, Mode::Mission, nav);
         };
         let hz = self.config.horizontal_avoidance;
+        if los.switched {
+            self.obstacle_seen_ne_m = None;
+        }
+        // The remembered echo not yet passed by the clearance the path keeps (the echo is the
+        // obstacle's near face: the rest of it lies beyond) on the way to the waypoint.
+        let obstacle_ahead = self.obstacle_seen_ne_m.is_some_and(|[n, e]| {
+            let (dn, de) = (n - north, e - east);
+            let along = dn * los.heading_wp_rad.cos() + de * los.heading_wp_rad.sin();
+            along > -hz.clearance_m && dn.hypot(de) < hz.range_b_m
+        });
         let obstacle: ObstacleTerm = match hz.rule {
             AvoidanceRule::Eq54 => obstacle_heading_term_by_object(
                 contacts,
@@ -656,9 +672,10 @@ impl Autopilot {
                 // The direction flown without obstacles: LOS, with the cross-track term unless
                 // it is being held off.
                 let held = hz.suspend_cross_track
-                    && self
-                        .since_obstacle_s
-                        .is_some_and(|t| t <= hz.cross_track_holdoff_s);
+                    && (obstacle_ahead
+                        || self
+                            .since_obstacle_s
+                            .is_some_and(|t| t <= hz.cross_track_holdoff_s));
                 let ct = if held { 0.0 } else { los.cross_track_term_rad };
                 obstacle_heading_term_edges(
                     contacts,
@@ -674,10 +691,16 @@ impl Autopilot {
         } else {
             self.since_obstacle_s.map(|t| t + dt)
         };
+        if obstacle.detected()
+            && let Some(seen) = nearest_echo_ne_m(contacts, &hz, north, east, theta, psi)
+        {
+            self.obstacle_seen_ne_m = Some(seen);
+        }
         let cross_track_suspended = hz.suspend_cross_track
-            && self
-                .since_obstacle_s
-                .is_some_and(|t| t <= hz.cross_track_holdoff_s);
+            && (obstacle_ahead
+                || self
+                    .since_obstacle_s
+                    .is_some_and(|t| t <= hz.cross_track_holdoff_s));
         let cross_track_term = if cross_track_suspended {
             0.0
         } else {
@@ -757,6 +780,36 @@ impl Autopilot {
         out.segment_time_s = elapsed;
         out
     }
+}
+
+/// North and east (m) of the nearest counted echo (within the depth band, `w1 w2` at the
+/// threshold) of a sonar picture, seen from `north_m, east_m` at pitch `theta` and heading `psi`.
+fn nearest_echo_ne_m(
+    contacts: &[SonarContact],
+    config: &HorizontalAvoidanceConfig,
+    north_m: f64,
+    east_m: f64,
+    theta: f64,
+    psi: f64,
+) -> Option<[f64; 2]> {
+    contacts
+        .iter()
+        .filter(|c| c.usable(config.min_strength))
+        .filter_map(|c| {
+            let (horizontal, down) = c.horizontal_and_down_m(theta);
+            (down.abs() <= config.depth_band_m
+                && config.weight(c.range_m, c.bearing_rad) >= config.threshold)
+                .then_some((horizontal, c.bearing_rad))
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(horizontal, bearing)| {
+            let direction = psi + bearing;
+            [
+                north_m + horizontal * direction.cos(),
+                east_m + horizontal * direction.sin(),
+            ]
+        })
+        .filter(|p| p.iter().all(|v| v.is_finite()))
 }
 
 #[cfg(test)]
@@ -1304,6 +1357,119 @@ mod tests {
             assert!(max_rudder <= FRAC_PI_6 + 1e-12);
             assert!(last.mission_complete);
         }
+    }
+
+    #[test]
+    fn the_cross_track_term_stays_out_until_a_lost_obstacle_is_passed() {
+        // A leg north; 3 m east of it, one sonar picture shows an echo 8 m ahead to port, and
+        // then the sonar loses it (a scanning head sweeping elsewhere). The fixed hold-off
+        // (6 s, 9 m) ends with the echo still beside the bow; the remembered echo keeps the
+        // cross-track term out until the vehicle is `clearance_m` past it (along the direction
+        // to the waypoint, 2° off north here).
+        let mut a = ap();
+        let wps = [
+            Waypoint::at_depth(0.0, 0.0, 2.0, 1.5, 1.0),
+            Waypoint::at_depth(100.0, 0.0, 2.0, 1.5, 1.0),
+        ];
+        a.set_mission(Mission::new(&wps).unwrap());
+        let hz = a.config().horizontal_avoidance;
+        let (north0, east) = (20.0, 3.0);
+        let mut picture = crate::avoidance::SonarContacts::new();
+        picture.push(SonarContact {
+            range_m: 8.0,
+            bearing_rad: -20f64.to_radians(),
+            elevation_rad: 0.0,
+            strength: 1.0,
+        });
+        let echo_north = north0 + 8.0 * 20f64.to_radians().cos();
+        a.step(&nav_at(0.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01); // reaches waypoint 0
+        let first = a.step(
+            &nav_at(north0, east, 2.0, 0.0),
+            picture.as_slice(),
+            &cmd(Mode::Mission),
+            0.01,
+        );
+        assert!(
+            first.obstacles_counted > 0 && first.cross_track_suspended,
+            "{first:?}"
+        );
+        let mut t = 0.0;
+        let (mut held_past_holdoff, mut resumed_at_north) = (false, None);
+        while t < 15.0 {
+            t += 0.01;
+            let north = north0 + 1.5 * t;
+            let o = a.step(
+                &nav_at(north, east, 2.0, 0.0),
+                &[],
+                &cmd(Mode::Mission),
+                0.01,
+            );
+            if t > hz.cross_track_holdoff_s + 0.5 && o.cross_track_suspended {
+                held_past_holdoff = true;
+            }
+            if !o.cross_track_suspended && resumed_at_north.is_none() {
+                resumed_at_north = Some(north);
+            }
+        }
+        assert!(
+            held_past_holdoff,
+            "the hold-off ended with the echo still ahead"
+        );
+        let resumed = resumed_at_north.expect("the cross-track term comes back once past");
+        assert!(
+            (resumed - (echo_north + hz.clearance_m)).abs() < 0.3,
+            "resumed at north {resumed:.2} m, echo at {echo_north:.2} m"
+        );
+        // A restarted mission forgets the echo (a new leg does too).
+        let mut b = ap();
+        b.set_mission(Mission::new(&wps).unwrap());
+        b.step(&nav_at(0.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        b.step(
+            &nav_at(north0, east, 2.0, 0.0),
+            picture.as_slice(),
+            &cmd(Mode::Mission),
+            0.01,
+        );
+        b.restart_mission();
+        b.step(&nav_at(0.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        let o = b.step(
+            &nav_at(north0 + 15.0, east, 2.0, 0.0),
+            &[],
+            &cmd(Mode::Mission),
+            0.01,
+        );
+        assert!(!o.cross_track_suspended, "{o:?}");
+    }
+
+    #[test]
+    fn the_depth_reference_deepens_no_faster_than_the_vehicle_can_glide() {
+        // From rest on the surface the shaped reference waits for the vehicle to move; under
+        // way it deepens at u sin(glide pitch), at most `max_dive_rate_mps`.
+        let c = AutopilotConfig::default().diving;
+        assert_eq!(c.law, DepthLaw::HeaveIntegral);
+        for (u, expected_rate) in [
+            (0.0, 0.0),
+            (1.0, c.glide_pitch_rad.sin()),
+            (1.5, 1.5 * c.glide_pitch_rad.sin()),
+            (5.0, c.max_dive_rate_mps),
+        ] {
+            let mut a = ap();
+            let command = Command {
+                depth_m: Some(2.0),
+                ..cmd(Mode::DepthHold)
+            };
+            let mut nav = nav_at(0.0, 0.0, 0.0, 0.0);
+            nav.velocity_body_mps = [u, 0.0, 0.0];
+            for _ in 0..100 {
+                a.step(&nav, &[], &command, 0.01);
+            }
+            let shaped = a.depth_controller().shaped_reference_m().unwrap();
+            assert!(
+                (shaped - expected_rate).abs() < 1e-6,
+                "u {u}: the reference moved {shaped} m in 1 s"
+            );
+        }
+        assert!(1.5 * c.glide_pitch_rad.sin() < c.max_dive_rate_mps);
     }
 
     #[test]

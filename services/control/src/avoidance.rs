@@ -34,7 +34,7 @@ impl SonarContact {
         (self.range_m * d.cos(), self.range_m * d.sin())
     }
 
-    fn usable(&self, min_strength: f64) -> bool {
+    pub(crate) fn usable(&self, min_strength: f64) -> bool {
         self.range_m.is_finite()
             && self.range_m > 0.0
             && self.bearing_rad.is_finite()
@@ -140,7 +140,12 @@ pub struct HorizontalAvoidanceConfig {
     /// that sits on it: true. False adds all three terms as Eq. 55 writes them.
     pub suspend_cross_track: bool,
     /// How long the cross-track term stays out after the last counted obstacle (s): 6 (about
-    /// 9 m at 1.5 m/s, until the obstacle is abeam; chosen, not from the dissertation).
+    /// 9 m at 1.5 m/s, until the obstacle is abeam; chosen, not from the dissertation). It also
+    /// stays out, however long that takes, while the nearest echo of the last counted picture,
+    /// remembered where it was seen, is not yet `clearance_m` behind on the way to the
+    /// waypoint: a scanning
+    /// sonar can lose a pile beside the bow for a whole sweep, and the cross-track term would
+    /// then steer back onto the track past it.
     pub cross_track_holdoff_s: f64,
     /// Time constant of a first-order filter on ψ̄_oa (s): 1*; 0 uses Eq. 54 as it comes. A
     /// scanning sonar adds and drops contacts one bearing at a time, so the average of Eq. 54

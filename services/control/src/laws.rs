@@ -224,7 +224,11 @@ pub struct DivingConfig {
     /// against its aft stop (the trim at 1.5 m/s needs it at −0.08 m already), so a faster
     /// climb would saturate the mass and leave nothing to stop the unstable pitch/heave mode.
     pub max_climb_rate_mps: f64,
-    /// … and at most this fast downwards (m/s): 0.5*.
+    /// … and at most this fast downwards (m/s): 0.5*, and never faster than the vehicle can
+    /// glide at its surge speed `u`: `u sin(glide_pitch_rad)` (0.39 m/s at 1.5 m/s). From rest
+    /// (a mission's start on the surface) the reference waits for the vehicle to move instead
+    /// of running ahead of it, which would put the whole stroke forward before there is any
+    /// flow over the hull and plunge it past the pitch limit once it gathers speed.
     pub max_dive_rate_mps: f64,
     /// Deeper than the reference by more than this, the heave-integral law acts as if it were
     /// only this deep (m): 0.3*. A climb is the direction the mass has little stroke left for
@@ -391,11 +395,25 @@ impl DepthController {
         }
     }
 
+    /// The fastest the heave-integral law's reference may deepen at surge speed `u_mps`:
+    /// `max_dive_rate_mps`, and at most `u sin(glide_pitch_rad)` (see [`DivingConfig`]).
+    pub fn dive_rate_limit_mps(&self, u_mps: f64) -> f64 {
+        let c = self.config;
+        let glide = if u_mps.is_finite() {
+            u_mps.max(0.0) * c.glide_pitch_rad.sin()
+        } else {
+            c.max_dive_rate_mps
+        };
+        c.max_dive_rate_mps.min(glide)
+    }
+
     /// One step of the depth law in use: the heave-integral law when there is one, Eq. 48
-    /// otherwise. `w_mps` is the heave velocity (body z), `dt_s` the step for the integral.
+    /// otherwise. `u_mps` and `w_mps` are the surge and heave velocities (body x, z), `dt_s`
+    /// the step for the integral.
     #[allow(clippy::too_many_arguments)]
     pub fn update(
         &mut self,
+        u_mps: f64,
         w_mps: f64,
         q_radps: f64,
         pitch_rad: f64,
@@ -429,6 +447,7 @@ impl DepthController {
         };
         self.filtered = Some((w_mps, q_radps));
         // The reference through the climb and dive rate limits; its rate is the feed-forward.
+        let max_dive_rate_mps = self.dive_rate_limit_mps(u_mps);
         let (depth_ref_m, depth_ref_rate_mps) = {
             let start = if depth_m.is_finite() {
                 depth_m
@@ -438,13 +457,13 @@ impl DepthController {
             let z_r = *self.shaped_ref_m.get_or_insert(start);
             if dt_s.is_finite() && dt_s > 0.0 && depth_ref_m.is_finite() {
                 let step = (depth_ref_m - z_r)
-                    .clamp(-c.max_climb_rate_mps * dt_s, c.max_dive_rate_mps * dt_s);
+                    .clamp(-c.max_climb_rate_mps * dt_s, max_dive_rate_mps * dt_s);
                 self.shaped_ref_m = Some(z_r + step);
                 (z_r + step, step / dt_s)
             } else {
                 (
                     z_r,
-                    depth_ref_rate_mps.clamp(-c.max_climb_rate_mps, c.max_dive_rate_mps),
+                    depth_ref_rate_mps.clamp(-c.max_climb_rate_mps, max_dive_rate_mps),
                 )
             }
         };

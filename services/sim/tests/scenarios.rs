@@ -142,10 +142,18 @@ fn horizontal_obstacle_avoidance_clears_every_obstacle() {
 }
 
 #[test]
-fn the_default_mission_is_flown_without_touching_the_obstacle() {
+fn the_default_mission_misses_the_obstacle_and_its_filter_stays_within_2_5_m() {
     for seed in SEEDS {
         let r = run("default-mission", seed, 1.0);
-        assert_meets(&r, &["waypoints_reached", "collisions", "min_clearance_m"]);
+        assert_meets(
+            &r,
+            &[
+                "waypoints_reached",
+                "collisions",
+                "min_clearance_m",
+                "nav_err_max_m",
+            ],
+        );
     }
 }
 
