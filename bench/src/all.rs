@@ -193,6 +193,12 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
         md,
         "Polling cases against the shared cache line; sleeping ones against the pipe wake.\n"
     )?;
+    if !cfg!(feature = "zenoh") {
+        writeln!(
+            md,
+            "Zenoh is not in this build: `cargo build --release -p auv-bench --features zenoh` adds it.\n"
+        )?;
+    }
     writeln!(
         md,
         "| case | samples | p50 | p99 | p99.9 | max | p99 ÷ floor |"

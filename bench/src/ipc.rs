@@ -71,15 +71,28 @@ pub enum Case {
     Iox2Event,
     UnixDatagram,
     Udp,
+    /// Zenoh peer-to-peer over TCP loopback (cargo feature `zenoh`).
+    #[cfg(feature = "zenoh")]
+    Zenoh,
     Pipe,
 }
 
 impl Case {
+    #[cfg(not(feature = "zenoh"))]
     pub const ALL: [Case; 5] = [
         Case::Iox2Polling,
         Case::Iox2Event,
         Case::UnixDatagram,
         Case::Udp,
+        Case::Pipe,
+    ];
+    #[cfg(feature = "zenoh")]
+    pub const ALL: [Case; 6] = [
+        Case::Iox2Polling,
+        Case::Iox2Event,
+        Case::UnixDatagram,
+        Case::Udp,
+        Case::Zenoh,
         Case::Pipe,
     ];
 
@@ -89,6 +102,8 @@ impl Case {
             Case::Iox2Event => "iox2-event",
             Case::UnixDatagram => "uds-dgram",
             Case::Udp => "udp-loopback",
+            #[cfg(feature = "zenoh")]
+            Case::Zenoh => "zenoh-tcp",
             Case::Pipe => "pipe-wake",
         }
     }
@@ -103,6 +118,8 @@ impl Case {
             Case::Iox2Event => "iceoryx2 pub-sub + event, receiver sleeping",
             Case::UnixDatagram => "Unix datagram socket (blocking)",
             Case::Udp => "UDP loopback (blocking)",
+            #[cfg(feature = "zenoh")]
+            Case::Zenoh => "Zenoh peer-to-peer, TCP loopback (blocking)",
             Case::Pipe => "floor: pipe wake, 1 byte (sleeping)",
         }
     }
@@ -224,6 +241,8 @@ pub fn peer(case: Case, size: usize, owner: u32) -> anyhow::Result<()> {
                 socket.send(&buffer[..n])?;
             }
         }
+        #[cfg(feature = "zenoh")]
+        Case::Zenoh => crate::ipc_zenoh::pong(size, owner)?,
         Case::Pipe => {
             let mut input = std::io::stdin().lock();
             let mut output = std::io::stdout().lock();
@@ -325,6 +344,13 @@ pub(crate) fn measure(
                 }
             }
             stop(&mut child);
+        }
+        #[cfg(feature = "zenoh")]
+        Case::Zenoh => {
+            let mut child = spawn_peer(case, size, false)?;
+            let measured = crate::ipc_zenoh::ping(round_trips, size, me);
+            stop(&mut child);
+            h = measured?;
         }
         Case::Pipe => {
             let mut child = spawn_peer(case, size, true)?;

@@ -4,6 +4,8 @@
 mod all;
 mod e2e;
 mod ipc;
+#[cfg(feature = "zenoh")]
+mod ipc_zenoh;
 mod loops;
 mod parse;
 mod recorder;
