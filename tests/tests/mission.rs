@@ -161,8 +161,10 @@ fn a_short_mission_flies_across_processes() {
         e2e["p50"].as_f64().unwrap() > 0.0
             && e2e["p99"].as_f64().unwrap() >= e2e["p50"].as_f64().unwrap()
     );
+    // 0.34 m measured (release `auv run`); 3.1-3.5 m in the scenario runner before the
+    // alignment reported a tilt that changed during its window as uncertain.
     assert!(
-        summary["nav_error_rms_m"].as_f64().unwrap() < 5.0,
+        summary["nav_error_rms_m"].as_f64().unwrap() < 2.0,
         "{summary:#}"
     );
     let run_dir = PathBuf::from(summary["run_dir"].as_str().unwrap());

@@ -909,5 +909,12 @@ fn a_ground_station_tunes_parameters_live_and_they_outlive_a_restart() {
         .clone();
     assert_eq!(rudder["value"].as_f64(), Some(0.3), "{rudder}");
     assert!((rudder["config_value"].as_f64().unwrap() - std::f64::consts::FRAC_PI_6).abs() < 1e-12);
-    assert_eq!(read_param(&mut peer, "STR_RUDDER_MAX"), Some(0.3));
+    // A ground station retries a read that went unanswered (MAVLink's parameter protocol does):
+    // one full-suite run had the first read after the restart unanswered within its 5 s.
+    let mut value = None;
+    auv_tests::wait_until(Duration::from_secs(20), || {
+        value = read_param(&mut peer, "STR_RUDDER_MAX");
+        value.is_some()
+    });
+    assert_eq!(value, Some(0.3));
 }
