@@ -12,7 +12,10 @@ use anyhow::{Context, anyhow};
 use auv_runtime::clock::monotonic_ns;
 use std::time::{Duration, Instant};
 use zenoh::Wait;
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
+use zenoh::sample::Sample;
 
 /// The pong side's TCP port: one per run and payload size, so that a size's listener never
 /// waits for the previous one's socket to leave TIME_WAIT.
@@ -52,10 +55,39 @@ fn config(owner: u32, size: usize, listen: bool) -> anyhow::Result<zenoh::Config
     Ok(config)
 }
 
-fn open(owner: u32, size: usize, listen: bool) -> anyhow::Result<zenoh::Session> {
-    zenoh::open(config(owner, size, listen)?)
+/// One side's session and ports. The pong side listens, takes `ping` and answers on `pong`;
+/// the ping side connects and does the reverse.
+struct Side {
+    subscriber: Subscriber<FifoChannelHandler<Sample>>,
+    publisher: Publisher<'static>,
+    // Kept open for the ports' lifetime (declared last: dropped after them).
+    _session: zenoh::Session,
+}
+
+fn open(owner: u32, size: usize, listen: bool) -> anyhow::Result<Side> {
+    let (receives, sends) = if listen {
+        ("ping", "pong")
+    } else {
+        ("pong", "ping")
+    };
+    let session = zenoh::open(config(owner, size, listen)?)
         .wait()
-        .map_err(|e| anyhow!("zenoh session: {e}"))
+        .map_err(|e| anyhow!("zenoh session: {e}"))?;
+    let subscriber = session
+        .declare_subscriber(key(owner, size, receives))
+        .wait()
+        .map_err(|e| anyhow!("zenoh subscriber: {e}"))?;
+    let publisher = session
+        .declare_publisher(key(owner, size, sends))
+        .congestion_control(CongestionControl::Block)
+        .express(true)
+        .wait()
+        .map_err(|e| anyhow!("zenoh publisher: {e}"))?;
+    Ok(Side {
+        subscriber,
+        publisher,
+        _session: session,
+    })
 }
 
 /// The measuring side: `round_trips` after 1000 warm-up ones; one-way = round trip / 2.
@@ -64,17 +96,11 @@ pub fn ping(
     size: usize,
     owner: u32,
 ) -> anyhow::Result<hdrhistogram::Histogram<u64>> {
-    let session = open(owner, size, false)?;
-    let subscriber = session
-        .declare_subscriber(key(owner, size, "pong"))
-        .wait()
-        .map_err(|e| anyhow!("zenoh subscriber: {e}"))?;
-    let publisher = session
-        .declare_publisher(key(owner, size, "ping"))
-        .congestion_control(CongestionControl::Block)
-        .express(true)
-        .wait()
-        .map_err(|e| anyhow!("zenoh publisher: {e}"))?;
+    let Side {
+        subscriber,
+        publisher,
+        _session,
+    } = open(owner, size, false)?;
     let message = vec![7u8; size];
     let put = |message: &Vec<u8>| {
         publisher
@@ -123,17 +149,11 @@ pub fn ping(
 
 /// The echoing side, in the child process; it runs until it is killed.
 pub fn pong(size: usize, owner: u32) -> anyhow::Result<()> {
-    let session = open(owner, size, true)?;
-    let subscriber = session
-        .declare_subscriber(key(owner, size, "ping"))
-        .wait()
-        .map_err(|e| anyhow!("zenoh subscriber: {e}"))?;
-    let publisher = session
-        .declare_publisher(key(owner, size, "pong"))
-        .congestion_control(CongestionControl::Block)
-        .express(true)
-        .wait()
-        .map_err(|e| anyhow!("zenoh publisher: {e}"))?;
+    let Side {
+        subscriber,
+        publisher,
+        _session,
+    } = open(owner, size, true)?;
     while let Ok(sample) = subscriber.recv() {
         publisher
             .put(sample.payload().clone())

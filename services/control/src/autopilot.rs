@@ -626,6 +626,17 @@ impl Autopilot {
         }
     }
 
+    /// The hybrid block's rule (`HorizontalAvoidanceConfig::suspend_cross_track`): the
+    /// cross-track term stays out within the hold-off after the last counted obstacle, and while
+    /// the remembered echo is not yet passed (`obstacle_ahead`).
+    fn cross_track_held(&self, hz: &HorizontalAvoidanceConfig, obstacle_ahead: bool) -> bool {
+        hz.suspend_cross_track
+            && (obstacle_ahead
+                || self
+                    .since_obstacle_s
+                    .is_some_and(|t| t <= hz.cross_track_holdoff_s))
+    }
+
     fn fly_mission(&mut self, nav: &NavState, contacts: &[SonarContact], dt: f64) -> ControlOutput {
         let [north, east, depth] = nav.position_ned_m;
         let [_, theta, psi] = nav.euler_rad;
@@ -671,12 +682,11 @@ impl Autopilot {
             AvoidanceRule::Edges => {
                 // The direction flown without obstacles: LOS, with the cross-track term unless
                 // it is being held off.
-                let held = hz.suspend_cross_track
-                    && (obstacle_ahead
-                        || self
-                            .since_obstacle_s
-                            .is_some_and(|t| t <= hz.cross_track_holdoff_s));
-                let ct = if held { 0.0 } else { los.cross_track_term_rad };
+                let ct = if self.cross_track_held(&hz, obstacle_ahead) {
+                    0.0
+                } else {
+                    los.cross_track_term_rad
+                };
                 obstacle_heading_term_edges(
                     contacts,
                     theta,
@@ -696,11 +706,7 @@ impl Autopilot {
         {
             self.obstacle_seen_ne_m = Some(seen);
         }
-        let cross_track_suspended = hz.suspend_cross_track
-            && (obstacle_ahead
-                || self
-                    .since_obstacle_s
-                    .is_some_and(|t| t <= hz.cross_track_holdoff_s));
+        let cross_track_suspended = self.cross_track_held(&hz, obstacle_ahead);
         let cross_track_term = if cross_track_suspended {
             0.0
         } else {
