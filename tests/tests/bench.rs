@@ -1,25 +1,17 @@
 //! `auv-bench all --quick` (loop, ipc, e2e against the whole simulated stack, spin-then-sleep): the harness
 //! runs every case and writes its JSON, its markdown report and its plots; the e2e part sees
-//! whole IMU → actuator chains in both phases; and every service's heap allocations per cycle
-//! are exactly what iceoryx2 costs per publish (one block per loaned sample, see
-//! services/runtime/tests/zero_alloc.rs) plus its 10 Hz health, nothing of our own. No timing
-//! is asserted.
+//! whole IMU → actuator chains in both phases; and no flight service allocates on the heap in
+//! its loop, publishing included (see services/runtime/tests/zero_alloc.rs). No timing is
+//! asserted.
 
 use auv_tests::{bin, workspace_root};
 use std::process::Command;
 
-/// Samples each service publishes per loop cycle in the shipped stack (besides its health):
-/// the data-triggered chain one per cycle, the IMU driver 100 Hz of its 150 Hz loop.
-const PUBLISHES_PER_CYCLE: [(&str, f64); 5] = [
-    ("estimator", 1.0),
-    ("control", 1.0),
-    ("actuators", 1.0),
-    ("mass-shifter", 1.0),
-    ("imu", 100.0 / 150.0),
-];
+/// The flight services: the data-triggered chain and the IMU driver at its head.
+const FLIGHT_SERVICES: [&str; 5] = ["estimator", "control", "actuators", "mass-shifter", "imu"];
 
 #[test]
-fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_only_iceoryx2s_blocks() {
+fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_nothing() {
     let dir = std::env::temp_dir().join(format!("auv-bench-all-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
@@ -146,7 +138,7 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_only_iceoryx2s_
             assert!(p50 > 0.0 && p50 <= p99, "{name}: {hop}");
         }
         let services = phase["services"].as_array().unwrap();
-        for (service, publishes) in PUBLISHES_PER_CYCLE {
+        for service in FLIGHT_SERVICES {
             let row = services
                 .iter()
                 .find(|s| s["name"] == service)
@@ -162,14 +154,13 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_only_iceoryx2s_
                 pss > 0 && pss <= rss,
                 "{name}: {service}: RSS {rss} KiB, PSS {pss} KiB"
             );
-            let rate = row["rate_hz"].as_f64().unwrap();
-            // One block per publish, its health at 10 Hz; 0.05 per cycle of slack for a log
-            // line or a reconnect in the window, far below one allocation per cycle. (This
-            // check found the serial link's empty reads allocating: the servo at 1.03-1.31.)
-            let expected = publishes + 10.0 / rate;
+            // None at all in steady state; 0.05 per cycle of slack for a log line or a
+            // reconnect in the window, far below the one per publish that iceoryx2's own
+            // `ipc::Service` costs. (This check found the serial link's empty reads allocating:
+            // the servo at 1.03-1.31.)
             assert!(
-                (allocs - expected).abs() < 0.05,
-                "{name}: {service} allocates {allocs:.3} per cycle, iceoryx2 accounts for {expected:.3}"
+                allocs < 0.05,
+                "{name}: {service} allocates {allocs:.3} per cycle"
             );
         }
     }

@@ -5,6 +5,7 @@
 //! polling. [`Publisher::publish`] sends the sample and then notifies; a [`Subscriber`] exposes
 //! its listener's file descriptor for the loop's waiter.
 
+use crate::bus_service::BusService;
 use crate::clock::monotonic_ns;
 use crate::domain::Domain;
 use crate::error::BusError;
@@ -18,13 +19,13 @@ use iceoryx2::service::builder::publish_subscribe::{
 use ipc_types::{Message, Topic};
 
 type PubSubFactory<T> =
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
-type EventFactory = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<BusService, T, ()>;
+type EventFactory = iceoryx2::service::port_factory::event::PortFactory<BusService>;
 
 /// A process's connection to the bus of one domain: one iceoryx2 node.
 #[derive(Debug)]
 pub struct Bus {
-    node: Node<ipc::Service>,
+    node: Node<BusService>,
     domain: Domain,
 }
 
@@ -43,7 +44,7 @@ impl Bus {
             .name(&name)
             .config(&config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
+            .create::<BusService>()
             .map_err(|e| node_error(format!("{e:?}")))?;
         Ok(Self {
             node,
@@ -186,8 +187,8 @@ impl Bus {
 #[derive(Debug)]
 pub struct Publisher<T: Message> {
     topic: Topic<T>,
-    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
-    notifier: Notifier<ipc::Service>,
+    publisher: iceoryx2::port::publisher::Publisher<BusService, T, ()>,
+    notifier: Notifier<BusService>,
     seq: u64,
 }
 
@@ -263,14 +264,14 @@ impl<T: Message> Publisher<T> {
 #[derive(Debug)]
 pub struct Subscriber<T: Message> {
     topic: Topic<T>,
-    subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    subscriber: iceoryx2::port::subscriber::Subscriber<BusService, T, ()>,
     /// None for a polling subscriber (the recorder's).
-    listener: Option<Listener<ipc::Service>>,
+    listener: Option<Listener<BusService>>,
 }
 
 /// A received sample, read in place in shared memory; dereferences to the message. The slot is
 /// handed back to the publisher when this is dropped.
-pub struct Received<T: Message>(Sample<ipc::Service, T, ()>);
+pub struct Received<T: Message>(Sample<BusService, T, ()>);
 
 impl<T: Message> core::ops::Deref for Received<T> {
     type Target = T;

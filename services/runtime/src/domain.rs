@@ -1,6 +1,7 @@
 //! Domains: `--domain NAME` maps to an iceoryx2 prefix, so two stacks on one machine never see
 //! each other.
 
+use crate::bus_service::BusService;
 use crate::error::BusError;
 use iceoryx2::config::Config;
 use iceoryx2::node::NodeView;
@@ -91,7 +92,7 @@ impl Domain {
         let config = self.iceoryx_config();
         let mut cleaned = 0;
         let mut failures = Vec::new();
-        Node::<ipc::Service>::list(&config, |state| {
+        Node::<BusService>::list(&config, |state| {
             if let NodeState::Dead(view) = state {
                 // Every iceoryx2 node creation also cleans dead nodes, so another process of
                 // the domain may be at it already: wait for it rather than fail.
@@ -121,7 +122,7 @@ impl Domain {
         // SAFETY: iceoryx2 requires that no process uses the domain; we checked just above that
         // no node is alive in it. A process that opens its first node in the instant between
         // the check and the removal would create the segment anew.
-        unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&config) }
+        unsafe { iceoryx2::testing::remove_global_mgmt_segment::<BusService>(&config) }
             .unwrap_or(false)
     }
 
@@ -129,7 +130,7 @@ impl Domain {
     pub fn live_nodes(&self) -> Vec<(u32, String)> {
         let config = self.iceoryx_config();
         let mut nodes = Vec::new();
-        let _ = Node::<ipc::Service>::list(&config, |state| {
+        let _ = Node::<BusService>::list(&config, |state| {
             if let NodeState::Alive(view) = state
                 && let Some(details) = view.details()
             {

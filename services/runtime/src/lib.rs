@@ -14,6 +14,7 @@
 pub mod abort;
 pub mod alloc;
 pub mod bus;
+pub mod bus_service;
 pub mod clock;
 pub mod domain;
 pub mod error;

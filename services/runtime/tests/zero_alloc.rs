@@ -1,13 +1,11 @@
-//! Steady-state cycles of both loop kinds allocate nothing on the heap, shown with a counting
-//! global allocator.
+//! Steady-state cycles of both loop kinds allocate nothing on the heap, publishing included,
+//! shown with a counting global allocator.
 //!
-//! One exception is measured, not hidden: iceoryx2 0.10 allocates (and frees at send) one small
-//! block for the shared state of every loaned sample (`ChunkMutSharedState`), so every publish
-//! costs exactly that. Each test measures the cost of a bare publish on its own thread first and
-//! then requires the loop window to allocate exactly (publishes × that cost): any allocation
-//! added by the runtime fails the test, and an iceoryx2 that stops allocating tightens it to
-//! zero by itself.
-
+//! iceoryx2 0.10 keeps a reference-counted handle with every loaned sample; under its own
+//! `ipc::Service` that is one `Rc::new` per publish. The bus runs on
+//! `auv_runtime::bus_service::BusService`, whose handles come from a per-thread pool, so after
+//! the first publishes nothing is allocated. Going back to `ipc::Service` fails every test here.
+//!
 use auv_runtime::{CommonArgs, Input, Publisher, Service};
 use ipc_types::topics::TICK;
 use ipc_types::{Header, Name16, Tick, source};
@@ -60,8 +58,9 @@ fn tick(publisher: &Publisher<Tick>, now_ns: u64) -> Tick {
     }
 }
 
-/// Allocations iceoryx2 makes per publish, measured over 200 publishes after a warm-up.
-fn allocations_per_publish(publisher: &mut Publisher<Tick>) -> u64 {
+/// Publishes 20 ticks to warm the pool up, then 200 more, and returns the allocations the 200
+/// made.
+fn allocations_of_200_publishes(publisher: &mut Publisher<Tick>) -> u64 {
     for _ in 0..20 {
         publisher.publish(&tick(publisher, 1)).unwrap();
     }
@@ -69,18 +68,15 @@ fn allocations_per_publish(publisher: &mut Publisher<Tick>) -> u64 {
     for _ in 0..200 {
         publisher.publish(&tick(publisher, 1)).unwrap();
     }
-    let per_publish = (allocations() - before) / 200;
-    assert_eq!(
-        (allocations() - before) % 200,
-        0,
-        "publishing allocates irregularly"
-    );
-    assert!(
-        per_publish <= 1,
-        "iceoryx2 allocates {per_publish} blocks per publish"
-    );
-    println!("iceoryx2 allocations per publish: {per_publish}");
-    per_publish
+    allocations() - before
+}
+
+#[test]
+fn a_publish_after_the_first_allocates_nothing() {
+    let args = CommonArgs::for_domain("alloc-publish", &domain("publish"));
+    let service = Service::start("alloc-publish", &args).unwrap();
+    let mut ticks = service.bus().publisher(TICK).unwrap();
+    assert_eq!(allocations_of_200_publishes(&mut ticks), 0);
 }
 
 struct Window {
@@ -93,11 +89,11 @@ fn domain(tag: &str) -> String {
 }
 
 #[test]
-fn a_periodic_loop_allocates_nothing_per_cycle_but_iceoryx2_loans() {
+fn a_periodic_loop_allocates_nothing_per_cycle() {
     let args = CommonArgs::for_domain("alloc-periodic", &domain("periodic"));
     let mut service = Service::start("alloc-periodic", &args).unwrap();
     let mut ticks = service.bus().publisher(TICK).unwrap();
-    let per_publish = allocations_per_publish(&mut ticks);
+    allocations_of_200_publishes(&mut ticks);
 
     let (first, last) = (100u64, 600u64);
     let mut cycles = 0u64;
@@ -129,18 +125,19 @@ fn a_periodic_loop_allocates_nothing_per_cycle_but_iceoryx2_loans() {
         last - first
     );
     assert!(publishes >= last - first, "every cycle published a tick");
-    assert_eq!(allocated, publishes * per_publish);
+    assert_eq!(allocated, 0);
 }
 
 #[test]
-fn a_data_triggered_loop_allocates_nothing_per_cycle_but_iceoryx2_loans() {
+fn a_data_triggered_loop_allocates_nothing_per_cycle() {
     let domain_name = domain("triggered");
     let args = CommonArgs::for_domain("alloc-triggered", &domain_name);
     let mut service = Service::start("alloc-triggered", &args).unwrap();
-    let per_publish = {
+    {
+        // The health reports are this thread's only publishes: warm its pool up.
         let mut own = service.bus().publisher(TICK).unwrap();
-        allocations_per_publish(&mut own)
-    };
+        allocations_of_200_publishes(&mut own);
+    }
     let input = service.bus().subscriber(TICK).unwrap();
     // Drop what the measurement published.
     while input.receive().unwrap().is_some() {}
@@ -191,5 +188,6 @@ fn a_data_triggered_loop_allocates_nothing_per_cycle_but_iceoryx2_loans() {
         "triggered: {} samples, {publishes} health publishes, {allocated} allocations",
         last - first
     );
-    assert_eq!(allocated, publishes * per_publish);
+    assert!(publishes >= 1, "the window held a health report");
+    assert_eq!(allocated, 0);
 }

@@ -1,7 +1,7 @@
 //! The drivers' steady state allocates nothing on the heap: each device's logic, through the
 //! same [`Engine`] the processes run, decodes, converts, stamps, checks and queues its requests
-//! for hundreds of frames without one allocation (counted by a global allocator). The one
-//! allocation per publish that iceoryx2 0.10 makes is measured in `services/runtime`.
+//! for hundreds of frames without one allocation (counted by a global allocator). Publishing is
+//! shown allocation-free in `services/runtime/tests/zero_alloc.rs`.
 
 use auv_sensors::depth::{DepthConfig, DepthDevice};
 use auv_sensors::driver::{Device, Engine, HealthLimits};
@@ -326,8 +326,8 @@ fn sonar_steady_state_allocates_nothing() {
 /// 500 Hz servo loop does whenever the board's reply is late), reading data, and writing
 /// requests, thousands of times, allocate nothing. Through serialport's `Read` every empty
 /// read cost three allocations (a boxed "Operation timed out" error, converted twice), which
-/// `auv-bench e2e` showed as the servo allocating 1.03-1.31 blocks per cycle against
-/// iceoryx2's 1.02.
+/// `auv-bench e2e` showed as the servo allocating 1.03-1.31 blocks per cycle against the 1.02
+/// that iceoryx2's per-publish block then accounted for.
 #[test]
 fn the_serial_link_reads_and_writes_a_pty_without_allocating() {
     use auv_sensors::serial::{ReadOutcome, SerialLink, WriteOutcome};
