@@ -207,18 +207,7 @@ enum CommandWhat {
 }
 
 fn init_logging() {
-    let filter = tracing_subscriber_filter();
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .with_target(false)
-        .try_init();
-}
-
-fn tracing_subscriber_filter() -> tracing_subscriber::EnvFilter {
-    tracing_subscriber::EnvFilter::try_from_env("AUV_LOG")
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"))
+    auv_runtime::logging::install_stderr_subscriber();
 }
 
 fn main() -> anyhow::Result<()> {
