@@ -1479,6 +1479,50 @@ mod tests {
     }
 
     #[test]
+    fn a_vehicle_sunk_below_its_depth_is_given_a_climb_from_where_it_is() {
+        // Holding 2 m, the vehicle is found at 3.5 m (a hard turn pitched it down): the shaped
+        // reference restarts `climb_error_limit_m` above it and climbs from there at
+        // `max_climb_rate_mps`, so the law asks for a climb instead of sitting at a clamped
+        // error; a vehicle that rises faster by itself takes the reference up with it.
+        let c = AutopilotConfig::default().diving;
+        let mut a = ap();
+        let command = Command {
+            depth_m: Some(2.0),
+            ..cmd(Mode::DepthHold)
+        };
+        let mut nav = nav_at(0.0, 0.0, 2.0, 0.0);
+        for _ in 0..100 {
+            a.step(&nav, &[], &command, 0.01);
+        }
+        let held = a.depth_controller().shaped_reference_m().unwrap();
+        assert!((held - 2.0).abs() < 1e-9, "{held}");
+        nav.position_ned_m[2] = 3.5;
+        a.step(&nav, &[], &command, 0.01);
+        let step = c.max_climb_rate_mps * 0.01;
+        let shaped = a.depth_controller().shaped_reference_m().unwrap();
+        let expected = 3.5 - c.climb_error_limit_m - step;
+        assert!(
+            (shaped - expected).abs() < 1e-9,
+            "at 3.5 m the reference is {shaped} m, expected {expected} m"
+        );
+        // The vehicle climbing at the climb rate: the reference climbs ahead of it.
+        for k in 1..=100 {
+            nav.position_ned_m[2] = 3.5 - step * k as f64;
+            a.step(&nav, &[], &command, 0.01);
+        }
+        let climbing = a.depth_controller().shaped_reference_m().unwrap();
+        assert!(
+            (climbing - (expected - 100.0 * step)).abs() < 1e-6,
+            "{climbing}"
+        );
+        // Risen to 2.4 m by itself: the reference is not left below it.
+        nav.position_ned_m[2] = 2.4;
+        a.step(&nav, &[], &command, 0.01);
+        let risen = a.depth_controller().shaped_reference_m().unwrap();
+        assert!((risen - (2.4 - step)).abs() < 1e-9, "{risen}");
+    }
+
+    #[test]
     fn timed_leg_speed_command() {
         let mut a = ap();
         let wps = [

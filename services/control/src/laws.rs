@@ -231,8 +231,9 @@ pub struct DivingConfig {
     /// flow over the hull and plunge it past the pitch limit once it gathers speed.
     pub max_dive_rate_mps: f64,
     /// Deeper than the reference by more than this, the heave-integral law acts as if it were
-    /// only this deep (m): 0.3*. A climb is the direction the mass has little stroke left for
-    /// (see `max_climb_rate_mps`); a dive is clamped by `glide_pitch_rad` only.
+    /// only this deep (m): 0.3*, and its shaped reference restarts this far above the vehicle,
+    /// to climb back at `max_climb_rate_mps`. A climb is the direction the mass has little
+    /// stroke left for (see `max_climb_rate_mps`); a dive is clamped by `glide_pitch_rad` only.
     pub climb_error_limit_m: f64,
     /// Time constant of the first-order filter on the pitch rate and heave velocity the
     /// heave-integral law feeds back (s): 0.1* (the gyro's 0.9 °/s of white noise would
@@ -454,7 +455,21 @@ impl DepthController {
             } else {
                 depth_ref_m
             };
-            let z_r = *self.shaped_ref_m.get_or_insert(start);
+            let mut z_r = *self.shaped_ref_m.get_or_insert(start);
+            // Deeper than the shaped reference by more than the climb error limit (a turn or a
+            // manoeuvre pitched the vehicle down), the reference restarts from that limit above
+            // the vehicle and climbs on at `max_climb_rate_mps`: the law then asks for that
+            // climb (its feed-forward) with its integral in play, instead of seeing a constant
+            // clamped error it can sit at however deep the vehicle sinks.
+            // Climbing back to a shallower order, it never waits below a vehicle that rises
+            // faster than `max_climb_rate_mps` by itself (which would ask for a dive back).
+            if depth_m.is_finite() && depth_ref_m.is_finite() {
+                if depth_m - z_r > c.climb_error_limit_m {
+                    z_r = depth_m - c.climb_error_limit_m;
+                } else if z_r > depth_ref_m {
+                    z_r = z_r.min(depth_m.max(depth_ref_m));
+                }
+            }
             if dt_s.is_finite() && dt_s > 0.0 && depth_ref_m.is_finite() {
                 let step = (depth_ref_m - z_r)
                     .clamp(-c.max_climb_rate_mps * dt_s, max_dive_rate_mps * dt_s);
