@@ -23,7 +23,7 @@
 
 use crate::ipc;
 use crate::report::{self, Row};
-use crate::stack::{Stopped, cpu_ticks, sibling, status, up};
+use crate::stack::{Stopped, cpu_ticks, page_faults, sibling, status, up};
 use anyhow::Context;
 use auv_runtime::{Bus, Domain, monotonic_ns};
 use hdrhistogram::Histogram;
@@ -68,6 +68,9 @@ pub struct ServiceCost {
     /// Heap allocations per loop cycle over the window (every thread of the process), from its
     /// health's `heap_allocs` and `cycles`; `None` without the counting allocator.
     pub allocs_per_cycle: Option<f64>,
+    /// Page faults (minor and major, every thread) over the window: none once a locked
+    /// process's loop has touched what it uses (`auv_runtime::rt::lock_memory`).
+    pub page_faults: Option<u64>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -159,6 +162,13 @@ fn phase(
             Some((r["name"].as_str()?.to_owned(), cpu_ticks(pid)?))
         })
         .collect();
+    let faults_before: HashMap<String, u64> = before
+        .iter()
+        .filter_map(|r| {
+            let pid = r["pid"].as_u64()?;
+            Some((r["name"].as_str()?.to_owned(), page_faults(pid)?))
+        })
+        .collect();
     let start = Instant::now();
     let mut whole = 0u64;
     while start.elapsed().as_secs_f64() < seconds {
@@ -239,6 +249,9 @@ fn phase(
                     health_before.get(&name),
                     health_after.get(&name),
                 ),
+                page_faults: page_faults(pid)
+                    .zip(faults_before.get(&name))
+                    .map(|(after, before)| after.saturating_sub(*before)),
                 rate_hz,
                 name,
             })
@@ -320,7 +333,7 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
             chain.p99_us / bare_event_hop.p99_us.max(1e-9),
         );
         println!(
-            "{:<14} {:>9} {:>14} {:>8} {:>10} {:>10} {:>10} {:>10} {:>8} {:>14}",
+            "{:<14} {:>9} {:>14} {:>8} {:>10} {:>10} {:>10} {:>10} {:>8} {:>14} {:>8}",
             "service",
             "rate Hz",
             "CPU µs/cycle",
@@ -330,14 +343,18 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
             "private",
             "bus shm",
             "misses",
-            "allocs/cycle"
+            "allocs/cycle",
+            "faults"
         );
         for s in &p.services {
             let allocs = s
                 .allocs_per_cycle
                 .map_or_else(|| "-".to_owned(), |a| format!("{a:.3}"));
+            let faults = s
+                .page_faults
+                .map_or_else(|| "-".to_owned(), |f| f.to_string());
             println!(
-                "{:<14} {:>9.1} {:>14.1} {:>8.2} {:>10} {:>10} {:>10} {:>10} {:>8} {:>14}",
+                "{:<14} {:>9.1} {:>14.1} {:>8.2} {:>10} {:>10} {:>10} {:>10} {:>8} {:>14} {:>8}",
                 s.name,
                 s.rate_hz,
                 s.cpu_us_per_cycle,
@@ -347,7 +364,8 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
                 s.rss_anon_kib,
                 s.rss_shmem_kib,
                 s.deadline_misses,
-                allocs
+                allocs,
+                faults
             );
         }
     }

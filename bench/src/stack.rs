@@ -39,6 +39,15 @@ pub fn cpu_ticks(pid: u64) -> Option<u64> {
     Some(fields.get(11)?.parse::<u64>().ok()? + fields.get(12)?.parse::<u64>().ok()?)
 }
 
+/// Page faults of a process so far, minor and major (every thread): `minflt` and `majflt`,
+/// fields 10 and 12 of `/proc/PID/stat`.
+pub fn page_faults(pid: u64) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let after = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = after.split_whitespace().collect();
+    Some(fields.get(7)?.parse::<u64>().ok()? + fields.get(9)?.parse::<u64>().ok()?)
+}
+
 /// A child sent this signal and waited for when dropped.
 pub struct Stopped(pub Child, pub i32);
 

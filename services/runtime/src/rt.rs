@@ -38,17 +38,7 @@ pub fn apply(request: &RtRequest) -> RtStatus {
 
     if request.mlockall {
         status.mlock_requested = true;
-        // SAFETY: plain system call.
-        let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
-        status.mlock_granted = rc == 0;
-        if rc != 0 {
-            warn!(
-                error = %std::io::Error::last_os_error(),
-                "mlockall refused; pages may fault in the loop. Fix: raise RLIMIT_MEMLOCK \
-                 (systemd: LimitMEMLOCK=infinity; shell: ulimit -l unlimited) or grant CAP_IPC_LOCK. \
-                 Running rt_degraded"
-            );
-        }
+        status.mlock_granted = lock_memory();
     }
 
     if let Some(priority) = request.fifo_priority {
@@ -56,6 +46,102 @@ pub fn apply(request: &RtRequest) -> RtStatus {
         status.fifo_granted = set_fifo(priority);
     }
     status
+}
+
+/// How much of the calling thread's stack [`lock_memory`] touches ahead of the loop (bytes):
+/// more than a service's deepest start-up (about 300 KiB, measured as the resident stack of the
+/// estimator and control under a full `mlockall`), so the loop's calls never reach a page not
+/// yet locked.
+pub const STACK_PREFAULT_BYTES: usize = 512 * 1024;
+
+/// Locks the process's memory so the loop never takes a page fault, and no more than that:
+/// `mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT)` locks every page once it is touched (the
+/// heap, the bus's shared memory, stacks, the shared libraries' pages in use), the executable's
+/// own mappings are locked whole with `mlock` (its rarely run paths, the abort and surface
+/// paths among them, are resident before they are needed), and the calling thread's stack is
+/// touched [`STACK_PREFAULT_BYTES`] deep. A plain `MCL_CURRENT | MCL_FUTURE` also made
+/// resident every page of libc and libm (2.8 MB a process, most of libm's variants for other
+/// CPUs never run) and every thread's whole stack. Without `MCL_ONFAULT` (Linux before 4.4)
+/// the plain form is used. False, after one warning, when the system refuses.
+pub fn lock_memory() -> bool {
+    let flags = libc::MCL_CURRENT | libc::MCL_FUTURE;
+    // SAFETY: plain system calls.
+    let mut rc = unsafe { libc::mlockall(flags | libc::MCL_ONFAULT) };
+    let on_fault = rc == 0;
+    if rc != 0 && std::io::Error::last_os_error().raw_os_error() == Some(libc::EINVAL) {
+        rc = unsafe { libc::mlockall(flags) };
+    }
+    if rc != 0 {
+        warn!(
+            error = %std::io::Error::last_os_error(),
+            "mlockall refused; pages may fault in the loop. Fix: raise RLIMIT_MEMLOCK \
+             (systemd: LimitMEMLOCK=infinity; shell: ulimit -l unlimited) or grant CAP_IPC_LOCK. \
+             Running rt_degraded"
+        );
+        return false;
+    }
+    if on_fault {
+        if let Err(error) = lock_own_executable() {
+            warn!(
+                %error,
+                "locking the executable's pages refused; its rarely run code may fault in. \
+                 Fix: raise RLIMIT_MEMLOCK (systemd: LimitMEMLOCK=infinity). Running rt_degraded"
+            );
+            return false;
+        }
+        prefault_stack();
+    }
+    true
+}
+
+/// `mlock`s every mapping of the running executable's file (its code and read-only data).
+fn lock_own_executable() -> std::io::Result<()> {
+    let exe = std::fs::read_link("/proc/self/exe")?;
+    let maps = std::fs::read_to_string("/proc/self/maps")?;
+    let mut locked = 0usize;
+    for line in maps.lines() {
+        // start-end perms offset dev inode path
+        let mut fields = line.split_whitespace();
+        let (Some(range), Some(path)) = (fields.next(), fields.nth(4)) else {
+            continue;
+        };
+        if std::path::Path::new(path) != exe {
+            continue;
+        }
+        let Some((start, end)) = range.split_once('-') else {
+            continue;
+        };
+        let (Ok(start), Ok(end)) = (
+            usize::from_str_radix(start, 16),
+            usize::from_str_radix(end, 16),
+        ) else {
+            continue;
+        };
+        // SAFETY: a range the kernel reports mapped in this process; mlock only pins it.
+        if unsafe { libc::mlock(start as *const libc::c_void, end - start) } != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        locked += 1;
+    }
+    if locked == 0 {
+        return Err(std::io::Error::other(format!(
+            "no mapping of {} in /proc/self/maps",
+            exe.display()
+        )));
+    }
+    Ok(())
+}
+
+/// Touches [`STACK_PREFAULT_BYTES`] of the calling thread's stack, so that those pages are
+/// faulted in (and, under `MCL_ONFAULT`, locked) now rather than in the loop.
+#[inline(never)]
+fn prefault_stack() {
+    let mut block = [0u8; STACK_PREFAULT_BYTES];
+    for page in block.chunks_mut(4096) {
+        // SAFETY: a write inside a local array; volatile so it is not optimised away.
+        unsafe { core::ptr::write_volatile(page.as_mut_ptr(), 1) };
+    }
+    std::hint::black_box(&block);
 }
 
 fn set_affinity(cpu: usize) -> bool {
