@@ -23,7 +23,7 @@
 
 use crate::ipc;
 use crate::report::{self, Row};
-use crate::stack::{Stopped, cpu_ticks, page_faults, sibling, status, up};
+use crate::stack::{ProcessCounters, Stopped, process_counters, sibling, status, up};
 use anyhow::Context;
 use auv_runtime::{Bus, Domain, monotonic_ns};
 use hdrhistogram::Histogram;
@@ -70,7 +70,7 @@ pub struct ServiceCost {
     pub allocs_per_cycle: Option<f64>,
     /// Page faults (minor and major, every thread) over the window: none once a locked
     /// process's loop has touched what it uses (`auv_runtime::rt::lock_memory`).
-    pub page_faults: Option<u64>,
+    pub page_faults: u64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -155,18 +155,11 @@ fn phase(
     let health = bus.subscriber(HEALTH)?;
     let health_before = healths(&health, Duration::from_millis(400))?;
     let before = status(auv, domain_name).context("no status")?;
-    let ticks_before: HashMap<String, u64> = before
+    let counters_before: HashMap<String, ProcessCounters> = before
         .iter()
         .filter_map(|r| {
             let pid = r["pid"].as_u64()?;
-            Some((r["name"].as_str()?.to_owned(), cpu_ticks(pid)?))
-        })
-        .collect();
-    let faults_before: HashMap<String, u64> = before
-        .iter()
-        .filter_map(|r| {
-            let pid = r["pid"].as_u64()?;
-            Some((r["name"].as_str()?.to_owned(), page_faults(pid)?))
+            Some((r["name"].as_str()?.to_owned(), process_counters(pid)?))
         })
         .collect();
     let start = Instant::now();
@@ -229,7 +222,8 @@ fn phase(
             let name = r["name"].as_str()?.to_owned();
             let pid = r["pid"].as_u64()?;
             let rate_hz = r["rate_hz"].as_f64().unwrap_or(0.0);
-            let used_s = cpu_ticks(pid)?.saturating_sub(*ticks_before.get(&name)?) as f64 / hz;
+            let (now, then) = (process_counters(pid)?, counters_before.get(&name)?);
+            let used_s = now.cpu_ticks.saturating_sub(then.cpu_ticks) as f64 / hz;
             Some(ServiceCost {
                 cpu_us_per_cycle: if rate_hz > 0.0 {
                     used_s * 1e6 / (rate_hz * window_s)
@@ -249,9 +243,7 @@ fn phase(
                     health_before.get(&name),
                     health_after.get(&name),
                 ),
-                page_faults: page_faults(pid)
-                    .zip(faults_before.get(&name))
-                    .map(|(after, before)| after.saturating_sub(*before)),
+                page_faults: now.page_faults.saturating_sub(then.page_faults),
                 rate_hz,
                 name,
             })
@@ -350,9 +342,6 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
             let allocs = s
                 .allocs_per_cycle
                 .map_or_else(|| "-".to_owned(), |a| format!("{a:.3}"));
-            let faults = s
-                .page_faults
-                .map_or_else(|| "-".to_owned(), |f| f.to_string());
             println!(
                 "{:<14} {:>9.1} {:>14.1} {:>8.2} {:>10} {:>10} {:>10} {:>10} {:>8} {:>14} {:>8}",
                 s.name,
@@ -365,7 +354,7 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
                 s.rss_shmem_kib,
                 s.deadline_misses,
                 allocs,
-                faults
+                s.page_faults
             );
         }
     }

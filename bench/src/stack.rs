@@ -30,22 +30,32 @@ pub fn status(auv: &Path, domain: &str) -> Option<Vec<serde_json::Value>> {
     serde_json::from_slice(&output.stdout).ok()
 }
 
-/// utime + stime of `pid` in clock ticks.
-pub fn cpu_ticks(pid: u64) -> Option<u64> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // Fields after the parenthesised command name: state is field 3, utime 14, stime 15.
-    let after = stat.rsplit_once(')')?.1;
-    let fields: Vec<&str> = after.split_whitespace().collect();
-    Some(fields.get(11)?.parse::<u64>().ok()? + fields.get(12)?.parse::<u64>().ok()?)
+/// What `/proc/PID/stat` counts for a process so far (every thread).
+#[derive(Debug, Clone, Copy)]
+pub struct ProcessCounters {
+    /// utime + stime, in clock ticks.
+    pub cpu_ticks: u64,
+    /// Minor and major page faults (`minflt` + `majflt`).
+    pub page_faults: u64,
 }
 
-/// Page faults of a process so far, minor and major (every thread): `minflt` and `majflt`,
-/// fields 10 and 12 of `/proc/PID/stat`.
-pub fn page_faults(pid: u64) -> Option<u64> {
+/// Reads `pid`'s [`ProcessCounters`] from one read of `/proc/PID/stat`.
+pub fn process_counters(pid: u64) -> Option<ProcessCounters> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the parenthesised command name, from state (field 3): minflt is field 10,
+    // majflt 12, utime 14, stime 15.
     let after = stat.rsplit_once(')')?.1;
     let fields: Vec<&str> = after.split_whitespace().collect();
-    Some(fields.get(7)?.parse::<u64>().ok()? + fields.get(9)?.parse::<u64>().ok()?)
+    let field = |n: usize| fields.get(n - 3)?.parse::<u64>().ok();
+    Some(ProcessCounters {
+        cpu_ticks: field(14)? + field(15)?,
+        page_faults: field(10)? + field(12)?,
+    })
+}
+
+/// utime + stime of `pid` in clock ticks.
+pub fn cpu_ticks(pid: u64) -> Option<u64> {
+    process_counters(pid).map(|c| c.cpu_ticks)
 }
 
 /// A child sent this signal and waited for when dropped.

@@ -206,13 +206,9 @@ enum CommandWhat {
     Waypoint { index: u32 },
 }
 
-fn init_logging() {
-    auv_runtime::logging::install_stderr_subscriber();
-}
-
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
-    init_logging();
+    auv_runtime::logging::install_stderr_subscriber();
     let mut stdout = std::io::stdout().lock();
     match cli.command {
         Commands::Up {

@@ -461,12 +461,13 @@ impl DepthController {
             // the vehicle and climbs on at `max_climb_rate_mps`: the law then asks for that
             // climb (its feed-forward) with its integral in play, instead of seeing a constant
             // clamped error it can sit at however deep the vehicle sinks.
-            // Climbing back to a shallower order, it never waits below a vehicle that rises
-            // faster than `max_climb_rate_mps` by itself (which would ask for a dive back).
             if depth_m.is_finite() && depth_ref_m.is_finite() {
                 if depth_m - z_r > c.climb_error_limit_m {
                     z_r = depth_m - c.climb_error_limit_m;
                 } else if z_r > depth_ref_m {
+                    // Climbing back to a shallower order, it never waits below a vehicle that
+                    // rises faster than `max_climb_rate_mps` by itself (that would ask for a
+                    // dive back).
                     z_r = z_r.min(depth_m.max(depth_ref_m));
                 }
             }
