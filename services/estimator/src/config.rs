@@ -207,9 +207,15 @@ impl Default for InitialUncertainty {
 #[serde(deny_unknown_fields, default)]
 pub struct GpsPositionConfig {
     pub enabled: bool,
-    /// Measurement σ north, east, down (m): the receiver's white 0.6/0.6/1.5 m with its slow
-    /// 0.3 m part added in quadrature.
+    /// White measurement σ north, east, down (m): the receiver's fix-to-fix noise
+    /// (0.6/0.6/1.5 m for the simulator's AsteRx1).
     pub sigma_m: [f64; 3],
+    /// The receiver's slowly varying error (multipath, atmosphere, orbits), north, east, down:
+    /// its steady-state σ (m) and correlation time (s), a first-order Gauss-Markov process the
+    /// filter carries as three states. It is what averaging fixes cannot remove; without it the
+    /// filter would average it like white noise and claim centimetres. σ 0 leaves it out.
+    pub slow_error_sigma_m: [f64; 3],
+    pub slow_error_tau_s: f64,
     /// Chi-square gate, 3 DOF.
     pub gate_chi2: f64,
     /// After this many consecutive rejections the position is reset to the fix.
@@ -224,7 +230,9 @@ impl Default for GpsPositionConfig {
     fn default() -> Self {
         Self {
             enabled: true,
-            sigma_m: [0.7, 0.7, 1.6],
+            sigma_m: [0.6, 0.6, 1.5],
+            slow_error_sigma_m: [0.3, 0.3, 0.0],
+            slow_error_tau_s: 60.0,
             gate_chi2: 21.11,
             reset_after_rejections: 25,
             timeout_s: 1.0,
@@ -566,6 +574,10 @@ impl Config {
         for v in g.sigma_m {
             positive("gps_position.sigma_m", v)?;
         }
+        for v in g.slow_error_sigma_m {
+            non_negative("gps_position.slow_error_sigma_m", v)?;
+        }
+        positive("gps_position.slow_error_tau_s", g.slow_error_tau_s)?;
         aid_common!("gps_position", g);
         positive("gps_position.max_age_s", g.max_age_s)?;
         let g = &self.gps_velocity;

@@ -1,11 +1,12 @@
-//! The navigation filter: alignment (section 4.1.2), then a 15-state error-state extended Kalman
+//! The navigation filter: alignment (section 4.1.2), then an 18-state error-state extended Kalman
 //! filter in the predictor-corrector form of the dissertation's Fig. 4.4, whose attitude part is
 //! the quaternion AHRS of Fig. 4.7 and whose whole is the aided INS of Fig. 4.17.
 //!
 //! Nominal state: position `p` and velocity `v` (NED), attitude `q` (body → NED), gyro bias
-//! `b_g`, accelerometer bias `b_a` (body). Error state `δx = (δp, δv, δθ, δb_g, δb_a)`, with the
-//! attitude error a small rotation in the navigation frame: `C_true = Exp(δθ) Ĉ`. See
-//! docs/navigation.md for every equation.
+//! `b_g`, accelerometer bias `b_a` (body), and the GPS receiver's slow position error `b_gps`
+//! (NED, a first-order Gauss-Markov process). Error state
+//! `δx = (δp, δv, δθ, δb_g, δb_a, δb_gps)`, with the attitude error a small rotation in the
+//! navigation frame: `C_true = Exp(δθ) Ĉ`. See docs/navigation.md for every equation.
 
 use crate::alignment::{Aligner, AlignmentResult, tilt_from_specific_force};
 use crate::config::{Config, ConfigError};
@@ -20,21 +21,25 @@ use crate::zero_rate::{CAPACITY, VectorRing, Window};
 use nalgebra::{Matrix3, Rotation3, SMatrix, SVector, UnitQuaternion, Vector3};
 
 /// Error-state dimension.
-pub const N: usize = 15;
+pub const N: usize = 18;
+/// The navigation states (everything but the GPS receiver's error): what `NavOutput` and a
+/// checkpoint carry.
+pub const NAV_STATES: usize = 15;
 /// Offsets of the error-state blocks.
 pub const POS: usize = 0;
 pub const VEL: usize = 3;
 pub const ATT: usize = 6;
 pub const BG: usize = 9;
 pub const BA: usize = 12;
+pub const GPS_BIAS: usize = 15;
 
-type Mat15 = SMatrix<f64, N, N>;
-type Vec15 = SVector<f64, N>;
+type MatN = SMatrix<f64, N, N>;
+type VecN = SVector<f64, N>;
 
 /// Limits of each error-state σ: a variance beyond is scaled back (with its correlations), one
 /// below the floor is raised. Position m, velocity m/s, attitude rad, gyro bias rad/s,
-/// accelerometer bias m/s².
-const SIGMA_MAX: [f64; 5] = [1.0e4, 1.0e2, 1.0, 0.1, 1.0];
+/// accelerometer bias m/s², GPS error m.
+const SIGMA_MAX: [f64; 6] = [1.0e4, 1.0e2, 1.0, 0.1, 1.0, 1.0e2];
 const VARIANCE_FLOOR: f64 = 1.0e-18;
 
 /// A state to start from without alignment (a restart with a known attitude, or a test).
@@ -57,7 +62,7 @@ pub struct InitialState {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Checkpoint {
     pub state: InitialState,
-    pub sigma: [f64; 15],
+    pub sigma: [f64; NAV_STATES],
 }
 
 /// One IMU sample in body axes.
@@ -77,6 +82,8 @@ struct Nominal {
     q: UnitQuaternion<f64>,
     bg: Vector3<f64>,
     ba: Vector3<f64>,
+    /// The GPS receiver's slow position error (NED, m): a fix is `p + b_gps` + white noise.
+    gps_bias: Vector3<f64>,
 }
 
 impl Nominal {
@@ -86,6 +93,25 @@ impl Nominal {
             && all_finite(self.q.coords.as_slice())
             && all_finite(self.bg.as_slice())
             && all_finite(self.ba.as_slice())
+            && all_finite(self.gps_bias.as_slice())
+    }
+}
+
+/// The GPS receiver's slow error over `dt` seconds (first-order Gauss-Markov, σ and τ of
+/// `gps_position.slow_error_*`): the decay `e^(−dt/τ)` per axis and the variance it adds,
+/// `σ² (1 − e^(−2 dt/τ))`, which keeps the error's variance at σ² in steady state.
+fn gps_bias_transition(config: &Config, dt: f64) -> (f64, [f64; 3]) {
+    let c = &config.gps_position;
+    let decay = (-dt.max(0.0) / c.slow_error_tau_s).exp();
+    let added = c.slow_error_sigma_m.map(|s| s * s * (1.0 - decay * decay));
+    (decay, added)
+}
+
+/// The GPS error block of a fresh covariance: the receiver's error is unknown but for its
+/// steady-state σ.
+fn gps_bias_prior(p: &mut MatN, config: &Config) {
+    for (i, s) in config.gps_position.slow_error_sigma_m.iter().enumerate() {
+        p[(GPS_BIAS + i, GPS_BIAS + i)] = s * s;
     }
 }
 
@@ -93,7 +119,7 @@ impl Nominal {
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Core {
     x: Nominal,
-    p: Mat15,
+    p: MatN,
     /// Filter time: the newest IMU sample's stamp (ns).
     time_ns: u64,
     /// The newest IMU sample; `None` right after `with_initial_state`.
@@ -210,9 +236,10 @@ impl Estimator {
             q: UnitQuaternion::new_normalize(nalgebra::Quaternion::new(w, x, y, z)),
             bg: Vector3::from(initial.gyro_bias_radps),
             ba: Vector3::from(initial.accel_bias_mps2),
+            gps_bias: Vector3::zeros(),
         };
         let c = &estimator.config.initial;
-        let mut p = Mat15::zeros();
+        let mut p = MatN::zeros();
         let tilt = (c.tilt_sigma_deg * DEG).powi(2);
         let diag = [
             c.position_sigma_m[0].powi(2),
@@ -234,6 +261,7 @@ impl Estimator {
         for (i, d) in diag.iter().enumerate() {
             p[(i, i)] = *d;
         }
+        gps_bias_prior(&mut p, &estimator.config);
         estimator.phase = Phase::Running(Core {
             x,
             p,
@@ -252,7 +280,8 @@ impl Estimator {
 
     /// A filter that continues from `checkpoint` (its covariance, uncorrelated): the first IMU
     /// sample after it is a gap of the time since, coasted with the gap noise like any other
-    /// IMU gap (`process_noise.gap_*`), and the aids then pull the state in.
+    /// IMU gap (`process_noise.gap_*`), and the aids then pull the state in. The GPS
+    /// receiver's error starts again from its prior.
     pub fn resume(config: Config, checkpoint: &Checkpoint) -> Result<Self, ConfigError> {
         if !all_finite(&checkpoint.sigma) || checkpoint.sigma.iter().any(|s| *s < 0.0) {
             return Err(ConfigError::NotFinite {
@@ -262,10 +291,11 @@ impl Estimator {
         }
         let mut estimator = Self::with_initial_state(config, checkpoint.state)?;
         if let Phase::Running(core) = &mut estimator.phase {
-            core.p = Mat15::zeros();
+            core.p = MatN::zeros();
             for (i, sigma) in checkpoint.sigma.iter().enumerate() {
                 core.p[(i, i)] = sigma * sigma;
             }
+            gps_bias_prior(&mut core.p, &estimator.config);
         }
         Ok(estimator)
     }
@@ -276,7 +306,7 @@ impl Estimator {
             return None;
         };
         let q = core.x.q.quaternion();
-        let mut sigma = [0.0; 15];
+        let mut sigma = [0.0; NAV_STATES];
         for (i, s) in sigma.iter_mut().enumerate() {
             *s = core.p[(i, i)].max(0.0).sqrt();
         }
@@ -482,6 +512,7 @@ impl Estimator {
             q,
             bg: result.gyro_bias_radps,
             ba: Vector3::zeros(),
+            gps_bias: Vector3::zeros(),
         };
         let n = f64::from(result.samples.max(1));
         let nominal_dt = if result.samples > 1 {
@@ -491,7 +522,7 @@ impl Estimator {
         };
         let gyro_sample_var =
             self.config.process_noise.gyro_noise_dps_per_sqrt_hz.powi(2) * DEG * DEG / nominal_dt;
-        let mut p = Mat15::zeros();
+        let mut p = MatN::zeros();
         for i in 0..3 {
             p[(POS + i, POS + i)] = c.position_sigma_m[i].powi(2);
             p[(VEL + i, VEL + i)] = c.velocity_sigma_mps.powi(2);
@@ -536,6 +567,7 @@ impl Estimator {
         p.fixed_view_mut::<3, 3>(ATT, BA).copy_from(&cross);
         p.fixed_view_mut::<3, 3>(BA, ATT)
             .copy_from(&cross.transpose());
+        gps_bias_prior(&mut p, &self.config);
         let mut window = Window::new();
         window.push(last.rate, last.force, Vector3::zeros());
         Core {
@@ -788,10 +820,13 @@ impl Estimator {
         let Phase::Running(core) = &self.phase else {
             return self.skip(aid);
         };
+        // z = p + b_gps + white noise.
         let z = Vector3::from(fix.position_ned_m);
-        let y = z - core.x.p;
+        let y = z - core.x.p - core.x.gps_bias;
         let mut h = SMatrix::<f64, 3, N>::zeros();
         h.fixed_view_mut::<3, 3>(0, POS)
+            .copy_from(&Matrix3::identity());
+        h.fixed_view_mut::<3, 3>(0, GPS_BIAS)
             .copy_from(&Matrix3::identity());
         let r = Matrix3::from_diagonal(&Vector3::from(c.sigma_m).map(|s| s * s));
         let outcome = self.gated::<3>(
@@ -806,8 +841,19 @@ impl Estimator {
         if outcome == UpdateOutcome::Reset
             && let Phase::Running(core) = &mut self.phase
         {
+            // The fix is taken as it is: its error is the white noise and the receiver's slow
+            // error, which starts again from its prior.
             core.x.p = z;
-            reset_block(&mut core.p, POS, &r);
+            core.x.gps_bias = Vector3::zeros();
+            let slow = Matrix3::from_diagonal(&Vector3::from(c.slow_error_sigma_m).map(|s| s * s));
+            reset_block(&mut core.p, POS, &(r + slow));
+            reset_block(&mut core.p, GPS_BIAS, &slow);
+            core.p
+                .fixed_view_mut::<3, 3>(POS, GPS_BIAS)
+                .copy_from(&(-slow));
+            core.p
+                .fixed_view_mut::<3, 3>(GPS_BIAS, POS)
+                .copy_from(&(-slow));
         }
         outcome
     }
@@ -1255,7 +1301,7 @@ impl Estimator {
         out.body_rate_radps = rate.into();
         out.gyro_bias_radps = x.bg.into();
         out.accel_bias_mps2 = x.ba.into();
-        for i in 0..N {
+        for i in 0..NAV_STATES {
             out.covariance_diag[i] = core.p[(i, i)];
         }
         out.stationary = core.stationary;
@@ -1362,6 +1408,7 @@ fn predict(
 ) {
     let first = core.last.is_none();
     let x = core.x;
+    let (gps_decay, gps_added) = gps_bias_transition(config, dt);
     let rate = 0.5 * (prev.rate + cur.rate) - x.bg;
     let q0 = x.q;
     let (q_mid, q1) = if hold {
@@ -1386,6 +1433,7 @@ fn predict(
         q: UnitQuaternion::new_normalize(*q1.quaternion()),
         bg: x.bg,
         ba: x.ba,
+        gps_bias: x.gps_bias * gps_decay,
     };
     if !next.is_finite() {
         return;
@@ -1398,8 +1446,10 @@ fn predict(
     let fx = skew(&f_n);
     let i3 = Matrix3::<f64>::identity();
     let dt2 = dt * dt;
-    let mut phi = Mat15::identity();
+    let mut phi = MatN::identity();
     phi.fixed_view_mut::<3, 3>(POS, VEL).copy_from(&(i3 * dt));
+    phi.fixed_view_mut::<3, 3>(GPS_BIAS, GPS_BIAS)
+        .copy_from(&(i3 * gps_decay));
     phi.fixed_view_mut::<3, 3>(POS, ATT)
         .copy_from(&(-fx * (0.5 * dt2)));
     phi.fixed_view_mut::<3, 3>(POS, BA)
@@ -1431,6 +1481,7 @@ fn predict(
         p[(ATT + i, ATT + i)] += ng2 * dt;
         p[(BG + i, BG + i)] += nbg2 * dt;
         p[(BA + i, BA + i)] += nba2 * dt;
+        p[(GPS_BIAS + i, GPS_BIAS + i)] += gps_added[i];
     }
     core.p = p;
 }
@@ -1443,9 +1494,13 @@ fn coast(core: &mut Core, config: &Config, dt: f64) {
     if all_finite(p1.as_slice()) {
         core.x.p = p1;
     }
-    let mut phi = Mat15::identity();
+    let (gps_decay, gps_added) = gps_bias_transition(config, dt);
+    core.x.gps_bias *= gps_decay;
+    let mut phi = MatN::identity();
     phi.fixed_view_mut::<3, 3>(POS, VEL)
         .copy_from(&(Matrix3::identity() * dt));
+    phi.fixed_view_mut::<3, 3>(GPS_BIAS, GPS_BIAS)
+        .copy_from(&(Matrix3::identity() * gps_decay));
     let mut p = phi * core.p * phi.transpose();
     let pn = &config.process_noise;
     let w = (pn.gap_rate_sigma_dps * DEG * dt).powi(2)
@@ -1459,6 +1514,7 @@ fn coast(core: &mut Core, config: &Config, dt: f64) {
         p[(ATT + i, ATT + i)] += w;
         p[(BG + i, BG + i)] += (pn.gyro_bias_walk_dps_per_sqrt_s * DEG).powi(2) * dt;
         p[(BA + i, BA + i)] += pn.accel_bias_walk_mps2_per_sqrt_s.powi(2) * dt;
+        p[(GPS_BIAS + i, GPS_BIAS + i)] += gps_added[i];
     }
     core.p = p;
 }
@@ -1491,7 +1547,7 @@ fn kalman_update<const M: usize>(
     }
     // K = P Hᵀ S⁻¹, as the transpose of S⁻¹ (P Hᵀ)ᵀ.
     let k = chol.solve(&pht.transpose()).transpose();
-    let dx: Vec15 = k * y;
+    let dx: VecN = k * y;
     if !all_finite(dx.as_slice()) {
         return Gate::Failed;
     }
@@ -1503,17 +1559,18 @@ fn kalman_update<const M: usize>(
 }
 
 /// Folds an error-state correction into the nominal state.
-fn inject(x: &mut Nominal, dx: &Vec15) {
+fn inject(x: &mut Nominal, dx: &VecN) {
     x.p += dx.fixed_rows::<3>(POS);
     x.v += dx.fixed_rows::<3>(VEL);
     let dtheta: Vector3<f64> = dx.fixed_rows::<3>(ATT).into();
     x.q = UnitQuaternion::new_normalize(*(exp_rotation(&dtheta) * x.q).quaternion());
     x.bg += dx.fixed_rows::<3>(BG);
     x.ba += dx.fixed_rows::<3>(BA);
+    x.gps_bias += dx.fixed_rows::<3>(GPS_BIAS);
 }
 
 /// Sets the 3×3 block at `offset` to `r` and clears its correlations with everything else.
-fn reset_block(p: &mut Mat15, offset: usize, r: &Matrix3<f64>) {
+fn reset_block(p: &mut MatN, offset: usize, r: &Matrix3<f64>) {
     for i in offset..offset + 3 {
         for j in 0..N {
             p[(i, j)] = 0.0;
@@ -1524,7 +1581,7 @@ fn reset_block(p: &mut Mat15, offset: usize, r: &Matrix3<f64>) {
 }
 
 /// Sets the listed error states to independent variance `var`.
-fn reset_rows(p: &mut Mat15, rows: &[usize], var: f64) {
+fn reset_rows(p: &mut MatN, rows: &[usize], var: f64) {
     for &i in rows {
         for j in 0..N {
             p[(i, j)] = 0.0;
@@ -1537,10 +1594,10 @@ fn reset_rows(p: &mut Mat15, rows: &[usize], var: f64) {
 /// Keeps the covariance usable: symmetric, finite, every variance within its floor and limit
 /// (a variance beyond its limit is scaled back with its row and column, which keeps `P` positive
 /// semi-definite). Returns true when something had to be changed beyond symmetrisation.
-fn repair(p: &mut Mat15) -> bool {
+fn repair(p: &mut MatN) -> bool {
     let mut repaired = false;
     if !all_finite(p.as_slice()) {
-        *p = Mat15::zeros();
+        *p = MatN::zeros();
         for i in 0..N {
             p[(i, i)] = SIGMA_MAX[i / 3].powi(2);
         }

@@ -50,6 +50,8 @@ struct Figures {
     err_at_end_of_off_leg_m: f64,
     sigma_at_end_of_off_leg_m: f64,
     max_err_after_return_m: f64,
+    /// The largest horizontal error over the horizontal σ the filter reports, GPS on.
+    max_err_over_sigma_gps_on: f64,
 }
 
 fn run(seed: u64, slow_error: bool) -> Figures {
@@ -76,6 +78,12 @@ fn run(seed: u64, slow_error: bool) -> Figures {
                 return;
             }
             let err = horizontal_error_m(s.out, s.truth);
+            let sigma = s.out.position_sigma_m();
+            if s.t_s < off_from || s.t_s > off_to + 3.0 {
+                f.max_err_over_sigma_gps_on = f
+                    .max_err_over_sigma_gps_on
+                    .max(err / sigma[0].hypot(sigma[1]));
+            }
             if s.t_s < off_from {
                 f.max_err_gps_on_m = f.max_err_gps_on_m.max(err);
                 f.err_at_gps_off_m = err;
@@ -112,9 +120,10 @@ fn gps_ins_walk() {
         .collect();
     for (seed, f, white) in &runs {
         println!(
-            "gps-ins-walk seed {seed}: max err GPS on {:.3} m (white-only GPS {:.3} m); off leg: drift {:.3} m (white-only {:.3} m), max {:.3} m, σ {:.3} m; after return max {:.3} m",
+            "gps-ins-walk seed {seed}: max err GPS on {:.3} m (white-only GPS {:.3} m), max err/σ {:.2}; off leg: drift {:.3} m (white-only {:.3} m), max {:.3} m, σ {:.3} m; after return max {:.3} m",
             f.max_err_gps_on_m,
             white.max_err_gps_on_m,
+            f.max_err_over_sigma_gps_on,
             f.err_at_end_of_off_leg_m - f.err_at_gps_off_m,
             white.err_at_end_of_off_leg_m - white.err_at_gps_off_m,
             f.max_err_gps_off_m,
@@ -126,6 +135,9 @@ fn gps_ins_walk() {
         assert!(f.max_err_gps_on_m < 1.5, "seed {seed}: {f:?}");
         assert!(white.max_err_gps_on_m < 0.5, "seed {seed}: {white:?}");
         assert!(f.max_err_gps_off_m < 2.5, "seed {seed}: {f:?}");
+        // Honest uncertainty: the receiver's slow error is in the reported σ. A filter that
+        // averaged it like white noise reports centimetres against errors of decimetres.
+        assert!(f.max_err_over_sigma_gps_on < 3.0, "seed {seed}: {f:?}");
         assert!(
             (white.err_at_end_of_off_leg_m - white.err_at_gps_off_m).abs() < 2.5,
             "seed {seed}: {white:?}"

@@ -242,11 +242,17 @@ pub struct GpsModel {
 }
 
 impl GpsModel {
-    pub fn new(spec: GpsSpec, noise: Noise) -> Self {
+    /// The slow error starts at a draw from its stationary distribution: a receiver switched on
+    /// long before the run already has it.
+    pub fn new(spec: GpsSpec, mut noise: Noise) -> Self {
+        let drift_m = [
+            noise.gauss(spec.position_drift_m),
+            noise.gauss(spec.position_drift_m),
+        ];
         Self {
             spec,
             noise,
-            drift_m: [0.0; 2],
+            drift_m,
             dry_since_s: None,
             glitch_offset_m: [0.0; 2],
         }

@@ -88,12 +88,19 @@ fn dvl_ins_tank_and_long_run_meet_their_targets() {
 
 #[test]
 fn gps_ins_walk_runs_and_reports_its_error() {
-    // Its 0.2 m target is not met yet (0.4-0.9 m); the run itself must be sound.
+    // Its 0.2 m target is not met (0.4-0.6 m, the receiver's slow error); the run itself must
+    // be sound and the filter's σ must own up to the error.
     for seed in SEEDS {
         let r = run("gps-ins-walk", seed, 1.0);
         assert!(
             r.value("max_pos_err_m")
                 .is_some_and(|e| e.is_finite() && e < 5.0),
+            "{}",
+            r.text()
+        );
+        assert!(
+            r.value("max_err_over_sigma")
+                .is_some_and(|e| e.is_finite() && e < 3.0),
             "{}",
             r.text()
         );

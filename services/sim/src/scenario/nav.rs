@@ -49,6 +49,7 @@ struct Rig {
     depth: Option<DepthModel>,
     specs: SensorSpecs,
     altitude_m: f64,
+    seed: u64,
 }
 
 impl Rig {
@@ -62,7 +63,20 @@ impl Rig {
             depth: depth.then(|| DepthModel::new(specs.depth.clone(), noise(3))),
             specs,
             altitude_m,
+            seed,
         }
+    }
+
+    /// The same rig with the GPS receiver's slow error switched off (white noise only).
+    fn without_gps_slow_error(mut self) -> Self {
+        self.specs.gps.position_drift_m = 0.0;
+        if self.gps.is_some() {
+            self.gps = Some(GpsModel::new(
+                self.specs.gps.clone(),
+                Noise::new(self.seed, 1),
+            ));
+        }
+        self
     }
 
     /// The noise settings, for the report.
@@ -330,6 +344,8 @@ pub fn gps_ins_walk(options: &Options) -> Result<Report, ScenarioError> {
     // The estimate against the receiver's own fixes, where the error against the truth is
     // taken: the only reference a cart test with a 1.7 m GPS has.
     let mut max_innovation = 0f64;
+    // The error against the horizontal σ the filter reports, GPS on: is it honest?
+    let mut max_err_over_sigma = 0f64;
     let mut at_marks = Vec::new();
     let mut sigma_end_off = 0.0;
     let (mut track_t, mut track_e, mut track_truth, mut track_est) =
@@ -339,6 +355,10 @@ pub fn gps_ins_walk(options: &Options) -> Result<Report, ScenarioError> {
             return;
         }
         let err = horizontal_error_m(s.out, s.truth);
+        if s.t_s < off_from || s.t_s > off_to + 3.0 {
+            let sigma = s.out.position_sigma_m();
+            max_err_over_sigma = max_err_over_sigma.max(err / sigma[0].hypot(sigma[1]));
+        }
         if let Some(innovation) = s.gps_innovation_m
             && (s.t_s < off_from || s.t_s > off_to + 3.0)
         {
@@ -383,6 +403,20 @@ pub fn gps_ins_walk(options: &Options) -> Result<Report, ScenarioError> {
     r.number("gps_off_duration_s", off_to - off_from);
     r.number("max_err_after_gps_back_m", max_after);
     r.number("max_gps_innovation_m", max_innovation);
+    r.number("max_err_over_sigma", max_err_over_sigma);
+    // The same walk with a receiver whose error is white only (its slow part switched off,
+    // everything else and the seed the same): what the filter and the INS add to the fixes,
+    // which is all a cart test surveyed with the same receiver can see.
+    let mut filter = Estimator::new(options.configs.estimator)
+        .map_err(|e| ScenarioError::Setup(e.to_string()))?;
+    let mut rig = Rig::new(options.seed, true, false, false, 10.0).without_gps_slow_error();
+    let mut max_on_white = 0f64;
+    drive(&mut filter, &path, &mut rig, gps_on, |s| {
+        if s.t_s >= 20.0 && (s.t_s < off_from || s.t_s > off_to + 3.0) {
+            max_on_white = max_on_white.max(horizontal_error_m(s.out, s.truth));
+        }
+    });
+    r.number("max_pos_err_white_gps_m", max_on_white);
     r.check("max_pos_err_m", "<", 0.2, Some("0.2 m max dynamic error"));
     r.settings = rig.settings();
     let panels = vec![
