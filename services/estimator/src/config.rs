@@ -216,6 +216,10 @@ pub struct GpsPositionConfig {
     /// filter would average it like white noise and claim centimetres. σ 0 leaves it out.
     pub slow_error_sigma_m: [f64; 3],
     pub slow_error_tau_s: f64,
+    /// Position of the GPS antenna in body axes relative to the IMU (m): a fix is of the
+    /// antenna, `p + C l`, and its velocity `v + C (ω × l)`; the filter removes the lever arm
+    /// (the GPS driver cannot: it needs the attitude).
+    pub lever_arm_m: [f64; 3],
     /// Chi-square gate, 3 DOF.
     pub gate_chi2: f64,
     /// After this many consecutive rejections the position is reset to the fix.
@@ -233,6 +237,7 @@ impl Default for GpsPositionConfig {
             sigma_m: [0.6, 0.6, 1.5],
             slow_error_sigma_m: [0.3, 0.3, 0.0],
             slow_error_tau_s: 60.0,
+            lever_arm_m: [0.0; 3],
             gate_chi2: 21.11,
             reset_after_rejections: 25,
             timeout_s: 1.0,
@@ -578,6 +583,9 @@ impl Config {
             non_negative("gps_position.slow_error_sigma_m", v)?;
         }
         positive("gps_position.slow_error_tau_s", g.slow_error_tau_s)?;
+        for v in g.lever_arm_m {
+            finite("gps_position.lever_arm_m", v)?;
+        }
         aid_common!("gps_position", g);
         positive("gps_position.max_age_s", g.max_age_s)?;
         let g = &self.gps_velocity;

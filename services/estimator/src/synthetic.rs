@@ -552,6 +552,8 @@ pub struct GpsSpec {
     pub drift_tau_s: f64,
     /// Velocity noise σ N, E, D (m/s).
     pub velocity_noise_mps: [f64; 3],
+    /// The antenna's position in body axes (m): the fixes are of the antenna.
+    pub lever_arm_m: [f64; 3],
 }
 
 impl Default for GpsSpec {
@@ -561,6 +563,7 @@ impl Default for GpsSpec {
             drift_sigma_m: 0.3,
             drift_tau_s: 60.0,
             velocity_noise_mps: [0.007, 0.007, 0.02],
+            lever_arm_m: [0.0; 3],
         }
     }
 }
@@ -597,19 +600,22 @@ impl GpsModel {
         }
     }
 
-    /// A fix of `motion`.
+    /// A fix of the antenna on `motion`.
     pub fn sample(&mut self, motion: &Motion, stamp_ns: u64, noise: &mut impl Gaussian) -> GpsFix {
         let s = &self.spec;
+        let lever = Vector3::from(s.lever_arm_m);
+        let antenna = motion.position_ned_m + motion.attitude * lever;
+        let antenna_velocity =
+            motion.velocity_ned_mps + motion.attitude * motion.body_rate_radps.cross(&lever);
         let mut position = [0.0; 3];
         let mut velocity = [0.0; 3];
         for i in 0..3 {
             let drift = if i < 2 { self.drift_m[i] } else { 0.0 };
-            position[i] = motion.position_ned_m[i]
+            position[i] = antenna[i]
                 + drift
                 + self.offset_m[i]
                 + s.position_noise_m[i] * noise.standard_normal();
-            velocity[i] =
-                motion.velocity_ned_mps[i] + s.velocity_noise_mps[i] * noise.standard_normal();
+            velocity[i] = antenna_velocity[i] + s.velocity_noise_mps[i] * noise.standard_normal();
         }
         GpsFix {
             stamp_ns,

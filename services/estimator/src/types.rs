@@ -32,9 +32,10 @@ pub enum GpsQuality {
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct GpsFix {
     pub stamp_ns: u64,
-    /// Position relative to the navigation origin, NED (m), antenna lever arm removed.
+    /// The antenna's position relative to the navigation origin, NED (m); the filter removes
+    /// the antenna's lever arm (`gps_position.lever_arm_m`).
     pub position_ned_m: [f64; 3],
-    /// Velocity over ground, NED (m/s), when the receiver gives one.
+    /// The antenna's velocity over ground, NED (m/s), when the receiver gives one.
     pub velocity_ned_mps: Option<[f64; 3]>,
     /// `None` is taken as a plain fix.
     pub quality: Option<GpsQuality>,

@@ -144,3 +144,58 @@ fn gps_ins_walk() {
         );
     }
 }
+
+/// The fixes are of the antenna, 1 m ahead of the IMU and 0.3 m above it; the cart turns in
+/// place (the antenna swings 2 m) and walks. With the lever arm configured the filter's position
+/// is that of the IMU; without it the fixes pull it towards the antenna.
+#[test]
+fn the_antennas_lever_arm_is_removed() {
+    let lever_arm_m = [1.0, 0.0, -0.3];
+    let path = Path::new([0.0, 0.0, 0.0], [0.0, 0.0, 90.0])
+        .hold(20.0)
+        .turn(180.0, 4.0)
+        .hold(10.0)
+        .turn(-180.0, 4.0)
+        .hold(5.0)
+        .line_to([0.0, 18.5, 0.0], 1.2, 2.0)
+        .hold(10.0);
+    let max_error = |seed: u64, configured: bool| {
+        let spec = ImuSpec::default();
+        let mut config = config_for(&spec);
+        if configured {
+            config.gps_position.lever_arm_m = lever_arm_m;
+        }
+        let mut filter = Estimator::new(config).unwrap();
+        let mut noise = Rng::new(seed);
+        let mut sensors = Sensors::imu_only(spec);
+        let gps = GpsSpec {
+            drift_sigma_m: 0.0,
+            lever_arm_m,
+            ..GpsSpec::default()
+        };
+        sensors.gps = Some(GpsModel::new(gps, &mut noise));
+        let mut max_err = 0f64;
+        drive(
+            &mut filter,
+            &path,
+            &mut sensors,
+            &mut noise,
+            |_| true,
+            |s| {
+                if s.t_s >= 20.0 {
+                    max_err = max_err.max(horizontal_error_m(s.out, s.truth));
+                }
+            },
+        );
+        max_err
+    };
+    for seed in seeds().take(3) {
+        let (with, without) = (max_error(seed, true), max_error(seed, false));
+        println!("lever arm seed {seed}: max error {with:.3} m configured, {without:.3} m not");
+        assert!(with < 0.4, "seed {seed}: {with} m");
+        assert!(
+            without > with + 0.3,
+            "seed {seed}: {without} against {with} m"
+        );
+    }
+}

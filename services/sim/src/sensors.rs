@@ -237,6 +237,8 @@ pub struct GpsModel {
     noise: Noise,
     drift_m: [f64; 2],
     dry_since_s: Option<f64>,
+    /// The antenna in body axes (m): the fixes are of this point.
+    antenna_body_m: [f64; 3],
     /// Added to the position by a glitch fault (m, north and east).
     pub glitch_offset_m: [f64; 2],
 }
@@ -254,12 +256,20 @@ impl GpsModel {
             noise,
             drift_m,
             dry_since_s: None,
+            antenna_body_m: [0.0; 3],
             glitch_offset_m: [0.0; 2],
         }
     }
 
     pub fn spec(&self) -> &GpsSpec {
         &self.spec
+    }
+
+    /// The same receiver with its antenna at `antenna_body_m` (body axes, m, from the body
+    /// origin): its fixes and velocities are then the antenna's.
+    pub fn with_antenna(mut self, antenna_body_m: [f64; 3]) -> Self {
+        self.antenna_body_m = antenna_body_m;
+        self
     }
 
     /// A fix of `truth`, or `None` while the antenna is wet (or just came out).
@@ -280,19 +290,24 @@ impl GpsModel {
         if now - since < self.spec.reacquire_s {
             return None;
         }
+        let rot = body_to_ned(truth.euler_rad);
+        let lever = Vector3::from(self.antenna_body_m);
+        let antenna = Vector3::from(truth.position_ned_m) + rot * lever;
+        let antenna_velocity = Vector3::from(truth.velocity_ned_mps)
+            + rot * Vector3::from(truth.body_rate_radps).cross(&lever);
         let white = self.noise.gauss3(self.spec.position_noise_m);
-        let north = truth.position_ned_m[0] + white[0] + self.drift_m[0] + self.glitch_offset_m[0];
-        let east = truth.position_ned_m[1] + white[1] + self.drift_m[1] + self.glitch_offset_m[1];
+        let north = antenna[0] + white[0] + self.drift_m[0] + self.glitch_offset_m[0];
+        let east = antenna[1] + white[1] + self.drift_m[1] + self.glitch_offset_m[1];
         let (latitude_deg, longitude_deg) = self.spec.origin().to_geodetic(north, east);
         let velocity_noise = self.noise.gauss3(self.spec.velocity_noise_mps);
         Some(GpsReading {
             latitude_deg,
             longitude_deg,
-            altitude_m: self.spec.origin_altitude_m - truth.position_ned_m[2] + white[2],
+            altitude_m: self.spec.origin_altitude_m - antenna[2] + white[2],
             velocity_ned_mps: [
-                truth.velocity_ned_mps[0] + velocity_noise[0],
-                truth.velocity_ned_mps[1] + velocity_noise[1],
-                truth.velocity_ned_mps[2] + velocity_noise[2],
+                antenna_velocity[0] + velocity_noise[0],
+                antenna_velocity[1] + velocity_noise[1],
+                antenna_velocity[2] + velocity_noise[2],
             ],
             satellites: self.spec.satellites,
             hdop: self.spec.hdop,

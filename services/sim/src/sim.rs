@@ -125,6 +125,7 @@ impl Simulator {
             [wrap(i.roll_deg), wrap(i.pitch_deg), wrap(i.heading_deg)],
         );
         let dt_s = params.dt_s();
+        let gps_antenna_body_m = params.rigid_body.gps_antenna_body_m;
         let mut plant = Plant::new(params, initial)?;
         plant.set_current_ned_mps(env.current_ned_mps)?;
 
@@ -146,7 +147,11 @@ impl Simulator {
                 noise(stream::DVL_ERROR_VELOCITY),
                 clock,
             )),
-            Box::new(GpsEmulator::new(config.gps.clone(), noise(stream::GPS))),
+            Box::new(GpsEmulator::new(
+                config.gps.clone(),
+                gps_antenna_body_m,
+                noise(stream::GPS),
+            )),
             Box::new(DepthEmulator::new(
                 config.depth.clone(),
                 noise(stream::DEPTH),

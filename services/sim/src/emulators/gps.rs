@@ -51,7 +51,8 @@ pub struct GpsEmulator {
 }
 
 impl GpsEmulator {
-    pub fn new(config: GpsConfig, noise: Noise) -> Self {
+    /// A receiver of `config` whose antenna sits at `antenna_body_m` (body axes, m).
+    pub fn new(config: GpsConfig, antenna_body_m: [f64; 3], noise: Noise) -> Self {
         let bytes = config.talker.as_bytes();
         let talker = match bytes {
             [a, b] => Talker([*a, *b]),
@@ -62,7 +63,7 @@ impl GpsEmulator {
         Self {
             talker,
             geoid_separation_m: config.geoid_separation_m,
-            model: GpsModel::new(config.spec, noise),
+            model: GpsModel::new(config.spec, noise).with_antenna(antenna_body_m),
             clock,
             schedule,
             held: None,

@@ -67,6 +67,12 @@ impl Rig {
         }
     }
 
+    /// The same rig with the GPS antenna at `antenna_body_m` (body axes, m).
+    fn with_gps_antenna(mut self, antenna_body_m: [f64; 3]) -> Self {
+        self.gps = self.gps.map(|g| g.with_antenna(antenna_body_m));
+        self
+    }
+
     /// The same rig with the GPS receiver's slow error switched off (white noise only).
     fn without_gps_slow_error(mut self) -> Self {
         self.specs.gps.position_drift_m = 0.0;
@@ -337,7 +343,10 @@ pub fn gps_ins_walk(options: &Options) -> Result<Report, ScenarioError> {
     let path = path.hold(15.0);
     let mut filter = Estimator::new(options.configs.estimator)
         .map_err(|e| ScenarioError::Setup(e.to_string()))?;
-    let mut rig = Rig::new(options.seed, true, false, false, 10.0);
+    // The fixes are of the antenna, where the vehicle carries it; the estimator's config
+    // (configs/estimator.toml) removes the same lever arm.
+    let antenna = options.configs.vehicle.rigid_body.gps_antenna_body_m;
+    let mut rig = Rig::new(options.seed, true, false, false, 10.0).with_gps_antenna(antenna);
     let gps_on = |t: f64| !(off_from..off_to).contains(&t);
     let (mut max_on, mut err_at_off, mut err_end_off, mut max_off, mut max_after) =
         (0f64, 0.0, 0.0, 0f64, 0f64);
@@ -409,7 +418,9 @@ pub fn gps_ins_walk(options: &Options) -> Result<Report, ScenarioError> {
     // which is all a cart test surveyed with the same receiver can see.
     let mut filter = Estimator::new(options.configs.estimator)
         .map_err(|e| ScenarioError::Setup(e.to_string()))?;
-    let mut rig = Rig::new(options.seed, true, false, false, 10.0).without_gps_slow_error();
+    let mut rig = Rig::new(options.seed, true, false, false, 10.0)
+        .without_gps_slow_error()
+        .with_gps_antenna(antenna);
     let mut max_on_white = 0f64;
     drive(&mut filter, &path, &mut rig, gps_on, |s| {
         if s.t_s >= 20.0 && (s.t_s < off_from || s.t_s > off_to + 3.0) {

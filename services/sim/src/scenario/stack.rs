@@ -240,7 +240,8 @@ impl Stack {
         let sensors = &setup.sensors;
         let mut stack = Self {
             imu: ImuModel::new(sensors.imu.clone(), noise(stream::IMU)),
-            gps: GpsModel::new(sensors.gps.clone(), noise(stream::GPS)),
+            gps: GpsModel::new(sensors.gps.clone(), noise(stream::GPS))
+                .with_antenna(setup.vehicle.rigid_body.gps_antenna_body_m),
             dvl: DvlModel::new(sensors.dvl.clone(), noise(stream::DVL)),
             depth: DepthModel::new(sensors.depth.clone(), noise(stream::DEPTH)),
             depth_spec: sensors.depth.clone(),
