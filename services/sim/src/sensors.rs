@@ -604,6 +604,32 @@ mod tests {
     }
 
     #[test]
+    fn gps_fixes_are_of_the_antenna() {
+        let spec = GpsSpec {
+            position_noise_m: [0.0; 3],
+            position_drift_m: 0.0,
+            velocity_noise_mps: [0.0; 3],
+            reacquire_s: 0.0,
+            ..GpsSpec::default()
+        };
+        let origin = spec.origin();
+        let mut gps = GpsModel::new(spec, Noise::new(3, 1)).with_antenna([1.0, 0.0, -0.5]);
+        let mut truth = truth_at_rest();
+        // Heading east, turning at 0.5 rad/s: the antenna is 1 m east and 0.5 m up, and moves
+        // at ω × l = 0.5 m/s to the body's right, i.e. south.
+        truth.euler_rad = [0.0, 0.0, 90.0 * DEG];
+        truth.body_rate_radps = [0.0, 0.0, 0.5];
+        let fix = gps.measure(&truth, 0.2).unwrap();
+        let ned = origin.to_ned(fix.latitude_deg, fix.longitude_deg, fix.altitude_m);
+        for (got, want) in ned.iter().zip([0.0, 1.0, -0.5]) {
+            assert!((got - want).abs() < 1e-6, "{ned:?}");
+        }
+        for (got, want) in fix.velocity_ned_mps.iter().zip([-0.5, 0.0, 0.0]) {
+            assert!((got - want).abs() < 1e-9, "{:?}", fix.velocity_ned_mps);
+        }
+    }
+
+    #[test]
     fn dvl_locks_within_its_range_and_its_noise_scales_with_speed() {
         let mut dvl = DvlModel::new(DvlSpec::default(), Noise::new(5, 2));
         let mut truth = truth_at_rest();
