@@ -143,6 +143,8 @@ fn scenario(args: &ScenarioArgs) -> anyhow::Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
     let seeds = seeds(args)?;
+    // Each scenario's plots have their own stems; only several seeds need the seed in the name.
+    let several_seeds = seeds.len() > 1;
     let mut reports = Vec::new();
     let mut all_passed = true;
     for name in &names {
@@ -160,9 +162,6 @@ fn scenario(args: &ScenarioArgs) -> anyhow::Result<()> {
             all_passed &= report.passed();
             if let Some(dir) = &args.plot {
                 for (stem, text) in &report.plots {
-                    // Each scenario's plots have their own stems; only several seeds need
-                    // the seed in the name.
-                    let several_seeds = seeds.len() > 1;
                     let file = if several_seeds {
                         dir.join(format!("{stem}-seed{seed}.svg"))
                     } else {

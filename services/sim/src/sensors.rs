@@ -265,6 +265,14 @@ impl GpsModel {
         &self.spec
     }
 
+    /// The same receiver without its slow error (white noise only). Its noise stream is the
+    /// same as a receiver built with `position_drift_m = 0`: the draws are taken either way.
+    pub fn without_slow_error(mut self) -> Self {
+        self.spec.position_drift_m = 0.0;
+        self.drift_m = [0.0; 2];
+        self
+    }
+
     /// The same receiver with its antenna at `antenna_body_m` (body axes, m, from the body
     /// origin): its fixes and velocities are then the antenna's.
     pub fn with_antenna(mut self, antenna_body_m: [f64; 3]) -> Self {

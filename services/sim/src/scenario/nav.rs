@@ -49,7 +49,6 @@ struct Rig {
     depth: Option<DepthModel>,
     specs: SensorSpecs,
     altitude_m: f64,
-    seed: u64,
 }
 
 impl Rig {
@@ -63,7 +62,6 @@ impl Rig {
             depth: depth.then(|| DepthModel::new(specs.depth.clone(), noise(3))),
             specs,
             altitude_m,
-            seed,
         }
     }
 
@@ -76,12 +74,7 @@ impl Rig {
     /// The same rig with the GPS receiver's slow error switched off (white noise only).
     fn without_gps_slow_error(mut self) -> Self {
         self.specs.gps.position_drift_m = 0.0;
-        if self.gps.is_some() {
-            self.gps = Some(GpsModel::new(
-                self.specs.gps.clone(),
-                Noise::new(self.seed, 1),
-            ));
-        }
+        self.gps = self.gps.map(GpsModel::without_slow_error);
         self
     }
 
@@ -348,6 +341,9 @@ pub fn gps_ins_walk(options: &Options) -> Result<Report, ScenarioError> {
     let antenna = options.configs.vehicle.rigid_body.gps_antenna_body_m;
     let mut rig = Rig::new(options.seed, true, false, false, 10.0).with_gps_antenna(antenna);
     let gps_on = |t: f64| !(off_from..off_to).contains(&t);
+    // The figures "with the GPS on": before the GPS-off leg, and 3 s after it (the filter
+    // catching up).
+    let scored_gps_on = |t: f64| t < off_from || t > off_to + 3.0;
     let (mut max_on, mut err_at_off, mut err_end_off, mut max_off, mut max_after) =
         (0f64, 0.0, 0.0, 0f64, 0f64);
     // The estimate against the receiver's own fixes, where the error against the truth is
@@ -364,12 +360,12 @@ pub fn gps_ins_walk(options: &Options) -> Result<Report, ScenarioError> {
             return;
         }
         let err = horizontal_error_m(s.out, s.truth);
-        if s.t_s < off_from || s.t_s > off_to + 3.0 {
+        if scored_gps_on(s.t_s) {
             let sigma = s.out.position_sigma_m();
             max_err_over_sigma = max_err_over_sigma.max(err / sigma[0].hypot(sigma[1]));
         }
         if let Some(innovation) = s.gps_innovation_m
-            && (s.t_s < off_from || s.t_s > off_to + 3.0)
+            && scored_gps_on(s.t_s)
         {
             max_innovation = max_innovation.max(innovation);
         }
@@ -423,7 +419,7 @@ pub fn gps_ins_walk(options: &Options) -> Result<Report, ScenarioError> {
         .with_gps_antenna(antenna);
     let mut max_on_white = 0f64;
     drive(&mut filter, &path, &mut rig, gps_on, |s| {
-        if s.t_s >= 20.0 && (s.t_s < off_from || s.t_s > off_to + 3.0) {
+        if s.t_s >= 20.0 && scored_gps_on(s.t_s) {
             max_on_white = max_on_white.max(horizontal_error_m(s.out, s.truth));
         }
     });
