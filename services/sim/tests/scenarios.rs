@@ -104,6 +104,10 @@ fn gps_ins_walk_runs_and_reports_its_error() {
             "{}",
             r.text()
         );
+        // The settings reported are those of the main run (the receiver's slow error on), not
+        // of the white-only run that follows it.
+        let drift = r.settings["gps"]["position_drift_m"].as_f64();
+        assert!(drift.is_some_and(|d| d > 0.0), "{}", r.settings);
         assert_no_nan(&r);
     }
 }

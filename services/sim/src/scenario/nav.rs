@@ -409,6 +409,8 @@ pub fn gps_ins_walk(options: &Options) -> Result<Report, ScenarioError> {
     r.number("max_err_after_gps_back_m", max_after);
     r.number("max_gps_innovation_m", max_innovation);
     r.number("max_err_over_sigma", max_err_over_sigma);
+    // The settings the figures above were taken with (the white-only run below differs).
+    r.settings = rig.settings();
     // The same walk with a receiver whose error is white only (its slow part switched off,
     // everything else and the seed the same): what the filter and the INS add to the fixes,
     // which is all a cart test surveyed with the same receiver can see.
@@ -425,7 +427,6 @@ pub fn gps_ins_walk(options: &Options) -> Result<Report, ScenarioError> {
     });
     r.number("max_pos_err_white_gps_m", max_on_white);
     r.check("max_pos_err_m", "<", 0.2, Some("0.2 m max dynamic error"));
-    r.settings = rig.settings();
     let panels = vec![
         Panel::new(
             "gps-ins-walk: track (truth, estimate)",
