@@ -120,8 +120,19 @@ pub struct AutopilotConfig {
     /// A navigation fault in an active mode stays until [`Autopilot::clear_nav_fault`]: false
     /// (surface while it lasts, resume when it clears).
     pub latch_nav_fault: bool,
-    /// Mass position commanded in idle, surface and abort (m): −0.1, fully aft.
+    /// Mass position commanded in idle, surface and abort (m): −0.1, fully aft (nose up: the
+    /// buoyant vehicle climbs).
     pub safe_mass_position_m: f64,
+    /// … except in surface and abort once the vehicle is at the surface (no deeper than
+    /// `surface_depth_m` by a fresh, valid navigation sample): then this (m): 0*, level. With
+    /// the plant's 0.5 % of reserve buoyancy (160 cm³) the mass aft tips the floating hull 17°
+    /// tail-down with its centre of buoyancy 0.3 m deep, and the GPS antenna on its 5 cm mast
+    /// goes under water: a mission surfaced for a fix got none. Level, it floats with the
+    /// antenna 5 cm out. Idle keeps the mass aft. (The time-outs of the actuators and the mass
+    /// shifter drive it aft too: DESIGN.md's safety chain.)
+    pub surface_mass_position_m: f64,
+    /// The depth (m) at or above which `surface_mass_position_m` applies: 0.5*.
+    pub surface_depth_m: f64,
     /// The dead-reckoning budget: in mission mode, a horizontal position uncertainty (1σ)
     /// beyond this is a navigation fault, and the vehicle surfaces (where the GPS can fix its
     /// position) until the estimate is back within it (m): 15.
@@ -142,6 +153,8 @@ impl Default for AutopilotConfig {
             nav_timeout_s: 0.5,
             latch_nav_fault: false,
             safe_mass_position_m: -0.1,
+            surface_mass_position_m: 0.0,
+            surface_depth_m: 0.5,
             max_position_sigma_m: 15.0,
         }
     }
@@ -174,6 +187,20 @@ impl AutopilotConfig {
             return Err(ConfigError::Invalid {
                 field: "safe_mass_position_m",
                 why: "must be within ±diving.mass_limit_m",
+            });
+        }
+        if !(self.surface_mass_position_m.is_finite()
+            && self.surface_mass_position_m.abs() <= self.diving.mass_limit_m)
+        {
+            return Err(ConfigError::Invalid {
+                field: "surface_mass_position_m",
+                why: "must be within ±diving.mass_limit_m",
+            });
+        }
+        if !(self.surface_depth_m.is_finite() && self.surface_depth_m >= 0.0) {
+            return Err(ConfigError::Invalid {
+                field: "surface_depth_m",
+                why: "must be ≥ 0",
             });
         }
         Ok(())
@@ -257,6 +284,27 @@ pub struct Autopilot {
     obstacle_seen_ne_m: Option<[f64; 2]>,
     /// ψ̄_oa through `horizontal_avoidance.filter_s` (rad).
     obstacle_heading_filtered_rad: f64,
+}
+
+/// The pitch rate and heave velocity the depth law feeds back, in the vertical plane of the
+/// linearised model (Eq. 13, about level flight), whatever the roll `φ`: `θ̇ = q cos φ − r sin φ`
+/// (the Euler-angle kinematics) and the body velocity's component along the body z axis turned
+/// back by the roll, `w cos φ + v sin φ`. At zero roll these are `q` and `w`. Banked in a turn
+/// they are not: at 10° of heel and 30 °/s of yaw rate the body `q` carries 5 °/s of yaw, which
+/// the law took for pitching and answered with the mass on its aft stop (the vehicle climbed
+/// up to 0.5 m in the default mission's turns). A non-finite roll gives `(q, w)`.
+pub fn pitch_plane_rates(
+    roll_rad: f64,
+    v_mps: f64,
+    w_mps: f64,
+    q_radps: f64,
+    r_radps: f64,
+) -> (f64, f64) {
+    if !roll_rad.is_finite() {
+        return (q_radps, w_mps);
+    }
+    let (s, c) = roll_rad.sin_cos();
+    (q_radps * c - r_radps * s, w_mps * c + v_mps * s)
 }
 
 impl Autopilot {
@@ -461,10 +509,20 @@ impl Autopilot {
     }
 
     fn safe_output(&self, mode: Mode, requested: Mode, nav: &NavState) -> ControlOutput {
+        let depth = nav.position_ned_m[2];
+        let at_surface = nav.valid
+            && nav.age_s.is_finite()
+            && nav.age_s <= self.config.nav_timeout_s
+            && depth.is_finite()
+            && depth <= self.config.surface_depth_m;
         ControlOutput {
             rudder_rad: 0.0,
             thrust_n: 0.0,
-            mass_position_m: self.config.safe_mass_position_m,
+            mass_position_m: if mode != Mode::Idle && at_surface {
+                self.config.surface_mass_position_m
+            } else {
+                self.config.safe_mass_position_m
+            },
             heading_ref_rad: if nav.euler_rad[2].is_finite() {
                 wrap_pi(nav.euler_rad[2])
             } else {
@@ -596,14 +654,15 @@ impl Autopilot {
         speed_ref_mps: f64,
         dt: f64,
     ) -> ControlOutput {
-        let [_, theta, psi] = nav.euler_rad;
+        let [phi, theta, psi] = nav.euler_rad;
         let [u, v, w] = nav.velocity_body_mps;
         let [_, q, r] = nav.body_rate_radps;
         let rud = self.heading.rudder(v, r, heading_error_rad);
+        let (pitch_rate_radps, heave_mps) = pitch_plane_rates(phi, v, w, q, r);
         let mass = self.depth.update(
             u,
-            w,
-            q,
+            heave_mps,
+            pitch_rate_radps,
             theta,
             nav.position_ned_m[2],
             depth_ref_m,
@@ -755,6 +814,7 @@ impl Autopilot {
             base_depth_ref_m: base_depth,
             base_follows_altitude: matches!(wp.vertical, VerticalRef::Altitude(_)),
             base_speed_ref_mps: speed_ref,
+            horizontal_avoidance_on: self.config.horizontal_avoidance.enabled,
             dt_s: dt,
         };
         let vert = self
@@ -856,6 +916,38 @@ mod tests {
         assert_eq!(o.rudder_rad, 0.0, "{o:?}");
         assert_eq!(o.thrust_n, 0.0, "{o:?}");
         assert_eq!(o.mass_position_m, -0.1, "{o:?}");
+    }
+
+    #[test]
+    fn at_the_surface_the_safe_modes_level_the_mass_so_the_antenna_is_out() {
+        // Surfacing, deeper than `surface_depth_m` the mass goes aft (the buoyant vehicle
+        // climbs); at the surface, by a fresh valid sample, it is levelled; by a stale or
+        // invalid one it stays aft, as it does when the depth is unknown. Idle keeps it aft
+        // wherever the vehicle is.
+        let c = AutopilotConfig::default();
+        assert_eq!((c.surface_mass_position_m, c.surface_depth_m), (0.0, 0.5));
+        for depth in [0.1, 5.0] {
+            let o = ap().step(&nav_at(0.0, 0.0, depth, 0.0), &[], &cmd(Mode::Idle), 0.01);
+            assert_safe(&o);
+        }
+        for m in [Mode::Surface, Mode::Abort] {
+            let mut a = ap();
+            let deep = a.step(&nav_at(0.0, 0.0, 0.6, 0.0), &[], &cmd(m), 0.01);
+            assert_eq!(deep.mass_position_m, -0.1, "{deep:?}");
+            let up = a.step(&nav_at(0.0, 0.0, 0.3, 0.0), &[], &cmd(m), 0.01);
+            assert_eq!(
+                (up.mass_position_m, up.thrust_n, up.rudder_rad),
+                (0.0, 0.0, 0.0)
+            );
+            let mut stale = nav_at(0.0, 0.0, 0.3, 0.0);
+            stale.age_s = 2.0 * c.nav_timeout_s;
+            let o = a.step(&stale, &[], &cmd(m), 0.01);
+            assert_eq!(o.mass_position_m, -0.1, "{o:?}");
+            let mut invalid = nav_at(0.0, 0.0, 0.3, 0.0);
+            invalid.valid = false;
+            let o = a.step(&invalid, &[], &cmd(m), 0.01);
+            assert_eq!(o.mass_position_m, -0.1, "{o:?}");
+        }
     }
 
     #[test]
@@ -1459,9 +1551,11 @@ mod tests {
             (1.5, 1.5 * c.glide_pitch_rad.sin()),
             (5.0, c.max_dive_rate_mps),
         ] {
+            // An order far enough down that the approach limit (`ref_decel_mps2`) does not
+            // bind within the second.
             let mut a = ap();
             let command = Command {
-                depth_m: Some(2.0),
+                depth_m: Some(50.0),
                 ..cmd(Mode::DepthHold)
             };
             let mut nav = nav_at(0.0, 0.0, 0.0, 0.0);
@@ -1476,6 +1570,119 @@ mod tests {
             );
         }
         assert!(1.5 * c.glide_pitch_rad.sin() < c.max_dive_rate_mps);
+    }
+
+    #[test]
+    fn the_depth_reference_slows_down_as_it_nears_the_order() {
+        // Holding 2 m, ordered to 3 m, the vehicle on its shaped reference: the reference
+        // moves at most √(2 a d) with d still to go (and at most the glide rate), so it
+        // arrives at the order with a rate that has fallen towards 0 instead of stopping dead
+        // from 0.39 m/s; it gets there (√(2 d / a) = 10 s from a standing start to 1 m is the
+        // fastest such profile; the glide rate never binds here).
+        let c = AutopilotConfig::default().diving;
+        assert!(c.ref_decel_mps2 > 0.0);
+        let mut a = ap();
+        let mut command = Command {
+            depth_m: Some(2.0),
+            ..cmd(Mode::DepthHold)
+        };
+        let mut nav = nav_at(0.0, 0.0, 2.0, 0.0);
+        for _ in 0..100 {
+            a.step(&nav, &[], &command, 0.01);
+        }
+        command.depth_m = Some(3.0);
+        let mut previous = a.depth_controller().shaped_reference_m().unwrap();
+        let mut arrived_after_s = None;
+        for k in 1..=2000 {
+            a.step(&nav, &[], &command, 0.01);
+            let shaped = a.depth_controller().shaped_reference_m().unwrap();
+            let rate = (shaped - previous) / 0.01;
+            let allowed = (2.0 * c.ref_decel_mps2 * (3.0 - previous)).sqrt();
+            assert!(
+                rate <= allowed + 1e-9,
+                "step {k}: {rate} m/s with {previous} m"
+            );
+            assert!(shaped <= 3.0 + 1e-12, "{shaped}");
+            previous = shaped;
+            nav.position_ned_m[2] = shaped;
+            if arrived_after_s.is_none() && shaped > 3.0 - 1e-3 {
+                arrived_after_s = Some(k as f64 * 0.01);
+            }
+        }
+        let t = arrived_after_s.expect("the reference reaches the order");
+        assert!((9.0..12.0).contains(&t), "arrived after {t} s");
+        // With the approach limit off the reference runs at the glide rate to the order.
+        let mut config = AutopilotConfig::default();
+        config.diving.ref_decel_mps2 = 0.0;
+        let mut b = Autopilot::new(config, ControlGains::published()).unwrap();
+        let nav = nav_at(0.0, 0.0, 2.0, 0.0);
+        b.step(
+            &nav,
+            &[],
+            &Command {
+                depth_m: Some(2.0),
+                ..command
+            },
+            0.01,
+        );
+        for _ in 0..290 {
+            b.step(&nav, &[], &command, 0.01);
+        }
+        let unlimited = b.depth_controller().shaped_reference_m().unwrap();
+        assert!((unlimited - 3.0).abs() < 1e-9, "{unlimited}");
+    }
+
+    #[test]
+    fn a_banked_turn_is_not_read_as_the_nose_pitching() {
+        // Heeled 10° to port in a level turn to port (r = −0.5 rad/s) the body pitch rate is
+        // q = r tan φ and the body heave velocity carries the sideslip, w = −v tan φ, with the
+        // pitch angle and the depth steady. The depth law is to see what it sees in level
+        // flight: no pitch rate, no heave, so the same mass command. (Fed the body q and w, 5°/s
+        // of apparent pitching here, it put the mass on a stop in the default mission's turns.)
+        let phi = -10f64.to_radians();
+        let (r, v) = (-0.5, 0.2);
+        let command = Command {
+            depth_m: Some(2.0),
+            heading_rad: Some(0.0),
+            ..cmd(Mode::DepthHold)
+        };
+        let mut level = nav_at(0.0, 0.0, 2.0, 0.0);
+        level.velocity_body_mps = [1.5, v, 0.0];
+        level.body_rate_radps = [0.0, 0.0, r];
+        let mut banked = level;
+        banked.euler_rad[0] = phi;
+        banked.velocity_body_mps[2] = -v * phi.tan();
+        banked.body_rate_radps[1] = r * phi.tan();
+        let (mut a, mut b) = (ap(), ap());
+        let (mut oa, mut ob) = (ControlOutput::default(), ControlOutput::default());
+        for _ in 0..50 {
+            oa = a.step(&level, &[], &command, 0.01);
+            ob = b.step(&banked, &[], &command, 0.01);
+        }
+        assert!(
+            (oa.mass_position_m - ob.mass_position_m).abs() < 1e-9,
+            "level {} m, banked {} m",
+            oa.mass_position_m,
+            ob.mass_position_m
+        );
+        let (theta_dot, heave) = pitch_plane_rates(
+            phi,
+            v,
+            banked.velocity_body_mps[2],
+            banked.body_rate_radps[1],
+            r,
+        );
+        assert!(
+            theta_dot.abs() < 1e-12 && heave.abs() < 1e-12,
+            "{theta_dot} {heave}"
+        );
+        // The body rate itself is 5°/s.
+        assert!(banked.body_rate_radps[1].to_degrees().abs() > 5.0);
+        // Unbanked, the rates pass through; a pitch rate at 90° of roll is the yaw rate.
+        assert_eq!(pitch_plane_rates(0.0, v, 0.1, 0.2, r), (0.2, 0.1));
+        let (q90, _) = pitch_plane_rates(std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.3);
+        assert!((q90 + 0.3).abs() < 1e-12, "{q90}");
+        assert_eq!(pitch_plane_rates(f64::NAN, v, 0.1, 0.2, r), (0.2, 0.1));
     }
 
     #[test]
@@ -1519,7 +1726,11 @@ mod tests {
         nav.position_ned_m[2] = 2.4;
         a.step(&nav, &[], &command, 0.01);
         let risen = a.depth_controller().shaped_reference_m().unwrap();
-        assert!((risen - (2.4 - step)).abs() < 1e-9, "{risen}");
+        let near = c
+            .max_climb_rate_mps
+            .min((2.0 * c.ref_decel_mps2 * 0.4).sqrt())
+            * 0.01;
+        assert!((risen - (2.4 - near)).abs() < 1e-9, "{risen}");
     }
 
     #[test]

@@ -171,6 +171,13 @@ pub struct HorizontalAvoidanceConfig {
     /// `edges`: a way round on the side already being turned to is kept unless the other is
     /// shorter by more than this (rad): 15°*.
     pub side_hysteresis_rad: f64,
+    /// `edges`: an obstacle with an echo ahead of the beam within this horizontal range is
+    /// considered whatever its bearing weight (m): 15* (Eq. 53's `a`, where the range weight
+    /// is full); 0 considers only those reaching the threshold. Eq. 52's bearing weight
+    /// (σ 20°) drops a pile 40° off the bow below the threshold even at 5 m, and the LOS then
+    /// led the vehicle 1.6 m past it; considered, it blocks the LOS direction only if the path
+    /// would pass within `clearance_m` of it.
+    pub consider_within_m: f64,
 }
 
 /// How the obstacle heading term is formed.
@@ -210,6 +217,7 @@ impl Default for HorizontalAvoidanceConfig {
             clearance_m: 5.5,
             max_offset_rad: 75f64.to_radians(),
             side_hysteresis_rad: 15f64.to_radians(),
+            consider_within_m: 15.0,
         }
     }
 }
@@ -241,7 +249,9 @@ impl HorizontalAvoidanceConfig {
             && self.max_offset_rad.is_finite()
             && self.max_offset_rad >= 0.0
             && self.side_hysteresis_rad.is_finite()
-            && self.side_hysteresis_rad >= 0.0;
+            && self.side_hysteresis_rad >= 0.0
+            && self.consider_within_m.is_finite()
+            && self.consider_within_m >= 0.0;
         if ok {
             Ok(())
         } else {
@@ -432,7 +442,8 @@ pub fn obstacle_heading_term_by_object(
 /// term); `prefer_rad` the term being flown (its sign is the side being turned to).
 ///
 /// Each obstacle (clustered as in [`obstacle_heading_term_by_object`], considered when its
-/// largest `w1 w2` reaches the threshold) blocks the directions within
+/// largest `w1 w2` reaches the threshold or an echo of it lies ahead of the beam within
+/// `consider_within_m`) blocks the directions within
 /// `asin(clearance / h)` of each of its echoes (h the horizontal range), taken relative to the
 /// LOS direction; overlapping intervals merge. If the LOS direction (0) is blocked, the term is
 /// the offset to the interval's nearer edge (the side being turned to unless the other is
@@ -511,15 +522,19 @@ pub fn obstacle_heading_term_edges(
             continue;
         }
         let (mut lo, mut hi, mut w, mut w2) = (f64::INFINITY, f64::NEG_INFINITY, 0f64, 0f64);
+        let mut nearest_ahead_m = f64::INFINITY;
         for k in 0..n {
             if label[k] == root {
                 lo = lo.min(e[k].lo);
                 hi = hi.max(e[k].hi);
                 w = w.max(e[k].w);
                 w2 = w2.max(e[k].w2);
+                if e[k].x > 0.0 {
+                    nearest_ahead_m = nearest_ahead_m.min(e[k].x.hypot(e[k].y));
+                }
             }
         }
-        if w < config.threshold {
+        if w < config.threshold && nearest_ahead_m > config.consider_within_m {
             continue;
         }
         iv[m] = (lo, hi, w, w2);
@@ -590,9 +605,10 @@ pub fn obstacle_heading_term_edges(
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SpeedConfig {
-    /// Upper limit with no obstacle (m/s): 1.6* (Eq. 61's 5 kn, 2.57 m/s, is beyond what the
-    /// mass shifter can trim: at 2 m/s the mass already sits at −0.089 m of its ±0.1 m stroke
-    /// for level flight, and no trim exists above about 2.3 m/s; docs/control.md).
+    /// Upper limit with no obstacle (m/s): 1.6* (instead of Eq. 61's 5 kn, 2.57 m/s: chosen
+    /// when the plant's earlier +1 % buoyancy left no trim above about 2.3 m/s; with the
+    /// +0.5 % of configs/vehicle.toml the trim at 2 m/s needs the mass at −0.047 m of its
+    /// ±0.1 m stroke, and the timed runs are measured with this limit; docs/control.md).
     pub max_free_mps: f64,
     /// Upper limit when an obstacle is seen (m/s): 3 kn (1.543 m/s).
     pub max_obstacle_mps: f64,
@@ -604,8 +620,8 @@ pub struct SpeedConfig {
     /// In a turn the speed reference is scaled by `1 − turn_slowdown · min(|ψ̃|, 90°)/90°`
     /// (ψ̃ the heading error being steered): 0.4* (0 disables). A hard turn at full speed heels
     /// the vehicle (the thruster's roll moment grows with the thrust the turn's drag asks for)
-    /// and, heeled, the turn pitches it nose down into a dive the mass shifter, already near its
-    /// aft stop to trim at 1.5 m/s, recovers from slowly. Not in the dissertation.
+    /// and, heeled, the turn pitches it nose down into a dive the mass shifter, already aft of
+    /// centre to trim at 1.5 m/s, recovers from slowly. Not in the dissertation.
     pub turn_slowdown: f64,
 }
 
@@ -803,6 +819,40 @@ mod tests {
             })
             .collect();
         let t = obstacle_heading_term_edges(&farther, 0.0, &cfg, 0.0, 0.0);
+        assert_eq!((t.count, t.heading_rad), (0, 0.0));
+    }
+
+    #[test]
+    fn a_near_obstacle_off_the_bow_is_considered_whatever_its_bearing_weight() {
+        // A pile 40° to port at 5.6 m (w1 = 0.135, below the 0.15 threshold) with the LOS dead
+        // ahead: the path would pass it at 5.6 sin 40° = 3.6 m, inside the 5.5 m clearance, so
+        // it blocks the LOS direction and the vehicle is steered to starboard of the blocked
+        // interval, by its edge asin(5.5/5.6) − 40° = 39°.
+        let cfg = HorizontalAvoidanceConfig::default();
+        let pile = [contact(5.6, -40.0)];
+        assert!(cfg.weight(5.6, (-40f64).to_radians()) < cfg.threshold);
+        let t = obstacle_heading_term_edges(&pile, 0.0, &cfg, 0.0, 0.0);
+        let edge = (cfg.clearance_m / 5.6).asin() - 40f64.to_radians();
+        assert_eq!(t.count, 1, "{t:?}");
+        assert!(
+            (t.heading_rad - edge).abs() < 1e-9,
+            "{}",
+            t.heading_rad.to_degrees()
+        );
+        // Only the threshold considered (the rule as it was): the pile is not in the picture.
+        let only_weighted = HorizontalAvoidanceConfig {
+            consider_within_m: 0.0,
+            ..cfg
+        };
+        let t = obstacle_heading_term_edges(&pile, 0.0, &only_weighted, 0.0, 0.0);
+        assert_eq!((t.count, t.heading_rad), (0, 0.0));
+        // Beyond the range, or abeam 6 m off the path (outside the clearance), it changes
+        // nothing.
+        let far = [contact(16.0, -40.0)];
+        let t = obstacle_heading_term_edges(&far, 0.0, &cfg, 0.0, 0.0);
+        assert_eq!((t.count, t.heading_rad), (0, 0.0));
+        let abeam = [contact(6.0, -89.0)];
+        let t = obstacle_heading_term_edges(&abeam, 0.0, &cfg, 0.0, 0.0);
         assert_eq!((t.count, t.heading_rad), (0, 0.0));
     }
 

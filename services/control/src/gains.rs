@@ -136,16 +136,16 @@ pub struct VerticalModel {
 
 impl VerticalModel {
     /// The shipped plant (`configs/vehicle.toml`) at 1.5 m/s: `auv-sim linearise --speed 1.5`
-    /// (trim: w −0.0606 m/s, θ −2.3°, x_m −0.080 m). The default when no `[models]` table gives
-    /// one.
+    /// (trim: w −0.0327 m/s, θ −1.25°, x_m −0.043 m). The default when no `[models]` table
+    /// gives one.
     pub const PLANT_1P5: Self = Self {
         a: [
-            [-0.993778, 0.600525, 0.016475, 0.0],
-            [3.665019, -0.382842, -0.577495, 0.0],
+            [-0.878388, 0.600192, 0.017161, 0.0],
+            [3.620935, -0.389233, -0.580980, 0.0],
             [0.0, 1.0, 0.0, 0.0],
-            [0.999184, 0.0, -1.501216, 0.0],
+            [0.999734, 0.0, -1.500311, 0.0],
         ],
-        b: [0.074586, -2.347801, 0.0, 0.0],
+        b: [0.071460, -2.350403, 0.0, 0.0],
     };
 
     /// The model with the integral of the depth error appended, `x = [w, q, θ, z, ∫z̃ dt]`: the

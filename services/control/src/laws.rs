@@ -220,9 +220,11 @@ pub struct DivingConfig {
     /// The depth error is integrated only while it is within this (m): 1*.
     pub integral_band_m: f64,
     /// The heave-integral law follows the depth reference through a rate limit: at most this
-    /// fast upwards (m/s): 0.05*. The buoyant vehicle climbs at about 0.16 m/s with the mass
-    /// against its aft stop (the trim at 1.5 m/s needs it at −0.08 m already), so a faster
-    /// climb would saturate the mass and leave nothing to stop the unstable pitch/heave mode.
+    /// fast upwards (m/s): 0.15*. The trim at 1.5 m/s needs the mass at −0.043 m (the buoyant
+    /// hull is carried nose-down), so a climb has less than half the stroke left to it; a
+    /// faster one would saturate the mass and leave nothing to stop the unstable pitch/heave
+    /// mode. (With the plant's earlier +1 % buoyancy the trim sat at −0.08 m and this had to
+    /// be 0.05 m/s.)
     pub max_climb_rate_mps: f64,
     /// … and at most this fast downwards (m/s): 0.5*, and never faster than the vehicle can
     /// glide at its surge speed `u`: `u sin(glide_pitch_rad)` (0.39 m/s at 1.5 m/s). From rest
@@ -235,6 +237,11 @@ pub struct DivingConfig {
     /// to climb back at `max_climb_rate_mps`. A climb is the direction the mass has little
     /// stroke left for (see `max_climb_rate_mps`); a dive is clamped by `glide_pitch_rad` only.
     pub climb_error_limit_m: f64,
+    /// The shaped reference slows down as it nears the ordered depth: its rate stays within
+    /// `√(2 a d)`, `d` the depth still to go, `a` this (m/s²): 0.02*. Without it the ramp
+    /// stops dead at the ordered depth while the vehicle still rises or sinks at the ramp's
+    /// rate, and the law overshot by 0.3 m; 0 disables.
+    pub ref_decel_mps2: f64,
     /// Time constant of the first-order filter on the pitch rate and heave velocity the
     /// heave-integral law feeds back (s): 0.1* (the gyro's 0.9 °/s of white noise would
     /// otherwise reach the mass; 0 disables).
@@ -256,9 +263,10 @@ impl Default for DivingConfig {
             glide_pitch_rad: 15f64.to_radians(),
             integral_band_m: 1.0,
             rate_filter_s: 0.1,
-            max_climb_rate_mps: 0.05,
+            max_climb_rate_mps: 0.15,
             max_dive_rate_mps: 0.5,
             climb_error_limit_m: 0.3,
+            ref_decel_mps2: 0.02,
         }
     }
 }
@@ -314,12 +322,20 @@ impl DivingConfig {
             "must be > 0",
         )?;
         check(
+            self.ref_decel_mps2.is_finite() && self.ref_decel_mps2 >= 0.0,
+            "diving.ref_decel_mps2",
+            "must be ≥ 0",
+        )?;
+        check(
             self.max_climb_rate_mps > 0.0 && self.max_dive_rate_mps > 0.0,
             "diving.max_climb_rate_mps/max_dive_rate_mps",
             "must be > 0",
         )
     }
 }
+
+/// The heave-integral law's shaped reference is on the order when within this of it (m).
+const SHAPED_REF_CAUGHT_UP_M: f64 = 0.01;
 
 /// What the depth law asked for.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
@@ -449,6 +465,7 @@ impl DepthController {
         self.filtered = Some((w_mps, q_radps));
         // The reference through the climb and dive rate limits; its rate is the feed-forward.
         let max_dive_rate_mps = self.dive_rate_limit_mps(u_mps);
+        let order_m = depth_ref_m;
         let (depth_ref_m, depth_ref_rate_mps) = {
             let start = if depth_m.is_finite() {
                 depth_m
@@ -472,8 +489,16 @@ impl DepthController {
                 }
             }
             if dt_s.is_finite() && dt_s > 0.0 && depth_ref_m.is_finite() {
-                let step = (depth_ref_m - z_r)
-                    .clamp(-c.max_climb_rate_mps * dt_s, max_dive_rate_mps * dt_s);
+                let to_go = depth_ref_m - z_r;
+                let approach = if c.ref_decel_mps2 > 0.0 {
+                    (2.0 * c.ref_decel_mps2 * to_go.abs()).sqrt()
+                } else {
+                    f64::INFINITY
+                };
+                let step = to_go.clamp(
+                    -c.max_climb_rate_mps.min(approach) * dt_s,
+                    max_dive_rate_mps.min(approach) * dt_s,
+                );
                 self.shaped_ref_m = Some(z_r + step);
                 (z_r + step, step / dt_s)
             } else {
@@ -495,9 +520,14 @@ impl DepthController {
         let x_d_dot = [0.0, 0.0, 0.0, depth_ref_rate_mps, 0.0];
         let u = h.control(&x, &x, &x_d_dot, c.heave_eta, c.heave_phi);
         let lim = c.mass_limit_m;
-        // Conditional integration: near the reference, and not while the output is saturated.
+        // Conditional integration: near the reference, not while the output is saturated, and
+        // not while the shaped reference is still on its way to the order (the lag behind that
+        // ramp, integrated, is a climb or dive the law goes on asking for once the ramp has
+        // stopped: 0.3 m of overshoot). An order that moves by itself (the vertical
+        // avoidance's ramp, followed by the shaped reference) is integrated on.
         if dt_s.is_finite()
             && dt_s > 0.0
+            && (depth_ref_m - order_m).abs() <= SHAPED_REF_CAUGHT_UP_M
             && u.is_finite()
             && raw_err.abs() <= c.integral_band_m
             && u.abs() < lim
@@ -1008,6 +1038,53 @@ mod tests {
                 assert!(mass_max < 0.1, "{name} {kind:?} reached a stop: {mass_max}");
             }
         }
+    }
+
+    /// The heave-integral law's integral holds while its shaped reference is on its way to a
+    /// new order, and runs again once the reference is on it: a vehicle 5 cm behind the
+    /// moving reference does not wind up a climb it would go on asking for after the ramp.
+    #[test]
+    fn the_integral_holds_while_the_shaped_reference_moves() {
+        use crate::gains::{ControlGains, HEAVE_POLES, VerticalModel, design_heave_integral};
+        let heave = design_heave_integral(&VerticalModel::PLANT_1P5, HEAVE_POLES).unwrap();
+        let config = DivingConfig::default();
+        let mut d = DepthController::with_heave(ControlGains::published().diving, heave, config);
+        let dt = 0.01;
+        let step = |d: &mut DepthController, depth: f64, order: f64| {
+            d.update(1.5, 0.0, 0.0, 0.0, depth, order, 0.0, dt)
+        };
+        for _ in 0..10 {
+            step(&mut d, 2.0, 2.0);
+        }
+        // 5 cm deep of a reference on the order: the integral grows.
+        let mut held = 0.0;
+        for _ in 0..100 {
+            held = step(&mut d, 2.05, 2.0).integral_m_s;
+        }
+        assert!((held - 0.05).abs() < 1e-3, "{held}");
+        // Ordered to 3 m, the vehicle 5 cm above the moving reference: the integral holds.
+        let mut moving_steps = 0;
+        loop {
+            let shaped = d.shaped_reference_m().unwrap();
+            if (shaped - 3.0).abs() <= 0.01 {
+                break;
+            }
+            let out = step(&mut d, shaped - 0.05, 3.0);
+            assert!(out.mass_position_m.abs() < config.mass_limit_m, "{out:?}");
+            if (d.shaped_reference_m().unwrap() - 3.0).abs() > 0.01 {
+                assert_eq!(out.integral_m_s, held, "step {moving_steps}");
+            }
+            moving_steps += 1;
+            assert!(moving_steps < 5000, "the reference never arrived");
+        }
+        assert!(moving_steps > 500, "{moving_steps}");
+        // On the order again, the same 5 cm above it integrates.
+        let mut after = held;
+        for _ in 0..100 {
+            after = step(&mut d, 2.95, 3.0).integral_m_s;
+        }
+        // (The reference creeps the last centimetre meanwhile: 4-5 cm over the second.)
+        assert!(after < held - 0.04 && after > held - 0.051, "{after}");
     }
 
     /// A 20 m depth change: the depth-error clamp keeps the glide within ±30°.

@@ -52,9 +52,9 @@ pub struct VerticalAvoidanceConfig {
     /// climbed over (its target depth `z_c` below the surface) lies ahead, the speed is
     /// limited so that reaching `z_c` over it needs no faster climb: `u ≤ climb_rate / s`,
     /// `s = (z − z_c) / d` recomputed every step (so a vehicle that falls behind its ramp
-    /// slows further). Not in the dissertation, whose runs keep 1.5 m/s: the buoyant plant's
-    /// mass shifter, trimmed near its aft stop, cannot climb faster than about 0.05-0.1 m/s
-    /// (docs/results.md), and slowing down lets the buoyancy help. 0 disables.
+    /// slows further). Not in the dissertation, whose runs keep 1.5 m/s: the buoyant plant
+    /// is trimmed at 1.5 m/s with the mass at −0.043 m, so a climb has less than half the
+    /// stroke (docs/results.md), and slowing down lets the buoyancy help. 0 disables.
     pub climb_rate_mps: f64,
     /// The speed limit never goes below this (m/s): 0.3.
     pub min_speed_mps: f64,
@@ -138,6 +138,12 @@ pub struct VerticalInput {
     pub base_follows_altitude: bool,
     /// The speed the mission asks for without the climb's limit (m/s).
     pub base_speed_ref_mps: f64,
+    /// The horizontal avoidance is on: an obstacle that cannot be passed over below the surface
+    /// (its `z_c` above it) is left to it, instead of ordering the vehicle to the surface in
+    /// front of it. (At 2 m deep with the 3 m safe height every echo ahead is such an
+    /// obstacle: the fan beam cannot tell its height, and a pile that stands from the bottom
+    /// through the surface has to be passed round anyway.)
+    pub horizontal_avoidance_on: bool,
     /// Time since the previous step (s; non-finite or negative counts as 0).
     pub dt_s: f64,
 }
@@ -251,6 +257,9 @@ impl VerticalAvoidance {
             let z_c = top - cfg.safe_height_m;
             if z_c >= base - cfg.min_rise_m {
                 continue; // passes under the path with room to spare
+            }
+            if z_c < 0.0 && input.horizontal_avoidance_on {
+                continue; // cannot be passed over: the horizontal avoidance's
             }
             let bearing = input.heading_rad + c.bearing_rad;
             let (n, e) = (
@@ -419,6 +428,7 @@ mod tests {
             base_depth_ref_m: 17.0,
             base_follows_altitude: false,
             base_speed_ref_mps: 1.5,
+            horizontal_avoidance_on: false,
             dt_s: 0.01,
         }
     }
@@ -529,6 +539,19 @@ mod tests {
         assert!(tall.speed_limit_mps.is_none(), "{tall:?}");
         let tall = v.update(&[], &at(15.0, 17.0), &cfg);
         assert!(tall.active && tall.speed_limit_mps.is_none(), "{tall:?}");
+
+        // With the horizontal avoidance on, the same obstacle is left to it: no order to
+        // surface in front of it. One that can be climbed over is still climbed over.
+        let beside = VerticalInput {
+            horizontal_avoidance_on: true,
+            ..at(0.0, 17.0)
+        };
+        let mut v = VerticalAvoidance::new();
+        let tall = v.update(&[echo(30.0, 16.0, 0.0)], &beside, &cfg);
+        assert!(!tall.active && tall.tracked == 0, "{tall:?}");
+        assert_eq!(tall.depth_ref_m, 17.0);
+        let low = v.update(&[echo(30.0, 1.0, 0.0)], &beside, &cfg);
+        assert!(low.tracked == 1 && low.speed_limit_mps.is_some(), "{low:?}");
 
         let off = VerticalAvoidanceConfig {
             climb_rate_mps: 0.0,

@@ -240,11 +240,15 @@ mod tests {
     fn the_plant_trims_with_the_mass_aft_and_is_unstable_in_pitch() {
         let p = VehicleParams::default();
         let v = vertical_model(&p, 1.5).unwrap();
-        // B − W = 3.1 N is carried by lift at a small negative angle of attack; its Munk moment
-        // needs the mass well aft (docs/control.md).
-        assert!(v.trim.heave_mps < -0.03 && v.trim.heave_mps > -0.1, "{v:?}");
+        // B − W = 1.55 N is carried by lift at a small negative angle of attack (w = −(B − W) /
+        // (|Z_uw| U) ≈ −0.036 m/s, −0.033 with the other terms); its Munk moment needs the mass
+        // aft, −0.043 m (docs/vehicle-model.md caveat 5).
         assert!(
-            v.trim.mass_position_m < -0.06 && v.trim.mass_position_m > -0.1,
+            v.trim.heave_mps < -0.03 && v.trim.heave_mps > -0.04,
+            "{v:?}"
+        );
+        assert!(
+            v.trim.mass_position_m < -0.035 && v.trim.mass_position_m > -0.05,
             "{v:?}"
         );
         // ẇ/w from the lift, q̇/w from the Munk moment (positive: unstable), q̇/x_m = M_xm/(I_y − M_q̇).

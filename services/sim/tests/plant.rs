@@ -88,8 +88,8 @@ fn bad_values_name_their_field() {
 
 /// Released at rest at 2 m depth with zero inputs, the positively buoyant vehicle rises, does
 /// not leave the water, and settles floating level at the equilibrium where the submerged
-/// fraction of its section is W/B. Bounds: the heave mode at the surface has ω ≈ 3.4 rad/s and
-/// damping ratio ≈ 0.3, so its time constant is about 1 s and 100 s after arrival nothing of it
+/// fraction of its section is W/B. Bounds: the heave mode at the surface has ω ≈ 3.1 rad/s and
+/// damping ratio ≈ 0.28, so its time constant is about 1 s and 100 s after arrival nothing of it
 /// is left above 1e-6 m; the bounds below leave room for the slow pitch/surge creep that
 /// quadratic drag alone damps.
 #[test]
@@ -128,10 +128,10 @@ fn released_at_depth_rises_and_settles_floating() {
     assert!(min_fraction > 0.8, "{min_fraction}");
     assert!(min_depth > z_eq - radius, "{min_depth}");
     assert!(plant.gps_antenna_out_of_water());
-    // The terminal ascent speed sqrt((B - W)/|Z_ww|) = 0.153 m/s brings it up the 1.92 m to
-    // the surface in roughly 13 s (plus the acceleration phase).
+    // The terminal ascent speed sqrt((B - W)/|Z_ww|) = 0.109 m/s brings it up the 1.91 m to
+    // the surface in roughly 18 s (plus the acceleration phase).
     let t = reached_surface_s.unwrap();
-    assert!(t > 11.0 && t < 20.0, "{t}");
+    assert!(t > 16.0 && t < 26.0, "{t}");
 }
 
 /// Placed at rest at the floating equilibrium, it stays there, and an ideal accelerometer at

@@ -113,7 +113,7 @@ fn gps_ins_walk_runs_and_reports_its_error() {
 }
 
 #[test]
-fn heading_step_waypoint_square_and_depth_step_meet_their_targets() {
+fn heading_step_waypoint_square_depth_step_and_heading_depth_meet_their_targets() {
     for seed in SEEDS {
         assert_meets(
             &run("heading-step", seed, 1.0),
@@ -126,6 +126,10 @@ fn heading_step_waypoint_square_and_depth_step_meet_their_targets() {
         assert_meets(
             &run("depth-step", seed, 1.0),
             &["settled_err_m", "max_abs_mass_m"],
+        );
+        assert_meets(
+            &run("heading-depth", seed, 1.0),
+            &["overshoot_deg", "settled_err_m", "max_abs_mass_m"],
         );
     }
 }
@@ -153,7 +157,7 @@ fn horizontal_obstacle_avoidance_clears_every_obstacle() {
 }
 
 #[test]
-fn the_default_mission_misses_the_obstacle_and_its_filter_stays_within_2_5_m() {
+fn the_default_mission_misses_the_obstacle_keeps_its_depth_and_its_filter_stays_within_2_5_m() {
     for seed in SEEDS {
         let r = run("default-mission", seed, 1.0);
         assert_meets(
@@ -162,6 +166,7 @@ fn the_default_mission_misses_the_obstacle_and_its_filter_stays_within_2_5_m() {
                 "waypoints_reached",
                 "collisions",
                 "min_clearance_m",
+                "depth_err_max_m",
                 "nav_err_max_m",
             ],
         );
@@ -185,10 +190,8 @@ fn vertical_obstacle_avoidance_climbs_over_every_block() {
 }
 
 #[test]
-fn unfinished_scenarios_still_run_clean() {
-    for name in ["heading-depth", "oa-vertical-b"] {
-        let r = run(name, 1, 0.5);
-        assert_no_nan(&r);
-        assert!(!r.figures.is_empty());
-    }
+fn the_unfinished_oa_vertical_b_still_runs_clean() {
+    let r = run("oa-vertical-b", 1, 0.5);
+    assert_no_nan(&r);
+    assert!(!r.figures.is_empty());
 }

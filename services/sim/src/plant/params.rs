@@ -240,7 +240,7 @@ impl Default for VehicleParams {
                 length_m: 1.67,
                 diameter_m: 0.18,
                 gravity_mps2: 9.81,
-                buoyancy_n: 312.1,
+                buoyancy_n: 310.56,
                 inertia_kg_m2: [0.1625, 5.621, 5.621],
                 cg_body_m: [0.0, 0.0, 0.0196],
                 gps_antenna_body_m: [0.25, 0.0, -0.14],

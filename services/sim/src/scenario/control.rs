@@ -32,6 +32,8 @@ struct Sample {
     mass_target: f64,
     thrust: f64,
     depth_ref: f64,
+    /// The rate-limited reference the depth law follows (NaN without one).
+    shaped_depth_ref: f64,
     heading_ref: f64,
     speed_ref: f64,
     clearance: f64,
@@ -234,6 +236,11 @@ impl Flight {
                 mass_target: o.mass_position_m,
                 thrust: t.thrust_n,
                 depth_ref: o.depth_ref_m,
+                shaped_depth_ref: stack
+                    .autopilot()
+                    .depth_controller()
+                    .shaped_reference_m()
+                    .unwrap_or(f64::NAN),
                 heading_ref: o.heading_ref_rad,
                 speed_ref: o.speed_ref_mps,
                 clearance,
@@ -305,12 +312,12 @@ impl Flight {
     fn csv(&self) -> String {
         use std::fmt::Write as _;
         let mut out = String::from(
-            "t_s,north_m,east_m,depth_m,roll_deg,pitch_deg,yaw_deg,nav_north_m,nav_east_m,nav_depth_m,nav_yaw_deg,u_mps,rudder_deg,mass_m,mass_target_m,thrust_n,depth_ref_m,heading_ref_deg,speed_ref_mps,clearance_m,altitude_m,counted,vertical,w_mps,nav_w_mps,q_dps,nav_q_dps,nav_pitch_deg,oa_deg,cross_track_m\n",
+            "t_s,north_m,east_m,depth_m,roll_deg,pitch_deg,yaw_deg,nav_north_m,nav_east_m,nav_depth_m,nav_yaw_deg,u_mps,rudder_deg,mass_m,mass_target_m,thrust_n,depth_ref_m,shaped_depth_ref_m,heading_ref_deg,speed_ref_mps,clearance_m,altitude_m,counted,vertical,w_mps,nav_w_mps,q_dps,nav_q_dps,nav_pitch_deg,oa_deg,cross_track_m\n",
         );
         for s in &self.samples {
             let _ = writeln!(
                 out,
-                "{:.2},{:.3},{:.3},{:.3},{:.2},{:.2},{:.2},{:.3},{:.3},{:.3},{:.2},{:.3},{:.2},{:.4},{:.4},{:.2},{:.3},{:.2},{:.3},{:.2},{:.2},{},{},{:.4},{:.4},{:.3},{:.3},{:.3},{:.2},{:.2}",
+                "{:.2},{:.3},{:.3},{:.3},{:.2},{:.2},{:.2},{:.3},{:.3},{:.3},{:.2},{:.3},{:.2},{:.4},{:.4},{:.2},{:.3},{:.3},{:.2},{:.3},{:.2},{:.2},{},{},{:.4},{:.4},{:.3},{:.3},{:.3},{:.2},{:.2}",
                 s.t,
                 s.truth[0],
                 s.truth[1],
@@ -328,6 +335,7 @@ impl Flight {
                 s.mass_target,
                 s.thrust,
                 s.depth_ref,
+                s.shaped_depth_ref,
                 s.heading_ref / DEG,
                 s.speed_ref,
                 s.clearance,
