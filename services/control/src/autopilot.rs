@@ -1759,7 +1759,8 @@ mod tests {
         assert!((o.segment_time_s - 50.0).abs() < 1e-6);
         assert!((o.speed_ref_mps - 60.0 / 50.0).abs() < 1e-6, "{o:?}");
         // An obstacle dead ahead at 10 m (w = 1) in Eq. 62 stops the vehicle; at 32.5 m
-        // (w = 0.5) it halves the speed.
+        // (w = 0.5) it halves the speed: 0.6 m/s, below the steerage floor
+        // (`min_obstacle_mps`, 0.7 m/s), which holds in both.
         let ahead = |r: f64| SonarContact {
             range_m: r,
             bearing_rad: 0.0,
@@ -1775,8 +1776,10 @@ mod tests {
         // (scaled by the turn factor of the avoidance heading error it steers).
         let turn = a.config.speed.turn_factor(o.heading_error_rad);
         assert!(turn < 1.0, "{o:?}");
+        let floor = a.config.speed.min_obstacle_mps;
+        assert!(floor > 0.6);
         assert!(
-            (o.speed_ref_mps - 0.5 * 60.0 / 50.0 * turn).abs() < 1e-6,
+            (o.speed_ref_mps - (0.5 * 60.0 / 50.0f64).max(floor) * turn).abs() < 1e-6,
             "{o:?}"
         );
         assert!((o.obstacle_weight - 0.5).abs() < 1e-12);
@@ -1786,7 +1789,8 @@ mod tests {
             &cmd(Mode::Mission),
             0.0,
         );
-        assert_eq!(o.speed_ref_mps, 0.0);
+        let turn = a.config.speed.turn_factor(o.heading_error_rad);
+        assert!((o.speed_ref_mps - floor * turn).abs() < 1e-6, "{o:?}");
         // Switching resets the leg clock.
         let o = a.step(
             &nav_at(149.5, 0.0, 1.0, 0.0),

@@ -605,15 +605,21 @@ pub fn obstacle_heading_term_edges(
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SpeedConfig {
-    /// Upper limit with no obstacle (m/s): 1.6* (instead of Eq. 61's 5 kn, 2.57 m/s: chosen
-    /// when the plant's earlier +1 % buoyancy left no trim above about 2.3 m/s; with the
-    /// +0.5 % of configs/vehicle.toml the trim at 2 m/s needs the mass at −0.047 m of its
-    /// ±0.1 m stroke, and the timed runs are measured with this limit; docs/control.md).
+    /// Upper limit with no obstacle (m/s): 5 kn (2.572 m/s, Eq. 61). Until 2026-12-18 this was
+    /// 1.6*, because the plant's +1 % buoyancy left no trim above about 2.3 m/s; with the
+    /// +0.5 % of configs/vehicle.toml the trim at 2.5 m/s needs the mass at −0.049 m of its
+    /// ±0.1 m stroke. A timed leg slowed by an obstacle (Eq. 62) needs it to catch up.
     pub max_free_mps: f64,
     /// Upper limit when an obstacle is seen (m/s): 3 kn (1.543 m/s).
     pub max_obstacle_mps: f64,
     /// Lower limit (m/s): 0 kn.
     pub min_mps: f64,
+    /// Lower limit when an obstacle is seen (m/s): 0.7* (Eq. 62: 0 kn). A rudder's force goes
+    /// with u²: at 0.4 m/s it has 7 % of its authority at 1.5 m/s, and with Eq. 62's
+    /// `1 − Σw/n` taking a timed leg down to 0.3-0.45 m/s in front of a pillar on its line,
+    /// `oa-timed` seed 18 crept into the pillar while the avoidance turned the rudder from
+    /// stop to stop.
+    pub min_obstacle_mps: f64,
     /// Also scale fixed-speed legs by `1 − Σw1w2/n` near obstacles (Eq. 62's factor) and cap
     /// them at `max_obstacle_mps`: false (section 6.5.1 flies at constant speed).
     pub slow_fixed_speed_near_obstacles: bool,
@@ -628,9 +634,10 @@ pub struct SpeedConfig {
 impl Default for SpeedConfig {
     fn default() -> Self {
         Self {
-            max_free_mps: 1.6,
+            max_free_mps: 5.0 * KNOT_MPS,
             max_obstacle_mps: 3.0 * KNOT_MPS,
             min_mps: 0.0,
+            min_obstacle_mps: 0.7,
             slow_fixed_speed_near_obstacles: false,
             turn_slowdown: 0.4,
         }
@@ -643,6 +650,9 @@ impl SpeedConfig {
             && self.min_mps >= 0.0
             && (0.0..=1.0).contains(&self.turn_slowdown)
             && self.max_obstacle_mps >= self.min_mps
+            && self.min_obstacle_mps.is_finite()
+            && self.min_obstacle_mps >= self.min_mps
+            && self.max_obstacle_mps >= self.min_obstacle_mps
             && self.max_free_mps >= self.max_obstacle_mps
             && self.max_free_mps.is_finite()
         {
@@ -650,7 +660,7 @@ impl SpeedConfig {
         } else {
             Err(ConfigError::Invalid {
                 field: "speed",
-                why: "need 0 ≤ min_mps ≤ max_obstacle_mps ≤ max_free_mps, turn_slowdown in [0, 1]",
+                why: "need 0 ≤ min_mps ≤ min_obstacle_mps ≤ max_obstacle_mps ≤ max_free_mps, turn_slowdown in [0, 1]",
             })
         }
     }
@@ -669,29 +679,32 @@ impl SpeedConfig {
     /// A fixed leg speed, slowed near obstacles when configured.
     pub fn fixed_speed(&self, speed_mps: f64, obstacle: &ObstacleTerm) -> f64 {
         if self.slow_fixed_speed_near_obstacles && obstacle.detected() {
-            (speed_mps * (1.0 - obstacle.mean_weight)).clamp(self.min_mps, self.max_obstacle_mps)
+            (speed_mps * (1.0 - obstacle.mean_weight))
+                .clamp(self.min_obstacle_mps, self.max_obstacle_mps)
         } else {
             speed_mps.clamp(self.min_mps, self.max_free_mps)
         }
     }
 }
 
-/// Eq. 61 (no obstacle): `u_com = s / T_remaining`, in [0, 5 kn]; Eq. 62 (obstacle seen):
-/// `u_com = s / T_remaining · (1 − Σ w1 w2 / n)`, in [0, 3 kn]. With no time left the upper limit
-/// is commanded (late: hurry).
+/// Eq. 61 (no obstacle): `u_com = s / T_remaining`, in [`min_mps`, `max_free_mps`] (0, 5 kn);
+/// Eq. 62 (obstacle seen): `u_com = s / T_remaining · (1 − Σ w1 w2 / n)`, in
+/// [`min_obstacle_mps`, `max_obstacle_mps`] (0.7 m/s*, 3 kn; the dissertation's lower limit is
+/// 0 kn). With no time left the upper limit is commanded (late: hurry).
 pub fn timed_arrival_speed(
     distance_m: f64,
     time_remaining_s: f64,
     obstacle: &ObstacleTerm,
     config: &SpeedConfig,
 ) -> f64 {
-    let (factor, max) = if obstacle.detected() {
+    let (factor, min, max) = if obstacle.detected() {
         (
             (1.0 - obstacle.mean_weight).clamp(0.0, 1.0),
+            config.min_obstacle_mps,
             config.max_obstacle_mps,
         )
     } else {
-        (1.0, config.max_free_mps)
+        (1.0, config.min_mps, config.max_free_mps)
     };
     let raw = if time_remaining_s > 0.0 {
         distance_m.max(0.0) / time_remaining_s
@@ -699,11 +712,7 @@ pub fn timed_arrival_speed(
         f64::INFINITY
     };
     let u = raw * factor;
-    if u.is_nan() {
-        config.min_mps
-    } else {
-        u.clamp(config.min_mps, max)
-    }
+    if u.is_nan() { min } else { u.clamp(min, max) }
 }
 
 #[cfg(test)]
@@ -1009,25 +1018,34 @@ mod tests {
         assert!((timed_arrival_speed(200.0, 200.0, &none, &cfg) - 1.0).abs() < 1e-12);
         // 15.45 m in 15 s: 1.03 m/s (the run's 2 kn).
         assert!((timed_arrival_speed(15.45, 15.0, &none, &cfg) - 1.03).abs() < 1e-12);
-        // Too far for the time left: the free-speed cap (1.6 m/s here; Eq. 61's 5 kn =
-        // 2.5722 m/s when configured so).
-        assert!((timed_arrival_speed(100.0, 10.0, &none, &cfg) - 1.6).abs() < 1e-12);
-        let eq61 = SpeedConfig {
-            max_free_mps: 5.0 * KNOT_MPS,
-            ..cfg
-        };
-        assert!((timed_arrival_speed(100.0, 10.0, &none, &eq61) - 2.572_222).abs() < 1e-6);
+        // Too far for the time left: the free-speed cap, Eq. 61's 5 kn = 2.5722 m/s.
+        assert!((timed_arrival_speed(100.0, 10.0, &none, &cfg) - 2.572_222).abs() < 1e-6);
+        // A slow free leg stays slow (no floor without an obstacle).
+        assert!((timed_arrival_speed(30.0, 100.0, &none, &cfg) - 0.3).abs() < 1e-12);
         // Out of time: full (free) speed; already there: 0.
         assert!((timed_arrival_speed(10.0, 0.0, &none, &cfg) - cfg.max_free_mps).abs() < 1e-12);
         assert_eq!(timed_arrival_speed(0.0, 50.0, &none, &cfg), 0.0);
-        // Eq. 62: obstacle with mean w = 0.4: 200/200 · 0.6 = 0.6 m/s.
+        // Eq. 62: obstacle with mean w = 0.2: 200/200 · 0.8 = 0.8 m/s.
         let seen = ObstacleTerm {
             heading_rad: 0.1,
             count: 2,
-            mean_weight: 0.4,
+            mean_weight: 0.2,
             max_weight: 0.5,
         };
-        assert!((timed_arrival_speed(200.0, 200.0, &seen, &cfg) - 0.6).abs() < 1e-12);
+        assert!((timed_arrival_speed(200.0, 200.0, &seen, &cfg) - 0.8).abs() < 1e-12);
+        // With mean w = 0.9 Eq. 62 asks for 0.1 m/s: the steerage floor, 0.7 m/s, holds (0
+        // restores Eq. 62's 0 kn).
+        let close = ObstacleTerm {
+            mean_weight: 0.9,
+            ..seen
+        };
+        assert_eq!(cfg.min_obstacle_mps, 0.7);
+        assert!((timed_arrival_speed(200.0, 200.0, &close, &cfg) - 0.7).abs() < 1e-12);
+        let eq62 = SpeedConfig {
+            min_obstacle_mps: 0.0,
+            ..cfg
+        };
+        assert!((timed_arrival_speed(200.0, 200.0, &close, &eq62) - 0.1).abs() < 1e-12);
         // ... capped at 3 kn = 1.5433 m/s.
         assert!((timed_arrival_speed(100.0, 10.0, &seen, &cfg) - 3.0 * KNOT_MPS).abs() < 1e-12);
         // Fixed legs: unchanged by default, slowed when configured.
@@ -1036,7 +1054,8 @@ mod tests {
             slow_fixed_speed_near_obstacles: true,
             ..cfg
         };
-        assert!((slow.fixed_speed(1.5, &seen) - 0.9).abs() < 1e-12);
+        assert!((slow.fixed_speed(1.5, &seen) - 1.2).abs() < 1e-12);
+        assert!((slow.fixed_speed(1.5, &close) - 0.7).abs() < 1e-12);
         assert_eq!(slow.fixed_speed(1.5, &none), 1.5);
     }
 

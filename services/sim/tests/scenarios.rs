@@ -151,9 +151,12 @@ fn horizontal_obstacle_avoidance_clears_every_obstacle() {
             &["collisions", "min_clearance_m", "waypoints_reached"],
         );
     }
-    // oa-timed: the time target on the full run; clearance is not met on every seed yet.
-    let r = run("oa-timed", 1, 1.0);
-    assert_meets(&r, &["collisions", "abs_time_err_pct"]);
+    for seed in SEEDS {
+        assert_meets(
+            &run("oa-timed", seed, 1.0),
+            &["collisions", "min_clearance_m", "abs_time_err_pct"],
+        );
+    }
 }
 
 #[test]
