@@ -509,12 +509,8 @@ impl Autopilot {
     }
 
     fn safe_output(&self, mode: Mode, requested: Mode, nav: &NavState) -> ControlOutput {
-        let depth = nav.position_ned_m[2];
-        let at_surface = nav.valid
-            && nav.age_s.is_finite()
-            && nav.age_s <= self.config.nav_timeout_s
-            && depth.is_finite()
-            && depth <= self.config.surface_depth_m;
+        let at_surface = nav.usable(self.config.nav_timeout_s)
+            && nav.position_ned_m[2] <= self.config.surface_depth_m;
         ControlOutput {
             rudder_rad: 0.0,
             thrust_n: 0.0,
