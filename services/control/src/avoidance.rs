@@ -159,7 +159,8 @@ pub struct HorizontalAvoidanceConfig {
     /// ways and cancelled until it was almost abeam.
     pub cluster_radius_m: f64,
     /// An obstacle whose echoes centre within this of dead ahead is passed on the side already
-    /// being turned to (rad): 3°* (no flip-flopping on the bearing noise).
+    /// being turned to (rad): 3°* (no flip-flopping on the bearing noise). `edges`: a term being
+    /// flown within this of zero is no side being turned to (see `side_hysteresis_rad`).
     pub side_deadband_rad: f64,
     /// How the heading term of the counted obstacles is formed: `edges`* (default) or
     /// `eq54` (the dissertation's Eq. 54 per obstacle, see [`obstacle_heading_term_by_object`]).
@@ -169,7 +170,11 @@ pub struct HorizontalAvoidanceConfig {
     /// `edges`: the largest heading offset from the LOS direction (rad): 75°*.
     pub max_offset_rad: f64,
     /// `edges`: a way round on the side already being turned to is kept unless the other is
-    /// shorter by more than this (rad): 15°*.
+    /// shorter by more than this (rad): 15°*. A term being flown within `side_deadband_rad` of
+    /// zero is no side: what the filter (`filter_s`) leaves of an earlier obstacle's term,
+    /// 0.3° of it, once took the default mission's seed 13 round the far side of the pile
+    /// (10° longer); as it turned, the picture of the pile grew on that side, the rule changed
+    /// sides 5.3 m from it with the rudder at its stop the other way, and the vehicle hit it.
     pub side_hysteresis_rad: f64,
     /// `edges`: an obstacle with an echo ahead of the beam within this horizontal range is
     /// considered whatever its bearing weight (m): 15* (Eq. 53's `a`, where the range weight
@@ -439,7 +444,8 @@ pub fn obstacle_heading_term_by_object(
 
 /// The `edges` rule ([`AvoidanceRule::Edges`]). `los_offset_rad` is the direction the vehicle is
 /// steered to without obstacles relative to its heading (`ψ_LOS − ψ`, with the cross-track
-/// term); `prefer_rad` the term being flown (its sign is the side being turned to).
+/// term); `prefer_rad` the term being flown (its sign is the side being turned to; none within
+/// `side_deadband_rad` of zero).
 ///
 /// Each obstacle (clustered as in [`obstacle_heading_term_by_object`], considered when its
 /// largest `w1 w2` reaches the threshold or an echo of it lies ahead of the beam within
@@ -585,9 +591,14 @@ pub fn obstacle_heading_term_edges(
     // Offsets to the two edges; keep turning the way already taken unless the other way is
     // clearly shorter.
     let (right, left) = (hi, lo);
-    let pick_right = if prefer_rad > 0.0 {
+    let turning = if prefer_rad.abs() > config.side_deadband_rad {
+        prefer_rad
+    } else {
+        0.0
+    };
+    let pick_right = if turning > 0.0 {
         right <= -left + config.side_hysteresis_rad
-    } else if prefer_rad < 0.0 {
+    } else if turning < 0.0 {
         right + config.side_hysteresis_rad < -left
     } else {
         right <= -left
@@ -800,6 +811,15 @@ mod tests {
         // Already turning to port, the port edge is kept (within the hysteresis of 15°).
         let t = obstacle_heading_term_edges(&echoes, 0.0, &cfg, 0.0, -0.1);
         assert!(t.heading_rad < 0.0, "{}", t.heading_rad.to_degrees());
+        // What a filter leaves of an earlier term (1.1° to port, within the 3° deadband) is no
+        // side being turned to: the nearer edge.
+        assert_eq!(cfg.side_deadband_rad, 3f64.to_radians());
+        let t = obstacle_heading_term_edges(&echoes, 0.0, &cfg, 0.0, -0.02);
+        assert!(
+            (t.heading_rad - right).abs() < 1e-9,
+            "{}",
+            t.heading_rad.to_degrees()
+        );
         // The LOS direction 40° to starboard of the bow is not blocked: no term, and the
         // obstacle does not count (it is not in the way).
         let t = obstacle_heading_term_edges(&echoes, 0.0, &cfg, 40f64.to_radians(), 0.0);

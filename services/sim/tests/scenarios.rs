@@ -1,8 +1,8 @@
 //! The scenario runner's experiments (issues 5 and 6) as tests: each scenario run in-process
 //! on the stack's own configs, on several seeds, with the targets it meets asserted by name.
-//! Scenarios that do not meet every target yet (gps-ins-walk, heading-depth, oa-vertical-a/b,
-//! and the default mission's depth keeping; docs/results.md says why) are still run: their
-//! runs must finish, produce every figure, and stay free of NaN.
+//! Scenarios that do not meet every target yet (gps-ins-walk and oa-vertical-b;
+//! docs/results.md says why) are still run: their runs must finish, produce every figure, and
+//! stay free of NaN.
 
 use auv_sim::scenario::{self, Configs, Options, Report};
 use std::path::Path;
@@ -161,7 +161,9 @@ fn horizontal_obstacle_avoidance_clears_every_obstacle() {
 
 #[test]
 fn the_default_mission_misses_the_obstacle_keeps_its_depth_and_its_filter_stays_within_2_5_m() {
-    for seed in SEEDS {
+    // Seed 13 too: the `edges` rule took it round the far side of the pile, changed sides 5 m
+    // from it and hit it, until a term within the side deadband no longer chose the side.
+    for seed in SEEDS.into_iter().chain([13]) {
         let r = run("default-mission", seed, 1.0);
         assert_meets(
             &r,
