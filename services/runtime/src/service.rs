@@ -407,7 +407,11 @@ impl Service {
     ///
     /// Wake-up latency is the time from the sample's `sent_ns` to the start of its processing. A
     /// sample whose processing ends later than `deadline_ns` after it was sent, and a deadline
-    /// that passes with no input, each count as a deadline miss.
+    /// that passes with no input once the first sample has arrived, each count as a deadline
+    /// miss. Before the first sample the input's publisher has not started (the launcher starts
+    /// a service before the ones that feed it: the actuators some 10 s before control, while
+    /// the estimator aligns), so its quiet deadlines reach the body as [`Input::Timeout`] but
+    /// are not counted: they were 51 misses of the actuators in every `auv run`.
     pub fn run_triggered<T: Message>(
         &mut self,
         input: &Subscriber<T>,
@@ -418,6 +422,7 @@ impl Service {
         let deadline_ns = deadline_ns.max(1);
         let mut last_input_ns = monotonic_ns();
         let mut quiet_deadline_ns = last_input_ns + deadline_ns;
+        let mut input_started = false;
         let fds = [input.wake_fd(), self.shutdown.wake_fd()];
         while !self.should_stop() {
             let now = monotonic_ns();
@@ -456,8 +461,11 @@ impl Service {
             let now = monotonic_ns();
             if handled {
                 quiet_deadline_ns = last_input_ns + deadline_ns;
+                input_started = true;
             } else if now >= quiet_deadline_ns {
-                self.stats.record_deadline_miss(1);
+                if input_started {
+                    self.stats.record_deadline_miss(1);
+                }
                 let mut cycle = Cycle {
                     now_ns: now,
                     intended_ns: quiet_deadline_ns,
