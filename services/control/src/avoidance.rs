@@ -660,7 +660,6 @@ impl SpeedConfig {
         if self.min_mps.is_finite()
             && self.min_mps >= 0.0
             && (0.0..=1.0).contains(&self.turn_slowdown)
-            && self.max_obstacle_mps >= self.min_mps
             && self.min_obstacle_mps.is_finite()
             && self.min_obstacle_mps >= self.min_mps
             && self.max_obstacle_mps >= self.min_obstacle_mps
