@@ -17,12 +17,13 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// Services whose deadlines are the vehicle's: everything but the simulator and the recorder.
-const FLIGHT_SERVICES: [&str; 9] = [
+const FLIGHT_SERVICES: [&str; 10] = [
     "imu",
     "dvl",
     "gps",
     "depth",
     "sonar",
+    "sonar-vertical",
     "estimator",
     "control",
     "actuators",

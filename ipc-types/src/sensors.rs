@@ -127,7 +127,7 @@ impl SonarContact {
 
 /// The contacts of one sonar ping (forward-looking Ping360 profile).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("auv::SonarContacts@1")]
+#[type_name("auv::SonarContacts@2")]
 #[repr(C)]
 pub struct SonarContacts {
     pub header: Header,
@@ -137,8 +137,9 @@ pub struct SonarContacts {
     pub max_range_m: f32,
     /// Number of valid entries in `contacts`.
     pub count: u32,
-    #[doc(hidden)]
-    pub reserved: u32,
+    /// Elevation the transducer pointed at (rad, body axes, positive down): 0 for a head
+    /// scanning the horizontal plane, the head's angle for one scanning the vertical plane.
+    pub beam_elevation_rad: f32,
     pub contacts: [SonarContact; SonarContacts::CAPACITY],
 }
 
@@ -169,7 +170,7 @@ impl Default for SonarContacts {
             beam_bearing_rad: 0.0,
             max_range_m: 0.0,
             count: 0,
-            reserved: 0,
+            beam_elevation_rad: 0.0,
             contacts: [SonarContact::EMPTY; Self::CAPACITY],
         }
     }
@@ -183,6 +184,7 @@ impl Serialize for SonarContacts {
             beam_bearing_rad: f32,
             max_range_m: f32,
             count: u32,
+            beam_elevation_rad: f32,
             contacts: &'a [SonarContact],
         }
         View {
@@ -190,6 +192,7 @@ impl Serialize for SonarContacts {
             beam_bearing_rad: self.beam_bearing_rad,
             max_range_m: self.max_range_m,
             count: self.count,
+            beam_elevation_rad: self.beam_elevation_rad,
             contacts: self.contacts(),
         }
         .serialize(serializer)
@@ -203,12 +206,15 @@ impl<'de> Deserialize<'de> for SonarContacts {
             header: Header,
             beam_bearing_rad: f32,
             max_range_m: f32,
+            #[serde(default)]
+            beam_elevation_rad: f32,
             contacts: Vec<SonarContact>,
         }
         let owned = Owned::deserialize(deserializer)?;
         let mut ping = Self {
             header: owned.header,
             beam_bearing_rad: owned.beam_bearing_rad,
+            beam_elevation_rad: owned.beam_elevation_rad,
             max_range_m: owned.max_range_m,
             ..Self::default()
         };

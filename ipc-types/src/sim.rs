@@ -53,10 +53,12 @@ pub enum SimDevice {
     Rudder = 5,
     Thruster = 6,
     MassShifter = 7,
+    /// The second Ping360, its head scanning the vertical plane ahead.
+    SonarVertical = 8,
 }
 
 impl SimDevice {
-    pub const ALL: [SimDevice; 8] = [
+    pub const ALL: [SimDevice; 9] = [
         SimDevice::Imu,
         SimDevice::Dvl,
         SimDevice::Gps,
@@ -65,6 +67,7 @@ impl SimDevice {
         SimDevice::Rudder,
         SimDevice::Thruster,
         SimDevice::MassShifter,
+        SimDevice::SonarVertical,
     ];
 
     /// The device's name: its pty's file name and its config key.
@@ -78,6 +81,7 @@ impl SimDevice {
             SimDevice::Rudder => "rudder",
             SimDevice::Thruster => "thruster",
             SimDevice::MassShifter => "mass-shifter",
+            SimDevice::SonarVertical => "sonar-vertical",
         }
     }
 
@@ -118,7 +122,10 @@ impl SimFaultKind {
         match self {
             Self::Glitch => device == SimDevice::Gps,
             Self::BottomLockLoss => device == SimDevice::Dvl,
-            Self::Nan => !matches!(device, SimDevice::Sonar | SimDevice::Rudder),
+            Self::Nan => !matches!(
+                device,
+                SimDevice::Sonar | SimDevice::SonarVertical | SimDevice::Rudder
+            ),
             _ => true,
         }
     }

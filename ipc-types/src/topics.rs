@@ -156,6 +156,8 @@ topic_table! {
     GPS: GpsFix = "sensor/gps", Qos::stream(4, 1000 * MS);
     DEPTH: DepthSample = "sensor/depth", Qos::stream(8, 250 * MS);
     SONAR: SonarContacts = "sensor/sonar", Qos::stream(8, 2000 * MS);
+    /// The second sonar, its head scanning the vertical plane ahead (elevations measured).
+    SONAR_VERTICAL: SonarContacts = "sensor/sonar-vertical", Qos::stream(8, 2000 * MS);
     /// The navigation solution at 100 Hz; control wakes on each sample.
     NAV_STATE: NavState = "nav/state", Qos::latched(4, 50 * MS).recorded(32);
     SETPOINT: Setpoint = "control/setpoint", Qos::latched(4, 200 * MS).recorded(32);

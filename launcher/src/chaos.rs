@@ -114,6 +114,7 @@ const MENU: &[(&str, &str, f64, f64)] = &[
     ("kill", "gps", 0.0, 0.0),
     ("kill", "depth", 0.0, 0.0),
     ("kill", "sonar", 0.0, 0.0),
+    ("kill", "sonar-vertical", 0.0, 0.0),
     ("stop", "estimator", 1.5, 0.0),
     ("stop", "control", 1.0, 0.0),
     ("dropout", "dvl", 4.0, 0.0),

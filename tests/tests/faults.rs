@@ -274,7 +274,7 @@ fn inject_refuses_what_it_cannot_do_with_a_clear_error() {
 // ---------------------------------------------------------------------------------------------
 // The simulated vehicle.
 
-const SIM_SERVICES: usize = 11;
+const SIM_SERVICES: usize = 12;
 
 fn bring_up_vehicle(tag: &str) -> (Stack, StackWatch) {
     let domain = unique_domain(tag);

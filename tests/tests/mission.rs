@@ -122,6 +122,7 @@ fn a_short_mission_flies_across_processes() {
         "gps",
         "depth",
         "sonar",
+        "sonar-vertical",
         "estimator",
         "control",
         "actuators",
@@ -301,7 +302,7 @@ fn the_estimator_killed_in_flight_is_restarted_and_the_run_reports_it() {
     };
     assert!(
         wait_until(Duration::from_secs(120), || status().is_some_and(
-            |rows| rows.len() == 12
+            |rows| rows.len() == 13
                 && rows
                     .iter()
                     .all(|r| r["state"] == "ready" || r["state"] == "degraded")

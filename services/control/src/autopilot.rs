@@ -541,6 +541,20 @@ impl Autopilot {
         command: &Command,
         dt_s: f64,
     ) -> ControlOutput {
+        self.step_with_vertical_sonar(nav, contacts, &[], command, dt_s)
+    }
+
+    /// [`Self::step`] with the picture of a second sonar scanning the vertical plane ahead
+    /// (`vertical_contacts`, with measured elevations): the vertical avoidance takes the echoes
+    /// of both, the horizontal avoidance only `contacts`.
+    pub fn step_with_vertical_sonar(
+        &mut self,
+        nav: &NavState,
+        contacts: &[SonarContact],
+        vertical_contacts: &[SonarContact],
+        command: &Command,
+        dt_s: f64,
+    ) -> ControlOutput {
         let dt = if dt_s.is_finite() && dt_s > 0.0 {
             dt_s
         } else {
@@ -580,7 +594,7 @@ impl Autopilot {
             Mode::Idle | Mode::Surface | Mode::Abort => self.safe_output(mode, requested, nav),
             Mode::Manual => self.manual(command, nav),
             Mode::HeadingHold | Mode::DepthHold => self.hold(mode, command, nav, dt),
-            Mode::Mission => self.fly_mission(nav, contacts, dt),
+            Mode::Mission => self.fly_mission(nav, contacts, vertical_contacts, dt),
         };
         out.requested_mode = requested;
         out.nav_fault = nav_fault;
@@ -692,7 +706,13 @@ impl Autopilot {
                     .is_some_and(|t| t <= hz.cross_track_holdoff_s))
     }
 
-    fn fly_mission(&mut self, nav: &NavState, contacts: &[SonarContact], dt: f64) -> ControlOutput {
+    fn fly_mission(
+        &mut self,
+        nav: &NavState,
+        contacts: &[SonarContact],
+        vertical_contacts: &[SonarContact],
+        dt: f64,
+    ) -> ControlOutput {
         let [north, east, depth] = nav.position_ned_m;
         let [_, theta, psi] = nav.euler_rad;
         let los: LosOutput = self
@@ -813,9 +833,12 @@ impl Autopilot {
             horizontal_avoidance_on: self.config.horizontal_avoidance.enabled,
             dt_s: dt,
         };
-        let vert = self
-            .vertical
-            .update(contacts, &vin, &self.config.vertical_avoidance);
+        let vert = self.vertical.update(
+            contacts,
+            vertical_contacts,
+            &vin,
+            &self.config.vertical_avoidance,
+        );
         let speed_ref = vert
             .speed_limit_mps
             .map_or(speed_ref, |limit| speed_ref.min(limit));

@@ -189,6 +189,7 @@ pub struct SonarPicture {
     len: usize,
     memory_ns: u64,
     level_beam: bool,
+    vertical_scan: bool,
 }
 
 impl SonarPicture {
@@ -198,7 +199,20 @@ impl SonarPicture {
             len: 0,
             memory_ns,
             level_beam: false,
+            vertical_scan: false,
         }
+    }
+
+    /// For a head scanning the vehicle's vertical plane (its pings step in elevation, each
+    /// with its `beam_elevation_rad`): a new ping replaces what was remembered along its
+    /// elevation instead of its bearing. Such a head measures elevation, so this also turns
+    /// the level beam off.
+    pub fn with_vertical_scan(mut self, vertical: bool) -> Self {
+        self.vertical_scan = vertical;
+        if vertical {
+            self.level_beam = false;
+        }
+        self
     }
 
     /// For a sonar that measures no elevation (a single-beam scanner such as the Ping360,
@@ -236,13 +250,24 @@ impl SonarPicture {
         let memory = self.memory_ns;
         self.forget(|c| now_ns.saturating_sub(c.seen_ns) <= memory);
         let [_, pitch, yaw] = nav.euler_rad;
-        // Replace what was remembered along this ping's bearing (within half a beam width).
+        // Replace what was remembered along this ping's bearing, or elevation for a vertical
+        // scan (within half a beam width).
         let beam_bearing = ping.beam_bearing_rad as f64;
+        let beam_elevation = ping.beam_elevation_rad as f64;
         let here = nav.position_ned_m;
-        self.forget(|c| {
-            let bearing = (c.east_m - here[1]).atan2(c.north_m - here[0]) - yaw;
-            crate::angle::wrap_pi(bearing - beam_bearing).abs() > 1.5_f64.to_radians()
-        });
+        let half_beam = 1.5_f64.to_radians();
+        if self.vertical_scan {
+            self.forget(|c| {
+                let (dn, de, dd) = (c.north_m - here[0], c.east_m - here[1], c.down_m - here[2]);
+                let elevation = dd.atan2(dn.hypot(de)) + pitch;
+                (elevation - beam_elevation).abs() > half_beam
+            });
+        } else {
+            self.forget(|c| {
+                let bearing = (c.east_m - here[1]).atan2(c.north_m - here[0]) - yaw;
+                crate::angle::wrap_pi(bearing - beam_bearing).abs() > half_beam
+            });
+        }
         for contact in ping.contacts() {
             if self.len == self.contacts.len() || !contact.range_m.is_finite() {
                 break;

@@ -75,6 +75,9 @@ pub struct ProcessConfig {
     /// The sonar measures no elevation: echoes are put at the vehicle's depth
     /// ([`crate::bus::SonarPicture::with_level_beam`]): true (the Ping360).
     pub sonar_level_beam: bool,
+    /// How long a contact of the sonar scanning the vertical plane (`sensor/sonar-vertical`)
+    /// is remembered (s): 3. Its sweep of ±20° in 1.8° steps takes about 1.5 s each way.
+    pub vertical_sonar_memory_s: f64,
     /// Manual mode obeys a joystick input (`ManualInput` on `command`) this long (s); older:
     /// no thrust, rudder centred, mass aft, until the next input.
     pub manual_input_timeout_s: f64,
@@ -89,6 +92,7 @@ impl Default for ProcessConfig {
             nav_deadline_ms: 50,
             sonar_memory_s: 6.0,
             sonar_level_beam: true,
+            vertical_sonar_memory_s: 3.0,
             manual_input_timeout_s: 1.0,
             resume_max_age_s: 60.0,
         }
@@ -100,6 +104,12 @@ impl ProcessConfig {
     pub fn sonar_picture(&self) -> crate::bus::SonarPicture {
         crate::bus::SonarPicture::new((self.sonar_memory_s.max(0.0) * 1e9) as u64)
             .with_level_beam(self.sonar_level_beam)
+    }
+
+    /// The picture of the sonar scanning the vertical plane.
+    pub fn vertical_sonar_picture(&self) -> crate::bus::SonarPicture {
+        crate::bus::SonarPicture::new((self.vertical_sonar_memory_s.max(0.0) * 1e9) as u64)
+            .with_vertical_scan(true)
     }
 }
 

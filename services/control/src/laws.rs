@@ -466,6 +466,7 @@ impl DepthController {
         // The reference through the climb and dive rate limits; its rate is the feed-forward.
         let max_dive_rate_mps = self.dive_rate_limit_mps(u_mps);
         let order_m = depth_ref_m;
+        let mut dragged = false;
         let (depth_ref_m, depth_ref_rate_mps) = {
             let start = if depth_m.is_finite() {
                 depth_m
@@ -481,6 +482,7 @@ impl DepthController {
             if depth_m.is_finite() && depth_ref_m.is_finite() {
                 if depth_m - z_r > c.climb_error_limit_m {
                     z_r = depth_m - c.climb_error_limit_m;
+                    dragged = true;
                 } else if z_r > depth_ref_m {
                     // Climbing back to a shallower order, it never waits below a vehicle that
                     // rises faster than `max_climb_rate_mps` by itself (that would ask for a
@@ -524,10 +526,14 @@ impl DepthController {
         // not while the shaped reference is still on its way to the order (the lag behind that
         // ramp, integrated, is a climb or dive the law goes on asking for once the ramp has
         // stopped: 0.3 m of overshoot). An order that moves by itself (the vertical
-        // avoidance's ramp, followed by the shaped reference) is integrated on.
+        // avoidance's ramp, followed by the shaped reference) is integrated on, and so is a
+        // vehicle that sinks below the shaped reference by the climb error limit (the
+        // reference is then dragged down with it and never catches up with the order: with the
+        // integral frozen at what it held, measured, the vehicle sank 2 m in 70 s below a
+        // constant order, the law asking for less than the trim's mass).
         if dt_s.is_finite()
             && dt_s > 0.0
-            && (depth_ref_m - order_m).abs() <= SHAPED_REF_CAUGHT_UP_M
+            && ((depth_ref_m - order_m).abs() <= SHAPED_REF_CAUGHT_UP_M || dragged)
             && u.is_finite()
             && raw_err.abs() <= c.integral_band_m
             && u.abs() < lim
@@ -1085,6 +1091,46 @@ mod tests {
         }
         // (The reference creeps the last centimetre meanwhile: 4-5 cm over the second.)
         assert!(after < held - 0.04 && after > held - 0.051, "{after}");
+    }
+
+    /// A vehicle sinking below a constant order drags the shaped reference down with it (the
+    /// reference restarts at the climb error limit above it): the two never meet, and the
+    /// integral must still work on the error, or the law sits at what it held (measured: 2 m
+    /// of sinking in 70 s behind a block on `oa-vertical-a`).
+    #[test]
+    fn a_sinking_vehicle_that_drags_the_shaped_reference_is_integrated_on() {
+        use crate::gains::{ControlGains, HEAVE_POLES, VerticalModel, design_heave_integral};
+        let heave = design_heave_integral(&VerticalModel::PLANT_1P5, HEAVE_POLES).unwrap();
+        let config = DivingConfig::default();
+        let mut d = DepthController::with_heave(ControlGains::published().diving, heave, config);
+        let dt = 0.01;
+        for _ in 0..10 {
+            d.update(1.5, 0.0, 0.0, 0.0, 17.0, 17.0, 0.0, dt);
+        }
+        // Sinking at 5 cm/s from 17 to 17.5 m: the reference is dragged to 0.3 m above the
+        // vehicle and stays off the order.
+        for k in 0..1000 {
+            let depth = (17.0 + 0.0005 * f64::from(k)).min(17.5);
+            d.update(1.5, 0.0, 0.0, 0.0, depth, 17.0, 0.0, dt);
+        }
+        let shaped = d.shaped_reference_m().unwrap();
+        assert!(
+            (shaped - (17.5 - config.climb_error_limit_m)).abs() < 0.02,
+            "dragged: {shaped}"
+        );
+        // Held there for 5 s: the integral works on the 0.3 m it is below, up to its limit
+        // (2.0 m s with these gains). Held while dragged, it stayed at the 0.96 m s the
+        // sinking had given it before the drag began.
+        let mut integral = 0.0;
+        for _ in 0..500 {
+            integral = d
+                .update(1.5, 0.0, 0.0, 0.0, 17.5, 17.0, 0.0, dt)
+                .integral_m_s;
+        }
+        assert!(
+            integral > 1.9,
+            "the integral works on the dragged error: {integral}"
+        );
     }
 
     /// A 20 m depth change: the depth-error clamp keeps the glide within ±30°.

@@ -48,6 +48,10 @@ pub struct VerticalAvoidanceConfig {
     pub min_altitude_m: f64,
     /// Echoes weaker than this are ignored: 0.
     pub min_strength: f64,
+    /// Half the width across its scan plane of the fan beam of the sonar scanning the vertical
+    /// plane (rad): 20° (the simulator's 40° fan). Its echoes are put dead ahead, but may
+    /// come from anywhere across the fan; see [`VerticalAvoidance::update`].
+    pub vertical_fan_half_width_rad: f64,
     /// The climb rate the avoidance plans for (m/s): 0.08. While an obstacle that can be
     /// climbed over (its target depth `z_c` below the surface) lies ahead, the speed is
     /// limited so that reaching `z_c` over it needs no faster climb: `u ≤ climb_rate / s`,
@@ -84,6 +88,7 @@ impl Default for VerticalAvoidanceConfig {
             min_slope_distance_m: 1.0,
             min_altitude_m: 1.5,
             min_strength: 0.0,
+            vertical_fan_half_width_rad: 20f64.to_radians(),
             climb_rate_mps: 0.08,
             min_speed_mps: 0.3,
             speed_recovery_mps2: 0.05,
@@ -105,6 +110,7 @@ impl VerticalAvoidanceConfig {
             && self.min_slope_distance_m > 0.0
             && nonneg(self.min_altitude_m)
             && self.min_strength.is_finite()
+            && nonneg(self.vertical_fan_half_width_rad)
             && nonneg(self.climb_rate_mps)
             && nonneg(self.min_speed_mps)
             && nonneg(self.speed_recovery_mps2)
@@ -179,6 +185,18 @@ struct Remembered {
     /// a (m of depth per m of distance).
     slope: f64,
     in_view: bool,
+    /// Seen by the sonar scanning the vertical plane (bearing known only to its fan).
+    fan: bool,
+}
+
+/// An echo placed in NED.
+#[derive(Debug, Clone, Copy)]
+struct EchoPoint {
+    north_m: f64,
+    east_m: f64,
+    top_depth_m: f64,
+    horizontal_m: f64,
+    bearing_rad: f64,
 }
 
 /// Vertical avoidance state: the remembered obstacle points.
@@ -219,19 +237,112 @@ impl VerticalAvoidance {
         r.top_depth_m - cfg.safe_height_m + r.slope * along_m.max(0.0)
     }
 
-    /// One step.
+    /// One step, on the echoes of both sonars: `contacts` of the one scanning the horizontal
+    /// plane (put at the vehicle's depth when it measures no elevation), `vertical_contacts`
+    /// of the one scanning the vertical plane (measured elevations, put dead ahead).
+    ///
+    /// An echo is a point of an obstacle's top only where nothing higher was echoed: a pile
+    /// that stands from the bottom through the surface shows to the vertical scan as a column
+    /// of echoes, and its lower ones are not tops to climb over. So with the horizontal
+    /// avoidance on, an echo (or remembered point) within `association_radius_m` horizontally
+    /// of an echo that cannot be passed over (its `z_c` above the surface) is left to the
+    /// horizontal avoidance too. The vertical scan's echoes are put where the fan's centre
+    /// pointed, but may come from anywhere across it (`vertical_fan_half_width_rad`): where
+    /// the horizontal scan, which measures bearing, has echoes as far away within that fan
+    /// (widened by `association_radius_m` across it), the vertical scan's echo is taken to be one of them, and it limits only if one of them
+    /// is passable and inside the corridor. (Measured before this rule: in the default
+    /// mission at 2 m, the vertical scan caught a pile's lower part while the pile was 12° off
+    /// the heading, its upper part already outside the fan as the vehicle turned away, and
+    /// the vertical avoidance climbed for it: a depth error of 0.74 m.)
     pub fn update(
         &mut self,
         contacts: &[SonarContact],
+        vertical_contacts: &[SonarContact],
         input: &VerticalInput,
         cfg: &VerticalAvoidanceConfig,
     ) -> VerticalOutput {
         let base = input.base_depth_ref_m;
+        let contacts = contacts.iter().take(CONTACT_CAPACITY);
+        let vertical_contacts = vertical_contacts.iter().take(CONTACT_CAPACITY);
         if !cfg.enabled {
             return VerticalOutput {
                 depth_ref_m: base,
                 ..VerticalOutput::default()
             };
+        }
+        // Where, in this step's echoes, something cannot be passed over.
+        let mut unpassable = [(0.0, 0.0); 2 * CONTACT_CAPACITY];
+        let mut unpassable_len = 0;
+        let echo_point = |c: &SonarContact| {
+            let usable = c.range_m.is_finite()
+                && c.range_m > 0.0
+                && c.bearing_rad.is_finite()
+                && c.elevation_rad.is_finite()
+                && c.strength >= cfg.min_strength;
+            if !usable {
+                return None;
+            }
+            let (h, down) = c.horizontal_and_down_m(input.pitch_rad);
+            let bearing = input.heading_rad + c.bearing_rad;
+            Some(EchoPoint {
+                north_m: input.north_m + h * bearing.cos(),
+                east_m: input.east_m + h * bearing.sin(),
+                top_depth_m: input.depth_m + down,
+                horizontal_m: h,
+                bearing_rad: c.bearing_rad,
+            })
+        };
+        if input.horizontal_avoidance_on {
+            for p in contacts
+                .clone()
+                .chain(vertical_contacts.clone())
+                .filter_map(echo_point)
+            {
+                if p.top_depth_m - cfg.safe_height_m < 0.0 && unpassable_len < unpassable.len() {
+                    unpassable[unpassable_len] = (p.north_m, p.east_m);
+                    unpassable_len += 1;
+                }
+            }
+        }
+        let unpassable = &unpassable[..unpassable_len];
+        let near_unpassable = |n: f64, e: f64| {
+            unpassable
+                .iter()
+                .any(|&(un, ue)| (un - n).hypot(ue - e) <= cfg.association_radius_m)
+        };
+        // A vertical-scan echo at this horizontal distance and bearing: the horizontal scan's
+        // echoes that could be the same thing (as far, within the fan). It is someone else's
+        // when there are such echoes and none of them is a passable one in the corridor.
+        let fan_elsewhere = |horizontal_m: f64, bearing_rad: f64| {
+            let mut matched = false;
+            // The fan, widened by the association radius across it.
+            let half_width = cfg.vertical_fan_half_width_rad
+                + cfg
+                    .association_radius_m
+                    .atan2(horizontal_m.max(f64::MIN_POSITIVE));
+            for p in contacts.clone().filter_map(echo_point) {
+                if (p.horizontal_m - horizontal_m).abs() > cfg.association_radius_m
+                    || (p.bearing_rad - bearing_rad).abs() > half_width
+                {
+                    continue;
+                }
+                matched = true;
+                let passable = p.top_depth_m - cfg.safe_height_m >= 0.0;
+                let across = p.horizontal_m * p.bearing_rad.sin();
+                if passable && across.abs() <= cfg.corridor_half_width_m {
+                    return false;
+                }
+            }
+            matched
+        };
+        for m in self.memory.iter_mut() {
+            if let Some(r) = m {
+                let (along, across) = Self::along_and_across(input, r.north_m, r.east_m);
+                let fan_hides = || fan_elsewhere(along.hypot(across), across.atan2(along));
+                if near_unpassable(r.north_m, r.east_m) || (r.fan && fan_hides()) {
+                    *m = None;
+                }
+            }
         }
         // The command the remembered points give here, before this step's echoes: new ramps
         // start from it.
@@ -243,29 +354,27 @@ impl VerticalAvoidance {
                 current = current.min(Self::limit(cfg, r, along));
             }
         }
-        for c in contacts.iter().take(CONTACT_CAPACITY) {
-            let usable = c.range_m.is_finite()
-                && c.range_m > 0.0
-                && c.bearing_rad.is_finite()
-                && c.elevation_rad.is_finite()
-                && c.strength >= cfg.min_strength;
-            if !usable || c.bearing_rad.abs() > cfg.bearing_window_rad {
+        let tagged = contacts
+            .clone()
+            .map(|c| (c, false))
+            .chain(vertical_contacts.map(|c| (c, true)));
+        for (c, fan) in tagged {
+            if c.bearing_rad.abs() > cfg.bearing_window_rad {
                 continue;
             }
-            let (h, down) = c.horizontal_and_down_m(input.pitch_rad);
-            let top = input.depth_m + down;
+            let Some(p) = echo_point(c) else { continue };
+            let (n, e, top) = (p.north_m, p.east_m, p.top_depth_m);
             let z_c = top - cfg.safe_height_m;
             if z_c >= base - cfg.min_rise_m {
                 continue; // passes under the path with room to spare
             }
-            if z_c < 0.0 && input.horizontal_avoidance_on {
+            if input.horizontal_avoidance_on
+                && (z_c < 0.0
+                    || near_unpassable(n, e)
+                    || (fan && fan_elsewhere(p.horizontal_m, p.bearing_rad)))
+            {
                 continue; // cannot be passed over: the horizontal avoidance's
             }
-            let bearing = input.heading_rad + c.bearing_rad;
-            let (n, e) = (
-                input.north_m + h * bearing.cos(),
-                input.east_m + h * bearing.sin(),
-            );
             let (along, _) = Self::along_and_across(input, n, e);
             let slope = ((current - z_c) / along.max(cfg.min_slope_distance_m)).max(0.0);
             let near = self
@@ -293,6 +402,7 @@ impl VerticalAvoidance {
                 top_depth_m: top,
                 slope,
                 in_view: true,
+                fan,
             };
             if let Some(slot) = self.memory.iter_mut().find(|m| m.is_none()) {
                 *slot = Some(new);
@@ -433,33 +543,93 @@ mod tests {
         }
     }
 
+    /// A pile from the bottom through the surface, 14 m ahead of a vehicle at 6 m (base 6 m),
+    /// seen by the head scanning the vertical plane: a column of echoes from 5 m above to 5 m
+    /// below. Its lower echoes alone look like a top to climb over (z_c = 8 − 3 = 5 m); with
+    /// the ones above the safe height in the same column, the pile is the horizontal
+    /// avoidance's. So it is when the horizontal scan puts the pile at the same distance
+    /// within the vertical scan's fan (its echoes are put dead ahead, but come from anywhere
+    /// across the fan).
+    #[test]
+    fn a_column_of_echoes_reaching_above_the_safe_height_is_not_climbed_over() {
+        let cfg = VerticalAvoidanceConfig::default();
+        let input = VerticalInput {
+            base_depth_ref_m: 6.0,
+            horizontal_avoidance_on: true,
+            ..at(0.0, 6.0)
+        };
+        let lower = [echo(14.0, -2.0, 0.0), echo(14.0, -5.0, 0.0)];
+        let mut v = VerticalAvoidance::new();
+        let out = v.update(&[], &lower, &input, &cfg);
+        assert!(out.tracked > 0 && out.slope > 0.0, "a ramp: {out:?}");
+        let column = [
+            echo(14.0, -2.0, 0.0),
+            echo(14.0, -5.0, 0.0),
+            echo(14.0, 0.0, 0.0),
+            echo(14.0, 5.0, 0.0),
+        ];
+        let mut w = VerticalAvoidance::new();
+        let out = w.update(&[], &column, &input, &cfg);
+        assert!(out.tracked == 0 && out.slope == 0.0, "{out:?}");
+        // A point remembered from the lower echoes is forgotten once the column is seen.
+        let out = v.update(&[], &column, &input, &cfg);
+        assert!(out.tracked == 0, "{out:?}");
+        // Echoes of something else 10 m further on still count.
+        let both = [column[3], echo(24.0, -2.0, 0.0)];
+        let out = w.update(&[], &both, &input, &cfg);
+        assert!(out.tracked == 1, "{out:?}");
+        // The pile's top seen by the horizontal scan 12° to starboard, at 14 m: the vertical
+        // scan's lower echoes at 14 m are the same pile; 30° off, outside its fan, they are not.
+        let mut x = VerticalAvoidance::new();
+        let off = |deg: f64| echo(14.0, 5.0, f64::to_radians(deg));
+        let out = x.update(&[off(12.0)], &lower, &input, &cfg);
+        assert!(out.tracked == 0, "{out:?}");
+        let out = x.update(&[off(30.0)], &lower, &input, &cfg);
+        assert!(out.tracked > 0 && out.slope > 0.0, "{out:?}");
+        // Deep (base 17 m), the horizontal scan's echo at 14 m, 12° off, is passable but 2.9 m
+        // across: outside the corridor, the vertical scan's echo is that beside the path; dead
+        // ahead, it is in the corridor and the vertical scan's echo limits.
+        let deep = VerticalInput {
+            base_depth_ref_m: 17.0,
+            horizontal_avoidance_on: true,
+            ..at(0.0, 17.0)
+        };
+        let below = [echo(14.0, -2.0, 0.0)];
+        let beside = echo(14.0, 0.0, 15f64.to_radians());
+        let mut y = VerticalAvoidance::new();
+        let out = y.update(&[beside], &below, &deep, &cfg);
+        assert!(out.tracked == 0, "{out:?}");
+        let out = y.update(&[echo(14.0, 0.0, 0.0), beside], &below, &deep, &cfg);
+        assert!(out.tracked > 0 && out.slope > 0.0, "{out:?}");
+    }
+
     /// Obstacle top 1 m above the vehicle (16 m) seen 30 m ahead from 17 m: z_c = 16 − 3 = 13,
     /// a = (17 − 13)/30 = 0.1333; the limit is 17 at detection, 15 halfway, 13 over the top.
     #[test]
     fn sloping_depth_command() {
         let cfg = VerticalAvoidanceConfig::default();
         let mut v = VerticalAvoidance::new();
-        let out = v.update(&[echo(30.0, 1.0, 0.0)], &at(0.0, 17.0), &cfg);
+        let out = v.update(&[echo(30.0, 1.0, 0.0)], &[], &at(0.0, 17.0), &cfg);
         assert!((out.slope - 4.0 / 30.0).abs() < 1e-9, "{out:?}");
         assert!((out.depth_ref_m - 17.0).abs() < 1e-9);
         assert!((out.depth_ref_rate_mps + 1.5 * 4.0 / 30.0).abs() < 1e-9);
         assert_eq!((out.tracked, out.in_view), (1, 1));
         // Still seen from 15 m further on, flying the ramp (at 15 m depth).
-        let out = v.update(&[echo(15.0, -1.0, 0.0)], &at(15.0, 15.0), &cfg);
+        let out = v.update(&[echo(15.0, -1.0, 0.0)], &[], &at(15.0, 15.0), &cfg);
         assert!((out.depth_ref_m - 15.0).abs() < 1e-9, "{out:?}");
         assert!(out.active);
         // A side echo or a point well below the path changes nothing.
         let mut w = VerticalAvoidance::new();
-        let out = w.update(&[echo(30.0, 1.0, 0.5)], &at(0.0, 17.0), &cfg);
+        let out = w.update(&[echo(30.0, 1.0, 0.5)], &[], &at(0.0, 17.0), &cfg);
         assert_eq!((out.tracked, out.depth_ref_m), (0, 17.0));
-        let out = w.update(&[echo(30.0, -2.8, 0.0)], &at(0.0, 17.0), &cfg);
+        let out = w.update(&[echo(30.0, -2.8, 0.0)], &[], &at(0.0, 17.0), &cfg);
         assert_eq!(out.tracked, 0, "needs only 0.2 m of rise: below min_rise_m");
         let off = VerticalAvoidanceConfig {
             enabled: false,
             ..cfg
         };
         assert_eq!(
-            w.update(&[echo(30.0, 1.0, 0.0)], &at(0.0, 17.0), &off)
+            w.update(&[echo(30.0, 1.0, 0.0)], &[], &at(0.0, 17.0), &off)
                 .depth_ref_m,
             17.0
         );
@@ -471,10 +641,15 @@ mod tests {
     fn blind_spot_dead_reckoning() {
         let cfg = VerticalAvoidanceConfig::default();
         let mut v = VerticalAvoidance::new();
-        v.update(&[echo(30.0, 1.0, 0.0)], &at(0.0, 17.0), &cfg);
+        v.update(&[echo(30.0, 1.0, 0.0)], &[], &at(0.0, 17.0), &cfg);
         for n in [5.0, 10.0, 15.0, 20.0] {
             let depth = 13.0 + 4.0 / 30.0 * (30.0 - n);
-            let out = v.update(&[echo(30.0 - n, depth - 16.0, 0.0)], &at(n, depth), &cfg);
+            let out = v.update(
+                &[echo(30.0 - n, depth - 16.0, 0.0)],
+                &[],
+                &at(n, depth),
+                &cfg,
+            );
             assert!((out.depth_ref_m - depth).abs() < 1e-9, "{n}: {out:?}");
         }
         for (n, want) in [
@@ -483,13 +658,13 @@ mod tests {
             (30.0, 13.0),
             (34.9, 13.0),
         ] {
-            let out = v.update(&[], &at(n, 13.5), &cfg);
+            let out = v.update(&[], &[], &at(n, 13.5), &cfg);
             assert!((out.depth_ref_m - want).abs() < 1e-9, "{n}: {out:?}");
             assert_eq!((out.tracked, out.in_view), (1, 0), "dead-reckoned");
             assert!(out.active);
         }
         // Forgotten: the reference goes back down at the return rate (0.15 m/s).
-        let out = v.update(&[], &at(35.1, 13.0), &cfg);
+        let out = v.update(&[], &[], &at(35.1, 13.0), &cfg);
         assert_eq!(out.tracked, 0);
         assert!((out.depth_ref_m - 13.0015).abs() < 1e-9, "{out:?}");
         assert!(out.active);
@@ -501,18 +676,23 @@ mod tests {
     fn higher_top_and_second_obstacle() {
         let cfg = VerticalAvoidanceConfig::default();
         let mut v = VerticalAvoidance::new();
-        v.update(&[echo(30.0, 1.0, 0.0)], &at(0.0, 17.0), &cfg);
+        v.update(&[echo(30.0, 1.0, 0.0)], &[], &at(0.0, 17.0), &cfg);
         let on_ramp = 13.0 + 4.0 / 30.0 * 20.0; // 15.667 m, 20 m before the point
         // The same point (within 2 m) now shows its top at 15 m: z_c = 12 and the new slope
         // (15.667 − 12)/20 = 0.1833 continues from the current command.
-        let out = v.update(&[echo(20.0, on_ramp - 15.0, 0.0)], &at(10.0, on_ramp), &cfg);
+        let out = v.update(
+            &[echo(20.0, on_ramp - 15.0, 0.0)],
+            &[],
+            &at(10.0, on_ramp),
+            &cfg,
+        );
         let want = (on_ramp - 12.0) / 20.0;
         assert!((out.slope - want).abs() < 1e-9, "{out:?}");
         assert!((out.depth_ref_m - on_ramp).abs() < 1e-9, "{out:?}");
         assert_eq!(out.tracked, 1);
-        let out = v.update(&[], &at(20.0, 14.0), &cfg);
+        let out = v.update(&[], &[], &at(20.0, 14.0), &cfg);
         assert!((out.depth_ref_m - (12.0 + want * 10.0)).abs() < 1e-9);
-        let out = v.update(&[echo(40.0, 0.0, 0.0)], &at(20.0, 14.0), &cfg);
+        let out = v.update(&[echo(40.0, 0.0, 0.0)], &[], &at(20.0, 14.0), &cfg);
         assert_eq!(out.tracked, 2);
         assert!(
             (out.depth_ref_m - (12.0 + want * 10.0)).abs() < 1e-9,
@@ -528,16 +708,16 @@ mod tests {
     fn the_speed_is_limited_to_what_the_climb_rate_allows() {
         let cfg = VerticalAvoidanceConfig::default();
         let mut v = VerticalAvoidance::new();
-        let out = v.update(&[echo(30.0, 1.0, 0.0)], &at(0.0, 17.0), &cfg);
+        let out = v.update(&[echo(30.0, 1.0, 0.0)], &[], &at(0.0, 17.0), &cfg);
         let limit = out.speed_limit_mps.expect("a limit");
         assert!((limit - 0.6).abs() < 1e-9, "{out:?}");
-        let out = v.update(&[], &at(20.0, 17.0), &cfg);
+        let out = v.update(&[], &[], &at(20.0, 17.0), &cfg);
         assert!((out.speed_limit_mps.unwrap() - 0.3).abs() < 1e-9, "{out:?}");
 
         let mut v = VerticalAvoidance::new();
-        let tall = v.update(&[echo(30.0, 16.0, 0.0)], &at(0.0, 17.0), &cfg);
+        let tall = v.update(&[echo(30.0, 16.0, 0.0)], &[], &at(0.0, 17.0), &cfg);
         assert!(tall.speed_limit_mps.is_none(), "{tall:?}");
-        let tall = v.update(&[], &at(15.0, 17.0), &cfg);
+        let tall = v.update(&[], &[], &at(15.0, 17.0), &cfg);
         assert!(tall.active && tall.speed_limit_mps.is_none(), "{tall:?}");
 
         // With the horizontal avoidance on, the same obstacle is left to it: no order to
@@ -547,10 +727,10 @@ mod tests {
             ..at(0.0, 17.0)
         };
         let mut v = VerticalAvoidance::new();
-        let tall = v.update(&[echo(30.0, 16.0, 0.0)], &beside, &cfg);
+        let tall = v.update(&[echo(30.0, 16.0, 0.0)], &[], &beside, &cfg);
         assert!(!tall.active && tall.tracked == 0, "{tall:?}");
         assert_eq!(tall.depth_ref_m, 17.0);
-        let low = v.update(&[echo(30.0, 1.0, 0.0)], &beside, &cfg);
+        let low = v.update(&[echo(30.0, 1.0, 0.0)], &[], &beside, &cfg);
         assert!(low.tracked == 1 && low.speed_limit_mps.is_some(), "{low:?}");
 
         let off = VerticalAvoidanceConfig {
@@ -558,7 +738,7 @@ mod tests {
             ..cfg
         };
         let mut v = VerticalAvoidance::new();
-        let out = v.update(&[echo(30.0, 1.0, 0.0)], &at(0.0, 17.0), &off);
+        let out = v.update(&[echo(30.0, 1.0, 0.0)], &[], &at(0.0, 17.0), &off);
         assert!(out.speed_limit_mps.is_none(), "{out:?}");
     }
 
@@ -568,9 +748,9 @@ mod tests {
     fn the_speed_limit_is_raised_gradually_then_released() {
         let cfg = VerticalAvoidanceConfig::default();
         let mut v = VerticalAvoidance::new();
-        let first = v.update(&[echo(30.0, 1.0, 0.0)], &at(0.0, 17.0), &cfg);
+        let first = v.update(&[echo(30.0, 1.0, 0.0)], &[], &at(0.0, 17.0), &cfg);
         assert!((first.speed_limit_mps.unwrap() - 0.6).abs() < 1e-9);
-        let level = v.update(&[], &at(1.0, 13.0), &cfg);
+        let level = v.update(&[], &[], &at(1.0, 13.0), &cfg);
         assert!(
             (level.speed_limit_mps.unwrap() - 0.6005).abs() < 1e-9,
             "{level:?}"
@@ -578,7 +758,7 @@ mod tests {
         let mut steps = 1;
         let mut last = level;
         while last.speed_limit_mps.is_some() && steps < 10_000 {
-            last = v.update(&[], &at(1.0, 13.0), &cfg);
+            last = v.update(&[], &[], &at(1.0, 13.0), &cfg);
             steps += 1;
         }
         // (1.5 − 0.6) / 0.0005 = 1800 steps.
@@ -592,11 +772,11 @@ mod tests {
     fn the_reference_returns_down_at_the_return_rate() {
         let cfg = VerticalAvoidanceConfig::default();
         let mut v = VerticalAvoidance::new();
-        v.update(&[echo(30.0, 1.0, 0.0)], &at(0.0, 17.0), &cfg);
-        let over = v.update(&[], &at(30.0, 13.0), &cfg);
+        v.update(&[echo(30.0, 1.0, 0.0)], &[], &at(0.0, 17.0), &cfg);
+        let over = v.update(&[], &[], &at(30.0, 13.0), &cfg);
         assert!((over.depth_ref_m - 13.0).abs() < 1e-9, "{over:?}");
         // 36 m: more than pass_margin_m past the point, forgotten.
-        let after = v.update(&[], &at(36.0, 13.0), &cfg);
+        let after = v.update(&[], &[], &at(36.0, 13.0), &cfg);
         assert_eq!(after.tracked, 0);
         assert!(
             (after.depth_ref_m - 13.0015).abs() < 1e-9 && after.active,
@@ -610,12 +790,12 @@ mod tests {
             ..at(0.0, 11.0)
         };
         let mut v = VerticalAvoidance::new();
-        v.update(&[], &following, &cfg);
+        v.update(&[], &[], &following, &cfg);
         let bottom_falls_away = VerticalInput {
             base_depth_ref_m: 17.0,
             ..following
         };
-        let out = v.update(&[], &bottom_falls_away, &cfg);
+        let out = v.update(&[], &[], &bottom_falls_away, &cfg);
         assert!((out.depth_ref_m - 11.0015).abs() < 1e-9, "{out:?}");
 
         let depth_waypoint = VerticalInput {
@@ -623,8 +803,8 @@ mod tests {
             ..at(0.0, 11.0)
         };
         let mut v = VerticalAvoidance::new();
-        v.update(&[], &depth_waypoint, &cfg);
-        let out = v.update(&[], &at(0.0, 11.0), &cfg);
+        v.update(&[], &[], &depth_waypoint, &cfg);
+        let out = v.update(&[], &[], &at(0.0, 11.0), &cfg);
         assert_eq!(out.depth_ref_m, 17.0);
     }
 
@@ -636,7 +816,7 @@ mod tests {
             altitude_m: 1.0,
             ..at(0.0, 17.0)
         };
-        let out = v.update(&[], &input, &cfg);
+        let out = v.update(&[], &[], &input, &cfg);
         assert!(
             out.altitude_floor && (out.depth_ref_m - 16.5).abs() < 1e-12,
             "{out:?}"
@@ -645,6 +825,6 @@ mod tests {
             altitude_m: 3.0,
             ..at(0.0, 17.0)
         };
-        assert!(!v.update(&[], &input, &cfg).altitude_floor);
+        assert!(!v.update(&[], &[], &input, &cfg).altitude_floor);
     }
 }

@@ -177,6 +177,10 @@ mod tests {
             shipped::<sonar::SonarDriver>(),
             sonar::SonarConfig::default()
         );
+        assert_eq!(
+            shipped::<sonar::VerticalSonarDriver>(),
+            sonar::VerticalSonarConfig::default()
+        );
     }
 
     #[test]

@@ -33,7 +33,7 @@ macro_rules! patched_tables {
 pub(crate) use patched_tables;
 
 /// The sections a drivers file may have.
-pub const SECTIONS: [&str; 5] = ["imu", "dvl", "gps", "depth", "sonar"];
+pub const SECTIONS: [&str; 6] = ["imu", "dvl", "gps", "depth", "sonar", "sonar-vertical"];
 
 /// A config error: where it is and what is wrong.
 #[derive(Debug, Clone, PartialEq, Eq, Error)]

@@ -10,9 +10,18 @@
 //! each cluster is a contact at its echo-weighted mean range, with its peak as strength, the
 //! nearest 64 kept.
 //!
-//! Elevation is 0: a single-beam scanning sonar measures range along a fan beam (about 2°
-//! wide horizontally but 25° vertically on the Ping360) and cannot tell where in that vertical
-//! fan an echo came from; the contact lies somewhere in the beam's vertical extent.
+//! The head scans one plane (`scan_plane`):
+//! - `horizontal` (the default, the horizontal avoidance's sonar): the head angle is a body
+//!   bearing and elevation is 0. A single-beam scanning sonar measures range along a fan beam
+//!   (about 2° wide horizontally but 25° vertically on the Ping360) and cannot tell where in
+//!   that vertical fan an echo came from; the contact lies somewhere in the beam's vertical
+//!   extent.
+//! - `vertical` (the head rolled 90°, its scan plane the vehicle's vertical plane ahead: the
+//!   dissertation's forward-looking sonar with a 40° vertical scan, Fig. 5.10): the head angle
+//!   is an elevation in body axes (positive down), the bearing is 0, and the mounting and sector
+//!   angles are elevations too. Each contact then has the elevation its beam pointed at, to
+//!   within the narrow side of the fan (2°), and its bearing is known only to within the wide
+//!   side.
 
 use crate::app::Driver;
 use crate::config::{FieldError, Validate, check_range};
@@ -39,13 +48,17 @@ pub struct SonarConfig {
     pub health: HealthLimits,
     /// The sonar's id on the Ping protocol (the destination of requests).
     pub device_id: u8,
-    /// Body bearing of the transducer's head angle 0 (degrees, positive to starboard). The
-    /// default, 180, puts head angle 200 gradians dead ahead (the head's 0 towards the cable
-    /// penetrator, mounted aft), as the simulator's sonar model has it.
+    /// The plane the head scans: `horizontal` or `vertical` (see the module docs).
+    pub scan_plane: ScanPlane,
+    /// Body bearing of the transducer's head angle 0 (degrees, positive to starboard; in the
+    /// vertical scan plane its elevation, positive down). The default, 180, puts head angle
+    /// 200 gradians dead ahead (the head's 0 towards the cable penetrator, mounted aft), as the
+    /// simulator's sonar model has it.
     pub mounting_yaw_deg: f64,
     /// The head is mounted upside down: its angles turn to port as they grow.
     pub mounted_inverted: bool,
-    /// Centre of the scanned sector, body bearing (degrees).
+    /// Centre of the scanned sector, body bearing (degrees; in the vertical scan plane an
+    /// elevation, positive down).
     pub sector_center_deg: f64,
     /// Half width of the sector (degrees; 180 scans the full circle).
     pub sector_half_width_deg: f64,
@@ -83,6 +96,7 @@ impl Default for SonarConfig {
             serial: PortSettings::with_baud(115_200),
             health: HealthLimits::with(4000, 0),
             device_id: 0,
+            scan_plane: ScanPlane::Horizontal,
             mounting_yaw_deg: 180.0,
             mounted_inverted: false,
             sector_center_deg: 0.0,
@@ -168,6 +182,64 @@ impl Validate for SonarConfig {
         check_range("min_range_m", self.min_range_m, 0.0..=self.range_m, "m")?;
         if self.min_cluster_samples == 0 {
             return Err(FieldError::new("min_cluster_samples", "must be at least 1"));
+        }
+        Ok(())
+    }
+}
+
+/// `[sonar-vertical]`: the second Ping360, its head rolled 90° to scan the vehicle's vertical
+/// plane ahead (`auv-sonar-vertical`). The same settings as [`SonarConfig`], with other
+/// defaults: `scan_plane = "vertical"`, a sector of ±20° about ahead (the dissertation's 40°
+/// vertical scan, Fig. 5.10) and a threshold of 0.15 (the seafloor and a ridge's slope return
+/// far less than an obstacle's face: a 1:2 slope 30 m ahead comes in at 40-70 counts in the
+/// simulator's model, its echo spread over the range the 2° beam spans on it). A section read
+/// from a file keeps these defaults for the fields it does not give.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VerticalSonarConfig(pub SonarConfig);
+
+impl VerticalSonarConfig {
+    /// The fields whose defaults differ from the first head's, as TOML values.
+    fn own_defaults() -> [(&'static str, toml::Value); 3] {
+        [
+            ("scan_plane", toml::Value::String("vertical".to_owned())),
+            ("sector_half_width_deg", toml::Value::Float(20.0)),
+            ("threshold", toml::Value::Float(0.15)),
+        ]
+    }
+}
+
+impl Default for VerticalSonarConfig {
+    fn default() -> Self {
+        Self(SonarConfig {
+            scan_plane: ScanPlane::Vertical,
+            sector_half_width_deg: 20.0,
+            threshold: 0.15,
+            ..SonarConfig::default()
+        })
+    }
+}
+
+impl<'de> Deserialize<'de> for VerticalSonarConfig {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        let mut table = toml::Table::deserialize(deserializer)?;
+        for (key, value) in Self::own_defaults() {
+            table.entry(key).or_insert(value);
+        }
+        serde_path_to_error::deserialize(toml::Value::Table(table))
+            .map(Self)
+            .map_err(|e| D::Error::custom(format!("field `{}`: {}", e.path(), e.inner())))
+    }
+}
+
+impl Validate for VerticalSonarConfig {
+    fn validate(&self) -> Result<(), FieldError> {
+        self.0.validate()?;
+        if self.0.scan_plane != ScanPlane::Vertical {
+            return Err(FieldError::new(
+                "scan_plane",
+                "must be \"vertical\": this is the head scanning the vertical plane",
+            ));
         }
         Ok(())
     }
@@ -260,15 +332,38 @@ pub fn extract_contacts(
     }
 }
 
-/// Head angles ↔ body bearings.
+/// The plane a scanning head sweeps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ScanPlane {
+    /// Head angles are body bearings; elevation unknown (reported 0).
+    #[default]
+    Horizontal,
+    /// Head angles are body elevations (positive down) in the vertical plane ahead.
+    Vertical,
+}
+
+/// Head angles ↔ body bearings (or elevations, in the vertical scan plane).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HeadMounting {
     pub yaw_rad: f64,
     pub inverted: bool,
+    pub plane: ScanPlane,
 }
 
 impl HeadMounting {
-    /// The body bearing (rad, positive to starboard, in (−π, π]) of head angle `grad`.
+    /// The beam's direction at head angle `grad`: (bearing, elevation positive down) in body
+    /// axes (rad). In the horizontal plane the elevation is 0, in the vertical the bearing.
+    pub fn beam_direction_rad(&self, grad: u16) -> (f64, f64) {
+        let angle = self.bearing_rad(grad);
+        match self.plane {
+            ScanPlane::Horizontal => (angle, 0.0),
+            ScanPlane::Vertical => (0.0, angle),
+        }
+    }
+
+    /// The angle in the scan plane (rad, in (−π, π]) of head angle `grad`: a body bearing
+    /// (positive to starboard), or in the vertical plane an elevation (positive down).
     pub fn bearing_rad(&self, grad: u16) -> f64 {
         let head = ping360::gradians_to_rad(f64::from(grad));
         wrap_pi(self.yaw_rad + if self.inverted { -head } else { head })
@@ -351,6 +446,7 @@ impl SonarConfig {
         HeadMounting {
             yaw_rad: self.mounting_yaw_deg.to_radians(),
             inverted: self.mounted_inverted,
+            plane: self.scan_plane,
         }
     }
 
@@ -405,9 +501,11 @@ pub fn contacts_from_profile(
     if settings.sample_period_ticks == 0 {
         return None;
     }
+    let (beam_bearing, beam_elevation) = mounting.beam_direction_rad(settings.angle_grad);
     let mut message = SonarContacts {
         header: Header::stamped(stamp_ns, source::SONAR),
-        beam_bearing_rad: mounting.bearing_rad(settings.angle_grad) as f32,
+        beam_bearing_rad: beam_bearing as f32,
+        beam_elevation_rad: beam_elevation as f32,
         max_range_m: ping360::sample_range_m(
             samples.len(),
             settings.sample_period_ticks,
@@ -417,10 +515,10 @@ pub fn contacts_from_profile(
     };
     message.header.status = status::VALID;
     extract_contacts(samples, settings.sample_period_ticks, params, &mut message);
-    let bearing = message.beam_bearing_rad;
     let count = message.count as usize;
     for c in message.contacts.iter_mut().take(count) {
-        c.bearing_rad = bearing;
+        c.bearing_rad = message.beam_bearing_rad;
+        c.elevation_rad = message.beam_elevation_rad;
     }
     Some(message)
 }
@@ -588,6 +686,37 @@ impl Driver for SonarDriver {
     }
 }
 
+/// `auv-sonar-vertical`: the same driver for the head scanning the vertical plane, on
+/// `sensor/sonar-vertical`.
+pub struct VerticalSonarDriver;
+
+impl Driver for VerticalSonarDriver {
+    const NAME: &'static str = "auv-sonar-vertical";
+    const SECTION: &'static str = "sonar-vertical";
+    type Config = VerticalSonarConfig;
+    type Device = SonarDevice;
+
+    fn serial(config: &mut VerticalSonarConfig) -> &mut PortSettings {
+        &mut config.0.serial
+    }
+
+    fn limits(config: &VerticalSonarConfig) -> HealthLimits {
+        config.0.health.clone()
+    }
+
+    fn topic() -> Topic<SonarContacts> {
+        ipc_types::topics::SONAR_VERTICAL
+    }
+
+    fn tick_ns(_config: &VerticalSonarConfig) -> u64 {
+        10 * MS
+    }
+
+    fn device(config: &VerticalSonarConfig) -> SonarDevice {
+        SonarDevice::new(&config.0)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -691,11 +820,92 @@ mod tests {
     }
 
     #[test]
+    fn the_vertical_heads_section_keeps_its_own_defaults_and_must_scan_vertically() {
+        use crate::config::parse_section;
+        let f = std::path::Path::new("drivers.toml");
+        let c: VerticalSonarConfig =
+            parse_section(f, "[sonar-vertical]\nstep_grad = 1\n", "sonar-vertical").unwrap();
+        assert_eq!(c.0.step_grad, 1);
+        assert_eq!(
+            (c.0.scan_plane, c.0.sector_half_width_deg, c.0.threshold),
+            (ScanPlane::Vertical, 20.0, 0.15),
+            "the fields not given keep the vertical head's defaults"
+        );
+        let e = parse_section::<VerticalSonarConfig>(
+            f,
+            "[sonar-vertical]\nscan_plane = \"horizontal\"\n",
+            "sonar-vertical",
+        )
+        .unwrap_err();
+        assert_eq!(e.field.as_deref(), Some("scan_plane"), "{e}");
+        let e = parse_section::<VerticalSonarConfig>(
+            f,
+            "[sonar-vertical]\nsector_half_width_deg = \"wide\"\n",
+            "sonar-vertical",
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("sector_half_width_deg"), "{e}");
+        let e = parse_section::<VerticalSonarConfig>(
+            f,
+            "[sonar-vertical]\nsector_half_width_deg = 200.0\n",
+            "sonar-vertical",
+        )
+        .unwrap_err();
+        assert_eq!(e.field.as_deref(), Some("sector_half_width_deg"), "{e}");
+    }
+
+    #[test]
+    fn a_head_scanning_the_vertical_plane_gives_elevations_not_bearings() {
+        let config = SonarConfig {
+            scan_plane: ScanPlane::Vertical,
+            sector_center_deg: 0.0,
+            sector_half_width_deg: 20.0,
+            ..SonarConfig::default()
+        };
+        let mounting = config.mounting();
+        // Head angle 200 is ahead; 222 gradians is 19.8° below it.
+        assert_eq!(mounting.beam_direction_rad(200), (0.0, 0.0));
+        let (bearing, elevation) = mounting.beam_direction_rad(222);
+        assert_eq!(bearing, 0.0);
+        assert!((elevation.to_degrees() - 19.8).abs() < 1e-9, "{elevation}");
+        // The sweep starts at the upper edge, 20° above ahead (178 gradians).
+        assert_eq!(config.sweep().angle_grad(), 178);
+        let (samples, period) = profile(1200, 50.0, &[(9.0, 5, 200)]);
+        let settings = PingSettings {
+            angle_grad: 222,
+            sample_period_ticks: period,
+            ..config.ping_settings()
+        };
+        let message =
+            contacts_from_profile(&settings, &samples, &mounting, &config.contact_params(), 5)
+                .unwrap();
+        assert_eq!(message.count, 1);
+        let c = message.contacts()[0];
+        assert_eq!(c.bearing_rad, 0.0);
+        assert!((f64::from(c.elevation_rad) - elevation).abs() < 1e-6);
+        assert_eq!(message.beam_elevation_rad, c.elevation_rad);
+        assert!((c.range_m - 9.0).abs() < 0.2, "{}", c.range_m);
+        // The horizontal plane (the default) keeps elevation 0 and the bearing.
+        let horizontal = SonarConfig::default();
+        let message = contacts_from_profile(
+            &settings,
+            &samples,
+            &horizontal.mounting(),
+            &horizontal.contact_params(),
+            5,
+        )
+        .unwrap();
+        assert_eq!(message.contacts()[0].elevation_rad, 0.0);
+        assert!((f64::from(message.contacts()[0].bearing_rad) - elevation).abs() < 1e-6);
+    }
+
+    #[test]
     fn head_angles_map_to_body_bearings_through_the_mounting() {
         use core::f64::consts::PI;
         let straight = HeadMounting {
             yaw_rad: 0.0,
             inverted: false,
+            plane: ScanPlane::Horizontal,
         };
         assert!(straight.bearing_rad(0).abs() < 1e-12);
         assert!(
@@ -710,6 +920,7 @@ mod tests {
         let inverted = HeadMounting {
             yaw_rad: PI,
             inverted: true,
+            plane: ScanPlane::Horizontal,
         };
         assert!(
             (inverted.bearing_rad(0) - PI).abs() < 1e-12,

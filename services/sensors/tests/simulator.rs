@@ -1,11 +1,11 @@
-//! The five drivers against the simulator's device emulators (`auv-sim`), compared with the
+//! The six drivers (two sonars) against the simulator's device emulators (`auv-sim`), compared with the
 //! simulator's truth (`sim/truth`). The `auv-sim` binary of the other package is built (with
 //! every workspace binary) by `auv_tests::bin` on first use.
 
 mod common;
 
 use common::*;
-use ipc_types::topics::{DEPTH, DVL, GPS, IMU, SIM_TRUTH, SONAR};
+use ipc_types::topics::{DEPTH, DVL, GPS, IMU, SIM_TRUTH, SONAR, SONAR_VERTICAL};
 use ipc_types::{ServiceState, SimTruth, status};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -39,6 +39,7 @@ fn every_driver_reads_its_emulated_device_and_agrees_with_the_truth() {
     let gps = bus.bus.subscriber(GPS).unwrap();
     let depth = bus.bus.subscriber(DEPTH).unwrap();
     let sonar = bus.bus.subscriber(SONAR).unwrap();
+    let sonar_vertical = bus.bus.subscriber(SONAR_VERTICAL).unwrap();
     let log = std::fs::File::create(dir.join("sim.log")).unwrap();
     let mut sim = std::process::Command::new(sim_binary())
         .args(["--domain", &domain, "--pty-dir", ptys.to_str().unwrap()])
@@ -48,11 +49,13 @@ fn every_driver_reads_its_emulated_device_and_agrees_with_the_truth() {
         .spawn()
         .unwrap();
     assert!(
-        wait_until(Duration::from_secs(30), || ptys.join("sonar").exists()),
+        wait_until(Duration::from_secs(30), || ptys
+            .join("sonar-vertical")
+            .exists()),
         "no ptys"
     );
     let mut drivers = Vec::new();
-    for name in ["imu", "dvl", "gps", "depth", "sonar"] {
+    for name in ["imu", "dvl", "gps", "depth", "sonar", "sonar-vertical"] {
         let port = ptys.join(name);
         drivers.push(Driver::spawn(
             &format!("auv-{name}"),
@@ -67,6 +70,7 @@ fn every_driver_reads_its_emulated_device_and_agrees_with_the_truth() {
             &dir,
         ));
     }
+    let mut vertical_pings = Vec::new();
     let (mut truths, mut imus, mut dvls, mut fixes, mut depths, mut pings) = (
         Vec::new(),
         Vec::new(),
@@ -83,6 +87,7 @@ fn every_driver_reads_its_emulated_device_and_agrees_with_the_truth() {
         drain(&gps, &mut fixes);
         drain(&depth, &mut depths);
         drain(&sonar, &mut pings);
+        drain(&sonar_vertical, &mut vertical_pings);
         std::thread::sleep(Duration::from_millis(5));
     }
     let states: Vec<(String, Option<ServiceState>, String)> = drivers
@@ -127,6 +132,11 @@ fn every_driver_reads_its_emulated_device_and_agrees_with_the_truth() {
     assert!(depths.len() > 60, "{} depth samples", depths.len());
     assert!(dvls.len() > 15, "{} DVL samples", dvls.len());
     assert!(pings.len() > 5, "{} sonar pings", pings.len());
+    assert!(
+        vertical_pings.len() > 5,
+        "{} vertical sonar pings",
+        vertical_pings.len()
+    );
     // IMU: specific force and rate against the truth, averaged (the noise is ~0.09 m/s², 0.9 °/s).
     for axis in 0..3 {
         let measured = mean(imus.iter().map(|(s, _)| s.specific_force_mps2[axis]));
@@ -191,6 +201,30 @@ fn every_driver_reads_its_emulated_device_and_agrees_with_the_truth() {
             p.beam_bearing_rad
         );
     }
+    // The head scanning the vertical plane: elevations inside its ±20° sector, bearing 0, and
+    // both ways of the sweep.
+    for (p, _) in &vertical_pings {
+        assert_eq!(p.beam_bearing_rad, 0.0);
+        assert!(
+            f64::from(p.beam_elevation_rad).abs() <= 21f64.to_radians(),
+            "{}",
+            p.beam_elevation_rad
+        );
+        for c in p.contacts() {
+            assert_eq!(
+                (c.bearing_rad, c.elevation_rad),
+                (0.0, p.beam_elevation_rad)
+            );
+        }
+    }
+    let elevations: Vec<f32> = vertical_pings
+        .iter()
+        .map(|(p, _)| p.beam_elevation_rad)
+        .collect();
+    assert!(
+        elevations.iter().any(|&e| e < -0.1) && elevations.iter().any(|&e| e > 0.1),
+        "the sweep covers up and down: {elevations:?}"
+    );
     println!(
         "DVL locked {} of {}, GPS fixes {} of {}, sonar contacts {}",
         locked.len(),

@@ -90,7 +90,7 @@ impl EnvironmentConfig {
 }
 
 /// The whole configuration.
-#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimConfig {
     pub sim: RunConfig,
@@ -105,8 +105,36 @@ pub struct SimConfig {
     pub thruster: ThrusterConfig,
     #[serde(rename = "mass-shifter")]
     pub mass_shifter: MassShifterConfig,
+    /// `[sonar-vertical]`: the second Ping360, its head rolled 90° to scan the vertical plane
+    /// ahead (device id 3, `mount_roll_deg = 90`, 5 cm behind the first).
+    #[serde(
+        rename = "sonar-vertical",
+        default = "SonarConfig::vertical",
+        deserialize_with = "crate::emulators::sonar::deserialize_vertical"
+    )]
+    pub sonar_vertical: SonarConfig,
     /// `[[faults]]`: faults applied at given simulated times.
     pub faults: Vec<ScheduledFault>,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            sim: Default::default(),
+            initial: Default::default(),
+            environment: Default::default(),
+            imu: Default::default(),
+            dvl: Default::default(),
+            gps: Default::default(),
+            depth: Default::default(),
+            sonar: Default::default(),
+            rudder: Default::default(),
+            thruster: Default::default(),
+            mass_shifter: Default::default(),
+            sonar_vertical: SonarConfig::vertical(),
+            faults: Default::default(),
+        }
+    }
 }
 
 /// A configuration that could not be read or is not valid.
@@ -327,21 +355,30 @@ impl SimConfig {
             "water_density_kgpm3",
             depth.spec.water_density_kgpm3,
         )?;
-        let sonar = &self.sonar.spec;
-        if !(sonar.horizontal_fov_deg > 0.0 && sonar.horizontal_fov_deg <= 360.0) {
-            return bad("sonar.spec", "horizontal_fov_deg", "must be in (0, 360]");
-        }
-        if !(sonar.vertical_fov_deg >= 0.0 && sonar.vertical_fov_deg < 180.0) {
-            return bad("sonar.spec", "vertical_fov_deg", "must be in [0, 180)");
-        }
-        positive("sonar.spec", "max_range_m", sonar.max_range_m)?;
-        positive("sonar.spec", "speed_of_sound_mps", sonar.speed_of_sound_mps)?;
-        if !(1..=200).contains(&sonar.rays_vertical) || !(1..=20).contains(&sonar.rays_horizontal) {
-            return bad(
-                "sonar.spec",
-                "rays_vertical",
-                "rays: 1..=200 vertical, 1..=20 horizontal",
-            );
+        for (section, sonar) in [
+            ("sonar.spec", &self.sonar.spec),
+            ("sonar-vertical.spec", &self.sonar_vertical.spec),
+        ] {
+            if !(sonar.horizontal_fov_deg > 0.0 && sonar.horizontal_fov_deg <= 360.0) {
+                return bad(section, "horizontal_fov_deg", "must be in (0, 360]");
+            }
+            if !(sonar.vertical_fov_deg >= 0.0 && sonar.vertical_fov_deg < 180.0) {
+                return bad(section, "vertical_fov_deg", "must be in [0, 180)");
+            }
+            if !(sonar.mount_roll_deg.is_finite() && sonar.mount_roll_deg.abs() <= 180.0) {
+                return bad(section, "mount_roll_deg", "must be in [-180, 180]");
+            }
+            positive(section, "max_range_m", sonar.max_range_m)?;
+            positive(section, "speed_of_sound_mps", sonar.speed_of_sound_mps)?;
+            if !(1..=200).contains(&sonar.rays_vertical)
+                || !(1..=20).contains(&sonar.rays_horizontal)
+            {
+                return bad(
+                    section,
+                    "rays_vertical",
+                    "rays: 1..=200 vertical, 1..=20 horizontal",
+                );
+            }
         }
         if self.rudder.id > 253 {
             return bad("rudder", "id", "must be 0..=253");

@@ -92,7 +92,7 @@ impl DeviceFaults {
 /// The faults of every device.
 #[derive(Debug, Clone, Default)]
 pub struct Faults {
-    devices: [DeviceFaults; 8],
+    devices: [DeviceFaults; SimDevice::ALL.len()],
 }
 
 impl Faults {

@@ -61,6 +61,7 @@ mod stream {
     pub const SONAR: u64 = 4;
     pub const IMU_ORIENTATION: u64 = 5;
     pub const DVL_ERROR_VELOCITY: u64 = 6;
+    pub const SONAR_VERTICAL: u64 = 7;
     /// Plus the device index: the corruption fault's draws.
     pub const LINK: u64 = 16;
 }
@@ -163,6 +164,11 @@ impl Simulator {
             Box::new(RudderEmulator::new(config.rudder.clone())),
             Box::new(ThrusterEmulator::new(config.thruster.clone())),
             Box::new(MassShifterEmulator::new(config.mass_shifter.clone())),
+            Box::new(SonarEmulator::for_device(
+                SimDevice::SonarVertical,
+                config.sonar_vertical.clone(),
+                noise(stream::SONAR_VERTICAL),
+            )),
         ];
         let slots = emulators
             .into_iter()

@@ -46,6 +46,13 @@ pub struct SonarSpec {
     pub mount_body_m: [f64; 3],
     /// Tilt of the scan plane, nose up positive (°).
     pub mount_pitch_deg: f64,
+    /// Roll of the head about the body's x axis (°): 0 scans the horizontal plane (head
+    /// angles grow to starboard, the fan beam's wide side vertical); 90 scans the vertical
+    /// plane ahead (head angles grow downwards, the fan's wide side horizontal), the
+    /// dissertation's forward-looking sonar with a vertical scan (Fig. 5.10). The fields
+    /// `horizontal_fov_deg` and `beam_width_deg` are then in the scan plane, and
+    /// `vertical_fov_deg` across it.
+    pub mount_roll_deg: f64,
     /// The head angle that points dead ahead (gradians).
     pub ahead_angle_grad: f64,
     pub speed_of_sound_mps: f64,
@@ -74,6 +81,7 @@ impl Default for SonarSpec {
             rays_horizontal: 3,
             mount_body_m: [0.75, 0.0, 0.0],
             mount_pitch_deg: 0.0,
+            mount_roll_deg: 0.0,
             ahead_angle_grad: 200.0,
             speed_of_sound_mps: 1500.0,
             obstacle_strength: 900.0,
@@ -190,6 +198,9 @@ impl SonarModel {
             let half_v = (s.vertical_fov_deg * 0.5).to_radians();
             let half_h = (s.beam_width_deg * 0.5).to_radians();
             let tilt = s.mount_pitch_deg.to_radians();
+            let roll = s.mount_roll_deg.to_radians();
+            let (sr, cr) = roll.sin_cos();
+            let (st, ct) = tilt.sin_cos();
             let spacing_v = if nv > 1 {
                 2.0 * half_v / f64::from(nv - 1)
             } else {
@@ -205,11 +216,19 @@ impl SonarModel {
             for kh in 0..nh {
                 let azimuth = bearing + spread(kh, nh, half_h);
                 for kv in 0..nv {
-                    let elevation = spread(kv, nv, half_v) + tilt;
-                    let (se, ce) = elevation.sin_cos();
                     let (sa, ca) = azimuth.sin_cos();
                     // Body axes: x forward, y starboard, z down; elevation positive up.
-                    let dir = rotation * Vector3::new(ce * ca, ce * sa, -se);
+                    let body = if roll == 0.0 {
+                        let (se, ce) = (spread(kv, nv, half_v) + tilt).sin_cos();
+                        Vector3::new(ce * ca, ce * sa, -se)
+                    } else {
+                        // Head axes (as the unrolled head), rolled about x, then pitched.
+                        let (se, ce) = spread(kv, nv, half_v).sin_cos();
+                        let (x, y, z) = (ce * ca, ce * sa, -se);
+                        let (y, z) = (y * cr - z * sr, y * sr + z * cr);
+                        Vector3::new(x * ct + z * st, y, -x * st + z * ct)
+                    };
+                    let dir = rotation * body;
                     let o = [origin.x, origin.y, origin.z];
                     let d = [dir.x, dir.y, dir.z];
                     let mut hit = env.raycast(o, d, max_range).map(|(r, kind)| match kind {
@@ -392,6 +411,44 @@ mod tests {
         let summary = model.ping(&env, &pose(), &request(200), &mut profile);
         assert_eq!(summary.nearest_obstacle_m, None);
         assert!((nearest_obstacle_m(&env, [0.0, 0.0, 5.0]) - 5.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_head_rolled_90_degrees_scans_the_vertical_plane() {
+        let spec = SonarSpec {
+            mount_roll_deg: 90.0,
+            ..SonarSpec::default()
+        };
+        let mut model = SonarModel::new(spec, Noise::new(3, 4));
+        // Seafloor 3 m below the head: 22 gradians past ahead is 19.8° down; the lowest ray of
+        // the 2° beam (20.8°) meets it at 3 / sin 20.8° = 8.45 m. The fan's 40° is now
+        // across (horizontal), its rays further out meeting the floor further away.
+        let env = Environment::flat(8.0);
+        let mut profile = vec![0u8; 1200];
+        let summary = model.ping(&env, &pose(), &request(222), &mut profile);
+        let floor = summary.nearest_seafloor_m.unwrap();
+        let expected = 3.0 / 20.8f64.to_radians().sin();
+        assert!((floor - expected).abs() < 0.05, "{floor} vs {expected}");
+        // Ahead (200), the beam runs level and meets neither the floor nor the surface.
+        let summary = model.ping(&env, &pose(), &request(200), &mut profile);
+        assert_eq!(summary.nearest_seafloor_m, None);
+        // Up (178), the surface 5 m above returns at 5 / sin 19.8° = 14.8 m.
+        model.ping(
+            &Environment::flat(100.0),
+            &pose(),
+            &request(178),
+            &mut profile,
+        );
+        let surface = 5.0 / 19.8f64.to_radians().sin();
+        let strongest = (0..profile.len())
+            .filter(|&i| model.bin_range_m(i, 2222) > 2.0)
+            .max_by_key(|&i| profile[i])
+            .unwrap();
+        let at = model.bin_range_m(strongest, 2222);
+        assert!(
+            (at - surface).abs() < 1.0,
+            "strongest echo at {at} m, surface at {surface}"
+        );
     }
 
     #[test]

@@ -1,8 +1,7 @@
 //! The scenario runner's experiments (issues 5 and 6) as tests: each scenario run in-process
 //! on the stack's own configs, on several seeds, with the targets it meets asserted by name.
-//! Scenarios that do not meet every target yet (gps-ins-walk and oa-vertical-b;
-//! docs/results.md says why) are still run: their runs must finish, produce every figure, and
-//! stay free of NaN.
+//! Scenarios that do not meet every target yet (gps-ins-walk; docs/results.md says why) are
+//! still run: their runs must finish, produce every figure, and stay free of NaN.
 
 use auv_sim::scenario::{self, Configs, Options, Report};
 use std::path::Path;
@@ -179,24 +178,21 @@ fn the_default_mission_misses_the_obstacle_keeps_its_depth_and_its_filter_stays_
 }
 
 #[test]
-fn vertical_obstacle_avoidance_climbs_over_every_block() {
-    for seed in SEEDS {
-        let r = run("oa-vertical-a", seed, 1.0);
+fn vertical_obstacle_avoidance_climbs_over_every_block_and_ridge() {
+    for (name, seed) in SEEDS
+        .into_iter()
+        .map(|s| ("oa-vertical-a", s))
+        .chain(SEEDS.into_iter().map(|s| ("oa-vertical-b", s)))
+    {
+        let r = run(name, seed, 1.0);
         assert_meets(&r, &["collisions", "min_altitude_m"]);
         for case in ["single", "multiple"] {
             let complete = &r.figures[&format!("{case}_complete")];
             assert!(
                 complete.as_bool() == Some(true),
-                "{case} did not reach its waypoint\n{}",
+                "{name} {case} did not reach its waypoint\n{}",
                 r.text()
             );
         }
     }
-}
-
-#[test]
-fn the_unfinished_oa_vertical_b_still_runs_clean() {
-    let r = run("oa-vertical-b", 1, 0.5);
-    assert_no_nan(&r);
-    assert!(!r.figures.is_empty());
 }

@@ -98,10 +98,11 @@ impl VehicleView {
     }
 
     /// Sensor present/enabled/healthy bits from the launcher's table: a sensor is present when
-    /// its service is in the stack, and healthy when that service is ready.
+    /// its service is in the stack, and healthy when that service is ready (a bit that two
+    /// services share, the proximity bit of the two sonars, when every one present is).
     pub fn sys_status(&self, health_of: impl Fn(&str) -> Option<ServiceState>) -> MavMessage {
         type S = MavSysStatusSensor;
-        let map: [(&str, MavSysStatusSensor); 7] = [
+        let map: [(&str, MavSysStatusSensor); 8] = [
             (
                 "imu",
                 S::MAV_SYS_STATUS_SENSOR_3D_GYRO
@@ -113,21 +114,27 @@ impl VehicleView {
             // A DVL has no bit of its own; ArduSub reports its DVL as vision position too.
             ("dvl", S::MAV_SYS_STATUS_SENSOR_VISION_POSITION),
             ("sonar", S::MAV_SYS_STATUS_SENSOR_PROXIMITY),
+            ("sonar-vertical", S::MAV_SYS_STATUS_SENSOR_PROXIMITY),
             ("estimator", S::MAV_SYS_STATUS_AHRS),
             ("actuators", S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS),
         ];
         let mut present = S::empty();
         let mut healthy = S::empty();
+        let mut unhealthy = S::empty();
         for (service, bits) in map {
             match health_of(service) {
                 Some(ServiceState::Ready) => {
                     present |= bits;
                     healthy |= bits;
                 }
-                Some(_) => present |= bits,
+                Some(_) => {
+                    present |= bits;
+                    unhealthy |= bits;
+                }
                 None => {}
             }
         }
+        healthy &= !unhealthy;
         if health_of("control").is_some() {
             let control = S::MAV_SYS_STATUS_SENSOR_YAW_POSITION
                 | S::MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
@@ -343,6 +350,31 @@ mod tests {
             }),
             ..VehicleView::default()
         }
+    }
+
+    #[test]
+    fn a_sensor_bit_two_services_share_is_healthy_only_when_both_are() {
+        type S = MavSysStatusSensor;
+        let status = |vertical: Option<ServiceState>| {
+            let MavMessage::SYS_STATUS(s) =
+                view(ControlMode::Mission).sys_status(|name| match name {
+                    "sonar" => Some(ServiceState::Ready),
+                    "sonar-vertical" => vertical,
+                    _ => None,
+                })
+            else {
+                panic!()
+            };
+            (
+                s.onboard_control_sensors_present
+                    .contains(S::MAV_SYS_STATUS_SENSOR_PROXIMITY),
+                s.onboard_control_sensors_health
+                    .contains(S::MAV_SYS_STATUS_SENSOR_PROXIMITY),
+            )
+        };
+        assert_eq!(status(Some(ServiceState::Ready)), (true, true));
+        assert_eq!(status(Some(ServiceState::Degraded)), (true, false));
+        assert_eq!(status(None), (true, true), "a stack with one sonar");
     }
 
     #[test]

@@ -1,5 +1,6 @@
-//! `auv-control`: guidance and control on the bus. Wakes on every `nav/state`; reads the sonar,
-//! the mission, operator commands and the latched abort; publishes `control/setpoint` carrying
+//! `auv-control`: guidance and control on the bus. Wakes on every `nav/state`; reads the two
+//! sonars (`sensor/sonar`, horizontal, for both avoidances; `sensor/sonar-vertical`, the head
+//! scanning the vertical plane, for the vertical avoidance), the mission, operator commands and the latched abort; publishes `control/setpoint` carrying
 //! the navigation sample's `origin_ns`. Navigation stale or invalid → surface; an abort on the
 //! bus → surface, latched (even if its publisher dies). Mission progress is kept in a state
 //! file every cycle (`auv_control::progress`): a successor goes on from the same waypoint of the
@@ -18,7 +19,7 @@ use auv_runtime::state_file::{self, StateRefused, StateWriter};
 use auv_runtime::{AbortLatch, CommonArgs, Input, Service, monotonic_ns};
 use clap::Parser;
 use ipc_types::topics::{
-    COMMAND, MISSION_PLAN, NAV_STATE, PARAM_SET, PARAM_TABLE, SETPOINT, SONAR,
+    COMMAND, MISSION_PLAN, NAV_STATE, PARAM_SET, PARAM_TABLE, SETPOINT, SONAR, SONAR_VERTICAL,
 };
 use ipc_types::{CommandKind, Header, ParamSetResult, source, status};
 use std::path::PathBuf;
@@ -114,6 +115,7 @@ fn main() -> anyhow::Result<()> {
     let bus = service.bus();
     let nav_input = bus.subscriber(NAV_STATE)?;
     let sonar = bus.subscriber(SONAR)?;
+    let vertical_sonar = bus.subscriber(SONAR_VERTICAL)?;
     let missions = bus.subscriber(MISSION_PLAN)?;
     let commands = bus.subscriber(COMMAND)?;
     let mut abort = AbortLatch::new(bus)?;
@@ -134,6 +136,8 @@ fn main() -> anyhow::Result<()> {
 
     let mut picture = file.process.sonar_picture();
     let mut contacts = [SonarContact::default(); 64];
+    let mut vertical_picture = file.process.vertical_sonar_picture();
+    let mut vertical_contacts = [SonarContact::default(); 64];
     let mut command = Command::default(); // Idle: no thrust until told.
     let mut mission_id = None;
     let mut last_nav: Option<ipc_types::NavState> = None;
@@ -243,6 +247,10 @@ fn main() -> anyhow::Result<()> {
             picture.add_ping(&ping, &nav, now);
         }
         let n = picture.relative_to(&nav, &mut contacts);
+        while let Ok(Some(ping)) = vertical_sonar.receive() {
+            vertical_picture.add_ping(&ping, &nav, now);
+        }
+        let n_vertical = vertical_picture.relative_to(&nav, &mut vertical_contacts);
 
         let dt_s = if last_step_ns == 0 {
             0.01
@@ -257,7 +265,13 @@ fn main() -> anyhow::Result<()> {
             cycle.status.count(manual_timeouts);
         }
         manual_fresh = fresh;
-        let output = autopilot.step(&nav, &contacts[..n], &command, dt_s.min(0.2));
+        let output = autopilot.step_with_vertical_sonar(
+            &nav,
+            &contacts[..n],
+            &vertical_contacts[..n_vertical],
+            &command,
+            dt_s.min(0.2),
+        );
         let mut setpoint = setpoint_to_bus(&output);
         setpoint.mission_id = mission_id.unwrap_or(0);
         setpoint.header = Header {

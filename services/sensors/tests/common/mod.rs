@@ -22,6 +22,7 @@ pub fn bin(name: &str) -> &'static str {
         "auv-gps" => env!("CARGO_BIN_EXE_auv-gps"),
         "auv-depth" => env!("CARGO_BIN_EXE_auv-depth"),
         "auv-sonar" => env!("CARGO_BIN_EXE_auv-sonar"),
+        "auv-sonar-vertical" => env!("CARGO_BIN_EXE_auv-sonar-vertical"),
         other => panic!("no binary {other}"),
     }
 }

@@ -49,8 +49,47 @@ impl Default for SonarConfig {
     }
 }
 
+impl SonarConfig {
+    /// The second head's defaults (`[sonar-vertical]`): rolled 90° to scan the vertical plane
+    /// ahead, 5 cm behind the first. A section read from a file starts from these.
+    pub fn vertical() -> Self {
+        Self {
+            spec: SonarSpec {
+                mount_roll_deg: 90.0,
+                mount_body_m: [0.70, 0.0, 0.0],
+                ..SonarSpec::default()
+            },
+            ..Self::default()
+        }
+    }
+}
+
+/// `[sonar-vertical]`, read over [`SonarConfig::vertical`].
+pub fn deserialize_vertical<'de, D: serde::Deserializer<'de>>(
+    deserializer: D,
+) -> Result<SonarConfig, D::Error> {
+    use serde::de::Error;
+    let mut table = toml::Table::deserialize(deserializer)?;
+    let spec = table
+        .entry("spec")
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    if let toml::Value::Table(spec) = spec {
+        spec.entry("mount_roll_deg")
+            .or_insert(toml::Value::Float(90.0));
+        spec.entry("mount_body_m")
+            .or_insert(toml::Value::Array(vec![
+                toml::Value::Float(0.70),
+                toml::Value::Float(0.0),
+                toml::Value::Float(0.0),
+            ]));
+    }
+    serde_path_to_error::deserialize(toml::Value::Table(table))
+        .map_err(|e| D::Error::custom(format!("field `{}`: {}", e.path(), e.inner())))
+}
+
 /// The emulated Ping360.
 pub struct SonarEmulator {
+    device: SimDevice,
     decoder: PingDecoder,
     core: Core,
 }
@@ -70,7 +109,13 @@ struct Core {
 
 impl SonarEmulator {
     pub fn new(config: SonarConfig, noise: Noise) -> Self {
+        Self::for_device(SimDevice::Sonar, config, noise)
+    }
+
+    /// The emulator of `device` (the second head is [`SimDevice::SonarVertical`]).
+    pub fn for_device(device: SimDevice, config: SonarConfig, noise: Noise) -> Self {
         Self {
+            device,
             decoder: PingDecoder::new(),
             core: Core {
                 model: SonarModel::new(config.spec.clone(), noise),
@@ -93,7 +138,7 @@ impl SonarEmulator {
 
 impl Emulator for SonarEmulator {
     fn device(&self) -> SimDevice {
-        SimDevice::Sonar
+        self.device
     }
 
     fn receive(&mut self, bytes: &[u8], cx: &mut Context<'_>, tx: &mut Tx<'_>) {

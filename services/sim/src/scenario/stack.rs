@@ -33,6 +33,7 @@ mod stream {
     pub const DVL: u64 = 2;
     pub const DEPTH: u64 = 3;
     pub const SONAR: u64 = 4;
+    pub const VERTICAL_SONAR: u64 = 7;
 }
 
 const MS_NS: u64 = 1_000_000;
@@ -68,6 +69,19 @@ pub struct SensorSpecs {
     pub sonar_driver: auv_sensors::sonar::SonarConfig,
     /// Whether the sonar runs at all.
     pub sonar_enabled: bool,
+    /// The second sonar, its head rolled to scan the vertical plane ahead.
+    pub vertical_sonar: SonarSpec,
+    /// Its driver's settings (`[sonar-vertical]` of the drivers' config).
+    pub vertical_sonar_driver: auv_sensors::sonar::SonarConfig,
+    pub vertical_sonar_enabled: bool,
+}
+
+/// The vertical-plane head: the simulator's `[sonar-vertical]` and the driver's defaults.
+pub fn vertical_sonar_defaults() -> (SonarSpec, auv_sensors::sonar::SonarConfig) {
+    (
+        crate::emulators::sonar::SonarConfig::vertical().spec,
+        auv_sensors::sonar::VerticalSonarConfig::default().0,
+    )
 }
 
 impl Default for SensorSpecs {
@@ -80,6 +94,9 @@ impl Default for SensorSpecs {
             sonar: SonarSpec::default(),
             sonar_driver: auv_sensors::sonar::SonarConfig::default(),
             sonar_enabled: true,
+            vertical_sonar: vertical_sonar_defaults().0,
+            vertical_sonar_driver: vertical_sonar_defaults().1,
+            vertical_sonar_enabled: true,
         }
     }
 }
@@ -136,18 +153,22 @@ struct SonarChain {
 }
 
 impl SonarChain {
-    fn new(specs: &SensorSpecs, process: &auv_control::file::ProcessConfig, noise: Noise) -> Self {
-        let driver = &specs.sonar_driver;
+    fn new(
+        spec: &SonarSpec,
+        driver: &auv_sensors::sonar::SonarConfig,
+        picture: SonarPicture,
+        noise: Noise,
+    ) -> Self {
         let settings = driver.ping_settings();
         Self {
-            model: SonarModel::new(specs.sonar.clone(), noise),
+            model: SonarModel::new(spec.clone(), noise),
             profile: vec![0; usize::from(settings.number_of_samples)],
             settings,
             sweep: driver.sweep(),
             mounting: driver.mounting(),
             params: driver.contact_params(),
             pending: None,
-            picture: process.sonar_picture(),
+            picture,
             pings: 0,
         }
     }
@@ -208,6 +229,7 @@ pub struct Stack {
     depth_spec: DepthSpec,
     gps_origin: ipc_types::geo::Origin,
     sonar: Option<SonarChain>,
+    vertical_sonar: Option<SonarChain>,
     filter: Estimator,
     autopilot: Autopilot,
     servo: MassShifterServo,
@@ -218,6 +240,8 @@ pub struct Stack {
     output: ControlOutput,
     contacts: [SonarContact; 64],
     contact_count: usize,
+    vertical_contacts: [SonarContact; 64],
+    vertical_contact_count: usize,
     mass_force_n: f64,
     steps: u64,
     last_imu_ns: Option<u64>,
@@ -246,9 +270,22 @@ impl Stack {
             depth: DepthModel::new(sensors.depth.clone(), noise(stream::DEPTH)),
             depth_spec: sensors.depth.clone(),
             gps_origin: sensors.gps.origin(),
-            sonar: sensors
-                .sonar_enabled
-                .then(|| SonarChain::new(sensors, &setup.autopilot.process, noise(stream::SONAR))),
+            sonar: sensors.sonar_enabled.then(|| {
+                SonarChain::new(
+                    &sensors.sonar,
+                    &sensors.sonar_driver,
+                    setup.autopilot.process.sonar_picture(),
+                    noise(stream::SONAR),
+                )
+            }),
+            vertical_sonar: sensors.vertical_sonar_enabled.then(|| {
+                SonarChain::new(
+                    &sensors.vertical_sonar,
+                    &sensors.vertical_sonar_driver,
+                    setup.autopilot.process.vertical_sonar_picture(),
+                    noise(stream::VERTICAL_SONAR),
+                )
+            }),
             plant,
             env: setup.environment.clone(),
             filter,
@@ -261,6 +298,8 @@ impl Stack {
             output: ControlOutput::default(),
             contacts: [SonarContact::default(); 64],
             contact_count: 0,
+            vertical_contacts: [SonarContact::default(); 64],
+            vertical_contact_count: 0,
             mass_force_n: 0.0,
             steps: 0,
             last_imu_ns: None,
@@ -332,9 +371,19 @@ impl Stack {
         &self.contacts[..self.contact_count]
     }
 
+    /// The vertical-plane sonar's picture handed to the autopilot at the last control step.
+    pub fn vertical_contacts(&self) -> &[SonarContact] {
+        &self.vertical_contacts[..self.vertical_contact_count]
+    }
+
     /// Pings answered so far.
     pub fn sonar_pings(&self) -> u64 {
         self.sonar.as_ref().map_or(0, |s| s.pings)
+    }
+
+    /// Pings of the vertical-plane sonar answered so far.
+    pub fn vertical_sonar_pings(&self) -> u64 {
+        self.vertical_sonar.as_ref().map_or(0, |s| s.pings)
     }
 
     /// The motor force the servo commands now (N).
@@ -358,14 +407,26 @@ impl Stack {
                 sonar.service(now_ns, &self.env, &self.truth, &self.nav);
                 self.contact_count = sonar.picture.relative_to(&self.nav, &mut self.contacts);
             }
-            self.output = self.autopilot.step(
+            if let Some(sonar) = &mut self.vertical_sonar {
+                sonar.service(now_ns, &self.env, &self.truth, &self.nav);
+                self.vertical_contact_count = sonar
+                    .picture
+                    .relative_to(&self.nav, &mut self.vertical_contacts);
+            }
+            self.output = self.autopilot.step_with_vertical_sonar(
                 &self.nav,
                 &self.contacts[..self.contact_count],
+                &self.vertical_contacts[..self.vertical_contact_count],
                 command,
                 0.01,
             );
-        } else if let Some(sonar) = &mut self.sonar {
-            sonar.service(now_ns, &self.env, &self.truth, &self.nav);
+        } else {
+            for sonar in [&mut self.sonar, &mut self.vertical_sonar]
+                .into_iter()
+                .flatten()
+            {
+                sonar.service(now_ns, &self.env, &self.truth, &self.nav);
+            }
         }
         if k.is_multiple_of(2) {
             let s = self.plant.state();
