@@ -190,7 +190,7 @@ struct Remembered {
 }
 
 /// An echo placed in NED.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct EchoPoint {
     north_m: f64,
     east_m: f64,
@@ -262,17 +262,12 @@ impl VerticalAvoidance {
         cfg: &VerticalAvoidanceConfig,
     ) -> VerticalOutput {
         let base = input.base_depth_ref_m;
-        let contacts = contacts.iter().take(CONTACT_CAPACITY);
-        let vertical_contacts = vertical_contacts.iter().take(CONTACT_CAPACITY);
         if !cfg.enabled {
             return VerticalOutput {
                 depth_ref_m: base,
                 ..VerticalOutput::default()
             };
         }
-        // Where, in this step's echoes, something cannot be passed over.
-        let mut unpassable = [(0.0, 0.0); 2 * CONTACT_CAPACITY];
-        let mut unpassable_len = 0;
         let echo_point = |c: &SonarContact| {
             let usable = c.range_m.is_finite()
                 && c.range_m > 0.0
@@ -292,13 +287,27 @@ impl VerticalAvoidance {
                 bearing_rad: c.bearing_rad,
             })
         };
+        // Each scan's usable echoes, placed once for this step.
+        let place = |scan: &[SonarContact], out: &mut [EchoPoint; CONTACT_CAPACITY]| {
+            let mut len = 0;
+            for p in scan.iter().take(CONTACT_CAPACITY).filter_map(echo_point) {
+                out[len] = p;
+                len += 1;
+            }
+            len
+        };
+        let mut horizontal = [EchoPoint::default(); CONTACT_CAPACITY];
+        let horizontal_len = place(contacts, &mut horizontal);
+        let horizontal = &horizontal[..horizontal_len];
+        let mut vertical = [EchoPoint::default(); CONTACT_CAPACITY];
+        let vertical_len = place(vertical_contacts, &mut vertical);
+        let vertical = &vertical[..vertical_len];
+        // Where, in this step's echoes, something cannot be passed over.
+        let mut unpassable = [(0.0, 0.0); 2 * CONTACT_CAPACITY];
+        let mut unpassable_len = 0;
         if input.horizontal_avoidance_on {
-            for p in contacts
-                .clone()
-                .chain(vertical_contacts.clone())
-                .filter_map(echo_point)
-            {
-                if p.top_depth_m - cfg.safe_height_m < 0.0 && unpassable_len < unpassable.len() {
+            for p in horizontal.iter().chain(vertical) {
+                if p.top_depth_m - cfg.safe_height_m < 0.0 {
                     unpassable[unpassable_len] = (p.north_m, p.east_m);
                     unpassable_len += 1;
                 }
@@ -320,7 +329,7 @@ impl VerticalAvoidance {
                 + cfg
                     .association_radius_m
                     .atan2(horizontal_m.max(f64::MIN_POSITIVE));
-            for p in contacts.clone().filter_map(echo_point) {
+            for p in horizontal {
                 if (p.horizontal_m - horizontal_m).abs() > cfg.association_radius_m
                     || (p.bearing_rad - bearing_rad).abs() > half_width
                 {
@@ -354,15 +363,14 @@ impl VerticalAvoidance {
                 current = current.min(Self::limit(cfg, r, along));
             }
         }
-        let tagged = contacts
-            .clone()
-            .map(|c| (c, false))
-            .chain(vertical_contacts.map(|c| (c, true)));
-        for (c, fan) in tagged {
-            if c.bearing_rad.abs() > cfg.bearing_window_rad {
+        let tagged = horizontal
+            .iter()
+            .map(|p| (p, false))
+            .chain(vertical.iter().map(|p| (p, true)));
+        for (p, fan) in tagged {
+            if p.bearing_rad.abs() > cfg.bearing_window_rad {
                 continue;
             }
-            let Some(p) = echo_point(c) else { continue };
             let (n, e, top) = (p.north_m, p.east_m, p.top_depth_m);
             let z_c = top - cfg.safe_height_m;
             if z_c >= base - cfg.min_rise_m {
