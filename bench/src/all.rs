@@ -18,6 +18,8 @@ pub struct Machine {
     pub cores: usize,
     pub sched_fifo_granted: bool,
     pub pinning_granted: bool,
+    /// Where the IPC cases' two sides ran, checked after each case.
+    pub placement: String,
     pub load: String,
 }
 
@@ -105,9 +107,10 @@ fn machine() -> Machine {
     Machine {
         kernel,
         cpu_model,
-        cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        cores: auv_runtime::rt::online_cpus(),
         sched_fifo_granted: rt.fifo_granted,
         pinning_granted: rt.affinity_granted,
+        placement: String::new(),
         load: crate::report::machine_load(),
     }
 }
@@ -117,6 +120,189 @@ fn progress(step: usize, steps: usize, what: &str, started: Instant) {
         "[{step}/{steps}] {what} (at {:.0} s)",
         started.elapsed().as_secs_f64()
     );
+}
+
+/// A polled hand-over slower than this means the machine's CPUs take turns (a VM time slice),
+/// and the polling figures measure the hypervisor, not the transports.
+const POLLING_FLOOR_ARTEFACT_NS: u64 = 100_000;
+
+/// Services that are not flight loops (the simulated world and the ground link).
+const NOT_FLIGHT_SERVICES: [&str; 2] = ["sim", "telemetry"];
+
+/// Issue 9's targets, each computed from this run's figures: (target, measured, verdict).
+fn targets(report: &Report) -> Vec<(String, String, String)> {
+    let find = |name: &str| report.cases.iter().find(|c| c.name == name);
+    let verdict = |met: bool| if met { "met" } else { "not met" }.to_owned();
+    let mut rows = Vec::new();
+
+    let cache_line = find("floor: shared cache line, two threads polling");
+    let artefact = cache_line.is_some_and(|c| c.p50_ns > POLLING_FLOOR_ARTEFACT_NS);
+    let polling_verdict = |met: bool| {
+        if artefact {
+            "not measurable here".to_owned()
+        } else {
+            verdict(met)
+        }
+    };
+    for size in [64usize, 1024, 65536] {
+        let Some(iox) = find(&format!("iceoryx2 pub-sub, receiver polling, {size} B")) else {
+            continue;
+        };
+        let udp_name = if size > 65_507 {
+            "UDP loopback, receiver polling (65507 B)".to_owned()
+        } else {
+            format!("UDP loopback, receiver polling, {size} B")
+        };
+        for (what, other) in [
+            (
+                "Unix datagram",
+                find(&format!("Unix datagram socket, receiver polling, {size} B")),
+            ),
+            ("UDP", find(&udp_name)),
+        ] {
+            let Some(other) = other else { continue };
+            let ratio = other.p99_ns as f64 / iox.p99_ns.max(1) as f64;
+            rows.push((
+                format!("polling, {size} B: iceoryx2 p99 ≥ 10 × lower than {what} polled"),
+                format!(
+                    "{what} {:.1} µs ÷ iceoryx2 {:.1} µs = {ratio:.2}",
+                    other.p99_ns as f64 / 1e3,
+                    iox.p99_ns as f64 / 1e3
+                ),
+                polling_verdict(ratio >= 10.0),
+            ));
+        }
+        if let Some(floor) = cache_line {
+            let ratio = iox.p99_ns as f64 / floor.p99_ns.max(1) as f64;
+            rows.push((
+                format!("polling, {size} B: iceoryx2 p99 ≤ 3 × the shared cache line's"),
+                format!(
+                    "{:.1} µs ÷ {:.1} µs = {ratio:.2}",
+                    iox.p99_ns as f64 / 1e3,
+                    floor.p99_ns as f64 / 1e3
+                ),
+                polling_verdict(ratio <= 3.0),
+            ));
+        }
+    }
+
+    if let Some(pipe) = report
+        .cases
+        .iter()
+        .find(|c| c.group == "ipc" && c.name.starts_with("floor: pipe wake"))
+    {
+        for size in [64usize, 1024, 65536] {
+            let Some(iox) = find(&format!(
+                "iceoryx2 pub-sub + event, receiver sleeping, {size} B"
+            )) else {
+                continue;
+            };
+            let ratio = iox.p99_ns as f64 / pipe.p99_ns.max(1) as f64;
+            rows.push((
+                format!("sleeping, {size} B: iceoryx2 + event p99 ≤ 1.2 × the pipe wake's"),
+                format!(
+                    "{:.1} µs ÷ {:.1} µs = {ratio:.2}",
+                    iox.p99_ns as f64 / 1e3,
+                    pipe.p99_ns as f64 / 1e3
+                ),
+                verdict(ratio <= 1.2),
+            ));
+        }
+    }
+
+    for c in report
+        .cases
+        .iter()
+        .filter(|c| c.group == "loop" && c.name.starts_with("runtime loop"))
+    {
+        let condition = c.name.trim_start_matches("runtime loop").trim_start();
+        if !(condition.starts_with("100 Hz") || condition.starts_with("500 Hz")) {
+            continue;
+        }
+        let Some(reference) = find(&format!("reference loop {condition}")) else {
+            continue;
+        };
+        let ratio = c.p999_ns as f64 / reference.p999_ns.max(1) as f64;
+        let (misses, reference_misses) = (
+            c.deadline_misses.unwrap_or(0),
+            reference.deadline_misses.unwrap_or(0),
+        );
+        rows.push((
+            format!("loop {condition}: p99.9 ≤ 1.5 × the reference loop's, misses ≤ its"),
+            format!(
+                "p99.9 {:.1} ÷ {:.1} µs = {ratio:.2}; misses {misses} against {reference_misses} in {} cycles",
+                c.p999_ns as f64 / 1e3,
+                reference.p999_ns as f64 / 1e3,
+                c.cycles.unwrap_or(0)
+            ),
+            verdict(ratio <= 1.5 && misses <= reference_misses),
+        ));
+    }
+
+    let hops = report.e2e.bus_hops as f64;
+    for phase in &report.e2e.phases {
+        if let Some(chain) = phase.hops.iter().find(|h| h.case.contains("bus chain")) {
+            for (placement, bare) in [
+                ("between CPUs", &report.e2e.bare_event_hop),
+                ("on the chain's CPU", &report.e2e.bare_event_hop_same_cpu),
+            ] {
+                let ratio = chain.p99_us / bare.p99_us.max(1e-9);
+                rows.push((
+                    format!(
+                        "end to end, {}: bus chain p99 ≤ {hops} hops × one bare event hop's p99 ({placement})",
+                        phase.name
+                    ),
+                    format!(
+                        "{:.1} µs = {ratio:.2} × {:.1} µs",
+                        chain.p99_us, bare.p99_us
+                    ),
+                    verdict(ratio <= hops),
+                ));
+            }
+        }
+        let flight = phase
+            .services
+            .iter()
+            .filter(|s| !NOT_FLIGHT_SERVICES.contains(&s.name.as_str()));
+        let worst = flight.clone().max_by(|a, b| {
+            a.allocs_per_cycle
+                .unwrap_or(f64::INFINITY)
+                .total_cmp(&b.allocs_per_cycle.unwrap_or(f64::INFINITY))
+        });
+        if let Some(worst) = worst {
+            let allocs = worst.allocs_per_cycle.unwrap_or(f64::INFINITY);
+            rows.push((
+                format!(
+                    "{}: zero heap allocations per cycle in every flight service",
+                    phase.name
+                ),
+                format!(
+                    "{} flight services; most: {} {}",
+                    flight.count(),
+                    worst.name,
+                    worst
+                        .allocs_per_cycle
+                        .map_or_else(|| "(not reported)".to_owned(), |a| format!("{a:.3}"))
+                ),
+                verdict(allocs == 0.0),
+            ));
+        }
+        if let Some(largest) = phase.services.iter().max_by_key(|s| s.rss_kib) {
+            let bytes = largest.rss_kib * 1024;
+            rows.push((
+                format!("{}: every service under 10 MB resident", phase.name),
+                format!(
+                    "{} services; largest: {} {} KiB ({:.2} MB)",
+                    phase.services.len(),
+                    largest.name,
+                    largest.rss_kib,
+                    bytes as f64 / 1e6
+                ),
+                verdict(bytes < 10_000_000),
+            ));
+        }
+    }
+    rows
 }
 
 /// The markdown report and its plots (`<report stem>-<group>.svg` beside it).
@@ -138,7 +324,7 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
     }
     writeln!(
         md,
-        "Machine: {} ({} cores), Linux {}; SCHED_FIFO {}, pinning {}; {}. Took {:.0} s.\n",
+        "Machine: {} ({} cores), Linux {}; SCHED_FIFO {}, pinning {}; {}; {}. Took {:.0} s.\n",
         m.cpu_model,
         m.cores,
         m.kernel,
@@ -152,6 +338,7 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
         } else {
             "refused"
         },
+        m.placement,
         m.load,
         report.seconds
     )?;
@@ -159,6 +346,26 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
         md,
         "Latencies in µs; ratios are p99 (loops: p99.9) against the baseline named, measured in this run.\n"
     )?;
+
+    writeln!(md, "## Targets (issue 9), from this run\n")?;
+    if report
+        .cases
+        .iter()
+        .find(|c| c.name == "floor: shared cache line, two threads polling")
+        .is_some_and(|c| c.p50_ns > POLLING_FLOOR_ARTEFACT_NS)
+    {
+        writeln!(
+            md,
+            "The polling floor (a counter passed through one cache line) took over {} µs per hand-over: this machine's CPUs take turns, so every polled case measures the time slice, not the transport.\n",
+            POLLING_FLOOR_ARTEFACT_NS / 1000
+        )?;
+    }
+    writeln!(md, "| target | measured | verdict |")?;
+    writeln!(md, "|---|---|---|")?;
+    for (target, measured, verdict) in targets(report) {
+        writeln!(md, "| {target} | {measured} | {verdict} |")?;
+    }
+    writeln!(md)?;
 
     writeln!(md, "## Loops: wake-up latency against the reference loop\n")?;
     writeln!(
@@ -240,28 +447,37 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
         "\n## End to end: the simulated stack, IMU frame → actuator command\n"
     )?;
     let bare = &report.e2e.bare_event_hop;
+    let bare_same = &report.e2e.bare_event_hop_same_cpu;
     writeln!(
         md,
-        "Baseline: {} p99 {:.1} µs. The bus chain has {} hops.\n",
-        bare.case, bare.p99_us, report.e2e.bus_hops
+        "Baselines: {} p99 {:.1} µs; {} p99 {:.1} µs. The bus chain has {} hops; configs/sim.toml runs all of it on CPU 1.\n",
+        bare.case, bare.p99_us, bare_same.case, bare_same.p99_us, report.e2e.bus_hops
     )?;
     writeln!(
         md,
-        "| hop | samples | p50 | p99 | p99.9 | max | p99 ÷ bare hop |"
+        "| hop | samples | p50 | p99 | p99.9 | max | p99 ÷ bare hop between CPUs | p99 ÷ bare hop on one CPU |"
     )?;
-    writeln!(md, "|---|---|---|---|---|---|---|")?;
+    writeln!(md, "|---|---|---|---|---|---|---|---|")?;
+    for h in [bare, bare_same] {
+        writeln!(
+            md,
+            "| {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | | |",
+            h.case, h.samples, h.p50_us, h.p99_us, h.p999_us, h.max_us
+        )?;
+    }
     for p in &report.e2e.phases {
         for h in &p.hops {
             writeln!(
                 md,
-                "| {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} |",
+                "| {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.2} |",
                 h.case,
                 h.samples,
                 h.p50_us,
                 h.p99_us,
                 h.p999_us,
                 h.max_us,
-                h.p99_us / bare.p99_us.max(1e-9)
+                h.p99_us / bare.p99_us.max(1e-9),
+                h.p99_us / bare_same.p99_us.max(1e-9)
             )?;
         }
     }
@@ -334,7 +550,7 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
         .phases
         .iter()
         .flat_map(|p| p.hops.iter())
-        .chain(std::iter::once(bare))
+        .chain([bare, bare_same])
         .map(|row| case("e2e", row, false))
         .collect();
     writeln!(md, "\n## Plots\n")?;
@@ -470,13 +686,14 @@ fn escape(text: &str) -> String {
 pub fn run(
     quick: bool,
     round_trips: u64,
+    polling_seconds: f64,
     config: &Path,
     json: Option<&Path>,
     report_path: Option<&Path>,
 ) -> anyhow::Result<()> {
     let started = Instant::now();
     let steps = 4;
-    let machine = machine();
+    let mut machine = machine();
     let mut cases = Vec::new();
     progress(
         1,
@@ -485,7 +702,8 @@ pub fn run(
         started,
     );
     let rows = loops::run(&loops::LoopOptions {
-        seconds: if quick { 0.3 } else { 2.0 },
+        seconds: if quick { 0.3 } else { 4.0 },
+        min_cycles: if quick { 10 } else { 1000 },
         rates_hz: vec![100, 500, 1000],
         fifo_priority: 80,
     })?;
@@ -496,8 +714,13 @@ pub fn run(
         "ipc: iceoryx2 against the alternatives and the floors",
         started,
     );
-    let rows = ipc::run(if quick { 500 } else { round_trips }, &[64, 1024, 65536])?;
-    cases.extend(rows.iter().map(|r| case("ipc", r, false)));
+    let ipc = ipc::run(
+        if quick { 500 } else { round_trips },
+        &[64, 1024, 65536],
+        if quick { 2.0 } else { polling_seconds },
+    )?;
+    machine.placement = ipc.placement;
+    cases.extend(ipc.rows.iter().map(|r| case("ipc", r, false)));
     progress(
         3,
         steps,

@@ -17,9 +17,11 @@
 //! can shorten.
 //!
 //! The bench reads the four topics with listener-less subscribers (as the flight recorder
-//! does), so it adds no wake-up to the chain. The figure to compare with: one bare iceoryx2
+//! does), so it adds no wake-up to the chain. The figures to compare with: one bare iceoryx2
 //! event hop between two processes (`bench ipc`'s sleeping case), measured in the same run
-//! before the stack starts; the bus chain has three.
+//! before the stack starts, twice: between the two CPUs, and with both processes on CPU 1,
+//! where configs/sim.toml runs the whole chain (IMU driver, estimator, control, actuators).
+//! The bus chain has three hops.
 
 use crate::ipc;
 use crate::report::{self, Row};
@@ -85,7 +87,10 @@ pub struct Phase {
 
 #[derive(Debug, Clone, Serialize)]
 pub struct Report {
+    /// Between the two CPUs (this side on CPU 1, the peer on CPU 0).
     pub bare_event_hop: Row,
+    /// Both processes on CPU 1, where the chain runs.
+    pub bare_event_hop_same_cpu: Row,
     pub bus_hops: u64,
     pub phases: Vec<Phase>,
     pub load: String,
@@ -275,23 +280,35 @@ pub fn run(seconds: f64, config: &Path, json: Option<&Path>) -> anyhow::Result<(
 /// Runs the stack, measures both phases, prints the tables; the bare hop over
 /// `hop_round_trips` round trips first.
 pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Result<Report> {
+    // The stack's services pin themselves as configured; one left unpinned must not inherit a
+    // pin of this process.
+    auv_runtime::rt::allow_all_cpus();
     let auv = sibling("auv")?;
     let bench = std::env::current_exe()?;
     println!("# auv-bench e2e: {seconds} s per phase after every service is ready");
     println!("# {}", report::machine_load());
-    let hop = ipc::measure(ipc::Case::Iox2Event, 128, hop_round_trips)?;
+    let (hop, placed_across) = ipc::event_hop(hop_round_trips, 1, 0)?;
     let bare_event_hop = Row::from_histogram(
-        "bare iceoryx2 event hop, two processes (bench ipc, 128 B)",
+        "bare iceoryx2 event hop, CPU 1 → CPU 0 (bench ipc, 128 B)",
         &hop,
         None,
     );
+    let (hop, placed_same) = ipc::event_hop(hop_round_trips, 1, 1)?;
+    let bare_event_hop_same_cpu = Row::from_histogram(
+        "bare iceoryx2 event hop, both on CPU 1 as the chain (128 B)",
+        &hop,
+        None,
+    );
+    if !(placed_across && placed_same) {
+        println!("# the bare hops did not run where they were pinned: compare with care");
+    }
     let domain_name = format!("bench-e2e-{}", std::process::id());
     let domain = Domain::new(&domain_name)?;
     let stack = up(&auv, &domain_name, config)?;
     let bus = Bus::open(&domain, "auv-bench-e2e")?;
     let mut phases = vec![phase(&auv, &domain_name, &bus, "idle", seconds)?];
     {
-        let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let cpus = auv_runtime::rt::online_cpus();
         let _spinners: Vec<Stopped> = (0..cpus)
             .map(|cpu| {
                 Command::new(&bench)
@@ -311,18 +328,20 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
 
     report::print_header();
     report::print_row(&bare_event_hop);
+    report::print_row(&bare_event_hop_same_cpu);
     for p in &phases {
         for row in &p.hops {
             report::print_row(row);
         }
         let chain = &p.hops[4];
         println!(
-            "# {}: {} whole chains; bus chain p99 {:.1} µs = {:.2} × the bare hop's p99 (target ≤ {BUS_HOPS}×, one per bus hop); \
+            "# {}: {} whole chains; bus chain p99 {:.1} µs = {:.2} × the bare hop's p99 between CPUs, {:.2} × on one CPU (target ≤ {BUS_HOPS}×, one per bus hop); \
              the driver's hop is mostly the frame's time on the wire (first byte to last)",
             p.name,
             p.chains,
             chain.p99_us,
             chain.p99_us / bare_event_hop.p99_us.max(1e-9),
+            chain.p99_us / bare_event_hop_same_cpu.p99_us.max(1e-9),
         );
         println!(
             "{:<14} {:>9} {:>14} {:>8} {:>10} {:>10} {:>10} {:>10} {:>8} {:>14} {:>8}",
@@ -360,6 +379,7 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
     }
     let report = Report {
         bare_event_hop,
+        bare_event_hop_same_cpu,
         bus_hops: BUS_HOPS,
         phases,
         load: report::machine_load(),

@@ -68,6 +68,9 @@ const QOS: Qos = Qos::stream(4, u64::MAX);
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Case {
     Iox2Polling,
+    /// Both sides spin on a non-blocking `recv`: the sockets polled the way iceoryx2 is.
+    UnixDatagramPolling,
+    UdpPolling,
     Iox2Event,
     UnixDatagram,
     Udp,
@@ -79,16 +82,20 @@ pub enum Case {
 
 impl Case {
     #[cfg(not(feature = "zenoh"))]
-    pub const ALL: [Case; 5] = [
+    pub const ALL: [Case; 7] = [
         Case::Iox2Polling,
+        Case::UnixDatagramPolling,
+        Case::UdpPolling,
         Case::Iox2Event,
         Case::UnixDatagram,
         Case::Udp,
         Case::Pipe,
     ];
     #[cfg(feature = "zenoh")]
-    pub const ALL: [Case; 6] = [
+    pub const ALL: [Case; 8] = [
         Case::Iox2Polling,
+        Case::UnixDatagramPolling,
+        Case::UdpPolling,
         Case::Iox2Event,
         Case::UnixDatagram,
         Case::Udp,
@@ -99,6 +106,8 @@ impl Case {
     fn name(self) -> &'static str {
         match self {
             Case::Iox2Polling => "iox2-polling",
+            Case::UnixDatagramPolling => "uds-dgram-polling",
+            Case::UdpPolling => "udp-loopback-polling",
             Case::Iox2Event => "iox2-event",
             Case::UnixDatagram => "uds-dgram",
             Case::Udp => "udp-loopback",
@@ -115,12 +124,91 @@ impl Case {
     fn label(self) -> &'static str {
         match self {
             Case::Iox2Polling => "iceoryx2 pub-sub, receiver polling",
+            Case::UnixDatagramPolling => "Unix datagram socket, receiver polling",
+            Case::UdpPolling => "UDP loopback, receiver polling",
             Case::Iox2Event => "iceoryx2 pub-sub + event, receiver sleeping",
             Case::UnixDatagram => "Unix datagram socket (blocking)",
             Case::Udp => "UDP loopback (blocking)",
             #[cfg(feature = "zenoh")]
             Case::Zenoh => "Zenoh peer-to-peer, TCP loopback (blocking)",
             Case::Pipe => "floor: pipe wake, 1 byte (sleeping)",
+        }
+    }
+
+    /// Whether the receivers spin instead of sleeping (these cases get a time budget: on a
+    /// machine whose CPUs take turns, every hand-over costs a time slice).
+    pub fn polls(self) -> bool {
+        matches!(
+            self,
+            Case::Iox2Polling | Case::UnixDatagramPolling | Case::UdpPolling
+        )
+    }
+}
+
+/// Round trips timed before the figures count: this many, or as many as fit in
+/// [`WARM_UP_MAX_NS`].
+const WARM_UP_ROUND_TRIPS: u64 = 1000;
+const WARM_UP_MAX_NS: u64 = 1_000_000_000;
+
+/// Times round trips: after the warm-up, until `round_trips` are recorded or the case's time
+/// budget (polling cases) has run out.
+pub(crate) struct Sampler {
+    pub h: hdrhistogram::Histogram<u64>,
+    warm_up_left: u64,
+    warm_up_until_ns: u64,
+    round_trips: u64,
+    deadline_ns: u64,
+    /// True when the budget ended the case before `round_trips`.
+    pub stopped_by_budget: bool,
+    /// Both sides ran on the CPU each was pinned to (checked after the case).
+    pub placed: bool,
+}
+
+impl Sampler {
+    pub fn new(round_trips: u64, budget_ns: Option<u64>) -> Self {
+        let now = monotonic_ns();
+        Self {
+            h: report::histogram(),
+            warm_up_left: WARM_UP_ROUND_TRIPS,
+            warm_up_until_ns: now + WARM_UP_MAX_NS,
+            round_trips: round_trips.max(1),
+            deadline_ns: budget_ns.map_or(u64::MAX, |b| now.saturating_add(b)),
+            stopped_by_budget: false,
+            placed: true,
+        }
+    }
+
+    /// Records the round trip that began at `start_ns` (one way = half of it); false once the
+    /// case is done.
+    pub fn record(&mut self, start_ns: u64) -> bool {
+        let end = monotonic_ns();
+        if self.warm_up_left > 0 && end < self.warm_up_until_ns {
+            self.warm_up_left -= 1;
+            return true;
+        }
+        self.warm_up_left = 0;
+        self.h
+            .saturating_record((end.saturating_sub(start_ns) / 2).max(1));
+        if self.h.len() >= self.round_trips {
+            return false;
+        }
+        if end >= self.deadline_ns {
+            self.stopped_by_budget = true;
+            return false;
+        }
+        true
+    }
+}
+
+/// `recv` until a datagram arrives: blocks on a blocking socket, spins on a non-blocking one.
+fn recv_spinning(
+    mut recv: impl FnMut(&mut [u8]) -> std::io::Result<usize>,
+    buffer: &mut [u8],
+) -> std::io::Result<usize> {
+    loop {
+        match recv(buffer) {
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => std::hint::spin_loop(),
+            other => return other,
         }
     }
 }
@@ -136,14 +224,50 @@ fn domain(pid: u32) -> Domain {
     Domain::new(&format!("bench-ipc-{pid}")).expect("valid domain")
 }
 
-fn pin(cpu: usize) {
-    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
-    if cpus >= 2 {
-        let _ = rt::apply(&RtRequest {
-            cpu: Some(cpu),
-            ..RtRequest::default()
-        });
+/// Pins the calling thread to `cpu` where the machine has two or more CPUs. True if it now
+/// runs there only (or there is one CPU); otherwise says so on stderr, since the figures
+/// would then be of one CPU taking turns.
+fn pin(cpu: usize) -> bool {
+    if rt::online_cpus() < 2 {
+        return true;
     }
+    let _ = rt::apply(&RtRequest {
+        cpu: Some(cpu),
+        ..RtRequest::default()
+    });
+    let allowed = rt::allowed_cpus();
+    if allowed != [cpu] {
+        eprintln!("# could not pin to CPU {cpu}: this thread may run on CPUs {allowed:?}");
+        return false;
+    }
+    true
+}
+
+/// Whether the peer process `child` runs on `cpu` only, as it asked (one CPU: true).
+fn peer_placed(child: &Child, cpu: usize) -> bool {
+    if rt::online_cpus() < 2 {
+        return true;
+    }
+    // SAFETY: a zeroed cpu_set_t is a valid output buffer for sched_getaffinity; CPU_ISSET reads
+    // inside it.
+    let cpus: Vec<usize> = unsafe {
+        let mut set: libc::cpu_set_t = core::mem::zeroed();
+        if libc::sched_getaffinity(
+            child.id() as libc::pid_t,
+            core::mem::size_of::<libc::cpu_set_t>(),
+            &mut set,
+        ) != 0
+        {
+            return false;
+        }
+        (0..libc::CPU_SETSIZE as usize)
+            .filter(|&c| libc::CPU_ISSET(c, &set))
+            .collect()
+    };
+    if cpus != [cpu] {
+        eprintln!("# the peer process runs on CPUs {cpus:?}, not on CPU {cpu} only");
+    }
+    cpus == [cpu]
 }
 
 /// Waits on the subscriber: spinning, or sleeping on its event. `None` once shutdown was
@@ -169,17 +293,11 @@ fn receive<T: Message>(
     }
 }
 
-fn iox_ping<T: Message>(
-    round_trips: u64,
-    size: usize,
-    sleep: bool,
-    peer: u32,
-) -> hdrhistogram::Histogram<u64> {
+fn iox_ping<T: Message>(sampler: &mut Sampler, size: usize, sleep: bool, peer: u32) {
     let bus = Bus::open(&domain(peer), "bench-ping").expect("bus");
     let (ping, pong) = topics::<T>(size, peer);
     let mut publisher: Publisher<T> = bus.publisher(ping).expect("publisher");
     let subscriber: Subscriber<T> = bus.subscriber(pong).expect("subscriber");
-    let mut h = report::histogram();
     // Wait for the peer: it answers the first pings once connected.
     loop {
         publisher.publish(&T::default()).expect("publish");
@@ -188,15 +306,14 @@ fn iox_ping<T: Message>(
             break;
         }
     }
-    for i in 0..round_trips + 1000 {
+    loop {
         let start = monotonic_ns();
         publisher.publish(&T::default()).expect("publish");
         receive(&subscriber, sleep, None);
-        if i >= 1000 {
-            h.saturating_record(((monotonic_ns() - start) / 2).max(1));
+        if !sampler.record(start) {
+            return;
         }
     }
-    h
 }
 
 fn iox_pong<T: Message>(size: usize, sleep: bool, owner: u32) {
@@ -214,8 +331,8 @@ fn iox_pong<T: Message>(size: usize, sleep: bool, owner: u32) {
 }
 
 /// The peer side, in the child process.
-pub fn peer(case: Case, size: usize, owner: u32) -> anyhow::Result<()> {
-    pin(0);
+pub fn peer(case: Case, size: usize, owner: u32, cpu: usize) -> anyhow::Result<()> {
+    let _ = pin(cpu);
     let sleep = case == Case::Iox2Event;
     match case {
         Case::Iox2Polling | Case::Iox2Event => match size {
@@ -223,21 +340,23 @@ pub fn peer(case: Case, size: usize, owner: u32) -> anyhow::Result<()> {
             s if s <= 1024 => iox_pong::<OneKiB>(size, sleep, owner),
             _ => iox_pong::<SixtyFourKiB>(size, sleep, owner),
         },
-        Case::UnixDatagram => {
+        Case::UnixDatagram | Case::UnixDatagramPolling => {
             let socket = std::os::unix::net::UnixDatagram::bind(socket_path(owner, "pong"))?;
             socket.connect(socket_path(owner, "ping"))?;
+            socket.set_nonblocking(case.polls())?;
             let mut buffer = vec![0u8; size.max(1)];
             loop {
-                let n = socket.recv(&mut buffer)?;
+                let n = recv_spinning(|b| socket.recv(b), &mut buffer)?;
                 socket.send(&buffer[..n])?;
             }
         }
-        Case::Udp => {
+        Case::Udp | Case::UdpPolling => {
             let socket = std::net::UdpSocket::bind(("127.0.0.1", udp_port(owner, 1)))?;
             socket.connect(("127.0.0.1", udp_port(owner, 0)))?;
+            socket.set_nonblocking(case.polls())?;
             let mut buffer = vec![0u8; size.max(1)];
             loop {
-                let n = socket.recv(&mut buffer)?;
+                let n = recv_spinning(|b| socket.recv(b), &mut buffer)?;
                 socket.send(&buffer[..n])?;
             }
         }
@@ -264,7 +383,7 @@ fn udp_port(owner: u32, side: u16) -> u16 {
     40_000 + (owner % 10_000) as u16 * 2 + side
 }
 
-fn spawn_peer(case: Case, size: usize, piped: bool) -> std::io::Result<Child> {
+fn spawn_peer(case: Case, size: usize, piped: bool, cpu: usize) -> std::io::Result<Child> {
     let mut command = Command::new(std::env::current_exe()?);
     command
         .args([
@@ -272,6 +391,8 @@ fn spawn_peer(case: Case, size: usize, piped: bool) -> std::io::Result<Child> {
             case.name(),
             &size.to_string(),
             &std::process::id().to_string(),
+            "--cpu",
+            &cpu.to_string(),
         ])
         .stderr(Stdio::inherit());
     if piped {
@@ -280,51 +401,72 @@ fn spawn_peer(case: Case, size: usize, piped: bool) -> std::io::Result<Child> {
     command.spawn()
 }
 
-pub(crate) fn measure(
+/// One bare iceoryx2 event hop (128 B, the receiver sleeping), this thread on `our_cpu` and
+/// the peer process on `peer_cpu`: the baseline of the end-to-end chain. Leaves this thread
+/// free to run on every CPU again. The flag says whether both ran where they were pinned.
+pub(crate) fn event_hop(
+    round_trips: u64,
+    our_cpu: usize,
+    peer_cpu: usize,
+) -> anyhow::Result<(hdrhistogram::Histogram<u64>, bool)> {
+    let placed = pin(our_cpu);
+    let measured = measure_within(Case::Iox2Event, 128, round_trips, None, peer_cpu);
+    rt::allow_all_cpus();
+    let sampler = measured?;
+    Ok((sampler.h, placed && sampler.placed))
+}
+
+/// One case: `round_trips` after the warm-up, or fewer where `budget_ns` runs out first.
+pub(crate) fn measure_within(
     case: Case,
     size: usize,
     round_trips: u64,
-) -> anyhow::Result<hdrhistogram::Histogram<u64>> {
+    budget_ns: Option<u64>,
+    peer_cpu: usize,
+) -> anyhow::Result<Sampler> {
     let me = std::process::id();
-    let mut h = report::histogram();
+    let mut sampler = Sampler::new(round_trips, budget_ns);
     match case {
         Case::Iox2Polling | Case::Iox2Event => {
-            let mut child = spawn_peer(case, size, false)?;
+            let mut child = spawn_peer(case, size, false, peer_cpu)?;
             let sleep = case == Case::Iox2Event;
-            h = match size {
-                s if s <= 64 => iox_ping::<Small>(round_trips, size, sleep, me),
-                s if s <= 1024 => iox_ping::<OneKiB>(round_trips, size, sleep, me),
-                _ => iox_ping::<SixtyFourKiB>(round_trips, size, sleep, me),
-            };
+            match size {
+                s if s <= 64 => iox_ping::<Small>(&mut sampler, size, sleep, me),
+                s if s <= 1024 => iox_ping::<OneKiB>(&mut sampler, size, sleep, me),
+                _ => iox_ping::<SixtyFourKiB>(&mut sampler, size, sleep, me),
+            }
+            sampler.placed &= peer_placed(&child, peer_cpu);
             stop(&mut child);
         }
-        Case::UnixDatagram => {
+        Case::UnixDatagram | Case::UnixDatagramPolling => {
             let _ = std::fs::remove_file(socket_path(me, "ping"));
             let _ = std::fs::remove_file(socket_path(me, "pong"));
             let socket = std::os::unix::net::UnixDatagram::bind(socket_path(me, "ping"))?;
-            let mut child = spawn_peer(case, size, false)?;
+            let mut child = spawn_peer(case, size, false, peer_cpu)?;
             while socket.connect(socket_path(me, "pong")).is_err() {
                 std::thread::sleep(std::time::Duration::from_millis(5));
             }
+            socket.set_nonblocking(case.polls())?;
             let message = vec![7u8; size];
             let mut buffer = vec![0u8; size];
-            for i in 0..round_trips + 1000 {
+            loop {
                 let start = monotonic_ns();
                 socket.send(&message)?;
-                socket.recv(&mut buffer)?;
-                if i >= 1000 {
-                    h.saturating_record(((monotonic_ns() - start) / 2).max(1));
+                recv_spinning(|b| socket.recv(b), &mut buffer)?;
+                if !sampler.record(start) {
+                    break;
                 }
             }
+            sampler.placed &= peer_placed(&child, peer_cpu);
             stop(&mut child);
             let _ = std::fs::remove_file(socket_path(me, "ping"));
             let _ = std::fs::remove_file(socket_path(me, "pong"));
         }
-        Case::Udp => {
+        Case::Udp | Case::UdpPolling => {
             let socket = std::net::UdpSocket::bind(("127.0.0.1", udp_port(me, 0)))?;
             socket.connect(("127.0.0.1", udp_port(me, 1)))?;
             socket.set_read_timeout(Some(std::time::Duration::from_millis(200)))?;
-            let mut child = spawn_peer(case, size, false)?;
+            let mut child = spawn_peer(case, size, false, peer_cpu)?;
             let message = vec![7u8; size];
             let mut buffer = vec![0u8; size];
             // The peer binds shortly after start; retry until it echoes.
@@ -335,41 +477,45 @@ pub(crate) fn measure(
                 }
             }
             socket.set_read_timeout(None)?;
-            for i in 0..round_trips + 1000 {
+            socket.set_nonblocking(case.polls())?;
+            loop {
                 let start = monotonic_ns();
                 socket.send(&message)?;
-                socket.recv(&mut buffer)?;
-                if i >= 1000 {
-                    h.saturating_record(((monotonic_ns() - start) / 2).max(1));
+                recv_spinning(|b| socket.recv(b), &mut buffer)?;
+                if !sampler.record(start) {
+                    break;
                 }
             }
+            sampler.placed &= peer_placed(&child, peer_cpu);
             stop(&mut child);
         }
         #[cfg(feature = "zenoh")]
         Case::Zenoh => {
-            let mut child = spawn_peer(case, size, false)?;
+            let mut child = spawn_peer(case, size, false, peer_cpu)?;
             let measured = crate::ipc_zenoh::ping(round_trips, size, me);
+            sampler.placed &= peer_placed(&child, peer_cpu);
             stop(&mut child);
-            h = measured?;
+            sampler.h = measured?;
         }
         Case::Pipe => {
-            let mut child = spawn_peer(case, size, true)?;
+            let mut child = spawn_peer(case, size, true, peer_cpu)?;
             let mut to_peer = child.stdin.take().expect("piped stdin");
             let mut from_peer = child.stdout.take().expect("piped stdout");
             let mut byte = [1u8; 1];
-            for i in 0..round_trips + 1000 {
+            loop {
                 let start = monotonic_ns();
                 to_peer.write_all(&byte)?;
                 from_peer.read_exact(&mut byte)?;
-                if i >= 1000 {
-                    h.saturating_record(((monotonic_ns() - start) / 2).max(1));
+                if !sampler.record(start) {
+                    break;
                 }
             }
             drop(to_peer);
+            sampler.placed &= peer_placed(&child, peer_cpu);
             stop(&mut child);
         }
     }
-    Ok(h)
+    Ok(sampler)
 }
 
 fn stop(child: &mut Child) {
@@ -379,71 +525,119 @@ fn stop(child: &mut Child) {
     let _ = child.wait();
 }
 
-/// Two threads of one process: a crossbeam channel each way.
-fn crossbeam_case(round_trips: u64) -> hdrhistogram::Histogram<u64> {
+/// Two threads of one process: a crossbeam channel each way. A receiver spins a while before
+/// it parks, so a ping-pong this fast mostly never sleeps: it is set against the polling floor.
+fn crossbeam_case(round_trips: u64) -> Sampler {
     let (to_peer, peer_in) = crossbeam::channel::bounded::<u64>(1);
     let (peer_out, from_peer) = crossbeam::channel::bounded::<u64>(1);
     let peer = std::thread::spawn(move || {
-        pin(0);
+        let placed = pin(0);
         while let Ok(v) = peer_in.recv() {
             if peer_out.send(v).is_err() {
                 break;
             }
         }
+        placed
     });
-    let mut h = report::histogram();
-    for i in 0..round_trips + 1000 {
+    let mut sampler = Sampler::new(round_trips, None);
+    for i in 0.. {
         let start = monotonic_ns();
         to_peer.send(i).expect("peer alive");
         from_peer.recv().expect("peer alive");
-        if i >= 1000 {
-            h.saturating_record(((monotonic_ns() - start) / 2).max(1));
+        if !sampler.record(start) {
+            break;
         }
     }
     drop(to_peer);
-    peer.join().ok();
-    h
+    sampler.placed &= peer.join().unwrap_or(false);
+    sampler
 }
 
-/// The polling floor: two threads passing a counter through one cache line.
-fn cache_line_case(round_trips: u64) -> hdrhistogram::Histogram<u64> {
+/// The polling floor: two threads passing a counter through one cache line. The value
+/// `u64::MAX` tells the peer to stop.
+fn cache_line_case(round_trips: u64, budget_ns: Option<u64>) -> Sampler {
     #[repr(align(64))]
     struct Line(AtomicU64);
     let line = Arc::new(Line(AtomicU64::new(0)));
     let peer_line = line.clone();
-    let total = round_trips + 1000;
     let peer = std::thread::spawn(move || {
-        pin(0);
+        let placed = pin(0);
         let mut expect = 1;
-        while expect < 2 * total {
-            while peer_line.0.load(Ordering::Acquire) != expect {
+        loop {
+            let seen = loop {
+                let seen = peer_line.0.load(Ordering::Acquire);
+                if seen == expect || seen == u64::MAX {
+                    break seen;
+                }
                 std::hint::spin_loop();
+            };
+            if seen == u64::MAX {
+                return placed;
             }
             peer_line.0.store(expect + 1, Ordering::Release);
             expect += 2;
         }
     });
-    let mut h = report::histogram();
+    let mut sampler = Sampler::new(round_trips, budget_ns);
     let mut value = 0;
-    for i in 0..total {
+    loop {
         let start = monotonic_ns();
         line.0.store(value + 1, Ordering::Release);
         while line.0.load(Ordering::Acquire) != value + 2 {
             std::hint::spin_loop();
         }
         value += 2;
-        if i >= 1000 {
-            h.saturating_record(((monotonic_ns() - start) / 2).max(1));
+        if !sampler.record(start) {
+            break;
         }
     }
-    peer.join().ok();
-    h
+    line.0.store(u64::MAX, Ordering::Release);
+    sampler.placed &= peer.join().unwrap_or(false);
+    sampler
 }
 
-pub fn run(round_trips: u64, sizes: &[usize]) -> anyhow::Result<Vec<Row>> {
-    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+/// Prints and keeps one case's row; says so where its time budget ended it early or a side
+/// did not run where it was pinned (its label goes to `misplaced`).
+fn push_row(
+    rows: &mut Vec<Row>,
+    misplaced: &mut Vec<String>,
+    label: String,
+    sampler: &Sampler,
+    budget_ns: Option<u64>,
+) {
+    let row = Row::from_histogram(label, &sampler.h, None);
+    report::print_row(&row);
+    if sampler.stopped_by_budget {
+        println!(
+            "#   (stopped by its {:.0} s budget after {} round trips: one hand-over takes {:.0} µs here)",
+            budget_ns.unwrap_or(0) as f64 / 1e9,
+            row.samples,
+            row.p50_us
+        );
+    }
+    if !sampler.placed {
+        println!("#   (a side did not run on the CPU it was pinned to)");
+        misplaced.push(row.case.clone());
+    }
+    rows.push(row);
+}
+
+/// The rows of `run`, and where its two sides ran.
+pub struct IpcRun {
+    pub rows: Vec<Row>,
+    /// The placement asked for, and whether every case ran so (checked after each).
+    pub placement: String,
+}
+
+/// Every case for every size. Polling cases stop after `polling_budget_s` seconds each if
+/// their round trips take longer (where the two sides cannot run at once, each hand-over
+/// costs a time slice).
+pub fn run(round_trips: u64, sizes: &[usize], polling_budget_s: f64) -> anyhow::Result<IpcRun> {
+    let cpus = rt::online_cpus();
+    let budget_ns = Some((polling_budget_s.max(0.0) * 1e9) as u64);
     println!(
-        "# auv-bench ipc: one-way latency = round trip / 2, {round_trips} round trips per case after 1000 warm-up; {}",
+        "# auv-bench ipc: one-way latency = round trip / 2, {round_trips} round trips per case after a warm-up of {WARM_UP_ROUND_TRIPS} (at most {} s); polling cases at most {polling_budget_s} s each; {}",
+        WARM_UP_MAX_NS / 1_000_000_000,
         if cpus >= 2 {
             "sender on CPU 1, receiver on CPU 0"
         } else {
@@ -451,7 +645,10 @@ pub fn run(round_trips: u64, sizes: &[usize]) -> anyhow::Result<Vec<Row>> {
         }
     );
     println!("# {}", crate::report::machine_load());
-    pin(1);
+    let mut misplaced = Vec::new();
+    if !pin(1) {
+        misplaced.push("the measuring side".to_owned());
+    }
     let mut rows = Vec::new();
     report::print_header();
     for &size in sizes {
@@ -459,36 +656,49 @@ pub fn run(round_trips: u64, sizes: &[usize]) -> anyhow::Result<Vec<Row>> {
             if case == Case::Pipe && size != sizes[0] {
                 continue;
             }
-            if case == Case::Udp && size > 65_507 {
-                // The largest UDP payload is 65,507 bytes: measure that instead of 64 KiB.
-                let h = measure(case, 65_507, round_trips)?;
-                let row = Row::from_histogram(format!("{} (65507 B)", case.label()), &h, None);
-                report::print_row(&row);
-                rows.push(row);
-                continue;
-            }
-            let h = measure(case, size, round_trips)?;
-            let row = Row::from_histogram(format!("{}, {} B", case.label(), size), &h, None);
-            report::print_row(&row);
-            rows.push(row);
+            let budget = if case.polls() { budget_ns } else { None };
+            let (measured_size, label) =
+                if matches!(case, Case::Udp | Case::UdpPolling) && size > 65_507 {
+                    // The largest UDP payload is 65,507 bytes: measure that instead of 64 KiB.
+                    (65_507, format!("{} (65507 B)", case.label()))
+                } else {
+                    (size, format!("{}, {} B", case.label(), size))
+                };
+            let sampler = measure_within(case, measured_size, round_trips, budget, 0)?;
+            push_row(&mut rows, &mut misplaced, label, &sampler, budget);
         }
         if size == sizes[0] {
-            for (label, h) in [
-                (
-                    "crossbeam channel, two threads",
-                    crossbeam_case(round_trips),
-                ),
-                (
-                    "floor: shared cache line, two threads polling",
-                    cache_line_case(round_trips),
-                ),
-            ] {
-                let row = Row::from_histogram(label, &h, None);
-                report::print_row(&row);
-                rows.push(row);
-            }
+            let sampler = crossbeam_case(round_trips);
+            push_row(
+                &mut rows,
+                &mut misplaced,
+                "crossbeam channel, two threads (spins, then parks)".into(),
+                &sampler,
+                None,
+            );
+            let sampler = cache_line_case(round_trips, budget_ns);
+            push_row(
+                &mut rows,
+                &mut misplaced,
+                "floor: shared cache line, two threads polling".into(),
+                &sampler,
+                budget_ns,
+            );
         }
     }
     let _ = domain(std::process::id()).remove_dead_nodes();
-    Ok(rows)
+    // What runs after this (the e2e stack, other benches' peers) must not inherit the pin.
+    rt::allow_all_cpus();
+    let placement = if cpus < 2 {
+        "ipc: one CPU, nothing pinned".to_owned()
+    } else if misplaced.is_empty() {
+        "ipc: measuring side on CPU 1, every peer (process or thread) on CPU 0, checked after each case".to_owned()
+    } else {
+        format!(
+            "ipc: measuring side on CPU 1 and peers on CPU 0 asked, NOT as asked in: {}",
+            misplaced.join("; ")
+        )
+    };
+    println!("# {placement}");
+    Ok(IpcRun { rows, placement })
 }

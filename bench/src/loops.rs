@@ -64,22 +64,27 @@ pub fn burn(cpu: Option<usize>) -> ! {
     }
 }
 
+/// Blocks per case: the runtime loop and the reference loop take turns this many times each.
+const ALTERNATIONS: u64 = 10;
+
 pub struct LoopOptions {
     pub seconds: f64,
+    /// Cycles at least per loop per case, whatever `seconds` gives.
+    pub min_cycles: u64,
     pub rates_hz: Vec<u32>,
     pub fifo_priority: u8,
 }
 
 pub fn run(options: &LoopOptions) -> anyhow::Result<Vec<Row>> {
-    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let cpus = auv_runtime::rt::online_cpus();
     let (measure_cpu, burn_cpu) = if cpus >= 2 { (Some(1), 0) } else { (None, 0) };
     let placement = match measure_cpu {
         Some(cpu) => format!("loops pinned to CPU {cpu}, load on CPU {burn_cpu}"),
         None => "one CPU: nothing pinned, load shares it".to_owned(),
     };
     println!(
-        "# auv-bench loop: {placement}; {} s per loop per case",
-        options.seconds
+        "# auv-bench loop: {placement}; {} s or {} cycles (the more) per loop per case, in {ALTERNATIONS} blocks alternating with the reference loop",
+        options.seconds, options.min_cycles
     );
     println!("# {}", report::machine_load());
     let domain = format!("bench-loop-{}", std::process::id());
@@ -114,22 +119,25 @@ pub fn run(options: &LoopOptions) -> anyhow::Result<Vec<Row>> {
             }
             for &rate in &options.rates_hz {
                 let period_ns = 1_000_000_000 / rate as u64;
-                let cycles = (options.seconds * rate as f64).max(10.0) as u64;
+                let cycles = ((options.seconds * rate as f64) as u64)
+                    .max(options.min_cycles)
+                    .max(ALTERNATIONS);
                 let label = format!(
                     "{} Hz, {}, {}",
                     rate,
                     if fifo { "FIFO" } else { "normal" },
                     if load { "other core loaded" } else { "idle" }
                 );
-                // Alternate in halves so drift in machine load affects both alike.
+                // Alternate in blocks so drift in machine load affects both alike.
                 let mut runtime_h = report::histogram();
                 let mut reference_h = report::histogram();
                 let (mut runtime_misses, mut reference_misses) = (0, 0);
-                for _ in 0..2 {
-                    let (h, m) = runtime_loop(&mut service, period_ns, cycles / 2);
+                for _ in 0..ALTERNATIONS {
+                    let block = cycles / ALTERNATIONS;
+                    let (h, m) = runtime_loop(&mut service, period_ns, block);
                     runtime_h.add(&h).ok();
                     runtime_misses += m;
-                    let (h, m) = reference_loop(period_ns, cycles / 2);
+                    let (h, m) = reference_loop(period_ns, block);
                     reference_h.add(&h).ok();
                     reference_misses += m;
                 }
@@ -156,6 +164,8 @@ pub fn run(options: &LoopOptions) -> anyhow::Result<Vec<Row>> {
             let _ = child.wait();
         }
     }
+    // What runs after this (other benches' peers and stacks) must not inherit the pin.
+    rt::allow_all_cpus();
     if let Some(row) = cyclictest(options) {
         report::print_row(&row);
         rows.push(row);

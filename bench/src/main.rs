@@ -37,6 +37,9 @@ enum Commands {
         /// Seconds per loop per case.
         #[arg(long, default_value_t = 2.0)]
         seconds: f64,
+        /// Cycles at least per loop per case (a p99.9 needs a thousand).
+        #[arg(long, default_value_t = 1000)]
+        min_cycles: u64,
         /// Loop rates (Hz).
         #[arg(long, value_delimiter = ',', default_value = "100,500,1000")]
         rates: Vec<u32>,
@@ -52,6 +55,10 @@ enum Commands {
         /// (64 B, 1 KiB, 64 KiB).
         #[arg(long, value_delimiter = ',', default_value = "64,1024,65536")]
         sizes: Vec<usize>,
+        /// Seconds at most per polling case (on a VM whose vCPUs take turns, every polled
+        /// hand-over costs a time slice, and 10^5 of them would take minutes).
+        #[arg(long, default_value_t = 20.0)]
+        polling_seconds: f64,
     },
     /// Throughput (MB/s) and per-frame parse time of every wire decoder; run it from a
     /// release build.
@@ -102,10 +109,13 @@ enum Commands {
         /// Every case briefly: checks the harness, not the figures.
         #[arg(long)]
         quick: bool,
-        /// IPC round trips per case (polling cases on a VM whose vCPUs take turns cost a
-        /// time slice each).
-        #[arg(long, default_value_t = 20_000)]
+        /// IPC round trips per case.
+        #[arg(long, default_value_t = 100_000)]
         round_trips: u64,
+        /// Seconds at most per polling IPC case (on a VM whose vCPUs take turns, every polled
+        /// hand-over costs a time slice).
+        #[arg(long, default_value_t = 20.0)]
+        polling_seconds: f64,
         /// The markdown report (its plots go beside it as <stem>-loop.svg, -ipc.svg, -e2e.svg,
         /// -spin.svg).
         #[arg(long)]
@@ -120,6 +130,9 @@ enum Commands {
         case: String,
         size: usize,
         owner: u32,
+        /// The CPU to pin to.
+        #[arg(long, default_value_t = 0)]
+        cpu: usize,
     },
     /// The publisher of `spin`.
     #[command(hide = true)]
@@ -134,26 +147,40 @@ enum Commands {
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
+    // `loop` runs the runtime's loop in this process, and each of its blocks logs its stop at
+    // info: keep the output to the figures unless AUV_LOG asks for more.
+    auv_runtime::logging::install_stderr_subscriber_or(auv_runtime::logging::LevelFilter::WARN);
     let rows = match cli.command {
         Commands::Loop {
             seconds,
+            min_cycles,
             rates,
             fifo_priority,
         } => loops::run(&loops::LoopOptions {
             seconds,
+            min_cycles,
             rates_hz: rates,
             fifo_priority,
         })?,
-        Commands::Ipc { round_trips, sizes } => ipc::run(round_trips, &sizes)?,
+        Commands::Ipc {
+            round_trips,
+            sizes,
+            polling_seconds,
+        } => ipc::run(round_trips, &sizes, polling_seconds)?.rows,
         Commands::Parse {
             bytes,
             passes,
             frames,
         } => return parse::run(bytes, passes, frames, cli.json.as_deref()),
-        Commands::IpcPeer { case, size, owner } => {
+        Commands::IpcPeer {
+            case,
+            size,
+            owner,
+            cpu,
+        } => {
             let case =
                 ipc::Case::from_name(&case).ok_or_else(|| anyhow::anyhow!("no case {case}"))?;
-            ipc::peer(case, size, owner)?;
+            ipc::peer(case, size, owner, cpu)?;
             return Ok(());
         }
         Commands::Burn { cpu } => loops::burn(cpu),
@@ -162,12 +189,14 @@ fn main() -> anyhow::Result<()> {
         Commands::All {
             quick,
             round_trips,
+            polling_seconds,
             report,
             config,
         } => {
             return all::run(
                 quick,
                 round_trips,
+                polling_seconds,
                 &config,
                 cli.json.as_deref(),
                 report.as_deref(),

@@ -61,7 +61,7 @@ fn domain(owner: u32) -> Domain {
 }
 
 fn place(cpu: usize, priority: u8) -> bool {
-    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let cpus = auv_runtime::rt::online_cpus();
     rt::apply(&RtRequest {
         cpu: (cpus >= 2).then_some(cpu),
         fifo_priority: Some(priority),

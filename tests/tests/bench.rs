@@ -43,17 +43,36 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_nothing() {
     assert!(machine["cores"].as_u64().unwrap() >= 1, "{machine}");
     assert!(!machine["kernel"].as_str().unwrap().is_empty(), "{machine}");
     assert!(machine["sched_fifo_granted"].is_boolean(), "{machine}");
+    // Every IPC case ran where it was pinned. Until the CPU count came from the machine rather
+    // than the pinned process's own mask, every peer inherited the bench's CPU and stayed on it.
+    let placement = machine["placement"].as_str().unwrap();
+    if machine["pinning_granted"] == true {
+        assert!(
+            !placement.contains("NOT as asked"),
+            "the IPC cases did not run where they were pinned: {placement}"
+        );
+    }
     let cases = json["cases"].as_array().unwrap();
     let group = |g: &str| cases.iter().filter(|c| c["group"] == g).count();
-    // 3 rates × 2 loops × (normal, FIFO where granted) × (idle, loaded); 5 transports × 3
-    // sizes less two, plus the crossbeam channel and the cache-line floor.
+    // 3 rates × 2 loops × (normal, FIFO where granted) × (idle, loaded); 7 transports (three
+    // polled, three sleeping, the pipe floor) × 3 sizes less the pipe's two, plus the crossbeam
+    // channel and the cache-line floor.
     let policies = if machine["sched_fifo_granted"] == true {
         2
     } else {
         1
     };
     assert_eq!(group("loop"), 12 * policies, "{cases:?}");
-    assert!(group("ipc") >= 14, "{cases:?}");
+    assert!(group("ipc") >= 21, "{cases:?}");
+    for polled in [
+        "Unix datagram socket, receiver polling, 64 B",
+        "UDP loopback, receiver polling, 64 B",
+    ] {
+        assert!(
+            cases.iter().any(|c| c["name"] == polled),
+            "no {polled:?} in {cases:?}"
+        );
+    }
     // The event wait, four spin margins, the event wait again.
     assert_eq!(group("spin"), 6, "{cases:?}");
     for c in cases {
@@ -77,6 +96,10 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_nothing() {
     // The report, with ratios against the baselines, and its three plots.
     let md = std::fs::read_to_string(&markdown).unwrap();
     for section in [
+        "## Targets",
+        "bus chain p99 ≤",
+        "zero heap allocations per cycle",
+        "under 10 MB resident",
         "## Loops",
         "## IPC",
         "## End to end",

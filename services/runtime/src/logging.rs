@@ -6,7 +6,8 @@
 //! need `tracing-subscriber`'s regex-based `EnvFilter`, which adds about 0.5 MB to every service
 //! binary, all of it locked in memory by `mlockall`.
 
-use tracing_subscriber::filter::{LevelFilter, Targets};
+pub use tracing_subscriber::filter::LevelFilter;
+use tracing_subscriber::filter::Targets;
 use tracing_subscriber::prelude::*;
 
 /// The variable that sets the log filter.
@@ -15,7 +16,12 @@ pub const LOG_VARIABLE: &str = "AUV_LOG";
 /// The filter `AUV_LOG` asks for: `info` when it is unset; when it cannot be parsed, `info` and
 /// the reason, to be logged once the subscriber is up.
 pub fn filter_from_env() -> (Targets, Option<String>) {
-    let default = Targets::new().with_default(LevelFilter::INFO);
+    filter_from_env_or(LevelFilter::INFO)
+}
+
+/// As [`filter_from_env`], with `level` when `AUV_LOG` is unset or cannot be parsed.
+pub fn filter_from_env_or(level: LevelFilter) -> (Targets, Option<String>) {
+    let default = Targets::new().with_default(level);
     match std::env::var(LOG_VARIABLE) {
         Err(_) => (default, None),
         Ok(text) => match text.parse::<Targets>() {
@@ -23,7 +29,7 @@ pub fn filter_from_env() -> (Targets, Option<String>) {
             Err(e) => (
                 default,
                 Some(format!(
-                    "{LOG_VARIABLE}={text:?} is not a log filter ({e}); using info"
+                    "{LOG_VARIABLE}={text:?} is not a log filter ({e}); using {level}"
                 )),
             ),
         },
@@ -32,7 +38,13 @@ pub fn filter_from_env() -> (Targets, Option<String>) {
 
 /// Installs a stderr subscriber with `AUV_LOG`'s filter; false when one was installed already.
 pub fn install_stderr_subscriber() -> bool {
-    let (filter, problem) = filter_from_env();
+    install_stderr_subscriber_or(LevelFilter::INFO)
+}
+
+/// As [`install_stderr_subscriber`], logging at `level` when `AUV_LOG` is unset (a tool whose
+/// output is its figures, running services in its own process).
+pub fn install_stderr_subscriber_or(level: LevelFilter) -> bool {
+    let (filter, problem) = filter_from_env_or(level);
     let stderr_layer = tracing_subscriber::fmt::layer()
         .with_writer(std::io::stderr)
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))

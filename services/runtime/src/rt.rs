@@ -144,8 +144,51 @@ fn prefault_stack() {
     std::hint::black_box(&block);
 }
 
+/// The CPUs online on this machine. Not `std::thread::available_parallelism`: that counts the
+/// CPUs the calling thread may run on, so a process pinned to one CPU, and every thread and
+/// child process it starts (they inherit the mask), would see one CPU and refuse to move to
+/// another.
+pub fn online_cpus() -> usize {
+    // SAFETY: sysconf has no preconditions.
+    let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
+    if online >= 1 {
+        online as usize
+    } else {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    }
+}
+
+/// Lets the calling thread run on every online CPU again (undoes a pin, so that the threads
+/// and processes it starts next are not confined to its CPU). False if the system refused.
+pub fn allow_all_cpus() -> bool {
+    let cpus = online_cpus().min(libc::CPU_SETSIZE as usize);
+    // SAFETY: a zeroed cpu_set_t is empty; CPU_SET writes inside it for cpu < CPU_SETSIZE.
+    unsafe {
+        let mut set: libc::cpu_set_t = core::mem::zeroed();
+        for cpu in 0..cpus {
+            libc::CPU_SET(cpu, &mut set);
+        }
+        libc::sched_setaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+    }
+}
+
+/// The CPUs the calling thread may run on.
+pub fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: a zeroed cpu_set_t is a valid output buffer for sched_getaffinity; CPU_ISSET
+    // reads inside it for cpu < CPU_SETSIZE.
+    unsafe {
+        let mut set: libc::cpu_set_t = core::mem::zeroed();
+        if libc::sched_getaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Vec::new();
+        }
+        (0..libc::CPU_SETSIZE as usize)
+            .filter(|&cpu| libc::CPU_ISSET(cpu, &set))
+            .collect()
+    }
+}
+
 fn set_affinity(cpu: usize) -> bool {
-    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let cpus = online_cpus();
     if cpu >= cpus || cpu >= libc::CPU_SETSIZE as usize {
         warn!(
             cpu,
@@ -195,5 +238,37 @@ fn set_fifo(priority: u8) -> bool {
             );
             false
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A thread pinned to one CPU (as a pinned parent's children are) can still be moved to
+    /// another: the count of CPUs comes from the machine, not from the thread's mask.
+    #[test]
+    fn a_pinned_thread_can_move_to_another_cpu_and_back_to_all() {
+        let cpus = online_cpus();
+        assert!(cpus >= 1);
+        if cpus < 2 {
+            eprintln!("one CPU online: nothing to move between");
+            return;
+        }
+        std::thread::spawn(move || {
+            assert!(set_affinity(0), "pinning to CPU 0");
+            assert_eq!(allowed_cpus(), vec![0]);
+            assert_eq!(
+                online_cpus(),
+                cpus,
+                "the pin must not change the machine's count"
+            );
+            assert!(set_affinity(1), "moving from CPU 0 to CPU 1");
+            assert_eq!(allowed_cpus(), vec![1]);
+            assert!(allow_all_cpus());
+            assert_eq!(allowed_cpus(), (0..cpus).collect::<Vec<_>>());
+        })
+        .join()
+        .expect("the pinning thread");
     }
 }
