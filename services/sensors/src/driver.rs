@@ -315,8 +315,11 @@ pub struct Engine<D: Device> {
     frame_start_ns: Option<u64>,
     /// Bytes were pushed since the last idle flush (the decoder may hold a partial frame).
     unflushed: bool,
-    /// When the last chunk was read (or the port opened): the next chunk's bytes arrived later.
+    /// When the last chunk was read (or the port opened).
     last_byte_ns: u64,
+    /// The next chunk's bytes arrived after this: the last read, or a later idle flush, which
+    /// found the line quiet (and may have stamped a frame at its own time).
+    arrivals_after_ns: u64,
     /// One character's time on the line (ns).
     char_ns: u64,
     /// Longest a frame can take to arrive (its first byte is older than this: not its start).
@@ -339,6 +342,7 @@ impl<D: Device> Engine<D> {
             frame_start_ns: None,
             unflushed: false,
             last_byte_ns: 0,
+            arrivals_after_ns: 0,
             char_ns: port.char_time_ns(),
             max_frame_ns,
             requests: Vec::with_capacity(4096),
@@ -386,6 +390,7 @@ impl<D: Device> Engine<D> {
         self.frame_start_ns = None;
         self.unflushed = false;
         self.last_byte_ns = now_ns;
+        self.arrivals_after_ns = now_ns;
         self.stuck.reset();
         self.requests.clear();
         let mut io = DeviceIo::new(&mut self.requests);
@@ -395,14 +400,14 @@ impl<D: Device> Engine<D> {
 
     /// Bytes read at `now_ns`; every sample they complete goes to `publish`.
     ///
-    /// The bytes of one read arrived after the previous read and by `now_ns`, one character
+    /// The bytes of one read arrived after the previous read (or idle flush) and by `now_ns`, one character
     /// time apart at most: byte `i` of `n` is taken to have arrived `(n − 1 − i)` character
     /// times before `now_ns` (squeezed into the time since the previous read when the line
     /// delivered them faster, as a pty does). A frame's stamp is its first byte's arrival, so
     /// two frames read together still get increasing stamps, spaced as the line spaced them.
     pub fn push_bytes(&mut self, bytes: &[u8], now_ns: u64, publish: &mut impl FnMut(D::Message)) {
         let n = bytes.len() as u64;
-        let since_last_read = now_ns.saturating_sub(self.last_byte_ns);
+        let since_last_read = now_ns.saturating_sub(self.arrivals_after_ns);
         let spacing = self.char_ns.min(since_last_read / n.max(1));
         let arrival = |i: usize| now_ns - (n - 1 - i as u64) * spacing;
         for (i, &byte) in bytes.iter().enumerate() {
@@ -431,6 +436,7 @@ impl<D: Device> Engine<D> {
         }
         if !bytes.is_empty() {
             self.last_byte_ns = now_ns;
+            self.arrivals_after_ns = now_ns;
         }
     }
 
@@ -446,6 +452,9 @@ impl<D: Device> Engine<D> {
                 self.handle(result, stamp, now_ns, publish);
             }
             self.frame_start_ns = None;
+            // Nothing had arrived by now: the next read's bytes must not be dated before a
+            // frame this flush stamped.
+            self.arrivals_after_ns = now_ns;
         }
         if port_open {
             let mut io = DeviceIo::new(&mut self.requests);

@@ -201,7 +201,12 @@ fn run<D: Device>(
             let h = m.header();
             assert!(
                 h.stamp_ns >= last_stamp && h.stamp_ns <= read_at.max(now),
-                "stamps never decrease nor lie ahead"
+                "stamps never decrease nor lie ahead: {} stamped {} ns after {} ns, read at {} ns, ticked at {} ns",
+                std::any::type_name::<D>(),
+                h.stamp_ns,
+                last_stamp,
+                read_at,
+                now
             );
             assert_eq!(h.origin_ns, h.stamp_ns);
             last_stamp = h.stamp_ns;
@@ -210,6 +215,51 @@ fn run<D: Device>(
     }
     let _ = engine.take_tally();
     published
+}
+
+/// A case proptest found (CI, 2026-12-22): two MTData2 frames, a frame start cut short
+/// (`FA FF 31`), an NMEA sentence, and a third frame, fed in 118-byte chunks 50 ms apart.
+#[test]
+fn a_cut_frame_start_between_frames_keeps_the_stamps_in_order() {
+    let hex = "faff3632102002000140200c0000000000000000c11ccccd80200c3dcccccd0000000000000000c0200c3f000000000000003f4ccccde7faff31faff3632102002000140200c0000000000000000c11ccccd80200c3dcccccd0000000000000000c0200c3f000000000000003f4ccccde72447504747412c3132333531392c343830372e3033382c4e2c30313133312e3030302c452c312c30382c302e392c3534352e342c4d2c34362e392c4d2c2c2a34370d0afaff3632102002000140200c0000000000000000c11ccccd80200c3dcccccd0000000000000000c0200c3f000000000000003f4ccccde7";
+    let bytes: Vec<u8> = (0..hex.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap())
+        .collect();
+    run(
+        ImuDevice::new(&ImuConfig::default()),
+        &bytes,
+        118,
+        50,
+        check_imu,
+    );
+    run(
+        DvlDevice::new(&DvlConfig::default()),
+        &bytes,
+        118,
+        50,
+        check_dvl,
+    );
+    let a50 = DvlConfig {
+        protocol: DvlProtocol::A50,
+        ..DvlConfig::default()
+    };
+    run(DvlDevice::new(&a50), &bytes, 118, 50, check_dvl);
+    run(GpsDevice::new(&gps_config()), &bytes, 118, 50, check_gps);
+    run(
+        DepthDevice::new(&DepthConfig::default()),
+        &bytes,
+        118,
+        50,
+        check_depth,
+    );
+    run(
+        SonarDevice::new(&SonarConfig::default()),
+        &bytes,
+        118,
+        50,
+        check_sonar,
+    );
 }
 
 proptest! {
