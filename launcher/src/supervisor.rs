@@ -486,7 +486,11 @@ impl Supervisor {
                 .and_then(ChildProcess::try_ended);
             if let Some(ended) = ended {
                 self.services[index].child = None;
-                self.on_end(index, now, !ended.clean(), &format!("ended: {ended}"));
+                // Stamp the end when it was found, not with this pass's `now`: a process killed
+                // after `now` was read and reaped in this pass would otherwise end before the
+                // kill (the fault tests and `auv chaos` time detection from the kill).
+                let found_ns = monotonic_ns().max(now);
+                self.on_end(index, found_ns, !ended.clean(), &format!("ended: {ended}"));
             }
         }
     }
