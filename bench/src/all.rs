@@ -130,6 +130,21 @@ const POLLING_FLOOR_ARTEFACT_NS: u64 = 100_000;
 const NOT_FLIGHT_SERVICES: [&str; 2] = ["sim", "telemetry"];
 
 /// Issue 9's targets, each computed from this run's figures: (target, measured, verdict).
+/// The floor of the sleeping cases: of the two bare wakes measured between the same two
+/// processes (a futex and a pipe), the one with the lower p99, so the targets are set against
+/// the better of them.
+fn wake_floor(report: &Report) -> Option<&Case> {
+    report
+        .cases
+        .iter()
+        .filter(|c| {
+            c.group == "ipc"
+                && (c.name.starts_with("floor: pipe wake")
+                    || c.name.starts_with("floor: futex wake"))
+        })
+        .min_by_key(|c| c.p99_ns)
+}
+
 fn targets(report: &Report) -> Vec<(String, String, String)> {
     let find = |name: &str| report.cases.iter().find(|c| c.name == name);
     let verdict = |met: bool| if met { "met" } else { "not met" }.to_owned();
@@ -186,27 +201,37 @@ fn targets(report: &Report) -> Vec<(String, String, String)> {
         }
     }
 
-    if let Some(pipe) = report
-        .cases
-        .iter()
-        .find(|c| c.group == "ipc" && c.name.starts_with("floor: pipe wake"))
-    {
+    if let Some(floor) = wake_floor(report) {
+        let floor_name = if floor.name.starts_with("floor: futex") {
+            "futex"
+        } else {
+            "pipe"
+        };
         for size in [64usize, 1024, 65536] {
-            let Some(iox) = find(&format!(
-                "iceoryx2 pub-sub + event, receiver sleeping, {size} B"
-            )) else {
-                continue;
-            };
-            let ratio = iox.p99_ns as f64 / pipe.p99_ns.max(1) as f64;
-            rows.push((
-                format!("sleeping, {size} B: iceoryx2 + event p99 ≤ 1.2 × the pipe wake's"),
-                format!(
-                    "{:.1} µs ÷ {:.1} µs = {ratio:.2}",
-                    iox.p99_ns as f64 / 1e3,
-                    pipe.p99_ns as f64 / 1e3
+            for (what, case) in [
+                (
+                    "the bus's socket event",
+                    "iceoryx2 pub-sub + event, receiver sleeping",
                 ),
-                verdict(ratio <= 1.2),
-            ));
+                (
+                    "the semaphore event (not the bus's)",
+                    "iceoryx2 pub-sub + semaphore event, receiver sleeping",
+                ),
+            ] {
+                let Some(iox) = find(&format!("{case}, {size} B")) else {
+                    continue;
+                };
+                let ratio = iox.p99_ns as f64 / floor.p99_ns.max(1) as f64;
+                rows.push((
+                    format!("sleeping, {size} B: iceoryx2 + {what} p99 ≤ 1.2 × the bare wake's"),
+                    format!(
+                        "{:.1} µs ÷ {:.1} µs ({floor_name} wake, the lower floor) = {ratio:.2}",
+                        iox.p99_ns as f64 / 1e3,
+                        floor.p99_ns as f64 / 1e3
+                    ),
+                    verdict(ratio <= 1.2),
+                ));
+            }
         }
     }
 
@@ -398,7 +423,7 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
     writeln!(md, "\n## IPC: one-way latency against the floors\n")?;
     writeln!(
         md,
-        "Polling cases against the shared cache line; sleeping ones against the pipe wake.\n"
+        "Polling cases against the shared cache line; sleeping ones against the bare wake floor: the futex or the pipe wake, whichever has the lower p99 in this run.\n"
     )?;
     if !cfg!(feature = "zenoh") {
         writeln!(
@@ -415,13 +440,10 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
         .cases
         .iter()
         .find(|c| c.group == "ipc" && c.name.contains("shared cache line"));
-    let pipe = report
-        .cases
-        .iter()
-        .find(|c| c.group == "ipc" && c.name.contains("pipe wake"));
+    let wake = wake_floor(report);
     for c in report.cases.iter().filter(|c| c.group == "ipc") {
         let floor = if c.name.contains("sleeping") || c.name.contains("blocking") {
-            pipe
+            wake
         } else {
             cache_line
         };

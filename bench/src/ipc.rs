@@ -8,7 +8,7 @@ use crate::report::{self, Row};
 use auv_runtime::clock::monotonic_ns;
 use auv_runtime::rt::{self, RtRequest};
 use auv_runtime::shutdown::Shutdown;
-use auv_runtime::{Bus, Domain, Publisher, Subscriber};
+use auv_runtime::{Bus, Domain, Publisher, Received, Subscriber};
 use ipc_types::{Header, Message, Qos, Topic, ZeroCopySend};
 use std::io::{Read, Write};
 use std::process::{Child, Command, Stdio};
@@ -72,35 +72,42 @@ pub enum Case {
     UnixDatagramPolling,
     UdpPolling,
     Iox2Event,
+    /// iceoryx2 woken through its semaphore event (see `ipc_futex`), not the bus's socket one.
+    Iox2SemaphoreEvent,
     UnixDatagram,
     Udp,
     /// Zenoh peer-to-peer over TCP loopback (cargo feature `zenoh`).
     #[cfg(feature = "zenoh")]
     Zenoh,
     Pipe,
+    FutexWake,
 }
 
 impl Case {
     #[cfg(not(feature = "zenoh"))]
-    pub const ALL: [Case; 7] = [
+    pub const ALL: [Case; 9] = [
         Case::Iox2Polling,
         Case::UnixDatagramPolling,
         Case::UdpPolling,
         Case::Iox2Event,
+        Case::Iox2SemaphoreEvent,
         Case::UnixDatagram,
         Case::Udp,
         Case::Pipe,
+        Case::FutexWake,
     ];
     #[cfg(feature = "zenoh")]
-    pub const ALL: [Case; 8] = [
+    pub const ALL: [Case; 10] = [
         Case::Iox2Polling,
         Case::UnixDatagramPolling,
         Case::UdpPolling,
         Case::Iox2Event,
+        Case::Iox2SemaphoreEvent,
         Case::UnixDatagram,
         Case::Udp,
         Case::Zenoh,
         Case::Pipe,
+        Case::FutexWake,
     ];
 
     fn name(self) -> &'static str {
@@ -109,11 +116,13 @@ impl Case {
             Case::UnixDatagramPolling => "uds-dgram-polling",
             Case::UdpPolling => "udp-loopback-polling",
             Case::Iox2Event => "iox2-event",
+            Case::Iox2SemaphoreEvent => "iox2-semaphore-event",
             Case::UnixDatagram => "uds-dgram",
             Case::Udp => "udp-loopback",
             #[cfg(feature = "zenoh")]
             Case::Zenoh => "zenoh-tcp",
             Case::Pipe => "pipe-wake",
+            Case::FutexWake => "futex-wake",
         }
     }
 
@@ -127,11 +136,13 @@ impl Case {
             Case::UnixDatagramPolling => "Unix datagram socket, receiver polling",
             Case::UdpPolling => "UDP loopback, receiver polling",
             Case::Iox2Event => "iceoryx2 pub-sub + event, receiver sleeping",
+            Case::Iox2SemaphoreEvent => "iceoryx2 pub-sub + semaphore event, receiver sleeping",
             Case::UnixDatagram => "Unix datagram socket (blocking)",
             Case::Udp => "UDP loopback (blocking)",
             #[cfg(feature = "zenoh")]
             Case::Zenoh => "Zenoh peer-to-peer, TCP loopback (blocking)",
             Case::Pipe => "floor: pipe wake, 1 byte (sleeping)",
+            Case::FutexWake => "floor: futex wake, shared word (sleeping)",
         }
     }
 
@@ -220,7 +231,7 @@ fn topics<T>(size: usize, pid: u32) -> (Topic<T>, Topic<T>) {
     (Topic::new(ping, QOS), Topic::new(pong, QOS))
 }
 
-fn domain(pid: u32) -> Domain {
+pub(crate) fn domain(pid: u32) -> Domain {
     Domain::new(&format!("bench-ipc-{pid}")).expect("valid domain")
 }
 
@@ -270,16 +281,26 @@ fn peer_placed(child: &Child, cpu: usize) -> bool {
     cpus == [cpu]
 }
 
+/// A subscriber for `sleep`ing on its event, or a polling one (no listener: a publish then
+/// costs no notification, which a spinning receiver does not read).
+fn subscribe<T: Message>(bus: &Bus, topic: Topic<T>, sleep: bool) -> Subscriber<T> {
+    if sleep {
+        bus.subscriber(topic).expect("subscriber")
+    } else {
+        bus.polling_subscriber(topic).expect("subscriber")
+    }
+}
+
 /// Waits on the subscriber: spinning, or sleeping on its event. `None` once shutdown was
 /// requested.
 fn receive<T: Message>(
     sub: &Subscriber<T>,
     sleep: bool,
     shutdown: Option<&Shutdown>,
-) -> Option<u64> {
+) -> Option<Received<T>> {
     loop {
         if let Ok(Some(sample)) = sub.receive() {
-            return Some(sample.header().seq);
+            return Some(sample);
         }
         if shutdown.is_some_and(Shutdown::requested) {
             return None;
@@ -297,10 +318,12 @@ fn iox_ping<T: Message>(sampler: &mut Sampler, size: usize, sleep: bool, peer: u
     let bus = Bus::open(&domain(peer), "bench-ping").expect("bus");
     let (ping, pong) = topics::<T>(size, peer);
     let mut publisher: Publisher<T> = bus.publisher(ping).expect("publisher");
-    let subscriber: Subscriber<T> = bus.subscriber(pong).expect("subscriber");
+    let subscriber = subscribe(&bus, pong, sleep);
+    // Made once, as the sockets' message is; each publish copies it into shared memory once.
+    let message = T::default();
     // Wait for the peer: it answers the first pings once connected.
     loop {
-        publisher.publish(&T::default()).expect("publish");
+        publisher.publish(&message).expect("publish");
         std::thread::sleep(std::time::Duration::from_millis(5));
         if subscriber.latest().ok().flatten().is_some() {
             break;
@@ -308,8 +331,8 @@ fn iox_ping<T: Message>(sampler: &mut Sampler, size: usize, sleep: bool, peer: u
     }
     loop {
         let start = monotonic_ns();
-        publisher.publish(&T::default()).expect("publish");
-        receive(&subscriber, sleep, None);
+        publisher.publish(&message).expect("publish");
+        drop(receive(&subscriber, sleep, None));
         if !sampler.record(start) {
             return;
         }
@@ -319,12 +342,14 @@ fn iox_ping<T: Message>(sampler: &mut Sampler, size: usize, sleep: bool, peer: u
 fn iox_pong<T: Message>(size: usize, sleep: bool, owner: u32) {
     let bus = Bus::open(&domain(owner), "bench-pong").expect("bus");
     let (ping, pong) = topics::<T>(size, owner);
-    let subscriber: Subscriber<T> = bus.subscriber(ping).expect("subscriber");
+    let subscriber = subscribe(&bus, ping, sleep);
     let mut publisher: Publisher<T> = bus.publisher(pong).expect("publisher");
     // Exit cleanly on SIGTERM so nothing is left in shared memory.
     let shutdown = Shutdown::install().expect("signal handlers");
-    while receive(&subscriber, sleep, Some(&shutdown)).is_some() {
-        if publisher.publish(&T::default()).is_err() {
+    // Echoes each ping, read in place: one copy into the answer, as the sockets' peer sends
+    // back the buffer it received.
+    while let Some(ping) = receive(&subscriber, sleep, Some(&shutdown)) {
+        if publisher.publish(&*ping).is_err() {
             return;
         }
     }
@@ -360,6 +385,12 @@ pub fn peer(case: Case, size: usize, owner: u32, cpu: usize) -> anyhow::Result<(
                 socket.send(&buffer[..n])?;
             }
         }
+        Case::Iox2SemaphoreEvent => match size {
+            s if s <= 64 => crate::ipc_futex::iox_semaphore_pong::<Small>(size, owner)?,
+            s if s <= 1024 => crate::ipc_futex::iox_semaphore_pong::<OneKiB>(size, owner)?,
+            _ => crate::ipc_futex::iox_semaphore_pong::<SixtyFourKiB>(size, owner)?,
+        },
+        Case::FutexWake => crate::ipc_futex::futex_pong(owner)?,
         #[cfg(feature = "zenoh")]
         Case::Zenoh => crate::ipc_zenoh::pong(size, owner)?,
         Case::Pipe => {
@@ -488,6 +519,30 @@ pub(crate) fn measure_within(
             }
             sampler.placed &= peer_placed(&child, peer_cpu);
             stop(&mut child);
+        }
+        Case::Iox2SemaphoreEvent => {
+            let mut child = spawn_peer(case, size, false, peer_cpu)?;
+            let measured = match size {
+                s if s <= 64 => {
+                    crate::ipc_futex::iox_semaphore_ping::<Small>(&mut sampler, size, me)
+                }
+                s if s <= 1024 => {
+                    crate::ipc_futex::iox_semaphore_ping::<OneKiB>(&mut sampler, size, me)
+                }
+                _ => crate::ipc_futex::iox_semaphore_ping::<SixtyFourKiB>(&mut sampler, size, me),
+            };
+            sampler.placed &= peer_placed(&child, peer_cpu);
+            stop(&mut child);
+            measured?;
+        }
+        Case::FutexWake => {
+            crate::ipc_futex::futex_create(me)?;
+            let mut child = spawn_peer(case, size, false, peer_cpu)?;
+            let measured = crate::ipc_futex::futex_ping(&mut sampler, me);
+            sampler.placed &= peer_placed(&child, peer_cpu);
+            stop(&mut child);
+            crate::ipc_futex::futex_remove(me);
+            measured?;
         }
         #[cfg(feature = "zenoh")]
         Case::Zenoh => {
@@ -653,7 +708,7 @@ pub fn run(round_trips: u64, sizes: &[usize], polling_budget_s: f64) -> anyhow::
     report::print_header();
     for &size in sizes {
         for case in Case::ALL {
-            if case == Case::Pipe && size != sizes[0] {
+            if matches!(case, Case::Pipe | Case::FutexWake) && size != sizes[0] {
                 continue;
             }
             let budget = if case.polls() { budget_ns } else { None };

@@ -4,6 +4,7 @@
 mod all;
 mod e2e;
 mod ipc;
+mod ipc_futex;
 #[cfg(feature = "zenoh")]
 mod ipc_zenoh;
 mod loops;

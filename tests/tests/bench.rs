@@ -54,19 +54,21 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_nothing() {
     }
     let cases = json["cases"].as_array().unwrap();
     let group = |g: &str| cases.iter().filter(|c| c["group"] == g).count();
-    // 3 rates × 2 loops × (normal, FIFO where granted) × (idle, loaded); 7 transports (three
-    // polled, three sleeping, the pipe floor) × 3 sizes less the pipe's two, plus the crossbeam
-    // channel and the cache-line floor.
+    // 3 rates × 2 loops × (normal, FIFO where granted) × (idle, loaded); 9 transports (three
+    // polled, four sleeping, the pipe and futex floors) × 3 sizes less the floors' four, plus
+    // the crossbeam channel and the cache-line floor.
     let policies = if machine["sched_fifo_granted"] == true {
         2
     } else {
         1
     };
     assert_eq!(group("loop"), 12 * policies, "{cases:?}");
-    assert!(group("ipc") >= 21, "{cases:?}");
+    assert!(group("ipc") >= 25, "{cases:?}");
     for polled in [
         "Unix datagram socket, receiver polling, 64 B",
         "UDP loopback, receiver polling, 64 B",
+        "iceoryx2 pub-sub + semaphore event, receiver sleeping, 64 B",
+        "floor: futex wake, shared word (sleeping), 64 B",
     ] {
         assert!(
             cases.iter().any(|c| c["name"] == polled),
@@ -98,6 +100,7 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_nothing() {
     for section in [
         "## Targets",
         "bus chain p99 ≤",
+        "iceoryx2 + the semaphore event (not the bus's) p99 ≤ 1.2 × the bare wake's",
         "zero heap allocations per cycle",
         "under 10 MB resident",
         "## Loops",

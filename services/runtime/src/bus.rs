@@ -138,6 +138,15 @@ impl Bus {
         self.subscriber_with(topic, topic.qos.subscriber_buffer, true)
     }
 
+    /// A subscriber for a receiver that polls (spins on [`Subscriber::receive`]): the topic's
+    /// buffer and no listener, so a publish costs no notification (a system call) for it.
+    pub fn polling_subscriber<T: Message>(
+        &self,
+        topic: Topic<T>,
+    ) -> Result<Subscriber<T>, BusError> {
+        self.subscriber_with(topic, topic.qos.subscriber_buffer, false)
+    }
+
     /// A subscriber for the flight recorder: the recorder's buffer (`Qos::record_buffer`) and
     /// no listener. It polls, so publishers are not asked to wake it: a listener would cost every
     /// publish of the topic one more notification that nobody reads.
@@ -211,7 +220,14 @@ impl<T: Message> Publisher<T> {
     /// Sets `header.seq` and `header.sent_ns`; a zero `stamp_ns` becomes the send time and a
     /// zero `origin_ns` becomes `stamp_ns`.
     pub fn publish(&mut self, message: &T) -> Result<(), BusError> {
-        self.publish_with(|slot| *slot = *message)
+        let mut sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| self.io_error("loan", format!("{e:?}")))?;
+        sample.payload_mut().write(*message);
+        // SAFETY: the line above initialised the whole payload.
+        let sample = unsafe { sample.assume_init() };
+        self.stamp_and_send(sample)
     }
 
     /// Publishes a sample filled in place by `fill`, which starts from `T::default()`; for large
@@ -222,8 +238,16 @@ impl<T: Message> Publisher<T> {
             .loan_uninit()
             .map_err(|e| self.io_error("loan", format!("{e:?}")))?;
         let mut sample = sample.write_payload(T::default());
+        fill(sample.payload_mut());
+        self.stamp_and_send(sample)
+    }
+
+    /// Stamps the header (see [`Publisher::publish`]), sends the sample and notifies.
+    fn stamp_and_send(
+        &mut self,
+        mut sample: iceoryx2::sample_mut::SampleMut<BusService, T, ()>,
+    ) -> Result<(), BusError> {
         let message = sample.payload_mut();
-        fill(message);
         self.seq += 1;
         let now = monotonic_ns();
         let header = message.header_mut();
