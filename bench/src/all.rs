@@ -210,12 +210,16 @@ fn targets(report: &Report) -> Vec<(String, String, String)> {
         for size in [64usize, 1024, 65536] {
             for (what, case) in [
                 (
-                    "the bus's socket event",
-                    "iceoryx2 pub-sub + event, receiver sleeping",
+                    "the bus's futex event",
+                    "iceoryx2 pub-sub + event (the bus's futex), receiver sleeping",
                 ),
                 (
-                    "the semaphore event (not the bus's)",
-                    "iceoryx2 pub-sub + semaphore event, receiver sleeping",
+                    "iceoryx2's socket event (not the bus's)",
+                    "iceoryx2 pub-sub + iceoryx2's socket event, receiver sleeping",
+                ),
+                (
+                    "iceoryx2's semaphore event (not the bus's)",
+                    "iceoryx2 pub-sub + iceoryx2's semaphore event, receiver sleeping",
                 ),
             ] {
                 let Some(iox) = find(&format!("{case}, {size} B")) else {

@@ -72,7 +72,9 @@ pub enum Case {
     UnixDatagramPolling,
     UdpPolling,
     Iox2Event,
-    /// iceoryx2 woken through its semaphore event (see `ipc_futex`), not the bus's socket one.
+    /// iceoryx2 woken through its own default event, a Unix datagram socket (`ipc_wakes`).
+    Iox2SocketEvent,
+    /// iceoryx2 woken through its own semaphore event (`ipc_wakes`).
     Iox2SemaphoreEvent,
     UnixDatagram,
     Udp,
@@ -85,11 +87,12 @@ pub enum Case {
 
 impl Case {
     #[cfg(not(feature = "zenoh"))]
-    pub const ALL: [Case; 9] = [
+    pub const ALL: [Case; 10] = [
         Case::Iox2Polling,
         Case::UnixDatagramPolling,
         Case::UdpPolling,
         Case::Iox2Event,
+        Case::Iox2SocketEvent,
         Case::Iox2SemaphoreEvent,
         Case::UnixDatagram,
         Case::Udp,
@@ -97,11 +100,12 @@ impl Case {
         Case::FutexWake,
     ];
     #[cfg(feature = "zenoh")]
-    pub const ALL: [Case; 10] = [
+    pub const ALL: [Case; 11] = [
         Case::Iox2Polling,
         Case::UnixDatagramPolling,
         Case::UdpPolling,
         Case::Iox2Event,
+        Case::Iox2SocketEvent,
         Case::Iox2SemaphoreEvent,
         Case::UnixDatagram,
         Case::Udp,
@@ -116,6 +120,7 @@ impl Case {
             Case::UnixDatagramPolling => "uds-dgram-polling",
             Case::UdpPolling => "udp-loopback-polling",
             Case::Iox2Event => "iox2-event",
+            Case::Iox2SocketEvent => "iox2-socket-event",
             Case::Iox2SemaphoreEvent => "iox2-semaphore-event",
             Case::UnixDatagram => "uds-dgram",
             Case::Udp => "udp-loopback",
@@ -135,8 +140,13 @@ impl Case {
             Case::Iox2Polling => "iceoryx2 pub-sub, receiver polling",
             Case::UnixDatagramPolling => "Unix datagram socket, receiver polling",
             Case::UdpPolling => "UDP loopback, receiver polling",
-            Case::Iox2Event => "iceoryx2 pub-sub + event, receiver sleeping",
-            Case::Iox2SemaphoreEvent => "iceoryx2 pub-sub + semaphore event, receiver sleeping",
+            Case::Iox2Event => "iceoryx2 pub-sub + event (the bus's futex), receiver sleeping",
+            Case::Iox2SocketEvent => {
+                "iceoryx2 pub-sub + iceoryx2's socket event, receiver sleeping"
+            }
+            Case::Iox2SemaphoreEvent => {
+                "iceoryx2 pub-sub + iceoryx2's semaphore event, receiver sleeping"
+            }
             Case::UnixDatagram => "Unix datagram socket (blocking)",
             Case::Udp => "UDP loopback (blocking)",
             #[cfg(feature = "zenoh")]
@@ -306,8 +316,7 @@ fn receive<T: Message>(
             return None;
         }
         if sleep {
-            let _ = auv_runtime::waiter::wait_readable(&[sub.wake_fd()], 100_000_000);
-            sub.clear_wakeups();
+            let _ = sub.wait(100_000_000);
         } else {
             std::hint::spin_loop();
         }
@@ -385,12 +394,13 @@ pub fn peer(case: Case, size: usize, owner: u32, cpu: usize) -> anyhow::Result<(
                 socket.send(&buffer[..n])?;
             }
         }
-        Case::Iox2SemaphoreEvent => match size {
-            s if s <= 64 => crate::ipc_futex::iox_semaphore_pong::<Small>(size, owner)?,
-            s if s <= 1024 => crate::ipc_futex::iox_semaphore_pong::<OneKiB>(size, owner)?,
-            _ => crate::ipc_futex::iox_semaphore_pong::<SixtyFourKiB>(size, owner)?,
-        },
-        Case::FutexWake => crate::ipc_futex::futex_pong(owner)?,
+        Case::Iox2SocketEvent => {
+            other_event_pong::<crate::ipc_wakes::SocketEventService>(size, "socket", owner)?
+        }
+        Case::Iox2SemaphoreEvent => {
+            other_event_pong::<crate::ipc_wakes::SemaphoreEventService>(size, "semaphore", owner)?
+        }
+        Case::FutexWake => crate::ipc_wakes::futex_pong(owner)?,
         #[cfg(feature = "zenoh")]
         Case::Zenoh => crate::ipc_zenoh::pong(size, owner)?,
         Case::Pipe => {
@@ -520,28 +530,34 @@ pub(crate) fn measure_within(
             sampler.placed &= peer_placed(&child, peer_cpu);
             stop(&mut child);
         }
-        Case::Iox2SemaphoreEvent => {
+        Case::Iox2SocketEvent | Case::Iox2SemaphoreEvent => {
             let mut child = spawn_peer(case, size, false, peer_cpu)?;
-            let measured = match size {
-                s if s <= 64 => {
-                    crate::ipc_futex::iox_semaphore_ping::<Small>(&mut sampler, size, me)
-                }
-                s if s <= 1024 => {
-                    crate::ipc_futex::iox_semaphore_ping::<OneKiB>(&mut sampler, size, me)
-                }
-                _ => crate::ipc_futex::iox_semaphore_ping::<SixtyFourKiB>(&mut sampler, size, me),
+            let measured = if case == Case::Iox2SocketEvent {
+                other_event_ping::<crate::ipc_wakes::SocketEventService>(
+                    &mut sampler,
+                    size,
+                    "socket",
+                    me,
+                )
+            } else {
+                other_event_ping::<crate::ipc_wakes::SemaphoreEventService>(
+                    &mut sampler,
+                    size,
+                    "semaphore",
+                    me,
+                )
             };
             sampler.placed &= peer_placed(&child, peer_cpu);
             stop(&mut child);
             measured?;
         }
         Case::FutexWake => {
-            crate::ipc_futex::futex_create(me)?;
+            crate::ipc_wakes::futex_create(me)?;
             let mut child = spawn_peer(case, size, false, peer_cpu)?;
-            let measured = crate::ipc_futex::futex_ping(&mut sampler, me);
+            let measured = crate::ipc_wakes::futex_ping(&mut sampler, me);
             sampler.placed &= peer_placed(&child, peer_cpu);
             stop(&mut child);
-            crate::ipc_futex::futex_remove(me);
+            crate::ipc_wakes::futex_remove(me);
             measured?;
         }
         #[cfg(feature = "zenoh")]
@@ -571,6 +587,35 @@ pub(crate) fn measure_within(
         }
     }
     Ok(sampler)
+}
+
+/// `ipc_wakes::iox_other_event_ping` with the message type of `size`'s class.
+fn other_event_ping<S: iceoryx2::service::Service>(
+    sampler: &mut Sampler,
+    size: usize,
+    kind: &str,
+    me: u32,
+) -> anyhow::Result<()> {
+    use crate::ipc_wakes::iox_other_event_ping as ping;
+    match size {
+        s if s <= 64 => ping::<S, Small>(sampler, size, kind, me),
+        s if s <= 1024 => ping::<S, OneKiB>(sampler, size, kind, me),
+        _ => ping::<S, SixtyFourKiB>(sampler, size, kind, me),
+    }
+}
+
+/// `ipc_wakes::iox_other_event_pong` with the message type of `size`'s class.
+fn other_event_pong<S: iceoryx2::service::Service>(
+    size: usize,
+    kind: &str,
+    owner: u32,
+) -> anyhow::Result<()> {
+    use crate::ipc_wakes::iox_other_event_pong as pong;
+    match size {
+        s if s <= 64 => pong::<S, Small>(size, kind, owner),
+        s if s <= 1024 => pong::<S, OneKiB>(size, kind, owner),
+        _ => pong::<S, SixtyFourKiB>(size, kind, owner),
+    }
 }
 
 fn stop(child: &mut Child) {

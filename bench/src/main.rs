@@ -4,7 +4,7 @@
 mod all;
 mod e2e;
 mod ipc;
-mod ipc_futex;
+mod ipc_wakes;
 #[cfg(feature = "zenoh")]
 mod ipc_zenoh;
 mod loops;

@@ -108,8 +108,7 @@ fn take_on_event(subscriber: &Subscriber<Small>) -> anyhow::Result<u64> {
         if let Some(sample) = subscriber.receive()? {
             return Ok(sample.header().sent_ns);
         }
-        auv_runtime::waiter::wait_readable(&[subscriber.wake_fd()], 100_000_000)?;
-        subscriber.clear_wakeups();
+        subscriber.wait(100_000_000)?;
     }
 }
 

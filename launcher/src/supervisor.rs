@@ -180,8 +180,10 @@ impl Supervisor {
             });
         }
         let bus = Bus::open(&domain, LAUNCHER_NODE)?;
-        let health = bus.subscriber(HEALTH)?;
-        let faults = bus.subscriber(FAULT_INJECTED)?;
+        // Polled every turn (a turn lasts at most TICK_NS): the futex event cannot be
+        // waited on together with the children's exit descriptors.
+        let health = bus.polling_subscriber(HEALTH)?;
+        let faults = bus.polling_subscriber(FAULT_INJECTED)?;
         let status = bus.publisher(STACK_STATUS)?;
         let abort = bus.publisher(ABORT)?;
         Ok(Self {
@@ -230,9 +232,9 @@ impl Supervisor {
         );
     }
 
-    /// One turn of supervision: start what is due, wait up to one tick for an exit, a health
-    /// report or a stop request, then take the reports, reap exits, catch hangs and publish the
-    /// status when due. `auv up` and `auv run` call it in a loop.
+    /// One turn of supervision: start what is due, wait up to one tick for an exit or a stop
+    /// request, then take the health reports and injections that arrived meanwhile, reap exits,
+    /// catch hangs and publish the status when due. `auv up` and `auv run` call it in a loop.
     pub fn poll(&mut self) -> anyhow::Result<()> {
         if !self.announced {
             self.announced = true;
@@ -348,11 +350,7 @@ impl Supervisor {
             .services
             .iter()
             .filter_map(|s| s.child.as_ref().and_then(ChildProcess::exit_fd))
-            .chain([
-                self.health.wake_fd(),
-                self.faults.wake_fd(),
-                self.shutdown.wake_fd(),
-            ])
+            .chain([self.shutdown.wake_fd()])
             .map(|fd| libc::pollfd {
                 fd,
                 events: libc::POLLIN,
@@ -373,8 +371,6 @@ impl Supervisor {
                 return Err(err.into());
             }
         }
-        self.health.clear_wakeups();
-        self.faults.clear_wakeups();
         Ok(())
     }
 

@@ -139,11 +139,8 @@ impl<W: Write> TopicVisitor for Echo<'_, W> {
                     printed += 1;
                 }
                 None => {
-                    let _ = auv_runtime::waiter::wait_readable(
-                        &[subscriber.wake_fd(), shutdown.wake_fd()],
-                        100 * MS,
-                    );
-                    subscriber.clear_wakeups();
+                    // Ctrl-C cuts the wait short.
+                    subscriber.wait(100 * MS)?;
                 }
             }
         }

@@ -54,8 +54,8 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_nothing() {
     }
     let cases = json["cases"].as_array().unwrap();
     let group = |g: &str| cases.iter().filter(|c| c["group"] == g).count();
-    // 3 rates × 2 loops × (normal, FIFO where granted) × (idle, loaded); 9 transports (three
-    // polled, four sleeping, the pipe and futex floors) × 3 sizes less the floors' four, plus
+    // 3 rates × 2 loops × (normal, FIFO where granted) × (idle, loaded); 10 transports (three
+    // polled, five sleeping, the pipe and futex floors) × 3 sizes less the floors' four, plus
     // the crossbeam channel and the cache-line floor.
     let policies = if machine["sched_fifo_granted"] == true {
         2
@@ -63,11 +63,13 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_nothing() {
         1
     };
     assert_eq!(group("loop"), 12 * policies, "{cases:?}");
-    assert!(group("ipc") >= 25, "{cases:?}");
+    assert!(group("ipc") >= 28, "{cases:?}");
     for polled in [
         "Unix datagram socket, receiver polling, 64 B",
         "UDP loopback, receiver polling, 64 B",
-        "iceoryx2 pub-sub + semaphore event, receiver sleeping, 64 B",
+        "iceoryx2 pub-sub + event (the bus's futex), receiver sleeping, 64 B",
+        "iceoryx2 pub-sub + iceoryx2's socket event, receiver sleeping, 64 B",
+        "iceoryx2 pub-sub + iceoryx2's semaphore event, receiver sleeping, 64 B",
         "floor: futex wake, shared word (sleeping), 64 B",
     ] {
         assert!(
@@ -100,7 +102,7 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_nothing() {
     for section in [
         "## Targets",
         "bus chain p99 ≤",
-        "iceoryx2 + the semaphore event (not the bus's) p99 ≤ 1.2 × the bare wake's",
+        "iceoryx2 + the bus's futex event p99 ≤ 1.2 × the bare wake's",
         "zero heap allocations per cycle",
         "under 10 MB resident",
         "## Loops",

@@ -93,8 +93,7 @@ fn ticks_from_a_service_process_arrive_in_order_and_wake_the_subscriber() {
     let mut received = Vec::new();
     let ok = wait_until(Duration::from_secs(20), || {
         // Sleep on the topic's event rather than spin.
-        let _ = auv_runtime::waiter::wait_readable(&[subscriber.wake_fd()], 50_000_000);
-        subscriber.clear_wakeups();
+        subscriber.wait(50_000_000).unwrap();
         while let Some(tick) = subscriber.receive().unwrap() {
             received.push(*tick);
         }

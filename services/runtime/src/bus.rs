@@ -2,14 +2,15 @@
 //!
 //! Each topic is two iceoryx2 services of the same name: publish-subscribe for the samples and
 //! an event for the wake-ups, so a data-triggered loop sleeps until its input arrives instead of
-//! polling. [`Publisher::publish`] sends the sample and then notifies; a [`Subscriber`] exposes
-//! its listener's file descriptor for the loop's waiter.
+//! polling. [`Publisher::publish`] sends the sample and then notifies; [`Subscriber::wait`]
+//! sleeps until then (a futex wait: [`crate::futex_event`]).
 
 use crate::bus_service::BusService;
 use crate::clock::monotonic_ns;
 use crate::domain::Domain;
 use crate::error::BusError;
 use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::ListenerWaitError;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
@@ -336,13 +337,23 @@ impl<T: Message> Subscriber<T> {
         Ok(newest)
     }
 
-    /// The listener's file descriptor: readable when a publisher has notified.
-    pub fn wake_fd(&self) -> i32 {
-        // SAFETY: only read to put into poll(); the listener owns and closes it. Without a
-        // listener, -1: poll() skips negative descriptors.
-        self.listener
-            .as_ref()
-            .map_or(-1, |l| unsafe { l.file_descriptor().native_handle() })
+    /// Sleeps until a publisher notifies, `timeout_ns` passes or a signal arrives, and takes the
+    /// pending wake-ups (the samples stay in the queue). A subscriber without a listener (a
+    /// polling one) just sleeps `timeout_ns`.
+    pub fn wait(&self, timeout_ns: u64) -> Result<(), BusError> {
+        let timeout = core::time::Duration::from_nanos(timeout_ns);
+        let Some(listener) = &self.listener else {
+            std::thread::sleep(timeout);
+            return Ok(());
+        };
+        match listener.timed_wait(|_| {}, timeout) {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+            Err(e) => Err(BusError::Io {
+                topic: self.topic.name,
+                operation: "wait",
+                reason: format!("{e:?}"),
+            }),
+        }
     }
 
     /// Consumes pending wake-ups (the samples stay in the queue).
@@ -368,9 +379,7 @@ impl<T: Message> Subscriber<T> {
             if now >= deadline {
                 return Ok(None);
             }
-            let _ =
-                crate::waiter::wait_readable(&[self.wake_fd()], (deadline - now).min(50_000_000));
-            self.clear_wakeups();
+            self.wait((deadline - now).min(50_000_000))?;
         }
     }
 }

@@ -1,13 +1,17 @@
 //! The iceoryx2 service variant the bus runs on: [`BusService`].
 //!
-//! It is iceoryx2's `ipc::Service` with the same shared-memory, connection, event and monitoring
+//! It is iceoryx2's `ipc::Service` with the same shared-memory, connection and monitoring
 //! building blocks (so its services are the same files and ports as `ipc::Service`'s, and
-//! `iox2` tools see them), with one change. iceoryx2 0.10 keeps a reference-counted handle to the
-//! publisher's state with every loaned sample, and `ipc::Service` makes that handle an
-//! `Rc::new`: one heap allocation per publish, freed when the sample is sent. [`PooledRc`] is the
-//! same single-threaded handle, but its blocks come from a per-thread free list: the first
-//! publishes of a thread allocate them, every later publish reuses one. A flight loop therefore
-//! touches the heap allocator not at all in steady state (`tests/zero_alloc.rs`).
+//! `iox2` tools see them), with two changes:
+//!
+//! - iceoryx2 0.10 keeps a reference-counted handle to the publisher's state with every loaned
+//!   sample, and `ipc::Service` makes that handle an `Rc::new`: one heap allocation per publish,
+//!   freed when the sample is sent. [`PooledRc`] is the same single-threaded handle, but its
+//!   blocks come from a per-thread free list: the first publishes of a thread allocate them,
+//!   every later publish reuses one. A flight loop therefore touches the heap allocator not at
+//!   all in steady state (`tests/zero_alloc.rs`).
+//! - The event wakes a listener through a futex word in shared memory
+//!   ([`crate::futex_event`]) instead of a Unix datagram socket.
 
 use core::fmt::{self, Debug};
 use core::marker::PhantomData;
@@ -19,14 +23,14 @@ use iceoryx2_cal::arc_sync_policy::{ArcSyncPolicy, ArcSyncPolicyCreationError, L
 use iceoryx2_cal::shm_allocator::bump_allocator::BumpAllocator;
 use iceoryx2_cal::shm_allocator::pool_allocator::PoolAllocator;
 use iceoryx2_cal::{
-    bag, dynamic_storage, event, hash, monitoring, reactor, resizable_shared_memory, serialize,
+    bag, dynamic_storage, hash, monitoring, reactor, resizable_shared_memory, serialize,
     shared_memory, static_storage, zero_copy_connection,
 };
 use std::alloc::{Layout, alloc, dealloc};
 use std::cell::{Cell, RefCell};
 
-/// `ipc::Service` with its per-sample handles taken from a per-thread pool (see the module
-/// documentation). Ports of this service, like `ipc::Service`'s, stay on the thread that made
+/// `ipc::Service` with its per-sample handles taken from a per-thread pool and a futex event
+/// (see the module documentation). Ports of this service, like `ipc::Service`'s, stay on the thread that made
 /// them.
 #[derive(Debug, Clone)]
 pub struct BusService {}
@@ -43,7 +47,7 @@ impl iceoryx2::service::Service for BusService {
     type SharedMemory = shared_memory::recommended::Ipc<PoolAllocator>;
     type ResizableSharedMemory = resizable_shared_memory::recommended::Ipc<PoolAllocator>;
     type Connection = zero_copy_connection::recommended::Ipc;
-    type Event = event::recommended::Ipc;
+    type Event = crate::futex_event::FutexEvent;
     type Monitoring = monitoring::recommended::Ipc;
     type Reactor = reactor::recommended::Ipc;
     type ArcThreadSafetyPolicy<T: Send + Debug + Abandonable> = PooledRc<T>;

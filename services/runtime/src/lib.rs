@@ -18,6 +18,7 @@ pub mod bus_service;
 pub mod clock;
 pub mod domain;
 pub mod error;
+pub mod futex_event;
 pub mod logging;
 pub mod params;
 pub mod readiness;

@@ -423,12 +423,13 @@ impl Service {
         let mut last_input_ns = monotonic_ns();
         let mut quiet_deadline_ns = last_input_ns + deadline_ns;
         let mut input_started = false;
-        let fds = [input.wake_fd(), self.shutdown.wake_fd()];
         while !self.should_stop() {
             let now = monotonic_ns();
             let wake_at = quiet_deadline_ns.min(self.next_health_ns);
             if wake_at > now {
-                wait_readable(&fds, wake_at - now).map_err(RuntimeError::Wait)?;
+                // A termination signal to this thread cuts the wait short; one to another
+                // thread, or just before the wait, is seen by `wake_at` at the latest.
+                input.wait(wake_at - now)?;
             }
             if self.should_stop() {
                 break;

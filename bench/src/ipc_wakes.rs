@@ -1,27 +1,29 @@
-//! The two sleeping cases of `auv-bench ipc` that wake through a futex instead of a socket:
+//! The sleeping cases of `auv-bench ipc` beside the bus's own (`ipc.rs`):
 //!
-//! - the bare floor: two processes passing a counter through a shared-memory word, each
+//! - the bare futex floor: two processes passing a counter through a shared-memory word, each
 //!   sleeping in `FUTEX_WAIT` until the other's `FUTEX_WAKE`;
-//! - iceoryx2 publish-subscribe woken through iceoryx2's semaphore event (an unnamed POSIX
-//!   semaphore in shared memory: `sem_post`, `sem_wait`, both futex operations), where the bus
-//!   uses iceoryx2's Unix-datagram-socket event.
+//! - iceoryx2 publish-subscribe woken through each of iceoryx2's own inter-process events, on
+//!   the bus's service variant with only the event swapped: its default, a Unix datagram
+//!   socket (what the bus used before `auv_runtime::futex_event`), and its semaphore (an
+//!   unnamed POSIX semaphore in shared memory: `sem_post`, `sem_wait`).
 //!
-//! The flight loops do not use the semaphore event: its listener has no file descriptor (a loop
-//! could not sleep on its input and on the shutdown request at once), and iceoryx2 0.10 waits on
-//! it with a time-out by polling (its adaptive wait: spin, yield, then sleep in steps) on the
-//! monotonic clock; only its blocking wait is a plain `sem_wait`, which is what this case uses.
-//! The case says what a futex-based wake would buy the loops.
+//! Both sides wait with iceoryx2's blocking wait: a `recvfrom` on the socket, a `sem_wait` on
+//! the semaphore. (The loops could not use the semaphore as it is: iceoryx2 0.10 waits on it with
+//! a time-out by polling.)
 
 use crate::ipc::{Sampler, domain};
 use auv_runtime::bus_service::PooledRc;
 use auv_runtime::clock::monotonic_ns;
 use auv_runtime::shutdown::Shutdown;
 use core::fmt::Debug;
+use core::marker::PhantomData;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
+use iceoryx2::service::Service;
 use iceoryx2_bb_elementary_traits::testing::abandonable::Abandonable;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
+use iceoryx2_bb_lock_free::mpmc::counting_bit_set::RelocatableCountingBitSet;
 use iceoryx2_cal::shm_allocator::bump_allocator::BumpAllocator;
 use iceoryx2_cal::shm_allocator::pool_allocator::PoolAllocator;
 use iceoryx2_cal::{
@@ -31,12 +33,35 @@ use iceoryx2_cal::{
 use ipc_types::Message;
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 
-/// The bus's service variant (`auv_runtime::bus_service::BusService`) with one building block
-/// swapped: the event is iceoryx2's semaphore event instead of its Unix-datagram-socket one.
-#[derive(Debug, Clone)]
-pub struct SemaphoreEventService {}
+/// The bus's service variant (`auv_runtime::bus_service::BusService`) with another event
+/// building block `E`.
+pub struct OtherEventService<E> {
+    _event: PhantomData<E>,
+}
 
-impl iceoryx2::service::Service for SemaphoreEventService {
+impl<E> Debug for OtherEventService<E> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str("OtherEventService")
+    }
+}
+
+impl<E> Clone for OtherEventService<E> {
+    fn clone(&self) -> Self {
+        Self {
+            _event: PhantomData,
+        }
+    }
+}
+
+/// iceoryx2's default event: a Unix datagram socket per listener.
+pub type SocketEventService = OtherEventService<event::recommended::Ipc>;
+/// iceoryx2's semaphore event.
+pub type SemaphoreEventService = OtherEventService<event::SemaphoreShmCountingBitSet>;
+
+impl<E> iceoryx2::service::Service for OtherEventService<E>
+where
+    E: event::Event<RelocatableCountingBitSet> + Send + Sync + 'static,
+{
     type StaticStorage = static_storage::recommended::Ipc;
     type ConfigSerializer = serialize::recommended::Recommended;
     type PersistentDynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
@@ -48,7 +73,7 @@ impl iceoryx2::service::Service for SemaphoreEventService {
     type SharedMemory = shared_memory::recommended::Ipc<PoolAllocator>;
     type ResizableSharedMemory = resizable_shared_memory::recommended::Ipc<PoolAllocator>;
     type Connection = zero_copy_connection::recommended::Ipc;
-    type Event = event::SemaphoreShmCountingBitSet;
+    type Event = E;
     type Monitoring = monitoring::recommended::Ipc;
     type Reactor = reactor::recommended::Ipc;
     type ArcThreadSafetyPolicy<T: Send + Debug + Abandonable> = PooledRc<T>;
@@ -58,15 +83,18 @@ impl iceoryx2::service::Service for SemaphoreEventService {
     type UniqueId = iceoryx2::unique_id_generator::unique_system_id::UniqueSystemId;
 }
 
-impl iceoryx2::service::internal::ServiceInternal<SemaphoreEventService> for SemaphoreEventService {}
-
-/// One direction of the ping-pong: a publisher and the notifier of its event.
-struct Sender<T: Message> {
-    publisher: iceoryx2::port::publisher::Publisher<SemaphoreEventService, T, ()>,
-    notifier: Notifier<SemaphoreEventService>,
+impl<E> iceoryx2::service::internal::ServiceInternal<OtherEventService<E>> for OtherEventService<E> where
+    E: event::Event<RelocatableCountingBitSet> + Send + Sync + 'static
+{
 }
 
-impl<T: Message> Sender<T> {
+/// One direction of the ping-pong: a publisher and the notifier of its event.
+struct Sender<S: Service, T: Message> {
+    publisher: iceoryx2::port::publisher::Publisher<S, T, ()>,
+    notifier: Notifier<S>,
+}
+
+impl<S: Service, T: Message> Sender<S, T> {
     /// Copies `message` into shared memory once, sends it and notifies.
     fn send(&self, message: &T) -> anyhow::Result<()> {
         let mut sample = self
@@ -85,33 +113,35 @@ impl<T: Message> Sender<T> {
 }
 
 /// The other direction: a subscriber and the listener of its event.
-struct Receiver<T: Message> {
-    subscriber: iceoryx2::port::subscriber::Subscriber<SemaphoreEventService, T, ()>,
-    listener: Listener<SemaphoreEventService>,
+struct Receiver<S: Service, T: Message> {
+    subscriber: iceoryx2::port::subscriber::Subscriber<S, T, ()>,
+    listener: Listener<S>,
 }
 
-struct Ports<T: Message> {
-    _node: Node<SemaphoreEventService>,
-    tx: Sender<T>,
-    rx: Receiver<T>,
+struct Ports<S: Service, T: Message> {
+    _node: Node<S>,
+    tx: Sender<S, T>,
+    rx: Receiver<S, T>,
 }
 
-fn ports<T: Message>(
+/// This side's ports: publishing on `tx`, subscribed to `rx`. `kind` keeps the services of the
+/// event variants apart.
+fn ports<S: Service, T: Message>(
     owner: u32,
     size: usize,
-    node: &str,
+    kind: &str,
     tx: &str,
     rx: &str,
-) -> anyhow::Result<Ports<T>> {
+) -> anyhow::Result<Ports<S, T>> {
     let config = domain(owner).iceoryx_config();
     let node = NodeBuilder::new()
-        .name(&NodeName::new(node).map_err(|e| anyhow::anyhow!("{e:?}"))?)
+        .name(&NodeName::new(&format!("bench-{kind}-{tx}")).map_err(|e| anyhow::anyhow!("{e:?}"))?)
         .config(&config)
         .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<SemaphoreEventService>()
+        .create::<S>()
         .map_err(|e| anyhow::anyhow!("node: {e:?}"))?;
     let name = |side: &str| {
-        ServiceName::new(&format!("bench/{owner}/{size}/sem-{side}"))
+        ServiceName::new(&format!("bench/{owner}/{size}/{kind}-{side}"))
             .map_err(|e| anyhow::anyhow!("{e:?}"))
     };
     let open = |side: &str| -> anyhow::Result<_> {
@@ -158,13 +188,15 @@ fn ports<T: Message>(
     })
 }
 
-/// The measuring side of the semaphore-event case: ping, sleep in `sem_wait` until the answer.
-pub(crate) fn iox_semaphore_ping<T: Message>(
+/// The measuring side of an other-event case: ping, sleep in the event's blocking wait until
+/// the answer.
+pub(crate) fn iox_other_event_ping<S: Service, T: Message>(
     sampler: &mut Sampler,
     size: usize,
+    kind: &str,
     owner: u32,
 ) -> anyhow::Result<()> {
-    let ports = ports::<T>(owner, size, "bench-sem-ping", "ping", "pong")?;
+    let ports = ports::<S, T>(owner, size, kind, "ping", "pong")?;
     let message = T::default();
     // Until the peer answers, ping every 5 ms and look (the listener is not waited on here:
     // its timed wait polls).
@@ -180,7 +212,7 @@ pub(crate) fn iox_semaphore_ping<T: Message>(
         }
     }
     let _ = ports.rx.listener.try_wait(|_| {});
-    let watchdog = Watchdog::start("iceoryx2 + semaphore event");
+    let watchdog = Watchdog::start(format!("iceoryx2 + {kind} event"));
     loop {
         let start = monotonic_ns();
         ports.tx.send(&message)?;
@@ -209,10 +241,14 @@ pub(crate) fn iox_semaphore_ping<T: Message>(
     Ok(())
 }
 
-/// The peer: echo each ping (one copy into the answer), sleeping in `sem_wait` in between.
-/// SIGTERM interrupts the wait (no `SA_RESTART`), and the peer leaves.
-pub(crate) fn iox_semaphore_pong<T: Message>(size: usize, owner: u32) -> anyhow::Result<()> {
-    let ports = ports::<T>(owner, size, "bench-sem-pong", "pong", "ping")?;
+/// The peer: echo each ping (one copy into the answer), sleeping in the blocking wait in
+/// between. SIGTERM interrupts the wait (no `SA_RESTART`), and the peer leaves.
+pub(crate) fn iox_other_event_pong<S: Service, T: Message>(
+    size: usize,
+    kind: &str,
+    owner: u32,
+) -> anyhow::Result<()> {
+    let ports = ports::<S, T>(owner, size, kind, "pong", "ping")?;
     let shutdown = Shutdown::install()?;
     while !shutdown.requested() {
         while let Some(ping) = ports
@@ -239,7 +275,7 @@ struct Watchdog {
 const STUCK_AFTER_S: u32 = 10;
 
 impl Watchdog {
-    fn start(case: &'static str) -> Self {
+    fn start(case: String) -> Self {
         let alive = std::sync::Arc::new((AtomicBool::new(true), AtomicU32::new(0)));
         let watched = alive.clone();
         std::thread::spawn(move || {
