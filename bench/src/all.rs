@@ -397,6 +397,21 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
     writeln!(md)?;
 
     writeln!(md, "## Loops: wake-up latency against the reference loop\n")?;
+    let cyclictest_rows = report
+        .cases
+        .iter()
+        .any(|c| c.group == "loop" && c.name.starts_with("cyclictest"));
+    if cyclictest_rows {
+        writeln!(
+            md,
+            "The cyclictest rows are rt-tests' cyclictest at the same rate, CPU, SCHED_FIFO priority, load and number of cycles, run once after each FIFO pair; their ratio is against the reference loop too.\n"
+        )?;
+    } else {
+        writeln!(
+            md,
+            "cyclictest (rt-tests) is not installed here, or could not run: no cyclictest rows.\n"
+        )?;
+    }
     writeln!(
         md,
         "| case | cycles | p50 | p99 | p99.9 | max | misses | p99.9 ÷ reference |"
@@ -406,6 +421,7 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
         let reference = c
             .name
             .strip_prefix("runtime loop")
+            .or_else(|| c.name.strip_prefix("cyclictest"))
             .and_then(|rest| find(&format!("reference loop {}", rest.trim_start())));
         let ratio = reference.map_or_else(
             || "(baseline)".to_owned(),

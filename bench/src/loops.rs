@@ -101,6 +101,12 @@ pub fn run(options: &LoopOptions) -> anyhow::Result<Vec<Row>> {
             println!("# could not pin to CPU {cpu}");
         }
     }
+    let cyclictest_installed = cyclictest_path().is_some();
+    if !cyclictest_installed {
+        println!(
+            "# cyclictest not found on PATH: no cyclictest rows (rt-tests: `apt install rt-tests`)"
+        );
+    }
     let mut rows = Vec::new();
     report::print_header();
     for load in [false, true] {
@@ -156,6 +162,22 @@ pub fn run(options: &LoopOptions) -> anyhow::Result<Vec<Row>> {
                     report::print_row(&row);
                     rows.push(row);
                 }
+                // cyclictest itself, where rt-tests is installed: the same rate, CPU, priority,
+                // load and number of cycles, in one block after the two loops.
+                if fifo && cyclictest_installed {
+                    match cyclictest(period_ns, cycles, options.fifo_priority, measure_cpu) {
+                        Ok((h, misses)) => {
+                            let row = Row::from_histogram(
+                                format!("cyclictest     {label}"),
+                                &h,
+                                Some(misses),
+                            );
+                            report::print_row(&row);
+                            rows.push(row);
+                        }
+                        Err(why) => println!("# cyclictest {label}: {why}"),
+                    }
+                }
             }
         }
         set_fifo(false, 0);
@@ -166,10 +188,6 @@ pub fn run(options: &LoopOptions) -> anyhow::Result<Vec<Row>> {
     }
     // What runs after this (other benches' peers and stacks) must not inherit the pin.
     rt::allow_all_cpus();
-    if let Some(row) = cyclictest(options) {
-        report::print_row(&row);
-        rows.push(row);
-    }
     Ok(rows)
 }
 
@@ -188,35 +206,167 @@ fn set_fifo(on: bool, priority: u8) -> bool {
     }
 }
 
-/// cyclictest's own figures on this machine, if rt-tests is installed.
-fn cyclictest(options: &LoopOptions) -> Option<Row> {
-    let loops = (options.seconds * 1000.0) as u64;
-    let output = Command::new("cyclictest")
-        .args([
-            "-q",
-            "-m",
-            "-n",
-            "-p",
-            &options.fifo_priority.to_string(),
-            "-i",
-            "1000",
-            "-l",
-        ])
-        .arg(loops.to_string())
-        .output()
-        .ok()?;
-    let text = String::from_utf8_lossy(&output.stdout);
-    let field = |name: &str| -> Option<f64> {
-        let at = text.find(name)? + name.len();
-        text[at..].split_whitespace().next()?.parse().ok()
-    };
-    Some(Row {
-        case: "cyclictest -p FIFO -i 1000 (its avg in p50 column)".into(),
-        samples: loops,
-        p50_us: field("Avg:")?,
-        p99_us: f64::NAN,
-        p999_us: f64::NAN,
-        max_us: field("Max:")?,
-        misses_per_million: None,
+/// Where `cyclictest` (rt-tests) is on `PATH`, if it is.
+pub fn cyclictest_path() -> Option<std::path::PathBuf> {
+    std::env::var_os("PATH").and_then(|paths| {
+        std::env::split_paths(&paths)
+            .map(|dir| dir.join("cyclictest"))
+            .find(|path| path.is_file())
     })
+}
+
+/// Histogram range asked of cyclictest (µs); a wake-up later than this counts as an overflow.
+const CYCLICTEST_HISTOGRAM_US: u64 = 100_000;
+
+/// Runs cyclictest (rt-tests 2.x) for `cycles` wake-ups every `period_ns` on `cpu` at
+/// SCHED_FIFO `priority`, and reads its wake-up latencies from its JSON summary: a histogram
+/// per µs, as [`cyclictest_histogram`] turns it into ours.
+fn cyclictest(
+    period_ns: u64,
+    cycles: u64,
+    priority: u8,
+    cpu: Option<usize>,
+) -> Result<(hdrhistogram::Histogram<u64>, u64), String> {
+    let json_path = std::env::temp_dir().join(format!(
+        "auv-bench-cyclictest-{}-{period_ns}.json",
+        std::process::id()
+    ));
+    let mut command = Command::new("cyclictest");
+    command
+        .args(["-q", "-m", "-p", &priority.to_string()])
+        .args(["-i", &(period_ns / 1000).to_string()])
+        .args(["-l", &cycles.to_string()])
+        .args(["-h", &CYCLICTEST_HISTOGRAM_US.to_string()])
+        // The histogram goes to the JSON summary; its text dump (one line per µs) nowhere.
+        .arg("--histfile=/dev/null")
+        .arg(format!("--json={}", json_path.display()))
+        .stdin(Stdio::null());
+    if let Some(cpu) = cpu {
+        command.args(["-a", &cpu.to_string()]);
+    }
+    let output = command
+        .output()
+        .map_err(|error| format!("cannot run cyclictest: {error}"))?;
+    let json = std::fs::read_to_string(&json_path);
+    let _ = std::fs::remove_file(&json_path);
+    if !output.status.success() {
+        return Err(format!(
+            "cyclictest exited with {}: {}",
+            output.status,
+            String::from_utf8_lossy(&output.stderr).trim()
+        ));
+    }
+    let json = json.map_err(|error| format!("no JSON summary from cyclictest: {error}"))?;
+    cyclictest_histogram(&json, period_ns / 1000)
+}
+
+#[derive(serde::Deserialize)]
+struct CyclictestSummary {
+    return_code: i32,
+    thread: std::collections::BTreeMap<String, CyclictestThread>,
+}
+
+#[derive(serde::Deserialize)]
+struct CyclictestThread {
+    /// Wake-ups per latency in µs (the keys), zero counts left out.
+    histogram: std::collections::BTreeMap<String, u64>,
+    cycles: u64,
+    max: u64,
+}
+
+/// cyclictest's `--json` summary of a one-thread run as a latency histogram in ns, and its
+/// deadline misses: wake-ups later than the period (`period_us`), as the reference loop
+/// counts them. Wake-ups beyond the histogram's range (its overflows: cycles not in any
+/// bucket) are recorded at the run's maximum.
+pub fn cyclictest_histogram(
+    json: &str,
+    period_us: u64,
+) -> Result<(hdrhistogram::Histogram<u64>, u64), String> {
+    let summary: CyclictestSummary = serde_json::from_str(json)
+        .map_err(|error| format!("cyclictest's JSON summary does not parse: {error}"))?;
+    if summary.return_code != 0 {
+        return Err(format!("cyclictest returned {}", summary.return_code));
+    }
+    let mut threads = summary.thread.into_values();
+    let (Some(thread), None) = (threads.next(), threads.next()) else {
+        return Err("cyclictest's summary does not hold exactly one thread".into());
+    };
+    if thread.cycles == 0 {
+        return Err("cyclictest ran no cycles".into());
+    }
+    let mut h = report::histogram();
+    let (mut bucketed, mut misses) = (0u64, 0u64);
+    for (latency, &count) in &thread.histogram {
+        let latency_us: u64 = latency
+            .parse()
+            .map_err(|_| format!("cyclictest's histogram has a bucket {latency:?}"))?;
+        h.saturating_record_n(latency_us.saturating_mul(1000).max(1), count);
+        bucketed += count;
+        if latency_us > period_us {
+            misses += count;
+        }
+    }
+    let overflows = thread.cycles.saturating_sub(bucketed);
+    if overflows > 0 {
+        h.saturating_record_n(thread.max.saturating_mul(1000).max(1), overflows);
+        if thread.max > period_us {
+            misses += overflows;
+        }
+    }
+    Ok((h, misses))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A real summary: `cyclictest -q -m -p 80 -a 1 -i 10000 -l 200 -h 2000 --json=FILE`,
+    /// rt-tests 2.40, on the project's 2-CPU VM.
+    const CAPTURED: &str = include_str!("../testdata/cyclictest-2.40-100hz.json");
+
+    #[test]
+    fn a_captured_cyclictest_summary_becomes_its_histogram() {
+        let (h, misses) = cyclictest_histogram(CAPTURED, 10_000).unwrap();
+        assert_eq!(h.len(), 200, "every cycle once");
+        assert_eq!(misses, 0);
+        // Worked out by hand from the file's buckets (µs): the 100th, 198th and last samples.
+        assert!(h.equivalent(h.value_at_quantile(0.5), 42_000));
+        assert!(h.equivalent(h.value_at_quantile(0.99), 97_000));
+        assert!(h.equivalent(h.max(), 126_000));
+        assert!(h.equivalent(h.min(), 14_000));
+    }
+
+    #[test]
+    fn late_wake_ups_and_overflows_count_as_misses() {
+        // 10 cycles: 7 in buckets, one of them later than the 1 ms period, 3 beyond the range.
+        let json = r#"{"return_code": 0, "thread": {"0": {
+            "histogram": {"5": 4, "0": 2, "1500": 1}, "cycles": 10, "min": 0, "max": 250000}}}"#;
+        let (h, misses) = cyclictest_histogram(json, 1000).unwrap();
+        assert_eq!(h.len(), 10);
+        assert_eq!(misses, 4);
+        assert!(h.equivalent(h.max(), 250_000_000));
+    }
+
+    #[test]
+    fn a_failed_or_foreign_summary_is_an_error_not_a_row() {
+        for (json, why) in [
+            ("not json", "does not parse"),
+            (
+                r#"{"return_code": 1, "thread": {"0": {"histogram": {}, "cycles": 1, "max": 1}}}"#,
+                "returned 1",
+            ),
+            (
+                r#"{"return_code": 0, "thread": {"0": {"histogram": {}, "cycles": 0, "max": 0}}}"#,
+                "no cycles",
+            ),
+            (
+                r#"{"return_code": 0, "thread": {"0": {"histogram": {"x": 1}, "cycles": 1, "max": 1}}}"#,
+                "bucket",
+            ),
+            (r#"{"return_code": 0, "thread": {}}"#, "exactly one thread"),
+        ] {
+            let error = cyclictest_histogram(json, 1000).unwrap_err();
+            assert!(error.contains(why), "{json}: {error}");
+        }
+    }
 }

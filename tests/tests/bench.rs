@@ -62,7 +62,24 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_nothing() {
     } else {
         1
     };
-    assert_eq!(group("loop"), 12 * policies, "{cases:?}");
+    // cyclictest (rt-tests), where it is installed: one row per rate and load, FIFO only.
+    let cyclictest_installed = std::env::var_os("PATH").is_some_and(|paths| {
+        std::env::split_paths(&paths).any(|dir| dir.join("cyclictest").is_file())
+    });
+    let cyclictest_rows = if cyclictest_installed && policies == 2 {
+        6
+    } else {
+        0
+    };
+    assert_eq!(group("loop"), 12 * policies + cyclictest_rows, "{cases:?}");
+    assert_eq!(
+        cases
+            .iter()
+            .filter(|c| c["name"].as_str().unwrap().starts_with("cyclictest"))
+            .count(),
+        cyclictest_rows,
+        "{cases:?}"
+    );
     assert!(group("ipc") >= 28, "{cases:?}");
     for polled in [
         "Unix datagram socket, receiver polling, 64 B",
