@@ -19,9 +19,10 @@
 //! lost. `FUTEX_WAIT` returns early if the word already moved.
 //!
 //! A termination signal cuts the wait short (`EINTR`: the runtime's handlers have no
-//! `SA_RESTART`), reported as [`ListenerWaitError::InterruptSignal`]. If the signal lands on
-//! another thread of the process, or between a loop's shutdown check and its wait, the wait
-//! lasts until its time-out: the loops bound it by their deadline and the health period.
+//! `SA_RESTART`), reported as [`ListenerWaitError::InterruptSignal`]; helper threads block the
+//! termination signals (`shutdown::spawn_helper`), so a signal sent to the process reaches the
+//! loop's thread. If it lands between a loop's shutdown check and its wait, the wait lasts until
+//! its time-out: the loops bound it by their deadline and the health period.
 //!
 //! The listener has no file descriptor, so it cannot be polled with other descriptors (iceoryx2's
 //! `WaitSet` cannot attach it either): a process that waits on several sources waits on one and

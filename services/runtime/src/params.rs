@@ -351,6 +351,9 @@ impl<T: Tunable> Params<T> {
 /// The saver thread's stack: a TOML file of at most 40 entries, written through `std::fs`.
 const SAVER_STACK_BYTES: usize = 256 * 1024;
 
+/// The saver thread's name (in `/proc/<pid>/task/<tid>/comm`).
+pub const SAVER_THREAD_NAME: &str = "param-saver";
+
 /// The saver: a thread on normal scheduling that writes each snapshot it gets.
 fn spawn_saver(
     owner: String,
@@ -360,34 +363,37 @@ fn spawn_saver(
 ) -> SyncSender<Snapshot> {
     let (sender, receiver) = sync_channel::<Snapshot>(16);
     let thread_errors = errors.clone();
-    let spawned = std::thread::Builder::new()
-        .name("param-saver".into())
+    let builder = std::thread::Builder::new()
+        .name(SAVER_THREAD_NAME.into())
         // A flight process locks its memory (mlockall MCL_FUTURE), which makes a thread's
         // whole stack resident: the default 2 MiB would be 2 MiB of RAM for a thread that
         // writes a small TOML file now and then.
-        .stack_size(SAVER_STACK_BYTES)
-        .spawn(move || {
-            normal_scheduling();
-            while let Ok(first) = receiver.recv() {
-                // Only the newest of a burst matters.
-                let mut latest = first;
-                while let Ok(next) = receiver.try_recv() {
-                    latest = next;
+        .stack_size(SAVER_STACK_BYTES);
+    // Termination signals blocked, so that they reach the service's loop.
+    let spawned = crate::shutdown::spawn_helper(builder, move || {
+        normal_scheduling();
+        while let Ok(first) = receiver.recv() {
+            // Only the newest of a burst matters.
+            let mut latest = first;
+            while let Ok(next) = receiver.try_recv() {
+                latest = next;
+            }
+            let changes: BTreeMap<String, f64> = specs
+                .iter()
+                .zip(latest)
+                .filter_map(|(spec, value)| Some((spec.id.to_owned(), value?)))
+                .collect();
+            match write_param_file(&path, &owner, &changes) {
+                Ok(()) => {
+                    tracing::info!(path = %path.display(), changed = changes.len(), "parameters saved")
                 }
-                let changes: BTreeMap<String, f64> = specs
-                    .iter()
-                    .zip(latest)
-                    .filter_map(|(spec, value)| Some((spec.id.to_owned(), value?)))
-                    .collect();
-                match write_param_file(&path, &owner, &changes) {
-                    Ok(()) => tracing::info!(path = %path.display(), changed = changes.len(), "parameters saved"),
-                    Err(error) => {
-                        thread_errors.fetch_add(1, Ordering::Relaxed);
-                        tracing::warn!(path = %path.display(), %error, "cannot save the parameters");
-                    }
+                Err(error) => {
+                    thread_errors.fetch_add(1, Ordering::Relaxed);
+                    tracing::warn!(path = %path.display(), %error, "cannot save the parameters");
                 }
             }
-        });
+        }
+    });
     if spawned.is_err() {
         errors.fetch_add(1, Ordering::Relaxed);
     }
@@ -563,6 +569,44 @@ mod tests {
             }]
         );
         let _ = std::fs::remove_dir_all(path.parent().unwrap());
+    }
+
+    #[test]
+    fn the_saver_thread_leaves_the_termination_signals_to_the_loop() {
+        let path = temp_file("signals");
+        let (_params, _) = Params::load("test", CONFIG, Some(&path)).unwrap();
+        let termination = (1u64 << (libc::SIGTERM - 1)) | (1u64 << (libc::SIGINT - 1));
+        // A thread names itself once it runs, so look until the saver has.
+        let give_up = Instant::now() + Duration::from_secs(10);
+        let mut savers = 0;
+        while savers == 0 && Instant::now() < give_up {
+            savers = saver_threads_blocking(termination);
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert!(savers >= 1, "no {SAVER_THREAD_NAME} thread found");
+        let _ = std::fs::remove_dir_all(path.parent().unwrap());
+    }
+
+    /// The saver threads of this process, each checked to block `signals`.
+    fn saver_threads_blocking(signals: u64) -> usize {
+        let mut savers = 0;
+        for task in std::fs::read_dir("/proc/self/task").unwrap() {
+            let task = task.unwrap().path();
+            // A thread of another test may have ended since the listing.
+            let Ok(comm) = std::fs::read_to_string(task.join("comm")) else {
+                continue;
+            };
+            if comm.trim() != SAVER_THREAD_NAME {
+                continue;
+            }
+            let Ok(status) = std::fs::read_to_string(task.join("status")) else {
+                continue;
+            };
+            let blocked = crate::shutdown::blocked_signals_in(&status).unwrap();
+            assert_eq!(blocked & signals, signals, "{task:?}: {blocked:x}");
+            savers += 1;
+        }
+        savers
     }
 
     #[test]

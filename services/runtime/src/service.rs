@@ -427,8 +427,9 @@ impl Service {
             let now = monotonic_ns();
             let wake_at = quiet_deadline_ns.min(self.next_health_ns);
             if wake_at > now {
-                // A termination signal to this thread cuts the wait short; one to another
-                // thread, or just before the wait, is seen by `wake_at` at the latest.
+                // A termination signal cuts the wait short (helper threads block it, so it
+                // reaches this thread); one just before the wait is seen by `wake_at` at the
+                // latest.
                 input.wait(wake_at - now)?;
             }
             if self.should_stop() {
