@@ -7,9 +7,16 @@ use ipc_types::LoopFigures;
 const MAX_NS: u64 = 10_000_000_000;
 
 /// Figures of one loop, in nanoseconds. Recording never allocates: the histograms are sized at
-/// creation for 1 ns to 10 s at 3 significant digits, with 32-bit counts (102 KiB each instead
-/// of 205, resident under mlockall; a count saturates after 4.29e9 cycles of one value, 50
-/// days of a 1 kHz loop all in one bucket).
+/// creation for 1 ns to 10 s at 2 significant digits (every figure within 1 % of the value
+/// recorded), with 32-bit counts: 3584 counts, 14 KiB each, resident under mlockall; a count
+/// saturates after 4.29e9 cycles of one value, 50 days of a 1 kHz loop all in one bucket.
+///
+/// Two digits, not three: the health report reads two quantiles of each histogram ten times a
+/// second on the loop's own thread, between two cycles, and each quantile walks the counts up
+/// to it. At three digits a histogram holds 25600 counts (100 KiB, more than the L1 cache) and
+/// the four quantiles took 11.0 µs here even with the counts in cache, against 2.0 µs at two.
+const SIGNIFICANT_DIGITS: u8 = 2;
+
 #[derive(Debug, Clone)]
 pub struct LoopStats {
     wake_ns: Histogram<u32>,
@@ -30,7 +37,7 @@ impl Default for LoopStats {
 impl LoopStats {
     pub fn new() -> Self {
         let histogram = || {
-            let mut h = Histogram::<u32>::new_with_bounds(1, MAX_NS, 3)
+            let mut h = Histogram::<u32>::new_with_bounds(1, MAX_NS, SIGNIFICANT_DIGITS)
                 .expect("constant histogram bounds are valid");
             h.auto(false);
             h
@@ -154,5 +161,55 @@ mod tests {
         // Values past the range are clamped, not lost.
         stats.record_cycle(u64::MAX, 0);
         assert_eq!(stats.figures().cycles, 151);
+    }
+
+    #[test]
+    fn every_figure_is_within_one_percent_of_what_was_recorded() {
+        for value_ns in [
+            1u64,
+            7,
+            199,
+            1_000,
+            2_049,
+            33_333,
+            99_999,
+            158_300,
+            1_234_567,
+            20_000_000,
+            999_999_999,
+        ] {
+            let mut stats = LoopStats::new();
+            stats.record_cycle(value_ns, value_ns);
+            let figures = stats.figures();
+            let recorded_us = value_ns as f32 / 1000.0;
+            for (name, figure) in [
+                ("wake p50", figures.wake_p50_us),
+                ("wake p99", figures.wake_p99_us),
+                ("wake max", figures.wake_max_us),
+                ("exec p50", figures.exec_p50_us),
+                ("exec p99", figures.exec_p99_us),
+                ("exec max", figures.exec_max_us),
+            ] {
+                let error = (figure - recorded_us).abs() / recorded_us;
+                assert!(
+                    error <= 0.01,
+                    "{name} {figure} µs for {recorded_us} µs recorded: {:.2} % off",
+                    error * 100.0
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_histograms_stay_small_enough_for_the_health_report_to_walk() {
+        let stats = LoopStats::new();
+        for histogram in [&stats.wake_ns, &stats.exec_ns] {
+            // 4 bytes a count: 14 KiB, not the 100 KiB of three significant digits.
+            assert!(
+                histogram.distinct_values() <= 3584,
+                "{}",
+                histogram.distinct_values()
+            );
+        }
     }
 }
