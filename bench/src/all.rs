@@ -781,6 +781,7 @@ pub fn run(
         started,
     );
     let spin = spin::measure(if quick { 0.5 } else { 20.0 })?;
+    crate::interrupt::check()?;
     cases.extend(spin.iter().map(|c| case("spin", &c.row, false)));
     let report = Report {
         quick,

@@ -121,7 +121,7 @@ fn healths(
         while let Some(h) = subscriber.receive()? {
             latest.insert(h.service.as_str().to_owned(), *h);
         }
-        std::thread::sleep(Duration::from_millis(10));
+        crate::interrupt::sleep(Duration::from_millis(10))?;
     }
     Ok(latest)
 }
@@ -205,7 +205,7 @@ fn phase(
         // Frames whose chain never completed (a setpoint built on an older state) go after 1 s.
         let now = monotonic_ns();
         chains.retain(|origin, _| now.saturating_sub(*origin) < 1_000_000_000);
-        std::thread::sleep(Duration::from_millis(5));
+        crate::interrupt::sleep(Duration::from_millis(5))?;
     }
     let window_s = start.elapsed().as_secs_f64();
     let after = status(auv, domain_name).context("no status")?;
@@ -288,12 +288,14 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
     println!("# auv-bench e2e: {seconds} s per phase after every service is ready");
     println!("# {}", report::machine_load());
     let (hop, placed_across) = ipc::event_hop(hop_round_trips, 1, 0)?;
+    crate::interrupt::check()?;
     let bare_event_hop = Row::from_histogram(
         "bare iceoryx2 event hop, CPU 1 → CPU 0 (bench ipc, 128 B)",
         &hop,
         None,
     );
     let (hop, placed_same) = ipc::event_hop(hop_round_trips, 1, 1)?;
+    crate::interrupt::check()?;
     let bare_event_hop_same_cpu = Row::from_histogram(
         "bare iceoryx2 event hop, both on CPU 1 as the chain (128 B)",
         &hop,
@@ -319,7 +321,7 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
             })
             .collect::<Result<_, _>>()
             .context("cannot start the spinners")?;
-        std::thread::sleep(Duration::from_secs(1));
+        crate::interrupt::sleep(Duration::from_secs(1))?;
         println!("# loaded: {cpus} normal-priority spinners, one per CPU");
         phases.push(phase(&auv, &domain_name, &bus, "loaded", seconds)?);
     }

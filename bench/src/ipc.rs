@@ -5,6 +5,7 @@
 //! The peer is this same binary (`auv-bench ipc-peer CASE SIZE`), started as a child process.
 
 use crate::report::{self, Row};
+use crate::stack::Stopped;
 use auv_runtime::clock::monotonic_ns;
 use auv_runtime::rt::{self, RtRequest};
 use auv_runtime::shutdown::Shutdown;
@@ -171,8 +172,9 @@ impl Case {
 const WARM_UP_ROUND_TRIPS: u64 = 1000;
 const WARM_UP_MAX_NS: u64 = 1_000_000_000;
 
-/// Times round trips: after the warm-up, until `round_trips` are recorded or the case's time
-/// budget (polling cases) has run out.
+/// Times round trips: after the warm-up, until `round_trips` are recorded, the case's time
+/// budget (polling cases) has run out or a termination signal arrived (the caller then stops
+/// the run: [`crate::interrupt`]).
 pub(crate) struct Sampler {
     pub h: hdrhistogram::Histogram<u64>,
     warm_up_left: u64,
@@ -210,7 +212,7 @@ impl Sampler {
         self.warm_up_left = 0;
         self.h
             .saturating_record((end.saturating_sub(start_ns) / 2).max(1));
-        if self.h.len() >= self.round_trips {
+        if self.h.len() >= self.round_trips || crate::interrupt::requested() {
             return false;
         }
         if end >= self.deadline_ns {
@@ -222,13 +224,20 @@ impl Sampler {
 }
 
 /// `recv` until a datagram arrives: blocks on a blocking socket, spins on a non-blocking one.
+/// A termination signal ends either wait with `ErrorKind::Interrupted` (the blocking one through
+/// `EINTR`: the handlers have no `SA_RESTART`).
 fn recv_spinning(
     mut recv: impl FnMut(&mut [u8]) -> std::io::Result<usize>,
     buffer: &mut [u8],
 ) -> std::io::Result<usize> {
     loop {
         match recv(buffer) {
-            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => std::hint::spin_loop(),
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                if crate::interrupt::requested() {
+                    return Err(std::io::ErrorKind::Interrupted.into());
+                }
+                std::hint::spin_loop()
+            }
             other => return other,
         }
     }
@@ -332,6 +341,9 @@ fn iox_ping<T: Message>(sampler: &mut Sampler, size: usize, sleep: bool, peer: u
     let message = T::default();
     // Wait for the peer: it answers the first pings once connected.
     loop {
+        if crate::interrupt::requested() {
+            return;
+        }
         publisher.publish(&message).expect("publish");
         std::thread::sleep(std::time::Duration::from_millis(5));
         if subscriber.latest().ok().flatten().is_some() {
@@ -341,8 +353,10 @@ fn iox_ping<T: Message>(sampler: &mut Sampler, size: usize, sleep: bool, peer: u
     loop {
         let start = monotonic_ns();
         publisher.publish(&message).expect("publish");
-        drop(receive(&subscriber, sleep, None));
-        if !sampler.record(start) {
+        // None: a termination signal (the peer may be gone with it).
+        if receive(&subscriber, sleep, crate::interrupt::handle()).is_none()
+            || !sampler.record(start)
+        {
             return;
         }
     }
@@ -424,7 +438,9 @@ fn udp_port(owner: u32, side: u16) -> u16 {
     40_000 + (owner % 10_000) as u16 * 2 + side
 }
 
-fn spawn_peer(case: Case, size: usize, piped: bool, cpu: usize) -> std::io::Result<Child> {
+/// The peer process of `case`, stopped with SIGTERM and waited for when the guard is dropped,
+/// on every way out of a case.
+fn spawn_peer(case: Case, size: usize, piped: bool, cpu: usize) -> std::io::Result<Stopped> {
     let mut command = Command::new(std::env::current_exe()?);
     command
         .args([
@@ -439,7 +455,7 @@ fn spawn_peer(case: Case, size: usize, piped: bool, cpu: usize) -> std::io::Resu
     if piped {
         command.stdin(Stdio::piped()).stdout(Stdio::piped());
     }
-    command.spawn()
+    command.spawn().map(|child| Stopped(child, libc::SIGTERM))
 }
 
 /// One bare iceoryx2 event hop (128 B, the receiver sleeping), this thread on `our_cpu` and
@@ -469,22 +485,23 @@ pub(crate) fn measure_within(
     let mut sampler = Sampler::new(round_trips, budget_ns);
     match case {
         Case::Iox2Polling | Case::Iox2Event => {
-            let mut child = spawn_peer(case, size, false, peer_cpu)?;
+            let child = spawn_peer(case, size, false, peer_cpu)?;
             let sleep = case == Case::Iox2Event;
             match size {
                 s if s <= 64 => iox_ping::<Small>(&mut sampler, size, sleep, me),
                 s if s <= 1024 => iox_ping::<OneKiB>(&mut sampler, size, sleep, me),
                 _ => iox_ping::<SixtyFourKiB>(&mut sampler, size, sleep, me),
             }
-            sampler.placed &= peer_placed(&child, peer_cpu);
-            stop(&mut child);
+            sampler.placed &= peer_placed(&child.0, peer_cpu);
+            drop(child);
         }
         Case::UnixDatagram | Case::UnixDatagramPolling => {
             let _ = std::fs::remove_file(socket_path(me, "ping"));
             let _ = std::fs::remove_file(socket_path(me, "pong"));
             let socket = std::os::unix::net::UnixDatagram::bind(socket_path(me, "ping"))?;
-            let mut child = spawn_peer(case, size, false, peer_cpu)?;
+            let child = spawn_peer(case, size, false, peer_cpu)?;
             while socket.connect(socket_path(me, "pong")).is_err() {
+                crate::interrupt::check()?;
                 std::thread::sleep(std::time::Duration::from_millis(5));
             }
             socket.set_nonblocking(case.polls())?;
@@ -498,8 +515,8 @@ pub(crate) fn measure_within(
                     break;
                 }
             }
-            sampler.placed &= peer_placed(&child, peer_cpu);
-            stop(&mut child);
+            sampler.placed &= peer_placed(&child.0, peer_cpu);
+            drop(child);
             let _ = std::fs::remove_file(socket_path(me, "ping"));
             let _ = std::fs::remove_file(socket_path(me, "pong"));
         }
@@ -507,11 +524,12 @@ pub(crate) fn measure_within(
             let socket = std::net::UdpSocket::bind(("127.0.0.1", udp_port(me, 0)))?;
             socket.connect(("127.0.0.1", udp_port(me, 1)))?;
             socket.set_read_timeout(Some(std::time::Duration::from_millis(200)))?;
-            let mut child = spawn_peer(case, size, false, peer_cpu)?;
+            let child = spawn_peer(case, size, false, peer_cpu)?;
             let message = vec![7u8; size];
             let mut buffer = vec![0u8; size];
             // The peer binds shortly after start; retry until it echoes.
             loop {
+                crate::interrupt::check()?;
                 socket.send(&message).ok();
                 if socket.recv(&mut buffer).is_ok() {
                     break;
@@ -527,11 +545,11 @@ pub(crate) fn measure_within(
                     break;
                 }
             }
-            sampler.placed &= peer_placed(&child, peer_cpu);
-            stop(&mut child);
+            sampler.placed &= peer_placed(&child.0, peer_cpu);
+            drop(child);
         }
         Case::Iox2SocketEvent | Case::Iox2SemaphoreEvent => {
-            let mut child = spawn_peer(case, size, false, peer_cpu)?;
+            let child = spawn_peer(case, size, false, peer_cpu)?;
             let measured = if case == Case::Iox2SocketEvent {
                 other_event_ping::<crate::ipc_wakes::SocketEventService>(
                     &mut sampler,
@@ -547,31 +565,31 @@ pub(crate) fn measure_within(
                     me,
                 )
             };
-            sampler.placed &= peer_placed(&child, peer_cpu);
-            stop(&mut child);
+            sampler.placed &= peer_placed(&child.0, peer_cpu);
+            drop(child);
             measured?;
         }
         Case::FutexWake => {
             crate::ipc_wakes::futex_create(me)?;
-            let mut child = spawn_peer(case, size, false, peer_cpu)?;
+            let child = spawn_peer(case, size, false, peer_cpu)?;
             let measured = crate::ipc_wakes::futex_ping(&mut sampler, me);
-            sampler.placed &= peer_placed(&child, peer_cpu);
-            stop(&mut child);
+            sampler.placed &= peer_placed(&child.0, peer_cpu);
+            drop(child);
             crate::ipc_wakes::futex_remove(me);
             measured?;
         }
         #[cfg(feature = "zenoh")]
         Case::Zenoh => {
-            let mut child = spawn_peer(case, size, false, peer_cpu)?;
+            let child = spawn_peer(case, size, false, peer_cpu)?;
             let measured = crate::ipc_zenoh::ping(round_trips, size, me);
-            sampler.placed &= peer_placed(&child, peer_cpu);
-            stop(&mut child);
+            sampler.placed &= peer_placed(&child.0, peer_cpu);
+            drop(child);
             sampler.h = measured?;
         }
         Case::Pipe => {
             let mut child = spawn_peer(case, size, true, peer_cpu)?;
-            let mut to_peer = child.stdin.take().expect("piped stdin");
-            let mut from_peer = child.stdout.take().expect("piped stdout");
+            let mut to_peer = child.0.stdin.take().expect("piped stdin");
+            let mut from_peer = child.0.stdout.take().expect("piped stdout");
             let mut byte = [1u8; 1];
             loop {
                 let start = monotonic_ns();
@@ -582,8 +600,8 @@ pub(crate) fn measure_within(
                 }
             }
             drop(to_peer);
-            sampler.placed &= peer_placed(&child, peer_cpu);
-            stop(&mut child);
+            sampler.placed &= peer_placed(&child.0, peer_cpu);
+            drop(child);
         }
     }
     Ok(sampler)
@@ -616,13 +634,6 @@ fn other_event_pong<S: iceoryx2::service::Service>(
         s if s <= 1024 => pong::<S, OneKiB>(size, kind, owner),
         _ => pong::<S, SixtyFourKiB>(size, kind, owner),
     }
-}
-
-fn stop(child: &mut Child) {
-    // SAFETY: SIGTERM to our own child; iceoryx2 peers exit on it via the default action, and
-    // the domain's dead node is cleaned below.
-    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
-    let _ = child.wait();
 }
 
 /// Two threads of one process: a crossbeam channel each way. A receiver spins a while before
@@ -765,10 +776,12 @@ pub fn run(round_trips: u64, sizes: &[usize], polling_budget_s: f64) -> anyhow::
                     (size, format!("{}, {} B", case.label(), size))
                 };
             let sampler = measure_within(case, measured_size, round_trips, budget, 0)?;
+            crate::interrupt::check()?;
             push_row(&mut rows, &mut misplaced, label, &sampler, budget);
         }
         if size == sizes[0] {
             let sampler = crossbeam_case(round_trips);
+            crate::interrupt::check()?;
             push_row(
                 &mut rows,
                 &mut misplaced,
@@ -777,6 +790,7 @@ pub fn run(round_trips: u64, sizes: &[usize], polling_budget_s: f64) -> anyhow::
                 None,
             );
             let sampler = cache_line_case(round_trips, budget_ns);
+            crate::interrupt::check()?;
             push_row(
                 &mut rows,
                 &mut misplaced,

@@ -201,6 +201,7 @@ pub(crate) fn iox_other_event_ping<S: Service, T: Message>(
     // Until the peer answers, ping every 5 ms and look (the listener is not waited on here:
     // its timed wait polls).
     loop {
+        crate::interrupt::check()?;
         ports.tx.send(&message)?;
         std::thread::sleep(std::time::Duration::from_millis(5));
         let mut answered = false;
@@ -278,7 +279,8 @@ impl Watchdog {
     fn start(case: String) -> Self {
         let alive = std::sync::Arc::new((AtomicBool::new(true), AtomicU32::new(0)));
         let watched = alive.clone();
-        std::thread::spawn(move || {
+        // Termination signals blocked: they go to the measuring thread and cut its wait short.
+        let spawned = auv_runtime::shutdown::spawn_helper(std::thread::Builder::new(), move || {
             let mut last = u32::MAX;
             let mut still = 0;
             while watched.0.load(Ordering::Relaxed) {
@@ -294,6 +296,9 @@ impl Watchdog {
                 }
             }
         });
+        if let Err(e) = spawned {
+            eprintln!("auv-bench ipc: {e}: no watchdog for this case");
+        }
         Self { alive }
     }
 
@@ -404,6 +409,7 @@ pub(crate) fn futex_ping(sampler: &mut Sampler, owner: u32) -> anyhow::Result<()
                 break;
             }
             futex_wait(&pair.pong.0, seen, 100_000_000);
+            crate::interrupt::check()?;
             // The peer starts after this side, so the first ping may wait a while for it.
             if monotonic_ns().saturating_sub(start) > 10_000_000_000 {
                 anyhow::bail!("futex floor: no answer from the peer for 10 s");

@@ -112,6 +112,7 @@ pub fn ping(
     // the pings sent before it was connected drain.
     let deadline = Instant::now() + Duration::from_secs(20);
     loop {
+        crate::interrupt::check()?;
         put(&message)?;
         let echo = subscriber
             .recv_timeout(Duration::from_millis(50))
@@ -136,10 +137,19 @@ pub fn ping(
     for i in 0..round_trips + 1000 {
         let start = monotonic_ns();
         put(&message)?;
-        subscriber
-            .recv()
+        // A timed wait, as the bus's own (a loop's deadline) is, so that a termination signal
+        // is seen even if the peer went with it.
+        while subscriber
+            .recv_timeout(Duration::from_millis(200))
             .map_err(|e| anyhow!("zenoh receive: {e}"))
-            .context("the Zenoh peer went away")?;
+            .context("the Zenoh peer went away")?
+            .is_none()
+        {
+            crate::interrupt::check()?;
+        }
+        if crate::interrupt::requested() {
+            break;
+        }
         if i >= 1000 {
             h.saturating_record(((monotonic_ns() - start) / 2).max(1));
         }

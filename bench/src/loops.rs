@@ -4,9 +4,10 @@
 //! SCHED_FIFO, idle and with the other core loaded by a busy process.
 
 use crate::report::{self, Row};
+use crate::stack::Stopped;
 use auv_runtime::rt::{self, RtRequest};
 use auv_runtime::{CommonArgs, Service};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 
 /// The reference loop: sleep to absolute deadlines, record lateness, nothing else.
 fn reference_loop(period_ns: u64, cycles: u64) -> (hdrhistogram::Histogram<u64>, u64) {
@@ -38,13 +39,15 @@ fn runtime_loop(
     (h, service.stats().deadline_misses() - misses_before)
 }
 
-/// A busy process pinned to `cpu` (this binary's hidden `burn` command).
-fn start_burner(cpu: usize) -> std::io::Result<Child> {
+/// A busy process pinned to `cpu` (this binary's hidden `burn` command), killed when the guard
+/// is dropped, on every way out of the run.
+fn start_burner(cpu: usize) -> std::io::Result<Stopped> {
     Command::new(std::env::current_exe()?)
         .args(["burn", "--cpu", &cpu.to_string()])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
+        .map(|child| Stopped(child, libc::SIGKILL))
 }
 
 /// Spins forever on `cpu`.
@@ -110,7 +113,7 @@ pub fn run(options: &LoopOptions) -> anyhow::Result<Vec<Row>> {
     let mut rows = Vec::new();
     report::print_header();
     for load in [false, true] {
-        let mut burner = if load {
+        let burner = if load {
             Some(start_burner(burn_cpu)?)
         } else {
             None
@@ -146,6 +149,9 @@ pub fn run(options: &LoopOptions) -> anyhow::Result<Vec<Row>> {
                     let (h, m) = reference_loop(period_ns, block);
                     reference_h.add(&h).ok();
                     reference_misses += m;
+                    // A termination signal also ends the runtime's loop at once: stop here
+                    // rather than go on with blocks of nothing.
+                    crate::interrupt::check()?;
                 }
                 for row in [
                     Row::from_histogram(
@@ -175,16 +181,16 @@ pub fn run(options: &LoopOptions) -> anyhow::Result<Vec<Row>> {
                             report::print_row(&row);
                             rows.push(row);
                         }
+                        Err(_) if crate::interrupt::requested() => {
+                            return Err(crate::interrupt::Interrupted.into());
+                        }
                         Err(why) => println!("# cyclictest {label}: {why}"),
                     }
                 }
             }
         }
         set_fifo(false, 0);
-        if let Some(child) = burner.as_mut() {
-            let _ = child.kill();
-            let _ = child.wait();
-        }
+        drop(burner);
     }
     // What runs after this (other benches' peers and stacks) must not inherit the pin.
     rt::allow_all_cpus();

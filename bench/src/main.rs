@@ -3,6 +3,7 @@
 
 mod all;
 mod e2e;
+mod interrupt;
 mod ipc;
 mod ipc_wakes;
 #[cfg(feature = "zenoh")]
@@ -146,8 +147,35 @@ enum Commands {
     },
 }
 
-fn main() -> anyhow::Result<()> {
-    let cli = Cli::parse();
+fn main() -> std::process::ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        // A termination signal: whatever error the interrupted call returned (a wait cut short),
+        // the signal is what happened.
+        Err(_) if interrupt::requested() => {
+            eprintln!("auv-bench: {}", interrupt::Interrupted);
+            std::process::ExitCode::from(130)
+        }
+        Err(e) => {
+            eprintln!("Error: {e:?}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    // The measuring process takes Ctrl-C and SIGTERM itself and stops at its next check
+    // (`interrupt`); the peers and the load process keep their own handling, and `parse`,
+    // which starts nothing, the default action.
+    if !matches!(
+        cli.command,
+        Commands::IpcPeer { .. }
+            | Commands::SpinPeer { .. }
+            | Commands::Burn { .. }
+            | Commands::Parse { .. }
+    ) {
+        interrupt::install()?;
+    }
     // `loop` runs the runtime's loop in this process, and each of its blocks logs its stop at
     // info: keep the output to the figures unless AUV_LOG asks for more.
     auv_runtime::logging::install_stderr_subscriber_or(auv_runtime::logging::LevelFilter::WARN);

@@ -135,13 +135,13 @@ pub fn run(window_s: f64, pairs: usize, config: &Path, json: Option<&Path>) -> a
             } else {
                 None
             };
-            std::thread::sleep(settle);
+            crate::interrupt::sleep(settle)?;
             let before = status(&auv, &domain).context("no status")?;
             let ticks_before = recorder
                 .as_ref()
                 .and_then(|r| cpu_ticks(u64::from(r.0.id())));
             let t0 = Instant::now();
-            std::thread::sleep(Duration::from_secs_f64(window_s));
+            crate::interrupt::sleep(Duration::from_secs_f64(window_s))?;
             let after = status(&auv, &domain).context("no status")?;
             let seconds = t0.elapsed().as_secs_f64();
             if let (Some(r), Some(t)) = (&recorder, ticks_before)
@@ -171,7 +171,7 @@ pub fn run(window_s: f64, pairs: usize, config: &Path, json: Option<&Path>) -> a
             if !with {
                 continue;
             }
-            std::thread::sleep(settle);
+            crate::interrupt::sleep(settle)?;
         }
     }
     let total_s = recorder_s.max(1e-9);

@@ -109,6 +109,8 @@ fn take_on_event(subscriber: &Subscriber<Small>) -> anyhow::Result<u64> {
             return Ok(sample.header().sent_ns);
         }
         subscriber.wait(100_000_000)?;
+        // The publisher may be gone with the signal.
+        crate::interrupt::check()?;
     }
 }
 
@@ -127,6 +129,7 @@ fn wait_case(
     let cpu_start = thread_cpu_ns();
     let wall_start = monotonic_ns();
     for _ in 0..samples {
+        crate::interrupt::check()?;
         let sent = match margin_ns {
             None => take_on_event(subscriber)?,
             Some(margin) => {
@@ -190,7 +193,7 @@ pub fn measure(seconds: f64) -> anyhow::Result<Vec<SpinCase>> {
                 monotonic_ns() < deadline,
                 "the publisher sent nothing in 10 s"
             );
-            std::thread::sleep(Duration::from_millis(5));
+            crate::interrupt::sleep(Duration::from_millis(5))?;
         }
         let mut cases = vec![wait_case(&subscriber, None, samples, fifo)?];
         for margin_us in MARGINS_US {

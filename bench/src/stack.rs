@@ -94,6 +94,6 @@ pub fn up(auv: &Path, domain: &str, config: &Path) -> anyhow::Result<Stopped> {
             started.elapsed() < Duration::from_secs(240),
             "the stack in {domain} was not ready within 240 s"
         );
-        std::thread::sleep(Duration::from_millis(500));
+        crate::interrupt::sleep(Duration::from_millis(500))?;
     }
 }

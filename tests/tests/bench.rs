@@ -210,3 +210,186 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_nothing() {
         }
     }
 }
+
+/// The processes whose command line holds every one of `words`.
+fn processes_with(words: &[&str]) -> Vec<i32> {
+    let Ok(entries) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    entries
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<i32>().ok())
+        .filter(|pid| {
+            let Ok(raw) = std::fs::read(format!("/proc/{pid}/cmdline")) else {
+                return false;
+            };
+            let args: Vec<String> = raw
+                .split(|b| *b == 0)
+                .map(|a| String::from_utf8_lossy(a).into_owned())
+                .collect();
+            words.iter().all(|w| args.iter().any(|a| a == w))
+        })
+        .collect()
+}
+
+/// Starts `auv-bench ARGS` in a process group of its own, waits until it printed its table's
+/// header (it is measuring), then `until` holds, then sends `signal` to the bench alone or to
+/// its whole group (a Ctrl-C at a terminal); returns its exit status and stderr, or fails if it
+/// was still running `within_s` seconds after the signal (it is killed then).
+fn interrupt_bench(
+    args: &[&str],
+    until: impl Fn(u32) -> bool,
+    signal: i32,
+    whole_group: bool,
+    within_s: u64,
+) -> (std::process::ExitStatus, String) {
+    use std::io::{BufRead, BufReader, Read};
+    use std::os::unix::process::CommandExt;
+    use std::time::{Duration, Instant};
+    let mut child = Command::new(bin("auv-bench"))
+        .args(args)
+        .current_dir(workspace_root())
+        .process_group(0)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("auv-bench starts");
+    let pid = child.id();
+    // The readers hand their text over a channel: a process that outlived the bench (a peer it
+    // left behind) keeps the pipes open, and the test must not wait for them for ever.
+    let mut stderr = child.stderr.take().unwrap();
+    let (stderr_tx, stderr_text) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut text = String::new();
+        let _ = stderr.read_to_string(&mut text);
+        let _ = stderr_tx.send(text);
+    });
+    let mut stdout = BufReader::new(child.stdout.take().unwrap());
+    let mut printed = String::new();
+    loop {
+        let mut line = String::new();
+        if stdout.read_line(&mut line).unwrap_or(0) == 0 {
+            panic!("auv-bench ended before measuring: {printed}");
+        }
+        printed.push_str(&line);
+        if line.starts_with("case ") {
+            break;
+        }
+    }
+    let (stdout_tx, stdout_rest) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut rest = String::new();
+        let _ = stdout.read_to_string(&mut rest);
+        let _ = stdout_tx.send(rest);
+    });
+    let output_of = |channel: &std::sync::mpsc::Receiver<String>| {
+        channel
+            .recv_timeout(Duration::from_secs(5))
+            .unwrap_or_else(|_| "(still open: a process outlived the bench)".to_owned())
+    };
+    let started = Instant::now();
+    while !until(pid) {
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "auv-bench never got to the point to interrupt: {printed}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let target = if whole_group {
+        -(pid as i32)
+    } else {
+        pid as i32
+    };
+    // SAFETY: a signal to our own child (or its process group).
+    unsafe { libc::kill(target, signal) };
+    let signalled = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if signalled.elapsed() > Duration::from_secs(within_s) {
+            // SAFETY: as above; the whole group, so no peer is left behind.
+            unsafe { libc::kill(-(pid as i32), libc::SIGKILL) };
+            let _ = child.wait();
+            panic!(
+                "auv-bench was still running {within_s} s after the signal:\n{printed}{}",
+                output_of(&stdout_rest)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    (status, output_of(&stderr_text))
+}
+
+/// SIGTERM to the bench alone, in the middle of a polled IPC case whose peer spins: the bench
+/// stops the peer, writes nothing and exits with 130. (Before, the signal killed the bench and
+/// left its peer spinning on a CPU for good.)
+#[test]
+fn sigterm_stops_the_ipc_bench_and_its_peer_and_writes_nothing() {
+    let dir = std::env::temp_dir().join(format!("auv-bench-sigterm-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let json = dir.join("ipc.json");
+    let json_arg = json.to_str().unwrap().to_owned();
+    let peer_of = |pid: u32| processes_with(&["ipc-peer", "iox2-polling", &pid.to_string()]);
+    let bench_pid = std::sync::Mutex::new(0u32);
+    let (status, stderr) = interrupt_bench(
+        &[
+            "--json",
+            &json_arg,
+            "ipc",
+            "--round-trips",
+            "1000000000",
+            "--sizes",
+            "64",
+            "--polling-seconds",
+            "600",
+        ],
+        |pid| {
+            *bench_pid.lock().unwrap() = pid;
+            !peer_of(pid).is_empty()
+        },
+        libc::SIGTERM,
+        false,
+        30,
+    );
+    let pid = *bench_pid.lock().unwrap();
+    // The peer is gone too (it may take a moment to be reaped by init if it was orphaned).
+    let mut left = peer_of(pid);
+    for _ in 0..50 {
+        if left.is_empty() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        left = peer_of(pid);
+    }
+    for peer in &left {
+        // SAFETY: a leftover peer of this test's bench: do not leave it spinning.
+        unsafe { libc::kill(*peer, libc::SIGKILL) };
+    }
+    assert!(left.is_empty(), "the IPC peer outlived the bench: {left:?}");
+    assert_eq!(status.code(), Some(130), "{status:?}\n{stderr}");
+    assert!(stderr.contains("interrupted"), "{stderr}");
+    assert!(
+        !json.exists(),
+        "an interrupted run wrote {}",
+        json.display()
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Ctrl-C (SIGINT to the whole process group, as a terminal sends it) during `loop`: the
+/// bench stops within seconds. (Before, the runtime's loop in the bench took the signal, every
+/// later block of it ended at once, and the run went on for minutes with the reference loop.)
+#[test]
+fn ctrl_c_stops_the_loop_bench() {
+    let (status, stderr) = interrupt_bench(
+        &["loop", "--seconds", "60", "--rates", "100,500"],
+        |_| true,
+        libc::SIGINT,
+        true,
+        30,
+    );
+    assert_eq!(status.code(), Some(130), "{status:?}\n{stderr}");
+    assert!(stderr.contains("interrupted"), "{stderr}");
+}
