@@ -12,81 +12,21 @@
 //! a time-out by polling.)
 
 use crate::ipc::{Sampler, domain};
-use auv_runtime::bus_service::PooledRc;
+use auv_runtime::bus_service::BusServiceWith;
 use auv_runtime::clock::monotonic_ns;
 use auv_runtime::shutdown::Shutdown;
-use core::fmt::Debug;
-use core::marker::PhantomData;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use iceoryx2::service::Service;
-use iceoryx2_bb_elementary_traits::testing::abandonable::Abandonable;
-use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
-use iceoryx2_bb_lock_free::mpmc::counting_bit_set::RelocatableCountingBitSet;
-use iceoryx2_cal::shm_allocator::bump_allocator::BumpAllocator;
-use iceoryx2_cal::shm_allocator::pool_allocator::PoolAllocator;
-use iceoryx2_cal::{
-    bag, dynamic_storage, event, hash, monitoring, reactor, resizable_shared_memory, serialize,
-    shared_memory, static_storage, zero_copy_connection,
-};
+use iceoryx2_cal::event;
 use ipc_types::Message;
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 
-/// The bus's service variant (`auv_runtime::bus_service::BusService`) with another event
-/// building block `E`.
-pub struct OtherEventService<E> {
-    _event: PhantomData<E>,
-}
-
-impl<E> Debug for OtherEventService<E> {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.write_str("OtherEventService")
-    }
-}
-
-impl<E> Clone for OtherEventService<E> {
-    fn clone(&self) -> Self {
-        Self {
-            _event: PhantomData,
-        }
-    }
-}
-
-/// iceoryx2's default event: a Unix datagram socket per listener.
-pub type SocketEventService = OtherEventService<event::recommended::Ipc>;
-/// iceoryx2's semaphore event.
-pub type SemaphoreEventService = OtherEventService<event::SemaphoreShmCountingBitSet>;
-
-impl<E> iceoryx2::service::Service for OtherEventService<E>
-where
-    E: event::Event<RelocatableCountingBitSet> + Send + Sync + 'static,
-{
-    type StaticStorage = static_storage::recommended::Ipc;
-    type ConfigSerializer = serialize::recommended::Recommended;
-    type PersistentDynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
-        dynamic_storage::recommended::PersistentIpc<T>;
-    type Bag = bag::recommended::Recommended;
-    type DynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
-        dynamic_storage::recommended::Ipc<T>;
-    type ServiceNameHasher = hash::recommended::Recommended;
-    type SharedMemory = shared_memory::recommended::Ipc<PoolAllocator>;
-    type ResizableSharedMemory = resizable_shared_memory::recommended::Ipc<PoolAllocator>;
-    type Connection = zero_copy_connection::recommended::Ipc;
-    type Event = E;
-    type Monitoring = monitoring::recommended::Ipc;
-    type Reactor = reactor::recommended::Ipc;
-    type ArcThreadSafetyPolicy<T: Send + Debug + Abandonable> = PooledRc<T>;
-    type BlackboardMgmt<KeyType: Send + Sync + Debug + ZeroCopySend + 'static> =
-        dynamic_storage::recommended::Ipc<KeyType>;
-    type BlackboardPayload = shared_memory::recommended::Ipc<BumpAllocator>;
-    type UniqueId = iceoryx2::unique_id_generator::unique_system_id::UniqueSystemId;
-}
-
-impl<E> iceoryx2::service::internal::ServiceInternal<OtherEventService<E>> for OtherEventService<E> where
-    E: event::Event<RelocatableCountingBitSet> + Send + Sync + 'static
-{
-}
+/// iceoryx2's default event: a Unix datagram socket per listener, on the bus's service variant.
+pub type SocketEventService = BusServiceWith<event::recommended::Ipc>;
+/// iceoryx2's semaphore event, on the bus's service variant.
+pub type SemaphoreEventService = BusServiceWith<event::SemaphoreShmCountingBitSet>;
 
 /// One direction of the ping-pong: a publisher and the notifier of its event.
 struct Sender<S: Service, T: Message> {

@@ -19,6 +19,7 @@ use core::ops::Deref;
 use core::ptr::NonNull;
 use iceoryx2_bb_elementary_traits::testing::abandonable::Abandonable;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
+use iceoryx2_bb_lock_free::mpmc::counting_bit_set::RelocatableCountingBitSet;
 use iceoryx2_cal::arc_sync_policy::{ArcSyncPolicy, ArcSyncPolicyCreationError, LockGuard};
 use iceoryx2_cal::shm_allocator::bump_allocator::BumpAllocator;
 use iceoryx2_cal::shm_allocator::pool_allocator::PoolAllocator;
@@ -32,10 +33,33 @@ use std::cell::{Cell, RefCell};
 /// `ipc::Service` with its per-sample handles taken from a per-thread pool and a futex event
 /// (see the module documentation). Ports of this service, like `ipc::Service`'s, stay on the thread that made
 /// them.
-#[derive(Debug, Clone)]
-pub struct BusService {}
+pub type BusService = BusServiceWith<crate::futex_event::FutexEvent>;
 
-impl iceoryx2::service::Service for BusService {
+/// The bus's service variant with the event building block `E`: [`BusService`] with the
+/// futex event; `auv-bench ipc` measures it with iceoryx2's own events, every other building
+/// block the same.
+pub struct BusServiceWith<E> {
+    _event: PhantomData<E>,
+}
+
+impl<E> Debug for BusServiceWith<E> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("BusServiceWith")
+    }
+}
+
+impl<E> Clone for BusServiceWith<E> {
+    fn clone(&self) -> Self {
+        Self {
+            _event: PhantomData,
+        }
+    }
+}
+
+impl<E> iceoryx2::service::Service for BusServiceWith<E>
+where
+    E: iceoryx2_cal::event::Event<RelocatableCountingBitSet> + Send + Sync + 'static,
+{
     type StaticStorage = static_storage::recommended::Ipc;
     type ConfigSerializer = serialize::recommended::Recommended;
     type PersistentDynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
@@ -47,7 +71,7 @@ impl iceoryx2::service::Service for BusService {
     type SharedMemory = shared_memory::recommended::Ipc<PoolAllocator>;
     type ResizableSharedMemory = resizable_shared_memory::recommended::Ipc<PoolAllocator>;
     type Connection = zero_copy_connection::recommended::Ipc;
-    type Event = crate::futex_event::FutexEvent;
+    type Event = E;
     type Monitoring = monitoring::recommended::Ipc;
     type Reactor = reactor::recommended::Ipc;
     type ArcThreadSafetyPolicy<T: Send + Debug + Abandonable> = PooledRc<T>;
@@ -57,7 +81,10 @@ impl iceoryx2::service::Service for BusService {
     type UniqueId = iceoryx2::unique_id_generator::unique_system_id::UniqueSystemId;
 }
 
-impl iceoryx2::service::internal::ServiceInternal<BusService> for BusService {}
+impl<E> iceoryx2::service::internal::ServiceInternal<BusServiceWith<E>> for BusServiceWith<E> where
+    E: iceoryx2_cal::event::Event<RelocatableCountingBitSet> + Send + Sync + 'static
+{
+}
 
 /// How many block sizes a thread's pool keeps. A publisher needs one; a process with more
 /// distinct sizes than this frees the extra sizes' blocks to the allocator instead of pooling
