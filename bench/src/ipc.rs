@@ -278,22 +278,7 @@ fn peer_placed(child: &Child, cpu: usize) -> bool {
     if rt::online_cpus() < 2 {
         return true;
     }
-    // SAFETY: a zeroed cpu_set_t is a valid output buffer for sched_getaffinity; CPU_ISSET reads
-    // inside it.
-    let cpus: Vec<usize> = unsafe {
-        let mut set: libc::cpu_set_t = core::mem::zeroed();
-        if libc::sched_getaffinity(
-            child.id() as libc::pid_t,
-            core::mem::size_of::<libc::cpu_set_t>(),
-            &mut set,
-        ) != 0
-        {
-            return false;
-        }
-        (0..libc::CPU_SETSIZE as usize)
-            .filter(|&c| libc::CPU_ISSET(c, &set))
-            .collect()
-    };
+    let cpus = rt::allowed_cpus_of(child.id() as libc::pid_t);
     if cpus != [cpu] {
         eprintln!("# the peer process runs on CPUs {cpus:?}, not on CPU {cpu} only");
     }

@@ -174,11 +174,17 @@ pub fn allow_all_cpus() -> bool {
 
 /// The CPUs the calling thread may run on.
 pub fn allowed_cpus() -> Vec<usize> {
+    allowed_cpus_of(0)
+}
+
+/// The CPUs the thread or process `pid` may run on (0: the calling thread); empty if it cannot
+/// be asked (gone, or not ours to see).
+pub fn allowed_cpus_of(pid: libc::pid_t) -> Vec<usize> {
     // SAFETY: a zeroed cpu_set_t is a valid output buffer for sched_getaffinity; CPU_ISSET
     // reads inside it for cpu < CPU_SETSIZE.
     unsafe {
         let mut set: libc::cpu_set_t = core::mem::zeroed();
-        if libc::sched_getaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+        if libc::sched_getaffinity(pid, core::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
             return Vec::new();
         }
         (0..libc::CPU_SETSIZE as usize)
