@@ -760,6 +760,7 @@ pub fn run(
         if quick { 500 } else { round_trips },
         &[64, 1024, 65536],
         if quick { 2.0 } else { polling_seconds },
+        &[],
     )?;
     machine.placement = ipc.placement;
     cases.extend(ipc.rows.iter().map(|r| case("ipc", r, false)));

@@ -725,10 +725,36 @@ pub struct IpcRun {
     pub placement: String,
 }
 
-/// Every case for every size. Polling cases stop after `polling_budget_s` seconds each if
-/// their round trips take longer (where the two sides cannot run at once, each hand-over
-/// costs a time slice).
-pub fn run(round_trips: u64, sizes: &[usize], polling_budget_s: f64) -> anyhow::Result<IpcRun> {
+/// The names of the two in-process cases, beside [`Case`]'s, for [`run`]'s filter.
+const CROSSBEAM: &str = "crossbeam";
+const CACHE_LINE: &str = "cache-line";
+
+/// Every case name [`run`] accepts in its filter.
+pub fn case_names() -> Vec<&'static str> {
+    Case::ALL
+        .iter()
+        .map(|c| c.name())
+        .chain([CROSSBEAM, CACHE_LINE])
+        .collect()
+}
+
+/// Every case (or those named in `only`, when it is not empty) for every size. Polling cases
+/// stop after `polling_budget_s` seconds each if their round trips take longer (where the two
+/// sides cannot run at once, each hand-over costs a time slice).
+pub fn run(
+    round_trips: u64,
+    sizes: &[usize],
+    polling_budget_s: f64,
+    only: &[String],
+) -> anyhow::Result<IpcRun> {
+    let known = case_names();
+    if let Some(unknown) = only.iter().find(|name| !known.contains(&name.as_str())) {
+        anyhow::bail!(
+            "ipc: no case named {unknown:?}; the cases are {}",
+            known.join(", ")
+        );
+    }
+    let wanted = |name: &str| only.is_empty() || only.iter().any(|n| n == name);
     let cpus = rt::online_cpus();
     let budget_ns = Some((polling_budget_s.max(0.0) * 1e9) as u64);
     println!(
@@ -749,7 +775,9 @@ pub fn run(round_trips: u64, sizes: &[usize], polling_budget_s: f64) -> anyhow::
     report::print_header();
     for &size in sizes {
         for case in Case::ALL {
-            if matches!(case, Case::Pipe | Case::FutexWake) && size != sizes[0] {
+            if (matches!(case, Case::Pipe | Case::FutexWake) && size != sizes[0])
+                || !wanted(case.name())
+            {
                 continue;
             }
             let budget = if case.polls() { budget_ns } else { None };
@@ -764,7 +792,7 @@ pub fn run(round_trips: u64, sizes: &[usize], polling_budget_s: f64) -> anyhow::
             crate::interrupt::check()?;
             push_row(&mut rows, &mut misplaced, label, &sampler, budget);
         }
-        if size == sizes[0] {
+        if size == sizes[0] && wanted(CROSSBEAM) {
             let sampler = crossbeam_case(round_trips);
             crate::interrupt::check()?;
             push_row(
@@ -774,6 +802,8 @@ pub fn run(round_trips: u64, sizes: &[usize], polling_budget_s: f64) -> anyhow::
                 &sampler,
                 None,
             );
+        }
+        if size == sizes[0] && wanted(CACHE_LINE) {
             let sampler = cache_line_case(round_trips, budget_ns);
             crate::interrupt::check()?;
             push_row(

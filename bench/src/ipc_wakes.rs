@@ -95,6 +95,7 @@ fn ports<S: Service, T: Message>(
         let event = node
             .service_builder(&name(side)?)
             .event()
+            .event_id_max_value(auv_runtime::bus::EVENT_ID_MAX)
             .open_or_create()
             .map_err(|e| anyhow::anyhow!("event {side}: {e:?}"))?;
         Ok((pubsub, event))

@@ -61,6 +61,10 @@ enum Commands {
         /// hand-over costs a time slice, and 10^5 of them would take minutes).
         #[arg(long, default_value_t = 20.0)]
         polling_seconds: f64,
+        /// Only these cases (comma-separated); all when not given.
+        #[arg(long, value_delimiter = ',',
+              value_parser = clap::builder::PossibleValuesParser::new(ipc::case_names()))]
+        cases: Vec<String>,
     },
     /// Throughput (MB/s) and per-frame parse time of every wire decoder; run it from a
     /// release build.
@@ -195,7 +199,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             round_trips,
             sizes,
             polling_seconds,
-        } => ipc::run(round_trips, &sizes, polling_seconds)?.rows,
+            cases,
+        } => ipc::run(round_trips, &sizes, polling_seconds, &cases)?.rows,
         Commands::Parse {
             bytes,
             passes,

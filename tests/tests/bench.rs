@@ -393,3 +393,58 @@ fn ctrl_c_stops_the_loop_bench() {
     assert_eq!(status.code(), Some(130), "{status:?}\n{stderr}");
     assert!(stderr.contains("interrupted"), "{stderr}");
 }
+
+/// `ipc --cases` runs the cases named and no other, for every size asked (the floors and the
+/// in-process cases once); a name that is not a case is refused with the list of cases.
+#[test]
+fn ipc_runs_only_the_cases_named() {
+    let dir = std::env::temp_dir().join(format!("auv-bench-cases-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let json = dir.join("ipc.json");
+    let output = Command::new(bin("auv-bench"))
+        .arg("--json")
+        .arg(&json)
+        .args(["ipc", "--round-trips", "200", "--sizes", "64,1024"])
+        .args(["--cases", "iox2-event,futex-wake,cache-line"])
+        .output()
+        .expect("auv-bench runs");
+    assert!(
+        output.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let rows: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let cases: Vec<&str> = rows
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|row| row["case"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        cases,
+        [
+            "iceoryx2 pub-sub + event (the bus's futex), receiver sleeping, 64 B",
+            "floor: futex wake, shared word (sleeping), 64 B",
+            "floor: shared cache line, two threads polling",
+            "iceoryx2 pub-sub + event (the bus's futex), receiver sleeping, 1024 B",
+        ]
+    );
+    for row in rows.as_array().unwrap() {
+        assert!(row["samples"].as_u64().unwrap() >= 200, "{row}");
+    }
+
+    let refused = Command::new(bin("auv-bench"))
+        .args(["ipc", "--cases", "iox2-event,carrier-pigeon"])
+        .output()
+        .expect("auv-bench runs");
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success());
+    assert!(
+        stderr.contains("carrier-pigeon") && stderr.contains("futex-wake"),
+        "{stderr}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -23,6 +23,12 @@ type PubSubFactory<T> =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<BusService, T, ()>;
 type EventFactory = iceoryx2::service::port_factory::event::PortFactory<BusService>;
 
+/// The largest event id of a topic's event service. The bus notifies with one id only (the
+/// default, 0), and a listener's wait takes its pending notifications by swapping every id's
+/// counter with zero: at iceoryx2's default of 255 that is 256 atomic swaps on every wake of
+/// every loop, which `perf` showed as the hottest user-space code of a sleeping receiver.
+pub const EVENT_ID_MAX: usize = 0;
+
 /// A process's connection to the bus of one domain: one iceoryx2 node.
 #[derive(Debug)]
 pub struct Bus {
@@ -93,11 +99,13 @@ impl Bus {
             })
     }
 
+    /// The topic's event service: its publishers' notifiers wake its subscribers' listeners.
     fn event<T>(&self, topic: &Topic<T>) -> Result<EventFactory, BusError> {
         let qos = topic.qos;
         self.node
             .service_builder(&Self::service_name(topic)?)
             .event()
+            .event_id_max_value(EVENT_ID_MAX)
             .max_notifiers(qos.max_publishers + 2)
             .max_listeners(qos.max_subscribers)
             .max_nodes(qos.max_nodes)
@@ -381,5 +389,31 @@ impl<T: Message> Subscriber<T> {
             }
             self.wait((deadline - now).min(50_000_000))?;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use iceoryx2::service::port_factory::PortFactory;
+    use ipc_types::topics::TICK;
+
+    /// A listener's wait swaps every event id's counter with zero, so each id beyond the one
+    /// the bus notifies with is an atomic swap on every wake of every loop.
+    #[test]
+    fn a_topic_event_has_the_one_event_id_the_bus_notifies_with() {
+        let domain = Domain::new(&format!("bus-event-ids-{}", std::process::id())).unwrap();
+        let bus = Bus::open(&domain, "event-ids").unwrap();
+        let created = bus.event(&TICK).unwrap();
+        assert_eq!(created.static_config().event_id_max_value(), 0);
+        // A publish notifies with that id (an id beyond the largest is an error) and the
+        // subscriber gets the sample.
+        let subscriber = bus.subscriber(TICK).unwrap();
+        let mut publisher = bus.publisher(TICK).unwrap();
+        publisher.publish(&ipc_types::Tick::default()).unwrap();
+        subscriber.wait(2_000_000_000).unwrap();
+        assert!(subscriber.receive().unwrap().is_some());
+        drop((created, subscriber, publisher));
+        let _ = domain.remove_dead_nodes();
     }
 }
