@@ -270,7 +270,7 @@ fn targets(report: &Report) -> Vec<(String, String, String)> {
 
     let hops = report.e2e.bus_hops as f64;
     for phase in &report.e2e.phases {
-        if let Some(chain) = phase.hops.iter().find(|h| h.case.contains("bus chain")) {
+        if let Some(chain) = phase.hops.iter().find(|h| h.case.ends_with(e2e::CHAIN)) {
             for (placement, bare) in [
                 ("between CPUs", &report.e2e.bare_event_hop),
                 ("on the chain's CPU", &report.e2e.bare_event_hop_same_cpu),
@@ -523,6 +523,27 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
             )?;
         }
     }
+    writeln!(md)?;
+    for p in &report.e2e.phases {
+        let row = |suffix: &str| p.hops.iter().find(|h| h.case.contains(suffix));
+        if let (Some(chain), Some(waiting), Some(working)) = (
+            row(e2e::CHAIN),
+            row("bus chain, waiting"),
+            row("bus chain, working"),
+        ) {
+            writeln!(
+                md,
+                "- {}: bus chain p99 {:.1} µs; its three waits together p99 {:.1} µs = {:.2} × one bare hop on the chain's CPU ({} hops: {}×), its three stages' work together p99 {:.1} µs.",
+                p.name,
+                chain.p99_us,
+                waiting.p99_us,
+                waiting.p99_us / bare_same.p99_us.max(1e-9),
+                report.e2e.bus_hops,
+                report.e2e.bus_hops,
+                working.p99_us
+            )?;
+        }
+    }
     for p in &report.e2e.phases {
         writeln!(md, "\n{}: per service\n", p.name)?;
         writeln!(
@@ -592,6 +613,8 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
         .phases
         .iter()
         .flat_map(|p| p.hops.iter())
+        // The waiting/working split is in the table; the plot keeps the hops.
+        .filter(|row| !row.case.contains(", waiting") && !row.case.contains(", working"))
         .chain([bare, bare_same])
         .map(|row| case("e2e", row, false))
         .collect();

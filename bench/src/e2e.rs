@@ -10,6 +10,9 @@
 //! - control: `nav/state` sent → `control/setpoint` sent;
 //! - actuators: `control/setpoint` sent → both commands written (`actuator/state` stamp);
 //! - the bus chain: `sensor/imu` sent → written (the three bus hops together);
+//! - each bus stage split into waiting (its input sent → its loop's cycle began: the wake-up
+//!   and any wait for the CPU) and working (cycle began → its output sent), from the output's
+//!   `cycle_elapsed_ns`; and the chain's three waits and three works together;
 //! - end to end: `actuator/state.e2e_latency_ns` (frame arrival → written).
 //!
 //! `origin_ns` is the arrival of the frame's first byte, so the driver's hop holds the frame's
@@ -37,14 +40,40 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-const HOPS: [&str; 6] = [
+/// The rows of a phase. Each bus stage's hop (its input sent → its output sent) splits into
+/// waiting (input sent → its loop's cycle began: the wake-up, and any wait for the CPU) and
+/// working (cycle began → output sent), from `Header::cycle_elapsed_ns` of the output.
+const HOPS: [&str; 14] = [
     "driver (frame's first byte → published)",
     "estimator",
+    "estimator, waiting (IMU sent → its cycle began)",
+    "estimator, working (cycle began → nav/state sent)",
     "control",
+    "control, waiting (nav/state sent → its cycle began)",
+    "control, working (cycle began → setpoint sent)",
     "actuators",
-    "bus chain (IMU published → written)",
+    "actuators, waiting (setpoint sent → its cycle began)",
+    "actuators, working (cycle began → written)",
+    CHAIN,
+    "bus chain, waiting (its three waits together)",
+    "bus chain, working (its three stages' work together)",
     "end to end (first byte → written)",
 ];
+
+/// The row of the whole bus chain.
+pub const CHAIN: &str = "bus chain (IMU published → written)";
+
+/// Indices into [`HOPS`].
+mod hop {
+    pub const DRIVER: usize = 0;
+    pub const ESTIMATOR: usize = 1;
+    pub const CONTROL: usize = 4;
+    pub const ACTUATORS: usize = 7;
+    pub const CHAIN: usize = 10;
+    pub const CHAIN_WAITING: usize = 11;
+    pub const CHAIN_WORKING: usize = 12;
+    pub const END_TO_END: usize = 13;
+}
 
 /// The bus hops of the chain (driver → estimator → control → actuators), each a wake-up.
 pub const BUS_HOPS: u64 = 3;
@@ -141,7 +170,18 @@ fn allocs_per_cycle(before: Option<&Health>, after: Option<&Health>) -> Option<f
 struct Chain {
     imu_sent_ns: u64,
     nav_sent_ns: u64,
+    /// How long the estimator's cycle had run when it sent `nav/state`.
+    nav_elapsed_ns: u64,
     setpoint_sent_ns: u64,
+    setpoint_elapsed_ns: u64,
+}
+
+/// One stage of a whole chain: (hop, waiting, working) from its input's send to its output
+/// (`end_ns`), of which its cycle had run `working_ns`.
+fn stage(input_sent_ns: u64, end_ns: u64, working_ns: u64) -> [u64; 3] {
+    let hop = end_ns.saturating_sub(input_sent_ns);
+    let working = working_ns.min(hop);
+    [hop, hop - working, working]
 }
 
 fn phase(
@@ -172,34 +212,62 @@ fn phase(
     while start.elapsed().as_secs_f64() < seconds {
         while let Some(s) = imu.receive()? {
             chains.entry(s.header.origin_ns).or_default().imu_sent_ns = s.header.sent_ns;
-            hists[0].saturating_record(s.header.sent_ns.saturating_sub(s.header.origin_ns).max(1));
+            hists[hop::DRIVER]
+                .saturating_record(s.header.sent_ns.saturating_sub(s.header.origin_ns).max(1));
         }
         while let Some(s) = nav.receive()? {
             if let Some(c) = chains.get_mut(&s.header.origin_ns) {
                 c.nav_sent_ns = s.header.sent_ns;
+                c.nav_elapsed_ns = u64::from(s.header.cycle_elapsed_ns);
             }
         }
         while let Some(s) = setpoint.receive()? {
             if let Some(c) = chains.get_mut(&s.header.origin_ns) {
                 c.setpoint_sent_ns = s.header.sent_ns;
+                c.setpoint_elapsed_ns = u64::from(s.header.cycle_elapsed_ns);
             }
         }
         while let Some(s) = actuators.receive()? {
             if s.e2e_latency_ns == 0 {
                 continue;
             }
-            hists[5].saturating_record(s.e2e_latency_ns.max(1));
+            hists[hop::END_TO_END].saturating_record(s.e2e_latency_ns.max(1));
             if let Some(c) = chains.remove(&s.header.origin_ns)
                 && c.imu_sent_ns > 0
                 && c.nav_sent_ns >= c.imu_sent_ns
                 && c.setpoint_sent_ns >= c.nav_sent_ns
             {
                 whole += 1;
-                hists[1].saturating_record((c.nav_sent_ns - c.imu_sent_ns).max(1));
-                hists[2].saturating_record((c.setpoint_sent_ns - c.nav_sent_ns).max(1));
-                hists[3]
-                    .saturating_record(s.header.stamp_ns.saturating_sub(c.setpoint_sent_ns).max(1));
-                hists[4].saturating_record(s.header.stamp_ns.saturating_sub(c.imu_sent_ns).max(1));
+                // The actuators' cycle ran on after the write until it sent its state.
+                let written_ns = s.header.stamp_ns;
+                let actuators_working = u64::from(s.header.cycle_elapsed_ns)
+                    .saturating_sub(s.header.sent_ns.saturating_sub(written_ns));
+                let stages = [
+                    (
+                        hop::ESTIMATOR,
+                        stage(c.imu_sent_ns, c.nav_sent_ns, c.nav_elapsed_ns),
+                    ),
+                    (
+                        hop::CONTROL,
+                        stage(c.nav_sent_ns, c.setpoint_sent_ns, c.setpoint_elapsed_ns),
+                    ),
+                    (
+                        hop::ACTUATORS,
+                        stage(c.setpoint_sent_ns, written_ns, actuators_working),
+                    ),
+                ];
+                let (mut waiting, mut working) = (0, 0);
+                for (first, figures) in stages {
+                    for (row, ns) in figures.into_iter().enumerate() {
+                        hists[first + row].saturating_record(ns.max(1));
+                    }
+                    waiting += figures[1];
+                    working += figures[2];
+                }
+                hists[hop::CHAIN]
+                    .saturating_record(written_ns.saturating_sub(c.imu_sent_ns).max(1));
+                hists[hop::CHAIN_WAITING].saturating_record(waiting.max(1));
+                hists[hop::CHAIN_WORKING].saturating_record(working.max(1));
             }
         }
         // Frames whose chain never completed (a setpoint built on an older state) go after 1 s.
@@ -335,7 +403,15 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
         for row in &p.hops {
             report::print_row(row);
         }
-        let chain = &p.hops[4];
+        let chain = &p.hops[hop::CHAIN];
+        let (waiting, working) = (&p.hops[hop::CHAIN_WAITING], &p.hops[hop::CHAIN_WORKING]);
+        println!(
+            "# {}: the chain's three waits together p99 {:.1} µs = {:.2} × the bare hop's p99 on one CPU; its three stages' work together p99 {:.1} µs",
+            p.name,
+            waiting.p99_us,
+            waiting.p99_us / bare_event_hop_same_cpu.p99_us.max(1e-9),
+            working.p99_us,
+        );
         println!(
             "# {}: {} whole chains; bus chain p99 {:.1} µs = {:.2} × the bare hop's p99 between CPUs, {:.2} × on one CPU (target ≤ {BUS_HOPS}×, one per bus hop); \
              the driver's hop is mostly the frame's time on the wire (first byte to last)",

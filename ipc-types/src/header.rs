@@ -24,8 +24,13 @@ pub struct Header {
     pub source: u16,
     /// Bit flags; see [`status`].
     pub status: u16,
-    #[serde(skip)]
-    pub reserved: u32,
+    /// How long the publishing loop's cycle had run when this was sent: from the cycle's start
+    /// (a data-triggered loop's: when it took its input sample) to `sent_ns`, saturating at
+    /// `u32::MAX` (4.3 s); 0 when published outside a runtime loop's cycle. Set by the runtime
+    /// on publish. With the input's `sent_ns` it splits a hop of a chain into waiting (input
+    /// sent → cycle start) and working (cycle start → sent).
+    #[serde(default)]
+    pub cycle_elapsed_ns: u32,
 }
 
 impl Header {
@@ -38,7 +43,7 @@ impl Header {
             sent_ns: 0,
             source,
             status: 0,
-            reserved: 0,
+            cycle_elapsed_ns: 0,
         }
     }
 

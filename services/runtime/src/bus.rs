@@ -23,6 +23,20 @@ type PubSubFactory<T> =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<BusService, T, ()>;
 type EventFactory = iceoryx2::service::port_factory::event::PortFactory<BusService>;
 
+thread_local! {
+    /// When this thread's runtime loop began its current cycle; 0 outside a cycle.
+    static CYCLE_START_NS: core::cell::Cell<u64> = const { core::cell::Cell::new(0) };
+}
+
+/// Runs `body` as one loop cycle that began at `start_ns`: every publish of this thread inside
+/// it stamps how long the cycle had run ([`ipc_types::Header::cycle_elapsed_ns`]).
+pub(crate) fn in_cycle<R>(start_ns: u64, body: impl FnOnce() -> R) -> R {
+    CYCLE_START_NS.set(start_ns);
+    let result = body();
+    CYCLE_START_NS.set(0);
+    result
+}
+
 /// The largest event id of a topic's event service. The bus notifies with one id only (the
 /// default, 0), and a listener's wait takes its pending notifications by swapping every id's
 /// counter with zero: at iceoryx2's default of 255 that is 256 atomic swaps on every wake of
@@ -268,6 +282,12 @@ impl<T: Message> Publisher<T> {
         if header.origin_ns == 0 {
             header.origin_ns = header.stamp_ns;
         }
+        let cycle_start_ns = CYCLE_START_NS.get();
+        header.cycle_elapsed_ns = if cycle_start_ns == 0 {
+            0
+        } else {
+            now.saturating_sub(cycle_start_ns).min(u64::from(u32::MAX)) as u32
+        };
         sample
             .send()
             .map_err(|e| self.io_error("send", format!("{e:?}")))?;

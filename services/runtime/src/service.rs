@@ -382,7 +382,7 @@ impl Service {
                 intended_ns: next_ns,
                 status: &mut self.status,
             };
-            body(&mut cycle);
+            crate::bus::in_cycle(now, || body(&mut cycle));
             let end = monotonic_ns();
             self.stats.record_cycle(now - next_ns, end - now);
             if end - next_ns > deadline_ns {
@@ -446,7 +446,7 @@ impl Service {
                     intended_ns: sent,
                     status: &mut self.status,
                 };
-                body(&mut cycle, Input::Sample(message));
+                crate::bus::in_cycle(start, || body(&mut cycle, Input::Sample(message)));
                 let end = monotonic_ns();
                 self.stats
                     .record_cycle(start.saturating_sub(sent), end - start);
@@ -473,12 +473,14 @@ impl Service {
                     intended_ns: quiet_deadline_ns,
                     status: &mut self.status,
                 };
-                body(
-                    &mut cycle,
-                    Input::Timeout {
-                        quiet_ns: now - last_input_ns,
-                    },
-                );
+                crate::bus::in_cycle(now, || {
+                    body(
+                        &mut cycle,
+                        Input::Timeout {
+                            quiet_ns: now - last_input_ns,
+                        },
+                    )
+                });
                 quiet_deadline_ns = now + deadline_ns;
             }
             self.health_if_due(now);
@@ -542,7 +544,7 @@ impl Service {
                 intended_ns: start,
                 status: &mut self.status,
             };
-            body(&mut cycle, wake);
+            crate::bus::in_cycle(start, || body(&mut cycle, wake));
             let end = monotonic_ns();
             self.stats.record_io_cycle(end - start);
             let missed = core::mem::take(&mut self.status.missed);
