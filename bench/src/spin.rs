@@ -2,11 +2,11 @@
 //! the stack's event wait, and at what CPU cost.
 //!
 //! A publisher process sends a sample every period (10 ms: the IMU's 100 Hz), sleeping to
-//! absolute deadlines, on CPU 0 at SCHED_FIFO 80 (the IMU driver's) when granted. This process
-//! receives on CPU 1 at SCHED_FIFO 79 (the estimator's) when granted, and waits for each
+//! absolute deadlines, on CPU 0 at SCHED_FIFO 77 (the IMU driver's) when granted. This process
+//! receives on CPU 1 at SCHED_FIFO 78 (the estimator's) when granted, and waits for each
 //! sample in one of two ways, one after the other in the same run:
 //!
-//! - **event**: sleeps on the subscriber's wake-up (`waiter::wait_readable` on its listener),
+//! - **event**: sleeps on the subscriber's wake-up (`Subscriber::wait`, the bus's futex event),
 //!   as `Service::run_triggered` does for every data-triggered flight loop;
 //! - **spin-then-sleep, margin M**: sleeps (`clock_nanosleep`) until M before the expected
 //!   arrival (the last sample's send stamp plus the period), then polls the subscriber in a
@@ -72,7 +72,7 @@ fn place(cpu: usize, priority: u8) -> bool {
 
 /// The publisher, in the child process: a sample every `period_ns` until SIGTERM.
 pub fn peer(owner: u32, period_ns: u64) -> anyhow::Result<()> {
-    place(0, 80);
+    place(0, 77);
     let shutdown = Shutdown::install()?;
     let bus = Bus::open(&domain(owner), "bench-spin-pub")?;
     let mut publisher: Publisher<Small> = bus.publisher(topic(owner))?;
@@ -184,7 +184,7 @@ pub fn measure(seconds: f64) -> anyhow::Result<Vec<SpinCase>> {
     );
     let samples = ((seconds * 1e9 / PERIOD_NS as f64) as u64).max(20);
     let cases = std::thread::spawn(move || -> anyhow::Result<Vec<SpinCase>> {
-        let fifo = place(1, 79);
+        let fifo = place(1, 78);
         let bus = Bus::open(&domain(owner), "bench-spin-sub")?;
         let subscriber: Subscriber<Small> = bus.subscriber(topic(owner))?;
         let deadline = monotonic_ns() + 10_000_000_000;
