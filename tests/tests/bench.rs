@@ -10,6 +10,21 @@ use std::process::Command;
 /// The flight services: the data-triggered chain and the IMU driver at its head.
 const FLIGHT_SERVICES: [&str; 5] = ["estimator", "control", "actuators", "mass-shifter", "imu"];
 
+/// The JSON a bench run wrote to `path`, once it has exited successfully (its output shown
+/// otherwise).
+fn json_of_successful_run(
+    output: &std::process::Output,
+    path: &std::path::Path,
+) -> serde_json::Value {
+    assert!(
+        output.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
 #[test]
 fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_nothing() {
     let dir = std::env::temp_dir().join(format!("auv-bench-all-{}", std::process::id()));
@@ -29,14 +44,7 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_nothing() {
         .current_dir(workspace_root())
         .output()
         .expect("auv-bench runs");
-    assert!(
-        output.status.success(),
-        "{}\n{}",
-        String::from_utf8_lossy(&output.stdout),
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let json = json_of_successful_run(&output, &report);
 
     // The machine, and every loop and IPC case with its percentiles in order.
     let machine = &json["machine"];
@@ -409,14 +417,7 @@ fn ipc_runs_only_the_cases_named() {
         .args(["--cases", "iox2-event,futex-wake,cache-line"])
         .output()
         .expect("auv-bench runs");
-    assert!(
-        output.status.success(),
-        "{}\n{}",
-        String::from_utf8_lossy(&output.stdout),
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let rows: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let rows = json_of_successful_run(&output, &json);
     let cases: Vec<&str> = rows
         .as_array()
         .unwrap()
