@@ -177,6 +177,7 @@ fn a_short_mission_flies_across_processes() {
     }
     let recording = check_recording(&summary);
     check_plant_kept_wall_time(&recording, duration);
+    check_actuator_feedback(&recording);
     // Re-running the estimator on the recorded sensors reproduces the recorded navigation.
     let rerun = auv_tests::rerun_estimator(&recording, "mission-replay", 2.0);
     eprintln!("estimator re-run on the recording: {rerun:?}");
@@ -252,6 +253,73 @@ fn check_recording(summary: &serde_json::Value) -> PathBuf {
         "{gaps} samples missed of {recorded}"
     );
     path
+}
+
+/// The actuators' `actuator/state` carries what the devices answered over their wire
+/// protocols (the Dynamixel servo's present position, the thruster's status frames), and it
+/// follows what was commanded: the rudder within a few cycles of the servo's travel, the
+/// thruster and its propeller turning whenever thrust was asked for.
+fn check_actuator_feedback(recording: &Path) {
+    let contents = auv_recorder::Recording::open(recording)
+        .unwrap()
+        .contents()
+        .unwrap();
+    let states: Vec<ipc_types::ActuatorState> = contents
+        .messages
+        .iter()
+        .filter(|m| m.topic == "actuator/state")
+        .map(|m| ipc_types::json::from_json(&m.data).unwrap())
+        .collect();
+    assert!(states.len() > 1000, "{} actuator states", states.len());
+    // After the first second (the links opening, the first answers on their way).
+    let flying = &states[100..];
+    let n = flying.len() as f64;
+    let mean = |f: &dyn Fn(&ipc_types::ActuatorState) -> f64| flying.iter().map(f).sum::<f64>() / n;
+    let (cmd_mean, measured_mean) = (mean(&|s| s.rudder_cmd_rad), mean(&|s| s.rudder_rad));
+    let covariance = mean(&|s| (s.rudder_cmd_rad - cmd_mean) * (s.rudder_rad - measured_mean));
+    let cmd_sd = mean(&|s| (s.rudder_cmd_rad - cmd_mean).powi(2)).sqrt();
+    let measured_sd = mean(&|s| (s.rudder_rad - measured_mean).powi(2)).sqrt();
+    let correlation = covariance / (cmd_sd * measured_sd).max(1e-12);
+    let mean_abs_error_rad = mean(&|s| (s.rudder_rad - s.rudder_cmd_rad).abs());
+    let mean_abs_cmd_rad = mean(&|s| s.rudder_cmd_rad.abs());
+    let thrusting: Vec<_> = flying.iter().filter(|s| s.thrust_cmd_n > 1.0).collect();
+    let turning = thrusting
+        .iter()
+        .filter(|s| s.thrust_n > 0.0 && s.propeller_rpm > 0.0)
+        .count();
+    eprintln!(
+        "actuator feedback: rudder measured vs commanded: correlation {correlation:.3}, \
+         mean |error| {:.2}°, mean |command| {:.2}°, commanded sd {:.2}°; propeller turning in {turning} of {} \
+         thrusting states",
+        mean_abs_error_rad.to_degrees(),
+        mean_abs_cmd_rad.to_degrees(),
+        cmd_sd.to_degrees(),
+        thrusting.len()
+    );
+    // 0.905 and 3.9° in a run here: the servo slews at its rated speed behind a command that
+    // moves fast. A position never read would stay put (or NaN).
+    assert!(
+        cmd_sd > 1f64.to_radians(),
+        "the rudder hardly moved: {cmd_sd} rad"
+    );
+    assert!(
+        correlation > 0.7,
+        "measured rudder does not follow the command: {correlation}"
+    );
+    assert!(
+        mean_abs_error_rad < 0.75 * mean_abs_cmd_rad,
+        "measured rudder {mean_abs_error_rad} rad off the command on average (mean |command| {mean_abs_cmd_rad} rad)"
+    );
+    assert!(
+        thrusting.len() as f64 > 0.5 * n,
+        "{} of {n}",
+        thrusting.len()
+    );
+    assert!(
+        turning as f64 >= 0.99 * thrusting.len() as f64,
+        "thruster feedback in {turning} of {} thrusting states",
+        thrusting.len()
+    );
 }
 
 /// The simulator's last heartbeat in the recording: the plant kept level with wall time,

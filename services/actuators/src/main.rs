@@ -150,7 +150,7 @@ fn main() -> anyhow::Result<()> {
             }
             was_stale = stale;
         }
-        // Links: (re)open, take what the devices said.
+        // Links: (re)open.
         if !rudder.is_open() && rudder.try_open(now) {
             if rudder.opens > 1 {
                 cycle.status.count(rudder_lost);
@@ -176,6 +176,39 @@ fn main() -> anyhow::Result<()> {
             }
             thruster_decoder.reset();
         }
+        // Commands: rudder goal, then a read of the present position; thrust.
+        out.clear();
+        dynamixel::encode_goal_position(&mut out, id, config.rudder.goal_position(rudder_cmd));
+        let _ = dynamixel::encode_instruction(
+            &mut out,
+            &InstructionPacket {
+                id,
+                instruction: Instruction::Read {
+                    address: dynamixel::PRESENT_POSITION,
+                    length: 2,
+                },
+            },
+        );
+        rudder.write(&out, now);
+        seq = seq.wrapping_add(1);
+        out.clear();
+        auvbus::encode(
+            &mut out,
+            &Message::ThrusterCommand(ThrusterCommand {
+                thrust_n: thrust_cmd as f32,
+                seq,
+            }),
+        );
+        thruster.write(&out, now);
+        let written = monotonic_ns();
+        let e2e_latency_ns = if origin_ns > 0 {
+            written.saturating_sub(origin_ns)
+        } else {
+            0
+        };
+
+        // What the devices said, after the commands are out: the command does not depend on it,
+        // and the answer to this cycle's position read comes back after it anyway.
         while let ReadOutcome::Data(n) = rudder.read(&mut buffer, now) {
             for &byte in &buffer[..n] {
                 let mut take = |d: Decoded<dynamixel::StatusPacket>| match d {
@@ -221,37 +254,6 @@ fn main() -> anyhow::Result<()> {
                 break;
             }
         }
-        // Commands: rudder goal, then a read of the present position; thrust.
-        out.clear();
-        dynamixel::encode_goal_position(&mut out, id, config.rudder.goal_position(rudder_cmd));
-        let _ = dynamixel::encode_instruction(
-            &mut out,
-            &InstructionPacket {
-                id,
-                instruction: Instruction::Read {
-                    address: dynamixel::PRESENT_POSITION,
-                    length: 2,
-                },
-            },
-        );
-        rudder.write(&out, now);
-        seq = seq.wrapping_add(1);
-        out.clear();
-        auvbus::encode(
-            &mut out,
-            &Message::ThrusterCommand(ThrusterCommand {
-                thrust_n: thrust_cmd as f32,
-                seq,
-            }),
-        );
-        thruster.write(&out, now);
-        let written = monotonic_ns();
-        let e2e_latency_ns = if origin_ns > 0 {
-            written.saturating_sub(origin_ns)
-        } else {
-            0
-        };
-
         let links_up = rudder.is_open() && thruster.is_open();
         cycle.status.set_state(match (links_up, stale) {
             (true, false) => ServiceState::Ready,

@@ -172,6 +172,13 @@ fn main() -> anyhow::Result<()> {
                 filter.propagate_to(cycle.now_ns)
             }
         };
+        // The state goes out first: control waits on it. What follows (commands and parameter
+        // changes, which take effect at the next step, the health state, the checkpoint) is
+        // bookkeeping off the IMU → actuator chain.
+        let nav = nav_to_bus(&output, last_origin_ns);
+        if nav_out.publish(&nav).is_err() {
+            cycle.status.count(publish_errors);
+        }
         let mut table_changed = false;
         while let Ok(Some(command)) = commands.receive() {
             let enable = match command.kind {
@@ -238,10 +245,6 @@ fn main() -> anyhow::Result<()> {
         cycle.status.set_state(state);
         if let (Some(saver), Some(state)) = (saver.as_mut(), filter.checkpoint()) {
             saver.write(&state);
-        }
-        let nav = nav_to_bus(&output, last_origin_ns);
-        if nav_out.publish(&nav).is_err() {
-            cycle.status.count(publish_errors);
         }
     })?;
     // A clean exit: nothing for a successor to resume.
