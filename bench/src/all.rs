@@ -490,20 +490,27 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
     )?;
     let bare = &report.e2e.bare_event_hop;
     let bare_same = &report.e2e.bare_event_hop_same_cpu;
+    let bare_cold = &report.e2e.bare_event_hop_cold;
     writeln!(
         md,
-        "Baselines: {} p99 {:.1} µs; {} p99 {:.1} µs. The bus chain has {} hops; configs/sim.toml runs all of it on CPU 1.\n",
-        bare.case, bare.p99_us, bare_same.case, bare_same.p99_us, report.e2e.bus_hops
+        "Baselines: {} p99 {:.1} µs; {} p99 {:.1} µs; {} p99 {:.1} µs (the caches as a stage finds them when it wakes 10 ms after its last cycle, other services run in between). The bus chain has {} hops; configs/sim.toml runs all of it on CPU 1.\n",
+        bare.case,
+        bare.p99_us,
+        bare_same.case,
+        bare_same.p99_us,
+        bare_cold.case,
+        bare_cold.p99_us,
+        report.e2e.bus_hops
     )?;
     writeln!(
         md,
-        "| hop | samples | p50 | p99 | p99.9 | max | p99 ÷ bare hop between CPUs | p99 ÷ bare hop on one CPU |"
+        "| hop | samples | p50 | p99 | p99.9 | max | p99 ÷ bare hop between CPUs | p99 ÷ bare hop on one CPU | p99 ÷ cold bare hop on one CPU |"
     )?;
-    writeln!(md, "|---|---|---|---|---|---|---|---|")?;
-    for h in [bare, bare_same] {
+    writeln!(md, "|---|---|---|---|---|---|---|---|---|")?;
+    for h in [bare, bare_same, bare_cold] {
         writeln!(
             md,
-            "| {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | | |",
+            "| {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | | | |",
             h.case, h.samples, h.p50_us, h.p99_us, h.p999_us, h.max_us
         )?;
     }
@@ -511,7 +518,7 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
         for h in &p.hops {
             writeln!(
                 md,
-                "| {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.2} |",
+                "| {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.2} | {:.2} |",
                 h.case,
                 h.samples,
                 h.p50_us,
@@ -519,7 +526,8 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
                 h.p999_us,
                 h.max_us,
                 h.p99_us / bare.p99_us.max(1e-9),
-                h.p99_us / bare_same.p99_us.max(1e-9)
+                h.p99_us / bare_same.p99_us.max(1e-9),
+                h.p99_us / bare_cold.p99_us.max(1e-9)
             )?;
         }
     }
@@ -533,13 +541,14 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
         ) {
             writeln!(
                 md,
-                "- {}: bus chain p99 {:.1} µs; its three waits together p99 {:.1} µs = {:.2} × one bare hop on the chain's CPU ({} hops: {}×), its three stages' work together p99 {:.1} µs.",
+                "- {}: bus chain p99 {:.1} µs; its three waits together p99 {:.1} µs = {:.2} × one bare hop on the chain's CPU ({} hops: {}×), {:.2} × one cold bare hop; its three stages' work together p99 {:.1} µs.",
                 p.name,
                 chain.p99_us,
                 waiting.p99_us,
                 waiting.p99_us / bare_same.p99_us.max(1e-9),
                 report.e2e.bus_hops,
                 report.e2e.bus_hops,
+                waiting.p99_us / bare_cold.p99_us.max(1e-9),
                 working.p99_us
             )?;
         }

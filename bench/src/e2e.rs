@@ -22,9 +22,11 @@
 //! The bench reads the four topics with listener-less subscribers (as the flight recorder
 //! does), so it adds no wake-up to the chain. The figures to compare with: one bare iceoryx2
 //! event hop between two processes (`bench ipc`'s sleeping case), measured in the same run
-//! before the stack starts, twice: between the two CPUs, and with both processes on CPU 1,
-//! where configs/sim.toml runs the whole chain (IMU driver, estimator, control, actuators).
-//! The bus chain has three hops.
+//! before the stack starts, three times: between the two CPUs; with both processes on CPU 1,
+//! where configs/sim.toml runs the whole chain (IMU driver, estimator, control, actuators);
+//! and on CPU 1 with the caches flushed before each round trip (twice the largest cache
+//! written), as a stage finds them when it wakes 10 ms after its last cycle with the other
+//! services run in between. The bus chain has three hops.
 
 use crate::ipc;
 use crate::report::{self, Row};
@@ -120,6 +122,10 @@ pub struct Report {
     pub bare_event_hop: Row,
     /// Both processes on CPU 1, where the chain runs.
     pub bare_event_hop_same_cpu: Row,
+    /// Both on CPU 1, the caches flushed before each round trip (`cold_flush_bytes` written):
+    /// what a stage's wake costs when its loop last ran 10 ms and many other processes ago.
+    pub bare_event_hop_cold: Row,
+    pub cold_flush_bytes: usize,
     pub bus_hops: u64,
     pub phases: Vec<Phase>,
     pub load: String,
@@ -355,21 +361,34 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
     let bench = std::env::current_exe()?;
     println!("# auv-bench e2e: {seconds} s per phase after every service is ready");
     println!("# {}", report::machine_load());
-    let (hop, placed_across) = ipc::event_hop(hop_round_trips, 1, 0)?;
+    let (hop, placed_across) = ipc::event_hop(hop_round_trips, 1, 0, 0)?;
     crate::interrupt::check()?;
     let bare_event_hop = Row::from_histogram(
         "bare iceoryx2 event hop, CPU 1 → CPU 0 (bench ipc, 128 B)",
         &hop,
         None,
     );
-    let (hop, placed_same) = ipc::event_hop(hop_round_trips, 1, 1)?;
+    let (hop, placed_same) = ipc::event_hop(hop_round_trips, 1, 1, 0)?;
     crate::interrupt::check()?;
     let bare_event_hop_same_cpu = Row::from_histogram(
         "bare iceoryx2 event hop, both on CPU 1 as the chain (128 B)",
         &hop,
         None,
     );
-    if !(placed_across && placed_same) {
+    // Each flush writes tens of MiB (milliseconds): a tenth of the round trips.
+    let cold_flush_bytes = ipc::cache_flush_bytes();
+    let (hop, placed_cold) =
+        ipc::event_hop((hop_round_trips / 10).max(100), 1, 1, cold_flush_bytes)?;
+    crate::interrupt::check()?;
+    let bare_event_hop_cold = Row::from_histogram(
+        format!(
+            "bare iceoryx2 event hop, both on CPU 1, caches flushed before each ({} MiB written) (128 B)",
+            cold_flush_bytes >> 20
+        ),
+        &hop,
+        None,
+    );
+    if !(placed_across && placed_same && placed_cold) {
         println!("# the bare hops did not run where they were pinned: compare with care");
     }
     let domain_name = format!("bench-e2e-{}", std::process::id());
@@ -399,6 +418,7 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
     report::print_header();
     report::print_row(&bare_event_hop);
     report::print_row(&bare_event_hop_same_cpu);
+    report::print_row(&bare_event_hop_cold);
     for p in &phases {
         for row in &p.hops {
             report::print_row(row);
@@ -406,10 +426,11 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
         let chain = &p.hops[hop::CHAIN];
         let (waiting, working) = (&p.hops[hop::CHAIN_WAITING], &p.hops[hop::CHAIN_WORKING]);
         println!(
-            "# {}: the chain's three waits together p99 {:.1} µs = {:.2} × the bare hop's p99 on one CPU; its three stages' work together p99 {:.1} µs",
+            "# {}: the chain's three waits together p99 {:.1} µs = {:.2} × the bare hop's p99 on one CPU, {:.2} × the cold one's; its three stages' work together p99 {:.1} µs",
             p.name,
             waiting.p99_us,
             waiting.p99_us / bare_event_hop_same_cpu.p99_us.max(1e-9),
+            waiting.p99_us / bare_event_hop_cold.p99_us.max(1e-9),
             working.p99_us,
         );
         println!(
@@ -458,6 +479,8 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
     let report = Report {
         bare_event_hop,
         bare_event_hop_same_cpu,
+        bare_event_hop_cold,
+        cold_flush_bytes,
         bus_hops: BUS_HOPS,
         phases,
         load: report::machine_load(),

@@ -185,6 +185,10 @@ pub(crate) struct Sampler {
     pub stopped_by_budget: bool,
     /// Both sides ran on the CPU each was pinned to (checked after the case).
     pub placed: bool,
+    /// Written through, one byte per cache line, before each round trip (the iceoryx2 cases):
+    /// a buffer larger than the caches leaves both sides' code and data cold, as a loop that
+    /// woke 10 ms after its last turn finds them (`Sampler::flushing`).
+    flush: Vec<u8>,
 }
 
 impl Sampler {
@@ -198,7 +202,22 @@ impl Sampler {
             deadline_ns: budget_ns.map_or(u64::MAX, |b| now.saturating_add(b)),
             stopped_by_budget: false,
             placed: true,
+            flush: Vec::new(),
         }
+    }
+
+    /// The same, writing `bytes` of memory before each round trip (untimed).
+    pub fn flushing(mut self, bytes: usize) -> Self {
+        self.flush = vec![0; bytes];
+        self
+    }
+
+    /// Before a round trip's start: evicts the caches when the sampler flushes.
+    fn before_round_trip(&mut self) {
+        for line in self.flush.iter_mut().step_by(64) {
+            *line = line.wrapping_add(1);
+        }
+        std::hint::black_box(&self.flush);
     }
 
     /// Records the round trip that began at `start_ns` (one way = half of it); false once the
@@ -336,6 +355,7 @@ fn iox_ping<T: Message>(sampler: &mut Sampler, size: usize, sleep: bool, peer: u
         }
     }
     loop {
+        sampler.before_round_trip();
         let start = monotonic_ns();
         publisher.publish(&message).expect("publish");
         // None: a termination signal (the peer may be gone with it).
@@ -444,18 +464,54 @@ fn spawn_peer(case: Case, size: usize, piped: bool, cpu: usize) -> std::io::Resu
 }
 
 /// One bare iceoryx2 event hop (128 B, the receiver sleeping), this thread on `our_cpu` and
-/// the peer process on `peer_cpu`: the baseline of the end-to-end chain. Leaves this thread
-/// free to run on every CPU again. The flag says whether both ran where they were pinned.
+/// the peer process on `peer_cpu`: the baseline of the end-to-end chain. With `flush_bytes`,
+/// that much memory is written before each round trip ([`Sampler::flushing`]). Leaves this
+/// thread free to run on every CPU again. The flag says whether both ran where they were
+/// pinned.
 pub(crate) fn event_hop(
     round_trips: u64,
     our_cpu: usize,
     peer_cpu: usize,
+    flush_bytes: usize,
 ) -> anyhow::Result<(hdrhistogram::Histogram<u64>, bool)> {
     let placed = pin(our_cpu);
-    let measured = measure_within(Case::Iox2Event, 128, round_trips, None, peer_cpu);
+    let sampler = Sampler::new(round_trips, None).flushing(flush_bytes);
+    let measured = measure_with(Case::Iox2Event, 128, sampler, peer_cpu);
     rt::allow_all_cpus();
     let sampler = measured?;
     Ok((sampler.h, placed && sampler.placed))
+}
+
+/// Twice the largest CPU cache this machine reports (sysfs), at least 8 MiB; 64 MiB when it
+/// reports none: enough written memory to leave every cache cold.
+pub(crate) fn cache_flush_bytes() -> usize {
+    let largest = (0..8)
+        .filter_map(|index| {
+            std::fs::read_to_string(format!(
+                "/sys/devices/system/cpu/cpu0/cache/index{index}/size"
+            ))
+            .ok()
+        })
+        .filter_map(|size| cache_size_bytes(&size))
+        .max();
+    largest.map_or(64 << 20, |bytes| (2 * bytes).max(8 << 20))
+}
+
+/// A sysfs cache size (`32768K`, `1M`, `512`) in bytes.
+fn cache_size_bytes(text: &str) -> Option<usize> {
+    let text = text.trim();
+    let (digits, unit) = match text.char_indices().find(|(_, c)| !c.is_ascii_digit()) {
+        Some((at, _)) => text.split_at(at),
+        None => (text, ""),
+    };
+    let scale = match unit {
+        "" => 1,
+        "K" => 1 << 10,
+        "M" => 1 << 20,
+        "G" => 1 << 30,
+        _ => return None,
+    };
+    digits.parse::<usize>().ok()?.checked_mul(scale)
 }
 
 /// One case: `round_trips` after the warm-up, or fewer where `budget_ns` runs out first.
@@ -466,8 +522,17 @@ pub(crate) fn measure_within(
     budget_ns: Option<u64>,
     peer_cpu: usize,
 ) -> anyhow::Result<Sampler> {
+    measure_with(case, size, Sampler::new(round_trips, budget_ns), peer_cpu)
+}
+
+/// One case, timed by `sampler`.
+fn measure_with(
+    case: Case,
+    size: usize,
+    mut sampler: Sampler,
+    peer_cpu: usize,
+) -> anyhow::Result<Sampler> {
     let me = std::process::id();
-    let mut sampler = Sampler::new(round_trips, budget_ns);
     match case {
         Case::Iox2Polling | Case::Iox2Event => {
             let child = spawn_peer(case, size, false, peer_cpu)?;
@@ -830,4 +895,31 @@ pub fn run(
     };
     println!("# {placement}");
     Ok(IpcRun { rows, placement })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sysfs_cache_sizes_read_in_bytes() {
+        assert_eq!(cache_size_bytes("32768K\n"), Some(32 << 20));
+        assert_eq!(cache_size_bytes("1M"), Some(1 << 20));
+        assert_eq!(cache_size_bytes("512"), Some(512));
+        assert_eq!(cache_size_bytes("12 KiB"), None);
+        assert_eq!(cache_size_bytes(""), None);
+    }
+
+    #[test]
+    fn a_flushing_sampler_writes_its_whole_buffer_before_each_round_trip() {
+        let mut sampler = Sampler::new(10, None).flushing(4096);
+        sampler.before_round_trip();
+        sampler.before_round_trip();
+        // One byte in every 64-byte line, twice.
+        assert!(sampler.flush.iter().step_by(64).all(|&b| b == 2));
+        assert_eq!(
+            sampler.flush.iter().map(|&b| b as usize).sum::<usize>(),
+            2 * 4096 / 64
+        );
+    }
 }

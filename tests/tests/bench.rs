@@ -175,6 +175,18 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_nothing() {
         assert!(c["fallbacks"].is_u64() && c["cpu_percent"].is_f64(), "{c}");
     }
 
+    // The chain's baselines: the bare hop between CPUs, on the chain's CPU, and there with
+    // the caches flushed before each round trip.
+    for baseline in [
+        "bare_event_hop",
+        "bare_event_hop_same_cpu",
+        "bare_event_hop_cold",
+    ] {
+        let row = &json["e2e"][baseline];
+        assert!(row["samples"].as_u64().unwrap() >= 100, "{baseline}: {row}");
+        assert!(row["p50_us"].as_f64().unwrap() > 0.0, "{baseline}: {row}");
+    }
+    assert!(json["e2e"]["cold_flush_bytes"].as_u64().unwrap() >= 8 << 20);
     let phases = json["e2e"]["phases"].as_array().unwrap();
     assert_eq!(phases.len(), 2, "idle and loaded");
     for phase in phases {
