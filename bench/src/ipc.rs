@@ -631,7 +631,7 @@ fn measure_with(
         #[cfg(feature = "zenoh")]
         Case::Zenoh => {
             let child = spawn_peer(case, size, false, peer_cpu)?;
-            let measured = crate::ipc_zenoh::ping(round_trips, size, me);
+            let measured = crate::ipc_zenoh::ping(sampler.round_trips, size, me);
             sampler.placed &= peer_placed(&child.0, peer_cpu);
             drop(child);
             sampler.h = measured?;
