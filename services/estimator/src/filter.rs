@@ -1408,6 +1408,74 @@ fn catch_up(core: &mut Core, config: &Config) {
     core.held_run = 0;
 }
 
+/// A state transition matrix Φ that is the identity but for some 3×3 blocks of the error
+/// state (`POS`, `VEL`, …), as the strapdown error model's is: 9 of its 36 blocks differ from
+/// the identity's. [`Transition::propagate`] computes `Φ P Φᵀ` from those blocks alone, a
+/// quarter of the dense product's multiplications.
+#[derive(Debug, Clone, Copy)]
+struct Transition {
+    /// `Φ − I` by block (row block, column block): `None` where zero.
+    off_identity: [[Option<Matrix3<f64>>; N / 3]; N / 3],
+}
+
+impl Transition {
+    fn identity() -> Self {
+        Self {
+            off_identity: [[None; N / 3]; N / 3],
+        }
+    }
+
+    /// Sets Φ's block at block offsets `row`, `col` (multiples of 3) to `block`.
+    fn set(&mut self, row: usize, col: usize, block: Matrix3<f64>) {
+        let identity = if row == col {
+            Matrix3::identity()
+        } else {
+            Matrix3::zeros()
+        };
+        self.off_identity[row / 3][col / 3] = Some(block - identity);
+    }
+
+    /// `Φ P Φᵀ`, as `A = P + M P`, then `A + A Mᵀ`, with `M = Φ − I` by its non-zero blocks.
+    fn propagate(&self, p: &MatN) -> MatN {
+        let mut a = *p;
+        for (r, row) in self.off_identity.iter().enumerate() {
+            for (c, m) in row.iter().enumerate() {
+                if let Some(m) = m {
+                    let rows = m * p.fixed_view::<3, N>(3 * c, 0);
+                    let mut target = a.fixed_view_mut::<3, N>(3 * r, 0);
+                    target += rows;
+                }
+            }
+        }
+        let mut out = a;
+        for (r, row) in self.off_identity.iter().enumerate() {
+            for (c, m) in row.iter().enumerate() {
+                if let Some(m) = m {
+                    let columns = a.fixed_view::<N, 3>(0, 3 * c) * m.transpose();
+                    let mut target = out.fixed_view_mut::<N, 3>(0, 3 * r);
+                    target += columns;
+                }
+            }
+        }
+        out
+    }
+
+    /// Φ as a dense matrix (for the tests).
+    #[cfg(test)]
+    fn dense(&self) -> MatN {
+        let mut phi = MatN::identity();
+        for (r, row) in self.off_identity.iter().enumerate() {
+            for (c, m) in row.iter().enumerate() {
+                if let Some(m) = m {
+                    let mut block = phi.fixed_view_mut::<3, 3>(3 * r, 3 * c);
+                    block += m;
+                }
+            }
+        }
+        phi
+    }
+}
+
 /// The time update of Fig. 4.4 for the nominal state (strapdown mechanisation, trapezoidal in
 /// the rate and the specific force) and the error covariance `P ← Φ P Φᵀ + Q`.
 ///
@@ -1462,22 +1530,17 @@ fn predict(
     let fx = skew(&f_n);
     let i3 = Matrix3::<f64>::identity();
     let dt2 = dt * dt;
-    let mut phi = MatN::identity();
-    phi.fixed_view_mut::<3, 3>(POS, VEL).copy_from(&(i3 * dt));
-    phi.fixed_view_mut::<3, 3>(GPS_BIAS, GPS_BIAS)
-        .copy_from(&(i3 * gps_decay));
-    phi.fixed_view_mut::<3, 3>(POS, ATT)
-        .copy_from(&(-fx * (0.5 * dt2)));
-    phi.fixed_view_mut::<3, 3>(POS, BA)
-        .copy_from(&(-rot * (0.5 * dt2)));
-    phi.fixed_view_mut::<3, 3>(VEL, ATT).copy_from(&(-fx * dt));
-    phi.fixed_view_mut::<3, 3>(VEL, BA).copy_from(&(-rot * dt));
+    let mut phi = Transition::identity();
+    phi.set(POS, VEL, i3 * dt);
+    phi.set(GPS_BIAS, GPS_BIAS, i3 * gps_decay);
+    phi.set(POS, ATT, -fx * (0.5 * dt2));
+    phi.set(POS, BA, -rot * (0.5 * dt2));
+    phi.set(VEL, ATT, -fx * dt);
+    phi.set(VEL, BA, -rot * dt);
     if !hold {
-        phi.fixed_view_mut::<3, 3>(ATT, BG).copy_from(&(-rot * dt));
-        phi.fixed_view_mut::<3, 3>(VEL, BG)
-            .copy_from(&(fx * rot * (0.5 * dt2)));
-        phi.fixed_view_mut::<3, 3>(POS, BG)
-            .copy_from(&(fx * rot * (dt2 * dt / 6.0)));
+        phi.set(ATT, BG, -rot * dt);
+        phi.set(VEL, BG, fx * rot * (0.5 * dt2));
+        phi.set(POS, BG, fx * rot * (dt2 * dt / 6.0));
     }
     let pn = &config.process_noise;
     let na2 = pn.accel_noise_mps2_per_sqrt_hz.powi(2);
@@ -1488,7 +1551,7 @@ fn predict(
     };
     let nbg2 = (pn.gyro_bias_walk_dps_per_sqrt_s * DEG).powi(2);
     let nba2 = pn.accel_bias_walk_mps2_per_sqrt_s.powi(2);
-    let mut p = phi * core.p * phi.transpose();
+    let mut p = phi.propagate(&core.p);
     for i in 0..3 {
         p[(POS + i, POS + i)] += na2 * dt2 * dt / 3.0;
         p[(POS + i, VEL + i)] += na2 * dt2 / 2.0;
@@ -1512,12 +1575,10 @@ fn coast(core: &mut Core, config: &Config, dt: f64) {
     }
     let (gps_decay, gps_added) = gps_bias_transition(config, dt);
     core.x.gps_bias *= gps_decay;
-    let mut phi = MatN::identity();
-    phi.fixed_view_mut::<3, 3>(POS, VEL)
-        .copy_from(&(Matrix3::identity() * dt));
-    phi.fixed_view_mut::<3, 3>(GPS_BIAS, GPS_BIAS)
-        .copy_from(&(Matrix3::identity() * gps_decay));
-    let mut p = phi * core.p * phi.transpose();
+    let mut phi = Transition::identity();
+    phi.set(POS, VEL, Matrix3::identity() * dt);
+    phi.set(GPS_BIAS, GPS_BIAS, Matrix3::identity() * gps_decay);
+    let mut p = phi.propagate(&core.p);
     let pn = &config.process_noise;
     let w = (pn.gap_rate_sigma_dps * DEG * dt).powi(2)
         + (pn.gyro_noise_dps_per_sqrt_hz * DEG).powi(2) * dt;
@@ -1640,6 +1701,52 @@ fn repair(p: &mut MatN) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_block_transition_propagates_the_covariance_as_the_dense_product_does() {
+        // A symmetric positive definite P with every entry non-zero, and a Φ with the
+        // strapdown model's blocks (arbitrary values, GPS decay below one) and one below the
+        // diagonal, so that neither pass may read what it has already updated.
+        let mut seed: u64 = 0x2545F4914F6CDD1D;
+        let mut draw = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let g = MatN::from_fn(|_, _| draw());
+        let p = g * g.transpose() + MatN::identity();
+        let block = |draw: &mut dyn FnMut() -> f64| Matrix3::from_fn(|_, _| draw());
+        let mut phi = Transition::identity();
+        for (row, col) in [
+            (POS, VEL),
+            (POS, ATT),
+            (POS, BA),
+            (POS, BG),
+            (VEL, ATT),
+            (VEL, BA),
+            (VEL, BG),
+            (ATT, BG),
+            (ATT, POS),
+        ] {
+            phi.set(row, col, block(&mut draw));
+        }
+        phi.set(GPS_BIAS, GPS_BIAS, Matrix3::identity() * 0.97);
+        let dense = phi.dense();
+        assert_eq!(dense[(GPS_BIAS, GPS_BIAS)], 0.97);
+        assert_eq!(dense[(BA, BA)], 1.0);
+        assert_eq!(dense[(VEL, POS)], 0.0);
+        let expected = dense * p * dense.transpose();
+        let got = phi.propagate(&p);
+        let worst = (got - expected).abs().max();
+        assert!(
+            worst <= 1e-12 * expected.abs().max(),
+            "largest difference {worst:e} of {:e}",
+            expected.abs().max()
+        );
+        // The identity leaves P as it is.
+        assert_eq!(Transition::identity().propagate(&p), p);
+    }
     use crate::alignment::heading_from_magnetic_field;
 
     /// The heading measurement's Jacobian against a numerical derivative of the innovation.
