@@ -175,9 +175,9 @@ fn a_short_mission_flies_across_processes() {
             "{file} missing from the run folder"
         );
     }
-    let recording = check_recording(&summary);
-    check_plant_kept_wall_time(&recording, duration);
-    check_actuator_feedback(&recording);
+    let (recording, contents) = check_recording(&summary);
+    check_plant_kept_wall_time(&contents, duration);
+    check_actuator_feedback(&contents);
     // Re-running the estimator on the recorded sensors reproduces the recorded navigation.
     let rerun = auv_tests::rerun_estimator(&recording, "mission-replay", 2.0);
     eprintln!("estimator re-run on the recording: {rerun:?}");
@@ -191,8 +191,8 @@ fn a_short_mission_flies_across_processes() {
 }
 
 /// The run folder's recording: one closed file, every flight topic in it at its rate, nothing
-/// lost by the recorder. Returns its path.
-fn check_recording(summary: &serde_json::Value) -> PathBuf {
+/// lost by the recorder. Returns its path and what it holds.
+fn check_recording(summary: &serde_json::Value) -> (PathBuf, auv_recorder::Contents) {
     let files = summary["recording"].as_array().expect("summary.recording");
     assert_eq!(files.len(), 1, "{summary:#}");
     let path = PathBuf::from(files[0].as_str().unwrap());
@@ -252,18 +252,14 @@ fn check_recording(summary: &serde_json::Value) -> PathBuf {
         gaps * 1000 <= recorded,
         "{gaps} samples missed of {recorded}"
     );
-    path
+    (path, contents)
 }
 
 /// The actuators' `actuator/state` carries what the devices answered over their wire
 /// protocols (the Dynamixel servo's present position, the thruster's status frames), and it
 /// follows what was commanded: the rudder within a few cycles of the servo's travel, the
 /// thruster and its propeller turning whenever thrust was asked for.
-fn check_actuator_feedback(recording: &Path) {
-    let contents = auv_recorder::Recording::open(recording)
-        .unwrap()
-        .contents()
-        .unwrap();
+fn check_actuator_feedback(contents: &auv_recorder::Contents) {
     let states: Vec<ipc_types::ActuatorState> = contents
         .messages
         .iter()
@@ -324,11 +320,7 @@ fn check_actuator_feedback(recording: &Path) {
 
 /// The simulator's last heartbeat in the recording: the plant kept level with wall time,
 /// dropping (after stalls longer than its catch-up) at most 2 % of the mission's time.
-fn check_plant_kept_wall_time(recording: &Path, duration_s: f64) {
-    let contents = auv_recorder::Recording::open(recording)
-        .unwrap()
-        .contents()
-        .unwrap();
+fn check_plant_kept_wall_time(contents: &auv_recorder::Contents, duration_s: f64) {
     let sim = contents
         .last_health("sim")
         .expect("the simulator's heartbeat is recorded");

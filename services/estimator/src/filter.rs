@@ -1707,13 +1707,9 @@ mod tests {
         // A symmetric positive definite P with every entry non-zero, and a Φ with the
         // strapdown model's blocks (arbitrary values, GPS decay below one) and one below the
         // diagonal, so that neither pass may read what it has already updated.
-        let mut seed: u64 = 0x2545F4914F6CDD1D;
-        let mut draw = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(7);
+        let mut draw = move || rng.random_range(-0.5..0.5);
         let g = MatN::from_fn(|_, _| draw());
         let p = g * g.transpose() + MatN::identity();
         let block = |draw: &mut dyn FnMut() -> f64| Matrix3::from_fn(|_, _| draw());
