@@ -493,7 +493,7 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let bare_cold = &report.e2e.bare_event_hop_cold;
     writeln!(
         md,
-        "Baselines: {} p99 {:.1} µs; {} p99 {:.1} µs; {} p99 {:.1} µs (the caches as a stage finds them when it wakes 10 ms after its last cycle, other services run in between). The bus chain has {} hops; configs/sim.toml runs all of it on CPU 1.\n",
+        "Baselines: {} p99 {:.1} µs; {} p99 {:.1} µs; {} p99 {:.1} µs (the caches as a stage finds them when it wakes 10 ms after its last cycle, other services run in between). The bus chain has {} hops; configs/sim.toml runs all of it on CPU 1. Phases, one stack: idle; idle with a SCHED_IDLE spinner on the chain's CPU, then on every CPU, which keeps those CPUs from halting between cycles (on a VM, from handing their physical core back) at the cost of the whole CPU, and otherwise runs only when nothing else would; loaded, a normal-priority spinner on every CPU.\n",
         bare.case,
         bare.p99_us,
         bare_same.case,
@@ -541,7 +541,7 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
         ) {
             writeln!(
                 md,
-                "- {}: bus chain p99 {:.1} µs; its three waits together p99 {:.1} µs = {:.2} × one bare hop on the chain's CPU ({} hops: {}×), {:.2} × one cold bare hop; its three stages' work together p99 {:.1} µs.",
+                "- {}: bus chain p99 {:.1} µs; its three waits together p99 {:.1} µs = {:.2} × one bare hop on the chain's CPU ({} hops: {}×), {:.2} × one cold bare hop; its three stages' work together p99 {:.1} µs{}.",
                 p.name,
                 chain.p99_us,
                 waiting.p99_us,
@@ -549,7 +549,11 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
                 report.e2e.bus_hops,
                 report.e2e.bus_hops,
                 waiting.p99_us / bare_cold.p99_us.max(1e-9),
-                working.p99_us
+                working.p99_us,
+                p.idle_pollers.as_ref().map_or_else(String::new, |pollers| format!(
+                    "; the SCHED_IDLE spinners that kept CPU {:?} out of idle used {:.0} % of a CPU",
+                    pollers.cpus, pollers.cpu_percent
+                ))
             )?;
         }
     }

@@ -1,6 +1,8 @@
 //! `auv-bench e2e`: the whole simulated stack (`configs/sim.toml`), from an IMU frame's arrival
-//! to the actuator command written, per hop and end to end, idle and with both CPUs loaded by
-//! normal-priority spinners; CPU time per cycle and resident memory of every service.
+//! to the actuator command written, per hop and end to end, in four phases of one stack: idle;
+//! idle with a SCHED_IDLE spinner keeping the chain's CPU from halting between cycles, then
+//! every CPU (what an `idle=poll` would buy, and the CPU it takes); and with every CPU loaded
+//! by a normal-priority spinner. CPU time per cycle and resident memory of every service.
 //!
 //! The hops come from the headers the chain already carries: every message behind one IMU
 //! frame has that frame's arrival as its `origin_ns`, and each publisher stamps `sent_ns`:
@@ -30,7 +32,7 @@
 
 use crate::ipc;
 use crate::report::{self, Row};
-use crate::stack::{ProcessCounters, Stopped, process_counters, sibling, status, up};
+use crate::stack::{ProcessCounters, Stopped, cpu_ticks, process_counters, sibling, status, up};
 use anyhow::Context;
 use auv_runtime::{Bus, Domain, monotonic_ns};
 use hdrhistogram::Histogram;
@@ -114,6 +116,45 @@ pub struct Phase {
     pub services: Vec<ServiceCost>,
     /// Chains seen whole (all four messages of one IMU frame).
     pub chains: u64,
+    /// The SCHED_IDLE spinners that kept CPUs out of idle in this phase; `None` in the others.
+    pub idle_pollers: Option<IdlePollers>,
+}
+
+/// SCHED_IDLE spinners, one per CPU named, over one phase.
+#[derive(Debug, Clone, Serialize)]
+pub struct IdlePollers {
+    pub cpus: Vec<usize>,
+    /// Their CPU time over the phase, together, in % of one CPU.
+    pub cpu_percent: f64,
+}
+
+/// Where configs/sim.toml runs the whole bus chain (IMU driver, estimator, control, actuators).
+const CHAIN_CPU: usize = 1;
+
+/// This binary's `burn`, one process per CPU in `cpus` (pinned there; under SCHED_IDLE with
+/// `sched_idle`), killed when dropped.
+fn spinners(bench: &Path, cpus: &[usize], sched_idle: bool) -> anyhow::Result<Vec<Stopped>> {
+    cpus.iter()
+        .map(|cpu| {
+            let mut command = Command::new(bench);
+            command.args(["burn", "--cpu", &cpu.to_string()]);
+            if sched_idle {
+                command.arg("--sched-idle");
+            }
+            command
+                .stdout(Stdio::null())
+                .spawn()
+                .map(|c| Stopped(c, libc::SIGKILL))
+        })
+        .collect::<Result<_, _>>()
+        .context("cannot start the spinners")
+}
+
+/// `sysconf(_SC_CLK_TCK)`: the unit of `/proc/PID/stat`'s CPU times.
+fn clock_ticks_per_second() -> f64 {
+    // SAFETY: sysconf has no preconditions.
+    let ticks = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    if ticks > 0 { ticks as f64 } else { 100.0 }
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -284,8 +325,7 @@ fn phase(
     let window_s = start.elapsed().as_secs_f64();
     let after = status(auv, domain_name).context("no status")?;
     let health_after = healths(&health, Duration::from_millis(400))?;
-    // SAFETY: sysconf has no preconditions.
-    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+    let hz = clock_ticks_per_second();
     let misses_before: HashMap<String, u64> = before
         .iter()
         .filter_map(|r| {
@@ -339,6 +379,7 @@ fn phase(
         hops,
         services,
         chains: whole,
+        idle_pollers: None,
     })
 }
 
@@ -396,18 +437,61 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
     let stack = up(&auv, &domain_name, config)?;
     let bus = Bus::open(&domain, "auv-bench-e2e")?;
     let mut phases = vec![phase(&auv, &domain_name, &bus, "idle", seconds)?];
+    // What keeping CPUs out of idle buys: a SCHED_IDLE spinner runs only when nothing else
+    // would, so the CPU never halts (on a VM, never gives its physical core back), at the
+    // cost of the whole CPU.
+    let cpus = auv_runtime::rt::online_cpus();
+    let chain_cpu = if cpus >= 2 { CHAIN_CPU } else { 0 };
+    for (name, polled) in [
+        (
+            format!("idle, CPU {chain_cpu} polled when idle"),
+            vec![chain_cpu],
+        ),
+        (
+            "idle, every CPU polled when idle".to_owned(),
+            (0..cpus).collect(),
+        ),
+    ] {
+        if cpus < 2 && polled.len() > 1 {
+            continue;
+        }
+        let mut pollers = spinners(&bench, &polled, true)?;
+        crate::interrupt::sleep(Duration::from_secs(1))?;
+        for poller in &mut pollers {
+            if let Some(exit) = poller.0.try_wait()? {
+                anyhow::bail!("the SCHED_IDLE spinner ended ({exit}): see its error above");
+            }
+            // SAFETY: reads the policy of our own child, which is alive (just checked).
+            let policy = unsafe { libc::sched_getscheduler(poller.0.id() as libc::pid_t) };
+            anyhow::ensure!(
+                policy == libc::SCHED_IDLE,
+                "the idle spinner runs with policy {policy}, not SCHED_IDLE"
+            );
+        }
+        println!("# {name}: a SCHED_IDLE spinner on CPU {polled:?}");
+        let ticks_before: Vec<u64> = pollers
+            .iter()
+            .filter_map(|p| cpu_ticks(p.0.id().into()))
+            .collect();
+        let started = Instant::now();
+        let mut measured = phase(&auv, &domain_name, &bus, &name, seconds)?;
+        let ticks_after: Vec<u64> = pollers
+            .iter()
+            .filter_map(|p| cpu_ticks(p.0.id().into()))
+            .collect();
+        let elapsed_s = started.elapsed().as_secs_f64();
+        let ticks: u64 = ticks_after
+            .iter()
+            .sum::<u64>()
+            .saturating_sub(ticks_before.iter().sum());
+        measured.idle_pollers = Some(IdlePollers {
+            cpus: polled,
+            cpu_percent: 100.0 * ticks as f64 / clock_ticks_per_second() / elapsed_s.max(1e-9),
+        });
+        phases.push(measured);
+    }
     {
-        let cpus = auv_runtime::rt::online_cpus();
-        let _spinners: Vec<Stopped> = (0..cpus)
-            .map(|cpu| {
-                Command::new(&bench)
-                    .args(["burn", "--cpu", &cpu.to_string()])
-                    .stdout(Stdio::null())
-                    .spawn()
-                    .map(|c| Stopped(c, libc::SIGKILL))
-            })
-            .collect::<Result<_, _>>()
-            .context("cannot start the spinners")?;
+        let _spinners = spinners(&bench, &(0..cpus).collect::<Vec<_>>(), false)?;
         crate::interrupt::sleep(Duration::from_secs(1))?;
         println!("# loaded: {cpus} normal-priority spinners, one per CPU");
         phases.push(phase(&auv, &domain_name, &bus, "loaded", seconds)?);
@@ -433,6 +517,12 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
             waiting.p99_us / bare_event_hop_cold.p99_us.max(1e-9),
             working.p99_us,
         );
+        if let Some(pollers) = &p.idle_pollers {
+            println!(
+                "# {}: the SCHED_IDLE spinners on CPU {:?} used {:.0} % of a CPU",
+                p.name, pollers.cpus, pollers.cpu_percent
+            );
+        }
         println!(
             "# {}: {} whole chains; bus chain p99 {:.1} µs = {:.2} × the bare hop's p99 between CPUs, {:.2} × on one CPU (target ≤ {BUS_HOPS}×, one per bus hop); \
              the driver's hop is mostly the frame's time on the wire (first byte to last)",

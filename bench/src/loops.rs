@@ -50,13 +50,26 @@ fn start_burner(cpu: usize) -> std::io::Result<Stopped> {
         .map(|child| Stopped(child, libc::SIGKILL))
 }
 
-/// Spins forever on `cpu`.
-pub fn burn(cpu: Option<usize>) -> ! {
+/// Spins forever on `cpu`; with `sched_idle`, under SCHED_IDLE (an error, before any spinning,
+/// where that is refused: spinning at normal priority instead would load the CPU it was meant
+/// only to keep awake). No `PAUSE` in the loop: a hypervisor's pause-loop exiting would take
+/// the vCPU away from a guest spinning on it.
+pub fn burn(cpu: Option<usize>, sched_idle: bool) -> anyhow::Result<std::convert::Infallible> {
     if let Some(cpu) = cpu {
         let _ = rt::apply(&RtRequest {
             cpu: Some(cpu),
             ..RtRequest::default()
         });
+    }
+    if sched_idle {
+        let param = libc::sched_param { sched_priority: 0 };
+        // SAFETY: sets the calling process's policy; `param` outlives the call.
+        if unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) } != 0 {
+            anyhow::bail!(
+                "cannot switch to SCHED_IDLE: {}",
+                std::io::Error::last_os_error()
+            );
+        }
     }
     let mut x: u64 = 1;
     loop {

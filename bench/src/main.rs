@@ -143,11 +143,15 @@ enum Commands {
     /// The publisher of `spin`.
     #[command(hide = true)]
     SpinPeer { owner: u32, period_ns: u64 },
-    /// Spin on a CPU (the load of `loop`).
+    /// Spin on a CPU (the load of `loop` and `e2e`; with `--sched-idle`, `e2e`'s idle poller).
     #[command(hide = true)]
     Burn {
         #[arg(long)]
         cpu: Option<usize>,
+        /// Spin under SCHED_IDLE: below every other task, so the CPU never halts but anything
+        /// runnable runs at once.
+        #[arg(long)]
+        sched_idle: bool,
     },
 }
 
@@ -217,7 +221,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             ipc::peer(case, size, owner, cpu)?;
             return Ok(());
         }
-        Commands::Burn { cpu } => loops::burn(cpu),
+        Commands::Burn { cpu, sched_idle } => match loops::burn(cpu, sched_idle)? {},
         Commands::Spin { seconds } => return spin::run(seconds, cli.json.as_deref()),
         Commands::SpinPeer { owner, period_ns } => return spin::peer(owner, period_ns),
         Commands::All {

@@ -188,9 +188,30 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_nothing() {
     }
     assert!(json["e2e"]["cold_flush_bytes"].as_u64().unwrap() >= 8 << 20);
     let phases = json["e2e"]["phases"].as_array().unwrap();
-    assert_eq!(phases.len(), 2, "idle and loaded");
+    let names: Vec<&str> = phases.iter().map(|p| p["name"].as_str().unwrap()).collect();
+    assert_eq!(names.first(), Some(&"idle"), "{names:?}");
+    assert_eq!(names.last(), Some(&"loaded"), "{names:?}");
+    assert!(
+        names.iter().any(|n| n.contains("polled when idle")),
+        "{names:?}"
+    );
     for phase in phases {
         let name = phase["name"].as_str().unwrap();
+        // The idle pollers ran, on the CPUs named, and used CPU: a spinner that failed to start
+        // would leave the phase an idle one under another name. (Under SCHED_IDLE a spinner
+        // gets almost nothing beside a busy normal task, which another test may run: 1 %.)
+        let pollers = &phase["idle_pollers"];
+        if name.contains("polled when idle") {
+            let cpus = pollers["cpus"].as_array().unwrap();
+            assert!(!cpus.is_empty(), "{name}: {pollers}");
+            let percent = pollers["cpu_percent"].as_f64().unwrap();
+            assert!(
+                percent > 1.0,
+                "{name}: the spinners used {percent:.1} % of a CPU"
+            );
+        } else {
+            assert!(pollers.is_null(), "{name}: {pollers}");
+        }
         // 5 s of a 100 Hz chain: 500; a loaded VM may lose some, never most.
         let chains = phase["chains"].as_u64().unwrap();
         assert!(chains >= 200, "{name}: {chains} whole chains");
