@@ -33,6 +33,8 @@ use std::time::Duration;
 pub const PERIOD_NS: u64 = 10_000_000;
 /// Spin margins measured (µs before the expected arrival).
 pub const MARGINS_US: [u64; 4] = [20, 100, 500, 2000];
+/// How far ahead of the expected arrival the pre-woken event waits wake (µs).
+pub const PREWAKE_US: [u64; 2] = [200, 1000];
 
 /// One way of waiting.
 #[derive(Debug, Clone, Serialize)]
@@ -118,6 +120,7 @@ fn take_on_event(subscriber: &Subscriber<Small>) -> anyhow::Result<u64> {
 fn wait_case(
     subscriber: &Subscriber<Small>,
     margin_ns: Option<u64>,
+    prewake: bool,
     samples: u64,
     fifo: bool,
 ) -> anyhow::Result<SpinCase> {
@@ -130,9 +133,18 @@ fn wait_case(
     let wall_start = monotonic_ns();
     for _ in 0..samples {
         crate::interrupt::check()?;
-        let sent = match margin_ns {
-            None => take_on_event(subscriber)?,
-            Some(margin) => {
+        let sent = match (margin_ns, prewake) {
+            (None, _) => take_on_event(subscriber)?,
+            (Some(margin), true) => {
+                // Up ahead of the sample: one look at the queue (the receive path and the
+                // bus's shared memory in cache again), then asleep on the event as usual.
+                sleep_until_ns((last_sent + PERIOD_NS).saturating_sub(margin));
+                match subscriber.receive()? {
+                    Some(sample) => sample.header().sent_ns,
+                    None => take_on_event(subscriber)?,
+                }
+            }
+            (Some(margin), false) => {
                 let expected = last_sent + PERIOD_NS;
                 sleep_until_ns(expected.saturating_sub(margin));
                 let give_up = expected + PERIOD_NS / 2;
@@ -156,9 +168,10 @@ fn wait_case(
     }
     let cpu_ns = thread_cpu_ns() - cpu_start;
     let wall_ns = monotonic_ns() - wall_start;
-    let name = match margin_ns {
-        None => "event wait (the flight loops' way)".to_owned(),
-        Some(m) => format!("spin-then-sleep, margin {} µs", m / 1000),
+    let name = match (margin_ns, prewake) {
+        (None, _) => "event wait (the flight loops' way)".to_owned(),
+        (Some(m), true) => format!("event wait after a wake {} µs ahead", m / 1000),
+        (Some(m), false) => format!("spin-then-sleep, margin {} µs", m / 1000),
     };
     Ok(SpinCase {
         row: Row::from_histogram(name, &h, None),
@@ -195,17 +208,27 @@ pub fn measure(seconds: f64) -> anyhow::Result<Vec<SpinCase>> {
             );
             crate::interrupt::sleep(Duration::from_millis(5))?;
         }
-        let mut cases = vec![wait_case(&subscriber, None, samples, fifo)?];
+        let mut cases = vec![wait_case(&subscriber, None, false, samples, fifo)?];
         for margin_us in MARGINS_US {
             cases.push(wait_case(
                 &subscriber,
                 Some(margin_us * 1000),
+                false,
+                samples,
+                fifo,
+            )?);
+        }
+        for margin_us in PREWAKE_US {
+            cases.push(wait_case(
+                &subscriber,
+                Some(margin_us * 1000),
+                true,
                 samples,
                 fifo,
             )?);
         }
         // The event wait again last, so a drift of the machine over the run shows.
-        cases.push(wait_case(&subscriber, None, samples, fifo)?);
+        cases.push(wait_case(&subscriber, None, false, samples, fifo)?);
         cases.last_mut().expect("pushed").row.case = "event wait, again".to_owned();
         Ok(cases)
     })

@@ -13,6 +13,7 @@
 //! mlockall = true
 //! trigger = "sensor/imu"        # or period_us = 10000
 //! deadline_us = 20000
+//! prewake_us = 200              # triggered only: wake 200 µs before the input is due
 //! heartbeat_timeout_ms = 500
 //! ready_timeout_ms = 15000
 //! restart = "always"            # always | on-failure | never
@@ -111,6 +112,9 @@ pub struct ServiceConfig {
     pub trigger: Option<String>,
     /// Loop deadline (µs); absent: the service's default.
     pub deadline_us: Option<u64>,
+    /// Data-triggered services: wake this long (µs) before the next sample is due and sleep
+    /// again, so the wake on it finds caches warm (`auv_runtime::Service::run_triggered`).
+    pub prewake_us: Option<u64>,
     /// Health older than this is a hang: the service is killed and restarted (ms).
     #[serde(default = "default_heartbeat_timeout_ms")]
     pub heartbeat_timeout_ms: u64,
@@ -345,6 +349,22 @@ fn validate_service(
     if service.deadline_us == Some(0) {
         return Err(("deadline_us", "must be positive".into()));
     }
+    match (service.prewake_us, &service.trigger) {
+        (Some(0), _) => return Err(("prewake_us", "must be positive".into())),
+        (Some(_), None) => {
+            return Err((
+                "prewake_us",
+                "only a data-triggered service (`trigger`) wakes ahead of its input".into(),
+            ));
+        }
+        (Some(prewake), Some(_)) if service.deadline_us.is_some_and(|d| prewake >= d) => {
+            return Err((
+                "prewake_us",
+                format!("{prewake} µs is not shorter than the deadline (`deadline_us`)"),
+            ));
+        }
+        _ => {}
+    }
     if service.heartbeat_timeout_ms == 0 {
         return Err(("heartbeat_timeout_ms", "must be positive".into()));
     }
@@ -555,6 +575,18 @@ mod tests {
             (
                 "[service.a]\nbinary = \"x\"\ntrigger = \"sensor/imuu\"\n",
                 "service `a`, field `trigger`: no topic `sensor/imuu`",
+            ),
+            (
+                "[service.a]\nbinary = \"x\"\nperiod_us = 10000\nprewake_us = 200\n",
+                "configs/test.toml:4: service `a`, field `prewake_us`: only a data-triggered service",
+            ),
+            (
+                "[service.a]\nbinary = \"x\"\ntrigger = \"sensor/imu\"\nprewake_us = 0\n",
+                "service `a`, field `prewake_us`: must be positive",
+            ),
+            (
+                "[service.a]\nbinary = \"x\"\ntrigger = \"sensor/imu\"\ndeadline_us = 500\nprewake_us = 500\n",
+                "service `a`, field `prewake_us`: 500 µs is not shorter than the deadline",
             ),
             (
                 "[service.rec]\nbinary = \"x\"\nargs = [\"{run_dir}/r\"]\ncritical = true\n",

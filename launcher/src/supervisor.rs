@@ -715,6 +715,9 @@ fn child_argv(name: &str, service: &crate::config::ServiceConfig, domain: &Domai
     if let Some(deadline) = service.deadline_us {
         argv.extend(["--deadline-us".to_owned(), deadline.to_string()]);
     }
+    if let Some(prewake) = service.prewake_us {
+        argv.extend(["--prewake-us".to_owned(), prewake.to_string()]);
+    }
     // `{domain}` in an argument becomes the domain's name, so one config serves every domain
     // (the simulator's pty directory, say); `{state_dir}` the domain's state folder.
     let state_dir = crate::config::state_dir(domain.name());
@@ -764,6 +767,22 @@ mod tests {
         .unwrap();
         let argv = child_argv("control", config.service("control").unwrap(), &domain);
         let expected = crate::config::state_dir("blue").join("control.params.toml");
+        let config_prewake = crate::config::StackConfig::parse(
+            std::path::Path::new("t.toml"),
+            "[service.estimator]\nbinary = \"auv-estimator\"\ntrigger = \"sensor/imu\"\ndeadline_us = 20000\nprewake_us = 200\n",
+        )
+        .unwrap();
+        let prewake_argv = child_argv(
+            "estimator",
+            config_prewake.service("estimator").unwrap(),
+            &domain,
+        );
+        assert!(
+            prewake_argv
+                .windows(4)
+                .any(|w| w == ["--deadline-us", "20000", "--prewake-us", "200"]),
+            "{prewake_argv:?}"
+        );
         assert_eq!(argv.last().map(String::as_str), expected.to_str());
         assert!(!argv.iter().any(|a| a.contains("{state_dir}")));
     }

@@ -47,6 +47,10 @@ pub struct CommonArgs {
     /// Loop deadline (µs); overrides the service's default.
     #[arg(long)]
     pub deadline_us: Option<u64>,
+    /// Data-triggered loops: wake this long (µs) before the next sample is due, look at the
+    /// input's queue and sleep again (see [`Service::run_triggered`]); absent: no early wake.
+    #[arg(long)]
+    pub prewake_us: Option<u64>,
 }
 
 impl CommonArgs {
@@ -412,6 +416,13 @@ impl Service {
     /// a service before the ones that feed it: the actuators some 10 s before control, while
     /// the estimator aligns), so its quiet deadlines reach the body as [`Input::Timeout`] but
     /// are not counted: they were 51 misses of the actuators in every `auv run`.
+    ///
+    /// With `--prewake-us P`, the loop also wakes P before the next sample is due (the last
+    /// sample's `sent_ns` plus the interval between the last two), looks at the queue and
+    /// sleeps again. The wake on the sample then finds the wait path, the loop and the input's
+    /// shared memory in cache: on the test VM each wait of the chain halves (docs/benchmarks.md),
+    /// for one short wake a cycle. Only where the interval is over twice P and within the
+    /// deadline; each early wake that finds no sample counts in the `prewakes` counter.
     pub fn run_triggered<T: Message>(
         &mut self,
         input: &Subscriber<T>,
@@ -423,9 +434,18 @@ impl Service {
         let mut last_input_ns = monotonic_ns();
         let mut quiet_deadline_ns = last_input_ns + deadline_ns;
         let mut input_started = false;
+        let prewake_ns = self.args.prewake_us.map_or(0, |us| us.saturating_mul(1000));
+        let prewakes = (prewake_ns > 0).then(|| self.counter("prewakes"));
+        // When the next sample is due, once two have come at a steady rate; taken (set to
+        // `None`) by the early wake before it.
+        let mut next_due_ns: Option<u64> = None;
+        let mut last_sent_ns: Option<u64> = None;
         while !self.should_stop() {
             let now = monotonic_ns();
-            let wake_at = quiet_deadline_ns.min(self.next_health_ns);
+            let prewake_at = next_due_ns.map(|due| due.saturating_sub(prewake_ns));
+            let wake_at = quiet_deadline_ns
+                .min(self.next_health_ns)
+                .min(prewake_at.unwrap_or(u64::MAX));
             if wake_at > now {
                 // A termination signal cuts the wait short (helper threads block it, so it
                 // reaches this thread); one just before the wait is seen by `wake_at` at the
@@ -436,11 +456,22 @@ impl Service {
                 break;
             }
             input.clear_wakeups();
+            let early = prewake_at.is_some_and(|at| monotonic_ns() >= at);
+            if early {
+                next_due_ns = None;
+            }
             let mut handled = false;
             while let Some(sample) = input.receive()? {
                 let start = monotonic_ns();
                 let message: &T = &sample;
                 let sent = message.header().sent_ns;
+                if prewake_ns > 0 {
+                    let interval = last_sent_ns.map(|last| sent.saturating_sub(last));
+                    next_due_ns = interval
+                        .filter(|&i| i > 2 * prewake_ns && i <= deadline_ns)
+                        .map(|i| sent + i);
+                    last_sent_ns = Some(sent);
+                }
                 let mut cycle = Cycle {
                     now_ns: start,
                     intended_ns: sent,
@@ -459,6 +490,12 @@ impl Service {
                 if self.should_stop() {
                     break;
                 }
+            }
+            if early
+                && !handled
+                && let Some(id) = prewakes
+            {
+                self.status.count(id);
             }
             let now = monotonic_ns();
             if handled {
