@@ -4,14 +4,17 @@
 //! A publisher process sends a sample every period (10 ms: the IMU's 100 Hz), sleeping to
 //! absolute deadlines, on CPU 0 at SCHED_FIFO 77 (the IMU driver's) when granted. This process
 //! receives on CPU 1 at SCHED_FIFO 78 (the estimator's) when granted, and waits for each
-//! sample in one of two ways, one after the other in the same run:
+//! sample in one of three ways, one after the other in the same run:
 //!
 //! - **event**: sleeps on the subscriber's wake-up (`Subscriber::wait`, the bus's futex event),
 //!   as `Service::run_triggered` does for every data-triggered flight loop;
 //! - **spin-then-sleep, margin M**: sleeps (`clock_nanosleep`) until M before the expected
 //!   arrival (the last sample's send stamp plus the period), then polls the subscriber in a
 //!   spin; a sample not there by half a period after the expected time is waited for on the
-//!   event instead (counted as a fallback).
+//!   event instead (counted as a fallback);
+//! - **event wait after a wake W ahead**: sleeps until W before the expected arrival, looks at
+//!   the queue once, then sleeps on the event as the first case does: what
+//!   `Service::run_triggered` does with `--prewake-us W`.
 //!
 //! Latency is the time it was taken minus the sample's `sent_ns`; CPU is the receiving
 //! thread's CPU time (`CLOCK_THREAD_CPUTIME_ID`) per sample, and its share of one core.
@@ -41,8 +44,11 @@ pub const PREWAKE_US: [u64; 2] = [200, 1000];
 pub struct SpinCase {
     #[serde(flatten)]
     pub row: Row,
-    /// The spin margin (µs); `None` for the event wait.
+    /// The spin margin (µs); `None` for the event waits.
     pub margin_us: Option<u64>,
+    /// For an event wait after an early wake: how far ahead of the expected arrival it woke
+    /// (µs); `None` otherwise.
+    pub prewake_us: Option<u64>,
     /// The receiving thread's CPU time per sample (µs) and its share of one core (%).
     pub cpu_us_per_sample: f64,
     pub cpu_percent: f64,
@@ -116,7 +122,8 @@ fn take_on_event(subscriber: &Subscriber<Small>) -> anyhow::Result<u64> {
     }
 }
 
-/// `samples` samples waited for with `margin_ns` (`None`: on the event).
+/// `samples` samples waited for with `margin_ns` (`None`: on the event), spinning from then
+/// on, or (`prewake`) waking then and sleeping on the event again.
 fn wait_case(
     subscriber: &Subscriber<Small>,
     margin_ns: Option<u64>,
@@ -175,7 +182,8 @@ fn wait_case(
     };
     Ok(SpinCase {
         row: Row::from_histogram(name, &h, None),
-        margin_us: margin_ns.map(|m| m / 1000),
+        margin_us: margin_ns.filter(|_| !prewake).map(|m| m / 1000),
+        prewake_us: margin_ns.filter(|_| prewake).map(|m| m / 1000),
         cpu_us_per_sample: cpu_ns as f64 / 1000.0 / samples.max(1) as f64,
         cpu_percent: 100.0 * cpu_ns as f64 / wall_ns.max(1) as f64,
         fallbacks,

@@ -102,8 +102,8 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_nothing() {
             "no {polled:?} in {cases:?}"
         );
     }
-    // The event wait, four spin margins, the event wait again.
-    assert_eq!(group("spin"), 6, "{cases:?}");
+    // The event wait, four spin margins, two early wakes, the event wait again.
+    assert_eq!(group("spin"), 8, "{cases:?}");
     for c in cases {
         let p = |k: &str| c[k].as_u64().unwrap();
         assert!(p("samples") > 0, "{c}");
