@@ -468,7 +468,7 @@ impl Service {
                 if prewake_ns > 0 {
                     let interval = last_sent_ns.map(|last| sent.saturating_sub(last));
                     next_due_ns = interval
-                        .filter(|&i| i > 2 * prewake_ns && i <= deadline_ns)
+                        .filter(|&i| i > prewake_ns.saturating_mul(2) && i <= deadline_ns)
                         .map(|i| sent + i);
                     last_sent_ns = Some(sent);
                 }
