@@ -14,6 +14,7 @@ use clap::Parser;
 use ipc_types::topics::{ACTUATORS, SETPOINT};
 use ipc_types::{ActuatorState, Header, ServiceState, source, status};
 use serde::Deserialize;
+use std::cell::Cell;
 use std::path::PathBuf;
 use tracing::{info, warn};
 
@@ -87,6 +88,32 @@ fn load(args: &Args) -> anyhow::Result<Config> {
     Ok(config)
 }
 
+/// The rudder's frames of a cycle: its goal position, then a read of its present position.
+fn encode_rudder_commands(out: &mut Vec<u8>, id: u8, goal_position: u16) {
+    dynamixel::encode_goal_position(out, id, goal_position);
+    let _ = dynamixel::encode_instruction(
+        out,
+        &InstructionPacket {
+            id,
+            instruction: Instruction::Read {
+                address: dynamixel::PRESENT_POSITION,
+                length: 2,
+            },
+        },
+    );
+}
+
+/// The thruster's frame of a cycle.
+fn encode_thrust_command(out: &mut Vec<u8>, thrust_n: f64, seq: u16) {
+    auvbus::encode(
+        out,
+        &Message::ThrusterCommand(ThrusterCommand {
+            thrust_n: thrust_n as f32,
+            seq,
+        }),
+    );
+}
+
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     let mut service = Service::start("auv-actuators", &args.common)?;
@@ -121,10 +148,36 @@ fn main() -> anyhow::Result<()> {
     let id = config.rudder_id;
 
     let deadline_ns = config.setpoint_timeout_ms * 1_000_000;
-    service.run_triggered(&setpoints, deadline_ns, |cycle, input| {
+    // The rehearsal on an early wake (`--prewake-us`): the last setpoint's commands worked out
+    // and encoded again into a scratch buffer; nothing is written.
+    let last_setpoint: Cell<Option<ipc_types::Setpoint>> = Cell::new(None);
+    let mut rehearsal_out = Vec::with_capacity(64);
+    let rehearse = || {
+        if let Some(setpoint) = last_setpoint.get() {
+            let commanded = command_for(
+                Some(&setpoint),
+                setpoint.header.stamp_ns,
+                deadline_ns,
+                &config.rudder,
+                &config.thrust,
+            );
+            rehearsal_out.clear();
+            encode_rudder_commands(
+                &mut rehearsal_out,
+                id,
+                config.rudder.goal_position(commanded.rudder_rad),
+            );
+            encode_thrust_command(&mut rehearsal_out, commanded.thrust_n, 0);
+            std::hint::black_box(&rehearsal_out);
+        }
+    };
+    let body = |cycle: &mut auv_runtime::Cycle<'_>, input: Input<'_, ipc_types::Setpoint>| {
         let now = cycle.now_ns;
         let setpoint = match input {
-            Input::Sample(s) => Some(s),
+            Input::Sample(s) => {
+                last_setpoint.set(Some(*s));
+                Some(s)
+            }
             _ => None,
         };
         let commanded = command_for(setpoint, now, deadline_ns, &config.rudder, &config.thrust);
@@ -178,27 +231,11 @@ fn main() -> anyhow::Result<()> {
         }
         // Commands: rudder goal, then a read of the present position; thrust.
         out.clear();
-        dynamixel::encode_goal_position(&mut out, id, config.rudder.goal_position(rudder_cmd));
-        let _ = dynamixel::encode_instruction(
-            &mut out,
-            &InstructionPacket {
-                id,
-                instruction: Instruction::Read {
-                    address: dynamixel::PRESENT_POSITION,
-                    length: 2,
-                },
-            },
-        );
+        encode_rudder_commands(&mut out, id, config.rudder.goal_position(rudder_cmd));
         rudder.write(&out, now);
         seq = seq.wrapping_add(1);
         out.clear();
-        auvbus::encode(
-            &mut out,
-            &Message::ThrusterCommand(ThrusterCommand {
-                thrust_n: thrust_cmd as f32,
-                seq,
-            }),
-        );
+        encode_thrust_command(&mut out, thrust_cmd, seq);
         thruster.write(&out, now);
         let written = monotonic_ns();
         let e2e_latency_ns = if origin_ns > 0 {
@@ -282,7 +319,8 @@ fn main() -> anyhow::Result<()> {
             e2e_latency_ns,
         };
         let _ = states.publish(&state);
-    })?;
+    };
+    service.run_triggered_rehearsing(&setpoints, deadline_ns, body, rehearse)?;
     // Stopping (SIGTERM, or the launcher going away): leave the vehicle with thrust 0 and the
     // rudder centred rather than with the last command, which the devices would hold.
     out.clear();

@@ -427,7 +427,23 @@ impl Service {
         &mut self,
         input: &Subscriber<T>,
         deadline_ns: u64,
+        body: impl FnMut(&mut Cycle<'_>, Input<'_, T>),
+    ) -> Result<(), RuntimeError> {
+        self.run_triggered_rehearsing(input, deadline_ns, body, || {})
+    }
+
+    /// [`Service::run_triggered`], and on each early wake that finds no sample (only with
+    /// `--prewake-us`) also `rehearse`: the body's work done on a scratch copy of its state and
+    /// the last input, its results dropped, so that the wake on the sample finds the body's
+    /// code and data in cache too, not only the wait path. It must not publish, write a device
+    /// or change the service's state, and it runs before the sample is due: it should take
+    /// well under the `--prewake-us` margin.
+    pub fn run_triggered_rehearsing<T: Message>(
+        &mut self,
+        input: &Subscriber<T>,
+        deadline_ns: u64,
         mut body: impl FnMut(&mut Cycle<'_>, Input<'_, T>),
+        mut rehearse: impl FnMut(),
     ) -> Result<(), RuntimeError> {
         self.begin_loop();
         let deadline_ns = deadline_ns.max(1);
@@ -496,6 +512,7 @@ impl Service {
                 && let Some(id) = prewakes
             {
                 self.status.count(id);
+                rehearse();
             }
             let now = monotonic_ns();
             if handled {

@@ -1,22 +1,32 @@
 //! A data-triggered loop given `--prewake-us` wakes ahead of each sample due at a steady rate,
-//! finds nothing, sleeps again, and still takes every sample once, on time, as without it.
+//! finds nothing, rehearses its step, sleeps again, and still takes every sample once, on time,
+//! as without it; without the option it neither wakes early nor rehearses.
 
 use auv_runtime::{CommonArgs, Input, Service};
 use ipc_types::topics::TICK;
 use ipc_types::{Header, Name16, Tick, source};
+use std::cell::{Cell, RefCell};
 use std::time::Duration;
 
 /// Ticks the producer sends, one every [`PERIOD_NS`].
 const TICKS: u64 = 40;
 const PERIOD_NS: u64 = 10_000_000;
 
-#[test]
-fn a_prewoken_loop_wakes_ahead_of_steady_input_and_takes_every_sample() {
-    let domain_name = format!("prewake{}", std::process::id());
+/// What a loop fed [`TICKS`] ticks saw.
+struct Run {
+    /// The counters of the samples the body took, in order.
+    counters: Vec<u64>,
+    /// Early wakes that found no sample (the `prewakes` counter).
+    prewakes: u64,
+    /// For each rehearsal, the counter of the last sample the body had taken before it.
+    rehearsed_after: Vec<u64>,
+    misses: u64,
+}
+
+fn run_loop(tag: &str, prewake_us: Option<u64>) -> Run {
+    let domain_name = format!("prewake{tag}{}", std::process::id());
     let mut args = CommonArgs::for_domain("prewake-triggered", &domain_name);
-    // 2 ms ahead of a 10 ms period: an early wake that comes late on a loaded machine still
-    // comes before the sample.
-    args.prewake_us = Some(2000);
+    args.prewake_us = prewake_us;
     let mut service = Service::start("prewake-triggered", &args).unwrap();
     let input = service.bus().subscriber(TICK).unwrap();
 
@@ -49,12 +59,17 @@ fn a_prewoken_loop_wakes_ahead_of_steady_input_and_takes_every_sample() {
     // after the ticks (or after 5 s of none).
     let deadline_ns = 200_000_000;
     let (mut counters, mut timeouts) = (Vec::new(), 0u32);
+    let last_taken = Cell::new(0u64);
+    let rehearsed_after = RefCell::new(Vec::new());
     service
-        .run_triggered(
+        .run_triggered_rehearsing(
             &input,
             deadline_ns,
             |cycle, input: Input<'_, Tick>| match input {
-                Input::Sample(tick) => counters.push(tick.counter),
+                Input::Sample(tick) => {
+                    counters.push(tick.counter);
+                    last_taken.set(tick.counter);
+                }
                 Input::Timeout { .. } => {
                     timeouts += 1;
                     if !counters.is_empty() || timeouts > 25 {
@@ -62,16 +77,37 @@ fn a_prewoken_loop_wakes_ahead_of_steady_input_and_takes_every_sample() {
                     }
                 }
             },
+            || rehearsed_after.borrow_mut().push(last_taken.get()),
         )
         .unwrap();
     producer.join().unwrap();
     let prewakes_id = service.counter("prewakes");
-    let prewakes = service.status().get(prewakes_id);
-    let misses = service.stats().deadline_misses();
+    let run = Run {
+        counters,
+        prewakes: service.status().get(prewakes_id),
+        rehearsed_after: rehearsed_after.into_inner(),
+        misses: service.stats().deadline_misses(),
+    };
     println!(
-        "{} samples, {prewakes} early wakes, {misses} deadline misses",
-        counters.len()
+        "prewake {prewake_us:?}: {} samples, {} early wakes, {} rehearsals, {} deadline misses",
+        run.counters.len(),
+        run.prewakes,
+        run.rehearsed_after.len(),
+        run.misses
     );
+    run
+}
+
+#[test]
+fn a_prewoken_loop_wakes_ahead_of_steady_input_rehearses_and_takes_every_sample() {
+    // 2 ms ahead of a 10 ms period: an early wake that comes late on a loaded machine still
+    // comes before the sample.
+    let Run {
+        counters,
+        prewakes,
+        rehearsed_after,
+        misses,
+    } = run_loop("on", Some(2000));
     // Every tick once, in order: the early wakes lose and repeat nothing.
     assert_eq!(counters, (1..=TICKS).collect::<Vec<_>>());
     // One early wake before each tick from the third on (the first two give the rate), and
@@ -81,6 +117,28 @@ fn a_prewoken_loop_wakes_ahead_of_steady_input_and_takes_every_sample() {
         (20..TICKS).contains(&prewakes),
         "{prewakes} early wakes for {TICKS} samples"
     );
+    // Each early wake that found nothing rehearsed once, between two samples: after the
+    // second at the earliest (the rate is known from then on), never twice after the same one.
+    assert_eq!(rehearsed_after.len() as u64, prewakes);
+    assert!(
+        rehearsed_after.windows(2).all(|w| w[0] < w[1])
+            && rehearsed_after
+                .iter()
+                .all(|&after| (2..=TICKS).contains(&after)),
+        "rehearsals after samples {rehearsed_after:?}"
+    );
     // The only miss is the quiet deadline that ended the loop.
     assert!(misses <= 2, "{misses} misses");
+}
+
+#[test]
+fn without_the_option_a_loop_neither_wakes_early_nor_rehearses() {
+    let run = run_loop("off", None);
+    assert_eq!(run.counters, (1..=TICKS).collect::<Vec<_>>());
+    assert_eq!(run.prewakes, 0);
+    assert!(
+        run.rehearsed_after.is_empty(),
+        "rehearsed after {:?}",
+        run.rehearsed_after
+    );
 }

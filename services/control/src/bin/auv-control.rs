@@ -22,6 +22,7 @@ use ipc_types::topics::{
     COMMAND, MISSION_PLAN, NAV_STATE, PARAM_SET, PARAM_TABLE, SETPOINT, SONAR, SONAR_VERTICAL,
 };
 use ipc_types::{CommandKind, Header, ParamSetResult, source, status};
+use std::cell::{Cell, RefCell};
 use std::path::PathBuf;
 use tracing::{info, warn};
 
@@ -56,6 +57,18 @@ fn load(path: &PathBuf) -> anyhow::Result<ControlFile> {
     }
 }
 
+/// What the last autopilot step was given, kept for the rehearsal of the next one.
+#[derive(Clone, Copy)]
+struct StepInputs {
+    nav: NavState,
+    command: Command,
+    /// How many horizontal-sonar contacts were in use.
+    contacts: usize,
+    /// How many of the vertical contacts were in use.
+    vertical_contacts: usize,
+    dt_s: f64,
+}
+
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     let mut service = Service::start("auv-control", &args.common)?;
@@ -75,7 +88,7 @@ fn main() -> anyhow::Result<()> {
     };
     let mut file = file;
     file.autopilot = *params.current();
-    let mut autopilot = file
+    let autopilot = file
         .autopilot()
         .context("cannot build the autopilot from the config")?;
     info!(gains = ?file.autopilot.gains, "autopilot ready");
@@ -135,9 +148,9 @@ fn main() -> anyhow::Result<()> {
     let param_sets = service.counter("param_sets");
 
     let mut picture = file.process.sonar_picture();
-    let mut contacts = [SonarContact::default(); 64];
+    let contacts = RefCell::new([SonarContact::default(); 64]);
     let mut vertical_picture = file.process.vertical_sonar_picture();
-    let mut vertical_contacts = [SonarContact::default(); 64];
+    let vertical_contacts = RefCell::new([SonarContact::default(); 64]);
     let mut command = Command::default(); // Idle: no thrust until told.
     let mut mission_id = None;
     let mut last_nav: Option<ipc_types::NavState> = None;
@@ -149,8 +162,28 @@ fn main() -> anyhow::Result<()> {
     let manual_timeout_ns = (file.process.manual_input_timeout_s.max(0.0) * 1e9) as u64;
 
     let deadline_ns = file.process.nav_deadline_ms * 1_000_000;
-    service.run_triggered(&nav_input, deadline_ns, |cycle, input| {
+    // The rehearsal on an early wake (`--prewake-us`): the last step again on a copy of the
+    // autopilot, with the same navigation, contacts and command; nothing of it is kept.
+    let autopilot = RefCell::new(autopilot);
+    let last_step: Cell<Option<StepInputs>> = Cell::new(None);
+    let rehearse = || {
+        if let Some(step) = last_step.get() {
+            let mut scratch = *autopilot.borrow();
+            let output = scratch.step_with_vertical_sonar(
+                &step.nav,
+                &contacts.borrow()[..step.contacts],
+                &vertical_contacts.borrow()[..step.vertical_contacts],
+                &step.command,
+                step.dt_s,
+            );
+            std::hint::black_box(setpoint_to_bus(&output));
+        }
+    };
+    let body = |cycle: &mut auv_runtime::Cycle<'_>, input: Input<'_, ipc_types::NavState>| {
         let now = cycle.now_ns;
+        let mut autopilot = autopilot.borrow_mut();
+        let mut contacts = contacts.borrow_mut();
+        let mut vertical_contacts = vertical_contacts.borrow_mut();
         let nav_sample = match input {
             Input::Sample(nav) => {
                 last_nav = Some(*nav);
@@ -178,14 +211,21 @@ fn main() -> anyhow::Result<()> {
             mission_id = Some(plan.mission_id);
             match mission_from_bus(&plan) {
                 Ok(mission) => {
-                    info!(mission = plan.mission_id, waypoints = mission.len(), "mission loaded");
+                    info!(
+                        mission = plan.mission_id,
+                        waypoints = mission.len(),
+                        "mission loaded"
+                    );
                     autopilot.set_mission(mission);
                     if let Some(saved) = saved_progress.take() {
                         if autopilot.resume_progress(&saved, plan.mission_id) {
                             info!(waypoint = saved.waypoint_index, "mission progress taken up");
                             cycle.status.count(resumed);
                         } else {
-                            info!(saved = saved.mission_id, "another mission: starting it at its first waypoint");
+                            info!(
+                                saved = saved.mission_id,
+                                "another mission: starting it at its first waypoint"
+                            );
                         }
                     }
                 }
@@ -205,7 +245,10 @@ fn main() -> anyhow::Result<()> {
                     if autopilot.set_current_waypoint(received.arg as usize) {
                         info!(waypoint = received.arg, "current waypoint set");
                     } else {
-                        warn!(waypoint = received.arg, "no such waypoint in the mission: ignored");
+                        warn!(
+                            waypoint = received.arg,
+                            "no such waypoint in the mission: ignored"
+                        );
                         cycle.status.count(rejected_missions);
                     }
                 }
@@ -239,18 +282,21 @@ fn main() -> anyhow::Result<()> {
                 }
             }
             info!(id = %request.id, value = request.value, ?result, "parameter change");
-            if param_tables.publish(&params.stamped_table(now, source::CONTROL)).is_err() {
+            if param_tables
+                .publish(&params.stamped_table(now, source::CONTROL))
+                .is_err()
+            {
                 cycle.status.count(publish_errors);
             }
         }
         while let Ok(Some(ping)) = sonar.receive() {
             picture.add_ping(&ping, &nav, now);
         }
-        let n = picture.relative_to(&nav, &mut contacts);
+        let n = picture.relative_to(&nav, &mut *contacts);
         while let Ok(Some(ping)) = vertical_sonar.receive() {
             vertical_picture.add_ping(&ping, &nav, now);
         }
-        let n_vertical = vertical_picture.relative_to(&nav, &mut vertical_contacts);
+        let n_vertical = vertical_picture.relative_to(&nav, &mut *vertical_contacts);
 
         let dt_s = if last_step_ns == 0 {
             0.01
@@ -259,7 +305,8 @@ fn main() -> anyhow::Result<()> {
         };
         last_step_ns = now;
         command.manual = manual_command(manual_input, now, manual_timeout_ns);
-        let fresh = manual_input.is_some_and(|i| now.saturating_sub(i.stamp_ns) <= manual_timeout_ns);
+        let fresh =
+            manual_input.is_some_and(|i| now.saturating_sub(i.stamp_ns) <= manual_timeout_ns);
         if command.mode == Mode::Manual && manual_fresh && !fresh {
             warn!("manual input timed out: no thrust, rudder centred, mass aft");
             cycle.status.count(manual_timeouts);
@@ -272,6 +319,13 @@ fn main() -> anyhow::Result<()> {
             &command,
             dt_s.min(0.2),
         );
+        last_step.set(Some(StepInputs {
+            nav,
+            command,
+            contacts: n,
+            vertical_contacts: n_vertical,
+            dt_s: dt_s.min(0.2),
+        }));
         let mut setpoint = setpoint_to_bus(&output);
         setpoint.mission_id = mission_id.unwrap_or(0);
         setpoint.header = Header {
@@ -282,7 +336,11 @@ fn main() -> anyhow::Result<()> {
                 now
             },
             source: source::CONTROL,
-            status: if output.nav_fault { status::STALE_INPUT } else { status::VALID },
+            status: if output.nav_fault {
+                status::STALE_INPUT
+            } else {
+                status::VALID
+            },
             ..Header::default()
         };
         if setpoints.publish(&setpoint).is_err() {
@@ -291,7 +349,8 @@ fn main() -> anyhow::Result<()> {
         if let (Some(file), Some(id)) = (progress_file.as_mut(), mission_id) {
             file.write(now, &autopilot.progress(id));
         }
-    })?;
+    };
+    service.run_triggered_rehearsing(&nav_input, deadline_ns, body, rehearse)?;
     // A clean exit: nothing for a successor to go on from.
     if let Some(file) = progress_file
         && let Err(e) = file.remove()

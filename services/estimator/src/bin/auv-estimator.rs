@@ -14,12 +14,13 @@ use auv_estimator::bus::{
 };
 use auv_estimator::checkpoint::{self, CheckpointWriter};
 use auv_estimator::params::index_of_aid;
-use auv_estimator::{Config, Estimator, Mode, UpdateOutcome};
+use auv_estimator::{Config, Estimator, ImuSample, Mode, UpdateOutcome};
 use auv_runtime::params::Params;
 use auv_runtime::{CommonArgs, Input, Service};
 use clap::Parser;
 use ipc_types::topics::{COMMAND, DEPTH, DVL, GPS, IMU, NAV_STATE, PARAM_SET, PARAM_TABLE};
 use ipc_types::{CommandKind, ParamSetResult, ServiceState, source};
+use std::cell::{Cell, RefCell};
 use std::path::PathBuf;
 use tracing::{info, warn};
 
@@ -77,7 +78,7 @@ fn main() -> anyhow::Result<()> {
     let checkpoint_path = checkpoint::path_for(&args.common.domain);
     let max_age_ns = (config.resume_max_age_s * 1e9) as u64;
     let now = auv_runtime::monotonic_ns();
-    let mut filter = match checkpoint::read(&checkpoint_path, now, max_age_ns) {
+    let filter = match checkpoint::read(&checkpoint_path, now, max_age_ns) {
         Ok(saved) if max_age_ns > 0 => {
             info!(
                 age_ms = now.saturating_sub(saved.state.stamp_ns) / 1_000_000,
@@ -136,42 +137,66 @@ fn main() -> anyhow::Result<()> {
     let mut last_origin_ns = 0;
     let mut was_mode = Mode::Aligning;
     let deadline_ns = service.deadline_ns(20_000_000);
-    service.run_triggered(&imu, deadline_ns, |cycle, input| {
-        let output = match input {
-            Input::Sample(sample) => {
-                if filter.process_imu(&imu_from_bus(sample)).is_err() {
-                    cycle.status.count(imu_bad);
-                }
-                last_origin_ns = sample.header.origin_ns;
-                // Aids that arrived since the last IMU step, in arrival order per aid.
-                // `None`: a sample its driver did not mark VALID (stuck readings), not fused.
-                let mut tally = |outcome: Option<UpdateOutcome>, rejected| match outcome {
-                    Some(UpdateOutcome::Rejected) => cycle.status.count(rejected),
-                    Some(UpdateOutcome::Reset) => cycle.status.count(resets),
-                    Some(_) => {}
-                    None => cycle.status.count(not_valid),
-                };
-                while let Ok(Some(fix)) = gps.receive() {
-                    if let Some(fix) = gps_from_bus(&fix) {
-                        let outcome = filter.update_gps(&fix);
-                        tally(Some(outcome.position), gps_rejected);
+    // The rehearsal on an early wake (`--prewake-us`): the next IMU step on a copy of the
+    // filter, with the last sample moved on by the last interval; nothing of it is kept.
+    let filter = RefCell::new(filter);
+    let mut scratch = filter.borrow().clone();
+    let expected_imu: Cell<Option<ImuSample>> = Cell::new(None);
+    let rehearse = || {
+        if let Some(next) = expected_imu.get() {
+            scratch.clone_from(&filter.borrow());
+            let _ = std::hint::black_box(scratch.process_imu(&next));
+            std::hint::black_box(nav_to_bus(&scratch.output(), 0));
+        }
+    };
+    let mut last_imu_stamp_ns: Option<u64> = None;
+    let body = |cycle: &mut auv_runtime::Cycle<'_>, input: Input<'_, ipc_types::ImuSample>| {
+        let mut filter = filter.borrow_mut();
+        let output =
+            match input {
+                Input::Sample(sample) => {
+                    let imu_sample = imu_from_bus(sample);
+                    if filter.process_imu(&imu_sample).is_err() {
+                        cycle.status.count(imu_bad);
                     }
+                    let stamp_ns = imu_sample.stamp_ns;
+                    expected_imu.set(last_imu_stamp_ns.filter(|&last| last < stamp_ns).map(
+                        |last| ImuSample {
+                            stamp_ns: stamp_ns + (stamp_ns - last),
+                            ..imu_sample
+                        },
+                    ));
+                    last_imu_stamp_ns = Some(stamp_ns);
+                    last_origin_ns = sample.header.origin_ns;
+                    // Aids that arrived since the last IMU step, in arrival order per aid.
+                    // `None`: a sample its driver did not mark VALID (stuck readings), not fused.
+                    let mut tally = |outcome: Option<UpdateOutcome>, rejected| match outcome {
+                        Some(UpdateOutcome::Rejected) => cycle.status.count(rejected),
+                        Some(UpdateOutcome::Reset) => cycle.status.count(resets),
+                        Some(_) => {}
+                        None => cycle.status.count(not_valid),
+                    };
+                    while let Ok(Some(fix)) = gps.receive() {
+                        if let Some(fix) = gps_from_bus(&fix) {
+                            let outcome = filter.update_gps(&fix);
+                            tally(Some(outcome.position), gps_rejected);
+                        }
+                    }
+                    while let Ok(Some(sample)) = dvl.receive() {
+                        let outcome = dvl_from_bus(&sample).map(|s| filter.update_dvl(&s));
+                        tally(outcome, dvl_rejected);
+                    }
+                    while let Ok(Some(sample)) = depth.receive() {
+                        let outcome = depth_from_bus(&sample).map(|s| filter.update_depth(&s));
+                        tally(outcome, depth_rejected);
+                    }
+                    filter.output()
                 }
-                while let Ok(Some(sample)) = dvl.receive() {
-                    let outcome = dvl_from_bus(&sample).map(|s| filter.update_dvl(&s));
-                    tally(outcome, dvl_rejected);
+                Input::Timeout { .. } => {
+                    cycle.status.count(propagated);
+                    filter.propagate_to(cycle.now_ns)
                 }
-                while let Ok(Some(sample)) = depth.receive() {
-                    let outcome = depth_from_bus(&sample).map(|s| filter.update_depth(&s));
-                    tally(outcome, depth_rejected);
-                }
-                filter.output()
-            }
-            Input::Timeout { .. } => {
-                cycle.status.count(propagated);
-                filter.propagate_to(cycle.now_ns)
-            }
-        };
+            };
         // The state goes out first: control waits on it. What follows (commands and parameter
         // changes, which take effect at the next step, the health state, the checkpoint) is
         // bookkeeping off the IMU → actuator chain.
@@ -246,7 +271,8 @@ fn main() -> anyhow::Result<()> {
         if let (Some(saver), Some(state)) = (saver.as_mut(), filter.checkpoint()) {
             saver.write(&state);
         }
-    })?;
+    };
+    service.run_triggered_rehearsing(&imu, deadline_ns, body, rehearse)?;
     // A clean exit: nothing for a successor to resume.
     if let Some(saver) = saver
         && let Err(e) = saver.remove()
