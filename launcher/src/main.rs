@@ -206,10 +206,57 @@ enum CommandWhat {
     Waypoint { index: u32 },
 }
 
-fn main() -> anyhow::Result<()> {
+/// Standard output that remembers whether a write failed because its reader went away
+/// (`auv echo health | head -3`).
+struct Stdout {
+    out: std::io::StdoutLock<'static>,
+    reader_gone: bool,
+}
+
+impl Stdout {
+    fn noting(&mut self, result: std::io::Result<usize>) -> std::io::Result<usize> {
+        if result
+            .as_ref()
+            .is_err_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
+        {
+            self.reader_gone = true;
+        }
+        result
+    }
+}
+
+impl Write for Stdout {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let result = self.out.write(buf);
+        self.noting(result)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        let result = self.out.flush().map(|()| 0);
+        self.noting(result).map(|_| ())
+    }
+}
+
+fn main() -> std::process::ExitCode {
+    let mut stdout = Stdout {
+        out: std::io::stdout().lock(),
+        reader_gone: false,
+    };
+    match run(&mut stdout) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        // The reader of the output stopped reading (a pipe into `head`): not a failure, and
+        // nothing is left to tell it.
+        Err(_) if stdout.reader_gone => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("Error: {e:?}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(mut stdout: &mut Stdout) -> anyhow::Result<()> {
     let cli = Cli::parse();
     auv_runtime::logging::install_stderr_subscriber();
-    let mut stdout = std::io::stdout().lock();
     match cli.command {
         Commands::Up {
             config,
@@ -256,9 +303,8 @@ fn main() -> anyhow::Result<()> {
                 from_s,
             };
             let summary = auv_launcher::replay::replay(&domain, &options)?;
-            let mut out = std::io::stdout().lock();
-            serde_json::to_writer_pretty(&mut out, &summary)?;
-            writeln!(out)?;
+            serde_json::to_writer_pretty(&mut stdout, &summary)?;
+            writeln!(stdout)?;
         }
         Commands::Run {
             config,

@@ -451,3 +451,30 @@ fn a_refused_real_time_request_leaves_the_service_running_and_reported_degraded(
     assert_eq!(health[0]["rt"]["affinity_requested"], true);
     assert_eq!(health[0]["rt"]["affinity_granted"], false);
 }
+
+#[test]
+fn a_tool_whose_reader_went_away_exits_quietly() {
+    // `auv topics | head -1` where `head` has already gone: the first write fails with EPIPE.
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let output = Command::new(bin("auv"))
+        .arg("topics")
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{:?}: {stderr}", output.status);
+    assert!(!stderr.contains("Error"), "{stderr}");
+    // Other errors still fail, with their message.
+    let output = Command::new(bin("auv"))
+        .args(["echo", "no/such/topic", "--domain", &unique_domain("pipe")])
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("Error: no topic `no/such/topic`"),
+        "{stderr}"
+    );
+}
