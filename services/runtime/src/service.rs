@@ -422,7 +422,9 @@ impl Service {
     /// sleeps again. The wake on the sample then finds the wait path, the loop and the input's
     /// shared memory in cache: on the test VM each wait of the chain halves (docs/benchmarks.md),
     /// for one short wake a cycle. Only where the interval is over twice P and within the
-    /// deadline; each early wake that finds no sample counts in the `prewakes` counter.
+    /// deadline; each early wake that finds no sample counts in the `prewakes` counter, each
+    /// sample that had a predicted time but no such wake before it in `prewake_missed` (the
+    /// input came earlier than the margin allows, or the early wake came late).
     pub fn run_triggered<T: Message>(
         &mut self,
         input: &Subscriber<T>,
@@ -452,6 +454,10 @@ impl Service {
         let mut input_started = false;
         let prewake_ns = self.args.prewake_us.map_or(0, |us| us.saturating_mul(1000));
         let prewakes = (prewake_ns > 0).then(|| self.counter("prewakes"));
+        let prewake_missed = (prewake_ns > 0).then(|| self.counter("prewake_missed"));
+        // A time was predicted for the next sample; an early wake found the queue empty
+        // since the last sample.
+        let (mut predicted, mut prewoken) = (false, false);
         // When the next sample is due, once two have come at a steady rate; taken (set to
         // `None`) by the early wake before it.
         let mut next_due_ns: Option<u64> = None;
@@ -481,12 +487,22 @@ impl Service {
                 let start = monotonic_ns();
                 let message: &T = &sample;
                 let sent = message.header().sent_ns;
+                if predicted
+                    && !prewoken
+                    && let Some(id) = prewake_missed
+                {
+                    // Came before its early wake, or that wake came after it: the input's
+                    // jitter is larger than the margin, or the wake was late.
+                    self.status.count(id);
+                }
                 if prewake_ns > 0 {
                     let interval = last_sent_ns.map(|last| sent.saturating_sub(last));
                     next_due_ns = interval
                         .filter(|&i| i > prewake_ns.saturating_mul(2) && i <= deadline_ns)
                         .map(|i| sent + i);
                     last_sent_ns = Some(sent);
+                    predicted = next_due_ns.is_some();
+                    prewoken = false;
                 }
                 let mut cycle = Cycle {
                     now_ns: start,
@@ -512,6 +528,7 @@ impl Service {
                 && let Some(id) = prewakes
             {
                 self.status.count(id);
+                prewoken = true;
                 rehearse();
             }
             let now = monotonic_ns();

@@ -1,6 +1,7 @@
 //! A data-triggered loop given `--prewake-us` wakes ahead of each sample due at a steady rate,
 //! finds nothing, rehearses its step, sleeps again, and still takes every sample once, on time,
-//! as without it; without the option it neither wakes early nor rehearses.
+//! as without it; a sample that comes before its early wake is counted as missed; without the
+//! option the loop neither wakes early nor rehearses.
 
 use auv_runtime::{CommonArgs, Input, Service};
 use ipc_types::topics::TICK;
@@ -8,9 +9,11 @@ use ipc_types::{Header, Name16, Tick, source};
 use std::cell::{Cell, RefCell};
 use std::time::Duration;
 
-/// Ticks the producer sends, one every [`PERIOD_NS`].
+/// Ticks the producer sends, one every [`PERIOD_NS`] (steady) or alternately 10 and 5 ms apart.
 const TICKS: u64 = 40;
 const PERIOD_NS: u64 = 10_000_000;
+const STEADY: &[u64] = &[PERIOD_NS];
+const JITTERY: &[u64] = &[PERIOD_NS, PERIOD_NS / 2];
 
 /// What a loop fed [`TICKS`] ticks saw.
 struct Run {
@@ -18,12 +21,14 @@ struct Run {
     counters: Vec<u64>,
     /// Early wakes that found no sample (the `prewakes` counter).
     prewakes: u64,
+    /// Samples that came with a predicted time but before their early wake (`prewake_missed`).
+    prewake_missed: u64,
     /// For each rehearsal, the counter of the last sample the body had taken before it.
     rehearsed_after: Vec<u64>,
     misses: u64,
 }
 
-fn run_loop(tag: &str, prewake_us: Option<u64>) -> Run {
+fn run_loop(tag: &str, prewake_us: Option<u64>, intervals_ns: &'static [u64]) -> Run {
     let domain_name = format!("prewake{tag}{}", std::process::id());
     let mut args = CommonArgs::for_domain("prewake-triggered", &domain_name);
     args.prewake_us = prewake_us;
@@ -39,7 +44,7 @@ fn run_loop(tag: &str, prewake_us: Option<u64>) -> Run {
             // a short pause is enough; the first tick connects it.
             std::thread::sleep(Duration::from_millis(200));
             let mut next = auv_runtime::monotonic_ns();
-            for counter in 1..=TICKS {
+            for (counter, interval_ns) in (1..=TICKS).zip(intervals_ns.iter().cycle()) {
                 auv_runtime::clock::sleep_until_ns(next);
                 ticks
                     .publish(&Tick {
@@ -48,7 +53,7 @@ fn run_loop(tag: &str, prewake_us: Option<u64>) -> Run {
                         publisher: Name16::new("prewake-test"),
                     })
                     .unwrap();
-                next += PERIOD_NS;
+                next += interval_ns;
             }
             // Kept alive until the loop has stopped on its quiet deadline.
             std::thread::sleep(Duration::from_millis(500));
@@ -82,16 +87,19 @@ fn run_loop(tag: &str, prewake_us: Option<u64>) -> Run {
         .unwrap();
     producer.join().unwrap();
     let prewakes_id = service.counter("prewakes");
+    let missed_id = service.counter("prewake_missed");
     let run = Run {
         counters,
         prewakes: service.status().get(prewakes_id),
+        prewake_missed: service.status().get(missed_id),
         rehearsed_after: rehearsed_after.into_inner(),
         misses: service.stats().deadline_misses(),
     };
     println!(
-        "prewake {prewake_us:?}: {} samples, {} early wakes, {} rehearsals, {} deadline misses",
+        "prewake {prewake_us:?}: {} samples, {} early wakes, {} missed, {} rehearsals, {} deadline misses",
         run.counters.len(),
         run.prewakes,
+        run.prewake_missed,
         run.rehearsed_after.len(),
         run.misses
     );
@@ -105,9 +113,10 @@ fn a_prewoken_loop_wakes_ahead_of_steady_input_rehearses_and_takes_every_sample(
     let Run {
         counters,
         prewakes,
+        prewake_missed,
         rehearsed_after,
         misses,
-    } = run_loop("on", Some(2000));
+    } = run_loop("on", Some(2000), STEADY);
     // Every tick once, in order: the early wakes lose and repeat nothing.
     assert_eq!(counters, (1..=TICKS).collect::<Vec<_>>());
     // One early wake before each tick from the third on (the first two give the rate), and
@@ -129,13 +138,41 @@ fn a_prewoken_loop_wakes_ahead_of_steady_input_rehearses_and_takes_every_sample(
     );
     // The only miss is the quiet deadline that ended the loop.
     assert!(misses <= 2, "{misses} misses");
+    // Every sample with a predicted time had its early wake first, but for one that a loaded
+    // machine woke too late for.
+    assert!(
+        prewake_missed + prewakes <= TICKS && prewake_missed <= TICKS - 20,
+        "{prewake_missed} missed"
+    );
+}
+
+#[test]
+fn a_sample_earlier_than_its_early_wake_is_counted_as_missed() {
+    // Ticks 10 and 5 ms apart in turn: after a 10 ms gap the loop expects the next in 10 ms,
+    // wakes 2 ms before that, and the tick, 5 ms on, has come already; after a 5 ms gap it
+    // expects one in 5 ms, wakes after 3, and the tick comes 7 ms later. Half the ticks are
+    // missed, the other half prewoken.
+    let run = run_loop("jitter", Some(2000), JITTERY);
+    assert_eq!(run.counters, (1..=TICKS).collect::<Vec<_>>());
+    let half = TICKS / 2;
+    assert!(
+        (half - 5..=half).contains(&run.prewake_missed),
+        "{} missed of {TICKS}",
+        run.prewake_missed
+    );
+    assert!(
+        (half - 5..=half).contains(&run.prewakes),
+        "{} early wakes for {TICKS}",
+        run.prewakes
+    );
 }
 
 #[test]
 fn without_the_option_a_loop_neither_wakes_early_nor_rehearses() {
-    let run = run_loop("off", None);
+    let run = run_loop("off", None, STEADY);
     assert_eq!(run.counters, (1..=TICKS).collect::<Vec<_>>());
     assert_eq!(run.prewakes, 0);
+    assert_eq!(run.prewake_missed, 0);
     assert!(
         run.rehearsed_after.is_empty(),
         "rehearsed after {:?}",
