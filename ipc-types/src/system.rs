@@ -99,7 +99,7 @@ pub struct LoopFigures {
 
 /// A service's heartbeat, 10 Hz, on the `health` topic (one publisher per process).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("auv::Health@1")]
+#[type_name("auv::Health@2")]
 #[repr(C)]
 pub struct Health {
     pub header: Header,
@@ -115,7 +115,7 @@ pub struct Health {
 }
 
 impl Health {
-    pub const MAX_COUNTERS: usize = 12;
+    pub const MAX_COUNTERS: usize = 16;
 
     /// The valid counters.
     pub fn counters(&self) -> &[Counter] {

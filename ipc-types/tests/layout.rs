@@ -46,7 +46,7 @@ fn every_message_layout_is_pinned() {
     check::<Setpoint>(112, "Setpoint");
     check::<MassShifterState>(80, "MassShifterState");
     check::<ActuatorState>(96, "ActuatorState");
-    check::<Health>(432, "Health");
+    check::<Health>(528, "Health");
     check::<Command>(136, "Command");
     check::<Abort>(176, "Abort");
     check::<MissionPlan>(4144, "MissionPlan");

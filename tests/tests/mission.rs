@@ -135,6 +135,11 @@ fn a_short_mission_flies_across_processes() {
             "{expected} missing from {names:?}"
         );
     }
+    // Every service's counters fit its heartbeat (`Health::MAX_COUNTERS`).
+    assert!(
+        !log.contains("this one is not reported"),
+        "a counter left out of a heartbeat:\n{log}"
+    );
     let duration = summary["duration_s"].as_f64().unwrap();
     for s in summary["services"].as_array().unwrap() {
         assert_eq!(s["restarts"], 0, "{} restarted:\n{log}", s["name"]);
