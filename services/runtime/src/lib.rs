@@ -13,6 +13,7 @@
 
 pub mod abort;
 pub mod alloc;
+pub mod arrival;
 pub mod bus;
 pub mod bus_service;
 pub mod clock;

@@ -417,14 +417,15 @@ impl Service {
     /// the estimator aligns), so its quiet deadlines reach the body as [`Input::Timeout`] but
     /// are not counted: they were 51 misses of the actuators in every `auv run`.
     ///
-    /// With `--prewake-us P`, the loop also wakes P before the next sample is due (the last
-    /// sample's `sent_ns` plus the interval between the last two), looks at the queue and
-    /// sleeps again. The wake on the sample then finds the wait path, the loop and the input's
-    /// shared memory in cache: on the test VM each wait of the chain halves (docs/benchmarks.md),
-    /// for one short wake a cycle. Only where the interval is over twice P and within the
-    /// deadline; each early wake that finds no sample counts in the `prewakes` counter, each
-    /// sample that had a predicted time but no such wake before it in `prewake_missed` (the
-    /// input came earlier than the margin allows, or the early wake came late).
+    /// With `--prewake-us P`, the loop also wakes P before the next sample is due (from the
+    /// samples' `sent_ns`: their mean interval, counting intervals over twice P and within the
+    /// deadline, on a grid that one late sample hardly moves: [`crate::arrival`]), looks at
+    /// the queue and sleeps again. The wake on the sample then finds the wait path, the loop
+    /// and the input's shared memory in cache: on the test VM each wait of the chain halves
+    /// (docs/benchmarks.md), for one short wake a cycle. Each early wake that finds no sample
+    /// counts in the `prewakes` counter, each sample that had a predicted time but no such
+    /// wake before it in `prewake_missed` (the input came earlier than the margin allows, or
+    /// the early wake came late).
     pub fn run_triggered<T: Message>(
         &mut self,
         input: &Subscriber<T>,
@@ -461,7 +462,8 @@ impl Service {
         // When the next sample is due, once two have come at a steady rate; taken (set to
         // `None`) by the early wake before it.
         let mut next_due_ns: Option<u64> = None;
-        let mut last_sent_ns: Option<u64> = None;
+        let mut arrivals =
+            crate::arrival::ArrivalPredictor::new(prewake_ns.saturating_mul(2), deadline_ns);
         while !self.should_stop() {
             let now = monotonic_ns();
             let prewake_at = next_due_ns.map(|due| due.saturating_sub(prewake_ns));
@@ -496,11 +498,7 @@ impl Service {
                     self.status.count(id);
                 }
                 if prewake_ns > 0 {
-                    let interval = last_sent_ns.map(|last| sent.saturating_sub(last));
-                    next_due_ns = interval
-                        .filter(|&i| i > prewake_ns.saturating_mul(2) && i <= deadline_ns)
-                        .map(|i| sent + i);
-                    last_sent_ns = Some(sent);
+                    next_due_ns = arrivals.on_sample(sent);
                     predicted = next_due_ns.is_some();
                     prewoken = false;
                 }

@@ -1,7 +1,7 @@
 //! A data-triggered loop given `--prewake-us` wakes ahead of each sample due at a steady rate,
 //! finds nothing, rehearses its step, sleeps again, and still takes every sample once, on time,
-//! as without it; a sample that comes before its early wake is counted as missed; without the
-//! option the loop neither wakes early nor rehearses.
+//! as without it; one late sample does not make the next come before its early wake, an early
+//! one is counted as missed; without the option the loop neither wakes early nor rehearses.
 
 use auv_runtime::{CommonArgs, Input, Service};
 use ipc_types::topics::TICK;
@@ -9,11 +9,23 @@ use ipc_types::{Header, Name16, Tick, source};
 use std::cell::{Cell, RefCell};
 use std::time::Duration;
 
-/// Ticks the producer sends, one every [`PERIOD_NS`] (steady) or alternately 10 and 5 ms apart.
+/// Ticks the producer sends, tick k at k × [`PERIOD_NS`] plus an offset.
 const TICKS: u64 = 40;
 const PERIOD_NS: u64 = 10_000_000;
-const STEADY: &[u64] = &[PERIOD_NS];
-const JITTERY: &[u64] = &[PERIOD_NS, PERIOD_NS / 2];
+
+fn steady(_tick: u64) -> i64 {
+    0
+}
+
+/// Every fourth tick 1.5 ms late, the others on the 10 ms grid.
+fn every_fourth_late(tick: u64) -> i64 {
+    if tick.is_multiple_of(4) { 1_500_000 } else { 0 }
+}
+
+/// Every fourth tick 3 ms early.
+fn every_fourth_early(tick: u64) -> i64 {
+    if tick.is_multiple_of(4) { -3_000_000 } else { 0 }
+}
 
 /// What a loop fed [`TICKS`] ticks saw.
 struct Run {
@@ -28,7 +40,7 @@ struct Run {
     misses: u64,
 }
 
-fn run_loop(tag: &str, prewake_us: Option<u64>, intervals_ns: &'static [u64]) -> Run {
+fn run_loop(tag: &str, prewake_us: Option<u64>, offset_ns: fn(u64) -> i64) -> Run {
     let domain_name = format!("prewake{tag}{}", std::process::id());
     let mut args = CommonArgs::for_domain("prewake-triggered", &domain_name);
     args.prewake_us = prewake_us;
@@ -43,9 +55,11 @@ fn run_loop(tag: &str, prewake_us: Option<u64>, intervals_ns: &'static [u64]) ->
             // Until the loop has subscribed: its subscriber exists before the loop starts, so
             // a short pause is enough; the first tick connects it.
             std::thread::sleep(Duration::from_millis(200));
-            let mut next = auv_runtime::monotonic_ns();
-            for (counter, interval_ns) in (1..=TICKS).zip(intervals_ns.iter().cycle()) {
-                auv_runtime::clock::sleep_until_ns(next);
+            // Starts 5 ms on, so an early tick is not before the start.
+            let start = auv_runtime::monotonic_ns() + 5_000_000;
+            for counter in 1..=TICKS {
+                let at = (start + counter * PERIOD_NS).saturating_add_signed(offset_ns(counter));
+                auv_runtime::clock::sleep_until_ns(at);
                 ticks
                     .publish(&Tick {
                         header: Header::stamped(auv_runtime::monotonic_ns(), source::FIXTURE),
@@ -53,7 +67,6 @@ fn run_loop(tag: &str, prewake_us: Option<u64>, intervals_ns: &'static [u64]) ->
                         publisher: Name16::new("prewake-test"),
                     })
                     .unwrap();
-                next += interval_ns;
             }
             // Kept alive until the loop has stopped on its quiet deadline.
             std::thread::sleep(Duration::from_millis(500));
@@ -116,7 +129,7 @@ fn a_prewoken_loop_wakes_ahead_of_steady_input_rehearses_and_takes_every_sample(
         prewake_missed,
         rehearsed_after,
         misses,
-    } = run_loop("on", Some(2000), STEADY);
+    } = run_loop("on", Some(2000), steady);
     // Every tick once, in order: the early wakes lose and repeat nothing.
     assert_eq!(counters, (1..=TICKS).collect::<Vec<_>>());
     // One early wake before each tick from the third on (the first two give the rate), and
@@ -147,29 +160,40 @@ fn a_prewoken_loop_wakes_ahead_of_steady_input_rehearses_and_takes_every_sample(
 }
 
 #[test]
-fn a_sample_earlier_than_its_early_wake_is_counted_as_missed() {
-    // Ticks 10 and 5 ms apart in turn: after a 10 ms gap the loop expects the next in 10 ms,
-    // wakes 2 ms before that, and the tick, 5 ms on, has come already; after a 5 ms gap it
-    // expects one in 5 ms, wakes after 3, and the tick comes 7 ms later. Half the ticks are
-    // missed, the other half prewoken.
-    let run = run_loop("jitter", Some(2000), JITTERY);
+fn a_late_sample_does_not_make_the_next_one_miss_its_early_wake() {
+    // After a tick 1.5 ms late, "the last tick plus the last interval" would expect the next
+    // 11.5 ms on, wake 2 ms before that, and find the tick, back on the grid 8.5 ms on,
+    // already there: a quarter of the ticks missed. The grid hardly moves for one late tick.
+    let run = run_loop("late", Some(2000), every_fourth_late);
     assert_eq!(run.counters, (1..=TICKS).collect::<Vec<_>>());
-    let half = TICKS / 2;
+    // A loaded machine may wake one or two too late.
+    assert!(run.prewake_missed <= 2, "{} missed", run.prewake_missed);
+    assert!(run.prewakes >= 30, "{} early wakes", run.prewakes);
+}
+
+#[test]
+fn a_sample_earlier_than_its_early_wake_is_counted_as_missed() {
+    // Every fourth tick comes 3 ms early, before its early wake (2 ms ahead): ticks 4, 8, …,
+    // 40 are missed; the one after each, 3 ms later than expected, has its early wake.
+    let run = run_loop("early", Some(2000), every_fourth_early);
+    assert_eq!(run.counters, (1..=TICKS).collect::<Vec<_>>());
+    let early_ticks = TICKS / 4;
     assert!(
-        (half - 5..=half).contains(&run.prewake_missed),
+        (early_ticks - 3..=early_ticks).contains(&run.prewake_missed),
         "{} missed of {TICKS}",
         run.prewake_missed
     );
     assert!(
-        (half - 5..=half).contains(&run.prewakes),
-        "{} early wakes for {TICKS}",
-        run.prewakes
+        run.prewakes + run.prewake_missed >= TICKS - 5,
+        "{} early wakes, {} missed",
+        run.prewakes,
+        run.prewake_missed
     );
 }
 
 #[test]
 fn without_the_option_a_loop_neither_wakes_early_nor_rehearses() {
-    let run = run_loop("off", None, STEADY);
+    let run = run_loop("off", None, steady);
     assert_eq!(run.counters, (1..=TICKS).collect::<Vec<_>>());
     assert_eq!(run.prewakes, 0);
     assert_eq!(run.prewake_missed, 0);
