@@ -24,7 +24,11 @@ fn every_fourth_late(tick: u64) -> i64 {
 
 /// Every fourth tick 3 ms early.
 fn every_fourth_early(tick: u64) -> i64 {
-    if tick.is_multiple_of(4) { -3_000_000 } else { 0 }
+    if tick.is_multiple_of(4) {
+        -3_000_000
+    } else {
+        0
+    }
 }
 
 /// What a loop fed [`TICKS`] ticks saw.
