@@ -69,6 +69,15 @@ mod tests {
         ArrivalPredictor::new(400_000, 20 * MS)
     }
 
+    /// A predictor that has seen samples at 0, 10, …, 90 ms: the next is due at 100 ms.
+    fn on_the_10_ms_grid() -> ArrivalPredictor {
+        let mut p = predictor();
+        for k in 0..10 {
+            p.on_sample(k * 10 * MS);
+        }
+        p
+    }
+
     #[test]
     fn a_steady_input_is_predicted_one_period_on() {
         let mut p = predictor();
@@ -79,10 +88,7 @@ mod tests {
 
     #[test]
     fn after_a_late_sample_the_next_on_time_one_is_not_early() {
-        let mut p = predictor();
-        for k in 0..10 {
-            p.on_sample(k * 10 * MS);
-        }
+        let mut p = on_the_10_ms_grid();
         // One tick (1 ms) late, then back on the 10 ms grid.
         let after_late = p.on_sample(101 * MS).unwrap();
         // The grid moves a sixteenth of the lateness, the period a thirty-second: 94 µs in all,
@@ -98,20 +104,14 @@ mod tests {
 
     #[test]
     fn an_early_sample_resets_the_grid_to_itself() {
-        let mut p = predictor();
-        for k in 0..10 {
-            p.on_sample(k * 10 * MS);
-        }
+        let mut p = on_the_10_ms_grid();
         let next = p.on_sample(97 * MS).unwrap();
         assert!(next > 106 * MS && next < 107 * MS, "{next}");
     }
 
     #[test]
     fn a_much_later_sample_resets_the_grid_too() {
-        let mut p = predictor();
-        for k in 0..10 {
-            p.on_sample(k * 10 * MS);
-        }
+        let mut p = on_the_10_ms_grid();
         // 4 ms late: over a quarter of the period.
         let next = p.on_sample(104 * MS).unwrap();
         assert!(next >= 114 * MS, "{next}");

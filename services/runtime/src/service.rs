@@ -456,9 +456,9 @@ impl Service {
         let prewake_ns = self.args.prewake_us.map_or(0, |us| us.saturating_mul(1000));
         let prewakes = (prewake_ns > 0).then(|| self.counter("prewakes"));
         let prewake_missed = (prewake_ns > 0).then(|| self.counter("prewake_missed"));
-        // A time was predicted for the next sample; an early wake found the queue empty
-        // since the last sample.
-        let (mut predicted, mut prewoken) = (false, false);
+        // A time was predicted for the next sample, and no early wake has found the queue
+        // empty before it yet.
+        let mut awaiting_prewake = false;
         // When the next sample is due, once two have come at a steady rate; taken (set to
         // `None`) by the early wake before it.
         let mut next_due_ns: Option<u64> = None;
@@ -489,18 +489,14 @@ impl Service {
                 let start = monotonic_ns();
                 let message: &T = &sample;
                 let sent = message.header().sent_ns;
-                if predicted
-                    && !prewoken
-                    && let Some(id) = prewake_missed
-                {
+                if awaiting_prewake && let Some(id) = prewake_missed {
                     // Came before its early wake, or that wake came after it: the input's
                     // jitter is larger than the margin, or the wake was late.
                     self.status.count(id);
                 }
                 if prewake_ns > 0 {
                     next_due_ns = arrivals.on_sample(sent);
-                    predicted = next_due_ns.is_some();
-                    prewoken = false;
+                    awaiting_prewake = next_due_ns.is_some();
                 }
                 let mut cycle = Cycle {
                     now_ns: start,
@@ -526,7 +522,7 @@ impl Service {
                 && let Some(id) = prewakes
             {
                 self.status.count(id);
-                prewoken = true;
+                awaiting_prewake = false;
                 rehearse();
             }
             let now = monotonic_ns();
