@@ -21,6 +21,9 @@ pub struct Machine {
     /// Where the IPC cases' two sides ran, checked after each case.
     pub placement: String,
     pub load: String,
+    /// The kernel's CPU wake-up latency limit when the run began (µs; the lowest request any
+    /// process held, `--cpu-wake-latency-us` included; `None` where it cannot be read).
+    pub cpu_wake_latency_us: Option<u32>,
 }
 
 /// One case, in nanoseconds.
@@ -112,6 +115,7 @@ fn machine() -> Machine {
         pinning_granted: rt.affinity_granted,
         placement: String::new(),
         load: crate::report::machine_load(),
+        cpu_wake_latency_us: auv_runtime::rt::cpu_wake_latency_now_us(),
     }
 }
 
@@ -129,7 +133,16 @@ const POLLING_FLOOR_ARTEFACT_NS: u64 = 100_000;
 /// Services that are not flight loops (the simulated world and the ground link).
 const NOT_FLIGHT_SERVICES: [&str; 2] = ["sim", "telemetry"];
 
-/// Issue 9's targets, each computed from this run's figures: (target, measured, verdict).
+/// Whether a polling floor (the cache line, beside any size) took so long per hand-over that
+/// the machine's CPUs take turns: then no polled case measures its transport.
+fn polling_floor_artefact(report: &Report) -> bool {
+    report.cases.iter().any(|c| {
+        c.group == "ipc"
+            && c.name.contains("shared cache line")
+            && c.p50_ns > POLLING_FLOOR_ARTEFACT_NS
+    })
+}
+
 /// The floor of the sleeping cases: of the two bare wakes measured between the same two
 /// processes (a futex and a pipe), the one with the lower p99, so the targets are set against
 /// the better of them.
@@ -145,13 +158,13 @@ fn wake_floor(report: &Report) -> Option<&Case> {
         .min_by_key(|c| c.p99_ns)
 }
 
+/// Issue 9's targets, each computed from this run's figures: (target, measured, verdict).
 fn targets(report: &Report) -> Vec<(String, String, String)> {
     let find = |name: &str| report.cases.iter().find(|c| c.name == name);
     let verdict = |met: bool| if met { "met" } else { "not met" }.to_owned();
     let mut rows = Vec::new();
 
-    let cache_line = find("floor: shared cache line, two threads polling");
-    let artefact = cache_line.is_some_and(|c| c.p50_ns > POLLING_FLOOR_ARTEFACT_NS);
+    let artefact = polling_floor_artefact(report);
     let polling_verdict = |met: bool| {
         if artefact {
             "not measurable here".to_owned()
@@ -187,10 +200,12 @@ fn targets(report: &Report) -> Vec<(String, String, String)> {
                 polling_verdict(ratio >= 10.0),
             ));
         }
-        if let Some(floor) = cache_line {
+        if let Some(floor) = find(&crate::ipc::cache_line_label(size)) {
             let ratio = iox.p99_ns as f64 / floor.p99_ns.max(1) as f64;
             rows.push((
-                format!("polling, {size} B: iceoryx2 p99 ≤ 3 × the shared cache line's"),
+                format!(
+                    "polling, {size} B: iceoryx2 p99 ≤ 3 × the shared cache line's (measured in turns with it)"
+                ),
                 format!(
                     "{:.1} µs ÷ {:.1} µs = {ratio:.2}",
                     iox.p99_ns as f64 / 1e3,
@@ -353,7 +368,7 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
     }
     writeln!(
         md,
-        "Machine: {} ({} cores), Linux {}; SCHED_FIFO {}, pinning {}; {}; {}. Took {:.0} s.\n",
+        "Machine: {} ({} cores), Linux {}; SCHED_FIFO {}, pinning {}; {}; {}; {}. Took {:.0} s.\n",
         m.cpu_model,
         m.cores,
         m.kernel,
@@ -369,6 +384,14 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
         },
         m.placement,
         m.load,
+        match m.cpu_wake_latency_us {
+            // The kernel's default: no process asks for a limit.
+            Some(us) if us >= 2_000_000_000 => {
+                "no CPU wake-up latency limit held at the start (the kernel's default)".to_owned()
+            }
+            Some(us) => format!("the CPUs' wake-up latency held at {us} µs from the start"),
+            None => "the CPU wake-up latency limit could not be read".to_owned(),
+        },
         report.seconds
     )?;
     writeln!(
@@ -377,12 +400,7 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
     )?;
 
     writeln!(md, "## Targets (issue 9), from this run\n")?;
-    if report
-        .cases
-        .iter()
-        .find(|c| c.name == "floor: shared cache line, two threads polling")
-        .is_some_and(|c| c.p50_ns > POLLING_FLOOR_ARTEFACT_NS)
-    {
+    if polling_floor_artefact(report) {
         writeln!(
             md,
             "The polling floor (a counter passed through one cache line) took over {} µs per hand-over: this machine's CPUs take turns, so every polled case measures the time slice, not the transport.\n",
@@ -404,7 +422,7 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
     if cyclictest_rows {
         writeln!(
             md,
-            "The cyclictest rows are rt-tests' cyclictest at the same rate, CPU, SCHED_FIFO priority, load and number of cycles, run once after each FIFO pair; their ratio is against the reference loop too.\n"
+            "The cyclictest rows are rt-tests' cyclictest at the same rate, CPU, SCHED_FIFO priority, load and number of cycles, run once after each FIFO pair, with `--laptop`: by default it holds the CPUs' wake-up latency at 0 µs (idle CPUs poll), which the two loops do not; their ratio is against the reference loop too. The two loops take turns every 50 ms.\n"
         )?;
     } else {
         writeln!(
@@ -443,7 +461,8 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
     writeln!(md, "\n## IPC: one-way latency against the floors\n")?;
     writeln!(
         md,
-        "Polling cases against the shared cache line; sleeping ones against the bare wake floor: the futex or the pipe wake, whichever has the lower p99 in this run.\n"
+        "Polling cases against the shared cache line measured in turns with them ({} blocks each, per size); sleeping ones against the bare wake floor: the futex or the pipe wake, whichever has the lower p99 in this run.\n",
+        crate::ipc::POLLED_BLOCKS
     )?;
     if !cfg!(feature = "zenoh") {
         writeln!(
@@ -456,16 +475,32 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
         "| case | samples | p50 | p99 | p99.9 | max | p99 ÷ floor |"
     )?;
     writeln!(md, "|---|---|---|---|---|---|---|")?;
-    let cache_line = report
+    let cache_lines: Vec<&Case> = report
         .cases
         .iter()
-        .find(|c| c.group == "ipc" && c.name.contains("shared cache line"));
+        .filter(|c| c.group == "ipc" && c.name.contains("shared cache line"))
+        .collect();
     let wake = wake_floor(report);
     for c in report.cases.iter().filter(|c| c.group == "ipc") {
         let floor = if c.name.contains("sleeping") || c.name.contains("blocking") {
             wake
+        } else if c.name.contains("shared cache line") {
+            Some(c)
         } else {
-            cache_line
+            // The floor measured in turns with this size's polled cases (the UDP row at 64 KiB
+            // carries 65,507 bytes: the floor beside the largest size); the crossbeam channel,
+            // which has no size, against the first.
+            let beside = |size: usize| {
+                cache_lines
+                    .iter()
+                    .copied()
+                    .find(|f| f.name == crate::ipc::cache_line_label(size))
+            };
+            match c.size_bytes {
+                Some(size) => beside(size).or_else(|| cache_lines.last().copied()),
+                None if c.name.contains("65507 B") => cache_lines.last().copied(),
+                None => cache_lines.first().copied(),
+            }
         };
         let ratio = match floor {
             Some(f) if f.name == c.name => "(floor)".to_owned(),
@@ -491,9 +526,21 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let bare = &report.e2e.bare_event_hop;
     let bare_same = &report.e2e.bare_event_hop_same_cpu;
     let bare_cold = &report.e2e.bare_event_hop_cold;
+    let wake_latency = match (
+        report.e2e.cpu_wake_latency_us,
+        report.e2e.cpu_wake_latency_held,
+    ) {
+        (Some(us), true) => format!(
+            "The stack's launcher holds the CPUs' wake-up latency at {us} µs (`[stack] cpu_wake_latency_us`: an idle CPU does not enter a state slower to leave; at 0 it polls instead of halting), and the baselines were measured holding the same; the SCHED_IDLE phases below add little where the CPUs already poll. "
+        ),
+        (Some(us), false) => format!(
+            "The config asks for the CPUs' wake-up latency held at {us} µs, which was refused here (/dev/cpu_dma_latency needs root): stack and baselines ran without it. "
+        ),
+        (None, _) => "No CPU wake-up latency limit in the config: stack and baselines wake CPUs from whatever idle state they chose. ".to_owned(),
+    };
     writeln!(
         md,
-        "Baselines: {} p99 {:.1} µs; {} p99 {:.1} µs; {} p99 {:.1} µs (the caches as a stage finds them when it wakes 10 ms after its last cycle, other services run in between). The bus chain has {} hops; configs/sim.toml runs all of it on CPU 1. Phases, one stack: idle; idle with a SCHED_IDLE spinner on the chain's CPU, then on every CPU, which keeps those CPUs from halting between cycles (on a VM, from handing their physical core back) at the cost of the whole CPU, and otherwise runs only when nothing else would; loaded, a normal-priority spinner on every CPU.\n",
+        "{wake_latency}Baselines: {} p99 {:.1} µs; {} p99 {:.1} µs; {} p99 {:.1} µs (the caches as a stage finds them when it wakes 10 ms after its last cycle, other services run in between). The bus chain has {} hops; configs/sim.toml runs all of it on CPU 1. Phases, one stack: idle; idle with a SCHED_IDLE spinner on the chain's CPU, then on every CPU, which keeps those CPUs from halting between cycles (on a VM, from handing their physical core back) at the cost of the whole CPU, and otherwise runs only when nothing else would; loaded, a normal-priority spinner on every CPU.\n",
         bare.case,
         bare.p99_us,
         bare_same.case,

@@ -167,6 +167,10 @@ pub struct Report {
     /// what a stage's wake costs when its loop last ran 10 ms and many other processes ago.
     pub bare_event_hop_cold: Row,
     pub cold_flush_bytes: usize,
+    /// The stack config's `[stack] cpu_wake_latency_us`, held for the bare hops as the
+    /// launcher holds it for the stack, and whether it was granted.
+    pub cpu_wake_latency_us: Option<u32>,
+    pub cpu_wake_latency_held: bool,
     pub bus_hops: u64,
     pub phases: Vec<Phase>,
     pub load: String,
@@ -392,6 +396,32 @@ pub fn run(seconds: f64, config: &Path, json: Option<&Path>) -> anyhow::Result<(
     Ok(())
 }
 
+/// The stack config's `[stack] cpu_wake_latency_us` (the launcher validates the file; here
+/// only that one value is read).
+fn stack_wake_latency_us(config: &Path) -> anyhow::Result<Option<u32>> {
+    let text = std::fs::read_to_string(config)
+        .with_context(|| format!("cannot read {}", config.display()))?;
+    let table: toml::Table = text
+        .parse()
+        .with_context(|| format!("{} is not TOML", config.display()))?;
+    let Some(value) = table
+        .get("stack")
+        .and_then(|stack| stack.get("cpu_wake_latency_us"))
+    else {
+        return Ok(None);
+    };
+    value
+        .as_integer()
+        .and_then(|us| u32::try_from(us).ok())
+        .map(Some)
+        .with_context(|| {
+            format!(
+                "{}: field `stack.cpu_wake_latency_us`: {value} is not a number of µs",
+                config.display()
+            )
+        })
+}
+
 /// Runs the stack, measures both phases, prints the tables; the bare hop over
 /// `hop_round_trips` round trips first.
 pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Result<Report> {
@@ -402,6 +432,30 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
     let bench = std::env::current_exe()?;
     println!("# auv-bench e2e: {seconds} s per phase after every service is ready");
     println!("# {}", report::machine_load());
+    // The launcher holds the config's wake-up latency limit while the stack runs; the bare
+    // hops it is compared with are measured under the same limit (until this returns).
+    let cpu_wake_latency_us = stack_wake_latency_us(config)?;
+    let wake_latency = match cpu_wake_latency_us.map(auv_runtime::rt::CpuWakeLatency::hold) {
+        None => {
+            println!("# no CPU wake-up latency limit in {}", config.display());
+            None
+        }
+        Some(Ok(held)) => {
+            println!(
+                "# the CPUs' wake-up latency held at {} µs for the bare hops, as the stack's launcher holds it ({})",
+                held.limit_us(),
+                config.display()
+            );
+            Some(held)
+        }
+        Some(Err(error)) => {
+            println!(
+                "# cannot hold the CPUs' wake-up latency ({}: {error}): neither can the stack's launcher",
+                auv_runtime::rt::CPU_WAKE_LATENCY_DEVICE
+            );
+            None
+        }
+    };
     let (hop, placed_across) = ipc::event_hop(hop_round_trips, 1, 0, 0)?;
     crate::interrupt::check()?;
     let bare_event_hop = Row::from_histogram(
@@ -571,6 +625,8 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
         bare_event_hop_same_cpu,
         bare_event_hop_cold,
         cold_flush_bytes,
+        cpu_wake_latency_us,
+        cpu_wake_latency_held: wake_latency.is_some(),
         bus_hops: BUS_HOPS,
         phases,
         load: report::machine_load(),

@@ -220,6 +220,17 @@ impl Sampler {
         std::hint::black_box(&self.flush);
     }
 
+    /// Adds the round trips of `block`, one of the blocks of the same case (the case stopped by
+    /// its budget, or misplaced, if any block was).
+    fn absorb(&mut self, block: &Sampler) -> anyhow::Result<()> {
+        self.h
+            .add(&block.h)
+            .map_err(|e| anyhow::anyhow!("ipc: merging a block's histogram: {e:?}"))?;
+        self.stopped_by_budget |= block.stopped_by_budget;
+        self.placed &= block.placed;
+        Ok(())
+    }
+
     /// Records the round trip that began at `start_ns` (one way = half of it); false once the
     /// case is done.
     pub fn record(&mut self, start_ns: u64) -> bool {
@@ -794,6 +805,74 @@ pub struct IpcRun {
 const CROSSBEAM: &str = "crossbeam";
 const CACHE_LINE: &str = "cache-line";
 
+/// Blocks in which a size's polled cases and the cache-line floor take turns, each block a
+/// tenth of their round trips. Where the host runs the two vCPUs changes within a run (the
+/// polled 64 B case took 1.0 µs at p99 in one run and 0.3 µs in the next five, the cache line
+/// with it): in turns, each case and its floor see the same placements, and the ratio between
+/// them holds what the transport adds, not when each was measured.
+pub const POLLED_BLOCKS: u64 = 10;
+
+/// One of the turns of [`polled_in_turns`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Polled {
+    Case(Case),
+    CacheLine,
+}
+
+/// The floor's row beside the polled cases of `size` (it passes an 8-byte counter, so the
+/// label carries no payload size).
+pub fn cache_line_label(size: usize) -> String {
+    format!("floor: shared cache line, two threads polling (beside the {size} B cases)")
+}
+
+/// The size measured for `case` at `size` and its row's label: UDP carries at most 65,507
+/// bytes, so it measures that instead of 64 KiB.
+fn labelled(case: Case, size: usize) -> (usize, String) {
+    if matches!(case, Case::Udp | Case::UdpPolling) && size > 65_507 {
+        (65_507, format!("{} (65507 B)", case.label()))
+    } else {
+        (size, format!("{}, {} B", case.label(), size))
+    }
+}
+
+/// `round_trips` of each of `turns` at `size`, in [`POLLED_BLOCKS`] blocks taken in turn (each
+/// case's peer started anew per block, its warm-up discarded); `budget_ns` per case, shared
+/// out among its blocks.
+fn polled_in_turns(
+    turns: &[Polled],
+    size: usize,
+    round_trips: u64,
+    budget_ns: Option<u64>,
+) -> anyhow::Result<Vec<Sampler>> {
+    let mut merged: Vec<Sampler> = turns
+        .iter()
+        .map(|_| Sampler::new(round_trips, budget_ns))
+        .collect();
+    let per_block = round_trips.div_ceil(POLLED_BLOCKS).max(1);
+    let block_budget_ns = budget_ns.map(|b| b / POLLED_BLOCKS);
+    for _ in 0..POLLED_BLOCKS {
+        for (turn, total) in turns.iter().zip(&mut merged) {
+            let left = round_trips.saturating_sub(total.h.len());
+            if left == 0 {
+                continue;
+            }
+            let block = match *turn {
+                Polled::Case(case) => measure_within(
+                    case,
+                    labelled(case, size).0,
+                    per_block.min(left),
+                    block_budget_ns,
+                    0,
+                )?,
+                Polled::CacheLine => cache_line_case(per_block.min(left), block_budget_ns),
+            };
+            crate::interrupt::check()?;
+            total.absorb(&block)?;
+        }
+    }
+    Ok(merged)
+}
+
 /// Every case name [`run`] accepts in its filter.
 pub fn case_names() -> Vec<&'static str> {
     Case::ALL
@@ -805,7 +884,8 @@ pub fn case_names() -> Vec<&'static str> {
 
 /// Every case (or those named in `only`, when it is not empty) for every size. Polling cases
 /// stop after `polling_budget_s` seconds each if their round trips take longer (where the two
-/// sides cannot run at once, each hand-over costs a time slice).
+/// sides cannot run at once, each hand-over costs a time slice). Per size, the polled cases and
+/// the cache-line floor run first, in turns ([`POLLED_BLOCKS`]), then the others one by one.
 pub fn run(
     round_trips: u64,
     sizes: &[usize],
@@ -823,7 +903,7 @@ pub fn run(
     let cpus = rt::online_cpus();
     let budget_ns = Some((polling_budget_s.max(0.0) * 1e9) as u64);
     println!(
-        "# auv-bench ipc: one-way latency = round trip / 2, {round_trips} round trips per case after a warm-up of {WARM_UP_ROUND_TRIPS} (at most {} s); polling cases at most {polling_budget_s} s each; {}",
+        "# auv-bench ipc: one-way latency = round trip / 2, {round_trips} round trips per case after a warm-up of {WARM_UP_ROUND_TRIPS} (at most {} s); polling cases at most {polling_budget_s} s each, in {POLLED_BLOCKS} blocks taken in turns with the cache-line floor; {}",
         WARM_UP_MAX_NS / 1_000_000_000,
         if cpus >= 2 {
             "sender on CPU 1, receiver on CPU 0"
@@ -839,23 +919,34 @@ pub fn run(
     let mut rows = Vec::new();
     report::print_header();
     for &size in sizes {
+        // The polled cases and their floor, in turns.
+        let mut turns: Vec<Polled> = Case::ALL
+            .into_iter()
+            .filter(|case| case.polls() && wanted(case.name()))
+            .map(Polled::Case)
+            .collect();
+        if wanted(CACHE_LINE) {
+            turns.push(Polled::CacheLine);
+        }
+        let samplers = polled_in_turns(&turns, size, round_trips, budget_ns)?;
+        for (turn, sampler) in turns.iter().zip(&samplers) {
+            let label = match turn {
+                Polled::Case(case) => labelled(*case, size).1,
+                Polled::CacheLine => cache_line_label(size),
+            };
+            push_row(&mut rows, &mut misplaced, label, sampler, budget_ns);
+        }
         for case in Case::ALL {
-            if (matches!(case, Case::Pipe | Case::FutexWake) && size != sizes[0])
+            if case.polls()
+                || (matches!(case, Case::Pipe | Case::FutexWake) && size != sizes[0])
                 || !wanted(case.name())
             {
                 continue;
             }
-            let budget = if case.polls() { budget_ns } else { None };
-            let (measured_size, label) =
-                if matches!(case, Case::Udp | Case::UdpPolling) && size > 65_507 {
-                    // The largest UDP payload is 65,507 bytes: measure that instead of 64 KiB.
-                    (65_507, format!("{} (65507 B)", case.label()))
-                } else {
-                    (size, format!("{}, {} B", case.label(), size))
-                };
-            let sampler = measure_within(case, measured_size, round_trips, budget, 0)?;
+            let (measured_size, label) = labelled(case, size);
+            let sampler = measure_within(case, measured_size, round_trips, None, 0)?;
             crate::interrupt::check()?;
-            push_row(&mut rows, &mut misplaced, label, &sampler, budget);
+            push_row(&mut rows, &mut misplaced, label, &sampler, None);
         }
         if size == sizes[0] && wanted(CROSSBEAM) {
             let sampler = crossbeam_case(round_trips);
@@ -866,17 +957,6 @@ pub fn run(
                 "crossbeam channel, two threads (spins, then parks)".into(),
                 &sampler,
                 None,
-            );
-        }
-        if size == sizes[0] && wanted(CACHE_LINE) {
-            let sampler = cache_line_case(round_trips, budget_ns);
-            crate::interrupt::check()?;
-            push_row(
-                &mut rows,
-                &mut misplaced,
-                "floor: shared cache line, two threads polling".into(),
-                &sampler,
-                budget_ns,
             );
         }
     }
@@ -908,6 +988,40 @@ mod tests {
         assert_eq!(cache_size_bytes("512"), Some(512));
         assert_eq!(cache_size_bytes("12 KiB"), None);
         assert_eq!(cache_size_bytes(""), None);
+    }
+
+    #[test]
+    fn a_case_measured_in_blocks_adds_their_round_trips_and_keeps_their_flags() {
+        let block = |values: &[u64], by_budget: bool, placed: bool| {
+            let mut sampler = Sampler::new(values.len() as u64, None);
+            for &v in values {
+                sampler.h.record(v).unwrap();
+            }
+            sampler.stopped_by_budget = by_budget;
+            sampler.placed = placed;
+            sampler
+        };
+        let mut total = Sampler::new(5, None);
+        total.absorb(&block(&[1000, 2000], false, true)).unwrap();
+        assert!(!total.stopped_by_budget && total.placed);
+        total
+            .absorb(&block(&[3000, 4000, 900_000], true, false))
+            .unwrap();
+        assert_eq!(total.h.len(), 5);
+        let median = total.h.value_at_quantile(0.5);
+        assert!(total.h.equivalent(median, 3000), "{median}");
+        assert!(total.h.max() >= 900_000);
+        assert!(total.stopped_by_budget, "one block stopped by its budget");
+        assert!(!total.placed, "one block ran where it was not pinned");
+    }
+
+    #[test]
+    fn the_cache_line_floor_beside_a_size_carries_no_payload_size() {
+        let label = cache_line_label(1024);
+        assert!(
+            label.contains("1024 B") && !label.ends_with(" B"),
+            "{label}"
+        );
     }
 
     #[test]

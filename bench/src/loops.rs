@@ -80,8 +80,12 @@ pub fn burn(cpu: Option<usize>, sched_idle: bool) -> anyhow::Result<std::convert
     }
 }
 
-/// Blocks per case: the runtime loop and the reference loop take turns this many times each.
-const ALTERNATIONS: u64 = 10;
+/// How long each loop runs before the other takes its turn (s). The VM's stalls come in
+/// episodes: with ten turns of a second or more each, one episode (a hundred cycles of one
+/// second late by over 100 µs, in a run where the other turns had none or a few) fell on
+/// one loop and decided the comparison of the two p99s. Turns of 50 ms share an episode
+/// between both.
+const TURN_S: f64 = 0.05;
 
 pub struct LoopOptions {
     pub seconds: f64,
@@ -99,8 +103,10 @@ pub fn run(options: &LoopOptions) -> anyhow::Result<Vec<Row>> {
         None => "one CPU: nothing pinned, load shares it".to_owned(),
     };
     println!(
-        "# auv-bench loop: {placement}; {} s or {} cycles (the more) per loop per case, in {ALTERNATIONS} blocks alternating with the reference loop",
-        options.seconds, options.min_cycles
+        "# auv-bench loop: {placement}; {} s or {} cycles (the more) per loop per case, taking turns with the reference loop every {} ms",
+        options.seconds,
+        options.min_cycles,
+        TURN_S * 1e3
     );
     println!("# {}", report::machine_load());
     let domain = format!("bench-loop-{}", std::process::id());
@@ -141,21 +147,22 @@ pub fn run(options: &LoopOptions) -> anyhow::Result<Vec<Row>> {
             }
             for &rate in &options.rates_hz {
                 let period_ns = 1_000_000_000 / rate as u64;
-                let cycles = ((options.seconds * rate as f64) as u64)
-                    .max(options.min_cycles)
-                    .max(ALTERNATIONS);
+                let cycles = ((options.seconds * rate as f64) as u64).max(options.min_cycles);
+                let turn_cycles = ((TURN_S * rate as f64) as u64).clamp(1, cycles.max(1));
                 let label = format!(
                     "{} Hz, {}, {}",
                     rate,
                     if fifo { "FIFO" } else { "normal" },
                     if load { "other core loaded" } else { "idle" }
                 );
-                // Alternate in blocks so drift in machine load affects both alike.
+                // Take turns so that drift in machine load, and its stalls, fall on both alike.
                 let mut runtime_h = report::histogram();
                 let mut reference_h = report::histogram();
                 let (mut runtime_misses, mut reference_misses) = (0, 0);
-                for _ in 0..ALTERNATIONS {
-                    let block = cycles / ALTERNATIONS;
+                let mut done = 0;
+                while done < cycles {
+                    let block = turn_cycles.min(cycles - done);
+                    done += block;
                     let (h, m) = runtime_loop(&mut service, period_ns, block);
                     runtime_h.add(&h).ok();
                     runtime_misses += m;
@@ -253,6 +260,10 @@ fn cyclictest(
     let mut command = Command::new("cyclictest");
     command
         .args(["-q", "-m", "-p", &priority.to_string()])
+        // cyclictest holds the CPUs' wake-up latency at 0 µs while it runs (an idle CPU polls
+        // instead of halting), which the two loops beside it do not: `--laptop` leaves it as
+        // they find it, so the three rows compare the loops, not the idle states.
+        .arg("--laptop")
         .args(["-i", &(period_ns / 1000).to_string()])
         .args(["-l", &cycles.to_string()])
         .args(["-h", &CYCLICTEST_HISTOGRAM_US.to_string()])

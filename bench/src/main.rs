@@ -30,6 +30,12 @@ struct Cli {
     /// Also write the rows as JSON here.
     #[arg(long, global = true)]
     json: Option<PathBuf>,
+    /// Hold the CPUs' wake-up latency at this many µs for the whole run (the kernel's PM QoS
+    /// request, /dev/cpu_dma_latency; needs root), to see what it buys: 0 keeps idle CPUs
+    /// polling. `e2e` also holds its stack config's `[stack] cpu_wake_latency_us` for its
+    /// baselines, as the stack's launcher does.
+    #[arg(long, global = true, value_name = "US")]
+    cpu_wake_latency_us: Option<u32>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -172,6 +178,23 @@ fn main() -> std::process::ExitCode {
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
+    // Held until the run ends.
+    let _wake_latency = match cli.cpu_wake_latency_us {
+        Some(limit_us) => {
+            let held = auv_runtime::rt::CpuWakeLatency::hold(limit_us).map_err(|error| {
+                anyhow::anyhow!(
+                    "--cpu-wake-latency-us {limit_us}: cannot hold it through {}: {error}",
+                    auv_runtime::rt::CPU_WAKE_LATENCY_DEVICE
+                )
+            })?;
+            println!(
+                "# the CPUs' wake-up latency held at {} µs for this run",
+                held.limit_us()
+            );
+            Some(held)
+        }
+        None => None,
+    };
     // The measuring process takes Ctrl-C and SIGTERM itself and stops at its next check
     // (`interrupt`); the peers and the load process keep their own handling, and `parse`,
     // which starts nothing, the default action.

@@ -4,6 +4,7 @@
 //! [stack]
 //! stop_grace_ms = 3000
 //! priority = 30                 # the launcher's own SCHED_FIFO priority; absent: normal
+//! cpu_wake_latency_us = 0       # held while the stack runs (/dev/cpu_dma_latency); absent: none
 //!
 //! [service.estimator]
 //! binary = "auv-estimator"      # next to `auv`, else on PATH, else a path
@@ -78,6 +79,12 @@ pub struct StackSettings {
     /// the flight processes keep the CPUs busy; absent: normal scheduling. Its children start
     /// on normal scheduling whatever it runs at (SCHED_RESET_ON_FORK) and ask for their own.
     pub priority: Option<u8>,
+    /// While the stack runs, no CPU may take longer than this to wake from idle (µs; the
+    /// kernel's PM QoS request, `auv_runtime::rt::CpuWakeLatency`): each hop of the
+    /// data-triggered chain wakes a sleeping process, and a CPU in a deep idle state (a halted
+    /// vCPU) takes tens of microseconds to run it. 0 keeps idle CPUs polling, at the cost of
+    /// their idle power. Absent: no request, the kernel's default.
+    pub cpu_wake_latency_us: Option<u32>,
 }
 
 impl Default for StackSettings {
@@ -90,6 +97,7 @@ impl Default for StackSettings {
             restart_window_ms: 30_000,
             backoff_reset_ms: 10_000,
             priority: None,
+            cpu_wake_latency_us: None,
         }
     }
 }
@@ -219,6 +227,23 @@ impl StackConfig {
                 service: None,
                 field: None,
                 message: "no services: add at least one [service.NAME] table".into(),
+            });
+        }
+        if let Some(limit) = layout.stack.cpu_wake_latency_us
+            && limit > auv_runtime::rt::CPU_WAKE_LATENCY_MAX_US
+        {
+            return Err(ConfigError {
+                file: file.to_owned(),
+                line: text
+                    .lines()
+                    .position(|l| l.trim_start().starts_with("cpu_wake_latency_us"))
+                    .map(|i| i + 1),
+                service: None,
+                field: Some("stack.cpu_wake_latency_us".into()),
+                message: format!(
+                    "{limit} µs is more than the kernel takes ({} µs)",
+                    auv_runtime::rt::CPU_WAKE_LATENCY_MAX_US
+                ),
             });
         }
         for (name, service) in &layout.service {
@@ -555,6 +580,14 @@ mod tests {
             (
                 "[service.imu]\nargs = []\n",
                 "service `imu`: missing field `binary`",
+            ),
+            (
+                "[stack]\ncpu_wake_latency_us = 3000000000\n[service.imu]\nbinary = \"x\"\n",
+                "configs/test.toml:2: field `stack.cpu_wake_latency_us`: 3000000000 µs is more than the kernel takes",
+            ),
+            (
+                "[stack]\ncpu_wake_latency_us = -1\n[service.imu]\nbinary = \"x\"\n",
+                "field `stack.cpu_wake_latency_us`: invalid value",
             ),
             (
                 "[service.imu]\nbinary = \"x\"\npriority = 120\n",

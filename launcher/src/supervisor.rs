@@ -113,6 +113,8 @@ pub struct Supervisor {
     /// A service's state changed since the last `launcher/status`.
     status_changed: bool,
     announced: bool,
+    /// `[stack] cpu_wake_latency_us`, held until the launcher ends.
+    _wake_latency: Option<auv_runtime::rt::CpuWakeLatency>,
     // Declared last: dropped after the ports.
     _bus: Bus,
 }
@@ -130,6 +132,27 @@ impl Supervisor {
         if let Some(priority) = config.settings.priority {
             set_own_priority(priority);
         }
+        let wake_latency = config.settings.cpu_wake_latency_us.and_then(|limit_us| {
+            match auv_runtime::rt::CpuWakeLatency::hold(limit_us) {
+                Ok(held) => {
+                    info!(
+                        limit_us,
+                        "holding the CPUs' wake-up latency to {limit_us} µs while the stack runs ({})",
+                        auv_runtime::rt::CPU_WAKE_LATENCY_DEVICE
+                    );
+                    Some(held)
+                }
+                Err(error) => {
+                    warn!(
+                        limit_us,
+                        %error,
+                        "cannot hold the CPUs' wake-up latency to {limit_us} µs ({}; needs root): every hop of the chain may wait for a CPU to leave a deep idle state",
+                        auv_runtime::rt::CPU_WAKE_LATENCY_DEVICE
+                    );
+                    None
+                }
+            }
+        });
         if let Some((pid, _)) = domain
             .live_nodes()
             .into_iter()
@@ -199,6 +222,7 @@ impl Supervisor {
             next_status_ns: 0,
             status_changed: false,
             announced: false,
+            _wake_latency: wake_latency,
             _bus: bus,
         })
     }

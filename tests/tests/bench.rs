@@ -64,7 +64,7 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_nothing() {
     let group = |g: &str| cases.iter().filter(|c| c["group"] == g).count();
     // 3 rates × 2 loops × (normal, FIFO where granted) × (idle, loaded); 10 transports (three
     // polled, five sleeping, the pipe and futex floors) × 3 sizes less the floors' four, plus
-    // the crossbeam channel and the cache-line floor.
+    // the crossbeam channel and the cache-line floor beside each size's polled cases.
     let policies = if machine["sched_fifo_granted"] == true {
         2
     } else {
@@ -460,9 +460,10 @@ fn ipc_runs_only_the_cases_named() {
     assert_eq!(
         cases,
         [
+            "floor: shared cache line, two threads polling (beside the 64 B cases)",
             "iceoryx2 pub-sub + event (the bus's futex), receiver sleeping, 64 B",
             "floor: futex wake, shared word (sleeping), 64 B",
-            "floor: shared cache line, two threads polling",
+            "floor: shared cache line, two threads polling (beside the 1024 B cases)",
             "iceoryx2 pub-sub + event (the bus's futex), receiver sleeping, 1024 B",
         ]
     );

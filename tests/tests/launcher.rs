@@ -478,3 +478,57 @@ fn a_tool_whose_reader_went_away_exits_quietly() {
         "{stderr}"
     );
 }
+
+/// Whether process `pid` has the kernel's wake-up latency request open.
+fn holds_wake_latency_request(pid: u32) -> bool {
+    let device = std::path::Path::new(auv_runtime::rt::CPU_WAKE_LATENCY_DEVICE);
+    std::fs::read_dir(format!("/proc/{pid}/fd")).is_ok_and(|fds| {
+        fds.flatten()
+            .any(|fd| std::fs::read_link(fd.path()).is_ok_and(|target| target == device))
+    })
+}
+
+/// `[stack] cpu_wake_latency_us`: the launcher holds the kernel's request (so the limit is in
+/// force) while the stack runs, and none of its children inherits it; where the device is
+/// refused (not root), it says so and the stack runs on.
+#[test]
+fn the_launcher_holds_the_cpu_wake_latency_limit_while_the_stack_runs() {
+    let domain = unique_domain("wake-latency");
+    let mut stack = Stack::up(
+        &domain,
+        r#"
+        [stack]
+        stop_grace_ms = 500
+        cpu_wake_latency_us = 5
+        [service.clock]
+        binary = "auv-fixture"
+        args = ["--publish-ticks"]
+        "#,
+    );
+    assert!(stack.wait_ready(&["clock"], LONG), "{}", stack.log());
+    let log = stack.log();
+    let writable = std::fs::OpenOptions::new()
+        .write(true)
+        .open(auv_runtime::rt::CPU_WAKE_LATENCY_DEVICE)
+        .is_ok();
+    if writable {
+        assert!(holds_wake_latency_request(stack.pid()), "{log}");
+        assert!(
+            log.contains("holding the CPUs' wake-up latency to 5 µs"),
+            "{log}"
+        );
+        // The lowest of every request: other stacks running beside this test can only lower it.
+        let now = auv_runtime::rt::cpu_wake_latency_now_us().expect("readable");
+        assert!(now <= 5, "the kernel's limit is {now} µs");
+    } else {
+        assert!(!holds_wake_latency_request(stack.pid()));
+        assert!(
+            log.contains("cannot hold the CPUs' wake-up latency to 5 µs"),
+            "{log}"
+        );
+    }
+    let clock = pid_of(&stack, "clock");
+    assert!(!holds_wake_latency_request(clock), "the child inherited it");
+    assert_eq!(stack.service("clock").unwrap()["state"], "ready");
+    assert_eq!(stack.terminate(LONG), Some(0), "{}", stack.log());
+}

@@ -247,9 +247,89 @@ fn set_fifo(priority: u8) -> bool {
     }
 }
 
+/// The kernel's CPU wake-up latency request (PM QoS): a process that holds this file open with
+/// a limit written to it keeps every CPU out of the idle states that take longer than the
+/// limit to leave, until it closes it (or dies).
+pub const CPU_WAKE_LATENCY_DEVICE: &str = "/dev/cpu_dma_latency";
+
+/// The largest limit the kernel takes (µs: its `S32_MAX`).
+pub const CPU_WAKE_LATENCY_MAX_US: u32 = i32::MAX as u32;
+
+/// A CPU wake-up latency limit for the whole machine, held while this value lives
+/// ([`CPU_WAKE_LATENCY_DEVICE`]; cyclictest holds one at 0 µs for its measurement).
+///
+/// A data-triggered stage sleeps until its input is published; a CPU with nothing to run
+/// halts, and waking a halted CPU is most of the hop between two processes: on the test VM a
+/// halted vCPU leaves the guest, and a futex wake between its two vCPUs took 25-34 µs at p99
+/// without a limit and 4.4-4.7 µs with one of 0 µs (`auv-bench ipc --cases futex-wake`,
+/// docs/benchmarks.md). The price is the idle power: at 0 µs an idle CPU polls instead of
+/// halting (on a VM it keeps its host core busy), which a vehicle's battery pays for.
+#[derive(Debug)]
+pub struct CpuWakeLatency {
+    // Held open: closing it drops the request.
+    _file: std::fs::File,
+    limit_us: u32,
+}
+
+impl CpuWakeLatency {
+    /// Asks that no CPU take longer than `limit_us` to wake (0: none sleeps deeper than
+    /// polling). Fails where the file cannot be opened for writing (not root, or no such
+    /// device) or refuses the value.
+    pub fn hold(limit_us: u32) -> std::io::Result<Self> {
+        use std::io::Write;
+        let value = limit_us.min(CPU_WAKE_LATENCY_MAX_US) as i32;
+        let mut file = std::fs::OpenOptions::new()
+            .write(true)
+            .open(CPU_WAKE_LATENCY_DEVICE)?;
+        // The kernel takes the limit as a native 32-bit integer (or as hexadecimal text).
+        file.write_all(&value.to_ne_bytes())?;
+        Ok(Self {
+            _file: file,
+            limit_us: value as u32,
+        })
+    }
+
+    /// The limit held (µs).
+    pub fn limit_us(&self) -> u32 {
+        self.limit_us
+    }
+}
+
+/// The limit the kernel applies now, the lowest of every request held (µs), read from
+/// [`CPU_WAKE_LATENCY_DEVICE`]; `None` where it cannot be read.
+pub fn cpu_wake_latency_now_us() -> Option<u32> {
+    use std::io::Read;
+    let mut file = std::fs::File::open(CPU_WAKE_LATENCY_DEVICE).ok()?;
+    let mut value = [0u8; 4];
+    file.read_exact(&mut value).ok()?;
+    u32::try_from(i32::from_ne_bytes(value)).ok()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// While held, the kernel's limit (the lowest of every request, so other holders can only
+    /// lower it) is at most the one asked for. Where the device cannot be opened (not root),
+    /// the refusal is an error, not a panic.
+    #[test]
+    fn a_held_wake_latency_limit_is_in_force_until_dropped() {
+        match CpuWakeLatency::hold(3) {
+            Ok(held) => {
+                assert_eq!(held.limit_us(), 3);
+                let now = cpu_wake_latency_now_us().expect("readable where writable");
+                assert!(now <= 3, "the kernel's limit is {now} µs with 3 µs held");
+                drop(held);
+            }
+            Err(error) => {
+                eprintln!("{CPU_WAKE_LATENCY_DEVICE} refused here: {error}");
+                assert!(matches!(
+                    error.kind(),
+                    std::io::ErrorKind::PermissionDenied | std::io::ErrorKind::NotFound
+                ));
+            }
+        }
+    }
 
     /// A thread pinned to one CPU (as a pinned parent's children are) can still be moved to
     /// another: the count of CPUs comes from the machine, not from the thread's mask.
