@@ -531,7 +531,7 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
         report.e2e.cpu_wake_latency_held,
     ) {
         (Some(us), true) => format!(
-            "The stack's launcher holds the CPUs' wake-up latency at {us} µs (`[stack] cpu_wake_latency_us`: an idle CPU does not enter a state slower to leave; at 0 it polls instead of halting), and the baselines were measured holding the same; the SCHED_IDLE phases below add little where the CPUs already poll. "
+            "The stack's launcher holds the CPUs' wake-up latency at {us} µs (`[stack] cpu_wake_latency_us`: an idle CPU does not enter a state slower to leave; at 0 it polls instead of halting), and the baselines were measured holding the same; the SCHED_IDLE phases below run on top of it. "
         ),
         (Some(us), false) => format!(
             "The config asks for the CPUs' wake-up latency held at {us} µs, which was refused here (/dev/cpu_dma_latency needs root): stack and baselines ran without it. "
