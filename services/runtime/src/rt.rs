@@ -313,12 +313,14 @@ mod tests {
     /// lower it) is at most the one asked for. Where the device cannot be opened (not root),
     /// the refusal is an error, not a panic.
     #[test]
-    fn a_held_wake_latency_limit_is_in_force_until_dropped() {
+    fn a_held_wake_latency_limit_is_in_force_while_held() {
         match CpuWakeLatency::hold(3) {
             Ok(held) => {
                 assert_eq!(held.limit_us(), 3);
                 let now = cpu_wake_latency_now_us().expect("readable where writable");
                 assert!(now <= 3, "the kernel's limit is {now} µs with 3 µs held");
+                // Dropping it ends the request; other holders may keep the limit as low, so
+                // that is not asserted.
                 drop(held);
             }
             Err(error) => {
