@@ -396,32 +396,6 @@ pub fn run(seconds: f64, config: &Path, json: Option<&Path>) -> anyhow::Result<(
     Ok(())
 }
 
-/// The stack config's `[stack] cpu_wake_latency_us` (the launcher validates the file; here
-/// only that one value is read).
-fn stack_wake_latency_us(config: &Path) -> anyhow::Result<Option<u32>> {
-    let text = std::fs::read_to_string(config)
-        .with_context(|| format!("cannot read {}", config.display()))?;
-    let table: toml::Table = text
-        .parse()
-        .with_context(|| format!("{} is not TOML", config.display()))?;
-    let Some(value) = table
-        .get("stack")
-        .and_then(|stack| stack.get("cpu_wake_latency_us"))
-    else {
-        return Ok(None);
-    };
-    value
-        .as_integer()
-        .and_then(|us| u32::try_from(us).ok())
-        .map(Some)
-        .with_context(|| {
-            format!(
-                "{}: field `stack.cpu_wake_latency_us`: {value} is not a number of µs",
-                config.display()
-            )
-        })
-}
-
 /// Runs the stack, measures both phases, prints the tables; the bare hop over
 /// `hop_round_trips` round trips first.
 pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Result<Report> {
@@ -434,7 +408,9 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
     println!("# {}", report::machine_load());
     // The launcher holds the config's wake-up latency limit while the stack runs; the bare
     // hops it is compared with are measured under the same limit (until this returns).
-    let cpu_wake_latency_us = stack_wake_latency_us(config)?;
+    let cpu_wake_latency_us = auv_launcher::config::StackConfig::load(config)?
+        .settings
+        .cpu_wake_latency_us;
     let wake_latency = match cpu_wake_latency_us.map(auv_runtime::rt::CpuWakeLatency::hold) {
         None => {
             println!("# no CPU wake-up latency limit in {}", config.display());
@@ -450,8 +426,7 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
         }
         Some(Err(error)) => {
             println!(
-                "# cannot hold the CPUs' wake-up latency ({}: {error}): neither can the stack's launcher",
-                auv_runtime::rt::CPU_WAKE_LATENCY_DEVICE
+                "# cannot hold the CPUs' wake-up latency ({error}): neither can the stack's launcher"
             );
             None
         }

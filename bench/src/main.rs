@@ -181,12 +181,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     // Held until the run ends.
     let _wake_latency = match cli.cpu_wake_latency_us {
         Some(limit_us) => {
-            let held = auv_runtime::rt::CpuWakeLatency::hold(limit_us).map_err(|error| {
-                anyhow::anyhow!(
-                    "--cpu-wake-latency-us {limit_us}: cannot hold it through {}: {error}",
-                    auv_runtime::rt::CPU_WAKE_LATENCY_DEVICE
-                )
-            })?;
+            let held = auv_runtime::rt::CpuWakeLatency::hold(limit_us)
+                .map_err(|error| anyhow::anyhow!("--cpu-wake-latency-us {limit_us}: {error}"))?;
             println!(
                 "# the CPUs' wake-up latency held at {} µs for this run",
                 held.limit_us()

@@ -234,10 +234,7 @@ impl StackConfig {
         {
             return Err(ConfigError {
                 file: file.to_owned(),
-                line: text
-                    .lines()
-                    .position(|l| l.trim_start().starts_with("cpu_wake_latency_us"))
-                    .map(|i| i + 1),
+                line: find_line_in(text, "[stack]", "cpu_wake_latency_us"),
                 service: None,
                 field: Some("stack.cpu_wake_latency_us".into()),
                 message: format!(
@@ -467,7 +464,12 @@ fn line_of(text: &str, offset: usize) -> usize {
 
 /// The line of `field` inside `[service.NAME]`, for errors found after parsing.
 fn find_line(text: &str, service: &str, field: &str) -> Option<usize> {
-    let header = format!("[service.{service}]");
+    find_line_in(text, &format!("[service.{service}]"), field)
+}
+
+/// The line (1-based) of `field` in the table headed `header` (`[stack]`); with `field` =
+/// "name", the header's own line.
+fn find_line_in(text: &str, header: &str, field: &str) -> Option<usize> {
     let mut in_section = false;
     for (index, line) in text.lines().enumerate() {
         let trimmed = line.trim();

@@ -146,8 +146,7 @@ impl Supervisor {
                     warn!(
                         limit_us,
                         %error,
-                        "cannot hold the CPUs' wake-up latency to {limit_us} µs ({}; needs root): every hop of the chain may wait for a CPU to leave a deep idle state",
-                        auv_runtime::rt::CPU_WAKE_LATENCY_DEVICE
+                        "cannot hold the CPUs' wake-up latency to {limit_us} µs (needs root): every hop of the chain may wait for a CPU to leave a deep idle state"
                     );
                     None
                 }

@@ -274,15 +274,19 @@ pub struct CpuWakeLatency {
 impl CpuWakeLatency {
     /// Asks that no CPU take longer than `limit_us` to wake (0: none sleeps deeper than
     /// polling). Fails where the file cannot be opened for writing (not root, or no such
-    /// device) or refuses the value.
+    /// device) or refuses the value; the error names the device and keeps the kind.
     pub fn hold(limit_us: u32) -> std::io::Result<Self> {
         use std::io::Write;
+        let named = |e: std::io::Error| {
+            std::io::Error::new(e.kind(), format!("{CPU_WAKE_LATENCY_DEVICE}: {e}"))
+        };
         let value = limit_us.min(CPU_WAKE_LATENCY_MAX_US) as i32;
         let mut file = std::fs::OpenOptions::new()
             .write(true)
-            .open(CPU_WAKE_LATENCY_DEVICE)?;
+            .open(CPU_WAKE_LATENCY_DEVICE)
+            .map_err(named)?;
         // The kernel takes the limit as a native 32-bit integer (or as hexadecimal text).
-        file.write_all(&value.to_ne_bytes())?;
+        file.write_all(&value.to_ne_bytes()).map_err(named)?;
         Ok(Self {
             _file: file,
             limit_us: value as u32,
@@ -324,7 +328,7 @@ mod tests {
                 drop(held);
             }
             Err(error) => {
-                eprintln!("{CPU_WAKE_LATENCY_DEVICE} refused here: {error}");
+                eprintln!("refused here: {error}");
                 assert!(matches!(
                     error.kind(),
                     std::io::ErrorKind::PermissionDenied | std::io::ErrorKind::NotFound
