@@ -1,6 +1,9 @@
 //! `auv-estimator`: the navigation filter on the bus. One step per `sensor/imu` sample (100 Hz)
-//! with a 20 ms deadline; GPS, DVL and depth samples are fused as they arrive; `nav/state`
-//! carries the IMU sample's `origin_ns`. If the IMU goes quiet it keeps publishing a propagated
+//! with a 20 ms deadline; `nav/state` goes out right after the step and carries the IMU
+//! sample's `origin_ns`; the GPS, DVL and depth samples that arrived since the last step are
+//! fused after it (into the state at this step's time, as before it was published), so their
+//! corrections show in the next step's output and the IMU → actuator chain waits on the IMU
+//! step alone. If the IMU goes quiet it keeps publishing a propagated
 //! state flagged degraded, and stops claiming validity after the filter's IMU time-out.
 //!
 //! Once aligned it writes its state to a checkpoint in shared memory every cycle
@@ -152,6 +155,7 @@ fn main() -> anyhow::Result<()> {
     let mut last_imu_stamp_ns: Option<u64> = None;
     let body = |cycle: &mut auv_runtime::Cycle<'_>, input: Input<'_, ipc_types::ImuSample>| {
         let mut filter = filter.borrow_mut();
+        let stepped = matches!(input, Input::Sample(_));
         let output =
             match input {
                 Input::Sample(sample) => {
@@ -168,28 +172,6 @@ fn main() -> anyhow::Result<()> {
                     ));
                     last_imu_stamp_ns = Some(stamp_ns);
                     last_origin_ns = sample.header.origin_ns;
-                    // Aids that arrived since the last IMU step, in arrival order per aid.
-                    // `None`: a sample its driver did not mark VALID (stuck readings), not fused.
-                    let mut tally = |outcome: Option<UpdateOutcome>, rejected| match outcome {
-                        Some(UpdateOutcome::Rejected) => cycle.status.count(rejected),
-                        Some(UpdateOutcome::Reset) => cycle.status.count(resets),
-                        Some(_) => {}
-                        None => cycle.status.count(not_valid),
-                    };
-                    while let Ok(Some(fix)) = gps.receive() {
-                        if let Some(fix) = gps_from_bus(&fix) {
-                            let outcome = filter.update_gps(&fix);
-                            tally(Some(outcome.position), gps_rejected);
-                        }
-                    }
-                    while let Ok(Some(sample)) = dvl.receive() {
-                        let outcome = dvl_from_bus(&sample).map(|s| filter.update_dvl(&s));
-                        tally(outcome, dvl_rejected);
-                    }
-                    while let Ok(Some(sample)) = depth.receive() {
-                        let outcome = depth_from_bus(&sample).map(|s| filter.update_depth(&s));
-                        tally(outcome, depth_rejected);
-                    }
                     filter.output()
                 }
                 Input::Timeout { .. } => {
@@ -197,12 +179,40 @@ fn main() -> anyhow::Result<()> {
                     filter.propagate_to(cycle.now_ns)
                 }
             };
-        // The state goes out first: control waits on it. What follows (commands and parameter
-        // changes, which take effect at the next step, the health state, the checkpoint) is
-        // bookkeeping off the IMU → actuator chain.
+        // The state goes out first: control waits on it. What follows (the aids, commands and
+        // parameter changes, which take effect at the next step, the health state, the
+        // checkpoint) is off the IMU → actuator chain.
         let nav = nav_to_bus(&output, last_origin_ns);
         if nav_out.publish(&nav).is_err() {
             cycle.status.count(publish_errors);
+        }
+        if stepped {
+            // Aids that arrived since the last IMU step, in arrival order per aid, fused into
+            // the state at this step's time, as they were before it was published: the filter
+            // runs the same updates in the same order, and the correction shows in the next
+            // step's `nav/state`, 10 ms on. Fused before publishing, they made the chain's
+            // slowest cycles (a DVL or depth update in about one IMU step in four).
+            // `None`: a sample its driver did not mark VALID (stuck readings), not fused.
+            let mut tally = |outcome: Option<UpdateOutcome>, rejected| match outcome {
+                Some(UpdateOutcome::Rejected) => cycle.status.count(rejected),
+                Some(UpdateOutcome::Reset) => cycle.status.count(resets),
+                Some(_) => {}
+                None => cycle.status.count(not_valid),
+            };
+            while let Ok(Some(fix)) = gps.receive() {
+                if let Some(fix) = gps_from_bus(&fix) {
+                    let outcome = filter.update_gps(&fix);
+                    tally(Some(outcome.position), gps_rejected);
+                }
+            }
+            while let Ok(Some(sample)) = dvl.receive() {
+                let outcome = dvl_from_bus(&sample).map(|s| filter.update_dvl(&s));
+                tally(outcome, dvl_rejected);
+            }
+            while let Ok(Some(sample)) = depth.receive() {
+                let outcome = depth_from_bus(&sample).map(|s| filter.update_depth(&s));
+                tally(outcome, depth_rejected);
+            }
         }
         let mut table_changed = false;
         while let Ok(Some(command)) = commands.receive() {
