@@ -49,10 +49,39 @@ pub struct Report {
     pub quick: bool,
     pub machine: Machine,
     pub cases: Vec<Case>,
+    /// The sleeping IPC cases run a second time holding the stack config's CPU wake-up
+    /// latency limit (group `ipc-held`); `None` where the config has none.
+    pub sleeping_held: Option<SleepingHeld>,
     pub e2e: e2e::Report,
     /// The event wait against spin-then-sleep on the expected arrival.
     pub spin: Vec<spin::SpinCase>,
     pub seconds: f64,
+}
+
+/// The second pass of the sleeping IPC cases, under the stack's wake-up latency limit.
+#[derive(Debug, Clone, Serialize)]
+pub struct SleepingHeld {
+    /// The limit held (µs): the stack config's `[stack] cpu_wake_latency_us`.
+    pub limit_us: u32,
+    /// Why it could not be held (needs root), where it was not; then no `ipc-held` cases.
+    pub refused: Option<String>,
+}
+
+/// The group of the sleeping IPC cases run holding the wake-up latency limit.
+const HELD_GROUP: &str = "ipc-held";
+
+/// The IPC cases of that pass: the three iceoryx2 events and the two bare wakes.
+const SLEEPING_CASES: [&str; 5] = [
+    "iox2-event",
+    "iox2-socket-event",
+    "iox2-semaphore-event",
+    "pipe-wake",
+    "futex-wake",
+];
+
+/// What the names of that pass's cases end with.
+fn held_suffix(limit_us: u32) -> String {
+    format!(", CPUs' wake-up latency held at {limit_us} µs")
 }
 
 fn ns(us: f64) -> u64 {
@@ -143,15 +172,38 @@ fn polling_floor_artefact(report: &Report) -> bool {
     })
 }
 
+/// The head of an IPC table, whose rows [`ipc_row`] writes.
+const IPC_TABLE_HEADER: &str =
+    "| case | samples | p50 | p99 | p99.9 | max | p99 ÷ floor |\n|---|---|---|---|---|---|---|\n";
+
+/// One row of an IPC table: the case's percentiles and its p99 against `floor`'s.
+fn ipc_row(md: &mut String, c: &Case, floor: Option<&Case>) -> std::fmt::Result {
+    let ratio = match floor {
+        Some(f) if f.name == c.name => "(floor)".to_owned(),
+        Some(f) => format!("{:.2}", c.p99_ns as f64 / f.p99_ns.max(1) as f64),
+        None => "-".to_owned(),
+    };
+    writeln!(
+        md,
+        "| {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {ratio} |",
+        c.name,
+        c.samples,
+        c.p50_ns as f64 / 1e3,
+        c.p99_ns as f64 / 1e3,
+        c.p999_ns as f64 / 1e3,
+        c.max_ns as f64 / 1e3
+    )
+}
+
 /// The floor of the sleeping cases: of the two bare wakes measured between the same two
 /// processes (a futex and a pipe), the one with the lower p99, so the targets are set against
 /// the better of them.
-fn wake_floor(report: &Report) -> Option<&Case> {
+fn wake_floor<'r>(report: &'r Report, group: &str) -> Option<&'r Case> {
     report
         .cases
         .iter()
         .filter(|c| {
-            c.group == "ipc"
+            c.group == group
                 && (c.name.starts_with("floor: pipe wake")
                     || c.name.starts_with("floor: futex wake"))
         })
@@ -216,7 +268,22 @@ fn targets(report: &Report) -> Vec<(String, String, String)> {
         }
     }
 
-    if let Some(floor) = wake_floor(report) {
+    let held = report
+        .sleeping_held
+        .as_ref()
+        .filter(|h| h.refused.is_none())
+        .map(|h| h.limit_us);
+    let passes = std::iter::once(("ipc", String::new(), String::new())).chain(held.map(|us| {
+        (
+            HELD_GROUP,
+            held_suffix(us),
+            format!(", the CPUs' wake-up latency held at {us} µs as the stack holds it"),
+        )
+    }));
+    for (group, suffix, condition) in passes {
+        let Some(floor) = wake_floor(report, group) else {
+            continue;
+        };
         let floor_name = if floor.name.starts_with("floor: futex") {
             "futex"
         } else {
@@ -237,12 +304,14 @@ fn targets(report: &Report) -> Vec<(String, String, String)> {
                     "iceoryx2 pub-sub + iceoryx2's semaphore event, receiver sleeping",
                 ),
             ] {
-                let Some(iox) = find(&format!("{case}, {size} B")) else {
+                let Some(iox) = find(&format!("{case}, {size} B{suffix}")) else {
                     continue;
                 };
                 let ratio = iox.p99_ns as f64 / floor.p99_ns.max(1) as f64;
                 rows.push((
-                    format!("sleeping, {size} B: iceoryx2 + {what} p99 ≤ 1.2 × the bare wake's"),
+                    format!(
+                        "sleeping, {size} B{condition}: iceoryx2 + {what} p99 ≤ 1.2 × the bare wake's"
+                    ),
                     format!(
                         "{:.1} µs ÷ {:.1} µs ({floor_name} wake, the lower floor) = {ratio:.2}",
                         iox.p99_ns as f64 / 1e3,
@@ -422,7 +491,7 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
     if cyclictest_rows {
         writeln!(
             md,
-            "The cyclictest rows are rt-tests' cyclictest at the same rate, CPU, SCHED_FIFO priority, load and number of cycles, run once after each FIFO pair, with `--laptop`: by default it holds the CPUs' wake-up latency at 0 µs (idle CPUs poll), which the two loops do not; their ratio is against the reference loop too. The two loops take turns every 50 ms.\n"
+            "The cyclictest rows are rt-tests' cyclictest at the same rate, CPU, SCHED_FIFO priority, load and number of cycles, run once after each FIFO pair, with `--laptop`: by default it holds the CPUs' wake-up latency at 0 µs (idle CPUs poll), which the two loops do not; their ratio is against the reference loop too.\n"
         )?;
     } else {
         writeln!(
@@ -430,6 +499,10 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
             "cyclictest (rt-tests) is not installed here, or could not run: no cyclictest rows.\n"
         )?;
     }
+    writeln!(
+        md,
+        "The runtime loop and the reference loop run at once, in two threads on the same CPU with the same scheduling, the reference's wakes half a period after the runtime's, so that the machine's episodes of stalls fall on both alike; in blocks of 20 cycles, each at a new phase within the period, so that neither loop keeps a phase where the machine's own periodic work falls.\n"
+    )?;
     writeln!(
         md,
         "| case | cycles | p50 | p99 | p99.9 | max | misses | p99.9 ÷ reference |"
@@ -470,17 +543,13 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
             "Zenoh is not in this build: `cargo build --release -p auv-bench --features zenoh` adds it.\n"
         )?;
     }
-    writeln!(
-        md,
-        "| case | samples | p50 | p99 | p99.9 | max | p99 ÷ floor |"
-    )?;
-    writeln!(md, "|---|---|---|---|---|---|---|")?;
+    md.push_str(IPC_TABLE_HEADER);
     let cache_lines: Vec<&Case> = report
         .cases
         .iter()
         .filter(|c| c.group == "ipc" && c.name.contains("shared cache line"))
         .collect();
-    let wake = wake_floor(report);
+    let wake = wake_floor(report, "ipc");
     for c in report.cases.iter().filter(|c| c.group == "ipc") {
         let floor = if c.name.contains("sleeping") || c.name.contains("blocking") {
             wake
@@ -502,21 +571,32 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
                 None => cache_lines.first().copied(),
             }
         };
-        let ratio = match floor {
-            Some(f) if f.name == c.name => "(floor)".to_owned(),
-            Some(f) => format!("{:.2}", c.p99_ns as f64 / f.p99_ns.max(1) as f64),
-            None => "-".to_owned(),
-        };
-        writeln!(
+        ipc_row(&mut md, c, floor)?;
+    }
+
+    match &report.sleeping_held {
+        Some(SleepingHeld {
+            limit_us,
+            refused: None,
+        }) => {
+            writeln!(
+                md,
+                "\nThe sleeping cases again, holding the CPUs' wake-up latency at {limit_us} µs, as the stack's launcher holds it (`[stack] cpu_wake_latency_us`; an idle CPU polls instead of halting at 0), against the lower of the two bare wakes measured under the same limit:\n"
+            )?;
+            md.push_str(IPC_TABLE_HEADER);
+            let wake = wake_floor(report, HELD_GROUP);
+            for c in report.cases.iter().filter(|c| c.group == HELD_GROUP) {
+                ipc_row(&mut md, c, wake)?;
+            }
+        }
+        Some(SleepingHeld {
+            limit_us,
+            refused: Some(why),
+        }) => writeln!(
             md,
-            "| {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {ratio} |",
-            c.name,
-            c.samples,
-            us(c.p50_ns),
-            us(c.p99_ns),
-            us(c.p999_ns),
-            us(c.max_ns)
-        )?;
+            "\nThe stack holds the CPUs' wake-up latency at {limit_us} µs; holding it for the sleeping cases was refused here ({why}), so they ran once, without it.\n"
+        )?,
+        None => {}
     }
 
     writeln!(
@@ -604,17 +684,21 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
             )?;
         }
     }
+    writeln!(
+        md,
+        "\nPer service: \"early wake missed\" is the share of a data-triggered stage's samples that came before its early wake (`prewake_us`, from its health counters `prewake_missed` and `cycles`): those found the stage as a plain event wait does, without what the early wake had warmed."
+    )?;
     for p in &report.e2e.phases {
         writeln!(md, "\n{}: per service\n", p.name)?;
         writeln!(
             md,
-            "| service | rate Hz | CPU µs/cycle | RSS KiB | PSS KiB | private KiB | misses | allocations/cycle |"
+            "| service | rate Hz | CPU µs/cycle | RSS KiB | PSS KiB | private KiB | misses | allocations/cycle | early wake missed |"
         )?;
-        writeln!(md, "|---|---|---|---|---|---|---|---|")?;
+        writeln!(md, "|---|---|---|---|---|---|---|---|---|")?;
         for s in &p.services {
             writeln!(
                 md,
-                "| {} | {:.1} | {:.1} | {} | {} | {} | {} | {} |",
+                "| {} | {:.1} | {:.1} | {} | {} | {} | {} | {} | {} |",
                 s.name,
                 s.rate_hz,
                 s.cpu_us_per_cycle,
@@ -623,7 +707,9 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
                 s.rss_anon_kib,
                 s.deadline_misses,
                 s.allocs_per_cycle
-                    .map_or_else(|| "-".to_owned(), |a| format!("{a:.3}"))
+                    .map_or_else(|| "-".to_owned(), |a| format!("{a:.3}")),
+                s.early_wake_missed_percent
+                    .map_or_else(|| "-".to_owned(), |m| format!("{m:.1} %"))
             )?;
         }
     }
@@ -827,8 +913,8 @@ pub fn run(
         started,
     );
     let rows = loops::run(&loops::LoopOptions {
-        seconds: if quick { 0.3 } else { 4.0 },
-        min_cycles: if quick { 10 } else { 1000 },
+        seconds: if quick { 0.3 } else { 8.0 },
+        min_cycles: if quick { 10 } else { 3000 },
         rates_hz: vec![100, 500, 1000],
         fifo_priority: 80,
     })?;
@@ -847,6 +933,45 @@ pub fn run(
     )?;
     machine.placement = ipc.placement;
     cases.extend(ipc.rows.iter().map(|r| case("ipc", r, false)));
+    // The sleeping cases again, holding the CPUs' wake-up latency as the stack's launcher
+    // holds it (configs/sim.toml: 0 µs): the floors and the bus's event under the limit the
+    // flight loops run under.
+    let held_us = auv_launcher::config::StackConfig::load(config)?
+        .settings
+        .cpu_wake_latency_us;
+    let mut sleeping_held = None;
+    if let Some(limit_us) = held_us {
+        match auv_runtime::rt::CpuWakeLatency::hold(limit_us) {
+            Ok(held) => {
+                let cases_held: Vec<String> =
+                    SLEEPING_CASES.iter().map(|&c| c.to_owned()).collect();
+                let run = ipc::run(
+                    if quick { 500 } else { round_trips },
+                    &[64, 1024, 65536],
+                    if quick { 2.0 } else { polling_seconds },
+                    &cases_held,
+                )?;
+                drop(held);
+                let suffix = held_suffix(limit_us);
+                cases.extend(run.rows.iter().map(|r| {
+                    let mut c = case(HELD_GROUP, r, false);
+                    c.name.push_str(&suffix);
+                    c
+                }));
+                sleeping_held = Some(SleepingHeld {
+                    limit_us,
+                    refused: None,
+                });
+            }
+            Err(error) => {
+                eprintln!("# the sleeping cases with the wake-up latency held: skipped ({error})");
+                sleeping_held = Some(SleepingHeld {
+                    limit_us,
+                    refused: Some(error.to_string()),
+                });
+            }
+        }
+    }
     progress(
         3,
         steps,
@@ -871,6 +996,7 @@ pub fn run(
         quick,
         machine,
         cases,
+        sleeping_held,
         e2e,
         spin,
         seconds: started.elapsed().as_secs_f64(),

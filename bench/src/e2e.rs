@@ -103,6 +103,11 @@ pub struct ServiceCost {
     /// Heap allocations per loop cycle over the window (every thread of the process), from its
     /// health's `heap_allocs` and `cycles`; `None` without the counting allocator.
     pub allocs_per_cycle: Option<f64>,
+    /// Of the samples over the window that had a predicted arrival (`--prewake-us`), the share
+    /// that came before their early wake (%): from the health counters `prewake_missed` and
+    /// `cycles`. Where it is over 1 %, such samples (their stage wakes cold) set the p99 of the
+    /// stage's wait. `None` for a service that does not wake early.
+    pub early_wake_missed_percent: Option<f64>,
     /// Page faults (minor and major, every thread) over the window: none once a locked
     /// process's loop has touched what it uses (`auv_runtime::rt::lock_memory`).
     pub page_faults: u64,
@@ -206,14 +211,14 @@ fn healths(
     Ok(latest)
 }
 
-/// Allocations per cycle between two health reports of one service.
-fn allocs_per_cycle(before: Option<&Health>, after: Option<&Health>) -> Option<f64> {
+/// A health counter's increase per loop cycle between two health reports of one service;
+/// `None` where either report lacks it (allocations: without the counting allocator; early
+/// wakes: a service that does not wake early).
+fn counter_per_cycle(before: Option<&Health>, after: Option<&Health>, name: &str) -> Option<f64> {
     let (b, a) = (before?, after?);
-    let allocs = a
-        .counter("heap_allocs")?
-        .checked_sub(b.counter("heap_allocs")?)?;
+    let count = a.counter(name)?.checked_sub(b.counter(name)?)?;
     let cycles = a.figures.cycles.checked_sub(b.figures.cycles)?;
-    (cycles > 0).then(|| allocs as f64 / cycles as f64)
+    (cycles > 0).then(|| count as f64 / cycles as f64)
 }
 
 /// The messages of one IMU frame seen so far: their `sent_ns`.
@@ -362,10 +367,17 @@ fn phase(
                     .as_u64()
                     .unwrap_or(0)
                     .saturating_sub(misses_before.get(&name).copied().unwrap_or(0)),
-                allocs_per_cycle: allocs_per_cycle(
+                allocs_per_cycle: counter_per_cycle(
                     health_before.get(&name),
                     health_after.get(&name),
+                    "heap_allocs",
                 ),
+                early_wake_missed_percent: counter_per_cycle(
+                    health_before.get(&name),
+                    health_after.get(&name),
+                    "prewake_missed",
+                )
+                .map(|share| 100.0 * share),
                 page_faults: now.page_faults.saturating_sub(then.page_faults),
                 rate_hz,
                 name,
@@ -562,7 +574,7 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
             chain.p99_us / bare_event_hop_same_cpu.p99_us.max(1e-9),
         );
         println!(
-            "{:<14} {:>9} {:>14} {:>8} {:>10} {:>10} {:>10} {:>10} {:>8} {:>14} {:>8}",
+            "{:<14} {:>9} {:>14} {:>8} {:>10} {:>10} {:>10} {:>10} {:>8} {:>14} {:>8} {:>16}",
             "service",
             "rate Hz",
             "CPU µs/cycle",
@@ -573,14 +585,15 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
             "bus shm",
             "misses",
             "allocs/cycle",
-            "faults"
+            "faults",
+            "early wake missed"
         );
         for s in &p.services {
             let allocs = s
                 .allocs_per_cycle
                 .map_or_else(|| "-".to_owned(), |a| format!("{a:.3}"));
             println!(
-                "{:<14} {:>9.1} {:>14.1} {:>8.2} {:>10} {:>10} {:>10} {:>10} {:>8} {:>14} {:>8}",
+                "{:<14} {:>9.1} {:>14.1} {:>8.2} {:>10} {:>10} {:>10} {:>10} {:>8} {:>14} {:>8} {:>16}",
                 s.name,
                 s.rate_hz,
                 s.cpu_us_per_cycle,
@@ -591,7 +604,9 @@ pub fn measure(seconds: f64, config: &Path, hop_round_trips: u64) -> anyhow::Res
                 s.rss_shmem_kib,
                 s.deadline_misses,
                 allocs,
-                s.page_faults
+                s.page_faults,
+                s.early_wake_missed_percent
+                    .map_or_else(|| "-".to_owned(), |m| format!("{m:.1} %"))
             );
         }
     }

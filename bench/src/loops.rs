@@ -1,7 +1,7 @@
 //! `auv-bench loop`: wake-up latency (actual − intended wake) of the runtime's periodic loop,
 //! side by side with a reference loop written the way cyclictest measures (clock_nanosleep to an
-//! absolute time, nothing else), in the same process, alternating, with and without
-//! SCHED_FIFO, idle and with the other core loaded by a busy process.
+//! absolute time, nothing else), in the same process, at once (their wakes interleaved), with
+//! and without SCHED_FIFO, idle and with the other core loaded by a busy process.
 
 use crate::report::{self, Row};
 use crate::stack::Stopped;
@@ -9,22 +9,26 @@ use auv_runtime::rt::{self, RtRequest};
 use auv_runtime::{CommonArgs, Service};
 use std::process::{Command, Stdio};
 
-/// The reference loop: sleep to absolute deadlines, record lateness, nothing else.
-fn reference_loop(period_ns: u64, cycles: u64) -> (hdrhistogram::Histogram<u64>, u64) {
-    let mut h = report::histogram();
-    let misses = auv_runtime::clock::reference_loop(period_ns, cycles, |late| {
+type Histogram = hdrhistogram::Histogram<u64>;
+
+/// The reference loop: sleep to absolute deadlines, record lateness into `h`, nothing else;
+/// its first wake at `first_wake_ns`. Returns its deadline misses. Ends early on a termination
+/// signal.
+fn reference_loop(first_wake_ns: u64, period_ns: u64, cycles: u64, h: &mut Histogram) -> u64 {
+    auv_runtime::clock::reference_loop_from(first_wake_ns, period_ns, cycles, |late| {
         h.saturating_record(late.max(1));
-    });
-    (h, misses)
+        if crate::interrupt::requested() {
+            std::ops::ControlFlow::Break(())
+        } else {
+            std::ops::ControlFlow::Continue(())
+        }
+    })
 }
 
-/// The runtime's loop, exactly as a service runs it (health publishing included).
-fn runtime_loop(
-    service: &mut Service,
-    period_ns: u64,
-    cycles: u64,
-) -> (hdrhistogram::Histogram<u64>, u64) {
-    let mut h = report::histogram();
+/// The runtime's loop, exactly as a service runs it (health publishing included), for
+/// `cycles` cycles, lateness recorded into `h`; its first wake a period after the call. Returns
+/// its deadline misses.
+fn runtime_loop(service: &mut Service, period_ns: u64, cycles: u64, h: &mut Histogram) -> u64 {
     let mut done = 0;
     let misses_before = service.stats().deadline_misses();
     service
@@ -36,7 +40,7 @@ fn runtime_loop(
             }
         })
         .expect("the periodic loop runs");
-    (h, service.stats().deadline_misses() - misses_before)
+    service.stats().deadline_misses() - misses_before
 }
 
 /// A busy process pinned to `cpu` (this binary's hidden `burn` command), killed when the guard
@@ -80,12 +84,93 @@ pub fn burn(cpu: Option<usize>, sched_idle: bool) -> anyhow::Result<std::convert
     }
 }
 
-/// How long each loop runs before the other takes its turn (s). The VM's stalls come in
-/// episodes: with ten turns of a second or more each, one episode (a hundred cycles of one
-/// second late by over 100 µs, in a run where the other turns had none or a few) fell on
-/// one loop and decided the comparison of the two p99s. Turns of 50 ms share an episode
-/// between both.
-const TURN_S: f64 = 0.05;
+/// Cycles per block of [`both_loops`]: each block starts both loops again at a new phase.
+const BLOCK_CYCLES: u64 = 20;
+
+/// Where in the period block `k` starts (ns, in `[0, period_ns)`): spread over the period by a
+/// fixed hash (splitmix64), the same in both threads.
+fn block_phase_ns(k: u64, period_ns: u64) -> u64 {
+    let mut z = k.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    (z ^ (z >> 31)) % period_ns.max(1)
+}
+
+/// The two loops run at once, in two threads of this process on the same CPU with the same
+/// scheduling, the reference loop's wakes half a period after the runtime loop's: the machine's
+/// drift and its episodes of stalls (a second or so with a hundred cycles over 100 µs late, then
+/// none) fall on both alike, cycle by cycle. They run in blocks of [`BLOCK_CYCLES`], each
+/// starting at a new phase within the period for both: with one phase for a whole case, the
+/// two loops' p99s differed by 2 × at 500 Hz in 15000 cycles (one loop's wakes sat where the
+/// machine's own periodic work falls, the other's did not). Returns (runtime, reference), each
+/// a histogram of lateness and its deadline misses. (Before: the loops took turns of 50 ms;
+/// before that, ten blocks, where one episode fell on one loop and decided the comparison.)
+fn both_loops(
+    service: &mut Service,
+    period_ns: u64,
+    cycles: u64,
+) -> anyhow::Result<((Histogram, u64), (Histogram, u64))> {
+    use auv_runtime::clock::{monotonic_ns, sleep_until_ns};
+    let policy_here = current_policy();
+    let period_ns = period_ns.max(1);
+    let blocks = cycles.div_ceil(BLOCK_CYCLES);
+    let cycles_in = move |k: u64| BLOCK_CYCLES.min(cycles - k * BLOCK_CYCLES);
+    // Block k's runtime loop wakes first at `anchor(k)`; two periods between blocks leave room
+    // for the reference loop's last wake and the runtime loop's start.
+    let start_ns = monotonic_ns() + 2 * period_ns;
+    let anchor =
+        move |k: u64| start_ns + k * (BLOCK_CYCLES + 2) * period_ns + block_phase_ns(k, period_ns);
+    std::thread::scope(|scope| {
+        let reference = std::thread::Builder::new()
+            .name("reference-loop".into())
+            .spawn_scoped(scope, move || {
+                // A new thread inherits its creator's policy, priority and CPUs; checked, as
+                // the comparison rests on it.
+                let policy = current_policy();
+                let mut h = report::histogram();
+                let mut misses = 0;
+                for k in 0..blocks {
+                    if crate::interrupt::requested() {
+                        break;
+                    }
+                    misses +=
+                        reference_loop(anchor(k) + period_ns / 2, period_ns, cycles_in(k), &mut h);
+                }
+                (policy, (h, misses))
+            })?;
+        let mut h = report::histogram();
+        let mut misses = 0;
+        for k in 0..blocks {
+            if crate::interrupt::requested() {
+                break;
+            }
+            // `run_periodic` first wakes a period after it starts.
+            sleep_until_ns(anchor(k) - period_ns);
+            misses += runtime_loop(service, period_ns, cycles_in(k), &mut h);
+        }
+        let (policy, reference) = reference
+            .join()
+            .map_err(|_| anyhow::anyhow!("the reference loop's thread panicked"))?;
+        anyhow::ensure!(
+            policy == policy_here,
+            "the reference loop ran with scheduling {policy:?}, the runtime loop with {policy_here:?}"
+        );
+        Ok(((h, misses), reference))
+    })
+}
+
+/// The calling thread's scheduling policy and priority, and the CPUs it may run on.
+fn current_policy() -> (i32, i32, Vec<usize>) {
+    let mut param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: queries the calling thread; `param` is a valid out-parameter.
+    let (policy, _) = unsafe {
+        (
+            libc::sched_getscheduler(0),
+            libc::sched_getparam(0, &mut param),
+        )
+    };
+    (policy, param.sched_priority, rt::allowed_cpus_of(0))
+}
 
 pub struct LoopOptions {
     pub seconds: f64,
@@ -103,10 +188,8 @@ pub fn run(options: &LoopOptions) -> anyhow::Result<Vec<Row>> {
         None => "one CPU: nothing pinned, load shares it".to_owned(),
     };
     println!(
-        "# auv-bench loop: {placement}; {} s or {} cycles (the more) per loop per case, taking turns with the reference loop every {} ms",
-        options.seconds,
-        options.min_cycles,
-        TURN_S * 1e3
+        "# auv-bench loop: {placement}; {} s or {} cycles (the more) per case, the runtime loop and the reference loop at once in two threads, the reference's wakes half a period after the runtime's, in blocks of {BLOCK_CYCLES} cycles each at a new phase",
+        options.seconds, options.min_cycles,
     );
     println!("# {}", report::machine_load());
     let domain = format!("bench-loop-{}", std::process::id());
@@ -148,31 +231,16 @@ pub fn run(options: &LoopOptions) -> anyhow::Result<Vec<Row>> {
             for &rate in &options.rates_hz {
                 let period_ns = 1_000_000_000 / rate as u64;
                 let cycles = ((options.seconds * rate as f64) as u64).max(options.min_cycles);
-                let turn_cycles = ((TURN_S * rate as f64) as u64).clamp(1, cycles.max(1));
                 let label = format!(
                     "{} Hz, {}, {}",
                     rate,
                     if fifo { "FIFO" } else { "normal" },
                     if load { "other core loaded" } else { "idle" }
                 );
-                // Take turns so that drift in machine load, and its stalls, fall on both alike.
-                let mut runtime_h = report::histogram();
-                let mut reference_h = report::histogram();
-                let (mut runtime_misses, mut reference_misses) = (0, 0);
-                let mut done = 0;
-                while done < cycles {
-                    let block = turn_cycles.min(cycles - done);
-                    done += block;
-                    let (h, m) = runtime_loop(&mut service, period_ns, block);
-                    runtime_h.add(&h).ok();
-                    runtime_misses += m;
-                    let (h, m) = reference_loop(period_ns, block);
-                    reference_h.add(&h).ok();
-                    reference_misses += m;
-                    // A termination signal also ends the runtime's loop at once: stop here
-                    // rather than go on with blocks of nothing.
-                    crate::interrupt::check()?;
-                }
+                let ((runtime_h, runtime_misses), (reference_h, reference_misses)) =
+                    both_loops(&mut service, period_ns, cycles)?;
+                // A termination signal ends both loops at once.
+                crate::interrupt::check()?;
                 for row in [
                     Row::from_histogram(
                         format!("runtime loop   {label}"),
@@ -349,6 +417,21 @@ pub fn cyclictest_histogram(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_blocks_phases_spread_over_the_period() {
+        let period_ns = 10_000_000;
+        let phases: Vec<u64> = (0..200).map(|k| block_phase_ns(k, period_ns)).collect();
+        assert!(phases.iter().all(|&p| p < period_ns));
+        // Every tenth of the period gets some of 200 blocks (about 20 each).
+        for tenth in 0..10 {
+            let n = phases
+                .iter()
+                .filter(|&&p| p / (period_ns / 10) == tenth)
+                .count();
+            assert!((8..=40).contains(&n), "tenth {tenth}: {n} of 200");
+        }
+    }
 
     /// A real summary: `cyclictest -q -m -p 80 -a 1 -i 10000 -l 200 -h 2000 --json=FILE`,
     /// rt-tests 2.40, on the project's 2-CPU VM.

@@ -89,6 +89,21 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_nothing() {
         "{cases:?}"
     );
     assert!(group("ipc") >= 28, "{cases:?}");
+    // The sleeping cases again under configs/sim.toml's wake-up latency limit (0 µs), where
+    // it may be held (root): the three iceoryx2 events at each size and the two bare wakes;
+    // where it was refused, none, and the report says why.
+    let held = &json["sleeping_held"];
+    assert_eq!(held["limit_us"], 0, "{held}");
+    if held["refused"].is_null() {
+        assert_eq!(group("ipc-held"), 11, "{cases:?}");
+        assert!(
+            cases.iter().any(|c| c["name"]
+                == "iceoryx2 pub-sub + event (the bus's futex), receiver sleeping, 64 B, CPUs' wake-up latency held at 0 µs"),
+            "{cases:?}"
+        );
+    } else {
+        assert_eq!(group("ipc-held"), 0, "{cases:?}");
+    }
     for polled in [
         "Unix datagram socket, receiver polling, 64 B",
         "UDP loopback, receiver polling, 64 B",
@@ -128,6 +143,7 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_nothing() {
         "## Targets",
         "bus chain p99 ≤",
         "iceoryx2 + the bus's futex event p99 ≤ 1.2 × the bare wake's",
+        "early wake missed",
         "zero heap allocations per cycle",
         "under 10 MB resident",
         "## Loops",

@@ -35,14 +35,31 @@ pub fn sleep_until_ns(deadline_ns: u64) -> bool {
 /// deadlines, nothing else, for `cycles` cycles. `on_wake` gets each wake's lateness (ns).
 /// Returns the deadline misses counted as the runtime's periodic loop counts its own
 /// ([`crate::Service::run_periodic`] with the deadline at one period): a cycle ending more
-/// than a period after its intended wake, and every period skipped. It is the floor the flight loops are
-/// compared with (`auv-bench loop`, and the competing-load fault case).
+/// than a period after its intended wake, and every period skipped. It is the floor the flight
+/// loops are compared with (`auv-bench loop`, and the competing-load fault case).
 pub fn reference_loop(period_ns: u64, cycles: u64, mut on_wake: impl FnMut(u64)) -> u64 {
+    reference_loop_from(monotonic_ns() + period_ns, period_ns, cycles, |late| {
+        on_wake(late);
+        core::ops::ControlFlow::Continue(())
+    })
+}
+
+/// [`reference_loop`] with its first wake at `first_wake_ns` (to set its phase against another
+/// loop's), and `on_wake` able to end it early (`ControlFlow::Break`: a termination signal).
+pub fn reference_loop_from(
+    first_wake_ns: u64,
+    period_ns: u64,
+    cycles: u64,
+    mut on_wake: impl FnMut(u64) -> core::ops::ControlFlow<()>,
+) -> u64 {
+    let period_ns = period_ns.max(1);
     let mut misses = 0;
-    let mut next = monotonic_ns() + period_ns;
+    let mut next = first_wake_ns;
     for _ in 0..cycles {
         sleep_until_ns(next);
-        on_wake(monotonic_ns().saturating_sub(next));
+        if on_wake(monotonic_ns().saturating_sub(next)).is_break() {
+            break;
+        }
         let end = monotonic_ns();
         if end.saturating_sub(next) > period_ns {
             misses += 1;
@@ -90,5 +107,22 @@ mod tests {
             }
         });
         assert!(misses >= 9, "a 10 ms stall counted {misses} misses");
+    }
+
+    #[test]
+    fn the_reference_loop_starts_at_the_wake_asked_and_stops_when_told() {
+        let first = monotonic_ns() + 5_000_000;
+        let mut wakes = 0;
+        reference_loop_from(first, 1_000_000, 100, |_| {
+            wakes += 1;
+            if wakes == 3 {
+                core::ops::ControlFlow::Break(())
+            } else {
+                core::ops::ControlFlow::Continue(())
+            }
+        });
+        assert_eq!(wakes, 3, "stopped at the third wake, not after 100");
+        // Not before its first wake (5 ms on), then two periods more.
+        assert!(monotonic_ns() >= first + 2_000_000);
     }
 }
