@@ -501,7 +501,7 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
     }
     writeln!(
         md,
-        "The runtime loop and the reference loop run at once, in two threads on the same CPU with the same scheduling, the reference's wakes half a period after the runtime's, so that the machine's episodes of stalls fall on both alike; in blocks of 20 cycles, each at a new phase within the period, so that neither loop keeps a phase where the machine's own periodic work falls.\n"
+        "The runtime loop and the reference loop run at once, in two threads on the same CPU with the same scheduling, the reference's wakes half a period after the runtime's, so that the machine's episodes of stalls fall on both alike; in blocks of 20 cycles, each at a new phase within the period, so that neither loop keeps a phase where the machine's own periodic work falls; each loop starts its block as a service's loop starts, a period after a wake a period ahead.\n"
     )?;
     writeln!(
         md,

@@ -115,11 +115,13 @@ fn both_loops(
     let period_ns = period_ns.max(1);
     let blocks = cycles.div_ceil(BLOCK_CYCLES);
     let cycles_in = move |k: u64| BLOCK_CYCLES.min(cycles - k * BLOCK_CYCLES);
-    // Block k's runtime loop wakes first at `anchor(k)`; two periods between blocks leave room
-    // for the reference loop's last wake and the runtime loop's start.
+    // Block k's runtime loop first wakes a period after a wake at `anchor(k)` less a period
+    // (so at the anchor, or as late after it as that wake was), the reference loop half a
+    // period after that; three periods between blocks leave room for the reference loop's
+    // last wake and the next block's start.
     let start_ns = monotonic_ns() + 2 * period_ns;
     let anchor =
-        move |k: u64| start_ns + k * (BLOCK_CYCLES + 2) * period_ns + block_phase_ns(k, period_ns);
+        move |k: u64| start_ns + k * (BLOCK_CYCLES + 3) * period_ns + block_phase_ns(k, period_ns);
     std::thread::scope(|scope| {
         let reference = std::thread::Builder::new()
             .name("reference-loop".into())
@@ -133,8 +135,10 @@ fn both_loops(
                     if crate::interrupt::requested() {
                         break;
                     }
-                    misses +=
-                        reference_loop(anchor(k) + period_ns / 2, period_ns, cycles_in(k), &mut h);
+                    // As the runtime loop starts: a period after a wake a period ahead.
+                    sleep_until_ns(anchor(k) + period_ns / 2 - period_ns);
+                    let first_wake_ns = monotonic_ns() + period_ns;
+                    misses += reference_loop(first_wake_ns, period_ns, cycles_in(k), &mut h);
                 }
                 (policy, (h, misses))
             })?;
@@ -144,7 +148,12 @@ fn both_loops(
             if crate::interrupt::requested() {
                 break;
             }
-            // `run_periodic` first wakes a period after it starts.
+            // `run_periodic` first wakes a period after it starts, here a period after this
+            // wake; the reference loop starts the same way. (Given its first wake at the anchor
+            // instead, the reference loop alone kept the phases where the machine's window
+            // falls, while the runtime loop, when the wake before its block came late out of
+            // the window, began its block after it: 0.42-0.97 × at p99.9 in the report at
+            // 0254c6e.)
             sleep_until_ns(anchor(k) - period_ns);
             misses += runtime_loop(service, period_ns, cycles_in(k), &mut h);
         }
