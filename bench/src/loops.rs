@@ -152,8 +152,8 @@ fn both_loops(
             // wake; the reference loop starts the same way. (Given its first wake at the anchor
             // instead, the reference loop alone kept the phases where the machine's window
             // falls, while the runtime loop, when the wake before its block came late out of
-            // the window, began its block after it: 0.42-0.97 × at p99.9 in the report at
-            // 0254c6e.)
+            // the window, began its block after it: ahead in seven conditions of eight at p99.9,
+            // 0.42-1.10 ×, in the report at 0254c6e.)
             sleep_until_ns(anchor(k) - period_ns);
             misses += runtime_loop(service, period_ns, cycles_in(k), &mut h);
         }
