@@ -79,6 +79,49 @@ const SLEEPING_CASES: [&str; 5] = [
     "futex-wake",
 ];
 
+/// The payload sizes of `all`'s IPC cases.
+const IPC_SIZES: [usize; 3] = [64, 1024, 65536];
+
+/// What both IPC passes of `all` run with.
+struct IpcArgs {
+    round_trips: u64,
+    polling_seconds: f64,
+}
+
+/// The sleeping cases again, holding the CPUs' wake-up latency at `limit_us` as the stack's
+/// launcher holds it (configs/sim.toml: 0 µs): the floors and the bus's event under the limit
+/// the flight loops run under. Their cases go into `cases` (group [`HELD_GROUP`]); where the
+/// limit is refused, none, and the answer says why.
+fn sleeping_cases_held(
+    limit_us: u32,
+    args: &IpcArgs,
+    cases: &mut Vec<Case>,
+) -> anyhow::Result<SleepingHeld> {
+    let held = match auv_runtime::rt::CpuWakeLatency::hold(limit_us) {
+        Ok(held) => held,
+        Err(error) => {
+            eprintln!("# the sleeping cases with the wake-up latency held: skipped ({error})");
+            return Ok(SleepingHeld {
+                limit_us,
+                refused: Some(error.to_string()),
+            });
+        }
+    };
+    let only: Vec<String> = SLEEPING_CASES.iter().map(|&c| c.to_owned()).collect();
+    let run = ipc::run(args.round_trips, &IPC_SIZES, args.polling_seconds, &only)?;
+    drop(held);
+    let suffix = held_suffix(limit_us);
+    cases.extend(run.rows.iter().map(|r| {
+        let mut c = case(HELD_GROUP, r, false);
+        c.name.push_str(&suffix);
+        c
+    }));
+    Ok(SleepingHeld {
+        limit_us,
+        refused: None,
+    })
+}
+
 /// What the names of that pass's cases end with.
 fn held_suffix(limit_us: u32) -> String {
     format!(", CPUs' wake-up latency held at {limit_us} µs")
@@ -224,7 +267,7 @@ fn targets(report: &Report) -> Vec<(String, String, String)> {
             verdict(met)
         }
     };
-    for size in [64usize, 1024, 65536] {
+    for size in IPC_SIZES {
         let Some(iox) = find(&format!("iceoryx2 pub-sub, receiver polling, {size} B")) else {
             continue;
         };
@@ -289,7 +332,7 @@ fn targets(report: &Report) -> Vec<(String, String, String)> {
         } else {
             "pipe"
         };
-        for size in [64usize, 1024, 65536] {
+        for size in IPC_SIZES {
             for (what, case) in [
                 (
                     "the bus's futex event",
@@ -501,7 +544,8 @@ fn write_report(report: &Report, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
     }
     writeln!(
         md,
-        "The runtime loop and the reference loop run at once, in two threads on the same CPU with the same scheduling, the reference's wakes half a period after the runtime's, so that the machine's episodes of stalls fall on both alike; in blocks of 20 cycles, each at a new phase within the period, so that neither loop keeps a phase where the machine's own periodic work falls; each loop starts its block as a service's loop starts, a period after a wake a period ahead.\n"
+        "The runtime loop and the reference loop run at once, in two threads on the same CPU with the same scheduling, the reference's wakes half a period after the runtime's, so that the machine's episodes of stalls fall on both alike; in blocks of {} cycles, each at a new phase within the period, so that neither loop keeps a phase where the machine's own periodic work falls; each loop starts its block as a service's loop starts, a period after a wake a period ahead.\n",
+        loops::BLOCK_CYCLES
     )?;
     writeln!(
         md,
@@ -925,53 +969,25 @@ pub fn run(
         "ipc: iceoryx2 against the alternatives and the floors",
         started,
     );
+    let ipc_args = IpcArgs {
+        round_trips: if quick { 500 } else { round_trips },
+        polling_seconds: if quick { 2.0 } else { polling_seconds },
+    };
     let ipc = ipc::run(
-        if quick { 500 } else { round_trips },
-        &[64, 1024, 65536],
-        if quick { 2.0 } else { polling_seconds },
+        ipc_args.round_trips,
+        &IPC_SIZES,
+        ipc_args.polling_seconds,
         &[],
     )?;
     machine.placement = ipc.placement;
     cases.extend(ipc.rows.iter().map(|r| case("ipc", r, false)));
-    // The sleeping cases again, holding the CPUs' wake-up latency as the stack's launcher
-    // holds it (configs/sim.toml: 0 µs): the floors and the bus's event under the limit the
-    // flight loops run under.
-    let held_us = auv_launcher::config::StackConfig::load(config)?
+    let sleeping_held = match auv_launcher::config::StackConfig::load(config)?
         .settings
-        .cpu_wake_latency_us;
-    let mut sleeping_held = None;
-    if let Some(limit_us) = held_us {
-        match auv_runtime::rt::CpuWakeLatency::hold(limit_us) {
-            Ok(held) => {
-                let cases_held: Vec<String> =
-                    SLEEPING_CASES.iter().map(|&c| c.to_owned()).collect();
-                let run = ipc::run(
-                    if quick { 500 } else { round_trips },
-                    &[64, 1024, 65536],
-                    if quick { 2.0 } else { polling_seconds },
-                    &cases_held,
-                )?;
-                drop(held);
-                let suffix = held_suffix(limit_us);
-                cases.extend(run.rows.iter().map(|r| {
-                    let mut c = case(HELD_GROUP, r, false);
-                    c.name.push_str(&suffix);
-                    c
-                }));
-                sleeping_held = Some(SleepingHeld {
-                    limit_us,
-                    refused: None,
-                });
-            }
-            Err(error) => {
-                eprintln!("# the sleeping cases with the wake-up latency held: skipped ({error})");
-                sleeping_held = Some(SleepingHeld {
-                    limit_us,
-                    refused: Some(error.to_string()),
-                });
-            }
-        }
-    }
+        .cpu_wake_latency_us
+    {
+        Some(limit_us) => Some(sleeping_cases_held(limit_us, &ipc_args, &mut cases)?),
+        None => None,
+    };
     progress(
         3,
         steps,

@@ -105,8 +105,8 @@ pub struct ServiceCost {
     pub allocs_per_cycle: Option<f64>,
     /// Of the samples over the window that had a predicted arrival (`--prewake-us`), the share
     /// that came before their early wake (%): from the health counters `prewake_missed` and
-    /// `cycles`. Where it is over 1 %, such samples (their stage wakes cold) set the p99 of the
-    /// stage's wait. `None` for a service that does not wake early.
+    /// `cycles`. Such a sample finds its stage as a plain event wait does, without what the
+    /// early wake had warmed. `None` for a service that does not wake early.
     pub early_wake_missed_percent: Option<f64>,
     /// Page faults (minor and major, every thread) over the window: none once a locked
     /// process's loop has touched what it uses (`auv_runtime::rt::lock_memory`).

@@ -85,7 +85,7 @@ pub fn burn(cpu: Option<usize>, sched_idle: bool) -> anyhow::Result<std::convert
 }
 
 /// Cycles per block of [`both_loops`]: each block starts both loops again at a new phase.
-const BLOCK_CYCLES: u64 = 20;
+pub const BLOCK_CYCLES: u64 = 20;
 
 /// Where in the period block `k` starts (ns, in `[0, period_ns)`): spread over the period by a
 /// fixed hash (splitmix64), the same in both threads.
