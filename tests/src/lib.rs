@@ -526,3 +526,51 @@ pub fn rerun_estimator(recording: &std::path::Path, tag: &str, speed: f64) -> Na
     files.sort();
     match_nav_states(recording, &files, offset_ns, 20.0)
 }
+
+/// The newest health of each service of a domain, from its bus: call [`Healths::poll`] at least
+/// every 100 ms or so (the subscriber keeps 8 reports, and twelve services publish).
+pub struct Healths {
+    subscriber: auv_runtime::Subscriber<ipc_types::Health>,
+    latest: std::collections::HashMap<String, ipc_types::Health>,
+    _bus: auv_runtime::Bus,
+}
+
+impl Healths {
+    pub fn open(domain: &str) -> Self {
+        let domain = auv_runtime::Domain::new(domain).expect("a valid domain");
+        let bus = auv_runtime::Bus::open(&domain, "test-healths").expect("the bus");
+        let subscriber = bus
+            .subscriber(ipc_types::topics::HEALTH)
+            .expect("a health subscriber");
+        Self {
+            subscriber,
+            latest: std::collections::HashMap::new(),
+            _bus: bus,
+        }
+    }
+
+    /// Takes the reports that arrived since the last call.
+    pub fn poll(&mut self) {
+        while let Ok(Some(health)) = self.subscriber.receive() {
+            self.latest
+                .insert(health.service.as_str().to_owned(), *health);
+        }
+    }
+
+    /// The newest report of `service` taken so far.
+    pub fn of(&self, service: &str) -> Option<ipc_types::Health> {
+        self.latest.get(service).copied()
+    }
+}
+
+/// A health counter's increase per loop cycle from `before` to `after` (one service's reports);
+/// `None` where either lacks the counter or no cycle passed.
+pub fn counter_per_cycle(
+    before: &ipc_types::Health,
+    after: &ipc_types::Health,
+    name: &str,
+) -> Option<f64> {
+    let count = after.counter(name)?.checked_sub(before.counter(name)?)?;
+    let cycles = after.figures.cycles.checked_sub(before.figures.cycles)?;
+    (cycles > 0).then(|| count as f64 / cycles as f64)
+}

@@ -7,8 +7,16 @@
 use auv_tests::{bin, workspace_root};
 use std::process::Command;
 
-/// The flight services: the data-triggered chain and the IMU driver at its head.
-const FLIGHT_SERVICES: [&str; 5] = ["estimator", "control", "actuators", "mass-shifter", "imu"];
+/// The flight services checked: the data-triggered chain, the IMU driver at its head, the
+/// mass-shifter servo and the ground link.
+const FLIGHT_SERVICES: [&str; 6] = [
+    "estimator",
+    "control",
+    "actuators",
+    "mass-shifter",
+    "imu",
+    "telemetry",
+];
 
 /// The JSON a bench run wrote to `path`, once it has exited successfully (its output shown
 /// otherwise).

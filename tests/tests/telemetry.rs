@@ -2,7 +2,7 @@
 //! over real UDP): telemetry at its rates, a mission upload the vehicle then flies, commands
 //! and their acks, and a command from a foreign system refused.
 
-use auv_tests::{Stack, unique_domain, workspace_root};
+use auv_tests::{Healths, Stack, counter_per_cycle, unique_domain, workspace_root};
 use mavlink::dialects::common::*;
 use mavlink::{
     MAVLinkMessageRaw, MavHeader, MavlinkReader, MavlinkVersion, Message, SigningConfig,
@@ -555,11 +555,29 @@ fn a_ground_station_sees_the_vehicle_uploads_a_mission_it_flies_and_commands_it(
             })
             .collect()
     };
+    // The ground link's loop allocates nothing while the station's input streams in: its
+    // health's heap allocations from 1 s into the input to its end.
+    let mut healths = Healths::open(&domain);
+    let mut allocs_from = None;
     let driving = Instant::now();
     while driving.elapsed() < Duration::from_secs(3) {
         peer.send(&stick);
         peer.receive_until(Duration::from_millis(50), |_| false);
+        healths.poll();
+        if allocs_from.is_none() && driving.elapsed() > Duration::from_secs(1) {
+            allocs_from = healths.of("telemetry");
+        }
     }
+    let (from, to) = (
+        allocs_from.expect("a telemetry health report"),
+        healths.of("telemetry").unwrap(),
+    );
+    let cycles = to.figures.cycles - from.figures.cycles;
+    let allocs = counter_per_cycle(&from, &to, "heap_allocs").expect("heap_allocs counted");
+    assert!(
+        cycles >= 25 && allocs < 0.05,
+        "telemetry under joystick input: {allocs:.3} allocations per cycle over {cycles} cycles"
+    );
     let late = driving + Duration::from_secs(2);
     assert!(
         throttle(&peer.log, late).iter().all(|&t| t >= 90),

@@ -12,34 +12,91 @@ pub struct Received {
     pub signed: bool,
 }
 
-/// Every CRC-valid frame of `datagram`, and how many valid frames did not decode (a message
-/// this dialect lacks).
-pub fn decode(datagram: &[u8], signing: Option<&SigningData>) -> (Vec<Received>, u32) {
-    let mut reader = MavlinkReader::new(datagram);
-    let mut out = Vec::new();
-    let mut undecodable = 0;
-    while let Ok(raw) = reader.read_any_raw_message::<MavMessage>() {
-        let (version, signed) = match &raw {
-            MAVLinkMessageRaw::V1(_) => (MavlinkVersion::V1, false),
-            MAVLinkMessageRaw::V2(v2) => (
-                MavlinkVersion::V2,
-                signing.is_some_and(|s| s.verify_signature(v2)),
-            ),
-        };
-        match MavMessage::parse(version, raw.message_id(), raw.payload()) {
-            Ok(message) => out.push(Received {
-                header: MavHeader {
-                    system_id: raw.system_id(),
-                    component_id: raw.component_id(),
-                    sequence: raw.sequence(),
-                },
-                message,
-                signed,
+/// Reads MAVLink frames out of the bytes a link delivers (datagrams, or pieces of a serial
+/// stream): mavlink's own frame decoder, kept for the link's lifetime, so reading frames
+/// allocates nothing. A torn or corrupt frame is skipped up to the next start marker; the bytes
+/// of a frame torn at a datagram's end wait for more and fail their CRC with them.
+pub struct FrameReader {
+    reader: MavlinkReader<Feed>,
+}
+
+/// The bytes pushed into a [`FrameReader`] and not yet taken by its decoder.
+struct Feed {
+    bytes: Box<[u8]>,
+    start: usize,
+    end: usize,
+}
+
+impl std::io::Read for Feed {
+    /// What is there, then `Ok(0)`: the decoder's "no more for now".
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = buf.len().min(self.end - self.start);
+        buf[..n].copy_from_slice(&self.bytes[self.start..self.start + n]);
+        self.start += n;
+        Ok(n)
+    }
+}
+
+/// The most bytes a [`FrameReader`] takes in one push (a whole datagram, or one serial read).
+pub const FEED_BYTES: usize = 2048;
+
+impl Default for FrameReader {
+    fn default() -> Self {
+        Self {
+            reader: MavlinkReader::new(Feed {
+                bytes: vec![0; FEED_BYTES].into_boxed_slice(),
+                start: 0,
+                end: 0,
             }),
-            Err(_) => undecodable += 1,
         }
     }
-    (out, undecodable)
+}
+
+impl FrameReader {
+    /// Adds `bytes` behind what is waiting; returns how many did not fit (dropped). Take the
+    /// frames ([`FrameReader::read_into`]) after each push so that a whole datagram fits.
+    pub fn push(&mut self, bytes: &[u8]) -> usize {
+        let feed = self.reader.get_mut();
+        if feed.start == feed.end {
+            (feed.start, feed.end) = (0, 0);
+        } else if feed.start > 0 && feed.end + bytes.len() > feed.bytes.len() {
+            feed.bytes.copy_within(feed.start..feed.end, 0);
+            (feed.start, feed.end) = (0, feed.end - feed.start);
+        }
+        let n = bytes.len().min(feed.bytes.len() - feed.end);
+        feed.bytes[feed.end..feed.end + n].copy_from_slice(&bytes[..n]);
+        feed.end += n;
+        bytes.len() - n
+    }
+
+    /// Appends every CRC-valid frame now complete to `out`; returns how many valid frames did
+    /// not decode (a message this dialect lacks). A V2 frame's `signed` tells whether it
+    /// carries a valid signature with `signing`'s key (and a fresh timestamp).
+    pub fn read_into(&mut self, signing: Option<&SigningData>, out: &mut Vec<Received>) -> u32 {
+        let mut undecodable = 0;
+        while let Ok(raw) = self.reader.read_any_raw_message::<MavMessage>() {
+            let (version, signed) = match &raw {
+                MAVLinkMessageRaw::V1(_) => (MavlinkVersion::V1, false),
+                MAVLinkMessageRaw::V2(v2) => (
+                    MavlinkVersion::V2,
+                    signing.is_some_and(|s| s.verify_signature(v2)),
+                ),
+            };
+            match MavMessage::parse(version, raw.message_id(), raw.payload()) {
+                Ok(message) => out.push(Received {
+                    header: MavHeader {
+                        system_id: raw.system_id(),
+                        component_id: raw.component_id(),
+                        sequence: raw.sequence(),
+                    },
+                    message,
+                    signed,
+                }),
+                Err(_) => undecodable += 1,
+            }
+        }
+        undecodable
+    }
 }
 
 /// `message` as a MAVLink 2 frame, signed when `signing` says so, appended to `buf`.
@@ -50,75 +107,6 @@ pub fn encode(
     signing: Option<&SigningData>,
 ) -> bool {
     mavlink::write_v2_msg_signed(buf, header, message, signing).is_ok()
-}
-
-/// Cuts a serial byte stream into MAVLink frames: bytes in, whole frames out, a torn or
-/// corrupt frame skipped a byte at a time until the next start marker.
-#[derive(Debug, Default)]
-pub struct StreamFramer {
-    buffer: Vec<u8>,
-    /// Bytes thrown away while looking for a frame.
-    pub skipped: u64,
-}
-
-/// Longest MAVLink 2 frame: header 10 + payload 255 + CRC 2 + signature 13.
-const MAX_FRAME: usize = 280;
-
-impl StreamFramer {
-    pub fn push(&mut self, bytes: &[u8]) {
-        self.buffer.extend_from_slice(bytes);
-        if self.buffer.len() > 16 * MAX_FRAME {
-            let excess = self.buffer.len() - 16 * MAX_FRAME;
-            self.buffer.drain(..excess);
-            self.skipped += excess as u64;
-        }
-    }
-
-    /// Every whole frame now in the buffer.
-    pub fn frames(&mut self, signing: Option<&SigningData>) -> (Vec<Received>, u32) {
-        let mut out = Vec::new();
-        let mut undecodable = 0;
-        loop {
-            let Some(start) = self.buffer.iter().position(|&b| b == 0xFD || b == 0xFE) else {
-                self.skipped += self.buffer.len() as u64;
-                self.buffer.clear();
-                break;
-            };
-            if start > 0 {
-                self.buffer.drain(..start);
-                self.skipped += start as u64;
-            }
-            let Some(length) = frame_length(&self.buffer) else {
-                break; // the header is not all here yet
-            };
-            if self.buffer.len() < length {
-                break;
-            }
-            let (frames, bad) = decode(&self.buffer[..length], signing);
-            if frames.is_empty() && bad == 0 {
-                // Not a frame at this marker: look for the next one.
-                self.buffer.drain(..1);
-                self.skipped += 1;
-                continue;
-            }
-            undecodable += bad;
-            out.extend(frames);
-            self.buffer.drain(..length);
-        }
-        (out, undecodable)
-    }
-}
-
-/// The whole length of the frame `bytes` starts with, once its header is there.
-fn frame_length(bytes: &[u8]) -> Option<usize> {
-    match bytes.first()? {
-        0xFE => Some(6 + usize::from(*bytes.get(1)?) + 2),
-        _ => {
-            let payload = usize::from(*bytes.get(1)?);
-            let signed = bytes.get(2)? & 0x01 != 0;
-            Some(10 + payload + 2 + if signed { 13 } else { 0 })
-        }
-    }
 }
 
 #[cfg(test)]
@@ -137,6 +125,15 @@ mod tests {
             component_id: 190,
             sequence: 7,
         }
+    }
+
+    /// The frames of `datagram` read by a reader of its own.
+    fn decode(datagram: &[u8], signing: Option<&SigningData>) -> (Vec<Received>, u32) {
+        let mut reader = FrameReader::default();
+        assert_eq!(reader.push(datagram), 0);
+        let mut frames = Vec::new();
+        let undecodable = reader.read_into(signing, &mut frames);
+        (frames, undecodable)
     }
 
     #[test]
@@ -187,17 +184,40 @@ mod tests {
                 stream.extend_from_slice(&[0xfd, 0x09, 0x00]); // a torn frame
             }
         }
-        let mut framer = StreamFramer::default();
+        let mut reader = FrameReader::default();
         let mut got = Vec::new();
         for chunk in stream.chunks(7) {
-            framer.push(chunk);
-            got.extend(framer.frames(Some(&vehicle)).0);
+            assert_eq!(reader.push(chunk), 0);
+            reader.read_into(Some(&vehicle), &mut got);
         }
         let seqs: Vec<u8> = got.iter().map(|f| f.header.sequence).collect();
         assert_eq!(seqs, [0, 1, 2, 3, 4]);
         let signed: Vec<bool> = got.iter().map(|f| f.signed).collect();
         assert_eq!(signed, [true, false, true, false, true]);
-        assert!(framer.skipped >= 7, "{}", framer.skipped);
+    }
+
+    #[test]
+    fn a_frame_torn_at_a_datagrams_end_costs_none_of_the_next_datagrams_frames() {
+        let mut first = Vec::new();
+        encode(&mut first, header(), &heartbeat(), None);
+        let mut torn = Vec::new();
+        encode(&mut torn, header(), &heartbeat(), None);
+        first.extend_from_slice(&torn[..torn.len() / 2]);
+        let mut second = Vec::new();
+        for n in 0..3u8 {
+            let mut h = header();
+            h.sequence = n;
+            encode(&mut second, h, &heartbeat(), None);
+        }
+        let mut reader = FrameReader::default();
+        let mut got = Vec::new();
+        reader.push(&first);
+        reader.read_into(None, &mut got);
+        assert_eq!(got.len(), 1);
+        reader.push(&second);
+        reader.read_into(None, &mut got);
+        let seqs: Vec<u8> = got.iter().map(|f| f.header.sequence).collect();
+        assert_eq!(seqs, [7, 0, 1, 2]);
     }
 
     #[test]
@@ -213,5 +233,22 @@ mod tests {
         encode(&mut datagram, header(), &heartbeat(), None);
         let (frames, _) = decode(&datagram, None);
         assert_eq!(frames.len(), 2);
+    }
+
+    #[test]
+    fn a_push_larger_than_the_feed_keeps_what_fits_and_says_how_much_it_dropped() {
+        let mut reader = FrameReader::default();
+        let mut frame = Vec::new();
+        encode(&mut frame, header(), &heartbeat(), None);
+        let mut bytes = frame.clone();
+        bytes.resize(FEED_BYTES + 100, 0);
+        assert_eq!(reader.push(&bytes), 100);
+        let mut got = Vec::new();
+        reader.read_into(None, &mut got);
+        assert_eq!(got.len(), 1);
+        // The next push starts clean.
+        assert_eq!(reader.push(&frame), 0);
+        reader.read_into(None, &mut got);
+        assert_eq!(got.len(), 2);
     }
 }

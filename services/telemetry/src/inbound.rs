@@ -2,7 +2,7 @@
 //! disarm, mode changes, mission start, abort) answered with COMMAND_ACK, SET_MODE, and the
 //! mission protocol (upload, download, clear) for waypoints with depth.
 //!
-//! Pure logic: [`GroundLink::handle`] takes a message and returns what to do; the process shell
+//! Pure logic: [`GroundLink::handle`] takes a message and appends what to do; the process shell
 //! sends the replies and publishes the bus messages.
 
 // SET_MODE, MISSION_REQUEST and MISSION_ITEM are deprecated in the dialect, but ground stations
@@ -107,16 +107,42 @@ impl GroundLink {
         target_system == 0 || target_system == self.system_id
     }
 
-    /// Handles one message from `header.system_id` at `now_ns`; `signed`: it carries a valid
-    /// signature with the vehicle's key.
+    /// Handles one message from `header.system_id` at `now_ns`, appending what to do to `out`;
+    /// `signed`: it carries a valid signature with the vehicle's key. A connected ground
+    /// station's steady traffic, its heartbeat (1 Hz) and joystick input (10-50 Hz), allocates
+    /// nothing here.
     pub fn handle(
         &mut self,
         header: &MavHeader,
         message: &MavMessage,
         signed: bool,
         now_ns: u64,
-    ) -> Vec<Action> {
-        // Heartbeats and telemetry from anyone are fine; what changes the vehicle is not.
+        out: &mut Vec<Action>,
+    ) {
+        if let Some(why) = self.refusal(header, message, signed) {
+            out.push(Action::Refused(why));
+            return;
+        }
+        match message {
+            MavMessage::HEARTBEAT(_) if header.system_id == u32::from(self.gcs_system_id) => {
+                self.last_gcs_heartbeat_ns = Some(now_ns);
+                if std::mem::take(&mut self.gcs_timed_out) {
+                    out.push(Action::Notice("ground station heard again".into()));
+                }
+            }
+            MavMessage::MANUAL_CONTROL(input) => {
+                if self.for_us(input.target) {
+                    out.push(Action::Command(self.manual_input(input, now_ns)));
+                }
+            }
+            other => out.extend(self.respond(header, other, now_ns)),
+        }
+    }
+
+    /// Why `message` is not obeyed, if it is not: what changes the vehicle must come from the
+    /// ground station (signed, where signing is required); heartbeats and telemetry from
+    /// anyone are fine.
+    fn refusal(&self, header: &MavHeader, message: &MavMessage, signed: bool) -> Option<String> {
         let commanding = matches!(
             message,
             MavMessage::COMMAND_LONG(_)
@@ -132,34 +158,26 @@ impl GroundLink {
         );
         if commanding && header.system_id != u32::from(self.gcs_system_id) {
             // Short: the ground station sees it as a STATUSTEXT (50 characters).
-            return vec![Action::Refused(format!(
+            return Some(format!(
                 "{} from system {}, not {}",
                 message_name(message),
                 header.system_id,
                 self.gcs_system_id
-            ))];
+            ));
         }
         if commanding && self.require_signature && !signed {
-            return vec![Action::Refused(format!(
+            return Some(format!(
                 "unsigned {} from system {}",
                 message_name(message),
                 header.system_id
-            ))];
+            ));
         }
+        None
+    }
+
+    /// What an obeyed message other than a heartbeat or joystick input asks for.
+    fn respond(&mut self, header: &MavHeader, message: &MavMessage, now_ns: u64) -> Vec<Action> {
         match message {
-            MavMessage::HEARTBEAT(_) if header.system_id == u32::from(self.gcs_system_id) => {
-                self.last_gcs_heartbeat_ns = Some(now_ns);
-                if std::mem::take(&mut self.gcs_timed_out) {
-                    return vec![Action::Notice("ground station heard again".into())];
-                }
-                Vec::new()
-            }
-            MavMessage::MANUAL_CONTROL(input) => {
-                if !self.for_us(input.target) {
-                    return Vec::new();
-                }
-                vec![Action::Command(self.manual_input(input, now_ns))]
-            }
             MavMessage::COMMAND_LONG(command) => {
                 if !self.for_us(command.target_system) {
                     return Vec::new();
@@ -731,7 +749,19 @@ mod tests {
         message: &MavMessage,
         now_ns: u64,
     ) -> Vec<Action> {
-        link.handle(header, message, false, now_ns)
+        handled(link, header, message, false, now_ns)
+    }
+
+    fn handled(
+        link: &mut GroundLink,
+        header: &MavHeader,
+        message: &MavMessage,
+        signed: bool,
+        now_ns: u64,
+    ) -> Vec<Action> {
+        let mut actions = Vec::new();
+        link.handle(header, message, signed, now_ns, &mut actions);
+        actions
     }
 
     fn link() -> GroundLink {
@@ -974,13 +1004,13 @@ mod tests {
             target_system: 1,
             ..COMMAND_LONG_DATA::default()
         });
-        let actions = link.handle(&from(255), &arm, false, 0);
+        let actions = handled(&mut link, &from(255), &arm, false, 0);
         assert!(matches!(&actions[..], [Action::Refused(why)] if why.starts_with("unsigned")));
-        let actions = link.handle(&from(255), &arm, true, 0);
+        let actions = handled(&mut link, &from(255), &arm, true, 0);
         assert!(matches!(&actions[0], Action::Command(c) if c.kind == CommandKind::Arm));
         // Heartbeats and requests for telemetry need no signature.
         let heartbeat = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
-        assert!(link.handle(&from(255), &heartbeat, false, 0).is_empty());
+        assert!(handled(&mut link, &from(255), &heartbeat, false, 0).is_empty());
     }
 
     #[test]
@@ -1106,7 +1136,7 @@ mod tests {
                 target_component: 1,
             })
         };
-        let actions = link.handle(&gcs, &set(1), false, 5);
+        let actions = handled(&mut link, &gcs, &set(1), false, 5);
         assert!(
             matches!(&actions[..], [Action::Command(c), Action::Reply(MavMessage::MISSION_CURRENT(m))]
                 if c.kind == CommandKind::SetWaypoint && c.arg == 1 && m.seq == 1),
@@ -1114,7 +1144,7 @@ mod tests {
         );
         // The surface item is not a waypoint to fly to.
         assert!(matches!(
-            &link.handle(&gcs, &set(2), false, 6)[..],
+            &handled(&mut link, &gcs, &set(2), false, 6)[..],
             [Action::Refused(_)]
         ));
         let command = |seq: f32| {
@@ -1126,13 +1156,13 @@ mod tests {
                 ..COMMAND_LONG_DATA::default()
             })
         };
-        let actions = link.handle(&gcs, &command(0.0), false, 7);
+        let actions = handled(&mut link, &gcs, &command(0.0), false, 7);
         assert!(
             matches!(&actions[..], [Action::Command(c), Action::Reply(MavMessage::COMMAND_ACK(a))]
                 if c.arg == 0 && a.result == MavResult::MAV_RESULT_ACCEPTED),
             "{actions:?}"
         );
-        let actions = link.handle(&gcs, &command(5.0), false, 8);
+        let actions = handled(&mut link, &gcs, &command(5.0), false, 8);
         assert!(
             matches!(&actions[..], [Action::Reply(MavMessage::COMMAND_ACK(a))] if a.result == MavResult::MAV_RESULT_DENIED),
             "{actions:?}"
@@ -1140,7 +1170,7 @@ mod tests {
         // From another system: refused like every command.
         let foreign = from(42);
         assert!(matches!(
-            &link.handle(&foreign, &set(0), false, 9)[..],
+            &handled(&mut link, &foreign, &set(0), false, 9)[..],
             [Action::Refused(_)]
         ));
     }

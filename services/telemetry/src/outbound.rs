@@ -228,24 +228,20 @@ impl VehicleView {
         }))
     }
 
-    /// `mass_m` (mass-shifter position, m) and `rudder_deg`.
-    pub fn named_values(&self) -> Vec<MavMessage> {
-        let mut out = Vec::with_capacity(2);
-        if let Some(mass) = self.mass {
-            out.push(named(
-                "mass_m",
-                mass.header.stamp_ns,
-                mass.position_m as f32,
-            ));
-        }
-        if let Some(actuators) = self.actuators {
-            out.push(named(
-                "rudder_deg",
-                actuators.header.stamp_ns,
-                actuators.rudder_rad.to_degrees() as f32,
-            ));
-        }
-        out
+    /// `mass_m` (mass-shifter position, m) and `rudder_deg`, each once its source was heard
+    /// (an array, not a `Vec`: the loop sends these at 10 Hz and allocates nothing).
+    pub fn named_values(&self) -> [Option<MavMessage>; 2] {
+        [
+            self.mass
+                .map(|mass| named("mass_m", mass.header.stamp_ns, mass.position_m as f32)),
+            self.actuators.map(|actuators| {
+                named(
+                    "rudder_deg",
+                    actuators.header.stamp_ns,
+                    actuators.rudder_rad.to_degrees() as f32,
+                )
+            }),
+        ]
     }
 
     pub fn mission_current(&self) -> Option<MavMessage> {

@@ -5,7 +5,7 @@ use anyhow::Context;
 use auv_runtime::{CommonArgs, Service, monotonic_ns};
 use auv_sensors::serial::{ReadOutcome, SerialLink, WriteOutcome};
 use auv_telemetry::config::TelemetryConfig;
-use auv_telemetry::frames::{self, StreamFramer};
+use auv_telemetry::frames::{self, FrameReader};
 use auv_telemetry::inbound::{Action, GroundLink, message_name};
 use auv_telemetry::link::UdpLink;
 use auv_telemetry::outbound::{self, VehicleView};
@@ -158,7 +158,13 @@ fn main() -> anyhow::Result<()> {
     if let Some(serial) = &config.serial {
         info!(port = %serial.path, baud = serial.baud, "serial link configured");
     }
-    let mut framer = StreamFramer::default();
+    // The link's frames, and the cycle's frames and actions: kept, so that the loop allocates
+    // nothing while a ground station sends its heartbeat and joystick input.
+    let mut udp_frames = FrameReader::default();
+    let mut serial_frames = FrameReader::default();
+    let mut arrived = Vec::with_capacity(64);
+    let mut handled = Vec::with_capacity(16);
+    let mut actions = Vec::with_capacity(64);
     let mut serial_bytes = vec![0u8; 1024];
 
     let bus = service.bus();
@@ -257,41 +263,33 @@ fn main() -> anyhow::Result<()> {
 
         // 2. The ground station.
         // Frames from both links, handled alike.
-        let mut arrived = Vec::new();
+        let signing = sender.signing.as_ref();
         let mut undecodable = 0;
         while let Some(n) = sender.link.receive(&mut datagram, now) {
-            let (frames, bad) = frames::decode(&datagram[..n], sender.signing.as_ref());
-            arrived.extend(frames);
-            undecodable += bad;
+            udp_frames.push(&datagram[..n]);
+            undecodable += udp_frames.read_into(signing, &mut arrived);
         }
         if let Some(serial) = &mut sender.serial {
             serial.try_open(now);
             while let ReadOutcome::Data(n) = serial.read(&mut serial_bytes, now) {
-                framer.push(&serial_bytes[..n]);
+                serial_frames.push(&serial_bytes[..n]);
+                undecodable += serial_frames.read_into(signing, &mut arrived);
             }
-            let (frames, bad) = framer.frames(sender.signing.as_ref());
-            arrived.extend(frames);
-            undecodable += bad;
         }
         cycle.status.add(unknown, u64::from(undecodable));
-        let mut actions = Vec::new();
         while let Ok(Some(table)) = param_tables.receive() {
             actions.extend(ground.params.table_seen(&table).into_iter().map(|a| ("param/table", a)));
         }
-        for frame in arrived {
+        for frame in arrived.drain(..) {
             cycle.status.count(received);
             let from = message_name(&frame.message);
-            actions.extend(
-                ground
-                    .handle(&frame.header, &frame.message, frame.signed, now)
-                    .into_iter()
-                    .map(|a| (from, a)),
-            );
+            ground.handle(&frame.header, &frame.message, frame.signed, now, &mut handled);
+            actions.extend(handled.drain(..).map(|a| (from, a)));
         }
         actions.extend(ground.tick(now).into_iter().map(|a| ("tick", a)));
         let depth_m = view.nav.map(|n| n.position_ned_m[2]);
         actions.extend(ground.check_gcs_link(now, depth_m).into_iter().map(|a| ("gcs link", a)));
-        for (from, action) in actions {
+        for (from, action) in actions.drain(..) {
             match action {
                 Action::Reply(reply) => sender.send(&reply, now),
                 Action::Command(command) => {
@@ -365,7 +363,7 @@ fn main() -> anyhow::Result<()> {
             sender.send(&message, now);
         }
         if named_values.due(now) {
-            for message in view.named_values() {
+            for message in view.named_values().into_iter().flatten() {
                 sender.send(&message, now);
             }
         }
