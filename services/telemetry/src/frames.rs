@@ -55,6 +55,7 @@ impl Default for FrameReader {
 impl FrameReader {
     /// Adds `bytes` behind what is waiting; returns how many did not fit (dropped). Take the
     /// frames ([`FrameReader::read_into`]) after each push so that a whole datagram fits.
+    #[must_use = "bytes that did not fit are dropped"]
     pub fn push(&mut self, bytes: &[u8]) -> usize {
         let feed = self.reader.get_mut();
         if feed.start == feed.end {
@@ -211,10 +212,10 @@ mod tests {
         }
         let mut reader = FrameReader::default();
         let mut got = Vec::new();
-        reader.push(&first);
+        assert_eq!(reader.push(&first), 0);
         reader.read_into(None, &mut got);
         assert_eq!(got.len(), 1);
-        reader.push(&second);
+        assert_eq!(reader.push(&second), 0);
         reader.read_into(None, &mut got);
         let seqs: Vec<u8> = got.iter().map(|f| f.header.sequence).collect();
         assert_eq!(seqs, [7, 0, 1, 2]);

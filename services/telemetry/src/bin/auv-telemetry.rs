@@ -165,7 +165,10 @@ fn main() -> anyhow::Result<()> {
     let mut arrived = Vec::with_capacity(64);
     let mut handled = Vec::with_capacity(16);
     let mut actions = Vec::with_capacity(64);
-    let mut serial_bytes = vec![0u8; 1024];
+    // Reads and datagrams of at most what a frame reader takes in one push, so none is cut.
+    const SERIAL_READ_BYTES: usize = 1024;
+    const _: () = assert!(SERIAL_READ_BYTES <= frames::FEED_BYTES);
+    let mut serial_bytes = vec![0u8; SERIAL_READ_BYTES];
 
     let bus = service.bus();
     let navs = bus.subscriber(NAV_STATE)?;
@@ -201,7 +204,7 @@ fn main() -> anyhow::Result<()> {
     let mut named_values = Schedule::new(rates.named_values, now);
     let mut mission_current = Schedule::new(rates.mission_current, now);
     let mut view = VehicleView::default();
-    let mut datagram = vec![0u8; 2048];
+    let mut datagram = vec![0u8; frames::FEED_BYTES];
     let mut last_reached = 0u32;
     let mut last_index = 0u32;
     let max_thrust_n = config.max_thrust_n;
@@ -266,13 +269,15 @@ fn main() -> anyhow::Result<()> {
         let signing = sender.signing.as_ref();
         let mut undecodable = 0;
         while let Some(n) = sender.link.receive(&mut datagram, now) {
-            udp_frames.push(&datagram[..n]);
+            let cut = udp_frames.push(&datagram[..n]);
+            debug_assert_eq!(cut, 0, "a datagram is at most FEED_BYTES");
             undecodable += udp_frames.read_into(signing, &mut arrived);
         }
         if let Some(serial) = &mut sender.serial {
             serial.try_open(now);
             while let ReadOutcome::Data(n) = serial.read(&mut serial_bytes, now) {
-                serial_frames.push(&serial_bytes[..n]);
+                let cut = serial_frames.push(&serial_bytes[..n]);
+                debug_assert_eq!(cut, 0, "a serial read is at most FEED_BYTES");
                 undecodable += serial_frames.read_into(signing, &mut arrived);
             }
         }
