@@ -215,10 +215,7 @@ fn healths(
 /// `None` where either report lacks it (allocations: without the counting allocator; early
 /// wakes: a service that does not wake early).
 fn counter_per_cycle(before: Option<&Health>, after: Option<&Health>, name: &str) -> Option<f64> {
-    let (b, a) = (before?, after?);
-    let count = a.counter(name)?.checked_sub(b.counter(name)?)?;
-    let cycles = a.figures.cycles.checked_sub(b.figures.cycles)?;
-    (cycles > 0).then(|| count as f64 / cycles as f64)
+    after?.counter_per_cycle_since(before?, name)
 }
 
 /// The messages of one IMU frame seen so far: their `sent_ns`.

@@ -129,6 +129,14 @@ impl Health {
             .find(|c| c.name.as_str() == name)
             .map(|c| c.value)
     }
+
+    /// The counter `name`'s increase per loop cycle since `before` (an earlier report of the
+    /// same service); `None` where either lacks the counter or no cycle passed.
+    pub fn counter_per_cycle_since(&self, before: &Health, name: &str) -> Option<f64> {
+        let count = self.counter(name)?.checked_sub(before.counter(name)?)?;
+        let cycles = self.figures.cycles.checked_sub(before.figures.cycles)?;
+        (cycles > 0).then(|| count as f64 / cycles as f64)
+    }
 }
 
 impl Default for Health {

@@ -562,15 +562,3 @@ impl Healths {
         self.latest.get(service).copied()
     }
 }
-
-/// A health counter's increase per loop cycle from `before` to `after` (one service's reports);
-/// `None` where either lacks the counter or no cycle passed.
-pub fn counter_per_cycle(
-    before: &ipc_types::Health,
-    after: &ipc_types::Health,
-    name: &str,
-) -> Option<f64> {
-    let count = after.counter(name)?.checked_sub(before.counter(name)?)?;
-    let cycles = after.figures.cycles.checked_sub(before.figures.cycles)?;
-    (cycles > 0).then(|| count as f64 / cycles as f64)
-}

@@ -2,7 +2,7 @@
 //! over real UDP): telemetry at its rates, a mission upload the vehicle then flies, commands
 //! and their acks, and a command from a foreign system refused.
 
-use auv_tests::{Healths, Stack, counter_per_cycle, unique_domain, workspace_root};
+use auv_tests::{Healths, Stack, unique_domain, workspace_root};
 use mavlink::dialects::common::*;
 use mavlink::{
     MAVLinkMessageRaw, MavHeader, MavlinkReader, MavlinkVersion, Message, SigningConfig,
@@ -573,7 +573,9 @@ fn a_ground_station_sees_the_vehicle_uploads_a_mission_it_flies_and_commands_it(
         healths.of("telemetry").unwrap(),
     );
     let cycles = to.figures.cycles - from.figures.cycles;
-    let allocs = counter_per_cycle(&from, &to, "heap_allocs").expect("heap_allocs counted");
+    let allocs = to
+        .counter_per_cycle_since(&from, "heap_allocs")
+        .expect("heap_allocs counted");
     assert!(
         cycles >= 25 && allocs < 0.05,
         "telemetry under joystick input: {allocs:.3} allocations per cycle over {cycles} cycles"

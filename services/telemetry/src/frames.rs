@@ -54,15 +54,13 @@ impl Default for FrameReader {
 
 impl FrameReader {
     /// Adds `bytes` behind what is waiting; returns how many did not fit (dropped). Take the
-    /// frames ([`FrameReader::read_into`]) after each push so that a whole datagram fits.
+    /// frames ([`FrameReader::read_into`]) after each push so that a whole datagram fits: that
+    /// hands the decoder everything pushed (its buffer, 16 KiB, always has room for it).
     #[must_use = "bytes that did not fit are dropped"]
     pub fn push(&mut self, bytes: &[u8]) -> usize {
         let feed = self.reader.get_mut();
         if feed.start == feed.end {
             (feed.start, feed.end) = (0, 0);
-        } else if feed.start > 0 && feed.end + bytes.len() > feed.bytes.len() {
-            feed.bytes.copy_within(feed.start..feed.end, 0);
-            (feed.start, feed.end) = (0, feed.end - feed.start);
         }
         let n = bytes.len().min(feed.bytes.len() - feed.end);
         feed.bytes[feed.end..feed.end + n].copy_from_slice(&bytes[..n]);
