@@ -298,12 +298,25 @@ fn targets(report: &Report) -> Vec<(String, String, String)> {
         }
         if let Some(floor) = find(&crate::ipc::cache_line_label(size)) {
             let ratio = iox.p99_ns as f64 / floor.p99_ns.max(1) as f64;
+            // iceoryx2 without the bus, in the same turns: how much of the hand-over is
+            // iceoryx2's own.
+            let direct = find(&format!(
+                "iceoryx2 pub-sub used directly (its own service, no bus), receiver polling, {size} B"
+            ))
+            .map(|direct| {
+                format!(
+                    " (iceoryx2 used directly, without the bus: {:.1} µs, {:.2})",
+                    direct.p99_ns as f64 / 1e3,
+                    direct.p99_ns as f64 / floor.p99_ns.max(1) as f64
+                )
+            })
+            .unwrap_or_default();
             rows.push((
                 format!(
                     "polling, {size} B: iceoryx2 p99 ≤ 3 × the shared cache line's (measured in turns with it)"
                 ),
                 format!(
-                    "{:.1} µs ÷ {:.1} µs = {ratio:.2}",
+                    "{:.1} µs ÷ {:.1} µs = {ratio:.2}{direct}",
                     iox.p99_ns as f64 / 1e3,
                     floor.p99_ns as f64 / 1e3
                 ),

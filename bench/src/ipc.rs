@@ -63,12 +63,14 @@ payload!(Small, "auv::bench::Small@1", 24);
 payload!(OneKiB, "auv::bench::OneKiB@1", 1024 - 40);
 payload!(SixtyFourKiB, "auv::bench::SixtyFourKiB@1", 65536 - 40);
 
-const QOS: Qos = Qos::stream(4, u64::MAX);
+pub(crate) const QOS: Qos = Qos::stream(4, u64::MAX);
 
 /// The transports measured.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Case {
     Iox2Polling,
+    /// iceoryx2 used directly, without the bus (`ipc_direct`), the receiver polling.
+    Iox2DirectPolling,
     /// Both sides spin on a non-blocking `recv`: the sockets polled the way iceoryx2 is.
     UnixDatagramPolling,
     UdpPolling,
@@ -88,8 +90,9 @@ pub enum Case {
 
 impl Case {
     #[cfg(not(feature = "zenoh"))]
-    pub const ALL: [Case; 10] = [
+    pub const ALL: [Case; 11] = [
         Case::Iox2Polling,
+        Case::Iox2DirectPolling,
         Case::UnixDatagramPolling,
         Case::UdpPolling,
         Case::Iox2Event,
@@ -101,8 +104,9 @@ impl Case {
         Case::FutexWake,
     ];
     #[cfg(feature = "zenoh")]
-    pub const ALL: [Case; 11] = [
+    pub const ALL: [Case; 12] = [
         Case::Iox2Polling,
+        Case::Iox2DirectPolling,
         Case::UnixDatagramPolling,
         Case::UdpPolling,
         Case::Iox2Event,
@@ -118,6 +122,7 @@ impl Case {
     fn name(self) -> &'static str {
         match self {
             Case::Iox2Polling => "iox2-polling",
+            Case::Iox2DirectPolling => "iox2-direct-polling",
             Case::UnixDatagramPolling => "uds-dgram-polling",
             Case::UdpPolling => "udp-loopback-polling",
             Case::Iox2Event => "iox2-event",
@@ -139,6 +144,9 @@ impl Case {
     fn label(self) -> &'static str {
         match self {
             Case::Iox2Polling => "iceoryx2 pub-sub, receiver polling",
+            Case::Iox2DirectPolling => {
+                "iceoryx2 pub-sub used directly (its own service, no bus), receiver polling"
+            }
             Case::UnixDatagramPolling => "Unix datagram socket, receiver polling",
             Case::UdpPolling => "UDP loopback, receiver polling",
             Case::Iox2Event => "iceoryx2 pub-sub + event (the bus's futex), receiver sleeping",
@@ -162,7 +170,10 @@ impl Case {
     pub fn polls(self) -> bool {
         matches!(
             self,
-            Case::Iox2Polling | Case::UnixDatagramPolling | Case::UdpPolling
+            Case::Iox2Polling
+                | Case::Iox2DirectPolling
+                | Case::UnixDatagramPolling
+                | Case::UdpPolling
         )
     }
 }
@@ -404,6 +415,11 @@ pub fn peer(case: Case, size: usize, owner: u32, cpu: usize) -> anyhow::Result<(
             s if s <= 1024 => iox_pong::<OneKiB>(size, sleep, owner),
             _ => iox_pong::<SixtyFourKiB>(size, sleep, owner),
         },
+        Case::Iox2DirectPolling => match size {
+            s if s <= 64 => crate::ipc_direct::pong::<Small>(size, owner)?,
+            s if s <= 1024 => crate::ipc_direct::pong::<OneKiB>(size, owner)?,
+            _ => crate::ipc_direct::pong::<SixtyFourKiB>(size, owner)?,
+        },
         Case::UnixDatagram | Case::UnixDatagramPolling => {
             let socket = std::os::unix::net::UnixDatagram::bind(socket_path(owner, "pong"))?;
             socket.connect(socket_path(owner, "ping"))?;
@@ -555,6 +571,17 @@ fn measure_with(
             }
             sampler.placed &= peer_placed(&child.0, peer_cpu);
             drop(child);
+        }
+        Case::Iox2DirectPolling => {
+            let child = spawn_peer(case, size, false, peer_cpu)?;
+            let measured = match size {
+                s if s <= 64 => crate::ipc_direct::ping::<Small>(&mut sampler, size, me),
+                s if s <= 1024 => crate::ipc_direct::ping::<OneKiB>(&mut sampler, size, me),
+                _ => crate::ipc_direct::ping::<SixtyFourKiB>(&mut sampler, size, me),
+            };
+            sampler.placed &= peer_placed(&child.0, peer_cpu);
+            drop(child);
+            measured?;
         }
         Case::UnixDatagram | Case::UnixDatagramPolling => {
             let _ = std::fs::remove_file(socket_path(me, "ping"));

@@ -5,6 +5,7 @@ mod all;
 mod e2e;
 mod interrupt;
 mod ipc;
+mod ipc_direct;
 mod ipc_wakes;
 #[cfg(feature = "zenoh")]
 mod ipc_zenoh;

@@ -113,6 +113,7 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_nothing() {
         assert_eq!(group("ipc-held"), 0, "{cases:?}");
     }
     for polled in [
+        "iceoryx2 pub-sub used directly (its own service, no bus), receiver polling, 64 B",
         "Unix datagram socket, receiver polling, 64 B",
         "UDP loopback, receiver polling, 64 B",
         "iceoryx2 pub-sub + event (the bus's futex), receiver sleeping, 64 B",
@@ -150,6 +151,7 @@ fn the_quick_bench_runs_every_case_and_the_flight_loops_allocate_nothing() {
     for section in [
         "## Targets",
         "bus chain p99 ≤",
+        "(iceoryx2 used directly, without the bus: ",
         "iceoryx2 + the bus's futex event p99 ≤ 1.2 × the bare wake's",
         "early wake missed",
         "zero heap allocations per cycle",
