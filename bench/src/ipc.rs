@@ -988,6 +988,9 @@ pub fn run(
         }
     }
     let _ = domain(std::process::id()).remove_dead_nodes();
+    // The cases beside the bus's (other events, iceoryx2 used directly) open nodes of their
+    // own, not through a `Bus`, which would have removed it.
+    domain(std::process::id()).remove_global_segment_if_idle();
     // What runs after this (the e2e stack, other benches' peers) must not inherit the pin.
     rt::allow_all_cpus();
     let placement = if cpus < 2 {

@@ -166,21 +166,27 @@ impl Stack {
 
     /// SIGTERM to the launcher, then waits up to `timeout` for it to exit; returns its exit code.
     pub fn terminate(&mut self, timeout: Duration) -> Option<i32> {
-        let mut child = self.child.take()?;
-        // SAFETY: signalling our own child.
-        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
-        let start = Instant::now();
-        loop {
-            if let Ok(Some(status)) = child.try_wait() {
-                return status.code();
-            }
-            if start.elapsed() > timeout {
-                let _ = child.kill();
-                let _ = child.wait();
-                return None;
-            }
-            std::thread::sleep(Duration::from_millis(20));
+        terminate(&mut self.child.take()?, timeout)
+    }
+}
+
+/// SIGTERM to `child`, then waits up to `timeout` for it to exit (SIGKILL after that); returns
+/// its exit code, `None` if it had to be killed. A service or the simulator stopped so cleans
+/// up its shared memory, which SIGKILL (`Child::kill`) leaves behind.
+pub fn terminate(child: &mut Child, timeout: Duration) -> Option<i32> {
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+    let start = Instant::now();
+    loop {
+        if let Ok(Some(status)) = child.try_wait() {
+            return status.code();
         }
+        if start.elapsed() > timeout {
+            let _ = child.kill();
+            let _ = child.wait();
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(20));
     }
 }
 

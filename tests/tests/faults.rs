@@ -1341,15 +1341,15 @@ fn a_killed_launcher_leaves_the_rudder_centred_and_a_new_launcher_takes_the_doma
     let pty_dir = std::env::temp_dir().join(format!("auv-sim-{domain}"));
     // The simulated vehicle outside the stack, so it outlives the launcher and shows what the
     // devices were last told.
-    /// Stops the simulator whatever the test does (it is this test's child, not the stack's).
+    /// Stops the simulator whatever the test does (it is this test's child, not the stack's),
+    /// with SIGTERM, so that it cleans up its shared memory.
     struct Sim(std::process::Child);
     impl Drop for Sim {
         fn drop(&mut self) {
-            let _ = self.0.kill();
-            let _ = self.0.wait();
+            auv_tests::terminate(&mut self.0, Duration::from_secs(10));
         }
     }
-    let _sim = Sim(std::process::Command::new(auv_tests::bin("auv-sim"))
+    let sim = Sim(std::process::Command::new(auv_tests::bin("auv-sim"))
         .args(["--domain", &domain, "--name", "sim", "--pty-dir"])
         .arg(&pty_dir)
         .args([
@@ -1490,4 +1490,15 @@ restart = "on-failure"
     drop(second);
     helm_stop.store(true, std::sync::atomic::Ordering::Relaxed);
     helm.join().unwrap();
+    drop(truth);
+    drop(bus);
+    // The simulator last: the domain is left as it was found, the dead launcher's files
+    // included (the new launcher cleaned them).
+    drop(sim);
+    assert!(
+        wait_until(Duration::from_secs(5), || auv_tests::domain_files(&domain)
+            .is_empty()),
+        "left behind: {:?}",
+        auv_tests::domain_files(&domain)
+    );
 }

@@ -18,6 +18,7 @@ use iceoryx2::service::builder::publish_subscribe::{
     PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
 };
 use ipc_types::{Message, Topic};
+use std::sync::Arc;
 
 type PubSubFactory<T> =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<BusService, T, ()>;
@@ -44,10 +45,30 @@ pub(crate) fn in_cycle<R>(start_ns: u64, body: impl FnOnce() -> R) -> R {
 pub const EVENT_ID_MAX: usize = 0;
 
 /// A process's connection to the bus of one domain: one iceoryx2 node.
+///
+/// When the bus and every publisher and subscriber opened through it are gone, so is the node,
+/// and the domain's global management segment (iceoryx2's persistent node counter, 16 bytes in
+/// `/dev/shm` that iceoryx2 itself never removes) goes too if no node of the domain is left
+/// alive: a test or a bench run on a domain of its own leaves nothing behind.
 #[derive(Debug)]
 pub struct Bus {
-    node: Node<BusService>,
+    node: Arc<BusNode>,
+}
+
+/// The node, shared by the bus and its ports (iceoryx2's ports keep the node alive too).
+#[derive(Debug)]
+struct BusNode {
+    node: core::mem::ManuallyDrop<Node<BusService>>,
     domain: Domain,
+}
+
+impl Drop for BusNode {
+    fn drop(&mut self) {
+        // SAFETY: dropped here once; `node` is not used after. Every port of this node holds
+        // this handle, so none is left to keep the iceoryx2 node alive past this line.
+        unsafe { core::mem::ManuallyDrop::drop(&mut self.node) };
+        self.domain.remove_global_segment_if_idle();
+    }
 }
 
 impl Bus {
@@ -68,13 +89,15 @@ impl Bus {
             .create::<BusService>()
             .map_err(|e| node_error(format!("{e:?}")))?;
         Ok(Self {
-            node,
-            domain: domain.clone(),
+            node: Arc::new(BusNode {
+                node: core::mem::ManuallyDrop::new(node),
+                domain: domain.clone(),
+            }),
         })
     }
 
     pub fn domain(&self) -> &Domain {
-        &self.domain
+        &self.node.domain
     }
 
     fn service_name<T>(topic: &Topic<T>) -> Result<ServiceName, BusError> {
@@ -88,6 +111,7 @@ impl Bus {
     fn pubsub<T: Message>(&self, topic: &Topic<T>) -> Result<PubSubFactory<T>, BusError> {
         let qos = topic.qos;
         self.node
+            .node
             .service_builder(&Self::service_name(topic)?)
             .publish_subscribe::<T>()
             .subscriber_max_buffer_size(qos.max_buffer())
@@ -117,6 +141,7 @@ impl Bus {
     fn event<T>(&self, topic: &Topic<T>) -> Result<EventFactory, BusError> {
         let qos = topic.qos;
         self.node
+            .node
             .service_builder(&Self::service_name(topic)?)
             .event()
             .event_id_max_value(EVENT_ID_MAX)
@@ -153,6 +178,7 @@ impl Bus {
             publisher,
             notifier,
             seq: 0,
+            _node: self.node.clone(),
         })
     }
 
@@ -211,6 +237,7 @@ impl Bus {
             topic,
             subscriber,
             listener,
+            _node: self.node.clone(),
         })
     }
 }
@@ -222,6 +249,8 @@ pub struct Publisher<T: Message> {
     publisher: iceoryx2::port::publisher::Publisher<BusService, T, ()>,
     notifier: Notifier<BusService>,
     seq: u64,
+    /// Last: dropped after the iceoryx2 ports above (see [`Bus`]).
+    _node: Arc<BusNode>,
 }
 
 impl<T: Message> Publisher<T> {
@@ -320,6 +349,8 @@ pub struct Subscriber<T: Message> {
     subscriber: iceoryx2::port::subscriber::Subscriber<BusService, T, ()>,
     /// None for a polling subscriber (the recorder's).
     listener: Option<Listener<BusService>>,
+    /// Last: dropped after the iceoryx2 ports above (see [`Bus`]).
+    _node: Arc<BusNode>,
 }
 
 /// A received sample, read in place in shared memory; dereferences to the message. The slot is
@@ -417,6 +448,40 @@ mod tests {
     use super::*;
     use iceoryx2::service::port_factory::PortFactory;
     use ipc_types::topics::TICK;
+
+    fn holds_global_segment(domain: &Domain) -> bool {
+        domain
+            .resource_files()
+            .iter()
+            .any(|path| path.to_string_lossy().ends_with(".global_mgmt"))
+    }
+
+    /// iceoryx2 never removes a domain's node counter; the last of a domain's buses and ports
+    /// to go does, and not before.
+    #[test]
+    fn the_last_bus_of_a_domain_to_go_removes_its_global_segment() {
+        let domain = Domain::new(&format!("bus-segment-{}", std::process::id())).unwrap();
+        let first = Bus::open(&domain, "first").unwrap();
+        let second = Bus::open(&domain, "second").unwrap();
+        assert!(
+            holds_global_segment(&domain),
+            "{:?}",
+            domain.resource_files()
+        );
+        let publisher = first.publisher(TICK).unwrap();
+        let subscriber = second.subscriber(TICK).unwrap();
+        drop(first);
+        drop(second);
+        drop(subscriber);
+        // The publisher keeps the first node alive.
+        assert!(
+            holds_global_segment(&domain),
+            "{:?}",
+            domain.resource_files()
+        );
+        drop(publisher);
+        assert_eq!(domain.resource_files(), Vec::<std::path::PathBuf>::new());
+    }
 
     /// A listener's wait swaps every event id's counter with zero, so each id beyond the one
     /// the bus notifies with is an atomic swap on every wake of every loop.
