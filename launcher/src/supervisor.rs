@@ -664,8 +664,9 @@ impl Supervisor {
             .collect();
         let abort_latched = self.abort_latched;
         let domain = self.domain.clone();
+        // With the supervisor's bus and ports goes the domain's last node, and with it the
+        // domain's global segment (`auv_runtime::Bus`).
         drop(self);
-        domain.remove_global_segment_if_idle();
         let leftover_files = domain.resource_files();
         if leftover_files.is_empty() {
             info!(domain = %domain, "stack down; no shared memory left");

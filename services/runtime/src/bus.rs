@@ -65,7 +65,8 @@ struct BusNode {
 impl Drop for BusNode {
     fn drop(&mut self) {
         // SAFETY: dropped here once; `node` is not used after. Every port of this node holds
-        // this handle, so none is left to keep the iceoryx2 node alive past this line.
+        // this handle, so none is left to keep the iceoryx2 node alive past this line (but a
+        // received sample kept past its subscriber: the segment then stays, as before).
         unsafe { core::mem::ManuallyDrop::drop(&mut self.node) };
         self.domain.remove_global_segment_if_idle();
     }

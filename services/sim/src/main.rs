@@ -234,10 +234,7 @@ fn main() -> anyhow::Result<()> {
         None => {}
     }
     let domain = Domain::new(&args.common.domain)?;
-    let result = run(&args, &domain);
-    // Standalone (no launcher alive in the domain): leave nothing in shared memory.
-    domain.remove_global_segment_if_idle();
-    result
+    run(&args, &domain)
 }
 
 /// The process's life: everything it opened is closed when this returns.
