@@ -47,9 +47,45 @@ impl Header {
         }
     }
 
+    /// The age of this message at `now_ns`; `None` when it is stamped in the future (see
+    /// [`age_ns`]).
+    pub const fn age_ns(&self, now_ns: u64) -> Option<u64> {
+        age_ns(self.stamp_ns, now_ns)
+    }
+
     /// True when `flag` (one of [`status`]) is set.
     pub const fn has(&self, flag: u16) -> bool {
         self.status & flag != 0
+    }
+}
+
+/// How far ahead of a consumer's clock a stamp may be and still count as now: the publisher
+/// reads the clock after the consumer's cycle began, on the same machine, so a few
+/// milliseconds at most. A stamp further ahead is not fresh but wrong (a frozen or corrupted
+/// publisher's clock), and [`age_ns`] calls it stale.
+pub const FUTURE_TOLERANCE_NS: u64 = 10_000_000;
+
+/// The age of a sample stamped `stamp_ns` at `now_ns` (both CLOCK_MONOTONIC): `None` when the
+/// stamp lies more than [`FUTURE_TOLERANCE_NS`] ahead of now (invalid, never fresh), 0 for a
+/// stamp up to that far ahead. Every age check of the stack goes through this or [`is_fresh`].
+pub const fn age_ns(stamp_ns: u64, now_ns: u64) -> Option<u64> {
+    if stamp_ns > now_ns {
+        if stamp_ns - now_ns > FUTURE_TOLERANCE_NS {
+            None
+        } else {
+            Some(0)
+        }
+    } else {
+        Some(now_ns - stamp_ns)
+    }
+}
+
+/// True when a sample stamped `stamp_ns` is at most `max_age_ns` old at `now_ns` and not
+/// stamped in the future (beyond [`FUTURE_TOLERANCE_NS`]).
+pub const fn is_fresh(stamp_ns: u64, now_ns: u64, max_age_ns: u64) -> bool {
+    match age_ns(stamp_ns, now_ns) {
+        Some(age) => age <= max_age_ns,
+        None => false,
     }
 }
 
@@ -81,4 +117,23 @@ pub mod status {
     pub const STALE_INPUT: u16 = 1 << 2;
     /// Produced against the simulated vehicle, not real hardware.
     pub const SIMULATED: u16 = 1 << 3;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_stamp_from_the_future_is_stale_not_fresh() {
+        let now = 1_000_000_000_000;
+        assert_eq!(age_ns(now - 5, now), Some(5));
+        assert_eq!(age_ns(now + 1_000, now), Some(0));
+        assert_eq!(age_ns(now + FUTURE_TOLERANCE_NS, now), Some(0));
+        assert_eq!(age_ns(now + FUTURE_TOLERANCE_NS + 1, now), None);
+        assert!(is_fresh(now - 50, now, 100));
+        assert!(!is_fresh(now - 150, now, 100));
+        // Frozen navigation stamped an hour ahead: never fresh, whatever the max age.
+        assert!(!is_fresh(now + 3_600_000_000_000, now, u64::MAX));
+        assert!(is_fresh(0, 5, u64::MAX));
+    }
 }

@@ -32,7 +32,7 @@ pub use control::{
     ActuatorState, ControlMode, MassController, MassShifterState, Setpoint, setpoint_flags,
 };
 pub use fault::{FaultInjection, FaultKind};
-pub use header::{Header, source, status};
+pub use header::{FUTURE_TOLERANCE_NS, Header, age_ns, is_fresh, source, status};
 pub use iceoryx2::prelude::ZeroCopySend;
 pub use mission::{MissionItem, MissionItemKind, MissionPlan};
 pub use navigation::{AidStatus, NavMode, NavState, aid};

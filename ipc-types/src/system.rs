@@ -99,7 +99,7 @@ pub struct LoopFigures {
 
 /// A service's heartbeat, 10 Hz, on the `health` topic (one publisher per process).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("auv::Health@2")]
+#[type_name("auv::Health@3")]
 #[repr(C)]
 pub struct Health {
     pub header: Header,
@@ -112,6 +112,9 @@ pub struct Health {
     pub counter_count: u32,
     pub figures: LoopFigures,
     pub counters: [Counter; Health::MAX_COUNTERS],
+    /// Why the service is not simply ready (the reason it is degraded or failed), or a standing
+    /// warning (a ground link running unsigned); empty when there is nothing to say.
+    pub note: Text96,
 }
 
 impl Health {
@@ -150,6 +153,7 @@ impl Default for Health {
             counter_count: 0,
             figures: LoopFigures::default(),
             counters: [Counter::default(); Self::MAX_COUNTERS],
+            note: Text96::empty(),
         }
     }
 }
@@ -165,6 +169,7 @@ impl Serialize for Health {
             rt: &'a RtStatus,
             figures: &'a LoopFigures,
             counters: &'a [Counter],
+            note: &'a Text96,
         }
         View {
             header: &self.header,
@@ -174,6 +179,7 @@ impl Serialize for Health {
             rt: &self.rt,
             figures: &self.figures,
             counters: self.counters(),
+            note: &self.note,
         }
         .serialize(serializer)
     }
@@ -190,6 +196,8 @@ impl<'de> Deserialize<'de> for Health {
             rt: RtStatus,
             figures: LoopFigures,
             counters: Vec<Counter>,
+            #[serde(default)]
+            note: Text96,
         }
         let owned = Owned::deserialize(deserializer)?;
         let mut health = Self {
@@ -199,6 +207,7 @@ impl<'de> Deserialize<'de> for Health {
             state: owned.state,
             rt: owned.rt,
             figures: owned.figures,
+            note: owned.note,
             ..Self::default()
         };
         health.counter_count =
@@ -317,11 +326,15 @@ pub struct ServiceRow {
     /// When the launcher last saw the service's process end, or killed it as hung
     /// (CLOCK_MONOTONIC ns); 0 when it never ended. Fault tests time detection by it.
     pub last_end_ns: u64,
+    /// The service's own note from its last health report ([`Health::note`]): why it is
+    /// degraded or failed, or a standing warning.
+    #[serde(default)]
+    pub note: Text96,
 }
 
 /// The launcher's view of its stack, on `launcher/status` at 5 Hz (history 1).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("auv::StackStatus@2")]
+#[type_name("auv::StackStatus@3")]
 #[repr(C)]
 pub struct StackStatus {
     pub header: Header,

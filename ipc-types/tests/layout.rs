@@ -46,11 +46,11 @@ fn every_message_layout_is_pinned() {
     check::<Setpoint>(112, "Setpoint");
     check::<MassShifterState>(80, "MassShifterState");
     check::<ActuatorState>(96, "ActuatorState");
-    check::<Health>(528, "Health");
+    check::<Health>(624, "Health");
     check::<Command>(136, "Command");
     check::<Abort>(176, "Abort");
     check::<MissionPlan>(4144, "MissionPlan");
-    check::<StackStatus>(2872, "StackStatus");
+    check::<StackStatus>(5944, "StackStatus");
     check::<Tick>(64, "Tick");
     check::<SimTruth>(248, "SimTruth");
     check::<SimFault>(64, "SimFault");

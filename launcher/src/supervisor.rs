@@ -94,6 +94,7 @@ impl Supervised {
             deadline_misses: figures.deadline_misses,
             last_health_ns: self.last_health_ns,
             last_end_ns: self.last_end_ns,
+            note: self.health.map(|h| h.note).unwrap_or_default(),
         }
     }
 }

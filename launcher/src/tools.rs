@@ -23,6 +23,8 @@ pub struct StatusRow {
     pub wake_max_us: f32,
     pub exec_p99_us: f32,
     pub deadline_misses: u64,
+    /// The service's note: why it is degraded or failed, or a standing warning ("" if none).
+    pub note: String,
 }
 
 impl From<&ServiceRow> for StatusRow {
@@ -42,6 +44,7 @@ impl From<&ServiceRow> for StatusRow {
             wake_max_us: round1(row.wake_max_us),
             exec_p99_us: round1(row.exec_p99_us),
             deadline_misses: row.deadline_misses,
+            note: row.note.as_str().to_owned(),
         }
     }
 }
@@ -73,7 +76,7 @@ pub fn status(domain: &Domain, json: bool, out: &mut impl Write) -> anyhow::Resu
     }
     writeln!(
         out,
-        "{:<16} {:>8} {:<11} {:>8} {:<9} {:>8} {:>10} {:>10} {:>10} {:>8}",
+        "{:<16} {:>8} {:<11} {:>8} {:<9} {:>8} {:>10} {:>10} {:>10} {:>8}  {}",
         "SERVICE",
         "PID",
         "STATE",
@@ -83,13 +86,14 @@ pub fn status(domain: &Domain, json: bool, out: &mut impl Write) -> anyhow::Resu
         "WAKE p99",
         "WAKE max",
         "EXEC p99",
-        "MISSES"
+        "MISSES",
+        "NOTE"
     )?;
     for row in &rows {
         let state = serde_json::to_value(row.state)?;
         writeln!(
             out,
-            "{:<16} {:>8} {:<11} {:>8} {:<9} {:>8.1} {:>8.1}µs {:>8.1}µs {:>8.1}µs {:>8}",
+            "{:<16} {:>8} {:<11} {:>8} {:<9} {:>8.1} {:>8.1}µs {:>8.1}µs {:>8.1}µs {:>8}  {}",
             row.name,
             row.pid,
             state.as_str().unwrap_or("?"),
@@ -99,7 +103,8 @@ pub fn status(domain: &Domain, json: bool, out: &mut impl Write) -> anyhow::Resu
             row.wake_p99_us,
             row.wake_max_us,
             row.exec_p99_us,
-            row.deadline_misses
+            row.deadline_misses,
+            row.note
         )?;
     }
     if status.abort_latched {

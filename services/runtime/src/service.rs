@@ -80,6 +80,7 @@ pub struct CounterId(usize);
 #[derive(Debug)]
 pub struct Status {
     state: ServiceState,
+    note: ipc_types::Text96,
     counters: [Counter; Health::MAX_COUNTERS],
     counter_count: usize,
     auto_ready: bool,
@@ -95,6 +96,24 @@ impl Status {
 
     pub fn set_state(&mut self, state: ServiceState) {
         self.state = state;
+    }
+
+    /// Says why the service is in its state (degraded: what is wrong), or a standing warning;
+    /// shown by `auv status` and sent in every health report until changed. Copies into a
+    /// fixed buffer: allocation-free, fine in a loop.
+    pub fn set_note(&mut self, note: &str) {
+        if self.note.as_str() != note {
+            self.note = ipc_types::Text96::new(note);
+        }
+    }
+
+    /// Clears the note.
+    pub fn clear_note(&mut self) {
+        self.note = ipc_types::Text96::empty();
+    }
+
+    pub fn note(&self) -> &str {
+        self.note.as_str()
     }
 
     /// The service says when it is ready (e.g. after alignment) instead of after its first cycle.
@@ -203,6 +222,7 @@ impl Service {
             health,
             status: Status {
                 state: ServiceState::Starting,
+                note: ipc_types::Text96::empty(),
                 counters: [Counter::default(); Health::MAX_COUNTERS],
                 counter_count: 0,
                 auto_ready: true,
@@ -319,6 +339,7 @@ impl Service {
             counter_count: self.status.counter_count as u32,
             figures: self.stats.figures(),
             counters: self.status.counters,
+            note: self.status.note,
         };
         if self.rt.degraded() {
             health.header.status |= ipc_types::status::DEGRADED;
@@ -637,6 +658,7 @@ impl Service {
     pub fn fail(&mut self, reason: &str) {
         tracing::error!(reason, "failed");
         self.status.state = ServiceState::Failed;
+        self.status.set_note(reason);
         self.publish_health(monotonic_ns());
     }
 }
