@@ -18,6 +18,7 @@ pub mod fault;
 pub mod geo;
 pub mod header;
 pub mod json;
+pub mod limits;
 pub mod mission;
 pub mod mission_file;
 pub mod navigation;

@@ -220,7 +220,12 @@ fn soak(options: &ChaosOptions) -> anyhow::Result<ChaosReport> {
     let mut operator = Operator {
         plans: bus.publisher(MISSION_PLAN)?,
         commands: bus.publisher(COMMAND)?,
-        mission: Mission::load(&options.mission)?,
+        mission: Mission::load(
+            &options.mission,
+            &auv_runtime::limits::load(std::path::Path::new(
+                auv_runtime::limits::DEFAULT_LIMITS_FILE,
+            ))?,
+        )?,
         next_command_ns: 0,
         missions_completed: 0,
         waypoints_reached: 0,

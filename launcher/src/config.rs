@@ -87,6 +87,100 @@ pub struct StackSettings {
     pub cpu_wake_latency_us: Option<u32>,
 }
 
+/// The longest duration (ms) any `_ms` field takes: a day. Far past anything sensible, and
+/// far from where ms → ns (× 10^6) or the doubling backoff would overflow a u64.
+pub const MAX_DURATION_MS: u64 = 86_400_000;
+
+/// The longest `stop_grace_ms`: a stop waits this long per service, in reverse order.
+pub const MAX_STOP_GRACE_MS: u64 = 60_000;
+
+/// The most `max_restarts`: the tracker keeps one time per restart in the window.
+pub const MAX_RESTARTS: u32 = 10_000;
+
+/// The longest loop period, deadline or pre-wake a service takes (µs): a minute.
+pub const MAX_LOOP_US: u64 = 60_000_000;
+
+/// `Err((field, why))` unless `value` is in 1..=`max`.
+fn positive_at_most<T: PartialOrd + Default + core::fmt::Display>(
+    field: &'static str,
+    value: T,
+    max: T,
+    unit: &str,
+) -> Result<(), (&'static str, String)> {
+    if value <= T::default() {
+        Err((field, "must be positive".into()))
+    } else if value > max {
+        Err((field, format!("{value} {unit} is too long: at most {max}")))
+    } else {
+        Ok(())
+    }
+}
+
+impl StackSettings {
+    /// Checks every field: no zero (0 would turn off the backoff, the restart limit or the
+    /// grace period), nothing absurd or that would overflow where it is used in ns.
+    /// `Err((field, why))`.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        positive_at_most("stop_grace_ms", self.stop_grace_ms, MAX_STOP_GRACE_MS, "ms")?;
+        positive_at_most(
+            "backoff_initial_ms",
+            self.backoff_initial_ms,
+            MAX_DURATION_MS,
+            "ms",
+        )?;
+        positive_at_most("backoff_max_ms", self.backoff_max_ms, MAX_DURATION_MS, "ms")?;
+        if self.backoff_max_ms < self.backoff_initial_ms {
+            return Err((
+                "backoff_max_ms",
+                format!(
+                    "{} ms is less than `backoff_initial_ms` ({} ms)",
+                    self.backoff_max_ms, self.backoff_initial_ms
+                ),
+            ));
+        }
+        if self.max_restarts == 0 {
+            return Err((
+                "max_restarts",
+                "must be positive (a service that must not restart says `restart = \"never\"`)"
+                    .into(),
+            ));
+        }
+        positive_at_most("max_restarts", self.max_restarts, MAX_RESTARTS, "restarts")?;
+        positive_at_most(
+            "restart_window_ms",
+            self.restart_window_ms,
+            MAX_DURATION_MS,
+            "ms",
+        )?;
+        positive_at_most(
+            "backoff_reset_ms",
+            self.backoff_reset_ms,
+            MAX_DURATION_MS,
+            "ms",
+        )?;
+        if let Some(priority) = self.priority
+            && !(1..=99).contains(&priority)
+        {
+            return Err((
+                "priority",
+                format!("{priority} is not a SCHED_FIFO priority (1-99)"),
+            ));
+        }
+        if let Some(limit) = self.cpu_wake_latency_us
+            && limit > auv_runtime::rt::CPU_WAKE_LATENCY_MAX_US
+        {
+            return Err((
+                "cpu_wake_latency_us",
+                format!(
+                    "{limit} µs is more than the kernel takes ({} µs)",
+                    auv_runtime::rt::CPU_WAKE_LATENCY_MAX_US
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
 impl Default for StackSettings {
     fn default() -> Self {
         Self {
@@ -229,20 +323,16 @@ impl StackConfig {
                 message: "no services: add at least one [service.NAME] table".into(),
             });
         }
-        if let Some(limit) = layout.stack.cpu_wake_latency_us
-            && limit > auv_runtime::rt::CPU_WAKE_LATENCY_MAX_US
-        {
-            return Err(ConfigError {
+        layout
+            .stack
+            .validate()
+            .map_err(|(field, message)| ConfigError {
                 file: file.to_owned(),
-                line: find_line_in(text, "[stack]", "cpu_wake_latency_us"),
+                line: find_line_in(text, "[stack]", field),
                 service: None,
-                field: Some("stack.cpu_wake_latency_us".into()),
-                message: format!(
-                    "{limit} µs is more than the kernel takes ({} µs)",
-                    auv_runtime::rt::CPU_WAKE_LATENCY_MAX_US
-                ),
-            });
-        }
+                field: Some(format!("stack.{field}")),
+                message,
+            })?;
         for (name, service) in &layout.service {
             validate_service(name, service, &layout.service)
                 .map_err(|(field, message)| error(name, field, message))?;
@@ -358,7 +448,7 @@ fn validate_service(
                     .into(),
             ));
         }
-        (Some(0), None) => return Err(("period_us", "must be positive".into())),
+        (Some(period), None) => positive_at_most("period_us", *period, MAX_LOOP_US, "µs")?,
         (None, Some(topic)) if !ipc_types::topics::ALL.iter().any(|t| t.name == topic) => {
             let known: Vec<&str> = ipc_types::topics::ALL.iter().map(|t| t.name).collect();
             return Err((
@@ -368,11 +458,13 @@ fn validate_service(
         }
         _ => {}
     }
-    if service.deadline_us == Some(0) {
-        return Err(("deadline_us", "must be positive".into()));
+    if let Some(deadline) = service.deadline_us {
+        positive_at_most("deadline_us", deadline, MAX_LOOP_US, "µs")?;
+    }
+    if let Some(prewake) = service.prewake_us {
+        positive_at_most("prewake_us", prewake, MAX_LOOP_US, "µs")?;
     }
     match (service.prewake_us, &service.trigger) {
-        (Some(0), _) => return Err(("prewake_us", "must be positive".into())),
         (Some(_), None) => {
             return Err((
                 "prewake_us",
@@ -387,12 +479,18 @@ fn validate_service(
         }
         _ => {}
     }
-    if service.heartbeat_timeout_ms == 0 {
-        return Err(("heartbeat_timeout_ms", "must be positive".into()));
-    }
-    if service.ready_timeout_ms == 0 {
-        return Err(("ready_timeout_ms", "must be positive".into()));
-    }
+    positive_at_most(
+        "heartbeat_timeout_ms",
+        service.heartbeat_timeout_ms,
+        MAX_DURATION_MS,
+        "ms",
+    )?;
+    positive_at_most(
+        "ready_timeout_ms",
+        service.ready_timeout_ms,
+        MAX_DURATION_MS,
+        "ms",
+    )?;
     if service.writes_run_dir() {
         if service.critical {
             return Err((
@@ -645,5 +743,92 @@ mod tests {
                 "for {text:?}\n  got      {message}\n  expected {expected}"
             );
         }
+    }
+    #[test]
+    fn every_numeric_field_refuses_zero_overflow_and_absurd_values_naming_it() {
+        // (field, bad value, what the message says); each in a [stack] table or a service.
+        let stack_cases = [
+            ("stop_grace_ms", "0", "must be positive"),
+            ("stop_grace_ms", "18446744073709551615", "at most"),
+            ("stop_grace_ms", "60001", "at most"),
+            ("backoff_initial_ms", "0", "must be positive"),
+            ("backoff_initial_ms", "18446744073709551615", "at most"),
+            ("backoff_max_ms", "0", "must be positive"),
+            ("backoff_max_ms", "18446744073709551615", "at most"),
+            ("max_restarts", "0", "must be positive"),
+            ("max_restarts", "4294967295", "at most"),
+            (
+                "backoff_max_ms",
+                "50",
+                "less than `backoff_initial_ms` (100 ms)",
+            ),
+            ("restart_window_ms", "0", "must be positive"),
+            ("restart_window_ms", "18446744073709551615", "at most"),
+            ("backoff_reset_ms", "0", "must be positive"),
+            ("backoff_reset_ms", "18446744073709551615", "at most"),
+            ("priority", "0", "not a SCHED_FIFO priority"),
+            ("priority", "100", "not a SCHED_FIFO priority"),
+            ("priority", "300", "invalid value"),
+            ("cpu_wake_latency_us", "4294967296", "invalid value"),
+        ];
+        for (field, value, expected) in stack_cases {
+            let text = format!("[stack]\n{field} = {value}\n[service.a]\nbinary = \"x\"\n");
+            let result = std::panic::catch_unwind(|| parse(&text));
+            let message = match result {
+                Ok(Err(e)) => e.to_string(),
+                Ok(Ok(_)) => panic!("[stack] {field} = {value} was accepted"),
+                Err(_) => panic!("[stack] {field} = {value} panicked"),
+            };
+            assert!(
+                message.contains(&format!("field `stack.{field}`")) && message.contains(expected),
+                "[stack] {field} = {value}\n  got      {message}\n  expected field `stack.{field}`: …{expected}"
+            );
+        }
+        let service_cases = [
+            ("heartbeat_timeout_ms", "0", "must be positive"),
+            ("heartbeat_timeout_ms", "18446744073709551615", "at most"),
+            ("ready_timeout_ms", "0", "must be positive"),
+            ("ready_timeout_ms", "18446744073709551615", "at most"),
+            ("period_us", "0", "must be positive"),
+            ("period_us", "18446744073709551615", "at most"),
+            ("deadline_us", "0", "must be positive"),
+            ("deadline_us", "18446744073709551615", "at most"),
+            ("prewake_us", "18446744073709551615", "at most"),
+        ];
+        for (field, value, expected) in service_cases {
+            let text = format!("[service.a]\nbinary = \"x\"\n{field} = {value}\n");
+            let result = std::panic::catch_unwind(|| parse(&text));
+            let message = match result {
+                Ok(Err(e)) => e.to_string(),
+                Ok(Ok(_)) => panic!("service {field} = {value} was accepted"),
+                Err(_) => panic!("service {field} = {value} panicked"),
+            };
+            assert!(
+                message.contains(&format!(
+                    "configs/test.toml:3: service `a`, field `{field}`"
+                )) && message.contains(expected),
+                "{field} = {value}\n  got      {message}\n  expected service `a`, field `{field}`: …{expected}"
+            );
+        }
+    }
+    #[test]
+    fn the_largest_accepted_values_do_not_overflow_where_the_launcher_uses_them() {
+        // What the limits let through stays clear of overflow where the launcher computes
+        // with it (ms → ns, doubling backoff).
+        let text = format!(
+            "[stack]\nstop_grace_ms = {}\nbackoff_initial_ms = {m}\nbackoff_max_ms = {m}\n\
+             restart_window_ms = {m}\nbackoff_reset_ms = {m}\nmax_restarts = {}\n\
+             [service.a]\nbinary = \"x\"\nheartbeat_timeout_ms = {m}\nready_timeout_ms = {m}\n",
+            MAX_STOP_GRACE_MS,
+            MAX_RESTARTS,
+            m = MAX_DURATION_MS
+        );
+        let config = parse(&text).unwrap_or_else(|e| panic!("{e}"));
+        let mut tracker = crate::restart::RestartTracker::new(&config.settings);
+        let at = tracker.on_end(u64::MAX / 2, 0, true, RestartPolicy::Always);
+        assert!(
+            matches!(at, crate::restart::Decision::RestartAt(_)),
+            "{at:?}"
+        );
     }
 }

@@ -4,6 +4,7 @@
 pub mod chaos;
 pub mod config;
 pub mod inject;
+pub mod keygen;
 pub mod metrics;
 pub mod mission;
 pub mod param;

@@ -46,12 +46,19 @@ enum Commands {
         /// No pauses between messages (as fast as the subscribers' buffers allow).
         #[arg(long)]
         as_fast_as_possible: bool,
-        /// Only these topics (comma separated; default: every recorded topic).
-        #[arg(long, value_delimiter = ',')]
+        /// Only these topics (comma separated; default: the sensor topics, sensor/*).
+        #[arg(long, value_delimiter = ',', conflicts_with = "all_topics")]
         topics: Vec<String>,
+        /// Every recorded topic, setpoints, aborts, plans and parameter sets included.
+        #[arg(long)]
+        all_topics: bool,
         /// Start this many seconds into the recording.
         #[arg(long, default_value_t = 0.0)]
         from_s: f64,
+        /// Play into a domain where a launcher runs (refused without it: it would drive that
+        /// stack).
+        #[arg(long)]
+        into_live_domain: bool,
     },
     /// Fly a mission: bring the simulated (or real) stack up, send the mission, watch it, bring
     /// the stack down, write the run folder. Exits 0 when the mission completed.
@@ -76,6 +83,12 @@ enum Commands {
         /// No live status line.
         #[arg(long)]
         quiet: bool,
+    },
+    /// Make a MAVLink 2 signing key for the ground link (32 random bytes; mode 0600) and print
+    /// how to enter the same key in QGroundControl, MAVProxy and pymavlink.
+    Keygen {
+        /// Where to write it, e.g. /etc/auv/ground-link.key (never overwritten).
+        path: std::path::PathBuf,
     },
     /// Show the services of a running stack.
     Status {
@@ -293,14 +306,17 @@ fn run(mut stdout: &mut Stdout) -> anyhow::Result<()> {
             speed,
             as_fast_as_possible,
             topics,
+            all_topics,
             from_s,
+            into_live_domain,
         } => {
             let domain = Domain::new(&domain)?;
             let options = auv_launcher::replay::ReplayOptions {
                 file,
                 speed: (!as_fast_as_possible).then_some(speed),
-                topics,
+                topics: auv_launcher::replay::TopicSelection::from_args(topics, all_topics),
                 from_s,
+                into_live_domain,
             };
             let summary = auv_launcher::replay::replay(&domain, &options)?;
             serde_json::to_writer_pretty(&mut stdout, &summary)?;
@@ -334,6 +350,14 @@ fn run(mut stdout: &mut Stdout) -> anyhow::Result<()> {
                     summary.abort_reason.as_deref().unwrap_or("unknown")
                 );
             }
+        }
+        Commands::Keygen { path } => {
+            let passphrase = auv_launcher::keygen::write_key_file(&path)?;
+            writeln!(
+                stdout,
+                "{}",
+                auv_launcher::keygen::instructions(&path, &passphrase)
+            )?;
         }
         Commands::Status { domain, json } => {
             tools::status(&Domain::new(&domain)?, json, &mut stdout)?;

@@ -1,5 +1,6 @@
 //! Mission files (TOML, the format in `ipc_types::mission_file`) and their bus form.
 
+use ipc_types::limits::OperatingLimits;
 use ipc_types::{MissionItem, MissionItemKind, MissionPlan};
 use std::path::{Path, PathBuf};
 
@@ -18,13 +19,16 @@ fn error(file: &Path, what: String) -> anyhow::Error {
 }
 
 impl Mission {
-    pub fn load(file: &Path) -> anyhow::Result<Self> {
+    /// Reads `file` and checks it against the vehicle's operating `limits`.
+    pub fn load(file: &Path, limits: &OperatingLimits) -> anyhow::Result<Self> {
         let text =
             std::fs::read_to_string(file).map_err(|e| error(file, format!("cannot read: {e}")))?;
-        Self::parse(file, &text)
+        Self::parse(file, &text, limits)
     }
 
-    pub fn parse(file: &Path, text: &str) -> anyhow::Result<Self> {
+    /// Parses a mission file and checks every waypoint against `limits` (the one validator
+    /// the ground link and control use too).
+    pub fn parse(file: &Path, text: &str, limits: &OperatingLimits) -> anyhow::Result<Self> {
         let spec: MissionFile = toml::from_str(text).map_err(|e| error(file, e.to_string()))?;
         if spec.waypoints.is_empty() {
             return Err(error(file, "no [[waypoint]]".into()));
@@ -37,8 +41,9 @@ impl Mission {
             ));
         }
         let mut plan = MissionPlan {
-            // Different for every load, so control takes it as a new mission.
-            mission_id: (auv_runtime::monotonic_ns() / 1_000_000) as u32 | 1,
+            // Random, so that no load (after any restart, of any process or of the vehicle)
+            // reuses the id of a plan control holds.
+            mission_id: auv_runtime::random::nonzero_u32(),
             ..MissionPlan::default()
         };
         for (i, w) in spec.waypoints.iter().enumerate() {
@@ -50,40 +55,36 @@ impl Mission {
                     return Err(at("depth_m", "give depth_m or altitude_m, not both"));
                 }
                 (None, None) => return Err(at("depth_m", "give depth_m or altitude_m")),
-                (Some(d), None) if !(0.0..=300.0).contains(&d) => {
-                    return Err(at("depth_m", "must be 0-300 m"));
-                }
-                (None, Some(a)) if !(0.5..=100.0).contains(&a) => {
-                    return Err(at("altitude_m", "must be 0.5-100 m"));
-                }
                 (d, a) => (d.unwrap_or(f64::NAN), a.unwrap_or(f64::NAN)),
             };
-            let speed_mps = w.speed_mps.unwrap_or(spec.speed_mps);
-            if !(0.0..=2.6).contains(&speed_mps) {
-                return Err(at("speed_mps", "must be 0-2.6 m/s (5 kn)"));
-            }
-            let acceptance_radius_m = w.acceptance_radius_m.unwrap_or(spec.acceptance_radius_m);
-            if acceptance_radius_m.is_nan() || acceptance_radius_m <= 0.0 {
-                return Err(at("acceptance_radius_m", "must be positive"));
-            }
             let segment_time_s = w.segment_time_s.unwrap_or(0.0);
             if segment_time_s.is_nan() || segment_time_s < 0.0 {
                 return Err(at("segment_time_s", "must not be negative"));
             }
-            if !w.north_m.is_finite() || !w.east_m.is_finite() {
-                return Err(at("north_m", "must be finite"));
-            }
-            plan.items[i] = MissionItem {
+            let item = MissionItem {
                 kind: MissionItemKind::Waypoint,
                 reserved: 0,
                 north_m: w.north_m,
                 east_m: w.east_m,
                 depth_m,
                 altitude_m,
-                speed_mps,
+                speed_mps: w.speed_mps.unwrap_or(spec.speed_mps),
                 segment_time_s,
-                acceptance_radius_m,
+                acceptance_radius_m: w.acceptance_radius_m.unwrap_or(spec.acceptance_radius_m),
             };
+            limits.check_item(&item).map_err(|e| {
+                at(
+                    e.field,
+                    &format!(
+                        "{} is outside the operating limits ({}..={}, {})",
+                        e.value,
+                        e.min,
+                        e.max,
+                        auv_runtime::limits::DEFAULT_LIMITS_FILE
+                    ),
+                )
+            })?;
+            plan.items[i] = item;
         }
         let mut count = spec.waypoints.len();
         if spec.surface_at_end {
@@ -122,6 +123,7 @@ mod tests {
         let mission = Mission::parse(
             Path::new("m.toml"),
             "acceptance_radius_m = 3.0\n[[waypoint]]\nnorth_m = 10\neast_m = 0\ndepth_m = 2\n[[waypoint]]\nnorth_m = 10\neast_m = 10\naltitude_m = 3\nspeed_mps = 1.0\n",
+            &OperatingLimits::default(),
         )
         .unwrap();
         assert_eq!(mission.plan.count, 3);
@@ -145,12 +147,20 @@ mod tests {
             ),
             (
                 "[[waypoint]]\nnorth_m = 1\neast_m = 1\ndepth_m = -1\n",
-                "field `depth_m`: must be 0-300 m",
+                "field `depth_m`: -1 is outside the operating limits (0..=50",
+            ),
+            (
+                "[[waypoint]]\nnorth_m = 1\neast_m = 1\ndepth_m = 5000\n",
+                "field `depth_m`: 5000 is outside the operating limits",
+            ),
+            (
+                "acceptance_radius_m = inf\n[[waypoint]]\nnorth_m = 1\neast_m = 1\ndepth_m = 2\n",
+                "field `acceptance_radius_m`: inf is outside",
             ),
             ("name = \"x\"\n", "no [[waypoint]]"),
             ("[[waypoint]]\nnorth = 1\n", "unknown field `north`"),
         ] {
-            let message = Mission::parse(Path::new("m.toml"), text)
+            let message = Mission::parse(Path::new("m.toml"), text, &OperatingLimits::default())
                 .unwrap_err()
                 .to_string();
             assert!(message.contains(expected), "{text:?}: {message}");

@@ -1,4 +1,8 @@
 //! Child processes: spawn with the launcher's conventions, watch through a pidfd, kill, reap.
+//!
+//! Nothing here waits on a child without a bound: [`ChildProcess::kill`] only signals, and
+//! [`ChildProcess::try_ended`] reaps with `WNOHANG`, so a process that SIGKILL cannot end at
+//! once (uninterruptible sleep) never stops the supervisor's loop.
 
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
@@ -12,6 +16,25 @@ pub struct ChildProcess {
     /// Readable when the child exits (Linux ≥ 5.3); `None` where pidfds are missing, and then
     /// the supervisor's 20 ms tick sees the exit.
     pidfd: Option<OwnedFd>,
+    /// Test seam: until this time (CLOCK_MONOTONIC ns) the child counts as not yet dead, as a
+    /// process in uninterruptible sleep that SIGKILL cannot end at once; 0: no hold.
+    reap_held_until_ns: u64,
+}
+
+/// How long [`ChildProcess::stop`] waits for a child after its SIGKILL before leaving it
+/// unreaped (it then stays a zombie until the launcher exits, and init reaps it).
+pub const KILL_REAP_NS: u64 = 1_000_000_000;
+
+/// The longest single wait of [`ChildProcess::reap_within`].
+const REAP_POLL_NS: u64 = 50_000_000;
+
+/// What [`ChildProcess::stop`] got.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Stopped {
+    /// How it ended; `None`: not reaped even [`KILL_REAP_NS`] after its SIGKILL.
+    pub ended: Option<Ended>,
+    /// SIGTERM was not enough.
+    pub killed: bool,
 }
 
 /// How a child ended.
@@ -116,7 +139,11 @@ impl ChildProcess {
             // SAFETY: the kernel just returned this descriptor to us.
             unsafe { OwnedFd::from_raw_fd(raw as i32) }
         });
-        Ok(Self { child, pidfd })
+        Ok(Self {
+            child,
+            pidfd,
+            reap_held_until_ns: 0,
+        })
     }
 
     pub fn pid(&self) -> u32 {
@@ -128,8 +155,18 @@ impl ChildProcess {
         self.pidfd.as_ref().map(|fd| fd.as_raw_fd())
     }
 
+    /// Test seam: the child is not reaped before `until_ns` (CLOCK_MONOTONIC), whatever it
+    /// does, as if SIGKILL found it in uninterruptible sleep.
+    #[doc(hidden)]
+    pub fn hold_reap_until(&mut self, until_ns: u64) {
+        self.reap_held_until_ns = until_ns;
+    }
+
     /// Reaps the child if it has exited.
     pub fn try_ended(&mut self) -> Option<Ended> {
+        if auv_runtime::monotonic_ns() < self.reap_held_until_ns {
+            return None;
+        }
         match self.child.try_wait() {
             Ok(Some(status)) => Some(Ended::from_status(status)),
             Ok(None) => None,
@@ -147,41 +184,61 @@ impl ChildProcess {
         unsafe { libc::kill(self.child.id() as libc::pid_t, signal) };
     }
 
-    /// SIGKILL and reap.
-    pub fn kill_and_reap(&mut self) -> Ended {
+    /// SIGKILL, without waiting: the caller reaps it later with [`Self::try_ended`]. A
+    /// process in uninterruptible sleep (a USB-serial close draining its output) ends only when
+    /// the kernel lets it, and a wait for it would stop whoever waits.
+    pub fn kill(&self) {
         self.signal(libc::SIGKILL);
-        match self.child.wait() {
-            Ok(status) => Ended::from_status(status),
-            Err(_) => Ended {
-                code: None,
-                signal: Some(libc::SIGKILL),
-            },
-        }
     }
 
-    /// SIGTERM, wait up to `grace_ns` for the exit, then SIGKILL. Returns how it ended and
-    /// whether SIGKILL was needed.
-    pub fn stop(&mut self, grace_ns: u64) -> (Ended, bool) {
-        if let Some(ended) = self.try_ended() {
-            return (ended, false);
-        }
-        self.signal(libc::SIGTERM);
-        let deadline = auv_runtime::monotonic_ns() + grace_ns;
+    /// Polls [`Self::try_ended`] until the child is reaped or `timeout_ns` has passed, waking
+    /// on its pidfd; `None`: still not reaped.
+    pub fn reap_within(&mut self, timeout_ns: u64) -> Option<Ended> {
+        let deadline = auv_runtime::monotonic_ns().saturating_add(timeout_ns);
         loop {
             if let Some(ended) = self.try_ended() {
-                return (ended, false);
+                return Some(ended);
             }
             let now = auv_runtime::monotonic_ns();
             if now >= deadline {
-                return (self.kill_and_reap(), true);
+                return None;
             }
-            match self.exit_fd() {
-                Some(fd) => {
-                    let _ =
-                        auv_runtime::waiter::wait_readable(&[fd], (deadline - now).min(50_000_000));
+            let slice_ns = (deadline - now).min(REAP_POLL_NS);
+            let readable = match self.exit_fd() {
+                Some(fd) => auv_runtime::waiter::wait_readable(&[fd], slice_ns).unwrap_or(0) != 0,
+                None => {
+                    std::thread::sleep(std::time::Duration::from_nanos(slice_ns.min(5_000_000)));
+                    false
                 }
-                None => std::thread::sleep(std::time::Duration::from_millis(5)),
+            };
+            if readable {
+                // Exited, yet perhaps not reapable at once (traced, or held back in a test):
+                // the pidfd stays readable, so do not spin on it.
+                std::thread::sleep(std::time::Duration::from_millis(1));
             }
+        }
+    }
+
+    /// SIGTERM, wait up to `grace_ns` for the exit, then SIGKILL and wait up to
+    /// [`KILL_REAP_NS`] more: never longer, even for a child that SIGKILL cannot end at once.
+    pub fn stop(&mut self, grace_ns: u64) -> Stopped {
+        if let Some(ended) = self.try_ended() {
+            return Stopped {
+                ended: Some(ended),
+                killed: false,
+            };
+        }
+        self.signal(libc::SIGTERM);
+        if let Some(ended) = self.reap_within(grace_ns) {
+            return Stopped {
+                ended: Some(ended),
+                killed: false,
+            };
+        }
+        self.kill();
+        Stopped {
+            ended: self.reap_within(KILL_REAP_NS),
+            killed: true,
         }
     }
 }

@@ -7,6 +7,12 @@
 //! fresh against the clock as it was when recorded, and the spacing of stamps (which the
 //! estimator integrates over) is the recorded one at any speed. At speed > 1 stamps run ahead
 //! of the clock. `seq` and `sent_ns` are set anew by the publisher.
+//!
+//! Safety. A replay publishes as if it were the vehicle's own processes, so it never drives a
+//! live vehicle by accident: it refuses a domain where a launcher runs (the launcher's node
+//! `auv-launcher` is alive, as `auv up` itself checks) unless `--into-live-domain` says so, and
+//! by default it plays only the sensor topics ([`SENSOR_TOPICS`]), never setpoints, aborts,
+//! mission plans, commands or parameter sets; `--topics a,b` or `--all-topics` ask for more.
 
 use auv_recorder::Recording;
 use auv_runtime::shutdown::Shutdown;
@@ -17,16 +23,86 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
+/// The topics a replay plays when none are named: what the sensor drivers publish, so that
+/// the estimator (and what follows it) can be re-run, and nothing that commands the vehicle.
+pub const SENSOR_TOPICS: &[&str] = &[
+    topics::IMU.name,
+    topics::DVL.name,
+    topics::GPS.name,
+    topics::DEPTH.name,
+    topics::SONAR.name,
+    topics::SONAR_VERTICAL.name,
+];
+
+/// Which recorded topics to play.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum TopicSelection {
+    /// [`SENSOR_TOPICS`] only.
+    #[default]
+    Sensors,
+    /// Exactly these (`--topics`).
+    Named(Vec<String>),
+    /// Every recorded topic (`--all-topics`): setpoints, aborts, plans and parameter sets too.
+    All,
+}
+
+impl TopicSelection {
+    /// From the command line: `--all-topics` wins over nothing, `--topics` over the default;
+    /// both at once is refused by the caller.
+    pub fn from_args(topics: Vec<String>, all_topics: bool) -> Self {
+        match (all_topics, topics.is_empty()) {
+            (true, _) => Self::All,
+            (false, true) => Self::Sensors,
+            (false, false) => Self::Named(topics),
+        }
+    }
+
+    /// True when a recorded message of `topic` is played.
+    pub fn wants(&self, topic: &str) -> bool {
+        match self {
+            Self::Sensors => SENSOR_TOPICS.contains(&topic),
+            Self::Named(names) => names.iter().any(|t| t == topic),
+            Self::All => true,
+        }
+    }
+
+    fn describe(&self) -> String {
+        match self {
+            Self::Sensors => format!("the sensor topics ({})", SENSOR_TOPICS.join(", ")),
+            Self::Named(names) => names.join(", "),
+            Self::All => "any topic".into(),
+        }
+    }
+}
+
 /// What to play.
 #[derive(Debug, Clone)]
 pub struct ReplayOptions {
     pub file: PathBuf,
     /// Playback speed; `None`: as fast as possible.
     pub speed: Option<f64>,
-    /// Only these topics (all recorded topics when empty).
-    pub topics: Vec<String>,
+    /// Which recorded topics to play.
+    pub topics: TopicSelection,
     /// Skip this much of the recording's start (s).
     pub from_s: f64,
+    /// Play into a domain where a launcher runs (a live stack); refused otherwise.
+    pub into_live_domain: bool,
+}
+
+/// Refuses `domain` when a launcher runs in it, unless `into_live_domain`.
+pub fn check_domain(domain: &Domain, into_live_domain: bool) -> anyhow::Result<()> {
+    let Some(pid) = crate::supervisor::running_launcher(domain) else {
+        return Ok(());
+    };
+    if into_live_domain {
+        tracing::warn!(%domain, launcher_pid = pid, "replaying into a domain with a running launcher (--into-live-domain)");
+        return Ok(());
+    }
+    anyhow::bail!(
+        "domain `{domain}` has a running launcher (pid {pid}): a replay there would drive its \
+         stack as if the recording were live. Replay into another --domain (auv up --domain NAME \
+         for the services to re-run), or pass --into-live-domain if that stack is meant to take it"
+    )
 }
 
 /// What was played; printed as JSON at the end.
@@ -102,12 +178,18 @@ pub fn replay(domain: &Domain, options: &ReplayOptions) -> anyhow::Result<Replay
     {
         anyhow::bail!("--speed must be a positive number, not {speed}");
     }
-    for name in &options.topics {
-        if !topics::ALL.iter().any(|t| t.name == name) {
-            let known: Vec<&str> = topics::ALL.iter().map(|t| t.name).collect();
-            anyhow::bail!("no topic `{name}`; the topics are {}", known.join(", "));
+    if let TopicSelection::Named(names) = &options.topics {
+        if names.is_empty() {
+            anyhow::bail!("--topics names no topic");
+        }
+        for name in names {
+            if !topics::ALL.iter().any(|t| t.name == name) {
+                let known: Vec<&str> = topics::ALL.iter().map(|t| t.name).collect();
+                anyhow::bail!("no topic `{name}`; the topics are {}", known.join(", "));
+            }
         }
     }
+    check_domain(domain, options.into_live_domain)?;
     let recording = Recording::open(&options.file)?;
     let realtime_minus_monotonic_ns = recording.realtime_minus_monotonic_ns()?;
     let contents = recording.contents()?;
@@ -122,22 +204,16 @@ pub fn replay(domain: &Domain, options: &ReplayOptions) -> anyhow::Result<Replay
     }
     let recording_start_ns = contents.messages.first().map_or(0, |m| m.log_time_ns);
     let from_ns = recording_start_ns + (options.from_s * 1e9) as u64;
-    let wanted =
-        |topic: &str| options.topics.is_empty() || options.topics.iter().any(|t| t == topic);
     let messages: Vec<_> = contents
         .messages
         .iter()
-        .filter(|m| m.log_time_ns >= from_ns && wanted(&m.topic))
+        .filter(|m| m.log_time_ns >= from_ns && options.topics.wants(&m.topic))
         .collect();
     if messages.is_empty() {
         anyhow::bail!(
-            "{}: no messages{}",
+            "{}: no messages on {}",
             options.file.display(),
-            if options.topics.is_empty() {
-                String::new()
-            } else {
-                format!(" on {}", options.topics.join(", "))
-            }
+            options.topics.describe()
         );
     }
 
@@ -220,4 +296,47 @@ pub fn replay(domain: &Domain, options: &ReplayOptions) -> anyhow::Result<Replay
     }
     summary.wall_s = monotonic_ns().saturating_sub(start_ns) as f64 / 1e9;
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn by_default_only_sensor_topics_are_played() {
+        let default = TopicSelection::from_args(Vec::new(), false);
+        assert_eq!(default, TopicSelection::Sensors);
+        for topic in [
+            "sensor/imu",
+            "sensor/dvl",
+            "sensor/gps",
+            "sensor/depth",
+            "sensor/sonar",
+            "sensor/sonar-vertical",
+        ] {
+            assert!(default.wants(topic), "{topic} is a sensor topic");
+        }
+        // Everything that commands the vehicle, and everything else that is not sensor data.
+        for info in topics::ALL {
+            let sensor = info.name.starts_with("sensor/");
+            assert_eq!(default.wants(info.name), sensor, "{}", info.name);
+        }
+        for topic in [
+            "control/setpoint",
+            "command/abort",
+            "command",
+            "mission/plan",
+            "param/set",
+            "param/table",
+            "launcher/status",
+            "fault/injected",
+            "sim/fault",
+        ] {
+            assert!(!default.wants(topic), "{topic} is played by default");
+        }
+        let named = TopicSelection::from_args(vec!["control/setpoint".into()], false);
+        assert!(named.wants("control/setpoint") && !named.wants("sensor/imu"));
+        let all = TopicSelection::from_args(vec!["sensor/imu".into()], true);
+        assert!(all.wants("command/abort") && all.wants("sensor/imu"));
+    }
 }

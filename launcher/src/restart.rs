@@ -1,5 +1,6 @@
 //! When to restart a service that ended: the policy, exponential backoff, and the intensity
-//! limit. Pure logic, no clock: times come in as arguments.
+//! limit. Pure logic, no clock: times come in as arguments. The settings are validated with
+//! the config ([`StackSettings::validate`]); the arithmetic saturates all the same.
 
 use crate::config::{RestartPolicy, StackSettings};
 use std::collections::VecDeque;
@@ -29,7 +30,7 @@ impl RestartTracker {
         Self {
             settings: settings.clone(),
             recent_restarts_ns: VecDeque::new(),
-            next_backoff_ns: settings.backoff_initial_ms * 1_000_000,
+            next_backoff_ns: settings.backoff_initial_ms.saturating_mul(1_000_000),
             total_restarts: 0,
         }
     }
@@ -57,10 +58,10 @@ impl RestartTracker {
             _ => {}
         }
         let ms = 1_000_000;
-        if ran_for_ns >= self.settings.backoff_reset_ms * ms {
-            self.next_backoff_ns = self.settings.backoff_initial_ms * ms;
+        if ran_for_ns >= self.settings.backoff_reset_ms.saturating_mul(ms) {
+            self.next_backoff_ns = self.settings.backoff_initial_ms.saturating_mul(ms);
         }
-        let window_ns = self.settings.restart_window_ms * ms;
+        let window_ns = self.settings.restart_window_ms.saturating_mul(ms);
         while self
             .recent_restarts_ns
             .front()
@@ -78,8 +79,10 @@ impl RestartTracker {
         self.recent_restarts_ns.push_back(now_ns);
         self.total_restarts += 1;
         let delay = self.next_backoff_ns;
-        self.next_backoff_ns = (delay * 2).min(self.settings.backoff_max_ms * ms);
-        Decision::RestartAt(now_ns + delay)
+        self.next_backoff_ns = delay
+            .saturating_mul(2)
+            .min(self.settings.backoff_max_ms.saturating_mul(ms));
+        Decision::RestartAt(now_ns.saturating_add(delay))
     }
 }
 

@@ -100,7 +100,10 @@ pub fn run(
     domain: Domain,
     options: &RunOptions,
 ) -> anyhow::Result<Summary> {
-    let mission = Mission::load(&options.mission)?;
+    let limits = auv_runtime::limits::load(std::path::Path::new(
+        auv_runtime::limits::DEFAULT_LIMITS_FILE,
+    ))?;
+    let mission = Mission::load(&options.mission, &limits)?;
     let run_dir = make_run_dir(&options.runs_dir)?;
     config.with_run_dir(Some(&run_dir));
     info!(mission = %mission.file.display(), run_dir = %run_dir.display(), "auv run");

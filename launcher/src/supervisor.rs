@@ -7,6 +7,10 @@
 //! - reap exits; a hang (health older than `heartbeat_timeout_ms`, or no `ready` within
 //!   `ready_timeout_ms`) is killed with SIGKILL; either way the restart policy, the backoff and
 //!   the intensity limit decide what follows, after the dead process's shared memory is cleaned;
+//! - never wait on a child: a killed process is reaped with `WNOHANG` on a later turn (one
+//!   that SIGKILL cannot end at once, in uninterruptible sleep, may take seconds), and until
+//!   it is reaped its replacement is not started, whatever the backoff says: two instances of
+//!   one service at once could both drive the actuators. Its status row says so meanwhile;
 //! - a critical service that fails for good latches `command/abort`;
 //! - publish `launcher/status` at 5 Hz for `auv status`, and at once when a service's state
 //!   changes (so a watcher sees an exit within one supervision turn);
@@ -35,6 +39,16 @@ const STATUS_PERIOD_NS: u64 = 200 * MS;
 
 /// The node name of the launcher; one per domain.
 pub const LAUNCHER_NODE: &str = "auv-launcher";
+
+/// The pid of the launcher running in `domain` (its bus node is alive), if any: `auv up`
+/// refuses a second one, `auv replay` refuses to play into a live stack.
+pub fn running_launcher(domain: &Domain) -> Option<u32> {
+    domain
+        .live_nodes()
+        .into_iter()
+        .find(|(_, name)| name == LAUNCHER_NODE)
+        .map(|(pid, _)| pid)
+}
 
 /// Options of one `auv up`.
 #[derive(Debug, Clone, Default)]
@@ -71,7 +85,22 @@ struct Supervised {
     last_end_ns: u64,
     /// Under `auv inject crash-loop`: every start fails until cleared.
     crash_loop: bool,
+    /// Its last process, killed and not yet reaped: the next start waits for it.
+    dying: Option<Dying>,
 }
+
+/// A process killed (SIGKILL sent) that has not been reaped yet.
+struct Dying {
+    child: ChildProcess,
+    killed_ns: u64,
+    /// Shown in the status row while it lasts (made once, at the kill).
+    note: Text96,
+    /// The "not reaped after 1 s" warning was logged.
+    warned: bool,
+}
+
+/// How long a killed process may stay unreaped before the launcher warns (ns).
+const UNREAPED_WARN_NS: u64 = 1000 * MS;
 
 impl Supervised {
     fn pid(&self) -> u32 {
@@ -94,7 +123,10 @@ impl Supervised {
             deadline_misses: figures.deadline_misses,
             last_health_ns: self.last_health_ns,
             last_end_ns: self.last_end_ns,
-            note: self.health.map(|h| h.note).unwrap_or_default(),
+            note: match &self.dying {
+                Some(dying) => dying.note,
+                None => self.health.map(|h| h.note).unwrap_or_default(),
+            },
         }
     }
 }
@@ -153,11 +185,7 @@ impl Supervisor {
                 }
             }
         });
-        if let Some((pid, _)) = domain
-            .live_nodes()
-            .into_iter()
-            .find(|(_, name)| name == LAUNCHER_NODE)
-        {
+        if let Some(pid) = running_launcher(&domain) {
             anyhow::bail!(
                 "domain `{domain}` already has a running launcher (pid {pid}); stop it first or use another --domain"
             );
@@ -200,6 +228,7 @@ impl Supervisor {
                 next_start_ns: Some(0),
                 last_end_ns: 0,
                 crash_loop: false,
+                dying: None,
             });
         }
         let bus = Bus::open(&domain, LAUNCHER_NODE)?;
@@ -270,6 +299,7 @@ impl Supervisor {
         let now = monotonic_ns();
         self.take_health(now);
         self.take_faults(now);
+        self.reap_killed(now);
         self.reap_exits(now);
         self.catch_hangs(now);
         if self.abort_latched
@@ -328,11 +358,26 @@ impl Supervisor {
         self.finish()
     }
 
+    /// Test seam: the current process of `service` is not reaped before `until_ns`, as if a
+    /// SIGKILL found it in uninterruptible sleep; returns its pid (0: none running).
+    #[cfg(test)]
+    fn hold_reap(&mut self, service: &str, until_ns: u64) -> u32 {
+        self.services
+            .iter_mut()
+            .find(|s| s.name == service)
+            .and_then(|s| s.child.as_mut())
+            .map_or(0, |child| {
+                child.hold_reap_until(until_ns);
+                child.pid()
+            })
+    }
+
     fn start_due(&mut self, now: u64) {
         for index in 0..self.services.len() {
             let due = {
                 let s = &self.services[index];
                 s.child.is_none()
+                    && s.dying.is_none()
                     && s.next_start_ns.is_some_and(|t| now >= t)
                     && s.dependencies.iter().all(|&d| self.services[d].ever_ready)
             };
@@ -427,10 +472,8 @@ impl Supervisor {
                 FaultKind::CrashLoop => {
                     let service = &mut self.services[index];
                     service.crash_loop = true;
-                    if let Some(mut child) = service.child.take() {
-                        let ended = child.kill_and_reap();
-                        let reason = format!("injected crash-loop: killed ({ended})");
-                        self.on_end(index, now, true, &reason);
+                    if service.child.is_some() {
+                        self.kill(index, now, "injected crash-loop");
                     }
                 }
                 FaultKind::Clear => {
@@ -522,8 +565,8 @@ impl Supervisor {
                 continue;
             }
             let reason = if service.ready_this_run {
-                let silent_ns = now - service.last_health_ns;
-                (silent_ns > service.config.heartbeat_timeout_ms * MS).then(|| {
+                let silent_ns = now.saturating_sub(service.last_health_ns);
+                (silent_ns > service.config.heartbeat_timeout_ms.saturating_mul(MS)).then(|| {
                     format!(
                         "hang: no health for {} ms (heartbeat time-out {} ms)",
                         silent_ns / MS,
@@ -531,7 +574,8 @@ impl Supervisor {
                     )
                 })
             } else {
-                (now - service.started_ns > service.config.ready_timeout_ms * MS).then(|| {
+                let starting_ns = now.saturating_sub(service.started_ns);
+                (starting_ns > service.config.ready_timeout_ms.saturating_mul(MS)).then(|| {
                     format!(
                         "not ready within its ready time-out of {} ms",
                         service.config.ready_timeout_ms
@@ -539,14 +583,70 @@ impl Supervisor {
                 })
             };
             if let Some(reason) = reason {
-                let service = &mut self.services[index];
-                let ended = service.child.take().map(|mut child| child.kill_and_reap());
-                warn!(service = %service.name, %reason, "killed");
-                let detail = match ended {
-                    Some(ended) => format!("{reason}; killed ({ended})"),
-                    None => reason,
-                };
-                self.on_end(index, now, true, &detail);
+                self.kill(index, now, &reason);
+            }
+        }
+    }
+
+    /// SIGKILLs the running process of service `index` for `reason` without waiting for it,
+    /// and decides what follows as for any failure. If the kernel has not ended it by the
+    /// next look, it is held as dying, reaped by [`Self::reap_killed`], and the service is
+    /// not started again before that.
+    fn kill(&mut self, index: usize, now: u64, reason: &str) {
+        let service = &mut self.services[index];
+        let Some(mut child) = service.child.take() else {
+            return;
+        };
+        let pid = child.pid();
+        child.kill();
+        warn!(service = %service.name, pid, %reason, "killed");
+        let detail = match child.try_ended() {
+            Some(ended) => format!("{reason}; killed ({ended})"),
+            None => {
+                service.dying = Some(Dying {
+                    child,
+                    killed_ns: now,
+                    note: Text96::new(&format!(
+                        "killed pid {pid}, not yet reaped; restart waits for it"
+                    )),
+                    warned: false,
+                });
+                format!("{reason}; killed (SIGKILL sent to pid {pid})")
+            }
+        };
+        self.on_end(index, now, true, &detail);
+    }
+
+    /// Reaps, without waiting, the killed processes that were not reaped yet; cleans what
+    /// they left in shared memory, which frees their service to start again.
+    fn reap_killed(&mut self, now: u64) {
+        let mut reaped = false;
+        for service in &mut self.services {
+            let Some(dying) = service.dying.as_mut() else {
+                continue;
+            };
+            let pid = dying.child.pid();
+            let after_ms = now.saturating_sub(dying.killed_ns) / MS;
+            if let Some(ended) = dying.child.try_ended() {
+                info!(service = %service.name, pid, after_ms, %ended, "killed process reaped");
+                service.dying = None;
+                reaped = true;
+            } else if !dying.warned && now.saturating_sub(dying.killed_ns) > UNREAPED_WARN_NS {
+                dying.warned = true;
+                warn!(
+                    service = %service.name,
+                    pid,
+                    after_ms,
+                    "killed process not yet reaped (uninterruptible sleep?): its restart waits until it is"
+                );
+            }
+        }
+        if reaped {
+            self.status_changed = true;
+            match self.domain.remove_dead_nodes() {
+                Ok(0) => {}
+                Ok(n) => info!(count = n, "cleaned the killed process's shared memory"),
+                Err(e) => warn!(error = %e, "could not clean the killed process's shared memory"),
             }
         }
     }
@@ -633,17 +733,29 @@ impl Supervisor {
     }
 
     fn stop_all(&mut self) {
-        let grace_ns = self.config.settings.stop_grace_ms * MS;
+        let grace_ns = self.config.settings.stop_grace_ms.saturating_mul(MS);
         for index in (0..self.services.len()).rev() {
             let service = &mut self.services[index];
             service.next_start_ns = None;
+            if let Some(mut dying) = service.dying.take()
+                && dying
+                    .child
+                    .reap_within(crate::process::KILL_REAP_NS)
+                    .is_none()
+            {
+                error!(service = %service.name, pid = dying.child.pid(), "killed process still not reaped; left behind");
+            }
             if let Some(mut child) = service.child.take() {
                 let pid = child.pid();
-                let (ended, killed) = child.stop(grace_ns);
-                if killed {
-                    warn!(service = %service.name, pid, "did not stop within the grace period; killed");
-                } else {
-                    info!(service = %service.name, pid, %ended, "stopped");
+                let stopped = child.stop(grace_ns);
+                match (stopped.ended, stopped.killed) {
+                    (None, _) => {
+                        error!(service = %service.name, pid, "did not end even after SIGKILL; left behind unreaped");
+                    }
+                    (Some(_), true) => {
+                        warn!(service = %service.name, pid, "did not stop within the grace period; killed");
+                    }
+                    (Some(ended), false) => info!(service = %service.name, pid, %ended, "stopped"),
                 }
                 service.state = SupervisedState::Stopped;
             } else if service.state != SupervisedState::Failed {
@@ -684,11 +796,28 @@ impl Supervisor {
 
 impl Drop for Supervisor {
     fn drop(&mut self) {
-        // An error path out of `run` must not leave children behind.
-        for service in &mut self.services {
-            if let Some(mut child) = service.child.take() {
-                child.kill_and_reap();
-            }
+        // An error path out of `run` must not leave children behind; it waits for them a
+        // bounded time only, as everything else here.
+        let mut children: Vec<ChildProcess> = self
+            .services
+            .iter_mut()
+            .flat_map(|s| [s.child.take(), s.dying.take().map(|d| d.child)])
+            .flatten()
+            .collect();
+        for child in &children {
+            child.kill();
+        }
+        let deadline = monotonic_ns() + crate::process::KILL_REAP_NS;
+        children.retain_mut(|child| {
+            child
+                .reap_within(deadline.saturating_sub(monotonic_ns()))
+                .is_none()
+        });
+        for child in &children {
+            warn!(
+                pid = child.pid(),
+                "killed child not reaped before the launcher ends"
+            );
         }
     }
 }
@@ -810,5 +939,93 @@ mod tests {
         );
         assert_eq!(argv.last().map(String::as_str), expected.to_str());
         assert!(!argv.iter().any(|a| a.contains("{state_dir}")));
+    }
+    /// A script that ignores its arguments and sleeps: a service that never reports health.
+    fn sleeper(dir: &std::path::Path) -> PathBuf {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::create_dir_all(dir).unwrap();
+        let path = dir.join("sleeper.sh");
+        std::fs::write(&path, "#!/bin/sh\nexec sleep 30\n").unwrap();
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755)).unwrap();
+        path
+    }
+
+    #[test]
+    fn a_killed_child_not_yet_reaped_neither_stops_supervision_nor_gets_a_twin() {
+        let dir = std::env::temp_dir().join(format!("auv-launcher-reap-{}", std::process::id()));
+        let script = sleeper(&dir);
+        // `stuck` is killed as not ready after 200 ms, and its death is then held back 1.5 s;
+        // `other`, critical and never restarted, is killed after 600 ms, which fails it and
+        // latches the abort: both must happen while `stuck` is still unreaped.
+        let text = format!(
+            "[stack]\nbackoff_initial_ms = 10\n\
+             [service.stuck]\nbinary = \"{0}\"\nready_timeout_ms = 200\n\
+             [service.other]\nbinary = \"{0}\"\nready_timeout_ms = 600\nrestart = \"never\"\ncritical = true\n",
+            script.display()
+        );
+        let config = StackConfig::parse(&dir.join("stack.toml"), &text).unwrap();
+        let domain = Domain::new(&format!("u{}-reap", std::process::id())).unwrap();
+        let mut supervisor = Supervisor::new(config, domain.clone()).unwrap();
+        let watcher = Bus::open(&domain, "reap-watch").unwrap();
+        let status = watcher.subscriber(STACK_STATUS).unwrap();
+
+        supervisor.poll().unwrap();
+        let hold_until = monotonic_ns() + 1500 * MS;
+        let stuck_pid = supervisor.hold_reap("stuck", hold_until);
+        assert!(stuck_pid > 0, "stuck was started by the first turn");
+        let stuck_row = |s: &Supervisor| s.rows().into_iter().find(|r| r.name.as_str() == "stuck");
+
+        let mut slowest_turn_ms = 0;
+        let mut statuses_while_held = 0;
+        let mut abort_while_held = false;
+        let mut unreaped_note = String::new();
+        let mut restarted_pid = 0;
+        let end = hold_until + 3000 * MS;
+        while monotonic_ns() < end && restarted_pid == 0 {
+            let before = monotonic_ns();
+            supervisor.poll().unwrap();
+            let after = monotonic_ns();
+            slowest_turn_ms = slowest_turn_ms.max((after - before) / MS);
+            let row = stuck_row(&supervisor).unwrap();
+            if after < hold_until {
+                while let Ok(Some(_)) = status.receive() {
+                    statuses_while_held += 1;
+                }
+                abort_while_held |= supervisor.abort_latched();
+                if row.note.as_str().contains("not yet reaped") {
+                    unreaped_note = row.note.as_str().to_owned();
+                }
+                assert!(
+                    row.pid == 0 || row.pid == stuck_pid,
+                    "a second `stuck` (pid {}) was started while pid {stuck_pid} was not yet reaped",
+                    row.pid
+                );
+            } else if row.pid != 0 && row.pid != stuck_pid {
+                restarted_pid = row.pid;
+            }
+        }
+        let summary = supervisor.stop();
+        let _ = std::fs::remove_dir_all(&dir);
+        assert!(
+            slowest_turn_ms < 200,
+            "a turn of supervision took {slowest_turn_ms} ms while a killed child was not yet reaped"
+        );
+        assert!(
+            statuses_while_held >= 3,
+            "launcher/status was published {statuses_while_held} times while the child was unreaped"
+        );
+        assert!(
+            abort_while_held,
+            "the critical service's failure did not latch the abort while the other child was unreaped"
+        );
+        assert!(
+            unreaped_note.contains(&stuck_pid.to_string()),
+            "the status row does not say the killed process is not yet reaped: {unreaped_note:?}"
+        );
+        assert!(
+            restarted_pid > 0,
+            "`stuck` was not restarted once its old process was reaped"
+        );
+        assert!(summary.abort_latched);
     }
 }

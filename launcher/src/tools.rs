@@ -76,7 +76,7 @@ pub fn status(domain: &Domain, json: bool, out: &mut impl Write) -> anyhow::Resu
     }
     writeln!(
         out,
-        "{:<16} {:>8} {:<11} {:>8} {:<9} {:>8} {:>10} {:>10} {:>10} {:>8}  {}",
+        "{:<16} {:>8} {:<11} {:>8} {:<9} {:>8} {:>10} {:>10} {:>10} {:>8}  NOTE",
         "SERVICE",
         "PID",
         "STATE",
@@ -87,7 +87,6 @@ pub fn status(domain: &Domain, json: bool, out: &mut impl Write) -> anyhow::Resu
         "WAKE max",
         "EXEC p99",
         "MISSES",
-        "NOTE"
     )?;
     for row in &rows {
         let state = serde_json::to_value(row.state)?;

@@ -508,6 +508,8 @@ pub fn rerun_estimator(recording: &std::path::Path, tag: &str, speed: f64) -> Na
         .args(["--domain", &domain, "--speed", &speed.to_string()])
         .args(["--topics", "sensor/imu,sensor/dvl,sensor/gps,sensor/depth"])
         .args(["--from-s", &format!("{from_s:.6}")])
+        // The re-run stack is a launcher of its own: replaying into it is the point.
+        .arg("--into-live-domain")
         .output()
         .expect("auv replay runs");
     assert!(

@@ -755,6 +755,7 @@ fn control_or_servo_lost_leaves_the_actuators_safe_by_their_own_time_outs() {
     let mut plans = bus.publisher(ipc_types::topics::MISSION_PLAN).unwrap();
     let mission = auv_launcher::mission::Mission::load(
         &auv_tests::workspace_root().join("missions/default.toml"),
+        &ipc_types::limits::OperatingLimits::default(),
     )
     .unwrap();
     let mission_id = mission.plan.mission_id;

@@ -82,12 +82,14 @@ fn services_reach_ready_in_dependency_order() {
             "wake_max_us",
             "exec_p99_us",
             "deadline_misses",
+            "note",
         ];
         expected.sort_unstable();
         let mut fields = fields;
         fields.sort_unstable();
         assert_eq!(fields, expected);
         assert!(row["pid"].as_u64().unwrap() > 0);
+        assert_eq!(row["note"], "", "a healthy service has nothing to say");
         assert_eq!(
             row["rt"], "granted",
             "nothing was asked, so nothing was refused"

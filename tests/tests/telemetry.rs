@@ -243,20 +243,22 @@ fn stack_config(domain: &str, port: u16, serial: &str) -> String {
     let key_file = dir.join("signing.key");
     std::fs::write(&key_file, format!("{PASSPHRASE}\n")).unwrap();
     let telemetry = dir.join("telemetry.toml");
-    let mut config =
-        std::fs::read_to_string(workspace_root().join("configs/telemetry.toml")).unwrap();
+    let config = std::fs::read_to_string(workspace_root().join("configs/telemetry.toml")).unwrap();
+    // Signed: the simulator's insecure switch goes.
+    assert!(config.contains("\ninsecure = true\n"));
+    let mut config = config.replace("\ninsecure = true\n", "\n");
     config += &format!(
         "\n[signing]\nkey_file = \"{}\"\n\n[serial]\npath = \"{serial}\"\nbaud = 57600\n",
         key_file.display()
     );
     std::fs::write(&telemetry, config).unwrap();
     let text = std::fs::read_to_string(workspace_root().join("configs/sim.toml")).unwrap();
-    let from = r#"args = ["--config", "configs/telemetry.toml"]"#;
+    let from = r#"args = ["--config", "configs/telemetry.toml", "#;
     assert!(text.contains(from));
     text.replace(
         from,
         &format!(
-            r#"args = ["--config", "{}", "--udp-remote", "127.0.0.1:{port}"]"#,
+            r#"args = ["--config", "{}", "--udp-remote", "127.0.0.1:{port}", "#,
             telemetry.display()
         ),
     )
@@ -400,6 +402,7 @@ fn a_ground_station_sees_the_vehicle_uploads_a_mission_it_flies_and_commands_it(
         count: 2,
         target_system: 1,
         target_component: 1,
+        ..Default::default()
     }));
     for seq in 0..2u16 {
         let request = peer.receive_until(Duration::from_secs(3), |m| {
@@ -427,6 +430,7 @@ fn a_ground_station_sees_the_vehicle_uploads_a_mission_it_flies_and_commands_it(
             frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
             current: u8::from(seq == 0),
             autocontinue: 1,
+            ..Default::default()
         }));
     }
     let ack = peer.receive_until(Duration::from_secs(3), |m| {
@@ -443,6 +447,7 @@ fn a_ground_station_sees_the_vehicle_uploads_a_mission_it_flies_and_commands_it(
         MISSION_REQUEST_LIST_DATA {
             target_system: 1,
             target_component: 1,
+            ..Default::default()
         },
     ));
     match peer.receive_until(Duration::from_secs(3), |m| {
@@ -532,6 +537,7 @@ fn a_ground_station_sees_the_vehicle_uploads_a_mission_it_flies_and_commands_it(
         r: 1000,
         buttons: 0,
         target: 1,
+        ..Default::default()
     });
     let throttle = |log: &[(Instant, MavHeader, MavMessage)], since: Instant| -> Vec<u16> {
         log.iter()

@@ -4,6 +4,9 @@
 use auv_wire::dynamixel;
 use serde::Deserialize;
 
+pub mod config;
+pub use config::{ActuatorsConfig, ConfigError};
+
 /// The rudder's linkage to its RX-28.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -108,7 +111,7 @@ impl Commanded {
 }
 
 /// The command for `setpoint` (`None`: none arrived) at `now_ns`: a setpoint older than
-/// `timeout_ns` is stale and one with a NaN or infinite rudder or thrust is refused, both
+/// `timeout_ns`, or stamped ahead of now beyond [`ipc_types::FUTURE_TOLERANCE_NS`], is stale and one with a NaN or infinite rudder or thrust is refused, both
 /// giving thrust 0 and rudder 0; otherwise the rudder is clamped to its stops and the thrust
 /// to its limits.
 pub fn command_for(
@@ -118,7 +121,8 @@ pub fn command_for(
     rudder: &RudderLinkage,
     thrust: &ThrustLimits,
 ) -> Commanded {
-    let Some(s) = setpoint.filter(|s| now_ns.saturating_sub(s.header.stamp_ns) <= timeout_ns)
+    // A stamp further ahead of now than the clocks' tolerance is wrong, not fresh: stale.
+    let Some(s) = setpoint.filter(|s| ipc_types::is_fresh(s.header.stamp_ns, now_ns, timeout_ns))
     else {
         return Commanded::safe(CommandSource::Stale);
     };
@@ -200,6 +204,33 @@ mod tests {
         assert_eq!(
             command_for(None, 0, 200 * ms, &r, &t),
             Commanded::safe(CommandSource::Stale)
+        );
+    }
+
+    /// A setpoint stamped ahead of the clock (a publisher with a bad clock, or one frozen after
+    /// stamping into the future) is no setpoint: stale until its stamp is no longer ahead.
+    #[test]
+    fn a_setpoint_stamped_in_the_future_is_stale_until_its_stamp_is_reached() {
+        let (r, t) = (RudderLinkage::default(), ThrustLimits::default());
+        let ms = 1_000_000;
+        let now = 100_000 * ms;
+        let ahead = setpoint(now + 10_000 * ms, 0.1, 10.0);
+        for at in [now, now + 5_000 * ms, now + 9_900 * ms] {
+            assert_eq!(
+                command_for(Some(&ahead), at, 200 * ms, &r, &t),
+                Commanded::safe(CommandSource::Stale),
+                "{} ms before the stamp",
+                (now + 10_000 * ms - at) / ms
+            );
+        }
+        let at_stamp = command_for(Some(&ahead), now + 10_000 * ms, 200 * ms, &r, &t);
+        assert_eq!(at_stamp.source, CommandSource::Setpoint);
+        assert_eq!((at_stamp.rudder_rad, at_stamp.thrust_n), (0.1, 10.0));
+        // Within the clocks' tolerance of each other: fresh.
+        let just_ahead = setpoint(now + ipc_types::FUTURE_TOLERANCE_NS, 0.1, 10.0);
+        assert_eq!(
+            command_for(Some(&just_ahead), now, 200 * ms, &r, &t).source,
+            CommandSource::Setpoint
         );
     }
 

@@ -4,16 +4,15 @@
 //! each command (written − the setpoint's `origin_ns`), also recorded in its loop statistics.
 
 use anyhow::Context;
-use auv_actuators::{CommandSource, RudderLinkage, ThrustLimits, command_for};
+use auv_actuators::{ActuatorsConfig, CommandSource, command_for};
 use auv_runtime::{CommonArgs, Input, Service, monotonic_ns};
-use auv_sensors::serial::{PortSettings, ReadOutcome, SerialLink};
+use auv_sensors::serial::{ReadOutcome, SerialLink};
 use auv_wire::auvbus::{self, AuvbusDecoder, Message, ThrusterCommand};
 use auv_wire::dynamixel::{self, Instruction, InstructionPacket, Params, StatusDecoder};
 use auv_wire::{Decoded, Decoder, DecoderExt};
 use clap::Parser;
 use ipc_types::topics::{ACTUATORS, SETPOINT};
 use ipc_types::{ActuatorState, Header, ServiceState, source, status};
-use serde::Deserialize;
 use std::cell::Cell;
 use std::path::PathBuf;
 use tracing::{info, warn};
@@ -35,36 +34,13 @@ struct Args {
     config: PathBuf,
 }
 
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-struct Config {
-    rudder_port: PortSettings,
-    thruster_port: PortSettings,
-    /// The servo's id on its bus.
-    rudder_id: u8,
-    rudder: RudderLinkage,
-    thrust: ThrustLimits,
-    /// A setpoint older than this is stale: thrust 0, rudder 0 (ms).
-    setpoint_timeout_ms: u64,
-}
-
-impl Default for Config {
-    fn default() -> Self {
-        Self {
-            rudder_port: PortSettings::with_baud(57_600),
-            thruster_port: PortSettings::default(),
-            rudder_id: 1,
-            rudder: RudderLinkage::default(),
-            thrust: ThrustLimits::default(),
-            setpoint_timeout_ms: 200,
+/// The file (absent: the defaults), checked, with the command line's ports over it.
+fn load(args: &Args) -> anyhow::Result<ActuatorsConfig> {
+    let mut config = match std::fs::read_to_string(&args.config) {
+        Ok(text) => {
+            ActuatorsConfig::parse(&text).with_context(|| format!("{}", args.config.display()))?
         }
-    }
-}
-
-fn load(args: &Args) -> anyhow::Result<Config> {
-    let mut config: Config = match std::fs::read_to_string(&args.config) {
-        Ok(text) => toml::from_str(&text).with_context(|| format!("{}", args.config.display()))?,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Config::default(),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => ActuatorsConfig::default(),
         Err(e) => return Err(e).with_context(|| format!("cannot read {}", args.config.display())),
     };
     if let Some(p) = &args.rudder_port {
@@ -85,6 +61,9 @@ fn load(args: &Args) -> anyhow::Result<Config> {
             );
         }
     }
+    config
+        .validate(true)
+        .with_context(|| format!("{}", args.config.display()))?;
     Ok(config)
 }
 
@@ -147,7 +126,7 @@ fn main() -> anyhow::Result<()> {
     let mut was_stale = false;
     let id = config.rudder_id;
 
-    let deadline_ns = config.setpoint_timeout_ms * 1_000_000;
+    let deadline_ns = config.setpoint_timeout_ns();
     // The rehearsal on an early wake (`--prewake-us`): the last setpoint's commands worked out
     // and encoded again into a scratch buffer; nothing is written.
     let last_setpoint: Cell<Option<ipc_types::Setpoint>> = Cell::new(None);

@@ -49,6 +49,12 @@ pub fn nav_from_bus(nav: &ipc_types::NavState, age_s: f64) -> NavState {
     }
 }
 
+/// The age of navigation stamped `stamp_ns` at `now_ns` (s).
+pub fn nav_age_s(stamp_ns: u64, now_ns: u64) -> f64 {
+    // A stamp ahead of the clock (beyond the tolerance) is invalid: infinitely old.
+    ipc_types::age_ns(stamp_ns, now_ns).map_or(f64::INFINITY, |age_ns| age_ns as f64 * 1e-9)
+}
+
 /// A bus mission as the autopilot's; items after a `Surface` item are ignored.
 pub fn mission_from_bus(plan: &MissionPlan) -> Result<Mission, MissionError> {
     let mut waypoints = [Waypoint::at_depth(0.0, 0.0, 0.0, 0.0, 1.0); MissionPlan::CAPACITY];
@@ -127,7 +133,7 @@ impl ManualInput {
 /// else the safe command (no thrust, rudder centred, mass aft: the vehicle floats up).
 pub fn manual_command(latest: Option<ManualInput>, now_ns: u64, timeout_ns: u64) -> ManualCommand {
     match latest {
-        Some(input) if now_ns.saturating_sub(input.stamp_ns) <= timeout_ns => input.command,
+        Some(input) if ipc_types::is_fresh(input.stamp_ns, now_ns, timeout_ns) => input.command,
         _ => ManualCommand {
             rudder_rad: 0.0,
             thrust_n: 0.0,
@@ -476,5 +482,33 @@ mod tests {
         assert!(nav_from_bus(&nav, 0.0).valid);
         nav.mode = NavMode::Aligning;
         assert!(!nav_from_bus(&nav, 0.0).valid);
+    }
+
+    /// A frozen or corrupted estimator stamping ahead of the clock: its navigation is stale,
+    /// never fresh (the age saturated to 0 before).
+    #[test]
+    fn navigation_stamped_in_the_future_is_stale() {
+        let now = 50_000_000_000;
+        assert_eq!(nav_age_s(now - 20_000_000, now), 0.02);
+        assert_eq!(nav_age_s(now + 5_000_000, now), 0.0, "within the tolerance");
+        let ahead = nav_age_s(now + 2_000_000_000, now);
+        assert!(ahead > 1e6, "2 s ahead of the clock: age {ahead} s");
+    }
+
+    #[test]
+    fn manual_input_stamped_in_the_future_is_not_obeyed() {
+        let input = ManualInput {
+            command: ManualCommand {
+                rudder_rad: 0.2,
+                thrust_n: 20.0,
+                mass_position_m: 0.05,
+            },
+            stamp_ns: 90_000_000_000,
+        };
+        let held = manual_command(Some(input), 10_000_000_000, 1_000_000_000);
+        assert_eq!(
+            held.thrust_n, 0.0,
+            "obeyed an input stamped 80 s ahead: {held:?}"
+        );
     }
 }

@@ -140,34 +140,104 @@ impl Default for MassShifterConfig {
 }
 
 impl MassShifterConfig {
+    /// Checks every field, naming the first bad one (relative to this table: `smc.lambda`,
+    /// `moving_mass_kg`): finite, of the right sign, and no larger than any real servo, so
+    /// that no value of a config file can make the law overflow or drive the mass forward.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let pos = |v: f64| v.is_finite() && v > 0.0;
-        let fail = |field, why| Err(ConfigError::Invalid { field, why });
-        if !(pos(self.smc.lambda) && pos(self.smc.eta) && pos(self.smc.phi)) {
-            return fail("mass_shifter.smc", "lambda, eta, phi must be > 0");
+        /// `Err` naming `field` unless `lo < v <= hi` (`lo <= v` when `zero_ok`).
+        fn check(
+            field: &'static str,
+            v: f64,
+            zero_ok: bool,
+            hi: f64,
+            why: &'static str,
+        ) -> Result<(), ConfigError> {
+            let low_ok = if zero_ok { v >= 0.0 } else { v > 0.0 };
+            if v.is_finite() && low_ok && v <= hi {
+                Ok(())
+            } else {
+                Err(ConfigError::Invalid { field, why })
+            }
         }
+        const GAIN_MAX: f64 = 1e6;
+        check(
+            "smc.lambda",
+            self.smc.lambda,
+            false,
+            GAIN_MAX,
+            "must be in (0, 1e6]",
+        )?;
+        check(
+            "smc.eta",
+            self.smc.eta,
+            false,
+            GAIN_MAX,
+            "must be in (0, 1e6]",
+        )?;
+        check(
+            "smc.phi",
+            self.smc.phi,
+            false,
+            GAIN_MAX,
+            "must be in (0, 1e6]",
+        )?;
         let p = &self.pid;
-        if ![p.kp, p.ki, p.kd, p.integral_limit_mps2]
-            .iter()
-            .all(|v| v.is_finite() && *v >= 0.0)
-        {
-            return fail("mass_shifter.pid", "gains must be finite and ≥ 0");
-        }
-        if !(pos(self.moving_mass_kg) && pos(self.force_limit_n) && pos(self.stroke_limit_m)) {
-            return fail(
-                "mass_shifter",
-                "moving_mass_kg, force_limit_n, stroke_limit_m must be > 0",
-            );
-        }
-        if !(self.gravity_mps2.is_finite()
+        check("pid.kp", p.kp, true, GAIN_MAX, "must be in [0, 1e6]")?;
+        check("pid.ki", p.ki, true, GAIN_MAX, "must be in [0, 1e6]")?;
+        check("pid.kd", p.kd, true, GAIN_MAX, "must be in [0, 1e6]")?;
+        check(
+            "pid.integral_limit_mps2",
+            p.integral_limit_mps2,
+            true,
+            GAIN_MAX,
+            "must be in [0, 1e6] m/s²",
+        )?;
+        check(
+            "moving_mass_kg",
+            self.moving_mass_kg,
+            false,
+            100.0,
+            "must be in (0, 100] kg",
+        )?;
+        check(
+            "gravity_mps2",
+            self.gravity_mps2,
+            false,
+            100.0,
+            "must be in (0, 100] m/s²",
+        )?;
+        check(
+            "stroke_limit_m",
+            self.stroke_limit_m,
+            false,
+            10.0,
+            "must be in (0, 10] m",
+        )?;
+        check(
+            "force_limit_n",
+            self.force_limit_n,
+            false,
+            1e5,
+            "must be in (0, 1e5] N",
+        )?;
+        if !(self.end_stop_margin_m.is_finite()
             && self.end_stop_margin_m >= 0.0
-            && self.end_stop_margin_m < self.stroke_limit_m
-            && self.safe_position_m.is_finite())
+            && self.end_stop_margin_m < self.stroke_limit_m)
         {
-            return fail(
-                "mass_shifter.end_stop_margin_m",
-                "must be in [0, stroke_limit_m); gravity and safe position finite",
-            );
+            return Err(ConfigError::Invalid {
+                field: "end_stop_margin_m",
+                why: "must be in [0, stroke_limit_m)",
+            });
+        }
+        // The safe position is aft of the centre (or at it): moving there must never dive.
+        if !(self.safe_position_m.is_finite()
+            && self.safe_position_m <= 0.0
+            && self.safe_position_m >= -self.stroke_limit_m)
+        {
+            return Err(ConfigError::Invalid {
+                field: "safe_position_m",
+                why: "must be in [-stroke_limit_m, 0] (aft of the centre)",
+            });
         }
         Ok(())
     }
@@ -228,13 +298,22 @@ impl MassShifterServo {
         self.clamp_target(self.config.safe_position_m)
     }
 
+    /// True when `target_m` is a position the servo drives to: finite and within the stroke
+    /// (±`stroke_limit_m`; inside it, the end-stop margin clamps it).
+    pub fn accepts_target(&self, target_m: f64) -> bool {
+        target_m.is_finite() && target_m.abs() <= self.config.stroke_limit_m
+    }
+
+    /// The target within the end-stop margin; one the servo does not accept (NaN, infinite,
+    /// beyond the stroke: a corrupt setpoint) is the safe (aft) position, never the centre.
     fn clamp_target(&self, t: f64) -> f64 {
         let lim = self.config.stroke_limit_m - self.config.end_stop_margin_m;
-        if t.is_finite() {
-            t.clamp(-lim, lim)
+        let t = if self.accepts_target(t) {
+            t
         } else {
-            0.0
-        }
+            self.config.safe_position_m
+        };
+        t.clamp(-lim, lim)
     }
 
     /// Gravity along the guide, `f` of Eq. 2, as configured.
@@ -551,7 +630,7 @@ mod tests {
         // Time-out from full forward, nose up 11°: reaches the aft position.
         let (x, max_abs, _, _) = run(cfg(MassControllerKind::SlidingMode), 0.098, -0.1, 0.2, 4.0);
         assert!((x + 0.098).abs() < 1e-3 && max_abs < 0.1);
-        assert_eq!(s.update(f64::NAN, 0.0, 0.0, 0.0, 0.002).target_m, 0.0);
+        assert_eq!(s.update(0.0, 0.0, 0.0, 0.0, 0.002).target_m, 0.0);
         assert_eq!(s.update(0.0, f64::NAN, 0.0, 0.0, 0.002).force_n, 0.0);
     }
 
@@ -600,6 +679,32 @@ mod tests {
             "without anti-windup it should overshoot: {over_no}"
         );
         assert!(max_int_no > max_int);
+    }
+
+    /// A NaN, infinite or beyond-the-stroke target (a corrupt setpoint) sends the mass to the
+    /// safe (aft) position, not to the centre; a target at the stroke end is clamped as before.
+    #[test]
+    fn a_bad_target_is_the_safe_position() {
+        for kind in [MassControllerKind::SlidingMode, MassControllerKind::Pid] {
+            let mut s = MassShifterServo::new(cfg(kind)).unwrap();
+            let safe = s.safe_target_m();
+            for bad in [
+                f64::NAN,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                0.1 + 1e-9,
+                -0.25,
+                1e300,
+            ] {
+                assert!(!s.accepts_target(bad), "{bad}");
+                let c = s.update(bad, 0.0, 0.0, 0.0, 0.002);
+                assert_eq!(c.target_m, safe, "{kind:?} {bad}");
+                assert!(c.force_n < 0.0, "{kind:?} {bad}: aft");
+                s.reset();
+            }
+            assert!(s.accepts_target(0.1) && s.accepts_target(-0.1));
+            assert!((s.update(0.1, 0.0, 0.0, 0.0, 0.002).target_m - 0.098).abs() < 1e-12);
+        }
     }
 
     #[test]

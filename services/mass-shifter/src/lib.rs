@@ -9,6 +9,68 @@
 use auv_control::mass_shifter::{MassCommand, MassShifterServo};
 use auv_wire::auvbus::{ShifterMode, ShifterStatus, shifter_flag};
 
+pub mod config;
+pub use config::{Config, ConfigError, ms_to_ns};
+
+/// What the servo makes of the latest setpoint this cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MassTarget {
+    /// A fresh setpoint with a usable mass position (m).
+    Setpoint(f64),
+    /// No setpoint within the time-out, or one stamped in the future: the safe (aft) position.
+    Stale,
+    /// A fresh setpoint whose mass position is NaN, infinite or beyond the stroke: the safe
+    /// (aft) position, as the actuators refuse a bad rudder or thrust.
+    Refused,
+}
+
+impl MassTarget {
+    /// The target to drive to; `None`: the safe position.
+    pub fn position_m(self) -> Option<f64> {
+        match self {
+            Self::Setpoint(x) => Some(x),
+            Self::Stale | Self::Refused => None,
+        }
+    }
+}
+
+/// The target for `setpoint` (`None`: none arrived) at `now_ns`: stale when older than
+/// `timeout_ns` or stamped ahead of now beyond [`ipc_types::FUTURE_TOLERANCE_NS`]; refused when
+/// its mass position is not one `servo` accepts (NaN, infinite, beyond the stroke).
+pub fn setpoint_target(
+    setpoint: Option<&ipc_types::Setpoint>,
+    now_ns: u64,
+    timeout_ns: u64,
+    servo: &MassShifterServo,
+) -> MassTarget {
+    match setpoint {
+        Some(s) if ipc_types::is_fresh(s.header.stamp_ns, now_ns, timeout_ns) => {
+            if servo.accepts_target(s.mass_position_m) {
+                MassTarget::Setpoint(s.mass_position_m)
+            } else {
+                MassTarget::Refused
+            }
+        }
+        _ => MassTarget::Stale,
+    }
+}
+
+/// The pitch (rad) the gravity term uses: the navigation's when its sample stamped
+/// `nav_stamp_ns` is fresh at `now_ns` (not older than `nav_timeout_ns`, not from the future),
+/// else 0 (no compensation rather than a wrong one).
+pub fn gravity_pitch_rad(
+    pitch_rad: f64,
+    nav_stamp_ns: u64,
+    now_ns: u64,
+    nav_timeout_ns: u64,
+) -> f64 {
+    if ipc_types::is_fresh(nav_stamp_ns, now_ns, nav_timeout_ns) {
+        pitch_rad
+    } else {
+        0.0
+    }
+}
+
 /// Where the servo is in bringing the board up.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Phase {
@@ -49,6 +111,11 @@ impl Servo {
 
     pub fn phase(&self) -> Phase {
         self.phase
+    }
+
+    /// The position servo.
+    pub fn servo(&self) -> &MassShifterServo {
+        &self.servo
     }
 
     /// The link was (re)opened: start over (the position must be read back first).
@@ -173,5 +240,117 @@ mod tests {
         // A board that lost its reference is homed again.
         s.on_status(&status(0.0, 0), 100_000_001);
         assert_eq!(s.phase(), Phase::Homing);
+    }
+
+    fn mass_setpoint(stamp_ns: u64, mass_position_m: f64) -> ipc_types::Setpoint {
+        ipc_types::Setpoint {
+            header: ipc_types::Header::stamped(stamp_ns, ipc_types::source::CONTROL),
+            mass_position_m,
+            ..Default::default()
+        }
+    }
+
+    /// A setpoint stamped ahead of the clock beyond the tolerance is stale (safe position)
+    /// until its stamp is reached; within the tolerance it is fresh.
+    #[test]
+    fn a_setpoint_stamped_in_the_future_is_stale() {
+        let s = servo();
+        let ms = 1_000_000;
+        let now = 100_000 * ms;
+        let timeout = 300 * ms;
+        let ahead = mass_setpoint(now + 10_000 * ms, 0.05);
+        for at in [now, now + 5_000 * ms, now + 9_980 * ms] {
+            assert_eq!(
+                setpoint_target(Some(&ahead), at, timeout, s.servo()),
+                MassTarget::Stale,
+                "{} ms before the stamp",
+                (now + 10_000 * ms - at) / ms
+            );
+        }
+        assert_eq!(
+            setpoint_target(Some(&ahead), now + 10_000 * ms, timeout, s.servo()),
+            MassTarget::Setpoint(0.05)
+        );
+        let just_ahead = mass_setpoint(now + ipc_types::FUTURE_TOLERANCE_NS, 0.05);
+        assert_eq!(
+            setpoint_target(Some(&just_ahead), now, timeout, s.servo()),
+            MassTarget::Setpoint(0.05)
+        );
+        let old = mass_setpoint(now - timeout - 1, 0.05);
+        assert_eq!(
+            setpoint_target(Some(&old), now, timeout, s.servo()),
+            MassTarget::Stale
+        );
+        assert_eq!(
+            setpoint_target(None, now, timeout, s.servo()),
+            MassTarget::Stale
+        );
+    }
+
+    /// Navigation stamped ahead of the clock is not used for the gravity term.
+    #[test]
+    fn navigation_stamped_in_the_future_gives_no_gravity_pitch() {
+        let ms = 1_000_000;
+        let now = 100_000 * ms;
+        assert_eq!(gravity_pitch_rad(0.2, now - 10 * ms, now, 200 * ms), 0.2);
+        assert_eq!(gravity_pitch_rad(0.2, now - 201 * ms, now, 200 * ms), 0.0);
+        assert_eq!(gravity_pitch_rad(0.2, now + 5_000 * ms, now, 200 * ms), 0.0);
+        assert_eq!(
+            gravity_pitch_rad(0.2, now + ipc_types::FUTURE_TOLERANCE_NS, now, 200 * ms),
+            0.2
+        );
+    }
+
+    /// A NaN, infinite or beyond-the-stroke mass setpoint is refused: the servo drives the mass
+    /// to the safe (aft) position, never to the centre.
+    #[test]
+    fn a_nan_or_out_of_range_mass_setpoint_drives_aft() {
+        let ms = 1_000_000;
+        for bad in [
+            f64::NAN,
+            -f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            0.1001,
+            -0.5,
+            1e300,
+        ] {
+            let mut s = servo();
+            let safe = s.servo().safe_target_m();
+            let target = setpoint_target(
+                Some(&mass_setpoint(10 * ms, bad)),
+                20 * ms,
+                300 * ms,
+                s.servo(),
+            );
+            assert_eq!(target, MassTarget::Refused, "{bad}");
+            let homed = status(0.05, shifter_flag::HOMED);
+            s.on_status(&homed, 0);
+            let order = s.order(1, Some(&homed), target.position_m(), 0.0, 0.002);
+            let command = order.servo.expect("running");
+            assert_eq!(command.target_m, safe, "{bad}");
+            assert!(order.force_n < 0.0, "{bad}: the safe position is aft");
+            // Even handed to the servo directly, a bad target means the safe position.
+            let mut s = servo();
+            s.on_status(&homed, 0);
+            let order = s.order(1, Some(&homed), Some(bad), 0.0, 0.002);
+            assert_eq!(
+                order.servo.expect("running").target_m,
+                safe,
+                "{bad} given directly"
+            );
+        }
+        let s = servo();
+        for good in [0.1, -0.1, 0.0, 0.05] {
+            assert_eq!(
+                setpoint_target(
+                    Some(&mass_setpoint(10 * ms, good)),
+                    20 * ms,
+                    300 * ms,
+                    s.servo()
+                ),
+                MassTarget::Setpoint(good)
+            );
+        }
     }
 }

@@ -4,16 +4,17 @@
 //! the aft safe position (nose up, the vehicle surfaces) by itself, with no help from anyone.
 
 use anyhow::Context;
-use auv_control::mass_shifter::{MassShifterConfig, MassShifterServo};
-use auv_mass_shifter::{Phase, Servo};
+use auv_control::mass_shifter::MassShifterServo;
+use auv_mass_shifter::{
+    Config, MassTarget, Phase, Servo, gravity_pitch_rad, ms_to_ns, setpoint_target,
+};
 use auv_runtime::{CommonArgs, Service};
-use auv_sensors::serial::{PortSettings, ReadOutcome, SerialLink};
+use auv_sensors::serial::{ReadOutcome, SerialLink};
 use auv_wire::auvbus::{self, AuvbusDecoder, Message, ShifterCommand, ShifterStatus};
 use auv_wire::{Decoded, Decoder, DecoderExt};
 use clap::Parser;
 use ipc_types::topics::{MASS_SHIFTER, NAV_STATE, SETPOINT};
 use ipc_types::{Header, MassController, MassShifterState, ServiceState, source, status};
-use serde::Deserialize;
 use std::path::PathBuf;
 use tracing::{info, warn};
 
@@ -35,34 +36,10 @@ struct Args {
     config: PathBuf,
 }
 
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-struct Config {
-    port: PortSettings,
-    servo: MassShifterConfig,
-    /// A setpoint older than this is stale: drive to the safe position (ms).
-    setpoint_timeout_ms: u64,
-    /// A navigation sample older than this is not used for the gravity term (ms).
-    nav_timeout_ms: u64,
-    /// No status from the board for this long: stop the motor and poll (ms).
-    status_timeout_ms: u64,
-}
-
-impl Default for Config {
-    fn default() -> Self {
-        Self {
-            port: PortSettings::default(),
-            servo: MassShifterConfig::default(),
-            setpoint_timeout_ms: 300,
-            nav_timeout_ms: 200,
-            status_timeout_ms: 50,
-        }
-    }
-}
-
+/// The file (absent: the defaults), checked, with the command line's port over it.
 fn load(args: &Args) -> anyhow::Result<Config> {
-    let mut config: Config = match std::fs::read_to_string(&args.config) {
-        Ok(text) => toml::from_str(&text).with_context(|| format!("{}", args.config.display()))?,
+    let mut config = match std::fs::read_to_string(&args.config) {
+        Ok(text) => Config::parse(&text).with_context(|| format!("{}", args.config.display()))?,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Config::default(),
         Err(e) => return Err(e).with_context(|| format!("cannot read {}", args.config.display())),
     };
@@ -79,9 +56,8 @@ fn load(args: &Args) -> anyhow::Result<Config> {
         );
     }
     config
-        .servo
-        .validate()
-        .map_err(|e| anyhow::anyhow!("{}: section [servo]: {e}", args.config.display()))?;
+        .validate(true)
+        .with_context(|| format!("{}", args.config.display()))?;
     Ok(config)
 }
 
@@ -102,7 +78,7 @@ fn main() -> anyhow::Result<()> {
     };
     let mut servo = Servo::new(
         MassShifterServo::new(config.servo).context("servo config")?,
-        config.status_timeout_ms * 1_000_000,
+        ms_to_ns(config.status_timeout_ms),
     );
     let bus = service.bus();
     let setpoints = bus.subscriber(SETPOINT)?;
@@ -111,6 +87,8 @@ fn main() -> anyhow::Result<()> {
     let reopened = service.counter("reopened");
     let rejected = service.counter("rejected");
     let stale_setpoint = service.counter("setpoint_stale");
+    let refused_setpoint = service.counter("mass_setpoint_refused");
+    let mut refused_logged = 0u32;
     let silent_board = service.counter("board_silent");
 
     let mut link = SerialLink::new(config.port.clone());
@@ -126,8 +104,8 @@ fn main() -> anyhow::Result<()> {
     let mut was_phase = Phase::WaitingForBoard;
     let period_ns = service.period_ns(2_000_000);
     let deadline_ns = service.deadline_ns(period_ns);
-    let setpoint_timeout_ns = config.setpoint_timeout_ms * 1_000_000;
-    let nav_timeout_ns = config.nav_timeout_ms * 1_000_000;
+    let setpoint_timeout_ns = ms_to_ns(config.setpoint_timeout_ms);
+    let nav_timeout_ns = ms_to_ns(config.nav_timeout_ms);
 
     service.run_periodic(period_ns, deadline_ns, |cycle| {
         let now = cycle.now_ns;
@@ -170,13 +148,27 @@ fn main() -> anyhow::Result<()> {
             pitch_rad = nav.euler_rad[1];
             nav_stamp_ns = nav.header.stamp_ns;
         }
-        if now.saturating_sub(nav_stamp_ns) > nav_timeout_ns {
-            pitch_rad = 0.0;
+        pitch_rad = gravity_pitch_rad(pitch_rad, nav_stamp_ns, now, nav_timeout_ns);
+        let decided = setpoint_target(
+            setpoint.as_ref(),
+            now,
+            setpoint_timeout_ns,
+            servo.servo(),
+        );
+        if decided == MassTarget::Refused {
+            cycle.status.count(refused_setpoint);
+            if refused_logged < 5 {
+                refused_logged += 1;
+                warn!(
+                    mass_position_m = setpoint.map_or(f64::NAN, |s| s.mass_position_m),
+                    stroke_limit_m = servo.servo().config().stroke_limit_m,
+                    "mass setpoint NaN, infinite or beyond the stroke: refused, mass to the safe (aft) position"
+                );
+            }
         }
-        let target = setpoint
-            .filter(|s| now.saturating_sub(s.header.stamp_ns) <= setpoint_timeout_ns)
-            .map(|s| s.mass_position_m);
-        let stale = target.is_none();
+        let target = decided.position_m();
+        let stale = decided == MassTarget::Stale;
+        let refused = decided == MassTarget::Refused;
         if stale && !was_stale {
             cycle.status.count(stale_setpoint);
             warn!("setpoint stale: driving the mass to the safe position");
@@ -212,7 +204,7 @@ fn main() -> anyhow::Result<()> {
         link.write(&out, now);
 
         cycle.status.set_state(match servo.phase() {
-            Phase::Running if stale => ServiceState::Degraded,
+            Phase::Running if stale || refused => ServiceState::Degraded,
             Phase::Running => ServiceState::Ready,
             _ if cycle.status.state() == ServiceState::Starting => ServiceState::Starting,
             _ => ServiceState::Degraded,

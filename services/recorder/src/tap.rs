@@ -37,7 +37,10 @@ struct Entry {
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
 pub struct Written {
     pub messages: u64,
+    /// Writes that failed (each starts or prolongs a pause of the log).
     pub errors: u64,
+    /// Messages not recorded: failed, or refused while the log is paused.
+    pub dropped: u64,
 }
 
 impl Batch {
@@ -72,7 +75,7 @@ impl Batch {
     }
 
     /// Writes the batch in publish order with log time = publish time on the realtime clock,
-    /// and empties it. The first error of the batch is returned with the counts.
+    /// and empties it. The first error of the batch (not `Paused`) is returned with the counts.
     pub fn write_to(
         &mut self,
         log: &mut McapLog,
@@ -91,8 +94,10 @@ impl Batch {
                 &self.bytes[entry.start..entry.end],
             ) {
                 Ok(()) => written.messages += 1,
+                Err(WriteError::Paused) => written.dropped += 1,
                 Err(error) => {
                     written.errors += 1;
+                    written.dropped += 1;
                     first_error.get_or_insert(error);
                 }
             }

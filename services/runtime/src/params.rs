@@ -109,7 +109,8 @@ pub fn read_param_file(path: &Path) -> Result<BTreeMap<String, f64>, ParamFileEr
         })
 }
 
-/// Writes `params` to `path` atomically (temporary file, fsync, rename).
+/// Writes `params` to `path` atomically and durably (temporary file, fsync, rename, fsync of
+/// the folder).
 pub fn write_param_file(
     path: &Path,
     owner: &str,
@@ -134,7 +135,48 @@ pub fn write_param_file(
         file.write_all(body.as_bytes())?;
         file.sync_all()?;
     }
-    std::fs::rename(&tmp, path)
+    std::fs::rename(&tmp, path)?;
+    sync_parent(path)
+}
+
+/// Moves a parameter file that cannot be used out of the way, to
+/// `<file>.corrupt-<seconds since the epoch>` beside it, and makes the rename durable; returns
+/// where it went (`None` when it could not be moved: the next start finds it again).
+fn move_aside(path: &Path) -> Option<PathBuf> {
+    let seconds = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let name = path.file_name()?.to_string_lossy().into_owned();
+    let aside = (0..100).map(|n| {
+        let suffix = if n == 0 {
+            String::new()
+        } else {
+            format!(".{n}")
+        };
+        path.with_file_name(format!("{name}.corrupt-{seconds}{suffix}"))
+    });
+    let target = aside.into_iter().find(|p| !p.exists())?;
+    match std::fs::rename(path, &target) {
+        Ok(()) => {
+            if let Err(error) = sync_parent(path) {
+                tracing::warn!(path = %path.display(), %error, "cannot sync the parameter folder");
+            }
+            Some(target)
+        }
+        Err(error) => {
+            tracing::error!(path = %path.display(), %error, "cannot move the corrupt parameter file aside");
+            None
+        }
+    }
+}
+
+/// fsyncs the folder holding `path`, so that a rename in it survives a power cut.
+fn sync_parent(path: &Path) -> std::io::Result<()> {
+    let dir = match path.parent() {
+        Some(dir) if !dir.as_os_str().is_empty() => dir,
+        _ => Path::new("."),
+    };
+    std::fs::File::open(dir)?.sync_all()
 }
 
 /// What the parameter file changed at start, for the service's log.
@@ -157,6 +199,12 @@ pub enum LoadNote {
     Invalid {
         why: String,
     },
+    /// The file could not be read or parsed: the config's values are used, and the file was
+    /// moved to `moved_to` (kept for the post-mortem; `None` when even the move failed).
+    Corrupt {
+        why: String,
+        moved_to: Option<PathBuf>,
+    },
 }
 
 /// Changes to save, sent to the saver thread.
@@ -169,12 +217,14 @@ pub struct Params<T: Tunable> {
     table: ParamTable,
     saver: Option<SyncSender<Snapshot>>,
     save_errors: Arc<AtomicU64>,
+    problem: Option<String>,
 }
 
 impl<T: Tunable> Params<T> {
     /// The parameters of `owner` starting from `config`, with the changes in `file` on top
-    /// (when given). A file that cannot be read or parsed is an error naming it; entries that
-    /// do not fit are ignored and reported in the notes.
+    /// (when given). A file that cannot be read or parsed does not stop the start: the config's
+    /// values are used and the file is moved aside ([`LoadNote::Corrupt`]); entries that do not
+    /// fit are ignored. Both are reported in the notes.
     pub fn load(
         owner: &str,
         config: T,
@@ -187,7 +237,16 @@ impl<T: Tunable> Params<T> {
         let mut notes = Vec::new();
         let mut current = config.clone();
         if let Some(path) = file {
-            let saved = read_param_file(path)?;
+            let saved = match read_param_file(path) {
+                Ok(saved) => saved,
+                Err(error) => {
+                    notes.push(LoadNote::Corrupt {
+                        why: error.to_string(),
+                        moved_to: move_aside(path),
+                    });
+                    BTreeMap::new()
+                }
+            };
             let mut candidate = config.clone();
             let mut applied = Vec::new();
             for (id, value) in saved {
@@ -219,6 +278,7 @@ impl<T: Tunable> Params<T> {
             },
             saver: None,
             save_errors: Arc::new(AtomicU64::new(0)),
+            problem: None,
         };
         params.refresh_table();
         if let Some(path) = file {
@@ -239,16 +299,37 @@ impl<T: Tunable> Params<T> {
         config: T,
         file: Option<&Path>,
     ) -> Result<Self, ParamFileError> {
-        let (params, notes) = Self::load(owner, config, file)?;
+        let (mut params, notes) = Self::load(owner, config, file)?;
         for note in notes {
             match note {
                 LoadNote::Applied { id, value } => {
                     tracing::info!(%id, value, "parameter from the parameter file")
                 }
+                LoadNote::Corrupt { why, moved_to } => {
+                    let kept = moved_to.as_ref().map_or_else(
+                        || "could not be moved aside".to_owned(),
+                        |p| format!("kept as {}", p.display()),
+                    );
+                    tracing::error!(%why, %kept, "parameter file unusable: running on the config's values");
+                    params.problem = Some(format!(
+                        "parameter file unusable, config values in force ({kept})"
+                    ));
+                }
+                LoadNote::Invalid { why } => {
+                    tracing::error!(%why, "parameter file's changes refused together: running on the config's values");
+                    params.problem = Some(format!("parameter file refused: {why}"));
+                }
                 other => tracing::warn!(note = ?other, "parameter file entry ignored"),
             }
         }
         Ok(params)
+    }
+
+    /// What was wrong with the parameter file at start (unusable, or its changes refused), for
+    /// the service to report as degraded; cleared once a change from the ground is applied
+    /// (the file is then written anew).
+    pub fn file_problem(&self) -> Option<&str> {
+        self.problem.as_deref()
     }
 
     /// The config in force.
@@ -305,7 +386,10 @@ impl<T: Tunable> Params<T> {
         match &self.saver {
             None => ParamSetResult::Applied,
             Some(saver) => match saver.try_send(self.changes()) {
-                Ok(()) => ParamSetResult::Applied,
+                Ok(()) => {
+                    self.problem = None;
+                    ParamSetResult::Applied
+                }
                 Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {
                     self.save_errors.fetch_add(1, Ordering::Relaxed);
                     ParamSetResult::NotSaved
@@ -609,14 +693,52 @@ mod tests {
         savers
     }
 
+    /// A corrupt file must not keep the service from starting (control would fail, the
+    /// launcher abort the mission, and nothing over the link could fix it): the service starts
+    /// on its config values and the file is moved aside for the post-mortem.
     #[test]
-    fn a_bad_file_is_named_and_bad_entries_are_skipped() {
+    fn a_corrupt_file_is_moved_aside_and_the_config_values_used() {
+        for (tag, body) in [
+            ("type", b"[params]\nETA = \"fast\"\n".to_vec()),
+            ("syntax", b"[params\nETA = 1.0\n".to_vec()),
+            ("binary", vec![0xff, 0xfe, 0x00, 0x13, 0x80]),
+        ] {
+            let path = temp_file(&format!("corrupt-{tag}"));
+            std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+            std::fs::write(&path, &body).unwrap();
+            let (params, notes) = Params::load("test", CONFIG, Some(&path))
+                .unwrap_or_else(|e| panic!("{tag}: a corrupt file stopped the start: {e}"));
+            assert_eq!(params.current(), &CONFIG, "{tag}");
+            let [LoadNote::Corrupt { moved_to, why }] = &notes[..] else {
+                panic!("{tag}: {notes:?}");
+            };
+            assert!(!why.is_empty());
+            let moved_to = moved_to.as_ref().expect("moved aside");
+            assert!(!path.exists(), "{tag}: the bad file is no longer read");
+            assert_eq!(
+                std::fs::read(moved_to).unwrap(),
+                body,
+                "{tag}: kept as it was"
+            );
+            assert!(
+                moved_to
+                    .file_name()
+                    .unwrap()
+                    .to_string_lossy()
+                    .starts_with("test.params.toml.corrupt-"),
+                "{moved_to:?}"
+            );
+            // The next start finds no file: a clean start on the config.
+            let (_, notes) = Params::load("test", CONFIG, Some(&path)).unwrap();
+            assert!(notes.is_empty(), "{notes:?}");
+            let _ = std::fs::remove_dir_all(path.parent().unwrap());
+        }
+    }
+
+    #[test]
+    fn bad_entries_are_skipped() {
         let path = temp_file("bad");
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
-        std::fs::write(&path, "[params]\nETA = \"fast\"\n").unwrap();
-        let error = Params::load("test", CONFIG, Some(&path)).err().unwrap();
-        assert!(error.to_string().contains("test.params.toml"), "{error}");
-
         std::fs::write(&path, "[params]\nETA = 9.0\nGONE = 1.0\nLIMIT = 0.3\n").unwrap();
         let (params, notes) = Params::load("test", CONFIG, Some(&path)).unwrap();
         assert_eq!(params.current().limit, 0.3);

@@ -12,11 +12,16 @@ use auv_wire::{Decoded, Decoder, DecoderExt, Reject};
 use ipc_types::{Message, ServiceState, Topic, status};
 use serde::Deserialize;
 use std::cell::Cell;
+use std::fmt::Write as _;
 use tracing::{info, warn};
 
 const MS: u64 = 1_000_000;
 /// Most device-specific counters a device may declare.
 pub const MAX_DEVICE_COUNTERS: usize = 4;
+/// Most reasons a device may refuse samples for (see [`Device::REFUSALS`]).
+pub const MAX_REFUSALS: usize = 4;
+/// A refusal reason is logged at most once per this period, with the count since (ns).
+pub const REFUSAL_LOG_PERIOD_NS: u64 = 5_000 * MS;
 
 /// Limits that make a driver `degraded`, and the line's idle time-out: the `[DRIVER.health]`
 /// table of the config.
@@ -128,6 +133,123 @@ pub enum FrameOutcome<M> {
     /// A frame whose content is unusable (out of range, missing what we need): counted, not
     /// published.
     Reject(Reject),
+    /// An intact frame refused as implausible, for one of the device's [`Device::REFUSALS`]:
+    /// counted as `range` and under the reason's own counter, logged and noted, not published.
+    Refuse(Refusal),
+}
+
+/// An intact frame refused as implausible: the reason (an index into [`Device::REFUSALS`]),
+/// the value seen and the limit it broke, both in the reason's units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Refusal {
+    pub reason: usize,
+    pub value: f64,
+    pub limit: f64,
+}
+
+impl Refusal {
+    pub fn new(reason: usize, value: f64, limit: f64) -> Self {
+        Self {
+            reason,
+            value,
+            limit,
+        }
+    }
+}
+
+/// One reason a device refuses samples: the name of its `Health` counter and how its note
+/// reads, so that a degraded driver says why (`fix 212 km from the origin (limit 50 km)`).
+#[derive(Debug, Clone, Copy)]
+pub struct RefusalReason {
+    /// The counter (at most 16 bytes): `far_origin`.
+    pub counter: &'static str,
+    /// Writes the value and the limit of a refusal, after the driver's name and `: `.
+    pub describe: fn(&mut dyn core::fmt::Write, f64, f64) -> core::fmt::Result,
+}
+
+/// Why a reading gives no sample: a malformed frame, or an intact one refused as implausible.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Unusable {
+    Reject(Reject),
+    Refuse(Refusal),
+}
+
+impl From<Reject> for Unusable {
+    fn from(reason: Reject) -> Self {
+        Unusable::Reject(reason)
+    }
+}
+
+impl From<Refusal> for Unusable {
+    fn from(refusal: Refusal) -> Self {
+        Unusable::Refuse(refusal)
+    }
+}
+
+impl<M> From<Unusable> for FrameOutcome<M> {
+    fn from(why: Unusable) -> Self {
+        match why {
+            Unusable::Reject(reason) => FrameOutcome::Reject(reason),
+            Unusable::Refuse(refusal) => FrameOutcome::Refuse(refusal),
+        }
+    }
+}
+
+/// Text formatted in place, for a `Health` note: at most [`ipc_types::Text96::CAPACITY`]
+/// bytes, cut at a character boundary (allocation-free, fit for the loop).
+#[derive(Clone, Copy)]
+pub struct NoteText {
+    bytes: [u8; ipc_types::Text96::CAPACITY],
+    len: usize,
+    cut: bool,
+}
+
+impl NoteText {
+    pub const fn new() -> Self {
+        Self {
+            bytes: [0; ipc_types::Text96::CAPACITY],
+            len: 0,
+            cut: false,
+        }
+    }
+
+    pub fn clear(&mut self) {
+        *self = Self::new();
+    }
+
+    pub fn as_str(&self) -> &str {
+        // Only `write_str` fills it, with whole characters.
+        core::str::from_utf8(&self.bytes[..self.len]).unwrap_or("")
+    }
+}
+
+impl Default for NoteText {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl core::fmt::Debug for NoteText {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        core::fmt::Debug::fmt(self.as_str(), f)
+    }
+}
+
+impl core::fmt::Write for NoteText {
+    fn write_str(&mut self, text: &str) -> core::fmt::Result {
+        if self.cut {
+            return Ok(());
+        }
+        let room = self.bytes.len() - self.len;
+        let mut end = text.len().min(room);
+        while !text.is_char_boundary(end) {
+            end -= 1;
+        }
+        self.bytes[self.len..self.len + end].copy_from_slice(&text.as_bytes()[..end]);
+        self.len += end;
+        self.cut = end < text.len();
+        Ok(())
+    }
 }
 
 /// What a device may do when called: queue bytes for the device, report a request that went
@@ -187,6 +309,14 @@ pub trait Device {
     /// Names of the device's own counters (at most [`MAX_DEVICE_COUNTERS`]), reported in
     /// `Health` after the common ones.
     const COUNTERS: &'static [&'static str] = &[];
+
+    /// The device's short name, first in its notes and refusal logs (`gps`).
+    const NAME: &'static str = "device";
+
+    /// The reasons the device refuses intact frames as implausible (at most
+    /// [`MAX_REFUSALS`]; [`FrameOutcome::Refuse`] names one by its index), each reported as a
+    /// `Health` counter after the device's own.
+    const REFUSALS: &'static [RefusalReason] = &[];
 
     fn decoder(&mut self) -> &mut Self::Decoder;
 
@@ -292,6 +422,8 @@ pub struct Tally {
     pub timeout: u64,
     pub stuck: u64,
     pub device: [u64; MAX_DEVICE_COUNTERS],
+    /// Refusals by reason (the device's [`Device::REFUSALS`]); each is in `range` too.
+    pub refused: [u64; MAX_REFUSALS],
 }
 
 impl Tally {
@@ -327,6 +459,19 @@ pub struct Engine<D: Device> {
     requests: Vec<u8>,
     tally: Tally,
     last_published_ns: Option<u64>,
+    /// Per refusal reason, then one for range rejections without a reason (the decoder's).
+    refusal_logs: [RefusalLog; MAX_REFUSALS + 1],
+    /// When the last frame was refused as out of range, and what its note says.
+    last_refusal_ns: Option<u64>,
+    refusal_note: NoteText,
+    refusals_logged: u64,
+}
+
+/// The rate limit of one refusal reason's log.
+#[derive(Debug, Clone, Copy, Default)]
+struct RefusalLog {
+    last_logged_ns: Option<u64>,
+    since_logged: u64,
 }
 
 impl<D: Device> Engine<D> {
@@ -348,7 +493,63 @@ impl<D: Device> Engine<D> {
             requests: Vec::with_capacity(4096),
             tally: Tally::default(),
             last_published_ns: None,
+            refusal_logs: [RefusalLog::default(); MAX_REFUSALS + 1],
+            last_refusal_ns: None,
+            refusal_note: NoteText::new(),
+            refusals_logged: 0,
         }
+    }
+
+    /// The note of the latest refusal (`gps: fix 212 km from the origin (limit 50 km)`) when
+    /// it is at most `within_ns` old.
+    pub fn recent_refusal(&self, now_ns: u64, within_ns: u64) -> Option<&str> {
+        self.last_refusal_ns
+            .filter(|at| now_ns.saturating_sub(*at) <= within_ns)
+            .map(|_| self.refusal_note.as_str())
+    }
+
+    /// Refusal log lines written so far (at most one per reason per
+    /// [`REFUSAL_LOG_PERIOD_NS`]).
+    pub fn refusals_logged(&self) -> u64 {
+        self.refusals_logged
+    }
+
+    /// A frame refused as out of range: noted, and logged at most once per reason per
+    /// [`REFUSAL_LOG_PERIOD_NS`] with the count since. `None`: a range rejection without a
+    /// reason of the device's (the decoder's own range checks).
+    fn refused(&mut self, refusal: Option<Refusal>, now_ns: u64) {
+        let reason = refusal.and_then(|r| D::REFUSALS.get(r.reason).map(|why| (r, why)));
+        let note = &mut self.refusal_note;
+        note.clear();
+        let _ = write!(note, "{}: ", D::NAME);
+        let _ = match reason {
+            Some((r, why)) => (why.describe)(note, r.value, r.limit),
+            None => note.write_str("a field out of its protocol's range"),
+        };
+        self.last_refusal_ns = Some(now_ns);
+        let slot = reason.map_or(MAX_REFUSALS, |(r, _)| r.reason.min(MAX_REFUSALS));
+        let log = &mut self.refusal_logs[slot];
+        log.since_logged += 1;
+        if log
+            .last_logged_ns
+            .is_some_and(|at| now_ns.saturating_sub(at) < REFUSAL_LOG_PERIOD_NS)
+        {
+            return;
+        }
+        let count = core::mem::take(&mut log.since_logged);
+        log.last_logged_ns = Some(now_ns);
+        self.refusals_logged += 1;
+        let counter = reason.map_or("range", |(_, why)| why.counter);
+        let (value, limit) = reason.map_or((f64::NAN, f64::NAN), |(r, _)| (r.value, r.limit));
+        warn!(
+            reason = counter,
+            value,
+            limit,
+            count,
+            period_s = REFUSAL_LOG_PERIOD_NS / 1_000_000_000,
+            "sample refused: {}",
+            self.refusal_note.as_str()
+        );
     }
 
     pub fn device(&self) -> &D {
@@ -519,6 +720,17 @@ impl<D: Device> Engine<D> {
             FrameOutcome::Reject(reason) => {
                 self.window.push(true);
                 self.tally.reject(reason);
+                if reason == Reject::Range {
+                    self.refused(None, now_ns);
+                }
+            }
+            FrameOutcome::Refuse(refusal) => {
+                self.window.push(true);
+                self.tally.reject(Reject::Range);
+                if let Some(n) = self.tally.refused.get_mut(refusal.reason) {
+                    *n += 1;
+                }
+                self.refused(Some(refusal), now_ns);
             }
         }
     }
@@ -544,6 +756,7 @@ struct Counters {
     reopened: CounterId,
     publish_errors: CounterId,
     device: [Option<CounterId>; MAX_DEVICE_COUNTERS],
+    refused: [Option<CounterId>; MAX_REFUSALS],
 }
 
 /// Runs `device` on `port` until shutdown, publishing on `topic`, waking when the port is
@@ -553,7 +766,8 @@ struct Counters {
 ///
 /// State: `starting` until the first sample or the silence limit, then `degraded` while the
 /// device is silent for longer than `silence_ms` or the error rate is over its limit, else
-/// `ready`.
+/// `ready`. A degraded driver's note says why: the latest refusal (value and limit) when one
+/// came within the silence limit or [`REFUSAL_LOG_PERIOD_NS`], else the silence or the rate.
 pub fn run<D: Device>(
     service: &mut Service,
     port: PortSettings,
@@ -566,6 +780,10 @@ pub fn run<D: Device>(
     for (slot, name) in device_counters.iter_mut().zip(D::COUNTERS) {
         *slot = Some(service.counter(name));
     }
+    let mut refusal_counters = [None; MAX_REFUSALS];
+    for (slot, reason) in refusal_counters.iter_mut().zip(D::REFUSALS) {
+        *slot = Some(service.counter(reason.counter));
+    }
     let counters = Counters {
         accepted: service.counter("accepted"),
         checksum: service.counter("checksum"),
@@ -576,10 +794,12 @@ pub fn run<D: Device>(
         reopened: service.counter("reopened"),
         publish_errors: service.counter("publish_err"),
         device: device_counters,
+        refused: refusal_counters,
     };
     service.status_mut().manual_readiness();
     let mut publisher: Publisher<D::Message> = service.bus().publisher(topic)?;
     let silence_ns = limits.silence_ms * MS;
+    let max_error_rate = limits.max_error_rate;
     let mut engine = Engine::new(device, limits, &port);
     let mut link = SerialLink::new(port);
     let fd = Cell::new(None);
@@ -588,6 +808,10 @@ pub fn run<D: Device>(
     let mut silent = false;
     let mut publish_errors = 0u64;
     let mut dropped_warned = false;
+    // The note this loop set (cleared again when the driver is ready).
+    let mut noted = false;
+    let mut note = NoteText::new();
+    let refusal_within_ns = silence_ns.max(REFUSAL_LOG_PERIOD_NS);
 
     service.run_io(
         tick_ns,
@@ -645,6 +869,11 @@ pub fn run<D: Device>(
                     status.add(*id, n);
                 }
             }
+            for (id, n) in counters.refused.iter().zip(tally.refused) {
+                if let Some(id) = id {
+                    status.add(*id, n);
+                }
+            }
             status.add(
                 counters.publish_errors,
                 core::mem::take(&mut publish_errors),
@@ -679,6 +908,33 @@ pub fn run<D: Device>(
                     );
                 }
                 status.set_state(new_state);
+            }
+            if new_state == ServiceState::Degraded {
+                note.clear();
+                let _ = match engine.recent_refusal(now, refusal_within_ns) {
+                    Some(refusal) => note.write_str(refusal),
+                    None if quiet && !link.is_open() => {
+                        write!(note, "{}: serial port not open", D::NAME)
+                    }
+                    None if quiet => write!(
+                        note,
+                        "{}: no sample within the silence limit ({} ms)",
+                        D::NAME,
+                        silence_ns / MS
+                    ),
+                    None => write!(
+                        note,
+                        "{}: {:.0} % of frames rejected (limit {:.0} %)",
+                        D::NAME,
+                        engine.error_rate() * 100.0,
+                        max_error_rate * 100.0
+                    ),
+                };
+                status.set_note(note.as_str());
+                noted = true;
+            } else if noted {
+                status.clear_note();
+                noted = false;
             }
         },
     )

@@ -11,10 +11,9 @@
 
 use crate::app::Driver;
 use crate::config::{FieldError, Validate, check_all, check_range};
-use crate::driver::{Device, DeviceIo, FrameOutcome, HealthLimits};
+use crate::driver::{Device, DeviceIo, FrameOutcome, HealthLimits, Refusal, RefusalReason};
 use crate::geometry::{fingerprint, norm};
 use crate::serial::PortSettings;
-use auv_wire::Reject;
 use auv_wire::nmea::{self, Gga, NmeaDecoder, Sentence};
 use ipc_types::geo::Origin;
 use ipc_types::{GpsFix, GpsFixQuality, Header, Topic, source, status};
@@ -161,6 +160,11 @@ pub fn fix_from_gga(
     }
 }
 
+/// Refusal reason: a fix farther from the origin than `max_distance_from_origin_m` (km).
+pub const R_FAR_FROM_ORIGIN: usize = 0;
+/// Refusal reason: a speed over ground above `max_speed_mps` (m/s).
+pub const R_TOO_FAST: usize = 1;
+
 /// The GPS device logic.
 pub struct GpsDevice {
     decoder: NmeaDecoder,
@@ -195,7 +199,9 @@ impl GpsDevice {
         now_ns: u64,
     ) -> FrameOutcome<GpsFix> {
         match (speed, course) {
-            (Some(s), _) if s > self.max_speed_mps => return FrameOutcome::Reject(Reject::Range),
+            (Some(s), _) if s > self.max_speed_mps => {
+                return FrameOutcome::Refuse(Refusal::new(R_TOO_FAST, s, self.max_speed_mps));
+            }
             (Some(s), Some(c)) => self.velocity = Some((velocity_ned(s, c), now_ns)),
             // Receivers leave the course empty when not moving.
             (Some(0.0), None) => self.velocity = Some(([0.0; 3], now_ns)),
@@ -208,6 +214,24 @@ impl GpsDevice {
 impl Device for GpsDevice {
     type Decoder = NmeaDecoder;
     type Message = GpsFix;
+    const NAME: &'static str = "gps";
+    const REFUSALS: &'static [RefusalReason] = &[
+        RefusalReason {
+            counter: "far_origin",
+            describe: |w, km, limit_km| {
+                write!(w, "fix {km:.0} km from the origin (limit {limit_km:.0} km)")
+            },
+        },
+        RefusalReason {
+            counter: "too_fast",
+            describe: |w, mps, limit_mps| {
+                write!(
+                    w,
+                    "speed {mps:.1} m/s over ground (limit {limit_mps:.1} m/s)"
+                )
+            },
+        },
+    ];
 
     fn decoder(&mut self) -> &mut NmeaDecoder {
         &mut self.decoder
@@ -240,8 +264,13 @@ impl Device for GpsDevice {
                     .map(|(v, _)| v);
                 let fix = fix_from_gga(&gga, &self.origin, velocity, stamp_ns);
                 let [n, e, _] = fix.position_ned_m;
-                if n.is_finite() && norm([n, e, 0.0]) > self.max_distance_m {
-                    return FrameOutcome::Reject(Reject::Range);
+                let distance_m = norm([n, e, 0.0]);
+                if n.is_finite() && distance_m > self.max_distance_m {
+                    return FrameOutcome::Refuse(Refusal::new(
+                        R_FAR_FROM_ORIGIN,
+                        distance_m / 1000.0,
+                        self.max_distance_m / 1000.0,
+                    ));
                 }
                 // The readings, not the time: a stuck receiver may keep its clock running.
                 let bits = [gga.latitude_deg, gga.longitude_deg, gga.altitude_m]
@@ -417,19 +446,22 @@ mod tests {
             speed_knots: Some(40.0),
             ..vtg
         };
-        assert_eq!(
+        assert!(matches!(
             d.on_frame(Sentence::Vtg(fast), 0, 0, &mut io),
-            FrameOutcome::Reject(Reject::Range)
+            FrameOutcome::Refuse(Refusal { reason: R_TOO_FAST, value, limit: 15.0 })
+                if (value - 40.0 * nmea::MPS_PER_KNOT).abs() < 1e-9
+        ));
+        // Far from the origin: a glitch, or the wrong origin (4.9° of latitude: 544 km).
+        let far = d.on_frame(
+            Sentence::Gga(gga(1, Some(40.0), Some(129.1))),
+            5,
+            0,
+            &mut io,
         );
-        // Far from the origin: a glitch, or the wrong origin.
-        assert_eq!(
-            d.on_frame(
-                Sentence::Gga(gga(1, Some(40.0), Some(129.1))),
-                5,
-                0,
-                &mut io
-            ),
-            FrameOutcome::Reject(Reject::Range)
+        assert!(
+            matches!(far, FrameOutcome::Refuse(Refusal { reason: R_FAR_FROM_ORIGIN, value, limit: 200.0 })
+                if (540.0..550.0).contains(&value)),
+            "{far:?}"
         );
     }
 }

@@ -217,3 +217,114 @@ fn gga_rmc_vtg_become_ned_fixes_without_fix_is_invalid_and_corrupt_sentences_are
         .unwrap();
     assert_eq!(counter(&health, "reopened"), 1);
 }
+
+/// A fix far from the configured origin is refused, and says so: counted by its reason,
+/// logged (rate-limited) with the distance and the limit, and the reason is the note of the
+/// degraded driver's health (what `auv status` shows).
+#[test]
+fn a_fix_far_from_the_origin_is_refused_counted_logged_and_noted() {
+    let dir = temp_dir("gps-far");
+    let link = dir.join("gps");
+    let domain = domain("gps-far");
+    let config = dir.join("drivers.toml");
+    std::fs::write(
+        &config,
+        "[gps]\norigin_latitude_deg = 35.1\norigin_longitude_deg = 129.1\nmax_distance_from_origin_m = 50000.0\n\n[gps.health]\nsilence_ms = 500\n",
+    )
+    .unwrap();
+    let bus = TestBus::open(&domain);
+    let gps = bus.bus.subscriber(GPS).unwrap();
+    let device = DeviceEnd::open(&link);
+    let driver = Driver::spawn(
+        "auv-gps",
+        &[
+            "--port",
+            link.to_str().unwrap(),
+            "--domain",
+            &domain,
+            "--config",
+            config.to_str().unwrap(),
+        ],
+        &dir,
+    );
+    assert!(
+        device.wait_connected(Duration::from_secs(20)),
+        "{}",
+        driver.log()
+    );
+    // 212 km north of the origin, 10 fixes a second for 2 s.
+    let (lat, lon) = ORIGIN.to_geodetic(212_000.0, 0.0);
+    let far = |k: u32| {
+        let mut out = Vec::new();
+        nmea::encode_gga(
+            &mut out,
+            &Gga {
+                talker: Talker::GN,
+                time_s: Some(3.0 * 3600.0 + f64::from(k) * 0.1),
+                latitude_deg: Some(lat),
+                longitude_deg: Some(lon),
+                fix_quality: 1,
+                satellites: Some(9),
+                hdop: Some(0.9),
+                altitude_m: Some(0.5),
+                geoid_separation_m: Some(25.0),
+                dgps_age_s: None,
+                dgps_station: None,
+            },
+            &NmeaFormat::PRECISE,
+        );
+        out
+    };
+    let mut samples = Vec::new();
+    for k in 0..20 {
+        device.write(&far(k));
+        std::thread::sleep(Duration::from_millis(100));
+        drain(&gps, &mut samples);
+    }
+    assert!(samples.is_empty(), "a far fix must not be published");
+    let health = bus
+        .wait_health(driver.pid(), Duration::from_secs(10), |h| {
+            h.state == ipc_types::ServiceState::Degraded && !h.note.is_empty()
+        })
+        .unwrap();
+    assert_eq!(health.state, ipc_types::ServiceState::Degraded);
+    assert_eq!(
+        health.note.as_str(),
+        "gps: fix 212 km from the origin (limit 50 km)",
+        "{:?}",
+        health.counters()
+    );
+    assert!(
+        counter(&health, "far_origin") >= 15,
+        "{:?}",
+        health.counters()
+    );
+    assert_eq!(
+        counter(&health, "range"),
+        counter(&health, "far_origin"),
+        "{:?}",
+        health.counters()
+    );
+    // Logged with the value and the limit, at most once per 5 s (with the count since).
+    let log = driver.log();
+    let refused: Vec<&str> = log
+        .lines()
+        .filter(|l| l.contains("sample refused"))
+        .collect();
+    let field = |line: &str, name: &str| -> f64 {
+        let at = line.find(name).map_or(line.len(), |i| i + name.len());
+        let text = &line[at..];
+        text[..text.find(' ').unwrap_or(text.len())]
+            .parse()
+            .unwrap_or(f64::NAN)
+    };
+    assert!(
+        refused.len() == 1
+            && refused[0].contains("reason=\"far_origin\"")
+            && (field(refused[0], "value=") - 212.0).abs() < 0.5
+            && field(refused[0], "limit=") == 50.0
+            && field(refused[0], "count=") == 1.0,
+        "{} refusal lines: {log}",
+        refused.len()
+    );
+}

@@ -16,24 +16,87 @@ use proptest::prelude::*;
 
 const MS: u64 = 1_000_000;
 
-/// Valid frames of every protocol, so that mutations of them reach deep into the parsers.
-fn seed_frames() -> Vec<Vec<u8>> {
-    let mut frames = Vec::new();
-    let mut out = Vec::new();
-    let mtdata = xsens::MtData2 {
-        packet_counter: Some(1),
-        acceleration_mps2: Some([0.0, 0.0, -9.8]),
-        rate_of_turn_radps: Some([0.1, 0.0, 0.0]),
-        magnetic_field_au: Some([0.5, 0.0, 0.8]),
-        ..Default::default()
+/// How a protocol's frame carries its checksum, so that a mutated seed can be made valid
+/// again and reach the code behind the checksum.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Seal {
+    /// Xbus: the last byte makes the sum of every byte after `FA` zero.
+    Xsens,
+    /// PD0: the sum of the bytes before the last two, u16 little-endian.
+    Pd0,
+    /// A50: CRC-8 of the text before `*`, two hex digits.
+    A50,
+    /// NMEA: XOR of the text between `$` and `*`, two hex digits.
+    Nmea,
+    /// Keller: CRC-16/MODBUS of the bytes before the last two, high byte first.
+    Keller,
+    /// Ping: the sum of the bytes before the last two, u16 little-endian.
+    Ping,
+}
+
+/// Makes the checksum of `frame` (a seed of protocol `seal`, maybe mutated) right again.
+fn reseal(seal: Seal, frame: &mut [u8]) {
+    use auv_wire::checksum;
+    let n = frame.len();
+    if n < 3 {
+        return;
+    }
+    let hex = |b: u8, upper: bool| {
+        let digits = if upper {
+            b"0123456789ABCDEF"
+        } else {
+            b"0123456789abcdef"
+        };
+        [digits[usize::from(b >> 4)], digits[usize::from(b & 15)]]
     };
-    xsens::encode_mtdata2(&mut out, &mtdata);
-    frames.push(std::mem::take(&mut out));
-    xsens::encode_ack(&mut out, xsens::mid::GO_TO_CONFIG, &[]).unwrap();
-    frames.push(std::mem::take(&mut out));
-    pd0::encode_ensemble(
-        &mut out,
-        &pd0::EnsembleSpec {
+    match seal {
+        Seal::Xsens => {
+            let sum = checksum::sum8(&frame[1..n - 1]);
+            frame[n - 1] = sum.wrapping_neg();
+        }
+        Seal::Pd0 | Seal::Ping => {
+            let sum = checksum::sum16(&frame[..n - 2]);
+            frame[n - 2..].copy_from_slice(&sum.to_le_bytes());
+        }
+        Seal::Keller => {
+            let crc = checksum::crc16_modbus(&frame[..n - 2]);
+            frame[n - 2..].copy_from_slice(&crc.to_be_bytes());
+        }
+        Seal::A50 | Seal::Nmea => {
+            let Some(star) = frame.iter().rposition(|&c| c == b'*') else {
+                return;
+            };
+            if star + 3 > n {
+                return;
+            }
+            let (sum, upper) = if seal == Seal::Nmea {
+                (checksum::xor8(&frame[1..star]), true)
+            } else {
+                (checksum::crc8(&frame[..star]), false)
+            };
+            frame[star + 1..star + 3].copy_from_slice(&hex(sum, upper));
+        }
+    }
+}
+
+/// Valid frames of every protocol, so that mutations of them reach deep into the parsers.
+fn seed_frames() -> &'static [(Seal, Vec<u8>)] {
+    static SEEDS: std::sync::OnceLock<Vec<(Seal, Vec<u8>)>> = std::sync::OnceLock::new();
+    SEEDS.get_or_init(|| {
+        let mut frames = Vec::new();
+        let mut out = Vec::new();
+        let mtdata = xsens::MtData2 {
+            packet_counter: Some(1),
+            acceleration_mps2: Some([0.0, 0.0, -9.8]),
+            rate_of_turn_radps: Some([0.1, 0.0, 0.0]),
+            magnetic_field_au: Some([0.5, 0.0, 0.8]),
+            ..Default::default()
+        };
+        xsens::encode_mtdata2(&mut out, &mtdata);
+        frames.push((Seal::Xsens, std::mem::take(&mut out)));
+        xsens::encode_ack(&mut out, xsens::mid::GO_TO_CONFIG, &[]).unwrap();
+        frames.push((Seal::Xsens, std::mem::take(&mut out)));
+        let ensemble = |coordinates, velocity_mps| pd0::EnsembleSpec {
             ensemble_number: 1,
             time: pd0::RtcTime {
                 year: 2026,
@@ -44,77 +107,120 @@ fn seed_frames() -> Vec<Vec<u8>> {
                 second: 0,
                 hundredths: 0,
             },
-            coordinates: pd0::Coordinates::Ship,
+            coordinates,
             speed_of_sound_mps: 1500,
             bottom_track: pd0::BottomTrack {
                 range_m: [Some(5.0); 4],
-                velocity_mps: [Some(0.1), Some(-1.0), Some(0.0), Some(0.0)],
+                velocity_mps,
                 ..Default::default()
             },
-        },
-    );
-    frames.push(std::mem::take(&mut out));
-    frames.push(
+        };
+        pd0::encode_ensemble(
+            &mut out,
+            &ensemble(
+                pd0::Coordinates::Ship,
+                [Some(0.1), Some(-1.0), Some(0.0), Some(0.0)],
+            ),
+        );
+        frames.push((Seal::Pd0, std::mem::take(&mut out)));
+        frames.push((
+        Seal::A50,
         b"wrz,0.120,-0.400,2.000,y,1.30,1.855,1e-07;0;1.4;0;1.2;0;0.2;0;1e+09,7,14,123.00,1*50\r\n"
             .to_vec(),
-    );
-    frames.push(b"$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,*47\r\n".to_vec());
-    frames
-        .push(b"$GPRMC,123519,A,4807.038,N,01131.000,E,022.4,084.4,230394,003.1,W*6A\r\n".to_vec());
-    frames.push(b"$GPVTG,054.7,T,034.4,M,005.5,N,010.2,K*48\r\n".to_vec());
-    keller::encode_initialise_reply(&mut out, 1, &keller::DeviceInfo::default());
-    frames.push(std::mem::take(&mut out));
-    keller::encode_channel_reply(&mut out, 1, 2.0, 0);
-    frames.push(std::mem::take(&mut out));
-    keller::encode_exception_reply(&mut out, 1, 73, 32);
-    frames.push(std::mem::take(&mut out));
-    let samples: Vec<u8> = (0..300)
-        .map(|i| if (100..110).contains(&i) { 200 } else { 5 })
-        .collect();
-    ping360::encode(
-        &mut out,
-        &ping360::Packet {
-            src: 2,
-            dst: 0,
-            message: ping360::Message::DeviceData {
-                settings: ping360::PingSettings {
-                    mode: 1,
-                    gain_setting: 1,
-                    angle_grad: 200,
-                    transmit_duration_us: 100,
-                    sample_period_ticks: 800,
-                    transmit_frequency_khz: 750,
-                    number_of_samples: 300,
+    ));
+        frames.push((
+            Seal::Nmea,
+            b"$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,*47\r\n".to_vec(),
+        ));
+        frames.push((
+            Seal::Nmea,
+            b"$GPRMC,123519,A,4807.038,N,01131.000,E,022.4,084.4,230394,003.1,W*6A\r\n".to_vec(),
+        ));
+        frames.push((
+            Seal::Nmea,
+            b"$GPVTG,054.7,T,034.4,M,005.5,N,010.2,K*48\r\n".to_vec(),
+        ));
+        keller::encode_initialise_reply(&mut out, 1, &keller::DeviceInfo::default());
+        frames.push((Seal::Keller, std::mem::take(&mut out)));
+        keller::encode_channel_reply(&mut out, 1, 2.0, 0);
+        frames.push((Seal::Keller, std::mem::take(&mut out)));
+        keller::encode_exception_reply(&mut out, 1, 73, 32);
+        frames.push((Seal::Keller, std::mem::take(&mut out)));
+        let samples: Vec<u8> = (0..300)
+            .map(|i| if (100..110).contains(&i) { 200 } else { 5 })
+            .collect();
+        ping360::encode(
+            &mut out,
+            &ping360::Packet {
+                src: 2,
+                dst: 0,
+                message: ping360::Message::DeviceData {
+                    settings: ping360::PingSettings {
+                        mode: 1,
+                        gain_setting: 1,
+                        angle_grad: 200,
+                        transmit_duration_us: 100,
+                        sample_period_ticks: 800,
+                        transmit_frequency_khz: 750,
+                        number_of_samples: 300,
+                    },
+                    samples: ping360::Samples::new(&samples).unwrap(),
                 },
-                samples: ping360::Samples::new(&samples).unwrap(),
             },
-        },
-    )
-    .unwrap();
-    frames.push(std::mem::take(&mut out));
-    frames
+        )
+        .unwrap();
+        frames.push((Seal::Ping, std::mem::take(&mut out)));
+        // Without bottom lock: a velocity that is not valid must not be published as valid.
+        frames.push((
+            Seal::A50,
+            b"wrz,0.000,0.000,0.000,n,-1.00,0.000,0;0;0;0;0;0;0;0;0,7,14,123.00,0*3d\r\n".to_vec(),
+        ));
+        pd0::encode_ensemble(
+            &mut out,
+            &ensemble(
+                pd0::Coordinates::Instrument,
+                [Some(0.3), None, Some(0.0), None],
+            ),
+        );
+        frames.push((Seal::Pd0, std::mem::take(&mut out)));
+        frames
+    })
 }
 
-/// Input: a sequence of pieces, each a seed frame (maybe mutated) or random bytes.
+/// Input: a sequence of pieces, each a seed frame (maybe mutated, its checksum maybe made
+/// right again) or random bytes.
 fn input() -> impl Strategy<Value = Vec<u8>> {
-    let seeds = seed_frames();
-    let n = seeds.len();
+    let n = seed_frames().len();
     let piece = prop_oneof![
-        (0..n).prop_map(move |i| seed_frames()[i].clone()),
-        ((0..n), any::<u16>(), any::<u8>()).prop_map(move |(i, at, x)| {
-            let mut f = seed_frames()[i].clone();
+        (0..n).prop_map(|i| seed_frames()[i].1.clone()),
+        ((0..n), any::<u16>(), any::<u8>()).prop_map(|(i, at, x)| {
+            let mut f = seed_frames()[i].1.clone();
             let k = usize::from(at) % f.len();
             f[k] ^= x | 1;
             f
         }),
-        ((0..n), any::<u16>()).prop_map(move |(i, at)| {
-            let mut f = seed_frames()[i].clone();
+        // A changed byte under a checksum made right: the content checks see it.
+        (
+            (0..n),
+            proptest::collection::vec((any::<u16>(), any::<u8>()), 1..4)
+        )
+            .prop_map(|(i, changes)| {
+                let (seal, ref seed) = seed_frames()[i];
+                let mut f = seed.clone();
+                for (at, x) in changes {
+                    let k = usize::from(at) % f.len();
+                    f[k] ^= x | 1;
+                }
+                reseal(seal, &mut f);
+                f
+            }),
+        ((0..n), any::<u16>()).prop_map(|(i, at)| {
+            let mut f = seed_frames()[i].1.clone();
             f.truncate(usize::from(at) % f.len());
             f
         }),
         proptest::collection::vec(any::<u8>(), 0..64),
     ];
-    drop(seeds);
     proptest::collection::vec(piece, 0..24).prop_map(|pieces| pieces.concat())
 }
 
@@ -137,16 +243,27 @@ fn check_imu(s: &ipc_types::ImuSample) {
 }
 
 fn check_dvl(s: &ipc_types::DvlSample) {
+    // `VALID` is the velocity's flag (the harness runs without the stuck check, which may
+    // clear it), and what is not valid is NaN, never a made-up number.
+    assert_eq!(
+        s.header.has(status::VALID),
+        s.velocity_valid,
+        "VALID and velocity_valid disagree: {s:?}"
+    );
     if s.velocity_valid {
         assert!(
             s.velocity_body_mps
                 .iter()
-                .all(|x| x.is_finite() && x.abs() <= 10.3)
+                .all(|x| x.is_finite() && x.abs() <= 10.3),
+            "{s:?}"
         );
-        assert!(s.header.has(status::VALID) || s.header.status & status::VALID == 0);
+    } else {
+        assert!(s.velocity_body_mps.iter().all(|x| x.is_nan()), "{s:?}");
     }
     if s.altitude_valid {
-        assert!(s.altitude_m.is_finite() && s.altitude_m >= 0.0);
+        assert!(s.altitude_m.is_finite() && s.altitude_m >= 0.0, "{s:?}");
+    } else {
+        assert!(s.altitude_m.is_nan(), "{s:?}");
     }
 }
 
@@ -277,45 +394,34 @@ proptest! {
 
 #[test]
 fn the_seed_frames_are_valid() {
-    // The property is only as deep as its seeds: each decodes in its protocol.
+    // The property is only as deep as its seeds: each decodes in its protocol, to one
+    // frame, and resealing a valid frame leaves it as it is.
     use auv_wire::{Decoded, DecoderExt};
-    let frames = seed_frames();
-    let count = |d: &mut dyn FnMut(&[u8]) -> usize| frames.iter().map(|f| d(f)).sum::<usize>();
-    let mut ok = 0;
-    ok += count(&mut |f| {
+    fn frames_of<D: DecoderExt>(mut decoder: D, bytes: &[u8]) -> usize {
         let mut n = 0;
-        xsens::XsensDecoder::new().feed(f, |r| n += matches!(r, Decoded::Frame(_)) as usize);
+        decoder.feed(bytes, |r| n += matches!(r, Decoded::Frame(_)) as usize);
         n
-    });
-    ok += count(&mut |f| {
-        let mut n = 0;
-        pd0::Pd0Decoder::new().feed(f, |r| n += matches!(r, Decoded::Frame(_)) as usize);
-        n
-    });
-    ok += count(&mut |f| {
-        let mut n = 0;
-        a50::A50Decoder::new().feed(f, |r| n += matches!(r, Decoded::Frame(_)) as usize);
-        n
-    });
-    ok += count(&mut |f| {
-        let mut n = 0;
-        nmea::NmeaDecoder::new().feed(f, |r| n += matches!(r, Decoded::Frame(_)) as usize);
-        n
-    });
-    ok += count(&mut |f| {
-        let mut n = 0;
-        ping360::PingDecoder::new().feed(f, |r| n += matches!(r, Decoded::Frame(_)) as usize);
-        n
-    });
-    let mut keller_ok = 0;
-    for f in &frames[7..10] {
-        keller::ReplyDecoder::new()
-            .feed(f, |r| keller_ok += matches!(r, Decoded::Frame(_)) as usize);
     }
-    assert_eq!(ok, 8);
-    assert_eq!(keller_ok, 3);
+    let frames = seed_frames();
+    for (seal, frame) in frames {
+        let decoded = match seal {
+            Seal::Xsens => frames_of(xsens::XsensDecoder::new(), frame),
+            Seal::Pd0 => frames_of(pd0::Pd0Decoder::new(), frame),
+            Seal::A50 => frames_of(a50::A50Decoder::new(), frame),
+            Seal::Nmea => frames_of(nmea::NmeaDecoder::new(), frame),
+            Seal::Keller => frames_of(keller::ReplyDecoder::new(), frame),
+            Seal::Ping => frames_of(ping360::PingDecoder::new(), frame),
+        };
+        assert_eq!(decoded, 1, "{seal:?} seed {:02x?}", frame);
+        let mut resealed = frame.clone();
+        reseal(*seal, &mut resealed);
+        assert_eq!(
+            &resealed, frame,
+            "{seal:?}: resealing a valid frame changes it"
+        );
+    }
+    let all: Vec<u8> = frames.iter().flat_map(|(_, f)| f.clone()).collect();
     // And the harness publishes from them: the property is not vacuous.
-    let all = frames.concat();
     assert!(
         run(
             ImuDevice::new(&ImuConfig::default()),
@@ -339,6 +445,22 @@ fn the_seed_frames_are_valid() {
         ..DvlConfig::default()
     };
     assert!(run(DvlDevice::new(&a50), &all, 64, 5, check_dvl) >= 1);
+    // Both sides of the DVL's flags are exercised: a velocity that is valid and one that is not.
+    for config in [DvlConfig::default(), a50] {
+        let (valid, invalid) = (std::cell::Cell::new(0), std::cell::Cell::new(0));
+        run(DvlDevice::new(&config), &all, 64, 5, |s| {
+            check_dvl(s);
+            let seen = if s.velocity_valid { &valid } else { &invalid };
+            seen.set(seen.get() + 1);
+        });
+        assert!(
+            valid.get() >= 1 && invalid.get() >= 1,
+            "{:?}: {} valid, {} not",
+            config.protocol,
+            valid.get(),
+            invalid.get()
+        );
+    }
     assert!(run(GpsDevice::new(&gps_config()), &all, 64, 5, check_gps) >= 1);
     assert!(
         run(

@@ -35,8 +35,13 @@ pub struct TelemetryConfig {
     #[serde(default)]
     pub mission: MissionDefaults,
     /// MAVLink 2 message signing: with it, telemetry goes out signed and only correctly signed
-    /// commands are obeyed.
+    /// commands and requests are obeyed. Required unless `insecure = true`.
     pub signing: Option<SigningSettings>,
+    /// Runs the link without signing: anyone who can reach its port or radio can command the
+    /// vehicle (the system id is a header byte, not authentication). Logged as a warning at
+    /// every start and shown in `auv status`. For the simulator and the bench only.
+    #[serde(default)]
+    pub insecure: bool,
     #[serde(default)]
     pub manual: ManualSettings,
     #[serde(default)]
@@ -77,6 +82,12 @@ pub struct SigningSettings {
     /// The link id the vehicle signs with.
     #[serde(default)]
     pub link_id: u8,
+    /// A stream (link id, system, component) the vehicle has not heard yet is accepted when its
+    /// timestamp is newer than the newest the vehicle has accepted from any stream, less this
+    /// (s). 0: strictly newer (no replay of another stream's captures); MAVLink's own rule
+    /// allows 60 against the system clock.
+    #[serde(default)]
+    pub new_stream_window_s: f64,
 }
 
 impl SigningSettings {
@@ -88,7 +99,9 @@ impl SigningSettings {
     }
 }
 
-/// 64 hex digits as the key itself, anything else as a passphrase (SHA-256).
+/// What a secret (a key file's contents) is, and how the vehicle takes it: 64 hex digits are
+/// the key itself (pymavlink, mavlink-router); anything else is a passphrase whose SHA-256 is
+/// the key, as QGroundControl and MAVProxy derive theirs (`auv keygen` writes one).
 pub fn key_from_secret(secret: &str) -> Result<[u8; 32], String> {
     if secret.is_empty() {
         return Err("the key file is empty".into());
@@ -219,12 +232,21 @@ impl TelemetryConfig {
         let text = std::fs::read_to_string(file).map_err(|e| error("-", e.to_string()))?;
         let config = Self::parse(&text).map_err(|(field, message)| error(&field, message))?;
         if let Some(signing) = &config.signing {
-            signing
-                .key()
-                .map_err(|message| error("signing.key_file", message))?;
+            signing.key().map_err(|message| {
+                error(
+                    "signing.key_file",
+                    format!(
+                        "{message} (make one with `auv keygen {}`)",
+                        signing.key_file.display()
+                    ),
+                )
+            })?;
         }
         Ok(config)
     }
+
+    /// The line `auv status` and the log show while the link runs unsigned.
+    pub const INSECURE_NOTE: &'static str = "INSECURE: ground link unsigned (insecure = true): anyone on the link can command the vehicle";
 
     /// Parses and checks `text`; an error names the field.
     pub fn parse(text: &str) -> Result<Self, (String, String)> {
@@ -236,6 +258,33 @@ impl TelemetryConfig {
             serial
                 .validate(true)
                 .map_err(|e| (format!("serial.{}", e.field), e.message.clone()))?;
+        }
+        match (&config.signing, config.insecure) {
+            (None, false) => {
+                return Err((
+                    "signing.key_file".into(),
+                    "the ground link needs a signing key: make one with `auv keygen PATH` and \
+                     name it in [signing] key_file, or set `insecure = true` to run unsigned \
+                     (the simulator only)"
+                        .into(),
+                ));
+            }
+            (Some(_), true) => {
+                return Err((
+                    "insecure".into(),
+                    "`insecure = true` and a [signing] table together: remove one".into(),
+                ));
+            }
+            _ => {}
+        }
+        if let Some(signing) = &config.signing {
+            let window = signing.new_stream_window_s;
+            if !(window.is_finite() && (0.0..=60.0).contains(&window)) {
+                return Err((
+                    "signing.new_stream_window_s".into(),
+                    format!("{window} is not 0-60 s"),
+                ));
+            }
         }
         let rates = &config.rates_hz;
         for (name, rate) in [
@@ -254,24 +303,52 @@ impl TelemetryConfig {
                 ));
             }
         }
-        if !(config.origin.latitude_deg.abs() <= 90.0 && config.origin.longitude_deg.abs() <= 180.0)
-        {
-            return Err(("origin".into(), "latitude ±90°, longitude ±180°".into()));
+        if !(-90.0..=90.0).contains(&config.origin.latitude_deg) {
+            return Err(("origin.latitude_deg".into(), "must be within ±90°".into()));
         }
-        if !(config.gcs_link.timeout_s.is_finite() && config.gcs_link.timeout_s > 0.0) {
-            return Err(("gcs_link.timeout_s".into(), "must be positive".into()));
+        if !(-180.0..=180.0).contains(&config.origin.longitude_deg) {
+            return Err(("origin.longitude_deg".into(), "must be within ±180°".into()));
         }
-        if !(config.manual.rudder_limit_deg > 0.0 && config.manual.mass_limit_m > 0.0) {
-            return Err(("manual".into(), "limits must be positive".into()));
-        }
-        if !(config.max_thrust_n.is_finite() && config.max_thrust_n > 0.0) {
-            return Err(("max_thrust_n".into(), "must be positive".into()));
-        }
-        if !(config.mission.speed_mps > 0.0 && config.mission.acceptance_radius_m > 0.0) {
+        let within = |field: &str, value: f64, min: f64, max: f64| {
+            if value.is_finite() && value > min && value <= max {
+                Ok(())
+            } else {
+                Err((
+                    field.to_owned(),
+                    format!("{value} is not in {min} < x ≤ {max}"),
+                ))
+            }
+        };
+        within(
+            "gcs_link.timeout_s",
+            config.gcs_link.timeout_s,
+            0.0,
+            86_400.0,
+        )?;
+        let surfaced = config.gcs_link.surfaced_depth_m;
+        if !(surfaced.is_finite() && (0.0..=100.0).contains(&surfaced)) {
             return Err((
-                "mission".into(),
-                "speed and acceptance radius must be positive".into(),
+                "gcs_link.surfaced_depth_m".into(),
+                format!("{surfaced} is not 0-100 m"),
             ));
+        }
+        within(
+            "manual.rudder_limit_deg",
+            config.manual.rudder_limit_deg,
+            0.0,
+            90.0,
+        )?;
+        within("manual.mass_limit_m", config.manual.mass_limit_m, 0.0, 1.0)?;
+        within("max_thrust_n", config.max_thrust_n, 0.0, 10_000.0)?;
+        within("mission.speed_mps", config.mission.speed_mps, 0.0, 100.0)?;
+        within(
+            "mission.acceptance_radius_m",
+            config.mission.acceptance_radius_m,
+            0.0,
+            10_000.0,
+        )?;
+        if !(config.origin.altitude_m.is_finite() && config.origin.altitude_m.abs() <= 10_000.0) {
+            return Err(("origin.altitude_m".into(), "must be within ±10 km".into()));
         }
         Ok(config)
     }

@@ -1,5 +1,6 @@
 //! MAVLink frames in and out of datagrams, with MAVLink 2 message signing.
 
+use crate::signing::{SignatureCheck, Verdict};
 use mavlink::dialects::common::MavMessage;
 use mavlink::{MAVLinkMessageRaw, MavHeader, MavlinkReader, MavlinkVersion, Message, SigningData};
 
@@ -8,8 +9,11 @@ use mavlink::{MAVLinkMessageRaw, MavHeader, MavlinkReader, MavlinkVersion, Messa
 pub struct Received {
     pub header: MavHeader,
     pub message: MavMessage,
-    /// It carries a valid signature with the vehicle's key (and a fresh timestamp).
+    /// It carries a valid signature with the vehicle's key and a timestamp newer than its
+    /// stream's last ([`crate::signing`]).
     pub signed: bool,
+    /// What the signature check said (`Unsigned` when the link does not sign).
+    pub verdict: Verdict,
 }
 
 /// Reads MAVLink frames out of the bytes a link delivers (datagrams, or pieces of a serial
@@ -68,19 +72,32 @@ impl FrameReader {
         bytes.len() - n
     }
 
-    /// Appends every CRC-valid frame now complete to `out`; returns how many valid frames did
-    /// not decode (a message this dialect lacks). A V2 frame's `signed` tells whether it
-    /// carries a valid signature with `signing`'s key (and a fresh timestamp).
-    pub fn read_into(&mut self, signing: Option<&SigningData>, out: &mut Vec<Received>) -> u32 {
+    /// Appends every CRC-valid frame now complete to `out`, at most `max_frames` of them (the
+    /// rest wait for the next call); returns how many valid frames did not decode (a message
+    /// this dialect lacks). A V2 frame's `signed` tells whether it carries a valid signature
+    /// with `signing`'s key and a new timestamp.
+    pub fn read_into(
+        &mut self,
+        mut signing: Option<&mut SignatureCheck>,
+        out: &mut Vec<Received>,
+        max_frames: usize,
+    ) -> u32 {
         let mut undecodable = 0;
-        while let Ok(raw) = self.reader.read_any_raw_message::<MavMessage>() {
-            let (version, signed) = match &raw {
-                MAVLinkMessageRaw::V1(_) => (MavlinkVersion::V1, false),
+        let mut taken = 0;
+        while taken < max_frames
+            && let Ok(raw) = self.reader.read_any_raw_message::<MavMessage>()
+        {
+            taken += 1;
+            let (version, verdict) = match &raw {
+                MAVLinkMessageRaw::V1(_) => (MavlinkVersion::V1, Verdict::Unsigned),
                 MAVLinkMessageRaw::V2(v2) => (
                     MavlinkVersion::V2,
-                    signing.is_some_and(|s| s.verify_signature(v2)),
+                    signing
+                        .as_deref_mut()
+                        .map_or(Verdict::Unsigned, |s| s.verify(v2)),
                 ),
             };
+            let signed = verdict == Verdict::Valid;
             match MavMessage::parse(version, raw.message_id(), raw.payload()) {
                 Ok(message) => out.push(Received {
                     header: MavHeader {
@@ -90,6 +107,7 @@ impl FrameReader {
                     },
                     message,
                     signed,
+                    verdict,
                 }),
                 Err(_) => undecodable += 1,
             }
@@ -111,8 +129,13 @@ pub fn encode(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::signing::ReplayState;
     use mavlink::SigningConfig;
     use mavlink::dialects::common::*;
+
+    fn check(key: [u8; 32]) -> SignatureCheck {
+        SignatureCheck::new(key, ReplayState::default(), 0.0, None)
+    }
 
     fn heartbeat() -> MavMessage {
         MavMessage::HEARTBEAT(HEARTBEAT_DATA::default())
@@ -127,11 +150,11 @@ mod tests {
     }
 
     /// The frames of `datagram` read by a reader of its own.
-    fn decode(datagram: &[u8], signing: Option<&SigningData>) -> (Vec<Received>, u32) {
+    fn decode(datagram: &[u8], signing: Option<&mut SignatureCheck>) -> (Vec<Received>, u32) {
         let mut reader = FrameReader::default();
         assert_eq!(reader.push(datagram), 0);
         let mut frames = Vec::new();
-        let undecodable = reader.read_into(signing, &mut frames);
+        let undecodable = reader.read_into(signing, &mut frames, usize::MAX);
         (frames, undecodable)
     }
 
@@ -139,7 +162,7 @@ mod tests {
     fn signed_frames_verify_with_the_key_only() {
         let key = [7u8; 32];
         let gcs = SigningData::from_config(SigningConfig::new(key, 1, true, false));
-        let vehicle = SigningData::from_config(SigningConfig::new(key, 0, true, false));
+        let mut vehicle = check(key);
         let stranger = SigningData::from_config(SigningConfig::new([9u8; 32], 1, true, false));
 
         let mut datagram = Vec::new();
@@ -151,18 +174,24 @@ mod tests {
             &heartbeat(),
             Some(&stranger)
         ));
-        let (frames, undecodable) = decode(&datagram, Some(&vehicle));
+        let (frames, undecodable) = decode(&datagram, Some(&mut vehicle));
         assert_eq!(undecodable, 0);
         let signed: Vec<bool> = frames.iter().map(|f| f.signed).collect();
         assert_eq!(signed, [true, false, false]);
+        let verdicts: Vec<Verdict> = frames.iter().map(|f| f.verdict).collect();
+        assert_eq!(
+            verdicts,
+            [Verdict::Valid, Verdict::Unsigned, Verdict::BadSignature]
+        );
         assert_eq!(frames[0].header.system_id, 255);
         assert_eq!(frames[0].header.sequence, 7);
         // The same signed frame again is a replay: its timestamp is not newer.
         let mut replay = Vec::new();
         encode(&mut replay, header(), &heartbeat(), Some(&gcs));
-        let (first, _) = decode(&replay, Some(&vehicle));
-        let (again, _) = decode(&replay, Some(&vehicle));
+        let (first, _) = decode(&replay, Some(&mut vehicle));
+        let (again, _) = decode(&replay, Some(&mut vehicle));
         assert!(first[0].signed && !again[0].signed);
+        assert_eq!(again[0].verdict, Verdict::Replayed);
         // Without a key nothing is signed, and every frame still decodes.
         let (frames, _) = decode(&datagram, None);
         assert_eq!(frames.len(), 3);
@@ -173,7 +202,7 @@ mod tests {
     fn a_byte_stream_in_pieces_yields_its_frames_and_skips_the_noise() {
         let key = [3u8; 32];
         let gcs = SigningData::from_config(SigningConfig::new(key, 1, true, false));
-        let vehicle = SigningData::from_config(SigningConfig::new(key, 0, true, false));
+        let mut vehicle = check(key);
         let mut stream = b"\xfe\x00noise".to_vec();
         for n in 0..5u8 {
             let mut h = header();
@@ -187,7 +216,7 @@ mod tests {
         let mut got = Vec::new();
         for chunk in stream.chunks(7) {
             assert_eq!(reader.push(chunk), 0);
-            reader.read_into(Some(&vehicle), &mut got);
+            reader.read_into(Some(&mut vehicle), &mut got, usize::MAX);
         }
         let seqs: Vec<u8> = got.iter().map(|f| f.header.sequence).collect();
         assert_eq!(seqs, [0, 1, 2, 3, 4]);
@@ -211,10 +240,10 @@ mod tests {
         let mut reader = FrameReader::default();
         let mut got = Vec::new();
         assert_eq!(reader.push(&first), 0);
-        reader.read_into(None, &mut got);
+        reader.read_into(None, &mut got, usize::MAX);
         assert_eq!(got.len(), 1);
         assert_eq!(reader.push(&second), 0);
-        reader.read_into(None, &mut got);
+        reader.read_into(None, &mut got, usize::MAX);
         let seqs: Vec<u8> = got.iter().map(|f| f.header.sequence).collect();
         assert_eq!(seqs, [7, 0, 1, 2]);
     }
@@ -243,11 +272,11 @@ mod tests {
         bytes.resize(FEED_BYTES + 100, 0);
         assert_eq!(reader.push(&bytes), 100);
         let mut got = Vec::new();
-        reader.read_into(None, &mut got);
+        reader.read_into(None, &mut got, usize::MAX);
         assert_eq!(got.len(), 1);
         // The next push starts clean.
         assert_eq!(reader.push(&frame), 0);
-        reader.read_into(None, &mut got);
+        reader.read_into(None, &mut got, usize::MAX);
         assert_eq!(got.len(), 2);
     }
 }

@@ -12,6 +12,7 @@
 use crate::config::{GcsLinkSettings, ManualSettings, MissionDefaults, TimeoutAction};
 use crate::outbound::control_mode;
 use ipc_types::geo::Origin;
+use ipc_types::limits::{LimitError, OperatingLimits};
 use ipc_types::{
     Abort, Command, CommandKind, ControlMode, Header, MissionItem, MissionItemKind, MissionPlan,
     Name32, Text96, source,
@@ -45,6 +46,9 @@ struct Upload {
     retries: u32,
 }
 
+/// Answer PARAM_REQUEST_LIST at most this often (each costs a datagram per parameter).
+const PARAM_LIST_INTERVAL_NS: u64 = 2_000_000_000;
+
 /// Re-request a missing item after this long, this many times.
 const UPLOAD_RETRY_NS: u64 = 1_500_000_000;
 const UPLOAD_RETRIES: u32 = 5;
@@ -60,13 +64,20 @@ pub struct GroundLink {
     pub manual: ManualSettings,
     pub max_thrust_n: f64,
     pub gcs_link: GcsLinkSettings,
+    /// What any command or mission may ask for (`configs/limits.toml`).
+    pub limits: OperatingLimits,
+    /// The mission control flies or holds (`mission_id` of its latest setpoint), set by the
+    /// shell: MISSION_START is refused until control holds the plan the ground station sent.
+    pub control_mission_id: Option<u32>,
+    /// An abort is latched on the bus (set by the shell): mode and mission commands are refused.
+    pub abort_latched: bool,
+    last_param_list_ns: Option<u64>,
     /// When the ground station's last HEARTBEAT came; None: never heard.
     last_gcs_heartbeat_ns: Option<u64>,
     gcs_timed_out: bool,
     upload: Option<Upload>,
-    /// The plan the vehicle holds (for downloads), and the next mission id.
+    /// The plan the vehicle holds (for downloads).
     plan: MissionPlan,
-    next_mission_id: u32,
     /// The services' parameter tables (the PARAM protocol).
     pub params: crate::params::ParamMirror,
 }
@@ -89,11 +100,14 @@ impl GroundLink {
             manual: ManualSettings::default(),
             max_thrust_n: 36.3,
             gcs_link: GcsLinkSettings::default(),
+            limits: OperatingLimits::default(),
+            control_mission_id: None,
+            abort_latched: false,
+            last_param_list_ns: None,
             last_gcs_heartbeat_ns: None,
             gcs_timed_out: false,
             upload: None,
             plan: MissionPlan::default(),
-            next_mission_id: 0x4d00_0001,
             params: crate::params::ParamMirror::new(),
         }
     }
@@ -124,7 +138,12 @@ impl GroundLink {
             return;
         }
         match message {
-            MavMessage::HEARTBEAT(_) if header.system_id == u32::from(self.gcs_system_id) => {
+            // With signing, only a signed heartbeat is the ground station's: an unsigned one
+            // (anyone's) must not hold off the link-loss failsafe.
+            MavMessage::HEARTBEAT(_)
+                if header.system_id == u32::from(self.gcs_system_id)
+                    && (signed || !self.require_signature) =>
+            {
                 self.last_gcs_heartbeat_ns = Some(now_ns);
                 if std::mem::take(&mut self.gcs_timed_out) {
                     out.push(Action::Notice("ground station heard again".into()));
@@ -165,7 +184,17 @@ impl GroundLink {
                 self.gcs_system_id
             ));
         }
-        if commanding && self.require_signature && !signed {
+        // Requests are answered with many messages (the parameter table, the plan): with
+        // signing, only a signed request is answered, so a spoofed one amplifies nothing.
+        let requesting = matches!(
+            message,
+            MavMessage::PARAM_REQUEST_LIST(_)
+                | MavMessage::PARAM_REQUEST_READ(_)
+                | MavMessage::MISSION_REQUEST_LIST(_)
+                | MavMessage::MISSION_REQUEST_INT(_)
+                | MavMessage::MISSION_REQUEST(_)
+        );
+        if (commanding || requesting) && self.require_signature && !signed {
             return Some(format!(
                 "unsigned {} from system {}",
                 message_name(message),
@@ -209,6 +238,9 @@ impl GroundLink {
                 if !self.for_us(set.target_system) {
                     return Vec::new();
                 }
+                if let Some(why) = self.aborted() {
+                    return vec![Action::Refused(why)];
+                }
                 match control_mode(set.custom_mode) {
                     Some(mode) => vec![Action::Command(self.set_mode(
                         mode,
@@ -223,11 +255,62 @@ impl GroundLink {
                     ))],
                 }
             }
+            // Geofence and rally points share the mission messages, told apart by
+            // `mission_type`: the vehicle holds neither, and says so without touching the
+            // mission.
+            MavMessage::MISSION_COUNT(count)
+                if self.for_us(count.target_system) && !is_mission(count.mission_type) =>
+            {
+                vec![self.unsupported_type(count.mission_type)]
+            }
+            MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+                target_system,
+                mission_type,
+                ..
+            })
+            | MavMessage::MISSION_ITEM(MISSION_ITEM_DATA {
+                target_system,
+                mission_type,
+                ..
+            })
+            | MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+                target_system,
+                mission_type,
+                ..
+            })
+            | MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+                target_system,
+                mission_type,
+                ..
+            })
+            | MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
+                target_system,
+                mission_type,
+                ..
+            }) if self.for_us(*target_system) && !is_mission(*mission_type) => {
+                vec![self.unsupported_type(*mission_type)]
+            }
+            MavMessage::MISSION_CLEAR_ALL(clear)
+                if self.for_us(clear.target_system)
+                    && !is_mission(clear.mission_type)
+                    && clear.mission_type != MavMissionType::MAV_MISSION_TYPE_ALL =>
+            {
+                vec![self.unsupported_type(clear.mission_type)]
+            }
             MavMessage::MISSION_COUNT(count) if self.for_us(count.target_system) => {
                 self.mission_count(count.count, now_ns)
             }
             MavMessage::MISSION_ITEM_INT(item) if self.for_us(item.target_system) => {
                 self.mission_item(item, now_ns)
+            }
+            MavMessage::MISSION_ITEM(item) if self.for_us(item.target_system) => {
+                match int_form(item) {
+                    Ok(item) => self.mission_item(&item, now_ns),
+                    Err((result, why)) => {
+                        self.upload = None;
+                        vec![self.mission_ack(result), Action::Refused(why)]
+                    }
+                }
             }
             MavMessage::MISSION_CLEAR_ALL(clear) if self.for_us(clear.target_system) => {
                 self.upload = None;
@@ -243,6 +326,9 @@ impl GroundLink {
                         Action::Command(command),
                         self.reply(MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
                             seq: set.seq,
+                            total: self.plan.count as u16,
+                            mission_id: self.plan.mission_id,
+                            ..Default::default()
                         })),
                     ],
                     Err(why) => vec![Action::Refused(why)],
@@ -253,6 +339,8 @@ impl GroundLink {
                     count: self.plan.items().len() as u16,
                     target_system: header.system_id as u8,
                     target_component: header.component_id,
+                    opaque_id: self.plan.mission_id,
+                    ..Default::default()
                 }))]
             }
             MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
@@ -267,6 +355,14 @@ impl GroundLink {
                 None => vec![self.mission_ack(MavMissionResult::MAV_MISSION_INVALID_SEQUENCE)],
             },
             MavMessage::PARAM_REQUEST_LIST(list) if self.for_us(list.target_system) => {
+                // A datagram per parameter: at most one list per interval, whoever asks.
+                if self
+                    .last_param_list_ns
+                    .is_some_and(|last| now_ns.saturating_sub(last) < PARAM_LIST_INTERVAL_NS)
+                {
+                    return Vec::new();
+                }
+                self.last_param_list_ns = Some(now_ns);
                 self.params.request_list()
             }
             MavMessage::PARAM_REQUEST_READ(read) if self.for_us(read.target_system) => {
@@ -360,7 +456,30 @@ impl GroundLink {
             target_system: self.gcs_system_id,
             target_component: 0,
             mavtype: result,
+            opaque_id: if result == MavMissionResult::MAV_MISSION_ACCEPTED {
+                self.plan.mission_id
+            } else {
+                0
+            },
+            ..Default::default()
         }))
+    }
+
+    /// MAV_MISSION_UNSUPPORTED for a plan type the vehicle does not hold (fence, rally).
+    fn unsupported_type(&self, mission_type: MavMissionType) -> Action {
+        Action::Reply(MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+            target_system: self.gcs_system_id,
+            target_component: 0,
+            mavtype: MavMissionResult::MAV_MISSION_UNSUPPORTED,
+            mission_type,
+            opaque_id: 0,
+        }))
+    }
+
+    /// Why mode and mission commands are refused now: an abort is latched.
+    fn aborted(&self) -> Option<String> {
+        self.abort_latched
+            .then(|| "aborted: the abort is latched until it is reset".to_owned())
     }
 
     fn request_item(&self, seq: u16) -> Action {
@@ -368,6 +487,7 @@ impl GroundLink {
             seq,
             target_system: self.gcs_system_id,
             target_component: 0,
+            ..Default::default()
         }))
     }
 
@@ -375,7 +495,14 @@ impl GroundLink {
         Action::Reply(MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
             command,
             result,
+            target_system: self.gcs_system_id,
+            ..Default::default()
         }))
+    }
+
+    /// A command refused: its COMMAND_ACK with `result`, and why (a STATUSTEXT).
+    fn command_refused(&self, command: MavCmd, result: MavResult, why: String) -> Vec<Action> {
+        vec![self.command_ack(command, result), Action::Refused(why)]
     }
 
     fn set_mode(
@@ -442,6 +569,22 @@ impl GroundLink {
                 s.command_ack(command.command, MavResult::MAV_RESULT_ACCEPTED),
             ]
         };
+        let moves_the_vehicle = matches!(
+            command.command,
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM
+                | MavCmd::MAV_CMD_DO_SET_MODE
+                | MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT
+                | MavCmd::MAV_CMD_MISSION_START
+        );
+        // Disarming is idle, which an abort allows; everything else waits for the reset.
+        let disarm =
+            command.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM && command.param1 < 0.5;
+        if moves_the_vehicle
+            && !disarm
+            && let Some(why) = self.aborted()
+        {
+            return self.command_refused(command.command, MavResult::MAV_RESULT_DENIED, why);
+        }
         match command.command {
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
                 if command.param1 >= 0.5 {
@@ -465,6 +608,19 @@ impl GroundLink {
                 let custom_flag = (command.param1 as u32)
                     & u32::from(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits())
                     != 0;
+                // 0 or NaN keeps the current one; an infinity is refused by the limits.
+                let keep_if_zero = |v: f32| {
+                    if v == 0.0 { f64::NAN } else { f64::from(v) }
+                };
+                let (depth_m, speed_mps) =
+                    (keep_if_zero(command.param4), keep_if_zero(command.param5));
+                if let Err(error) = self.check_hold(depth_m, speed_mps) {
+                    return self.command_refused(
+                        command.command,
+                        MavResult::MAV_RESULT_DENIED,
+                        format!("DO_SET_MODE: {error}"),
+                    );
+                }
                 match control_mode(custom).filter(|_| custom_flag) {
                     // param3: heading to hold (deg), param4: depth (m), param5: speed (m/s);
                     // 0 or NaN: keep the current one.
@@ -473,8 +629,8 @@ impl GroundLink {
                         Action::Command(self.set_mode(
                             mode,
                             nan_if_zero(command.param3),
-                            nan_if_zero(command.param4),
-                            nan_if_zero(command.param5),
+                            depth_m,
+                            speed_mps,
                             now_ns,
                         )),
                     ),
@@ -491,7 +647,22 @@ impl GroundLink {
             }
             MavCmd::MAV_CMD_MISSION_START => {
                 if self.plan.items().is_empty() {
-                    vec![self.command_ack(command.command, MavResult::MAV_RESULT_DENIED)]
+                    self.command_refused(
+                        command.command,
+                        MavResult::MAV_RESULT_DENIED,
+                        "mission start: no mission loaded".into(),
+                    )
+                } else if self.control_mission_id != Some(self.plan.mission_id) {
+                    // Control (restarted, or not yet running) does not hold the plan: starting
+                    // now would fly nothing, or an older plan.
+                    self.command_refused(
+                        command.command,
+                        MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+                        format!(
+                            "mission start: control holds no plan {:08x} yet",
+                            self.plan.mission_id
+                        ),
+                    )
                 } else {
                     accepted(
                         self,
@@ -585,10 +756,10 @@ impl GroundLink {
     fn make_plan(&mut self, items: &[MissionItem], now_ns: u64) -> MissionPlan {
         let mut plan = MissionPlan {
             header: Header::stamped(now_ns, source::TOOL),
-            mission_id: self.next_mission_id,
+            // Random: a restarted ground link (or vehicle) never reuses a predecessor's id.
+            mission_id: auv_runtime::random::nonzero_u32(),
             ..MissionPlan::default()
         };
-        self.next_mission_id = self.next_mission_id.wrapping_add(1);
         for (slot, item) in plan.items.iter_mut().zip(items) {
             *slot = *item;
         }
@@ -647,7 +818,7 @@ impl GroundLink {
                     } else {
                         self.defaults.acceptance_radius_m
                     };
-                    out.push(MissionItem {
+                    let waypoint = MissionItem {
                         kind: MissionItemKind::Waypoint,
                         north_m,
                         east_m,
@@ -657,11 +828,20 @@ impl GroundLink {
                         segment_time_s: 0.0,
                         acceptance_radius_m: acceptance,
                         ..MissionItem::default()
-                    });
+                    };
+                    self.within_limits(item.seq, &waypoint)?;
+                    out.push(waypoint);
                 }
                 MavCmd::MAV_CMD_DO_CHANGE_SPEED => {
-                    if item.param2 > 0.0 {
+                    // param2 -1 (or 0): no change.
+                    if item.param2 > 0.0 || item.param2.is_nan() {
                         speed = f64::from(item.param2);
+                        if let Err(error) = self.limits.check_speed_mps(speed) {
+                            return Err((
+                                MavMissionResult::MAV_MISSION_INVALID_PARAM2,
+                                format!("item {}: {error}", item.seq),
+                            ));
+                        }
                     }
                 }
                 MavCmd::MAV_CMD_NAV_LAND | MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => {
@@ -693,6 +873,36 @@ impl GroundLink {
             ));
         }
         Ok(out)
+    }
+
+    /// A depth or speed to hold (NaN: keep the current one) within the operating limits.
+    fn check_hold(&self, depth_m: f64, speed_mps: f64) -> Result<(), LimitError> {
+        if !depth_m.is_nan() {
+            self.limits.check_depth_m(depth_m)?;
+        }
+        if !speed_mps.is_nan() {
+            self.limits.check_speed_mps(speed_mps)?;
+        }
+        Ok(())
+    }
+
+    /// `converted` (from upload item `seq`) within the operating limits, or the MISSION_ACK
+    /// result naming the parameter that is not.
+    fn within_limits(
+        &self,
+        seq: u16,
+        converted: &MissionItem,
+    ) -> Result<(), (MavMissionResult, String)> {
+        self.limits.check_item(converted).map_err(|error| {
+            let result = match error.field {
+                "acceptance_radius_m" => MavMissionResult::MAV_MISSION_INVALID_PARAM2,
+                "north_m" | "range_m" => MavMissionResult::MAV_MISSION_INVALID_PARAM5_X,
+                "east_m" => MavMissionResult::MAV_MISSION_INVALID_PARAM6_Y,
+                "depth_m" | "altitude_m" => MavMissionResult::MAV_MISSION_INVALID_PARAM7,
+                _ => MavMissionResult::MAV_MISSION_INVALID,
+            };
+            (result, format!("item {seq}: {error}"))
+        })
     }
 
     /// A held item as the ground station reads it back: global frame, altitude = -depth.
@@ -729,8 +939,80 @@ impl GroundLink {
             frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
             current: u8::from(seq == 0),
             autocontinue: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
         })
     }
+}
+
+fn is_mission(mission_type: MavMissionType) -> bool {
+    mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION
+}
+
+/// MISSION_ITEM (the float form, still sent by older ground stations) as MISSION_ITEM_INT:
+/// a global frame's degrees → degrees × 1e7, a local frame's metres → metres × 1e4; a
+/// coordinate that is not a number, or off the globe, is refused naming its parameter.
+fn int_form(item: &MISSION_ITEM_DATA) -> Result<MISSION_ITEM_INT_DATA, (MavMissionResult, String)> {
+    let global = matches!(
+        item.frame,
+        MavFrame::MAV_FRAME_GLOBAL
+            | MavFrame::MAV_FRAME_GLOBAL_INT
+            | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
+            | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+    );
+    let positional = item.command == MavCmd::MAV_CMD_NAV_WAYPOINT;
+    let (scale, x_max, y_max) = if global {
+        (1e7, 90.0, 180.0)
+    } else {
+        (1e4, 2e5, 2e5)
+    };
+    let scaled = |value: f32, max: f64, result, name| {
+        let value = f64::from(value);
+        if !positional {
+            return Ok(0);
+        }
+        if value.is_finite() && value.abs() <= max {
+            Ok((value * scale).round() as i32)
+        } else {
+            Err((
+                result,
+                format!("item {}: {name} {value} is not a position", item.seq),
+            ))
+        }
+    };
+    let x = scaled(
+        item.x,
+        x_max,
+        MavMissionResult::MAV_MISSION_INVALID_PARAM5_X,
+        "x",
+    )?;
+    let y = scaled(
+        item.y,
+        y_max,
+        MavMissionResult::MAV_MISSION_INVALID_PARAM6_Y,
+        "y",
+    )?;
+    let frame = match item.frame {
+        MavFrame::MAV_FRAME_GLOBAL => MavFrame::MAV_FRAME_GLOBAL_INT,
+        MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT => MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        other => other,
+    };
+    Ok(MISSION_ITEM_INT_DATA {
+        param1: item.param1,
+        param2: item.param2,
+        param3: item.param3,
+        param4: item.param4,
+        x,
+        y,
+        z: item.z,
+        seq: item.seq,
+        command: item.command,
+        target_system: item.target_system,
+        target_component: item.target_component,
+        frame,
+        current: item.current,
+        autocontinue: item.autocontinue,
+        mission_type: item.mission_type,
+    })
 }
 
 /// The message's MAVLink name, for logs.
@@ -802,6 +1084,7 @@ mod tests {
             frame,
             current: 0,
             autocontinue: 1,
+            ..Default::default()
         })
     }
 
@@ -810,7 +1093,32 @@ mod tests {
             count: n,
             target_system: 1,
             target_component: 1,
+            ..Default::default()
         })
+    }
+
+    /// What `actions` are, in a line (a plan's Debug form is 64 items long).
+    fn brief(actions: &[Action]) -> String {
+        use mavlink::Message;
+        let names: Vec<String> = actions
+            .iter()
+            .map(|a| match a {
+                Action::Reply(MavMessage::MISSION_ACK(ack)) => {
+                    format!("MISSION_ACK {:?}", ack.mavtype)
+                }
+                Action::Reply(MavMessage::COMMAND_ACK(ack)) => {
+                    format!("COMMAND_ACK {:?}", ack.result)
+                }
+                Action::Reply(m) => m.message_name().to_owned(),
+                Action::Plan(p) => format!("Plan({} items)", p.count),
+                Action::Refused(why) => format!("Refused({why})"),
+                Action::Notice(text) => format!("Notice({text})"),
+                Action::Command(c) => format!("Command({:?} {:?})", c.kind, c.mode),
+                Action::Abort(_) => "Abort".to_owned(),
+                Action::ParamSet(p) => format!("ParamSet({})", p.id),
+            })
+            .collect();
+        names.join(", ")
     }
 
     fn requested(actions: &[Action]) -> Option<u16> {
@@ -825,6 +1133,174 @@ mod tests {
             Action::Reply(MavMessage::MISSION_ACK(a)) => Some(a.mavtype),
             _ => None,
         })
+    }
+
+    /// A MAVLink 2 frame of message `id` with `payload` as a ground station sends it, extension
+    /// fields included (whatever this build of the dialect knows of them).
+    fn raw_frame(id: u32, payload: &[u8]) -> Vec<u8> {
+        use mavlink::Message;
+        let mut frame = vec![0xfd, payload.len() as u8, 0, 0, 0, 255, 190];
+        frame.extend_from_slice(&id.to_le_bytes()[..3]);
+        frame.extend_from_slice(payload);
+        let crc = mavlink::calculate_crc(&frame[1..], MavMessage::extra_crc(id));
+        frame.extend_from_slice(&crc.to_le_bytes());
+        frame
+    }
+
+    /// The frames of `bytes` handled by `link`, as the ground link's loop does.
+    fn handle_bytes(link: &mut GroundLink, bytes: &[u8], now_ns: u64) -> Vec<Action> {
+        let mut reader = crate::frames::FrameReader::default();
+        assert_eq!(reader.push(bytes), 0);
+        let mut frames = Vec::new();
+        assert_eq!(reader.read_into(None, &mut frames, usize::MAX), 0);
+        assert_eq!(frames.len(), 1, "one frame in {bytes:02x?}");
+        handled(link, &frames[0].header, &frames[0].message, false, now_ns)
+    }
+
+    fn held_plan(link: &mut GroundLink) -> MissionPlan {
+        let mut plan = MissionPlan {
+            mission_id: 77,
+            count: 2,
+            ..MissionPlan::default()
+        };
+        plan.items[0].kind = MissionItemKind::Waypoint;
+        plan.items[1].kind = MissionItemKind::Waypoint;
+        link.plan_seen(&plan);
+        plan
+    }
+
+    /// QGroundControl clears and uploads the geofence and the rally points with the same
+    /// messages as the mission, told apart by the `mission_type` extension field.
+    #[test]
+    fn fence_and_rally_plans_never_touch_the_mission() {
+        const MISSION_TYPE_FENCE: u8 = 1;
+        const MISSION_TYPE_RALLY: u8 = 2;
+        const MAV_MISSION_UNSUPPORTED: u8 = 3;
+        let mut link = link();
+        let plan = held_plan(&mut link);
+        let unsupported = |actions: &[Action]| {
+            assert!(
+                !actions.iter().any(|a| matches!(a, Action::Plan(_))),
+                "the mission was touched: {}",
+                brief(actions)
+            );
+            assert!(
+                actions
+                    .iter()
+                    .any(|a| matches!(a, Action::Reply(MavMessage::MISSION_ACK(ack))
+                    if ack.mavtype as u8 == MAV_MISSION_UNSUPPORTED)),
+                "not answered MAV_MISSION_UNSUPPORTED: {}",
+                brief(actions)
+            );
+        };
+        // MISSION_CLEAR_ALL (45): target system, target component, mission_type.
+        let clear_fence = raw_frame(45, &[1, 1, MISSION_TYPE_FENCE]);
+        unsupported(&handle_bytes(&mut link, &clear_fence, 1));
+        // MISSION_COUNT (44): count (u16), target system, target component, mission_type.
+        let rally_upload = raw_frame(44, &[3, 0, 1, 1, MISSION_TYPE_RALLY]);
+        let actions = handle_bytes(&mut link, &rally_upload, 2);
+        assert_eq!(requested(&actions), None, "a rally upload was started");
+        unsupported(&actions);
+        // MISSION_REQUEST_LIST (43): target system, target component, mission_type.
+        let fence_download = raw_frame(43, &[1, 1, MISSION_TYPE_FENCE]);
+        let actions = handle_bytes(&mut link, &fence_download, 3);
+        assert!(
+            !actions
+                .iter()
+                .any(|a| matches!(a, Action::Reply(MavMessage::MISSION_COUNT(c)) if c.count == 2)),
+            "the mission was offered as the fence: {}",
+            brief(&actions)
+        );
+        // The mission is still there to download, and a plain clear still clears it.
+        let back = handle(
+            &mut link,
+            &from(255),
+            &MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+                target_system: 1,
+                target_component: 1,
+                ..Default::default()
+            }),
+            4,
+        );
+        assert!(
+            matches!(&back[0], Action::Reply(MavMessage::MISSION_COUNT(c)) if c.count == plan.count as u16)
+        );
+        let clear_mission = raw_frame(45, &[1, 1, 0]);
+        let actions = handle_bytes(&mut link, &clear_mission, 5);
+        assert!(
+            actions
+                .iter()
+                .any(|a| matches!(a, Action::Plan(p) if p.count == 0))
+        );
+    }
+
+    /// MISSION_ITEM, the float form of MISSION_ITEM_INT, which older stations upload with.
+    #[test]
+    fn an_upload_in_the_float_form_becomes_the_same_plan() {
+        let mut link = link();
+        let gcs = from(255);
+        assert_eq!(requested(&handle(&mut link, &gcs, &count(2), 0)), Some(0));
+        let (lat, lon) = link.origin.to_geodetic(30.0, 40.0);
+        let float_item = |seq: u16, frame, x: f32, y: f32, z: f32| {
+            MavMessage::MISSION_ITEM(MISSION_ITEM_DATA {
+                param2: 4.0,
+                x,
+                y,
+                z,
+                seq,
+                command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+                target_system: 1,
+                target_component: 1,
+                frame,
+                autocontinue: 1,
+                ..Default::default()
+            })
+        };
+        let actions = handle(
+            &mut link,
+            &gcs,
+            &float_item(0, MavFrame::MAV_FRAME_LOCAL_NED, 25.0, -10.0, 2.0),
+            1,
+        );
+        assert_eq!(requested(&actions), Some(1), "{}", brief(&actions));
+        let actions = handle(
+            &mut link,
+            &gcs,
+            &float_item(
+                1,
+                MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                lat as f32,
+                lon as f32,
+                -3.0,
+            ),
+            2,
+        );
+        assert_eq!(
+            acked(&actions),
+            Some(MavMissionResult::MAV_MISSION_ACCEPTED),
+            "{}",
+            brief(&actions)
+        );
+        let plan = actions
+            .iter()
+            .find_map(|a| match a {
+                Action::Plan(p) => Some(**p),
+                _ => None,
+            })
+            .unwrap();
+        let items = plan.items();
+        assert_eq!(
+            (items[0].north_m, items[0].east_m, items[0].depth_m),
+            (25.0, -10.0, 2.0)
+        );
+        assert_eq!(items[0].acceptance_radius_m, 4.0);
+        // f32 degrees: about 0.5 m at this latitude.
+        assert!(
+            (items[1].north_m - 30.0).abs() < 2.0 && (items[1].east_m - 40.0).abs() < 2.0,
+            "{:?}",
+            &items[..2]
+        );
+        assert_eq!(items[1].depth_m, 3.0);
     }
 
     #[test]
@@ -912,6 +1388,7 @@ mod tests {
             &MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
                 target_system: 1,
                 target_component: 1,
+                ..Default::default()
             }),
             5,
         );
@@ -990,7 +1467,10 @@ mod tests {
         }
         let actions = handle(&mut link, &from(255), &start, 2);
         assert!(
-            matches!(&actions[..], [Action::Reply(MavMessage::COMMAND_ACK(a))] if a.result == MavResult::MAV_RESULT_DENIED)
+            matches!(&actions[..], [Action::Reply(MavMessage::COMMAND_ACK(a)), Action::Refused(why)]
+                if a.result == MavResult::MAV_RESULT_DENIED && why.contains("no mission loaded")),
+            "{}",
+            brief(&actions)
         );
     }
 
@@ -1033,6 +1513,201 @@ mod tests {
         ));
     }
 
+    fn do_set_mode(custom_mode: f32, depth_m: f32, speed_mps: f32) -> MavMessage {
+        MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: 1.0,
+            param2: custom_mode,
+            param4: depth_m,
+            param5: speed_mps,
+            command: MavCmd::MAV_CMD_DO_SET_MODE,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        })
+    }
+
+    fn command_result(actions: &[Action]) -> Option<MavResult> {
+        actions.iter().find_map(|a| match a {
+            Action::Reply(MavMessage::COMMAND_ACK(ack)) => Some(ack.result),
+            _ => None,
+        })
+    }
+
+    /// A one-waypoint upload at `depth_m` with acceptance radius `radius_m`; the last reply.
+    fn upload(link: &mut GroundLink, depth_m: f32, radius_m: f32) -> Vec<Action> {
+        let gcs = from(255);
+        assert_eq!(requested(&handle(link, &gcs, &count(1), 0)), Some(0));
+        let mut waypoint = item(
+            0,
+            MavCmd::MAV_CMD_NAV_WAYPOINT,
+            MavFrame::MAV_FRAME_LOCAL_NED,
+            100_000,
+            0,
+            depth_m,
+        );
+        if let MavMessage::MISSION_ITEM_INT(i) = &mut waypoint {
+            i.param2 = radius_m;
+        }
+        handle(link, &gcs, &waypoint, 1)
+    }
+
+    #[test]
+    fn commands_and_uploads_outside_the_operating_limits_are_refused_saying_why() {
+        let mut link = link();
+        let gcs = from(255);
+        // A depth hold of 5000 m, or at an infinite speed: denied, with the reason.
+        for (depth, speed, field) in [
+            (5000.0, 0.0, "depth_m"),
+            (f32::INFINITY, 0.0, "depth_m"),
+            (2.0, f32::INFINITY, "speed_mps"),
+            (2.0, 9.0, "speed_mps"),
+        ] {
+            let actions = handle(&mut link, &gcs, &do_set_mode(3.0, depth, speed), 0);
+            assert_eq!(
+                command_result(&actions),
+                Some(MavResult::MAV_RESULT_DENIED),
+                "{depth} m at {speed} m/s: {}",
+                brief(&actions)
+            );
+            assert!(
+                actions
+                    .iter()
+                    .any(|a| matches!(a, Action::Refused(why) if why.contains(field))),
+                "{}",
+                brief(&actions)
+            );
+            assert!(!actions.iter().any(|a| matches!(a, Action::Command(_))));
+        }
+        // Within the limits, and 0 (keep the current one): obeyed.
+        for (depth, speed) in [(20.0, 1.5), (0.0, 0.0)] {
+            let actions = handle(&mut link, &gcs, &do_set_mode(3.0, depth, speed), 0);
+            assert_eq!(
+                command_result(&actions),
+                Some(MavResult::MAV_RESULT_ACCEPTED)
+            );
+        }
+        // An upload whose waypoint is too deep, or whose radius is infinite: rejected whole,
+        // with the result naming the parameter, and nothing reaches control.
+        for (depth, radius, result) in [
+            (5000.0, 3.0, MavMissionResult::MAV_MISSION_INVALID_PARAM7),
+            (
+                2.0,
+                f32::INFINITY,
+                MavMissionResult::MAV_MISSION_INVALID_PARAM2,
+            ),
+        ] {
+            let mut link = self::link();
+            let actions = upload(&mut link, depth, radius);
+            assert_eq!(acked(&actions), Some(result), "{}", brief(&actions));
+            assert!(actions.iter().any(|a| matches!(a, Action::Refused(_))));
+            assert!(!actions.iter().any(|a| matches!(a, Action::Plan(_))));
+        }
+        let actions = upload(&mut link, 2.0, 3.0);
+        assert_eq!(
+            acked(&actions),
+            Some(MavMissionResult::MAV_MISSION_ACCEPTED)
+        );
+    }
+
+    #[test]
+    fn a_mission_starts_only_once_control_holds_it_and_never_after_an_abort() {
+        let mut link = link();
+        let gcs = from(255);
+        let actions = upload(&mut link, 2.0, 3.0);
+        let Some(Action::Plan(plan)) = actions.iter().find(|a| matches!(a, Action::Plan(_))) else {
+            panic!("{}", brief(&actions))
+        };
+        let mission_id = plan.mission_id;
+        assert_ne!(mission_id, 0);
+        let mut start = do_set_mode(0.0, 0.0, 0.0);
+        if let MavMessage::COMMAND_LONG(c) = &mut start {
+            c.command = MavCmd::MAV_CMD_MISSION_START;
+        }
+        // Control holds another plan (restarted after the upload, it has not got this one).
+        link.control_mission_id = Some(mission_id ^ 1);
+        let actions = handle(&mut link, &gcs, &start, 2);
+        assert_eq!(
+            command_result(&actions),
+            Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED),
+            "{}",
+            brief(&actions)
+        );
+        assert!(!actions.iter().any(|a| matches!(a, Action::Command(_))));
+        link.control_mission_id = Some(mission_id);
+        let actions = handle(&mut link, &gcs, &start, 3);
+        assert_eq!(
+            command_result(&actions),
+            Some(MavResult::MAV_RESULT_ACCEPTED)
+        );
+        // After an abort: mode and mission commands are denied, disarming (idle) is not.
+        link.abort_latched = true;
+        for message in [&start, &do_set_mode(4.0, 0.0, 0.0)] {
+            let actions = handle(&mut link, &gcs, message, 4);
+            assert_eq!(
+                command_result(&actions),
+                Some(MavResult::MAV_RESULT_DENIED),
+                "{}",
+                brief(&actions)
+            );
+            assert!(!actions.iter().any(|a| matches!(a, Action::Command(_))));
+        }
+        let mut disarm = do_set_mode(0.0, 0.0, 0.0);
+        if let MavMessage::COMMAND_LONG(c) = &mut disarm {
+            c.command = MavCmd::MAV_CMD_COMPONENT_ARM_DISARM;
+            c.param1 = 0.0;
+        }
+        let actions = handle(&mut link, &gcs, &disarm, 5);
+        assert_eq!(
+            command_result(&actions),
+            Some(MavResult::MAV_RESULT_ACCEPTED)
+        );
+    }
+
+    #[test]
+    fn upload_ids_are_random_and_never_repeat_across_links() {
+        // Two links, as a ground link and its restarted successor: their first uploads differ.
+        let ids: Vec<u32> = (0..8)
+            .map(|_| {
+                let mut link = link();
+                let actions = upload(&mut link, 2.0, 3.0);
+                actions
+                    .iter()
+                    .find_map(|a| match a {
+                        Action::Plan(p) => Some(p.mission_id),
+                        _ => None,
+                    })
+                    .unwrap()
+            })
+            .collect();
+        let mut unique = ids.clone();
+        unique.sort_unstable();
+        unique.dedup();
+        assert_eq!(unique.len(), ids.len(), "{ids:?}");
+        assert!(!ids.contains(&0));
+    }
+
+    #[test]
+    fn a_parameter_list_is_sent_at_most_once_every_two_seconds() {
+        let mut link = link();
+        let mut table = ipc_types::ParamTable {
+            owner: ipc_types::Name16::new("control"),
+            count: 1,
+            ..ipc_types::ParamTable::default()
+        };
+        table.entries[0].id = ipc_types::Name16::new("STR_ETA");
+        link.params.table_seen(&table);
+        let list = MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+        });
+        let s = 1_000_000_000;
+        let answered =
+            |link: &mut GroundLink, now: u64| !handle(link, &from(255), &list, now).is_empty();
+        assert!(answered(&mut link, 10 * s));
+        assert!(!answered(&mut link, 11 * s), "a second list within 2 s");
+        assert!(answered(&mut link, 12 * s + 1));
+    }
+
     #[test]
     fn joystick_input_becomes_manual_commands_in_si_units() {
         let mut link = link();
@@ -1043,10 +1718,11 @@ mod tests {
             r: i16::MAX,
             buttons: 0,
             target: 1,
+            ..Default::default()
         });
         let actions = handle(&mut link, &from(255), &stick, 7);
         let [Action::Command(c)] = &actions[..] else {
-            panic!("{actions:?}")
+            panic!("{}", brief(&actions))
         };
         assert_eq!(c.kind, CommandKind::ManualInput);
         assert!((c.thrust_n - 0.5 * 36.3).abs() < 1e-9);
@@ -1140,7 +1816,8 @@ mod tests {
         assert!(
             matches!(&actions[..], [Action::Command(c), Action::Reply(MavMessage::MISSION_CURRENT(m))]
                 if c.kind == CommandKind::SetWaypoint && c.arg == 1 && m.seq == 1),
-            "{actions:?}"
+            "{}",
+            brief(&actions)
         );
         // The surface item is not a waypoint to fly to.
         assert!(matches!(
@@ -1160,12 +1837,14 @@ mod tests {
         assert!(
             matches!(&actions[..], [Action::Command(c), Action::Reply(MavMessage::COMMAND_ACK(a))]
                 if c.arg == 0 && a.result == MavResult::MAV_RESULT_ACCEPTED),
-            "{actions:?}"
+            "{}",
+            brief(&actions)
         );
         let actions = handled(&mut link, &gcs, &command(5.0), false, 8);
         assert!(
             matches!(&actions[..], [Action::Reply(MavMessage::COMMAND_ACK(a))] if a.result == MavResult::MAV_RESULT_DENIED),
-            "{actions:?}"
+            "{}",
+            brief(&actions)
         );
         // From another system: refused like every command.
         let foreign = from(42);

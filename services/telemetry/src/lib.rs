@@ -18,3 +18,4 @@ pub mod inbound;
 pub mod link;
 pub mod outbound;
 pub mod params;
+pub mod signing;

@@ -159,6 +159,7 @@ impl VehicleView {
             errors_count3: 0,
             errors_count4: 0,
             battery_remaining: -1,
+            ..Default::default()
         })
     }
 
@@ -249,6 +250,9 @@ impl VehicleView {
         (setpoint.waypoints_total > 0).then_some(MavMessage::MISSION_CURRENT(
             MISSION_CURRENT_DATA {
                 seq: setpoint.waypoint_index as u16,
+                total: setpoint.waypoints_total as u16,
+                mission_id: setpoint.mission_id,
+                ..Default::default()
             },
         ))
     }
@@ -275,6 +279,7 @@ pub fn status_text(severity: MavSeverity, text: &str) -> MavMessage {
     MavMessage::STATUSTEXT(STATUSTEXT_DATA {
         severity,
         text: text[..end].into(),
+        ..Default::default()
     })
 }
 
@@ -301,6 +306,15 @@ pub fn stack_events(before: &StackStatus, now: &StackStatus) -> Vec<MavMessage> 
                     &format!("{name} failed"),
                 ));
             }
+        }
+        // A service's note (why it is degraded: a parameter file moved aside, a full disk, an
+        // insecure link) is said once, when it appears or changes.
+        let old_note = old.map_or("", |r| r.note.as_str());
+        if !row.note.is_empty() && row.note.as_str() != old_note {
+            out.push(status_text(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                &format!("{name}: {}", row.note.as_str()),
+            ));
         }
     }
     if now.abort_latched && !before.abort_latched {
@@ -371,6 +385,37 @@ mod tests {
         assert_eq!(status(Some(ServiceState::Ready)), (true, true));
         assert_eq!(status(Some(ServiceState::Degraded)), (true, false));
         assert_eq!(status(None), (true, true), "a stack with one sonar");
+    }
+
+    #[test]
+    fn a_services_note_is_said_once_when_it_appears_or_changes() {
+        use ipc_types::{Name32, ServiceRow, StackStatus, Text96};
+        let table = |note: &str| {
+            let mut status = StackStatus {
+                count: 1,
+                ..StackStatus::default()
+            };
+            status.services[0] = ServiceRow {
+                name: Name32::new("control"),
+                note: Text96::new(note),
+                ..ServiceRow::default()
+            };
+            status
+        };
+        let texts = |before: &StackStatus, now: &StackStatus| -> Vec<String> {
+            stack_events(before, now)
+                .into_iter()
+                .map(|m| match m {
+                    MavMessage::STATUSTEXT(t) => t.text.to_str().unwrap().to_owned(),
+                    other => panic!("{other:?}"),
+                })
+                .collect()
+        };
+        let (none, bad) = (table(""), table("parameter file moved aside"));
+        assert_eq!(texts(&none, &bad), ["control: parameter file moved aside"]);
+        assert!(texts(&bad, &bad).is_empty(), "said again");
+        assert!(texts(&bad, &none).is_empty());
+        assert_eq!(texts(&StackStatus::default(), &bad).len(), 1);
     }
 
     #[test]

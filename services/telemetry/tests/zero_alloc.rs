@@ -7,6 +7,7 @@ use auv_telemetry::config::MissionDefaults;
 use auv_telemetry::frames::{self, FrameReader};
 use auv_telemetry::inbound::{Action, GroundLink};
 use auv_telemetry::outbound::VehicleView;
+use auv_telemetry::signing::{ReplayState, SignatureCheck};
 use ipc_types::geo::Origin;
 use ipc_types::{ActuatorState, MassShifterState, NavState};
 use mavlink::dialects::common::*;
@@ -37,6 +38,7 @@ struct Cycle {
     link: GroundLink,
     reader: FrameReader,
     vehicle_key: SigningData,
+    vehicle_check: SignatureCheck,
     station_key: SigningData,
     view: VehicleView,
     origin: Origin,
@@ -56,6 +58,7 @@ impl Cycle {
             r: 300,
             buttons: 0,
             target: 1,
+            ..Default::default()
         });
         let heartbeat = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
         for message in [&heartbeat, &stick] {
@@ -67,9 +70,9 @@ impl Cycle {
             ));
         }
         assert_eq!(self.reader.push(&self.datagram), 0);
-        let undecodable = self
-            .reader
-            .read_into(Some(&self.vehicle_key), &mut self.arrived);
+        let undecodable =
+            self.reader
+                .read_into(Some(&mut self.vehicle_check), &mut self.arrived, usize::MAX);
         assert_eq!(undecodable, 0);
         let mut commands = 0;
         for frame in self.arrived.drain(..) {
@@ -130,6 +133,7 @@ fn a_ground_station_heartbeat_and_joystick_and_the_telemetry_out_allocate_nothin
         link,
         reader: FrameReader::default(),
         vehicle_key: SigningData::from_config(SigningConfig::new(key, 0, true, false)),
+        vehicle_check: SignatureCheck::new(key, ReplayState::default(), 0.0, None),
         station_key: SigningData::from_config(SigningConfig::new(key, 1, true, false)),
         view,
         origin,

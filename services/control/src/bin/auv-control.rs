@@ -10,9 +10,11 @@ use anyhow::Context;
 use auv_control::autopilot::{Command, Mode, NavState};
 use auv_control::avoidance::SonarContact;
 use auv_control::bus::{
-    ManualInput, command_from_bus, manual_command, mission_from_bus, nav_from_bus, setpoint_to_bus,
+    ManualInput, command_from_bus, manual_command, mission_from_bus, nav_age_s, nav_from_bus,
+    setpoint_to_bus,
 };
 use auv_control::file::ControlFile;
+use auv_control::plan_intake::{PlanDecision, PlanIntake};
 use auv_control::progress::{self, MissionProgress};
 use auv_runtime::params::Params;
 use auv_runtime::state_file::{self, StateRefused, StateWriter};
@@ -21,7 +23,7 @@ use clap::Parser;
 use ipc_types::topics::{
     COMMAND, MISSION_PLAN, NAV_STATE, PARAM_SET, PARAM_TABLE, SETPOINT, SONAR, SONAR_VERTICAL,
 };
-use ipc_types::{CommandKind, Header, ParamSetResult, source, status};
+use ipc_types::{CommandKind, Header, ParamSetResult, ServiceState, source, status};
 use std::cell::{Cell, RefCell};
 use std::path::PathBuf;
 use tracing::{info, warn};
@@ -42,6 +44,9 @@ struct Args {
     /// top of the config at the next start. Absent: changes last until the process exits.
     #[arg(long)]
     params: Option<PathBuf>,
+    /// The operating limits: a plan or a command outside them is refused and counted.
+    #[arg(long, default_value = auv_runtime::limits::DEFAULT_LIMITS_FILE)]
+    limits: PathBuf,
 }
 
 fn load(path: &PathBuf) -> anyhow::Result<ControlFile> {
@@ -77,6 +82,13 @@ fn main() -> anyhow::Result<()> {
         Err(e) => {
             service.fail(&format!("{e:#}"));
             return Err(e);
+        }
+    };
+    let limits = match auv_runtime::limits::load(&args.limits) {
+        Ok(limits) => limits,
+        Err(e) => {
+            service.fail(&e.to_string());
+            return Err(e.into());
         }
     };
     let mut params = match Params::load_logged("control", file.autopilot, args.params.as_deref()) {
@@ -152,7 +164,11 @@ fn main() -> anyhow::Result<()> {
     let mut vertical_picture = file.process.vertical_sonar_picture();
     let vertical_contacts = RefCell::new([SonarContact::default(); 64]);
     let mut command = Command::default(); // Idle: no thrust until told.
-    let mut mission_id = None;
+    // The plan flown (its id goes out in every setpoint: the ground link starts a mission only
+    // once control holds it).
+    let mut intake = PlanIntake::default();
+    let mut param_file_degraded = false;
+    let refused_commands = service.counter("bad_command");
     let mut last_nav: Option<ipc_types::NavState> = None;
     let mut last_step_ns = 0u64;
     let mut abort_seen = false;
@@ -194,7 +210,7 @@ fn main() -> anyhow::Result<()> {
                 last_nav.unwrap_or_default()
             }
         };
-        let age_s = now.saturating_sub(nav_sample.header.stamp_ns) as f64 * 1e-9;
+        let age_s = nav_age_s(nav_sample.header.stamp_ns, now);
         let nav: NavState = nav_from_bus(&nav_sample, age_s);
 
         if let Ok(Some(latched)) = abort.poll() {
@@ -205,12 +221,26 @@ fn main() -> anyhow::Result<()> {
             }
             autopilot.abort();
         }
-        if let Ok(Some(plan)) = missions.latest()
-            && mission_id != Some(plan.mission_id)
-        {
-            mission_id = Some(plan.mission_id);
-            match mission_from_bus(&plan) {
+        while let Ok(Some(received)) = missions.receive() {
+            let plan = *received;
+            drop(received);
+            let decision = intake.decide(&plan);
+            if !decision.taken() {
+                continue;
+            }
+            if decision == PlanDecision::Rewritten {
+                warn!(
+                    mission = plan.mission_id,
+                    "a new plan under the id of the one held: taken"
+                );
+            }
+            let checked = limits
+                .check_plan(&plan)
+                .map_err(|e| e.to_string())
+                .and_then(|()| mission_from_bus(&plan).map_err(|e| e.to_string()));
+            match checked {
                 Ok(mission) => {
+                    intake.hold(&plan);
                     info!(
                         mission = plan.mission_id,
                         waypoints = mission.len(),
@@ -230,15 +260,35 @@ fn main() -> anyhow::Result<()> {
                     }
                 }
                 Err(e) => {
-                    warn!(error = %e, "mission refused");
+                    warn!(mission = plan.mission_id, error = %e, "mission refused");
                     cycle.status.count(rejected_missions);
                 }
             }
         }
+        let mission_id = intake.held_id();
         while let Ok(Some(received)) = commands.receive() {
             cycle.status.count(commands_taken);
             match received.kind {
-                CommandKind::SetMode => command = command_from_bus(&received, &nav),
+                CommandKind::SetMode => {
+                    let hold = [
+                        (received.depth_m, limits.check_depth_m(received.depth_m)),
+                        (
+                            received.speed_mps,
+                            limits.check_speed_mps(received.speed_mps),
+                        ),
+                    ];
+                    // NaN: keep the current one; anything else must lie within the limits.
+                    match hold
+                        .iter()
+                        .find_map(|(v, r)| (!v.is_nan()).then_some(*r)?.err())
+                    {
+                        Some(error) => {
+                            warn!(issuer = %received.issuer, %error, "mode command refused");
+                            cycle.status.count(refused_commands);
+                        }
+                        None => command = command_from_bus(&received, &nav),
+                    }
+                }
                 CommandKind::ManualInput => manual_input = Some(ManualInput::from_bus(&received)),
                 CommandKind::ResumeMission => command.mode = Mode::Mission,
                 CommandKind::SetWaypoint => {
@@ -306,7 +356,22 @@ fn main() -> anyhow::Result<()> {
         last_step_ns = now;
         command.manual = manual_command(manual_input, now, manual_timeout_ns);
         let fresh =
-            manual_input.is_some_and(|i| now.saturating_sub(i.stamp_ns) <= manual_timeout_ns);
+            manual_input.is_some_and(|i| ipc_types::is_fresh(i.stamp_ns, now, manual_timeout_ns));
+        // A parameter file that could not be used: degraded, saying why, until a change from
+        // the ground writes it anew.
+        match params.file_problem() {
+            Some(problem) => {
+                cycle.status.set_state(ServiceState::Degraded);
+                cycle.status.set_note(problem);
+                param_file_degraded = true;
+            }
+            None if param_file_degraded => {
+                cycle.status.set_state(ServiceState::Ready);
+                cycle.status.clear_note();
+                param_file_degraded = false;
+            }
+            None => {}
+        }
         if command.mode == Mode::Manual && manual_fresh && !fresh {
             warn!("manual input timed out: no thrust, rudder centred, mass aft");
             cycle.status.count(manual_timeouts);

@@ -2,17 +2,20 @@
 //!
 //! A low-priority process: it runs on normal scheduling, drains its subscribers every cycle
 //! (10 ms by default; a topic's subscriber buffer holds 40 ms or more of its samples), writes a
-//! chunk to the file every `--flush-ms`, and on SIGTERM writes the file's summary and footer.
-//! See `auv_recorder::writer` for what a SIGKILL loses.
+//! chunk to the file every `--flush-ms`, syncs the file to disk every `--fsync-ms`, and on
+//! SIGTERM writes the file's summary and footer. See `auv_recorder::writer` for what a SIGKILL
+//! or a power cut loses. On a full disk it pauses (state degraded, note "disk full: …"), drops
+//! and counts what it cannot write (`dropped`), and resumes into a new file when space returns.
 
 use anyhow::Context;
 use auv_recorder::tap::{Batch, open_taps};
-use auv_recorder::writer::{LogOptions, McapLog, REALTIME_MINUS_MONOTONIC_KEY};
-use auv_runtime::{CommonArgs, Service, monotonic_ns};
+use auv_recorder::writer::{Cadence, LogOptions, McapLog, REALTIME_MINUS_MONOTONIC_KEY};
+use auv_runtime::{CommonArgs, Service, Status, monotonic_ns};
 use clap::Parser;
+use ipc_types::ServiceState;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-use tracing::{info, warn};
+use tracing::{debug, info, warn};
 
 /// Counts heap allocations: `heap_allocs` in this service's health (`auv-bench e2e`).
 #[global_allocator]
@@ -32,6 +35,10 @@ struct Args {
     /// Write the open chunk to the file this often: what a SIGKILL can lose at most.
     #[arg(long, default_value_t = 1000)]
     flush_ms: u64,
+    /// Sync the file to disk (`fdatasync`) this often: what a power cut can lose at most.
+    /// At least `--flush-ms`, at most 600000.
+    #[arg(long, default_value_t = 5000)]
+    fsync_ms: u64,
     /// Close a chunk once it holds this many uncompressed KiB.
     #[arg(long, default_value_t = 4096)]
     chunk_kib: u64,
@@ -57,8 +64,49 @@ fn realtime_minus_monotonic_ns() -> i64 {
     realtime - monotonic_ns() as i64
 }
 
+/// The note while the recording is paused after a failed write (`auv status`, the ground link).
+fn outage_note(disk_full: bool) -> &'static str {
+    if disk_full {
+        "disk full: recording paused, retrying"
+    } else {
+        "write failed: recording paused, retrying"
+    }
+}
+
+/// Shows the log's pause in the health: degraded with a note while paused, ready again (note
+/// cleared) once it writes. Only on a change, so the note is not re-sent every cycle.
+fn report_outage(log: &McapLog, status: &mut Status, dropped: auv_runtime::CounterId) {
+    match (log.outage(), status.state()) {
+        (Some(outage), state) if state != ServiceState::Degraded => {
+            status.set_state(ServiceState::Degraded);
+            status.set_note(outage_note(outage.disk_full));
+        }
+        (Some(outage), _) => status.set_note(outage_note(outage.disk_full)),
+        (None, ServiceState::Degraded) => {
+            status.set_state(ServiceState::Ready);
+            status.clear_note();
+            info!(
+                dropped_total = status.get(dropped),
+                "recording resumed into a new file"
+            );
+        }
+        (None, _) => {}
+    }
+}
+
+/// Logs a failed write: a warning when it pauses the recording, a debug line for a failed
+/// retry (one per back-off, up to 5 s apart, while the disk stays full).
+fn write_failed(error: &auv_recorder::WriteError, status: &Status) {
+    if status.state() == ServiceState::Degraded {
+        debug!(%error, "the recording is still paused");
+    } else {
+        warn!(%error, "cannot write the recording: paused, retrying with back-off (dropped counts what is lost)");
+    }
+}
+
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
+    let cadence = Cadence::new(args.flush_ms, args.fsync_ms)?;
     let mut service = Service::start("auv-recorder", &args.common)?;
     let (mut taps, specs) = open_taps(service.bus(), &args.topics)?;
     let clock_offset_ns = realtime_minus_monotonic_ns();
@@ -84,6 +132,8 @@ fn main() -> anyhow::Result<()> {
         rotate_bytes: args.rotate_mib.map(|m| m.max(1) << 20),
         rotate_ns: args.rotate_s.map(|s| s.max(1) * 1_000_000_000),
         metadata,
+        retry_min_ns: LogOptions::RETRY_MIN_NS,
+        retry_max_ns: LogOptions::RETRY_MAX_NS,
     };
     let mut log = McapLog::create(options, specs).context("cannot start the recording")?;
     info!(
@@ -95,13 +145,13 @@ fn main() -> anyhow::Result<()> {
     let recorded = service.counter("recorded");
     let gaps = service.counter("gaps");
     let write_errors = service.counter("write_err");
+    let dropped = service.counter("dropped");
     let bus_errors = service.counter("bus_err");
     let files = service.counter("files");
     let kib = service.counter("kib");
-    let flush_ns = args.flush_ms.max(1) * 1_000_000;
     let mut batch = Batch::with_capacity(1 << 20, 4096);
     let mut last_flush_ns = monotonic_ns();
-    let mut warned_write = false;
+    let mut last_sync_ns = last_flush_ns;
     let period_ns = service.period_ns(10_000_000);
     let deadline_ns = service.deadline_ns(100_000_000);
 
@@ -115,22 +165,29 @@ fn main() -> anyhow::Result<()> {
         let (written, error) = batch.write_to(log, clock_offset_ns);
         status.add(recorded, written.messages);
         status.add(write_errors, written.errors);
-        if let Some(error) = error
-            && !warned_write
-        {
-            warn!(%error, "cannot write the recording (counted in write_err; warned once)");
-            warned_write = true;
+        status.add(dropped, written.dropped);
+        if let Some(error) = error {
+            write_failed(&error, status);
         }
+        report_outage(log, status, dropped);
         status.set(gaps, taps.iter().map(|t| t.gaps()).sum());
     };
 
     service.run_periodic(period_ns, deadline_ns, |cycle| {
         drain(&mut batch, &mut log, cycle.status);
-        if cycle.now_ns.saturating_sub(last_flush_ns) >= flush_ns {
+        let sync_due = cycle.now_ns.saturating_sub(last_sync_ns) >= cadence.fsync_ns;
+        if sync_due || cycle.now_ns.saturating_sub(last_flush_ns) >= cadence.flush_ns {
             last_flush_ns = cycle.now_ns;
-            if let Err(error) = log.flush() {
+            let result = if sync_due {
+                last_sync_ns = cycle.now_ns;
+                log.sync()
+            } else {
+                log.flush()
+            };
+            if let Err(error) = result {
                 cycle.status.count(write_errors);
-                warn!(%error, "cannot flush the recording");
+                write_failed(&error, cycle.status);
+                report_outage(&log, cycle.status, dropped);
             }
             cycle.status.set(files, log.files().len() as u64);
             cycle.status.set(kib, log.bytes() / 1024);

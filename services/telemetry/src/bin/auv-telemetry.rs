@@ -9,6 +9,7 @@ use auv_telemetry::frames::{self, FrameReader};
 use auv_telemetry::inbound::{Action, GroundLink, message_name};
 use auv_telemetry::link::UdpLink;
 use auv_telemetry::outbound::{self, VehicleView};
+use auv_telemetry::signing::{ReplayState, SignatureCheck, StateFile, Verdict};
 use clap::Parser;
 use ipc_types::geo::Origin;
 use ipc_types::topics::{
@@ -38,6 +39,70 @@ struct Args {
     /// Overrides `udp.remote`.
     #[arg(long)]
     udp_remote: Option<SocketAddr>,
+    /// Where the signing replay state is kept across restarts (the launcher passes the
+    /// domain's state folder); without it the state lives in memory only.
+    #[arg(long)]
+    state_dir: Option<PathBuf>,
+    /// The operating limits every command and mission is checked against.
+    #[arg(long, default_value = auv_runtime::limits::DEFAULT_LIMITS_FILE)]
+    limits: PathBuf,
+}
+
+/// Datagrams read in one cycle at most (and frames handled): a flood waits in the socket's
+/// buffer, and the cycle still sends its telemetry and heartbeat on time.
+const DATAGRAMS_PER_CYCLE: usize = 64;
+const FRAMES_PER_CYCLE: usize = 256;
+
+/// The signature check, with its replay state loaded from `state_dir` (a state file that
+/// cannot be read is moved aside, kept for a look, and the check starts empty: degraded, with
+/// `note` saying so).
+fn signature_check(
+    key: [u8; 32],
+    new_stream_window_s: f64,
+    state_dir: Option<&std::path::Path>,
+    note: &mut Option<String>,
+) -> anyhow::Result<SignatureCheck> {
+    let Some(dir) = state_dir else {
+        warn!(
+            "no --state-dir: the signing replay state lives in memory only (captures replay after a restart)"
+        );
+        *note = Some("signing replay state in memory only (no --state-dir)".into());
+        return Ok(SignatureCheck::new(
+            key,
+            ReplayState::default(),
+            new_stream_window_s,
+            None,
+        ));
+    };
+    let file = StateFile::in_dir(dir)
+        .with_context(|| format!("cannot create the state folder {}", dir.display()))?;
+    let state = match file.load() {
+        Ok(state) => {
+            info!(path = %file.path().display(), streams = state.streams().len(), "signing replay state loaded");
+            state
+        }
+        Err(error) => {
+            let aside = file.path().with_extension(format!(
+                "signing-state.corrupt-{}",
+                std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(0, |d| d.as_secs())
+            ));
+            let moved = std::fs::rename(file.path(), &aside).is_ok();
+            warn!(%error, moved_to = %aside.display(), moved, "signing replay state unreadable: starting empty");
+            *note = Some(format!(
+                "signing replay state unreadable ({}): started empty",
+                if moved { "moved aside" } else { "kept" }
+            ));
+            ReplayState::default()
+        }
+    };
+    Ok(SignatureCheck::new(
+        key,
+        state,
+        new_stream_window_s,
+        Some(file),
+    ))
 }
 
 /// When each stream is next due.
@@ -103,6 +168,7 @@ impl Sender {
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     let config = TelemetryConfig::load(&args.config)?;
+    let limits = auv_runtime::limits::load(&args.limits)?;
     let mut service = Service::start("auv-telemetry", &args.common)?;
     let bind = args.udp_bind.unwrap_or(config.udp.bind);
     let remote = args.udp_remote.unwrap_or(config.udp.remote);
@@ -124,7 +190,11 @@ fn main() -> anyhow::Result<()> {
     ground.manual = config.manual;
     ground.max_thrust_n = config.max_thrust_n;
     ground.gcs_link = config.gcs_link;
-    let signing = match &config.signing {
+    ground.limits = limits;
+    // What `auv status` shows beside the state: the standing warning of an unsigned link, or
+    // what went wrong with the signing state.
+    let mut standing_note: Option<String> = None;
+    let (signing, mut check) = match &config.signing {
         Some(settings) => {
             let key = settings
                 .key()
@@ -132,16 +202,29 @@ fn main() -> anyhow::Result<()> {
             ground.require_signature = true;
             info!(
                 link_id = settings.link_id,
-                "MAVLink 2 signing: telemetry signed, only signed commands obeyed"
+                "MAVLink 2 signing: telemetry signed, only signed commands and requests obeyed"
             );
-            Some(SigningData::from_config(SigningConfig::new(
+            let check = signature_check(
                 key,
-                settings.link_id,
-                true,
-                false,
-            )))
+                settings.new_stream_window_s,
+                args.state_dir.as_deref(),
+                &mut standing_note,
+            )?;
+            (
+                Some(SigningData::from_config(SigningConfig::new(
+                    key,
+                    settings.link_id,
+                    true,
+                    false,
+                ))),
+                Some(check),
+            )
         }
-        None => None,
+        None => {
+            warn!("{}", TelemetryConfig::INSECURE_NOTE);
+            standing_note = Some(TelemetryConfig::INSECURE_NOTE.to_owned());
+            (None, None)
+        }
     };
     let mut sender = Sender {
         link,
@@ -194,6 +277,9 @@ fn main() -> anyhow::Result<()> {
     let sent = service.counter("tx_datagrams");
     let send_errors = service.counter("tx_err");
     let serial_dropped = service.counter("serial_drop");
+    let bad_signatures = service.counter("rx_bad_signature");
+    let replayed = service.counter("rx_replayed");
+    let state_save_errors = service.counter("state_save_err");
     let rates = config.rates_hz.clone();
     let now = monotonic_ns();
     let mut heartbeat = Schedule::new(rates.heartbeat, now);
@@ -213,6 +299,11 @@ fn main() -> anyhow::Result<()> {
 
     service.run_periodic(period_ns, deadline_ns, |cycle| {
         let now = cycle.now_ns;
+        // 0. The latched topics this link sets (the plan, the abort) reach a subscriber that
+        // connected after they were published (control restarted after an upload) only when
+        // the publisher looks for new connections.
+        let _ = plans_out.update_connections();
+        let _ = aborts_out.update_connections();
         // 1. The bus.
         if let Ok(Some(nav)) = navs.latest() {
             view.nav = Some(nav);
@@ -233,6 +324,7 @@ fn main() -> anyhow::Result<()> {
             }
             last_reached = setpoint.waypoints_reached;
             last_index = setpoint.waypoint_index;
+            ground.control_mission_id = Some(setpoint.mission_id);
             view.setpoint = Some(setpoint);
         }
         if let Ok(Some(state)) = actuators.latest() {
@@ -255,6 +347,7 @@ fn main() -> anyhow::Result<()> {
                 sender.send(&outbound::status_text(MavSeverity::MAV_SEVERITY_EMERGENCY, &text), now);
             }
             view.abort_latched = abort.active;
+            ground.abort_latched = abort.active;
         }
         while let Ok(Some(plan)) = plans.receive() {
             ground.plan_seen(&plan);
@@ -265,31 +358,63 @@ fn main() -> anyhow::Result<()> {
         }
 
         // 2. The ground station.
-        // Frames from both links, handled alike.
-        let signing = sender.signing.as_ref();
+        // Frames from both links, handled alike, up to the cycle's budget. A source becomes a
+        // peer (gets the telemetry) only with a frame that passed the signature check, where
+        // the link signs.
         let mut undecodable = 0;
-        while let Some(n) = sender.link.receive(&mut datagram, now) {
+        let mut datagrams = 0;
+        while datagrams < DATAGRAMS_PER_CYCLE
+            && arrived.len() < FRAMES_PER_CYCLE
+            && let Some((n, from)) = sender.link.receive(&mut datagram)
+        {
+            datagrams += 1;
             let cut = udp_frames.push(&datagram[..n]);
             debug_assert_eq!(cut, 0, "a datagram is at most FEED_BYTES");
-            undecodable += udp_frames.read_into(signing, &mut arrived);
+            let before = arrived.len();
+            undecodable += udp_frames.read_into(check.as_mut(), &mut arrived, FRAMES_PER_CYCLE - before);
+            let trusted = check.is_none() || arrived[before..].iter().any(|f| f.verdict == Verdict::Valid);
+            if trusted && arrived.len() > before {
+                sender.link.note_peer(from, now);
+            }
         }
         if let Some(serial) = &mut sender.serial {
             serial.try_open(now);
-            while let ReadOutcome::Data(n) = serial.read(&mut serial_bytes, now) {
+            while arrived.len() < FRAMES_PER_CYCLE
+                && let ReadOutcome::Data(n) = serial.read(&mut serial_bytes, now)
+            {
                 let cut = serial_frames.push(&serial_bytes[..n]);
                 debug_assert_eq!(cut, 0, "a serial read is at most FEED_BYTES");
-                undecodable += serial_frames.read_into(signing, &mut arrived);
+                let room = FRAMES_PER_CYCLE - arrived.len();
+                undecodable += serial_frames.read_into(check.as_mut(), &mut arrived, room);
             }
         }
         cycle.status.add(unknown, u64::from(undecodable));
+        for frame in &arrived {
+            match frame.verdict {
+                Verdict::BadSignature => cycle.status.count(bad_signatures),
+                Verdict::Replayed => cycle.status.count(replayed),
+                Verdict::Unsigned | Verdict::Valid => {}
+            }
+        }
         while let Ok(Some(table)) = param_tables.receive() {
             actions.extend(ground.params.table_seen(&table).into_iter().map(|a| ("param/table", a)));
         }
+        let mut commanded = false;
         for frame in arrived.drain(..) {
             cycle.status.count(received);
             let from = message_name(&frame.message);
             ground.handle(&frame.header, &frame.message, frame.signed, now, &mut handled);
+            commanded |= frame.signed && !handled.is_empty();
             actions.extend(handled.drain(..).map(|a| (from, a)));
+        }
+        // The replay state on disk before what a signed frame asked is done: a capture of it
+        // must not replay after a crash. Else once a second while signed frames come.
+        if let Some(check) = &mut check {
+            let saved = if commanded { check.save_now(now) } else { check.save_if_due(now) };
+            if let Err(error) = saved {
+                warn!(%error, "cannot save the signing replay state");
+            }
+            cycle.status.set(state_save_errors, check.save_errors);
         }
         actions.extend(ground.tick(now).into_iter().map(|a| ("tick", a)));
         let depth_m = view.nav.map(|n| n.position_ned_m[2]);
@@ -380,6 +505,15 @@ fn main() -> anyhow::Result<()> {
         cycle.status.set(sent, sender.link.sent);
         cycle.status.set(send_errors, sender.link.send_errors);
         cycle.status.set(serial_dropped, sender.serial_dropped);
+        match &standing_note {
+            Some(note) => cycle.status.set_note(note),
+            None => cycle.status.clear_note(),
+        }
     })?;
+    if let Some(check) = &mut check
+        && let Err(error) = check.save_now(monotonic_ns())
+    {
+        warn!(%error, "cannot save the signing replay state at exit");
+    }
     Ok(())
 }
