@@ -943,4 +943,264 @@ fn a_ground_station_tunes_parameters_live_and_they_outlive_a_restart() {
         value.is_some()
     });
     assert_eq!(value, Some(0.3));
+
+    // 6. Latched state reaches a control restarted after it was set. A mission uploaded, then
+    // control killed: once the new control is ready, MISSION_START is refused until it holds
+    // the plan (never acknowledged for nothing), and then the mission flies.
+    peer.drain();
+    let mission_id = upload_mission(&mut peer, &[(30.0, 0.0)]);
+    restart_control(&stack);
+    let started = wait_for_ack(
+        &mut peer,
+        &command(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]),
+        Duration::from_secs(20),
+    );
+    assert_eq!(
+        started.last().copied(),
+        Some(MavResult::MAV_RESULT_ACCEPTED),
+        "MISSION_START after control's restart: {started:?}\n{}",
+        stack.log()
+    );
+    assert!(
+        started[..started.len() - 1]
+            .iter()
+            .all(|&r| r == MavResult::MAV_RESULT_TEMPORARILY_REJECTED),
+        "{started:?}"
+    );
+    let flying = peer
+        .receive_until(
+            Duration::from_secs(10),
+            |m| matches!(m, MavMessage::VFR_HUD(h) if h.throttle > 0),
+        )
+        .is_some()
+        && peer
+            .receive_until(
+                Duration::from_secs(5),
+                |m| matches!(m, MavMessage::HEARTBEAT(h) if h.custom_mode == 4),
+            )
+            .is_some();
+    let last = |name: &str| {
+        peer.log
+            .iter()
+            .rev()
+            .find(|(_, _, m)| m.message_name() == name)
+            .map(|(_, _, m)| format!("{m:?}"))
+    };
+    assert!(
+        flying,
+        "the mission {mission_id:08x} does not fly after control's restart: {:?} {:?} {:?}",
+        last("HEARTBEAT"),
+        last("VFR_HUD"),
+        stack.echo("control/setpoint", 1, 2.0)
+    );
+
+    // Terminated, then control killed: the new control gets the latched abort, and neither
+    // the ground station nor the bus can send the vehicle on a mission.
+    let terminated = wait_for_ack(
+        &mut peer,
+        &command(
+            MavCmd::MAV_CMD_DO_FLIGHTTERMINATION,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        Duration::from_secs(5),
+    );
+    assert_eq!(terminated, [MavResult::MAV_RESULT_ACCEPTED]);
+    restart_control(&stack);
+    let start = wait_for_ack(
+        &mut peer,
+        &command(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]),
+        Duration::from_secs(5),
+    );
+    assert_eq!(
+        start,
+        [MavResult::MAV_RESULT_DENIED],
+        "MISSION_START after the abort"
+    );
+    let mission_mode = wait_for_ack(
+        &mut peer,
+        &command(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        Duration::from_secs(5),
+    );
+    assert_eq!(
+        mission_mode,
+        [MavResult::MAV_RESULT_DENIED],
+        "DO_SET_MODE mission after the abort"
+    );
+    stack.command(&["mode", "mission"]);
+    let since = Instant::now();
+    peer.receive_until(Duration::from_secs(4), |_| false);
+    let after: Vec<_> = peer.log.iter().filter(|(t, _, _)| *t >= since).collect();
+    assert!(
+        after
+            .iter()
+            .any(|(_, _, m)| matches!(m, MavMessage::HEARTBEAT(_))),
+        "no heartbeat after the abort"
+    );
+    for (_, _, message) in &after {
+        match message {
+            MavMessage::HEARTBEAT(h) => assert_eq!(
+                (h.custom_mode, h.system_status),
+                (6, MavState::MAV_STATE_EMERGENCY),
+                "the restarted control left the abort:\n{}",
+                stack.log()
+            ),
+            MavMessage::VFR_HUD(h) => assert_eq!(h.throttle, 0, "thrust after the abort"),
+            _ => {}
+        }
+    }
+
+    // 7. A flood from eight other addresses (unsigned heartbeats and garbage as fast as the
+    // test can send for 3 s): none of them gets telemetry, and the real ground station keeps
+    // its heartbeats and attitude.
+    let vehicle = peer.vehicle.expect("heard from the vehicle");
+    let fakes: Vec<UdpSocket> = (0..8)
+        .map(|_| {
+            let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+            socket.set_nonblocking(true).unwrap();
+            socket
+        })
+        .collect();
+    let mut unsigned_heartbeat = Vec::new();
+    mavlink::write_v2_msg(
+        &mut unsigned_heartbeat,
+        MavHeader {
+            system_id: 255,
+            component_id: 190,
+            sequence: 0,
+        },
+        &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()),
+    )
+    .unwrap();
+    let garbage = [0xFDu8; 280];
+    peer.drain();
+    peer.log.clear();
+    let flood = std::thread::spawn(move || {
+        let start = Instant::now();
+        let mut sent = 0u64;
+        while start.elapsed() < Duration::from_secs(3) {
+            for fake in &fakes {
+                sent += u64::from(fake.send_to(&unsigned_heartbeat, vehicle).is_ok());
+                sent += u64::from(fake.send_to(&garbage, vehicle).is_ok());
+            }
+        }
+        (fakes, sent)
+    });
+    peer.receive_until(Duration::from_secs(3), |_| false);
+    let (fakes, sent) = flood.join().unwrap();
+    peer.receive_until(Duration::from_millis(500), |_| false);
+    let heartbeats = peer
+        .log
+        .iter()
+        .filter(|(_, _, m)| matches!(m, MavMessage::HEARTBEAT(_)))
+        .count();
+    let attitudes = peer
+        .log
+        .iter()
+        .filter(|(_, _, m)| matches!(m, MavMessage::ATTITUDE(_)))
+        .count();
+    assert!(
+        heartbeats >= 2 && attitudes >= 15,
+        "under a flood of {sent} datagrams in 3.5 s the station got {heartbeats} heartbeats and {attitudes} ATTITUDE"
+    );
+    let mut buf = [0u8; 2048];
+    let leaked: usize = fakes
+        .iter()
+        .map(|fake| std::iter::from_fn(|| fake.recv_from(&mut buf).ok()).count())
+        .sum();
+    assert_eq!(leaked, 0, "unsigned peers were sent telemetry");
+}
+
+/// Uploads a mission of waypoints (north, east) at 1 m depth in the global frame; returns its
+/// id (the MISSION_ACK's opaque_id).
+fn upload_mission(peer: &mut Peer, waypoints: &[(f64, f64)]) -> u32 {
+    let origin = ipc_types::geo::Origin {
+        latitude_deg: 35.1,
+        longitude_deg: 129.1,
+        altitude_m: 0.0,
+    };
+    peer.send(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count: waypoints.len() as u16,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    }));
+    for (seq, &(north, east)) in waypoints.iter().enumerate() {
+        let seq = seq as u16;
+        match peer.receive_until(Duration::from_secs(3), |m| {
+            matches!(m, MavMessage::MISSION_REQUEST_INT(_))
+        }) {
+            Some(MavMessage::MISSION_REQUEST_INT(r)) => assert_eq!(r.seq, seq),
+            other => panic!("no MISSION_REQUEST_INT {seq}: {other:?}"),
+        }
+        let (lat, lon) = origin.to_geodetic(north, east);
+        // The frame stock ground stations send (deprecated in the dialect, still in use).
+        #[allow(deprecated)]
+        let frame = MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT;
+        peer.send(&MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+            param2: 3.0,
+            x: (lat * 1e7).round() as i32,
+            y: (lon * 1e7).round() as i32,
+            z: -1.0,
+            seq,
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            target_system: 1,
+            target_component: 1,
+            frame,
+            current: u8::from(seq == 0),
+            autocontinue: 1,
+            ..Default::default()
+        }));
+    }
+    match peer.receive_until(Duration::from_secs(3), |m| {
+        matches!(m, MavMessage::MISSION_ACK(_))
+    }) {
+        Some(MavMessage::MISSION_ACK(a)) => {
+            assert_eq!(a.mavtype, MavMissionResult::MAV_MISSION_ACCEPTED);
+            assert_ne!(a.opaque_id, 0, "an accepted upload has an id");
+            a.opaque_id
+        }
+        other => panic!("no MISSION_ACK: {other:?}"),
+    }
+}
+
+/// Sends `message` (a COMMAND_LONG) once a second until it is acknowledged with anything but
+/// TEMPORARILY_REJECTED, or `timeout`; returns every result received, in order.
+fn wait_for_ack(peer: &mut Peer, message: &MavMessage, timeout: Duration) -> Vec<MavResult> {
+    let MavMessage::COMMAND_LONG(sent) = message else {
+        panic!("not a COMMAND_LONG: {message:?}")
+    };
+    let start = Instant::now();
+    let mut results = Vec::new();
+    while start.elapsed() < timeout {
+        peer.send(message);
+        if let Some(MavMessage::COMMAND_ACK(a)) = peer.receive_until(
+            Duration::from_secs(1),
+            |m| matches!(m, MavMessage::COMMAND_ACK(a) if a.command == sent.command),
+        ) {
+            results.push(a.result);
+            if a.result != MavResult::MAV_RESULT_TEMPORARILY_REJECTED {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(500));
+        }
+    }
+    results
+}
+
+/// Kills control and waits until its successor reports ready.
+fn restart_control(stack: &Stack) {
+    let old_pid = stack.service("control").unwrap()["pid"].as_u64().unwrap();
+    stack.inject(&["kill", "control"]);
+    assert!(
+        auv_tests::wait_until(Duration::from_secs(30), || {
+            stack
+                .service("control")
+                .is_some_and(|row| row["state"] == "ready" && row["pid"].as_u64() != Some(old_pid))
+        }),
+        "control was not restarted:\n{}",
+        stack.log()
+    );
 }
