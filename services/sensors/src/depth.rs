@@ -14,7 +14,7 @@
 
 use crate::app::Driver;
 use crate::config::{FieldError, Validate, check_range};
-use crate::driver::{Device, DeviceIo, FrameOutcome, HealthLimits};
+use crate::driver::{Device, DeviceIo, FrameOutcome, HealthLimits, Refusal, RefusalReason};
 use crate::serial::PortSettings;
 use auv_wire::Reject;
 use auv_wire::keller::{self, Reply, ReplyBody, ReplyDecoder};
@@ -239,10 +239,30 @@ impl DepthDevice {
     }
 }
 
+/// Refusal reason: a depth above `min_depth_m` (m).
+pub const R_TOO_SHALLOW: usize = 0;
+/// Refusal reason: a depth below `max_depth_m`, or not a number (m).
+pub const R_TOO_DEEP: usize = 1;
+
 impl Device for DepthDevice {
     type Decoder = ReplyDecoder;
     type Message = DepthSample;
     const COUNTERS: &'static [&'static str] = &["exception"];
+    const NAME: &'static str = "depth";
+    const REFUSALS: &'static [RefusalReason] = &[
+        RefusalReason {
+            counter: "too_shallow",
+            describe: |w, depth_m, limit_m| {
+                write!(w, "depth {depth_m:.2} m above its limit ({limit_m:.2} m)")
+            },
+        },
+        RefusalReason {
+            counter: "too_deep",
+            describe: |w, depth_m, limit_m| {
+                write!(w, "depth {depth_m:.1} m beyond its limit ({limit_m:.1} m)")
+            },
+        },
+    ];
 
     fn decoder(&mut self) -> &mut ReplyDecoder {
         &mut self.decoder
@@ -351,8 +371,19 @@ impl Device for DepthDevice {
                     return FrameOutcome::Ignore;
                 };
                 let depth_m = self.hydro.depth_m(pressure_pa);
-                if !(self.config.min_depth_m..=self.config.max_depth_m).contains(&depth_m) {
-                    return FrameOutcome::Reject(Reject::Range);
+                if depth_m < self.config.min_depth_m {
+                    return FrameOutcome::Refuse(Refusal::new(
+                        R_TOO_SHALLOW,
+                        depth_m,
+                        self.config.min_depth_m,
+                    ));
+                }
+                if depth_m.is_nan() || depth_m > self.config.max_depth_m {
+                    return FrameOutcome::Refuse(Refusal::new(
+                        R_TOO_DEEP,
+                        depth_m,
+                        self.config.max_depth_m,
+                    ));
                 }
                 let mut header = Header::stamped(stamp_ns, source::DEPTH);
                 header.status = status::VALID;
@@ -622,9 +653,11 @@ mod tests {
             value: 40.0,
             status: 0,
         }));
-        assert_eq!(
-            d.on_frame(deep, 0, 0, &mut DeviceIo::new(&mut requests)),
-            FrameOutcome::Reject(Reject::Range)
+        let refused = d.on_frame(deep, 0, 0, &mut DeviceIo::new(&mut requests));
+        assert!(
+            matches!(refused, FrameOutcome::Refuse(Refusal { reason: R_TOO_DEEP, value, limit })
+                if value > 300.0 && limit == d.config.max_depth_m),
+            "{refused:?}"
         );
     }
 }

@@ -15,7 +15,9 @@
 
 use crate::app::Driver;
 use crate::config::{FieldError, Validate, check_all, check_range};
-use crate::driver::{Device, DeviceIo, FrameOutcome, HealthLimits};
+use crate::driver::{
+    Device, DeviceIo, FrameOutcome, HealthLimits, Refusal, RefusalReason, Unusable,
+};
 use crate::geometry::{Mounting, fingerprint, norm};
 use crate::serial::PortSettings;
 use auv_wire::a50::{self, A50Decoder, Report};
@@ -162,13 +164,13 @@ pub fn beam_to_instrument(beams: [f64; 4], beam_angle_rad: f64, convex: bool) ->
 }
 
 /// Reads a PD0 ensemble. `Ok(None)`: no bottom track in it (nothing to publish).
-pub fn read_pd0(e: &Ensemble, p: &Pd0Params) -> Result<Option<DvlReading>, Reject> {
+pub fn read_pd0(e: &Ensemble, p: &Pd0Params) -> Result<Option<DvlReading>, Unusable> {
     let Some(bt) = &e.bottom_track else {
         return Ok(None);
     };
     let Some(coordinates) = e.coordinates else {
         // Without the fixed leader the frame of the velocities is unknown.
-        return Err(Reject::Framing);
+        return Err(Reject::Framing.into());
     };
     let v = bt.velocity_mps.map(|v| v.map(f64::from));
     let sign = if p.velocity_is_bottom_motion {
@@ -202,10 +204,13 @@ pub fn read_pd0(e: &Ensemble, p: &Pd0Params) -> Result<Option<DvlReading>, Rejec
         Coordinates::Earth => (None, None),
     };
     let velocity = velocity.map(|v| v.map(|c| sign * c));
-    if let Some(v) = velocity
-        && (v.iter().any(|c| !c.is_finite()) || norm(v) > p.max_speed_mps)
-    {
-        return Err(Reject::Range);
+    if let Some(v) = velocity {
+        if v.iter().any(|c| !c.is_finite()) {
+            return Err(Reject::Range.into());
+        }
+        if norm(v) > p.max_speed_mps {
+            return Err(Refusal::new(R_TOO_FAST, norm(v), p.max_speed_mps).into());
+        }
     }
     let ranges: [Option<f64>; 4] = bt.range_m.map(|r| r.map(f64::from));
     let beams_valid = ranges.iter().flatten().count() as u8;
@@ -236,10 +241,10 @@ pub fn read_a50(
     r: &a50::VelocityReport,
     beams: Option<u8>,
     max_speed_mps: f64,
-) -> Result<DvlReading, Reject> {
+) -> Result<DvlReading, Unusable> {
     let v = [r.vx_mps, r.vy_mps, r.vz_mps];
     if r.valid && norm(v) > max_speed_mps {
-        return Err(Reject::Range);
+        return Err(Refusal::new(R_TOO_FAST, norm(v), max_speed_mps).into());
     }
     let bits = v.iter().chain([&r.altitude_m]).map(|x| x.to_bits());
     Ok(DvlReading {
@@ -370,9 +375,22 @@ impl DvlDevice {
     }
 }
 
+/// Refusal reason: a bottom velocity faster than `max_speed_mps` (m/s).
+pub const R_TOO_FAST: usize = 0;
+
 impl Device for DvlDevice {
     type Decoder = DvlDecoder;
     type Message = DvlSample;
+    const NAME: &'static str = "dvl";
+    const REFUSALS: &'static [RefusalReason] = &[RefusalReason {
+        counter: "too_fast",
+        describe: |w, mps, limit_mps| {
+            write!(
+                w,
+                "velocity {mps:.1} m/s over the bottom (limit {limit_mps:.1} m/s)"
+            )
+        },
+    }];
 
     fn decoder(&mut self) -> &mut DvlDecoder {
         &mut self.decoder
@@ -415,7 +433,7 @@ impl Device for DvlDevice {
                 match read_pd0(&e, &self.pd0) {
                     Ok(Some(reading)) => self.publish(reading, stamp_ns),
                     Ok(None) => FrameOutcome::Ignore,
-                    Err(reason) => FrameOutcome::Reject(reason),
+                    Err(why) => why.into(),
                 }
             }
             DvlFrame::A50(Report::Velocity(r)) => {
@@ -427,7 +445,7 @@ impl Device for DvlDevice {
                 self.a50_transducer_reports = false;
                 match read_a50(&r, beams, self.max_speed_mps) {
                     Ok(reading) => self.publish(reading, stamp_ns),
-                    Err(reason) => FrameOutcome::Reject(reason),
+                    Err(why) => why.into(),
                 }
             }
             DvlFrame::A50(Report::Transducer(t)) => {
@@ -647,7 +665,11 @@ mod tests {
             [Some(0.0), Some(-10.5), Some(0.0), Some(0.0)],
             [Some(4.0); 4],
         );
-        assert_eq!(read_pd0(&e, &params()), Err(Reject::Range));
+        assert!(matches!(
+            read_pd0(&e, &params()),
+            Err(Unusable::Refuse(Refusal { reason: R_TOO_FAST, value, limit }))
+                if value == 10.5 && limit == params().max_speed_mps
+        ));
         let e = ensemble(
             Coordinates::Ship,
             [Some(0.0), Some(-10.0), Some(0.0), Some(0.0)],
@@ -683,10 +705,11 @@ mod tests {
             (r.velocity_mps, r.altitude_m, r.beams_valid),
             (None, None, 1)
         );
-        assert_eq!(
+        assert!(matches!(
             read_a50(&wrz(12.0, true, 3.5), None, TWENTY_KNOTS_MPS),
-            Err(Reject::Range)
-        );
+            Err(Unusable::Refuse(Refusal { reason: R_TOO_FAST, value, limit }))
+                if value > 12.0 && limit == TWENTY_KNOTS_MPS
+        ));
         // Mounted turned 180° in yaw (pointing aft): forward becomes aft.
         let s = sample(
             &read_a50(&wrz(1.0, true, 2.0), None, 10.0).unwrap(),

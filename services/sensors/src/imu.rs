@@ -14,7 +14,9 @@
 
 use crate::app::Driver;
 use crate::config::{FieldError, Validate, check_all, check_range};
-use crate::driver::{Device, DeviceIo, FrameOutcome, HealthLimits};
+use crate::driver::{
+    Device, DeviceIo, FrameOutcome, HealthLimits, Refusal, RefusalReason, Unusable,
+};
 use crate::geometry::{Mounting, fingerprint, widen};
 use crate::serial::PortSettings;
 use auv_wire::Reject;
@@ -178,7 +180,7 @@ pub fn read_mtdata2(
     payload: &[u8],
     limits: &ImuLimits,
     scratch: &mut [u8; MAX_PAYLOAD],
-) -> Result<ImuReading, Reject> {
+) -> Result<ImuReading, Unusable> {
     let mut conventions = [Convention::ZUp; 3];
     let mut temperature_c = None;
     let n = payload.len().min(MAX_PAYLOAD);
@@ -203,14 +205,14 @@ pub fn read_mtdata2(
             conventions[slot] = match id & data_id::FRAME_MASK {
                 0x0 | 0x8 => Convention::ZUp,
                 0x4 => Convention::ZDown,
-                _ => return Err(Reject::Framing),
+                _ => return Err(Reject::Framing.into()),
             };
             scratch[at..at + 2].copy_from_slice(&group.to_be_bytes());
         } else if id == TEMPERATURE && size == 4 {
             let b = &scratch[data_at..data_at + 4];
             let t = f32::from_be_bytes([b[0], b[1], b[2], b[3]]);
             if !t.is_finite() || !(-60.0..=150.0).contains(&t) {
-                return Err(Reject::Range);
+                return Err(Reject::Range.into());
             }
             temperature_c = Some(f64::from(t));
         }
@@ -218,16 +220,30 @@ pub fn read_mtdata2(
     }
     let data = MtData2::parse(&scratch[..n])?;
     let (Some(acc), Some(rate)) = (data.acceleration_mps2, data.rate_of_turn_radps) else {
-        return Err(Reject::Framing);
+        return Err(Reject::Framing.into());
     };
-    let within = |v: &[f32; 3], limit: f64| v.iter().all(|x| f64::from(x.abs()) <= limit);
-    if !within(&rate, limits.max_rate_radps)
-        || !within(&acc, limits.max_specific_force_mps2)
-        || data
-            .magnetic_field_au
-            .is_some_and(|m| !within(&m, limits.max_magnetic_field_au))
-    {
-        return Err(Reject::Range);
+    // Not a number: the frame is broken. A number beyond the device's range: refused, saying
+    // which reading and by how much.
+    let finite = |v: &[f32; 3]| v.iter().all(|x| x.is_finite());
+    if !finite(&rate) || !finite(&acc) || data.magnetic_field_au.is_some_and(|m| !finite(&m)) {
+        return Err(Reject::Range.into());
+    }
+    let largest = |v: &[f32; 3]| v.iter().map(|x| f64::from(x.abs())).fold(0.0, f64::max);
+    let checks = [
+        (R_RATE, largest(&rate), limits.max_rate_radps),
+        (
+            R_SPECIFIC_FORCE,
+            largest(&acc),
+            limits.max_specific_force_mps2,
+        ),
+        (
+            R_MAGNETIC_FIELD,
+            data.magnetic_field_au.map_or(0.0, |m| largest(&m)),
+            limits.max_magnetic_field_au,
+        ),
+    ];
+    if let Some(&(reason, value, limit)) = checks.iter().find(|(_, v, l)| v > l) {
+        return Err(Refusal::new(reason, value, limit).into());
     }
     let mag = data.magnetic_field_au;
     let bits = acc
@@ -473,7 +489,7 @@ impl ImuDevice {
     ) -> FrameOutcome<ImuSample> {
         let reading = match read_mtdata2(payload, &self.limits, &mut self.scratch) {
             Ok(r) => r,
-            Err(reason) => return FrameOutcome::Reject(reason),
+            Err(why) => return why.into(),
         };
         self.streaming = true;
         let device_counter = match reading.packet_counter {
@@ -510,10 +526,32 @@ impl ImuDevice {
     }
 }
 
+/// Refusal reason: a rate of turn beyond `max_rate_radps` (rad/s).
+pub const R_RATE: usize = 0;
+/// Refusal reason: a specific force beyond `max_specific_force_mps2` (m/s²).
+pub const R_SPECIFIC_FORCE: usize = 1;
+/// Refusal reason: a magnetic field beyond `max_magnetic_field_au` (a.u.).
+pub const R_MAGNETIC_FIELD: usize = 2;
+
 impl Device for ImuDevice {
     type Decoder = XsensDecoder;
     type Message = ImuSample;
     const COUNTERS: &'static [&'static str] = &["config_retry", "lost"];
+    const NAME: &'static str = "imu";
+    const REFUSALS: &'static [RefusalReason] = &[
+        RefusalReason {
+            counter: "rate_range",
+            describe: |w, v, limit| write!(w, "rate of turn {v:.1} rad/s (limit {limit:.1} rad/s)"),
+        },
+        RefusalReason {
+            counter: "accel_range",
+            describe: |w, v, limit| write!(w, "specific force {v:.1} m/s² (limit {limit:.1} m/s²)"),
+        },
+        RefusalReason {
+            counter: "mag_range",
+            describe: |w, v, limit| write!(w, "magnetic field {v:.2} a.u. (limit {limit:.2} a.u.)"),
+        },
+    ];
 
     fn decoder(&mut self) -> &mut XsensDecoder {
         &mut self.decoder
@@ -670,7 +708,7 @@ mod tests {
         }
     }
 
-    fn read(p: &[u8]) -> Result<ImuReading, Reject> {
+    fn read(p: &[u8]) -> Result<ImuReading, Unusable> {
         read_mtdata2(p, &limits(), &mut [0; MAX_PAYLOAD])
     }
 
@@ -701,39 +739,44 @@ mod tests {
         item(&mut with_t, TEMPERATURE, &21.5f32.to_be_bytes());
         assert_eq!(read(&with_t).unwrap().temperature_c, Some(21.5));
         // A rate beyond the device's range (2000 °/s ≈ 34.9 rad/s).
+        let limits = limits();
+        let refused = |p: &[u8]| match read(p) {
+            Err(Unusable::Refuse(r)) => (r.reason, r.value, r.limit),
+            other => panic!("{other:?}"),
+        };
         assert_eq!(
-            read(&payload(NED, [0.0; 3], [0.0, 0.0, 40.0], [0.5; 3])),
-            Err(Reject::Range)
+            refused(&payload(NED, [0.0; 3], [0.0, 0.0, 40.0], [0.5; 3])),
+            (R_RATE, 40.0, limits.max_rate_radps)
         );
         assert_eq!(
-            read(&payload(NED, [200.0, 0.0, 0.0], [0.0; 3], [0.5; 3])),
-            Err(Reject::Range)
+            refused(&payload(NED, [200.0, 0.0, 0.0], [0.0; 3], [0.5; 3])),
+            (R_SPECIFIC_FORCE, 200.0, limits.max_specific_force_mps2)
         );
         assert_eq!(
-            read(&payload(NED, [0.0; 3], [0.0; 3], [9.0, 0.0, 0.0])),
-            Err(Reject::Range)
+            refused(&payload(NED, [0.0; 3], [0.0; 3], [9.0, 0.0, 0.0])),
+            (R_MAGNETIC_FIELD, 9.0, limits.max_magnetic_field_au)
         );
         assert_eq!(
             read(&payload(NED, [f32::NAN, 0.0, 0.0], [0.0; 3], [0.5; 3])),
-            Err(Reject::Range)
+            Err(Reject::Range.into())
         );
         assert_eq!(
             read(&payload(NED, [f32::INFINITY, 0.0, 0.0], [0.0; 3], [0.5; 3])),
-            Err(Reject::Range)
+            Err(Reject::Range.into())
         );
         let mut hot = ok.clone();
         item(&mut hot, TEMPERATURE, &f32::NAN.to_be_bytes());
-        assert_eq!(read(&hot), Err(Reject::Range));
+        assert_eq!(read(&hot), Err(Reject::Range.into()));
         // Without a rate of turn there is no IMU sample.
         let mut p = Vec::new();
         item(&mut p, data_id::ACCELERATION | NED, &floats([0.0; 3]));
-        assert_eq!(read(&p), Err(Reject::Framing));
+        assert_eq!(read(&p), Err(Reject::Framing.into()));
         // Frame bits 11 do not exist; a truncated item is framing.
         assert_eq!(
             read(&payload(0xC, [0.0; 3], [0.0; 3], [0.5; 3])),
-            Err(Reject::Framing)
+            Err(Reject::Framing.into())
         );
-        assert_eq!(read(&ok[..ok.len() - 2]), Err(Reject::Framing));
+        assert_eq!(read(&ok[..ok.len() - 2]), Err(Reject::Framing.into()));
     }
 
     #[test]
