@@ -78,6 +78,7 @@ fn main() -> anyhow::Result<()> {
         }
     };
     let config = *params.current();
+    let mut param_file_noted = false;
     let checkpoint_path = checkpoint::path_for(&args.common.domain);
     let max_age_ns = (config.resume_max_age_s * 1e9) as u64;
     let now = auv_runtime::monotonic_ns();
@@ -276,6 +277,26 @@ fn main() -> anyhow::Result<()> {
             }
             Mode::Navigating if !output.propagated => ServiceState::Ready,
             _ => ServiceState::Degraded,
+        };
+        // A parameter file that could not be used (moved aside): degraded, saying why, until
+        // a change from the ground writes it anew.
+        let state = match params.file_problem() {
+            Some(problem) => {
+                cycle.status.set_note(problem);
+                param_file_noted = true;
+                if state == ServiceState::Ready {
+                    ServiceState::Degraded
+                } else {
+                    state
+                }
+            }
+            None => {
+                if param_file_noted {
+                    cycle.status.clear_note();
+                    param_file_noted = false;
+                }
+                state
+            }
         };
         cycle.status.set_state(state);
         if let (Some(saver), Some(state)) = (saver.as_mut(), filter.checkpoint()) {
