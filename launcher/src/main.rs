@@ -261,7 +261,10 @@ fn main() -> std::process::ExitCode {
         // nothing is left to tell it.
         Err(_) if stdout.reader_gone => std::process::ExitCode::SUCCESS,
         Err(e) => {
+            // The full form first (with RUST_BACKTRACE set, the backtrace), then the error
+            // and its causes on the last line, where a reader of a long log looks.
             eprintln!("Error: {e:?}");
+            eprintln!("auv: error: {e:#}");
             std::process::ExitCode::FAILURE
         }
     }
