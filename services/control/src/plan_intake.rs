@@ -5,7 +5,7 @@
 //! the one held but differs from it is taken as new, never silently skipped (an accepted upload
 //! must fly).
 
-use ipc_types::MissionPlan;
+use ipc_types::{MissionItem, MissionPlan};
 
 /// What became of an offered plan.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -32,8 +32,25 @@ pub struct PlanIntake {
     held: Option<MissionPlan>,
 }
 
+/// The same items, bit for bit: a NaN (the altitude of a depth leg) equals itself here.
 fn same_items(a: &MissionPlan, b: &MissionPlan) -> bool {
-    a.count == b.count && a.items() == b.items()
+    let bits = |i: &MissionItem| {
+        [
+            i.north_m,
+            i.east_m,
+            i.depth_m,
+            i.altitude_m,
+            i.speed_mps,
+            i.segment_time_s,
+            i.acceptance_radius_m,
+        ]
+        .map(f64::to_bits)
+    };
+    a.count == b.count
+        && a.items()
+            .iter()
+            .zip(b.items())
+            .all(|(x, y)| x.kind == y.kind && bits(x) == bits(y))
 }
 
 impl PlanIntake {
@@ -98,6 +115,24 @@ mod tests {
         assert_eq!(intake.offer(&plan(7, 200, 10.0)), PlanDecision::Duplicate);
         assert_eq!(intake.offer(&plan(7, 300, 55.0)), PlanDecision::Rewritten);
         assert_eq!(intake.held_id(), Some(7));
+    }
+
+    /// A depth leg's altitude is NaN: the same plan published again (as `auv chaos` and
+    /// `auv run` do until control flies it) is a duplicate, not a rewrite that would start
+    /// the mission over.
+    #[test]
+    fn the_same_plan_with_nan_fields_published_again_is_a_duplicate() {
+        let mut intake = PlanIntake::default();
+        let mut depth_leg = plan(9, 100, 10.0);
+        depth_leg.items[0].altitude_m = f64::NAN;
+        depth_leg.items[0].depth_m = 2.0;
+        assert_eq!(intake.offer(&depth_leg), PlanDecision::New);
+        assert_eq!(intake.offer(&depth_leg), PlanDecision::Duplicate);
+        let mut altitude_leg = depth_leg;
+        altitude_leg.items[0].depth_m = f64::NAN;
+        altitude_leg.items[0].altitude_m = 3.0;
+        assert_eq!(intake.offer(&altitude_leg), PlanDecision::Rewritten);
+        assert_eq!(intake.offer(&altitude_leg), PlanDecision::Duplicate);
     }
 
     #[test]
