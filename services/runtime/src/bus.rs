@@ -423,9 +423,10 @@ impl<T: Message> Subscriber<T> {
         }
     }
 
-    /// True when `message` is older than the topic's max age at `now_ns`.
+    /// True when `message` is older than the topic's max age at `now_ns`, or stamped ahead of
+    /// it by more than [`ipc_types::FUTURE_TOLERANCE_NS`] ([`ipc_types::is_fresh`]).
     pub fn is_stale(&self, message: &T, now_ns: u64) -> bool {
-        now_ns.saturating_sub(message.header().stamp_ns) > self.topic.qos.max_age_ns
+        !ipc_types::is_fresh(message.header().stamp_ns, now_ns, self.topic.qos.max_age_ns)
     }
 
     /// Waits up to `timeout_ns` for a sample; for tools and tests, not for loops.
