@@ -440,14 +440,33 @@ fn run_fault(
         });
         let nav = s.nav.map(|n| {
             format!(
-                "{:?}, position σ {:.1} m",
+                "{:?}, position σ {:.1} m, depth {:.2} m",
                 n.value.mode,
-                (n.value.covariance_diag[0] + n.value.covariance_diag[1]).sqrt()
+                (n.value.covariance_diag[0] + n.value.covariance_diag[1]).sqrt(),
+                n.value.position_ned_m[2]
             )
         });
+        // What the aids did: the estimator's refusals and the GPS driver's fixes and note.
+        let counters = |service: &str, names: &[&str]| {
+            s.health(service).map(|h| {
+                let mut text: Vec<String> = names
+                    .iter()
+                    .map(|&n| format!("{n} {}", h.value.counter(n).unwrap_or(0)))
+                    .collect();
+                if !h.value.note.is_empty() {
+                    text.push(format!("note {:?}", h.value.note.as_str()));
+                }
+                text.join(", ")
+            })
+        };
+        let estimator = counters(
+            "estimator",
+            &["gps_rejected", "dvl_rejected", "aid_resets", "not_valid"],
+        );
+        let gps = counters("gps", &["accepted", "range", "timeout"]);
         broken.push(format!(
             "not recovered within 30 s of the fault's end (not ready: {waiting:?}; control: \
-             {control:?}; navigation: {nav:?})"
+             {control:?}; navigation: {nav:?}; estimator: {estimator:?}; gps: {gps:?})"
         ));
         warn!(fault, target, "no recovery");
     }
