@@ -378,6 +378,51 @@ mod tests {
     }
 
     #[test]
+    fn the_vehicle_must_sign_and_running_unsigned_is_said_in_so_many_words() {
+        let read = |name: &str| {
+            std::fs::read_to_string(format!(
+                "{}/../../configs/{name}",
+                env!("CARGO_MANIFEST_DIR")
+            ))
+            .unwrap()
+        };
+        // The vehicle's config signs; without its [signing] table it does not start, and the
+        // error names the field and the command that makes a key.
+        assert!(
+            read("hardware.toml").contains("\"--config\", \"configs/telemetry-hardware.toml\""),
+            "the hardware stack runs the signed ground link"
+        );
+        let hardware = read("telemetry-hardware.toml");
+        let config = TelemetryConfig::parse(&hardware).unwrap();
+        assert!(config.signing.is_some() && !config.insecure);
+        assert!(
+            !config.udp.bind.ip().is_unspecified(),
+            "bound to every interface"
+        );
+        let start = hardware.find("[signing]").unwrap();
+        let end = hardware[start..]
+            .find("\n[")
+            .map_or(hardware.len(), |e| start + e + 1);
+        let unsigned = format!("{}{}", &hardware[..start], &hardware[end..]);
+        let (field, why) = TelemetryConfig::parse(&unsigned).unwrap_err();
+        assert_eq!(field, "signing.key_file");
+        assert!(
+            why.contains("auv keygen") && why.contains("insecure = true"),
+            "{why}"
+        );
+        // The simulator's runs unsigned only because it says so; saying both is refused.
+        let sim = read("telemetry.toml");
+        assert!(TelemetryConfig::parse(&sim).unwrap().insecure);
+        let silent = sim.replace("\ninsecure = true\n", "\n");
+        assert_eq!(
+            TelemetryConfig::parse(&silent).unwrap_err().0,
+            "signing.key_file"
+        );
+        let both = format!("{sim}\n[signing]\nkey_file = \"/etc/auv/ground-link.key\"\n");
+        assert_eq!(TelemetryConfig::parse(&both).unwrap_err().0, "insecure");
+    }
+
+    #[test]
     fn signing_keys_are_hex_or_the_sha256_of_a_passphrase() {
         let hex = "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff";
         let key = key_from_secret(hex).unwrap();
