@@ -7,8 +7,6 @@ use serde::Deserialize;
 
 /// The longest setpoint time-out accepted (ms): a minute; beyond it the failsafe means nothing.
 pub const MAX_SETPOINT_TIMEOUT_MS: u64 = 60_000;
-/// The longest reopen delay of a serial link accepted (ms): an hour (far from the ns overflow).
-pub const MAX_REOPEN_MS: u64 = 3_600_000;
 /// The largest thrust limit accepted (N): well beyond the thruster (3.7 kgf), a typo guard.
 pub const MAX_THRUST_N: f64 = 1_000.0;
 /// The largest servo-per-rudder ratio accepted, either sign.
@@ -85,24 +83,14 @@ fn in_range(field: &str, value: f64, lo: f64, hi: f64, unit: &str) -> Result<(),
     }
 }
 
-/// Checks a serial port's settings (the path only when `need_path`) and its reopen delays.
+/// Checks a serial port's settings (the path only when `need_path`), naming `section`.
 pub fn validate_port(
     section: &str,
     port: &PortSettings,
     need_path: bool,
 ) -> Result<(), ConfigError> {
     port.validate(need_path)
-        .map_err(|e| ConfigError::invalid(&format!("{section}.{}", e.field), e.message))?;
-    if port.reopen_max_ms > MAX_REOPEN_MS {
-        return Err(ConfigError::invalid(
-            &format!("{section}.reopen_max_ms"),
-            format!(
-                "must be at most {MAX_REOPEN_MS} ms, got {}",
-                port.reopen_max_ms
-            ),
-        ));
-    }
-    Ok(())
+        .map_err(|e| ConfigError::invalid(&format!("{section}.{}", e.field), e.message))
 }
 
 impl RudderLinkage {

@@ -10,8 +10,6 @@ pub const MAX_TIMEOUT_MS: u64 = 60_000;
 /// The longest board-silence time-out accepted (ms): the servo runs at 500 Hz, so a second is
 /// already long.
 pub const MAX_STATUS_TIMEOUT_MS: u64 = 1_000;
-/// The longest reopen delay of the serial link accepted (ms): an hour.
-pub const MAX_REOPEN_MS: u64 = 3_600_000;
 
 /// A config the servo refuses: which field, and why.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -92,15 +90,6 @@ impl Config {
         self.port
             .validate(need_path)
             .map_err(|e| ConfigError::invalid(format!("port.{}", e.field), e.message))?;
-        if self.port.reopen_max_ms > MAX_REOPEN_MS {
-            return Err(ConfigError::invalid(
-                "port.reopen_max_ms",
-                format!(
-                    "must be at most {MAX_REOPEN_MS} ms, got {}",
-                    self.port.reopen_max_ms
-                ),
-            ));
-        }
         self.servo.validate().map_err(|e| match e {
             auv_control::ConfigError::Invalid { field, why } => {
                 ConfigError::invalid(format!("servo.{field}"), why)

@@ -50,6 +50,9 @@ impl Default for PortSettings {
     }
 }
 
+/// The longest reopen delay accepted (ms): an hour, far from where ms → ns overflows.
+pub const MAX_REOPEN_MS: u64 = 3_600_000;
+
 impl PortSettings {
     /// The defaults at another line rate.
     pub fn with_baud(baud: u32) -> Self {
@@ -79,6 +82,15 @@ impl PortSettings {
             return Err(FieldError::new(
                 "reopen_max_ms",
                 "need 0 < reopen_initial_ms <= reopen_max_ms",
+            ));
+        }
+        if self.reopen_max_ms > MAX_REOPEN_MS {
+            return Err(FieldError::new(
+                "reopen_max_ms",
+                format!(
+                    "must be at most {MAX_REOPEN_MS} ms, got {}",
+                    self.reopen_max_ms
+                ),
             ));
         }
         Ok(())
