@@ -910,17 +910,7 @@ fn a_ground_station_tunes_parameters_live_and_they_outlive_a_restart() {
     };
     assert!(saved_in("control.params.toml", "STR_RUDDER_MAX = 0.3"));
     assert!(saved_in("estimator.params.toml", "NAV_USE_DVL = 0.0"));
-    let old_pid = stack.service("control").unwrap()["pid"].as_u64().unwrap();
-    stack.inject(&["kill", "control"]);
-    assert!(
-        auv_tests::wait_until(Duration::from_secs(30), || {
-            stack
-                .service("control")
-                .is_some_and(|row| row["state"] == "ready" && row["pid"].as_u64() != Some(old_pid))
-        }),
-        "control was not restarted:\n{}",
-        stack.log()
-    );
+    restart_control(&stack);
     let tables = stack.echo("param/table", 4, 5.0);
     let restarted = tables
         .iter()
