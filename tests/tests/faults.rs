@@ -590,24 +590,30 @@ fn the_estimator_killed_or_hung_is_replaced_and_control_waits_for_it() {
         .zip(&quiet_start)
         .map(|(s, b)| misses(&watch, s) - b)
         .collect();
-    let before: Vec<u64> = chain.iter().map(|s| misses(&watch, s)).collect();
-    let mut load = stack.inject_in_background(&["slow", "control", "--for", "3s", "--load", "1"]);
-    let t0 = injection_stamp(&mut watch, FaultKind::Slow, "control");
-    let floor = reference_floor(3);
-    watch.holds_for(Duration::from_secs(3), |_| true).unwrap();
-    let floor_loaded = floor.join().unwrap();
-    watch.holds_for(Duration::from_secs(1), |_| true).unwrap();
-    assert!(load.wait().unwrap().success());
-    let cycles = control_rate(&watch, t0, t0 + 3_000_000_000);
-    let added: Vec<u64> = chain
-        .iter()
-        .zip(&before)
-        .map(|(s, b)| misses(&watch, s) - b)
-        .collect();
-    assert!(
-        cycles >= 270,
-        "control ran {cycles} cycles in 3 s under a normal-priority load"
-    );
+    // One loaded window, with the reference loop beside it: the control cycles, each loop's
+    // added misses, and the reference's misses (None when SCHED_FIFO or pinning was refused).
+    let loaded_window = |stack: &Stack, watch: &mut StackWatch| {
+        let before: Vec<u64> = chain.iter().map(|s| misses(watch, s)).collect();
+        let mut load =
+            stack.inject_in_background(&["slow", "control", "--for", "3s", "--load", "1"]);
+        let t0 = injection_stamp(watch, FaultKind::Slow, "control");
+        let floor = reference_floor(3);
+        watch.holds_for(Duration::from_secs(3), |_| true).unwrap();
+        let floor_loaded = floor.join().unwrap();
+        watch.holds_for(Duration::from_secs(1), |_| true).unwrap();
+        assert!(load.wait().unwrap().success());
+        let cycles = control_rate(watch, t0, t0 + 3_000_000_000);
+        let added: Vec<u64> = chain
+            .iter()
+            .zip(&before)
+            .map(|(s, b)| misses(watch, s) - b)
+            .collect();
+        assert!(
+            cycles >= 270,
+            "control ran {cycles} cycles in 3 s under a normal-priority load"
+        );
+        (cycles, added, floor_loaded)
+    };
     // The loops are held to the floor measured beside them: twice the reference loop's misses
     // in the worse of its two windows, plus 5 cycles (a stall of this VM's CPU costs the
     // reference and a loop of another phase or period a different one or two cycles each).
@@ -615,21 +621,51 @@ fn the_estimator_killed_or_hung_is_replaced_and_control_waits_for_it() {
     // missed 13-64 here while the reference missed none: its zero-time-out poll of the pty
     // waited for the tty's receive work, a kworker at normal priority that the load delayed
     // (traced with perf; `auv_runtime::readiness`, docs/faults.md). Its link now learns of
-    // input from the tty's wake-ups and no longer enters that wait.
-    let floor_text = match (floor_quiet, floor_loaded) {
-        (Some(quiet), Some(loaded)) => {
-            let allowed = 2 * loaded.max(quiet) + 5;
-            for (service, &m) in chain.iter().zip(&added) {
-                assert!(
-                    m <= allowed,
-                    "{service} missed {m} deadlines in 3 s under a normal-priority load, more \
-                     than the {allowed} allowed by the reference loop beside it: {loaded} with \
-                     the load, {quiet} without (the loops without the load: {baseline:?})"
-                );
+    // input from the tty's wake-ups and no longer enters that wait. That inversion showed in
+    // every window; a stall of the VM's host hits one window and not the next (on a fresh CI
+    // machine the servo once missed 28 with the reference at 0), so a loop over its allowance
+    // gets a second loaded window and fails only when it is over in both.
+    let over = |added: &[u64], allowed: u64| {
+        chain
+            .iter()
+            .zip(added)
+            .filter(|&(_, &m)| m > allowed)
+            .map(|(s, &m)| format!("{s} missed {m}"))
+            .collect::<Vec<_>>()
+    };
+    let mut windows = Vec::new();
+    let (cycles, added, floor_text) = loop {
+        let (cycles, added, floor_loaded) = loaded_window(&stack, &mut watch);
+        let Some((quiet, loaded)) = floor_quiet.zip(floor_loaded) else {
+            break (
+                cycles,
+                added,
+                "no reference loop: SCHED_FIFO or pinning refused to the test".to_owned(),
+            );
+        };
+        let allowed = 2 * loaded.max(quiet) + 5;
+        let too_many = over(&added, allowed);
+        windows.push(format!(
+            "{} (allowed {allowed}: the reference {loaded} with the load, {quiet} without)",
+            if too_many.is_empty() {
+                "none over".to_owned()
+            } else {
+                too_many.join(", ")
             }
-            format!("reference loop {loaded} (without the load {quiet})")
+        ));
+        if too_many.is_empty() || windows.len() == 2 {
+            assert!(
+                too_many.is_empty(),
+                "under a normal-priority load in 3 s, in both windows, more deadlines missed \
+                 than the reference loop beside them allows: {windows:?} (the loops without the \
+                 load: {baseline:?})"
+            );
+            break (
+                cycles,
+                added,
+                format!("reference loop {loaded} (without the load {quiet}); windows: {windows:?}"),
+            );
         }
-        _ => "no reference loop: SCHED_FIFO or pinning refused to the test".to_owned(),
     };
     FaultFigures {
         fault: "slow 3 s, normal priority".into(),
