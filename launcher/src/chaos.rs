@@ -434,16 +434,52 @@ fn run_fault(
         let s = watch.snapshot();
         let control = s.setpoint.map(|p| {
             format!(
-                "mode {:?}, flags {:#x}, waypoint {}/{}",
-                p.value.mode, p.value.flags, p.value.waypoint_index, p.value.waypoints_total
+                "mode {:?}, flags {:#x}, waypoint {}/{}, depth ref {:.2} m, thrust {:.1} N, \
+                 mass {:+.3} m",
+                p.value.mode,
+                p.value.flags,
+                p.value.waypoint_index,
+                p.value.waypoints_total,
+                p.value.depth_ref_m,
+                p.value.thrust_n,
+                p.value.mass_position_m
+            )
+        });
+        // What the actuators and the servo did with it.
+        let actuators = s.actuators.map(|a| {
+            format!(
+                "thrust {:.1} N (commanded {:.1}), rudder {:.3} rad, timed out {}",
+                a.value.thrust_n,
+                a.value.thrust_cmd_n,
+                a.value.rudder_rad,
+                a.value.setpoint_timed_out
+            )
+        });
+        let mass = s.mass.map(|m| {
+            format!(
+                "at {:+.3} m, target {:+.3} m, homed {}, timed out {}",
+                m.value.position_m, m.value.target_m, m.value.homed, m.value.setpoint_timed_out
             )
         });
         let nav = s.nav.map(|n| {
             format!(
-                "{:?}, position σ {:.1} m, depth {:.2} m",
+                "{:?}, position σ {:.1} m, depth {:.2} m, pitch {:.1}°",
                 n.value.mode,
                 (n.value.covariance_diag[0] + n.value.covariance_diag[1]).sqrt(),
-                n.value.position_ned_m[2]
+                n.value.position_ned_m[2],
+                n.value.euler_rad[1].to_degrees()
+            )
+        });
+        let truth = s.truth.map(|t| {
+            format!(
+                "depth {:.2} m, pitch {:.1}°, surge {:.2} m/s, mass {:+.3} m, thrust {:.1} N, \
+                 antenna dry {}",
+                t.value.position_ned_m[2],
+                t.value.euler_rad[1].to_degrees(),
+                t.value.velocity_body_mps[0],
+                t.value.mass_position_m,
+                t.value.thrust_n,
+                t.value.gps_antenna_dry
             )
         });
         // What the aids did: the estimator's refusals and the GPS driver's fixes and note.
@@ -466,7 +502,9 @@ fn run_fault(
         let gps = counters("gps", &["accepted", "range", "timeout"]);
         broken.push(format!(
             "not recovered within 30 s of the fault's end (not ready: {waiting:?}; control: \
-             {control:?}; navigation: {nav:?}; estimator: {estimator:?}; gps: {gps:?})"
+             {control:?}; actuators: {actuators:?}; servo: {mass:?}; navigation: {nav:?}; \
+             truth: {truth:?}; \
+             estimator: {estimator:?}; gps: {gps:?})"
         ));
         warn!(fault, target, "no recovery");
     }

@@ -5,11 +5,11 @@
 
 use auv_runtime::{Bus, Domain, Subscriber, monotonic_ns};
 use ipc_types::topics::{
-    ACTUATORS, FAULT_INJECTED, HEALTH, MASS_SHIFTER, NAV_STATE, SETPOINT, STACK_STATUS,
+    ACTUATORS, FAULT_INJECTED, HEALTH, MASS_SHIFTER, NAV_STATE, SETPOINT, SIM_TRUTH, STACK_STATUS,
 };
 use ipc_types::{
     ActuatorState, FaultInjection, Health, MassShifterState, NavState, ServiceRow, Setpoint,
-    SupervisedState, setpoint_flags,
+    SimTruth, SupervisedState, setpoint_flags,
 };
 use std::collections::VecDeque;
 use std::time::Duration;
@@ -46,6 +46,8 @@ pub struct Snapshot {
     pub actuators: Option<Seen<ActuatorState>>,
     pub mass: Option<Seen<MassShifterState>>,
     pub nav: Option<Seen<NavState>>,
+    /// The simulator's truth (none on a vehicle).
+    pub truth: Option<Seen<SimTruth>>,
     /// The latest health of each service, by name.
     pub health: Vec<Seen<Health>>,
     pub setpoints_seen: u64,
@@ -88,6 +90,7 @@ pub struct StackWatch {
     actuators: Subscriber<ActuatorState>,
     mass: Subscriber<MassShifterState>,
     nav: Subscriber<NavState>,
+    truth: Subscriber<SimTruth>,
     health: Subscriber<Health>,
     faults: Subscriber<FaultInjection>,
     snapshot: Snapshot,
@@ -110,6 +113,7 @@ impl StackWatch {
             actuators: bus.subscriber(ACTUATORS)?,
             mass: bus.subscriber(MASS_SHIFTER)?,
             nav: bus.subscriber(NAV_STATE)?,
+            truth: bus.subscriber(SIM_TRUTH)?,
             health: bus.subscriber(HEALTH)?,
             faults: bus.subscriber(FAULT_INJECTED)?,
             snapshot: Snapshot::default(),
@@ -210,6 +214,12 @@ impl StackWatch {
             self.snapshot.nav = Some(Seen {
                 at_ns: now,
                 value: *sample,
+            });
+        }
+        if let Some(truth) = self.truth.latest()? {
+            self.snapshot.truth = Some(Seen {
+                at_ns: now,
+                value: truth,
             });
         }
         while let Some(sample) = self.health.receive()? {
