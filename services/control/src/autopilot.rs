@@ -15,6 +15,7 @@ use crate::laws::{
 };
 use crate::mission::{Mission, SpeedRef, VerticalRef};
 use crate::progress::MissionProgress;
+use crate::smc::design_smc;
 use crate::vertical::{VerticalAvoidance, VerticalAvoidanceConfig, VerticalInput};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -332,7 +333,12 @@ impl Autopilot {
         let depth = match config.diving.law {
             DepthLaw::Eq48 => DepthController::new(gains.diving, config.diving),
             DepthLaw::HeaveIntegral => {
-                let heave = design_heave_integral(vertical, config.diving.heave_poles)?;
+                let heave = design_heave_integral(vertical, config.diving.heave_poles).map_err(
+                    |source| ControlError::DesignOf {
+                        field: "diving.heave_poles",
+                        source,
+                    },
+                )?;
                 DepthController::with_heave(gains.diving, heave, config.diving)
             }
         };
@@ -379,6 +385,10 @@ impl Autopilot {
             GainPreset::Published => ControlGains::published(),
             GainPreset::Designed => {
                 let (s, d) = models.ok_or(ControlError::MissingModel)?;
+                // Each design alone first, so a failure names the poles it was given.
+                let named = |field| move |source| ControlError::DesignOf { field, source };
+                design_smc(&s.a, &s.b, config.steering.poles).map_err(named("steering.poles"))?;
+                design_smc(&d.a, &d.b, config.diving.poles).map_err(named("diving.poles"))?;
                 ControlGains::designed(s, config.steering.poles, d, config.diving.poles)?
             }
         };

@@ -228,43 +228,34 @@ impl Default for HorizontalAvoidanceConfig {
 }
 
 impl HorizontalAvoidanceConfig {
+    /// Checks every field, naming the first bad one.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let ok = self.bearing_sigma_rad.is_finite()
-            && self.bearing_sigma_rad > 0.0
-            && self.bearing_center_rad.is_finite()
-            && self.range_a_m.is_finite()
-            && self.range_b_m.is_finite()
-            && self.range_a_m < self.range_b_m
-            && self.threshold.is_finite()
-            && self.threshold > 0.0
-            && self.max_per_object_rad.is_finite()
-            && self.max_per_object_rad >= 0.0
-            && self.depth_band_m > 0.0
-            && self.min_strength.is_finite()
-            && self.cross_track_holdoff_s.is_finite()
-            && self.cross_track_holdoff_s >= 0.0
-            && self.filter_s.is_finite()
-            && self.filter_s >= 0.0
-            && self.cluster_radius_m.is_finite()
-            && self.cluster_radius_m >= 0.0
-            && self.side_deadband_rad.is_finite()
-            && self.side_deadband_rad >= 0.0
-            && self.clearance_m.is_finite()
-            && self.clearance_m >= 0.0
-            && self.max_offset_rad.is_finite()
-            && self.max_offset_rad >= 0.0
-            && self.side_hysteresis_rad.is_finite()
-            && self.side_hysteresis_rad >= 0.0
-            && self.consider_within_m.is_finite()
-            && self.consider_within_m >= 0.0;
-        if ok {
-            Ok(())
-        } else {
-            Err(ConfigError::Invalid {
-                field: "horizontal_avoidance",
-                why: "need σ > 0, range_a_m < range_b_m, threshold > 0, depth_band_m > 0, holdoff ≥ 0",
-            })
+        macro_rules! field {
+            ($name:ident) => {
+                concat!("horizontal_avoidance.", stringify!($name))
+            };
         }
+        ConfigError::positive(field!(bearing_sigma_rad), self.bearing_sigma_rad)?;
+        ConfigError::finite(field!(bearing_center_rad), self.bearing_center_rad)?;
+        ConfigError::finite(field!(range_a_m), self.range_a_m)?;
+        ConfigError::finite(field!(range_b_m), self.range_b_m)?;
+        ConfigError::check(
+            self.range_a_m < self.range_b_m,
+            field!(range_b_m),
+            "must be greater than range_a_m",
+        )?;
+        ConfigError::positive(field!(threshold), self.threshold)?;
+        ConfigError::non_negative(field!(max_per_object_rad), self.max_per_object_rad)?;
+        ConfigError::positive(field!(depth_band_m), self.depth_band_m)?;
+        ConfigError::finite(field!(min_strength), self.min_strength)?;
+        ConfigError::non_negative(field!(cross_track_holdoff_s), self.cross_track_holdoff_s)?;
+        ConfigError::non_negative(field!(filter_s), self.filter_s)?;
+        ConfigError::non_negative(field!(cluster_radius_m), self.cluster_radius_m)?;
+        ConfigError::non_negative(field!(side_deadband_rad), self.side_deadband_rad)?;
+        ConfigError::non_negative(field!(clearance_m), self.clearance_m)?;
+        ConfigError::non_negative(field!(max_offset_rad), self.max_offset_rad)?;
+        ConfigError::non_negative(field!(side_hysteresis_rad), self.side_hysteresis_rad)?;
+        ConfigError::non_negative(field!(consider_within_m), self.consider_within_m)
     }
 
     /// `w1 · w2` for one contact (Eq. 52-53).
@@ -656,23 +647,33 @@ impl Default for SpeedConfig {
 }
 
 impl SpeedConfig {
+    /// Checks every field, naming the first bad one: 0 ≤ `min_mps` ≤ `min_obstacle_mps` ≤
+    /// `max_obstacle_mps` ≤ `max_free_mps`, `turn_slowdown` in [0, 1].
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if self.min_mps.is_finite()
-            && self.min_mps >= 0.0
-            && (0.0..=1.0).contains(&self.turn_slowdown)
-            && self.min_obstacle_mps.is_finite()
-            && self.min_obstacle_mps >= self.min_mps
-            && self.max_obstacle_mps >= self.min_obstacle_mps
-            && self.max_free_mps >= self.max_obstacle_mps
-            && self.max_free_mps.is_finite()
-        {
-            Ok(())
-        } else {
-            Err(ConfigError::Invalid {
-                field: "speed",
-                why: "need 0 ≤ min_mps ≤ min_obstacle_mps ≤ max_obstacle_mps ≤ max_free_mps, turn_slowdown in [0, 1]",
-            })
-        }
+        ConfigError::non_negative("speed.min_mps", self.min_mps)?;
+        ConfigError::finite("speed.min_obstacle_mps", self.min_obstacle_mps)?;
+        ConfigError::check(
+            self.min_obstacle_mps >= self.min_mps,
+            "speed.min_obstacle_mps",
+            "must be ≥ min_mps",
+        )?;
+        ConfigError::finite("speed.max_obstacle_mps", self.max_obstacle_mps)?;
+        ConfigError::check(
+            self.max_obstacle_mps >= self.min_obstacle_mps,
+            "speed.max_obstacle_mps",
+            "must be ≥ min_obstacle_mps",
+        )?;
+        ConfigError::finite("speed.max_free_mps", self.max_free_mps)?;
+        ConfigError::check(
+            self.max_free_mps >= self.max_obstacle_mps,
+            "speed.max_free_mps",
+            "must be ≥ max_obstacle_mps",
+        )?;
+        ConfigError::check(
+            (0.0..=1.0).contains(&self.turn_slowdown),
+            "speed.turn_slowdown",
+            "must be in [0, 1]",
+        )
     }
 
     /// The factor a heading error of `heading_error_rad` scales the speed by (see

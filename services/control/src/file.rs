@@ -4,7 +4,7 @@
 //! (the plant's linearised models, as `auv-sim linearise` prints them) that designed gains need.
 
 use crate::autopilot::{Autopilot, AutopilotConfig};
-use crate::error::ControlError;
+use crate::error::{ConfigError, ControlError};
 use crate::gains::{LinearModel, VerticalModel};
 use serde::{Deserialize, Serialize};
 
@@ -62,6 +62,25 @@ impl Models {
     }
 }
 
+/// A control file that cannot be used: its TOML, or the first bad field.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FileError {
+    #[error("{0}")]
+    Parse(String),
+    #[error("{field}: {why}")]
+    Invalid { field: String, why: String },
+}
+
+/// The longest `nav_deadline_ms`: a minute without navigation is no deadline.
+pub const MAX_NAV_DEADLINE_MS: u64 = 60_000;
+/// The longest of `[process]`'s times in seconds (an hour).
+pub const MAX_PROCESS_TIME_S: f64 = 3600.0;
+
+/// Seconds (negative and NaN: 0) in ns, saturating.
+fn seconds_to_ns(seconds: f64) -> u64 {
+    (seconds.max(0.0) * 1e9) as u64
+}
+
 /// `[process]`: the process's own settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -100,15 +119,72 @@ impl Default for ProcessConfig {
 }
 
 impl ProcessConfig {
+    /// Checks every field, naming the first bad one.
+    pub fn validate(&self) -> Result<(), FileError> {
+        let invalid = |field: &str, why: &str| {
+            Err(FileError::Invalid {
+                field: format!("process.{field}"),
+                why: why.to_owned(),
+            })
+        };
+        if !(1..=MAX_NAV_DEADLINE_MS).contains(&self.nav_deadline_ms) {
+            return invalid(
+                "nav_deadline_ms",
+                &format!(
+                    "must be in [1, {MAX_NAV_DEADLINE_MS}] ms, is {}",
+                    self.nav_deadline_ms
+                ),
+            );
+        }
+        for (field, value, min_s) in [
+            ("sonar_memory_s", self.sonar_memory_s, f64::MIN_POSITIVE),
+            (
+                "vertical_sonar_memory_s",
+                self.vertical_sonar_memory_s,
+                f64::MIN_POSITIVE,
+            ),
+            (
+                "manual_input_timeout_s",
+                self.manual_input_timeout_s,
+                f64::MIN_POSITIVE,
+            ),
+            ("resume_max_age_s", self.resume_max_age_s, 0.0),
+        ] {
+            if !(value.is_finite() && value >= min_s && value <= MAX_PROCESS_TIME_S) {
+                let range = if min_s > 0.0 { "(0" } else { "[0" };
+                return invalid(
+                    field,
+                    &format!("must be in {range}, {MAX_PROCESS_TIME_S}] s, is {value}"),
+                );
+            }
+        }
+        Ok(())
+    }
+
+    /// `nav_deadline_ms` in ns.
+    pub fn nav_deadline_ns(&self) -> u64 {
+        self.nav_deadline_ms.saturating_mul(1_000_000)
+    }
+
+    /// `manual_input_timeout_s` in ns.
+    pub fn manual_input_timeout_ns(&self) -> u64 {
+        seconds_to_ns(self.manual_input_timeout_s)
+    }
+
+    /// `resume_max_age_s` in ns.
+    pub fn resume_max_age_ns(&self) -> u64 {
+        seconds_to_ns(self.resume_max_age_s)
+    }
+
     /// The sonar picture these settings describe.
     pub fn sonar_picture(&self) -> crate::bus::SonarPicture {
-        crate::bus::SonarPicture::new((self.sonar_memory_s.max(0.0) * 1e9) as u64)
+        crate::bus::SonarPicture::new(seconds_to_ns(self.sonar_memory_s))
             .with_level_beam(self.sonar_level_beam)
     }
 
     /// The picture of the sonar scanning the vertical plane.
     pub fn vertical_sonar_picture(&self) -> crate::bus::SonarPicture {
-        crate::bus::SonarPicture::new((self.vertical_sonar_memory_s.max(0.0) * 1e9) as u64)
+        crate::bus::SonarPicture::new(seconds_to_ns(self.vertical_sonar_memory_s))
             .with_vertical_scan(true)
     }
 }
@@ -126,6 +202,51 @@ impl ControlFile {
     /// Parses the TOML text of a control file.
     pub fn from_toml_str(text: &str) -> Result<Self, toml::de::Error> {
         toml::from_str(text)
+    }
+
+    /// Parses the TOML text of a control file and checks it ([`Self::validate`]).
+    pub fn parse(text: &str) -> Result<Self, FileError> {
+        let file = Self::from_toml_str(text).map_err(|e| FileError::Parse(e.to_string()))?;
+        file.validate()?;
+        Ok(file)
+    }
+
+    /// Checks every field of every table, naming the first bad one (`autopilot.los.lookahead_m`).
+    /// What only the design can tell (poles that give no sliding surface) is found by
+    /// [`Self::autopilot`], which names the poles too.
+    pub fn validate(&self) -> Result<(), FileError> {
+        self.autopilot
+            .validate()
+            .map_err(|ConfigError::Invalid { field, why }| FileError::Invalid {
+                field: format!("autopilot.{field}"),
+                why: why.to_owned(),
+            })?;
+        self.process.validate()?;
+        if let Some(models) = &self.models {
+            let matrices: [(&str, &[f64]); 6] = [
+                ("steering_a", models.steering_a.as_flattened()),
+                ("steering_b", &models.steering_b),
+                ("diving_a", models.diving_a.as_flattened()),
+                ("diving_b", &models.diving_b),
+                (
+                    "vertical_a",
+                    models.vertical_a.as_ref().map_or(&[], |a| a.as_flattened()),
+                ),
+                (
+                    "vertical_b",
+                    models.vertical_b.as_ref().map_or(&[], |b| b.as_slice()),
+                ),
+            ];
+            for (field, values) in matrices {
+                if values.iter().any(|v| !v.is_finite()) {
+                    return Err(FileError::Invalid {
+                        field: format!("models.{field}"),
+                        why: "every entry must be finite".to_owned(),
+                    });
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The autopilot this file describes (designed gains and the heave-integral law's model

@@ -86,7 +86,11 @@ impl SteeringConfig {
             self.max_turn_rate_radps.is_finite() && self.max_turn_rate_radps >= 0.0,
             "steering.max_turn_rate_radps",
             "must be ≥ 0",
-        )
+        )?;
+        for pole in self.poles {
+            ConfigError::finite("steering.poles", pole)?;
+        }
+        Ok(())
     }
 }
 
@@ -316,21 +320,23 @@ impl DivingConfig {
             "diving.rate_filter_s",
             "must be ≥ 0",
         )?;
-        check(
-            self.climb_error_limit_m > 0.0,
-            "diving.climb_error_limit_m",
-            "must be > 0",
-        )?;
+        ConfigError::positive("diving.climb_error_limit_m", self.climb_error_limit_m)?;
         check(
             self.ref_decel_mps2.is_finite() && self.ref_decel_mps2 >= 0.0,
             "diving.ref_decel_mps2",
             "must be ≥ 0",
         )?;
-        check(
-            self.max_climb_rate_mps > 0.0 && self.max_dive_rate_mps > 0.0,
-            "diving.max_climb_rate_mps/max_dive_rate_mps",
-            "must be > 0",
-        )
+        ConfigError::positive("diving.max_climb_rate_mps", self.max_climb_rate_mps)?;
+        ConfigError::positive("diving.max_dive_rate_mps", self.max_dive_rate_mps)?;
+        // The poles are used only by designed gains and the heave-integral law; a NaN is
+        // refused whatever the preset.
+        for pole in self.poles {
+            ConfigError::finite("diving.poles", pole)?;
+        }
+        for pole in self.heave_poles {
+            ConfigError::finite("diving.heave_poles", pole)?;
+        }
+        Ok(())
     }
 }
 

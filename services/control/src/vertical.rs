@@ -98,31 +98,31 @@ impl Default for VerticalAvoidanceConfig {
 }
 
 impl VerticalAvoidanceConfig {
+    /// Checks every field, naming the first bad one: distances, angles and rates finite and
+    /// ≥ 0, `min_slope_distance_m` > 0.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let nonneg = |v: f64| v.is_finite() && v >= 0.0;
-        let ok = nonneg(self.safe_height_m)
-            && nonneg(self.bearing_window_rad)
-            && nonneg(self.min_rise_m)
-            && nonneg(self.corridor_half_width_m)
-            && nonneg(self.association_radius_m)
-            && nonneg(self.pass_margin_m)
-            && self.min_slope_distance_m.is_finite()
-            && self.min_slope_distance_m > 0.0
-            && nonneg(self.min_altitude_m)
-            && self.min_strength.is_finite()
-            && nonneg(self.vertical_fan_half_width_rad)
-            && nonneg(self.climb_rate_mps)
-            && nonneg(self.min_speed_mps)
-            && nonneg(self.speed_recovery_mps2)
-            && nonneg(self.return_rate_mps);
-        if ok {
-            Ok(())
-        } else {
-            Err(ConfigError::Invalid {
-                field: "vertical_avoidance",
-                why: "distances and speeds must be finite and ≥ 0, min_slope_distance_m > 0",
-            })
+        macro_rules! field {
+            ($name:ident) => {
+                concat!("vertical_avoidance.", stringify!($name))
+            };
         }
+        ConfigError::non_negative(field!(safe_height_m), self.safe_height_m)?;
+        ConfigError::non_negative(field!(bearing_window_rad), self.bearing_window_rad)?;
+        ConfigError::non_negative(field!(min_rise_m), self.min_rise_m)?;
+        ConfigError::non_negative(field!(corridor_half_width_m), self.corridor_half_width_m)?;
+        ConfigError::non_negative(field!(association_radius_m), self.association_radius_m)?;
+        ConfigError::non_negative(field!(pass_margin_m), self.pass_margin_m)?;
+        ConfigError::positive(field!(min_slope_distance_m), self.min_slope_distance_m)?;
+        ConfigError::non_negative(field!(min_altitude_m), self.min_altitude_m)?;
+        ConfigError::finite(field!(min_strength), self.min_strength)?;
+        ConfigError::non_negative(
+            field!(vertical_fan_half_width_rad),
+            self.vertical_fan_half_width_rad,
+        )?;
+        ConfigError::non_negative(field!(climb_rate_mps), self.climb_rate_mps)?;
+        ConfigError::non_negative(field!(min_speed_mps), self.min_speed_mps)?;
+        ConfigError::non_negative(field!(speed_recovery_mps2), self.speed_recovery_mps2)?;
+        ConfigError::non_negative(field!(return_rate_mps), self.return_rate_mps)
     }
 }
 

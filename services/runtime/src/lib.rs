@@ -17,6 +17,8 @@ pub mod arrival;
 pub mod bus;
 pub mod bus_service;
 pub mod clock;
+pub mod config_check;
+pub mod config_probe;
 pub mod domain;
 pub mod error;
 pub mod futex_event;

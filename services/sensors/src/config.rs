@@ -113,6 +113,22 @@ pub fn check_range(
     }
 }
 
+/// The longest time any driver setting may name: an hour. Beyond it a time-out is no time-out,
+/// and its nanoseconds would overflow.
+pub const MAX_DURATION_MS: u64 = 3_600_000;
+
+/// Checks that the time `value_ms` is in `min_ms..=MAX_DURATION_MS`.
+pub fn check_duration_ms(field: &str, value_ms: u64, min_ms: u64) -> Result<(), FieldError> {
+    if (min_ms..=MAX_DURATION_MS).contains(&value_ms) {
+        Ok(())
+    } else {
+        Err(FieldError::new(
+            field,
+            format!("{value_ms} is outside {min_ms}..={MAX_DURATION_MS} ms"),
+        ))
+    }
+}
+
 /// Checks that each component of `values` is finite and inside `range`.
 pub fn check_all(
     field: &str,

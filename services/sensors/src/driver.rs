@@ -94,9 +94,7 @@ impl HealthLimits {
 
     /// Checks the limits; the error names the field.
     pub fn validate(&self) -> Result<(), FieldError> {
-        if self.silence_ms == 0 {
-            return Err(FieldError::new("silence_ms", "must be positive (ms)"));
-        }
+        crate::config::check_duration_ms("silence_ms", self.silence_ms, 1)?;
         if !(0.0..=1.0).contains(&self.max_error_rate) {
             return Err(FieldError::new(
                 "max_error_rate",
@@ -109,10 +107,13 @@ impl HealthLimits {
                 format!("{} is not in 1..=64", self.window_frames),
             ));
         }
-        if self.idle_flush_ms == 0 {
-            return Err(FieldError::new("idle_flush_ms", "must be positive (ms)"));
-        }
+        crate::config::check_duration_ms("idle_flush_ms", self.idle_flush_ms, 1)?;
         Ok(())
+    }
+
+    /// `silence_ms` in ns (saturating; a validated value cannot overflow).
+    pub fn silence_ns(&self) -> u64 {
+        self.silence_ms.saturating_mul(MS)
     }
 }
 
@@ -798,7 +799,7 @@ pub fn run<D: Device>(
     };
     service.status_mut().manual_readiness();
     let mut publisher: Publisher<D::Message> = service.bus().publisher(topic)?;
-    let silence_ns = limits.silence_ms * MS;
+    let silence_ns = limits.silence_ns();
     let max_error_rate = limits.max_error_rate;
     let mut engine = Engine::new(device, limits, &port);
     let mut link = SerialLink::new(port);

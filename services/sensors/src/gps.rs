@@ -10,7 +10,7 @@
 //! that needs the attitude, which the estimator has.
 
 use crate::app::Driver;
-use crate::config::{FieldError, Validate, check_all, check_range};
+use crate::config::{FieldError, Validate, check_all, check_duration_ms, check_range};
 use crate::driver::{Device, DeviceIo, FrameOutcome, HealthLimits, Refusal, RefusalReason};
 use crate::geometry::{fingerprint, norm};
 use crate::serial::PortSettings;
@@ -69,6 +69,7 @@ impl Validate for GpsConfig {
             .validate(false)
             .map_err(|e| e.within("serial"))?;
         self.health.validate().map_err(|e| e.within("health"))?;
+        check_duration_ms("velocity_max_age_ms", self.velocity_max_age_ms, 0)?;
         check_range(
             "origin_latitude_deg",
             self.origin_latitude_deg,

@@ -13,7 +13,7 @@
 //! `magnetic_field_ut_per_au`.
 
 use crate::app::Driver;
-use crate::config::{FieldError, Validate, check_all, check_range};
+use crate::config::{FieldError, Validate, check_all, check_duration_ms, check_range};
 use crate::driver::{
     Device, DeviceIo, FrameOutcome, HealthLimits, Refusal, RefusalReason, Unusable,
 };
@@ -101,9 +101,8 @@ impl Validate for ImuConfig {
                 format!("{} is not in 1..=2000 Hz", self.rate_hz),
             ));
         }
-        if self.ack_timeout_ms == 0 {
-            return Err(FieldError::new("ack_timeout_ms", "must be positive (ms)"));
-        }
+        check_duration_ms("ack_timeout_ms", self.ack_timeout_ms, 1)?;
+        check_duration_ms("retry_pause_ms", self.retry_pause_ms, 0)?;
         check_all(
             "mounting_rpy_deg",
             &self.mounting_rpy_deg,

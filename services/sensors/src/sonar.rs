@@ -24,7 +24,7 @@
 //!   side.
 
 use crate::app::Driver;
-use crate::config::{FieldError, Validate, check_range};
+use crate::config::{FieldError, Validate, check_duration_ms, check_range};
 use crate::driver::{Device, DeviceIo, FrameOutcome, HealthLimits};
 use crate::geometry::{fingerprint, wrap_pi};
 use crate::serial::PortSettings;
@@ -175,9 +175,7 @@ impl Validate for SonarConfig {
             1300.0..=1700.0,
             "m/s",
         )?;
-        if self.reply_timeout_ms == 0 {
-            return Err(FieldError::new("reply_timeout_ms", "must be positive (ms)"));
-        }
+        check_duration_ms("reply_timeout_ms", self.reply_timeout_ms, 1)?;
         check_range("threshold", self.threshold, 0.0..=1.0, "of full scale")?;
         check_range("min_range_m", self.min_range_m, 0.0..=self.range_m, "m")?;
         if self.min_cluster_samples == 0 {

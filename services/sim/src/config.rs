@@ -213,6 +213,16 @@ impl SimConfig {
                 message: inner.message().to_owned(),
             }
         })?;
+        if let Some(path) = auv_runtime::config_check::first_non_finite(text) {
+            let (section, field) = split_path(&path);
+            return Err(ConfigError::Invalid {
+                file: file.to_owned(),
+                line: None,
+                section,
+                field,
+                message: "must be finite".to_owned(),
+            });
+        }
         config
             .validate()
             .map_err(|(section, field, message)| ConfigError::Invalid {
@@ -246,10 +256,23 @@ impl SimConfig {
         };
         let s = &self.sim;
         if let Some(rate) = s.plant_rate_hz {
-            positive("sim", "plant_rate_hz", rate)?;
+            let range = crate::plant::PLANT_RATE_HZ;
+            if !range.contains(&rate) {
+                return bad(
+                    "sim",
+                    "plant_rate_hz",
+                    &format!("must be in [{}, {}] Hz", range.start(), range.end()),
+                );
+            }
         }
         positive("sim", "truth_rate_hz", s.truth_rate_hz)?;
+        if s.truth_rate_hz > 1000.0 {
+            return bad("sim", "truth_rate_hz", "must be at most 1000 Hz");
+        }
         positive("sim", "max_catch_up_ms", s.max_catch_up_ms)?;
+        if s.max_catch_up_ms > 10_000.0 {
+            return bad("sim", "max_catch_up_ms", "must be at most 10000 ms");
+        }
         let i = &self.initial;
         for (field, v) in [
             ("position_ne_m", i.position_ne_m[0]),
@@ -370,14 +393,11 @@ impl SimConfig {
             }
             positive(section, "max_range_m", sonar.max_range_m)?;
             positive(section, "speed_of_sound_mps", sonar.speed_of_sound_mps)?;
-            if !(1..=200).contains(&sonar.rays_vertical)
-                || !(1..=20).contains(&sonar.rays_horizontal)
-            {
-                return bad(
-                    section,
-                    "rays_vertical",
-                    "rays: 1..=200 vertical, 1..=20 horizontal",
-                );
+            if !(1..=200).contains(&sonar.rays_vertical) {
+                return bad(section, "rays_vertical", "must be in 1..=200");
+            }
+            if !(1..=20).contains(&sonar.rays_horizontal) {
+                return bad(section, "rays_horizontal", "must be in 1..=20");
             }
         }
         if self.rudder.id > 253 {

@@ -51,9 +51,7 @@ struct Args {
 
 fn load(path: &PathBuf) -> anyhow::Result<ControlFile> {
     match std::fs::read_to_string(path) {
-        Ok(text) => {
-            ControlFile::from_toml_str(&text).with_context(|| format!("{}", path.display()))
-        }
+        Ok(text) => ControlFile::parse(&text).with_context(|| format!("{}", path.display())),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             warn!(path = %path.display(), "no control config; using the defaults");
             Ok(ControlFile::default())
@@ -107,7 +105,7 @@ fn main() -> anyhow::Result<()> {
 
     // A predecessor's progress, read before this process's first write replaces it.
     let progress_path = progress::path_for(&args.common.domain);
-    let max_age_ns = (file.process.resume_max_age_s.max(0.0) * 1e9) as u64;
+    let max_age_ns = file.process.resume_max_age_ns();
     let mut saved_progress = match state_file::read::<MissionProgress>(
         &progress_path,
         monotonic_ns(),
@@ -175,9 +173,9 @@ fn main() -> anyhow::Result<()> {
     let mut manual_input: Option<ManualInput> = None;
     let mut manual_fresh = false;
     let manual_timeouts = service.counter("manual_timeout");
-    let manual_timeout_ns = (file.process.manual_input_timeout_s.max(0.0) * 1e9) as u64;
+    let manual_timeout_ns = file.process.manual_input_timeout_ns();
 
-    let deadline_ns = file.process.nav_deadline_ms * 1_000_000;
+    let deadline_ns = file.process.nav_deadline_ns();
     // The rehearsal on an early wake (`--prewake-us`): the last step again on a copy of the
     // autopilot, with the same navigation, contacts and command; nothing of it is kept.
     let autopilot = RefCell::new(autopilot);

@@ -185,8 +185,11 @@ impl Environment {
                     top_depth_m,
                     bottom_depth_m,
                 } => {
-                    if !centre_north_m.is_finite() || !centre_east_m.is_finite() {
+                    if !centre_north_m.is_finite() {
                         return bad(format!("obstacles[{i}].centre_north_m"), "must be finite");
+                    }
+                    if !centre_east_m.is_finite() {
+                        return bad(format!("obstacles[{i}].centre_east_m"), "must be finite");
                     }
                     if !(radius_m.is_finite() && *radius_m > 0.0) {
                         return bad(format!("obstacles[{i}].radius_m"), "must be > 0");

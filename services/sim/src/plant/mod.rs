@@ -44,8 +44,8 @@ use serde::{Deserialize, Serialize};
 pub use environment::{Environment, EnvironmentError, HitKind, Obstacle, Seafloor};
 pub use linear::{linearised_diving, linearised_steering};
 pub use params::{
-    Hydrodynamics, Integration, MassShifter, ParamsError, RigidBody, Rudder, Surface, Thruster,
-    VehicleParams, Water,
+    Hydrodynamics, Integration, MassShifter, PLANT_RATE_HZ, ParamsError, RigidBody, Rudder,
+    Surface, Thruster, VehicleParams, Water,
 };
 pub use surface::{floating_depth_m, submerged_fraction};
 

@@ -405,6 +405,12 @@ impl VehicleParams {
     pub fn validate(&self) -> Result<(), ParamsError> {
         let rb = &self.rigid_body;
         positive("rigid_body.mass_kg", rb.mass_kg)?;
+        if rb.mass_kg > MAX_MASS_KG {
+            return invalid(
+                "rigid_body.mass_kg",
+                &format!("is {}; must be at most {MAX_MASS_KG} kg", rb.mass_kg),
+            );
+        }
         positive("rigid_body.length_m", rb.length_m)?;
         positive("rigid_body.diameter_m", rb.diameter_m)?;
         positive("rigid_body.gravity_mps2", rb.gravity_mps2)?;
@@ -476,8 +482,17 @@ impl VehicleParams {
             );
         }
         positive("mass_shifter.stroke_m", ms.stroke_m)?;
+        if ms.stroke_m >= 0.5 * rb.length_m {
+            return invalid(
+                "mass_shifter.stroke_m",
+                "must be less than half of rigid_body.length_m",
+            );
+        }
         for (i, v) in ms.track_body_m.iter().enumerate() {
             finite(&format!("mass_shifter.track_body_m[{i}]"), *v)?;
+        }
+        if ms.track_body_m.iter().map(|v| v * v).sum::<f64>().sqrt() > 0.5 * rb.length_m {
+            return invalid("mass_shifter.track_body_m", "lies outside the hull");
         }
         non_negative("mass_shifter.coulomb_friction_n", ms.coulomb_friction_n)?;
         non_negative(
@@ -515,7 +530,17 @@ impl VehicleParams {
             "surface.heave_damping_n_s_per_m",
             self.surface.heave_damping_n_s_per_m,
         )?;
-        positive("integration.rate_hz", self.integration.rate_hz)?;
+        let rate_hz = self.integration.rate_hz;
+        if !(PLANT_RATE_HZ.contains(&rate_hz)) {
+            return invalid(
+                "integration.rate_hz",
+                &format!(
+                    "is {rate_hz}; must be in [{}, {}] Hz",
+                    PLANT_RATE_HZ.start(),
+                    PLANT_RATE_HZ.end()
+                ),
+            );
+        }
 
         // The coupled mass matrix must be positive definite over the whole stroke (it is the
         // kinetic energy's form); with the moving mass free its direction drops out, which
@@ -610,6 +635,13 @@ fn finite(field: &str, v: f64) -> Result<(), ParamsError> {
         invalid(field, &format!("is {v}; must be a finite number"))
     }
 }
+
+/// The heaviest vehicle the model takes (kg): beyond it the figures are a typing error.
+pub const MAX_MASS_KG: f64 = 100_000.0;
+
+/// The plant steps this often: below, the rigid body's fastest modes are not resolved; above,
+/// one simulated second costs more steps than a real-time runner can take.
+pub const PLANT_RATE_HZ: core::ops::RangeInclusive<f64> = 50.0..=20_000.0;
 
 fn positive(field: &str, v: f64) -> Result<(), ParamsError> {
     if v.is_finite() && v > 0.0 {

@@ -94,7 +94,7 @@ impl Configs {
             ScenarioError::Setup(format!("{}: {e}", path.display()))
         };
         if let Some((path, text)) = read(configs_dir.join("control.toml"))? {
-            c.control = ControlFile::from_toml_str(&text).map_err(|e| bad(&path, &e))?;
+            c.control = ControlFile::parse(&text).map_err(|e| bad(&path, &e))?;
             c.sources.push(path.display().to_string());
         }
         if let Some((path, text)) = read(configs_dir.join("mass-shifter.toml"))? {
