@@ -984,6 +984,31 @@ fn a_ground_station_tunes_parameters_live_and_they_outlive_a_restart() {
         stack.echo("control/setpoint", 1, 2.0)
     );
 
+    // Control hung (stopped; the launcher replaces it after its heartbeat time-out): a mode
+    // command sent while control is silent cannot be obeyed, so it is refused as
+    // TEMPORARILY_REJECTED, not acknowledged; once the new control runs it is accepted.
+    let mut stopper = stack.inject_in_background(&["stop", "control", "--for", "2s"]);
+    std::thread::sleep(Duration::from_millis(500));
+    let depth_hold = command(
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        [1.0, 3.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+    );
+    let while_hung = wait_for_ack(&mut peer, &depth_hold, Duration::from_millis(200));
+    assert_eq!(
+        while_hung,
+        [MavResult::MAV_RESULT_TEMPORARILY_REJECTED],
+        "DO_SET_MODE while control is stopped\n{}",
+        stack.log()
+    );
+    assert!(stopper.wait().unwrap().success());
+    let back = wait_for_ack(&mut peer, &depth_hold, Duration::from_secs(20));
+    assert_eq!(
+        back.last().copied(),
+        Some(MavResult::MAV_RESULT_ACCEPTED),
+        "DO_SET_MODE once control is back: {back:?}\n{}",
+        stack.log()
+    );
+
     // Terminated, then control killed: the new control gets the latched abort, and neither
     // the ground station nor the bus can send the vehicle on a mission.
     let terminated = wait_for_ack(

@@ -51,6 +51,8 @@ const PARAM_LIST_INTERVAL_NS: u64 = 2_000_000_000;
 
 /// Re-request a missing item after this long, this many times.
 const UPLOAD_RETRY_NS: u64 = 1_500_000_000;
+/// Control is taken as running while its setpoints (100 Hz) come at least this often.
+pub const CONTROL_SILENCE_NS: u64 = 200_000_000;
 const UPLOAD_RETRIES: u32 = 5;
 
 pub struct GroundLink {
@@ -71,6 +73,10 @@ pub struct GroundLink {
     pub control_mission_id: Option<u32>,
     /// An abort is latched on the bus (set by the shell): mode and mission commands are refused.
     pub abort_latched: bool,
+    /// Control's setpoints are arriving (set by the shell, [`CONTROL_SILENCE_NS`]): while they
+    /// are not, a command that moves the vehicle cannot be obeyed (a restarting control does
+    /// not get it) and is refused as TEMPORARILY_REJECTED.
+    pub control_running: bool,
     last_param_list_ns: Option<u64>,
     /// When the ground station's last HEARTBEAT came; None: never heard.
     last_gcs_heartbeat_ns: Option<u64>,
@@ -103,6 +109,7 @@ impl GroundLink {
             limits: OperatingLimits::default(),
             control_mission_id: None,
             abort_latched: false,
+            control_running: false,
             last_param_list_ns: None,
             last_gcs_heartbeat_ns: None,
             gcs_timed_out: false,
@@ -238,7 +245,7 @@ impl GroundLink {
                 if !self.for_us(set.target_system) {
                     return Vec::new();
                 }
-                if let Some(why) = self.aborted() {
+                if let Some(why) = self.aborted().or_else(|| self.control_down()) {
                     return vec![Action::Refused(why)];
                 }
                 match control_mode(set.custom_mode) {
@@ -477,6 +484,13 @@ impl GroundLink {
     }
 
     /// Why mode and mission commands are refused now: an abort is latched.
+    fn control_down(&self) -> Option<String> {
+        (!self.control_running).then(|| {
+            "control is not running (no setpoint for 200 ms): the command cannot be obeyed now"
+                .to_owned()
+        })
+    }
+
     fn aborted(&self) -> Option<String> {
         self.abort_latched
             .then(|| "aborted: the abort is latched until it is reset".to_owned())
@@ -584,6 +598,16 @@ impl GroundLink {
             && let Some(why) = self.aborted()
         {
             return self.command_refused(command.command, MavResult::MAV_RESULT_DENIED, why);
+        }
+        if moves_the_vehicle
+            && !disarm
+            && let Some(why) = self.control_down()
+        {
+            return self.command_refused(
+                command.command,
+                MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+                why,
+            );
         }
         match command.command {
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
@@ -1047,7 +1071,7 @@ mod tests {
     }
 
     fn link() -> GroundLink {
-        GroundLink::new(
+        let mut link = GroundLink::new(
             1,
             1,
             255,
@@ -1057,7 +1081,9 @@ mod tests {
                 altitude_m: 0.0,
             },
             MissionDefaults::default(),
-        )
+        );
+        link.control_running = true;
+        link
     }
 
     fn from(system_id: u32) -> MavHeader {
@@ -1606,6 +1632,52 @@ mod tests {
         assert_eq!(
             acked(&actions),
             Some(MavMissionResult::MAV_MISSION_ACCEPTED)
+        );
+    }
+
+    #[test]
+    fn a_command_that_moves_the_vehicle_waits_for_a_running_control() {
+        let mut link = link();
+        link.control_running = false;
+        let gcs = from(255);
+        let mut arm = do_set_mode(0.0, 0.0, 0.0);
+        if let MavMessage::COMMAND_LONG(c) = &mut arm {
+            c.command = MavCmd::MAV_CMD_COMPONENT_ARM_DISARM;
+            c.param1 = 1.0;
+        }
+        for message in [do_set_mode(3.0, 2.0, 1.0), arm.clone()] {
+            let actions = handle(&mut link, &gcs, &message, 0);
+            assert_eq!(
+                command_result(&actions),
+                Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED),
+                "{}",
+                brief(&actions)
+            );
+            assert!(actions.iter().any(|a| matches!(a, Action::Refused(_))));
+            assert!(!actions.iter().any(|a| matches!(a, Action::Command(_))));
+        }
+        let set_mode = MavMessage::SET_MODE(SET_MODE_DATA {
+            custom_mode: 3,
+            target_system: 1,
+            base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+        });
+        let actions = handle(&mut link, &gcs, &set_mode, 0);
+        assert!(!actions.iter().any(|a| matches!(a, Action::Command(_))));
+        assert!(actions.iter().any(|a| matches!(a, Action::Refused(_))));
+        // Disarming (idle) needs no control to be safe: it is passed on.
+        if let MavMessage::COMMAND_LONG(c) = &mut arm {
+            c.param1 = 0.0;
+        }
+        let actions = handle(&mut link, &gcs, &arm, 0);
+        assert_eq!(
+            command_result(&actions),
+            Some(MavResult::MAV_RESULT_ACCEPTED)
+        );
+        link.control_running = true;
+        let actions = handle(&mut link, &gcs, &do_set_mode(3.0, 2.0, 1.0), 0);
+        assert_eq!(
+            command_result(&actions),
+            Some(MavResult::MAV_RESULT_ACCEPTED)
         );
     }
 

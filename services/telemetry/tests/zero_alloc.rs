@@ -123,6 +123,7 @@ fn a_ground_station_heartbeat_and_joystick_and_the_telemetry_out_allocate_nothin
     };
     let mut link = GroundLink::new(1, 1, 255, origin, MissionDefaults::default());
     link.require_signature = true;
+    link.control_running = true;
     let view = VehicleView {
         nav: Some(NavState::default()),
         actuators: Some(ActuatorState::default()),

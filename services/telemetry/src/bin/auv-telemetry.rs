@@ -6,7 +6,7 @@ use auv_runtime::{CommonArgs, Service, monotonic_ns};
 use auv_sensors::serial::{ReadOutcome, SerialLink, WriteOutcome};
 use auv_telemetry::config::TelemetryConfig;
 use auv_telemetry::frames::{self, FrameReader};
-use auv_telemetry::inbound::{Action, GroundLink, message_name};
+use auv_telemetry::inbound::{Action, CONTROL_SILENCE_NS, GroundLink, message_name};
 use auv_telemetry::link::UdpLink;
 use auv_telemetry::outbound::{self, VehicleView};
 use auv_telemetry::signing::{ReplayState, SignatureCheck, StateFile, Verdict};
@@ -293,6 +293,7 @@ fn main() -> anyhow::Result<()> {
     let mut datagram = vec![0u8; frames::FEED_BYTES];
     let mut last_reached = 0u32;
     let mut last_index = 0u32;
+    let mut last_setpoint_ns: Option<u64> = None;
     let max_thrust_n = config.max_thrust_n;
     let period_ns = service.period_ns(20_000_000);
     let deadline_ns = service.deadline_ns(100_000_000);
@@ -326,7 +327,10 @@ fn main() -> anyhow::Result<()> {
             last_index = setpoint.waypoint_index;
             ground.control_mission_id = Some(setpoint.mission_id);
             view.setpoint = Some(setpoint);
+            last_setpoint_ns = Some(now);
         }
+        ground.control_running =
+            last_setpoint_ns.is_some_and(|t| now.saturating_sub(t) <= CONTROL_SILENCE_NS);
         if let Ok(Some(state)) = actuators.latest() {
             view.actuators = Some(state);
         }
