@@ -6,43 +6,13 @@ use auv_estimator::synthetic::{
     DepthModel, DvlModel, DvlSpec, Gaussian, GpsModel, GpsSpec, ImuModel, ImuSpec, Path,
 };
 use auv_estimator::{Config, Estimator};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-struct CountingAllocator;
-
-fn count() {
-    let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
-}
-
-// SAFETY: forwards to the system allocator; counting touches only a const thread-local.
-unsafe impl GlobalAlloc for CountingAllocator {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
 
 #[global_allocator]
-static ALLOCATOR: CountingAllocator = CountingAllocator;
+static ALLOCATOR: auv_runtime::alloc::CountingAllocator = auv_runtime::alloc::CountingAllocator;
 
+/// This thread's allocations so far (other tests' threads do not count).
 fn allocations() -> u64 {
-    ALLOCATIONS.with(Cell::get)
+    auv_runtime::alloc::thread_allocations()
 }
 
 /// A deterministic, allocation-free noise source (the test's own, so the count is the filter's).
@@ -120,4 +90,11 @@ fn steady_state_steps_do_not_allocate() {
     }
     assert!(counted > 3000);
     checkpoint.remove().unwrap();
+}
+
+#[test]
+fn the_counting_allocator_sees_this_threads_allocations() {
+    let before = allocations();
+    let boxed = std::hint::black_box(Box::new([0u8; 64]));
+    assert_eq!(allocations(), before + 1, "{}", boxed.len());
 }

@@ -6,50 +6,13 @@
 
 use auv_runtime::{CommonArgs, Service};
 use ipc_types::topics::TICK;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
-thread_local! {
-    /// Bytes allocated and not yet freed by this thread.
-    static LIVE_BYTES: Cell<i64> = const { Cell::new(0) };
-}
-
-fn add(bytes: usize) {
-    let _ = LIVE_BYTES.try_with(|n| n.set(n.get() + bytes as i64));
-}
-
-fn remove(bytes: usize) {
-    let _ = LIVE_BYTES.try_with(|n| n.set(n.get() - bytes as i64));
-}
-
-struct LiveBytesAllocator;
-
-// SAFETY: forwards to the system allocator; counting touches only a const thread-local.
-unsafe impl GlobalAlloc for LiveBytesAllocator {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        add(layout.size());
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        add(layout.size());
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        add(new_size);
-        remove(layout.size());
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        remove(layout.size());
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
 
 #[global_allocator]
-static ALLOCATOR: LiveBytesAllocator = LiveBytesAllocator;
+static ALLOCATOR: auv_runtime::alloc::CountingAllocator = auv_runtime::alloc::CountingAllocator;
 
+/// Bytes this thread holds on the heap.
 fn live_bytes() -> i64 {
-    LIVE_BYTES.with(Cell::get)
+    auv_runtime::alloc::thread_live_bytes()
 }
 
 #[test]

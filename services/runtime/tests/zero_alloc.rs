@@ -9,45 +9,14 @@
 use auv_runtime::{CommonArgs, Input, Publisher, Service};
 use ipc_types::topics::TICK;
 use ipc_types::{Header, Name16, Tick, source};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::time::Duration;
 
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-struct CountingAllocator;
-
-fn count() {
-    let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
-}
-
-// SAFETY: forwards to the system allocator; counting touches only a const thread-local.
-unsafe impl GlobalAlloc for CountingAllocator {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static ALLOCATOR: CountingAllocator = CountingAllocator;
+static ALLOCATOR: auv_runtime::alloc::CountingAllocator = auv_runtime::alloc::CountingAllocator;
 
-/// Allocations made by the calling thread so far.
+/// This thread's allocations so far (other tests' threads do not count).
 fn allocations() -> u64 {
-    ALLOCATIONS.with(Cell::get)
+    auv_runtime::alloc::thread_allocations()
 }
 
 fn tick(publisher: &Publisher<Tick>, now_ns: u64) -> Tick {
@@ -190,4 +159,11 @@ fn a_data_triggered_loop_allocates_nothing_per_cycle() {
     );
     assert!(publishes >= 1, "the window held a health report");
     assert_eq!(allocated, 0);
+}
+
+#[test]
+fn the_counting_allocator_sees_this_threads_allocations() {
+    let before = allocations();
+    let boxed = std::hint::black_box(Box::new([0u8; 64]));
+    assert_eq!(allocations(), before + 1, "{}", boxed.len());
 }

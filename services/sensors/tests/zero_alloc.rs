@@ -11,43 +11,13 @@ use auv_sensors::imu::{ImuConfig, ImuDevice};
 use auv_sensors::serial::PortSettings;
 use auv_sensors::sonar::{SonarConfig, SonarDevice};
 use auv_wire::{a50, keller, nmea, pd0, ping360, xsens};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-struct CountingAllocator;
-
-fn count() {
-    let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
-}
-
-// SAFETY: forwards to the system allocator; counting touches only a const thread-local.
-unsafe impl GlobalAlloc for CountingAllocator {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
 
 #[global_allocator]
-static ALLOCATOR: CountingAllocator = CountingAllocator;
+static ALLOCATOR: auv_runtime::alloc::CountingAllocator = auv_runtime::alloc::CountingAllocator;
 
+/// This thread's allocations so far (other tests' threads do not count).
 fn allocations() -> u64 {
-    ALLOCATIONS.with(Cell::get)
+    auv_runtime::alloc::thread_allocations()
 }
 
 const MS: u64 = 1_000_000;
@@ -388,4 +358,11 @@ fn the_serial_link_reads_and_writes_a_pty_without_allocating() {
         allocated, 0,
         "{allocated} allocations in 2000 reads and writes"
     );
+}
+
+#[test]
+fn the_counting_allocator_sees_this_threads_allocations() {
+    let before = allocations();
+    let boxed = std::hint::black_box(Box::new([0u8; 64]));
+    assert_eq!(allocations(), before + 1, "{}", boxed.len());
 }
