@@ -2,7 +2,7 @@
 //! the file can panic the service later (a NaN stop in `f64::clamp`, a time-out whose ns overflow).
 
 use crate::{RudderLinkage, ThrustLimits};
-use auv_sensors::serial::PortSettings;
+use auv_serial::PortSettings;
 use serde::Deserialize;
 
 /// The longest setpoint time-out accepted (ms): a minute; beyond it the failsafe means nothing.

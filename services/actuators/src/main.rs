@@ -6,7 +6,7 @@
 use anyhow::Context;
 use auv_actuators::{ActuatorsConfig, CommandSource, command_for};
 use auv_runtime::{CommonArgs, Input, Service, monotonic_ns};
-use auv_sensors::serial::{ReadOutcome, SerialLink};
+use auv_serial::{ReadOutcome, SerialLink};
 use auv_wire::auvbus::{self, AuvbusDecoder, Message, ThrusterCommand};
 use auv_wire::dynamixel::{self, Instruction, InstructionPacket, Params, StatusDecoder};
 use auv_wire::{Decoded, Decoder, DecoderExt};

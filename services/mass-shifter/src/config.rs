@@ -2,7 +2,7 @@
 //! of the file can panic the servo later (a time-out whose ns overflow, a NaN gain).
 
 use auv_control::mass_shifter::MassShifterConfig;
-use auv_sensors::serial::PortSettings;
+use auv_serial::PortSettings;
 use serde::Deserialize;
 
 /// The longest setpoint or navigation time-out accepted (ms): a minute.

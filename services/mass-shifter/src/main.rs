@@ -9,7 +9,7 @@ use auv_mass_shifter::{
     Config, MassTarget, Phase, Servo, gravity_pitch_rad, ms_to_ns, setpoint_target,
 };
 use auv_runtime::{CommonArgs, Service};
-use auv_sensors::serial::{ReadOutcome, SerialLink};
+use auv_serial::{ReadOutcome, SerialLink};
 use auv_wire::auvbus::{self, AuvbusDecoder, Message, ShifterCommand, ShifterStatus};
 use auv_wire::{Decoded, Decoder, DecoderExt};
 use clap::Parser;

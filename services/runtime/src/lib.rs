@@ -17,7 +17,7 @@ pub mod arrival;
 pub mod bus;
 pub mod bus_service;
 pub mod clock;
-pub mod config_check;
+pub mod config;
 pub mod config_probe;
 pub mod domain;
 pub mod error;

@@ -63,29 +63,7 @@ fn place(section: &Option<String>, field: &Option<String>) -> String {
     }
 }
 
-/// A problem found by a section's own checks: the field (dotted) and what is wrong.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct FieldError {
-    pub field: String,
-    pub message: String,
-}
-
-impl FieldError {
-    pub fn new(field: impl Into<String>, message: impl Into<String>) -> Self {
-        Self {
-            field: field.into(),
-            message: message.into(),
-        }
-    }
-
-    /// The same error for a field of a nested table (`serial` + `baud` → `serial.baud`).
-    pub fn within(self, table: &str) -> Self {
-        Self {
-            field: format!("{table}.{}", self.field),
-            message: self.message,
-        }
-    }
-}
+pub use auv_runtime::config::FieldError;
 
 /// What every section type offers: checks beyond what deserialisation catches.
 pub trait Validate {

@@ -23,7 +23,8 @@ pub mod dvl;
 pub mod geometry;
 pub mod gps;
 pub mod imu;
-pub mod serial;
+/// The serial port, from its own crate (the actuators, the servo and the ground link use it too).
+pub use auv_serial as serial;
 pub mod sonar;
 
 pub use driver::{Device, DeviceIo, FrameOutcome, HealthLimits};

@@ -213,7 +213,7 @@ impl SimConfig {
                 message: inner.message().to_owned(),
             }
         })?;
-        if let Some(path) = auv_runtime::config_check::first_non_finite(text) {
+        if let Some(path) = auv_runtime::config::first_non_finite(text) {
             let (section, field) = split_path(&path);
             return Err(ConfigError::Invalid {
                 file: file.to_owned(),

@@ -28,7 +28,7 @@ pub struct TelemetryConfig {
     pub udp: UdpConfig,
     /// The RF modem, as the drivers open their ports (path, baud, parity, …, reopen backoff);
     /// telemetry goes out on both links at once.
-    pub serial: Option<auv_sensors::serial::PortSettings>,
+    pub serial: Option<auv_serial::PortSettings>,
     #[serde(default)]
     pub rates_hz: Rates,
     pub origin: OriginConfig,

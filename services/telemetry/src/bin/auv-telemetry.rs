@@ -3,7 +3,7 @@
 
 use anyhow::Context;
 use auv_runtime::{CommonArgs, Service, monotonic_ns};
-use auv_sensors::serial::{ReadOutcome, SerialLink, WriteOutcome};
+use auv_serial::{ReadOutcome, SerialLink, WriteOutcome};
 use auv_telemetry::config::TelemetryConfig;
 use auv_telemetry::frames::{self, FrameReader};
 use auv_telemetry::inbound::{Action, CONTROL_SILENCE_NS, GroundLink, message_name};

@@ -1,4 +1,37 @@
-//! Checks every config file gets whatever its own validation says.
+//! What every service's config loading shares: the error that names a field, and the check
+//! that no field is NaN or infinite.
+
+/// A problem found by a config's own checks: the field (dotted) and what is wrong.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FieldError {
+    pub field: String,
+    pub message: String,
+}
+
+impl FieldError {
+    pub fn new(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self {
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+
+    /// The same error for a field of a nested table (`serial` + `baud` → `serial.baud`).
+    pub fn within(self, table: &str) -> Self {
+        Self {
+            field: format!("{table}.{}", self.field),
+            message: self.message,
+        }
+    }
+}
+
+impl std::fmt::Display for FieldError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "`{}`: {}", self.field, self.message)
+    }
+}
+
+impl std::error::Error for FieldError {}
 
 /// The first NaN or infinity in a TOML document, by its dotted path (`gps.spec.hdop`, an array
 /// element `imu.spec.gyro_bias_dps[1]`): no config field may be NaN or infinite, so a loader

@@ -2,7 +2,7 @@
 //! adapter and a simulator's pty behave the same), reopened with backoff when it vanishes
 //! (adapter unplugged, simulator restarted), and read without blocking.
 
-use crate::config::FieldError;
+use auv_runtime::config::FieldError;
 use auv_runtime::readiness::EdgeReadiness;
 use serde::Deserialize;
 use serialport::{DataBits, FlowControl, Parity, SerialPort, StopBits, TTYPort};
