@@ -4,13 +4,14 @@
 //!
 //! The peer is this same binary (`auv-bench ipc-peer CASE SIZE`), started as a child process.
 
+use crate::ipc_sampler::{QOS, Sampler, WARM_UP_MAX_NS, WARM_UP_ROUND_TRIPS, domain};
 use crate::report::{self, Row};
 use crate::stack::Stopped;
 use auv_runtime::clock::monotonic_ns;
 use auv_runtime::rt::{self, RtRequest};
 use auv_runtime::shutdown::Shutdown;
-use auv_runtime::{Bus, Domain, Publisher, Received, Subscriber};
-use ipc_types::{Header, Message, Qos, Topic, ZeroCopySend};
+use auv_runtime::{Bus, Publisher, Received, Subscriber};
+use ipc_types::{Header, Message, Topic, ZeroCopySend};
 use std::io::{Read, Write};
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
@@ -62,8 +63,6 @@ macro_rules! payload {
 payload!(Small, "auv::bench::Small@1", 24);
 payload!(OneKiB, "auv::bench::OneKiB@1", 1024 - 40);
 payload!(SixtyFourKiB, "auv::bench::SixtyFourKiB@1", 65536 - 40);
-
-pub(crate) const QOS: Qos = Qos::stream(4, u64::MAX);
 
 /// The transports measured.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -178,92 +177,6 @@ impl Case {
     }
 }
 
-/// Round trips timed before the figures count: this many, or as many as fit in
-/// [`WARM_UP_MAX_NS`].
-const WARM_UP_ROUND_TRIPS: u64 = 1000;
-const WARM_UP_MAX_NS: u64 = 1_000_000_000;
-
-/// Times round trips: after the warm-up, until `round_trips` are recorded, the case's time
-/// budget (polling cases) has run out or a termination signal arrived (the caller then stops
-/// the run: [`crate::interrupt`]).
-pub(crate) struct Sampler {
-    pub h: hdrhistogram::Histogram<u64>,
-    warm_up_left: u64,
-    warm_up_until_ns: u64,
-    round_trips: u64,
-    deadline_ns: u64,
-    /// True when the budget ended the case before `round_trips`.
-    pub stopped_by_budget: bool,
-    /// Both sides ran on the CPU each was pinned to (checked after the case).
-    pub placed: bool,
-    /// Written through, one byte per cache line, before each round trip (the iceoryx2 cases):
-    /// a buffer larger than the caches leaves both sides' code and data cold, as a loop that
-    /// woke 10 ms after its last turn finds them (`Sampler::flushing`).
-    flush: Vec<u8>,
-}
-
-impl Sampler {
-    pub fn new(round_trips: u64, budget_ns: Option<u64>) -> Self {
-        let now = monotonic_ns();
-        Self {
-            h: report::histogram(),
-            warm_up_left: WARM_UP_ROUND_TRIPS,
-            warm_up_until_ns: now + WARM_UP_MAX_NS,
-            round_trips: round_trips.max(1),
-            deadline_ns: budget_ns.map_or(u64::MAX, |b| now.saturating_add(b)),
-            stopped_by_budget: false,
-            placed: true,
-            flush: Vec::new(),
-        }
-    }
-
-    /// The same, writing `bytes` of memory before each round trip (untimed).
-    pub fn flushing(mut self, bytes: usize) -> Self {
-        self.flush = vec![0; bytes];
-        self
-    }
-
-    /// Before a round trip's start: evicts the caches when the sampler flushes.
-    fn before_round_trip(&mut self) {
-        for line in self.flush.iter_mut().step_by(64) {
-            *line = line.wrapping_add(1);
-        }
-        std::hint::black_box(&self.flush);
-    }
-
-    /// Adds the round trips of `block`, one of the blocks of the same case (the case stopped by
-    /// its budget, or misplaced, if any block was).
-    fn absorb(&mut self, block: &Sampler) -> anyhow::Result<()> {
-        self.h
-            .add(&block.h)
-            .map_err(|e| anyhow::anyhow!("ipc: merging a block's histogram: {e:?}"))?;
-        self.stopped_by_budget |= block.stopped_by_budget;
-        self.placed &= block.placed;
-        Ok(())
-    }
-
-    /// Records the round trip that began at `start_ns` (one way = half of it); false once the
-    /// case is done.
-    pub fn record(&mut self, start_ns: u64) -> bool {
-        let end = monotonic_ns();
-        if self.warm_up_left > 0 && end < self.warm_up_until_ns {
-            self.warm_up_left -= 1;
-            return true;
-        }
-        self.warm_up_left = 0;
-        self.h
-            .saturating_record((end.saturating_sub(start_ns) / 2).max(1));
-        if self.h.len() >= self.round_trips || crate::interrupt::requested() {
-            return false;
-        }
-        if end >= self.deadline_ns {
-            self.stopped_by_budget = true;
-            return false;
-        }
-        true
-    }
-}
-
 /// `recv` until a datagram arrives: blocks on a blocking socket, spins on a non-blocking one.
 /// A termination signal ends either wait with `ErrorKind::Interrupted` (the blocking one through
 /// `EINTR`: the handlers have no `SA_RESTART`).
@@ -289,10 +202,6 @@ fn topics<T>(size: usize, pid: u32) -> (Topic<T>, Topic<T>) {
     let ping: &'static str = Box::leak(format!("bench/{pid}/{size}/ping").into_boxed_str());
     let pong: &'static str = Box::leak(format!("bench/{pid}/{size}/pong").into_boxed_str());
     (Topic::new(ping, QOS), Topic::new(pong, QOS))
-}
-
-pub(crate) fn domain(pid: u32) -> Domain {
-    Domain::new(&format!("bench-ipc-{pid}")).expect("valid domain")
 }
 
 /// Pins the calling thread to `cpu` where the machine has two or more CPUs. True if it now
@@ -833,10 +742,10 @@ const CROSSBEAM: &str = "crossbeam";
 const CACHE_LINE: &str = "cache-line";
 
 /// Blocks in which a size's polled cases and the cache-line floor take turns, each block a
-/// tenth of their round trips. Where the host runs the two vCPUs changes within a run (the
-/// polled 64 B case took 1.0 µs at p99 in one run and 0.3 µs in the next five, the cache line
-/// with it): in turns, each case and its floor see the same placements, and the ratio between
-/// them holds what the transport adds, not when each was measured.
+/// tenth of their round trips. Where the host runs the two vCPUs changes within a run (a
+/// polled case's p99 and the cache line's move together by several times): in turns, each
+/// case and its floor see the same placements, and the ratio between them holds what the
+/// transport adds, not when each was measured.
 pub const POLLED_BLOCKS: u64 = 10;
 
 /// One of the turns of [`polled_in_turns`].

@@ -7,7 +7,7 @@
 //! much of the polled hand-over is the bus's (its wrapper, its service variant) and how much is
 //! iceoryx2's own sample path.
 
-use crate::ipc::{QOS, Sampler, domain};
+use crate::ipc_sampler::{QOS, Sampler, domain};
 use auv_runtime::clock::monotonic_ns;
 use auv_runtime::shutdown::Shutdown;
 use iceoryx2::port::publisher::Publisher;

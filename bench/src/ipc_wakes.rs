@@ -11,7 +11,7 @@
 //! the semaphore. (The loops could not use the semaphore as it is: iceoryx2 0.10 waits on it with
 //! a time-out by polling.)
 
-use crate::ipc::{Sampler, domain};
+use crate::ipc_sampler::{Sampler, domain};
 use auv_runtime::bus_service::BusServiceWith;
 use auv_runtime::clock::monotonic_ns;
 use auv_runtime::shutdown::Shutdown;

@@ -6,6 +6,7 @@ mod e2e;
 mod interrupt;
 mod ipc;
 mod ipc_direct;
+mod ipc_sampler;
 mod ipc_wakes;
 #[cfg(feature = "zenoh")]
 mod ipc_zenoh;

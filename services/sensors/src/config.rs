@@ -13,25 +13,6 @@ use std::marker::PhantomData;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
-/// Declares the deserialisers of a section's `serial` and `health` tables, which start from
-/// the section's own defaults (`$config::default()`), not from the tables' generic ones.
-macro_rules! patched_tables {
-    ($config:ty) => {
-        fn patched_serial<'de, D: serde::Deserializer<'de>>(
-            d: D,
-        ) -> Result<crate::serial::PortSettings, D::Error> {
-            crate::serial::PortSettings::patch(d, <$config>::default().serial)
-        }
-
-        fn patched_health<'de, D: serde::Deserializer<'de>>(
-            d: D,
-        ) -> Result<crate::driver::HealthLimits, D::Error> {
-            crate::driver::HealthLimits::patch(d, <$config>::default().health)
-        }
-    };
-}
-pub(crate) use patched_tables;
-
 /// The sections a drivers file may have.
 pub const SECTIONS: [&str; 6] = ["imu", "dvl", "gps", "depth", "sonar", "sonar-vertical"];
 

@@ -57,7 +57,7 @@ pub struct DepthConfig {
     pub max_depth_m: f64,
 }
 
-crate::config::patched_tables!(DepthConfig);
+crate::driver::patched_tables!(DepthConfig);
 
 impl Default for DepthConfig {
     fn default() -> Self {

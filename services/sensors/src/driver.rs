@@ -5,8 +5,9 @@
 //! counts out), so it is unit-tested; [`run`] wraps it in the service's I/O loop with a
 //! [`SerialLink`].
 
-use crate::config::FieldError;
+use crate::config::check_duration_ms;
 use crate::serial::{PortSettings, ReadOutcome, SerialLink, WriteOutcome};
+use auv_runtime::config::FieldError;
 use auv_runtime::{CounterId, Cycle, IoWake, Publisher, Service};
 use auv_wire::{Decoded, Decoder, DecoderExt, Reject};
 use ipc_types::{Message, ServiceState, Topic, status};
@@ -14,6 +15,25 @@ use serde::Deserialize;
 use std::cell::Cell;
 use std::fmt::Write as _;
 use tracing::{info, warn};
+
+/// Declares the deserialisers of a section's `serial` and `health` tables, which start from
+/// the section's own defaults (`$config::default()`), not from the tables' generic ones.
+macro_rules! patched_tables {
+    ($config:ty) => {
+        fn patched_serial<'de, D: serde::Deserializer<'de>>(
+            d: D,
+        ) -> Result<crate::serial::PortSettings, D::Error> {
+            crate::serial::PortSettings::patch(d, <$config>::default().serial)
+        }
+
+        fn patched_health<'de, D: serde::Deserializer<'de>>(
+            d: D,
+        ) -> Result<crate::driver::HealthLimits, D::Error> {
+            crate::driver::HealthLimits::patch(d, <$config>::default().health)
+        }
+    };
+}
+pub(crate) use patched_tables;
 
 const MS: u64 = 1_000_000;
 /// Most device-specific counters a device may declare.
@@ -94,7 +114,7 @@ impl HealthLimits {
 
     /// Checks the limits; the error names the field.
     pub fn validate(&self) -> Result<(), FieldError> {
-        crate::config::check_duration_ms("silence_ms", self.silence_ms, 1)?;
+        check_duration_ms("silence_ms", self.silence_ms, 1)?;
         if !(0.0..=1.0).contains(&self.max_error_rate) {
             return Err(FieldError::new(
                 "max_error_rate",
@@ -107,7 +127,7 @@ impl HealthLimits {
                 format!("{} is not in 1..=64", self.window_frames),
             ));
         }
-        crate::config::check_duration_ms("idle_flush_ms", self.idle_flush_ms, 1)?;
+        check_duration_ms("idle_flush_ms", self.idle_flush_ms, 1)?;
         Ok(())
     }
 

@@ -68,7 +68,7 @@ pub struct DvlConfig {
     pub pd0_range_is_slant: bool,
 }
 
-crate::config::patched_tables!(DvlConfig);
+crate::driver::patched_tables!(DvlConfig);
 
 impl Default for DvlConfig {
     fn default() -> Self {

@@ -45,7 +45,7 @@ pub struct GpsConfig {
     pub max_distance_from_origin_m: f64,
 }
 
-crate::config::patched_tables!(GpsConfig);
+crate::driver::patched_tables!(GpsConfig);
 
 impl Default for GpsConfig {
     fn default() -> Self {

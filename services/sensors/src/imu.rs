@@ -68,7 +68,7 @@ pub struct ImuConfig {
     pub max_magnetic_field_au: f64,
 }
 
-crate::config::patched_tables!(ImuConfig);
+crate::driver::patched_tables!(ImuConfig);
 
 impl Default for ImuConfig {
     fn default() -> Self {

@@ -88,7 +88,7 @@ pub struct SonarConfig {
     pub min_cluster_samples: u16,
 }
 
-crate::config::patched_tables!(SonarConfig);
+crate::driver::patched_tables!(SonarConfig);
 
 impl Default for SonarConfig {
     fn default() -> Self {

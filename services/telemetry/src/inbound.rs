@@ -20,22 +20,7 @@ use ipc_types::{
 use mavlink::MavHeader;
 use mavlink::dialects::common::*;
 
-/// What a received message asks of the shell.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Action {
-    /// Send this to the ground station.
-    Reply(MavMessage),
-    Command(Command),
-    Abort(Abort),
-    /// A whole uploaded mission (or an empty one: cleared).
-    Plan(Box<MissionPlan>),
-    /// Not obeyed: not from the ground station, or not for this vehicle; counted and logged.
-    Refused(String),
-    /// Something the operator should know (logged, and sent as a STATUSTEXT).
-    Notice(String),
-    /// A parameter change for its owner (PARAM_SET).
-    ParamSet(ipc_types::ParamSet),
-}
+pub use crate::action::Action;
 
 /// A mission upload in progress.
 #[derive(Debug, Clone)]

@@ -12,6 +12,7 @@
 //!
 //! The process shell is `src/bin/auv-telemetry.rs`.
 
+pub mod action;
 pub mod config;
 pub mod frames;
 pub mod inbound;

@@ -10,7 +10,7 @@
 //! Pure logic like [`crate::inbound`]: the shell feeds tables and messages in and carries the
 //! [`Action`]s out.
 
-use crate::inbound::Action;
+use crate::action::Action;
 use ipc_types::{Header, Name16, ParamEntry, ParamSet, ParamSetResult, ParamTable, source};
 use mavlink::dialects::common::*;
 

@@ -7,7 +7,7 @@
 
 use nalgebra::{Matrix3, Matrix6, SVector, Vector3, Vector6};
 
-use super::params::{VehicleParams, skew};
+use super::params::VehicleParams;
 use super::surface;
 
 pub(crate) type StateVec = SVector<f64, 15>;
@@ -110,27 +110,6 @@ pub(crate) fn solve6(m: &Matrix6<f64>, f: &Vector6<f64>) -> Vector6<f64> {
         return ch.solve(f);
     }
     m.lu().solve(f).unwrap_or_else(Vector6::zeros)
-}
-
-/// The rigid-body mass matrix of Eq. 8 on `ν`: `[[m 1, -m S(r_g)], [m S(r_g), I]]`, `I` the
-/// inertia tensor about the CB (`[[Ixx, -Ixy, -Ixz], [-Ixy, Iyy, -Iyz], [-Ixz, -Iyz, Izz]]` in
-/// Eq. 8's product-of-inertia convention).
-pub(crate) fn rigid_body_mass_matrix(
-    m: f64,
-    r_g: &Vector3<f64>,
-    inertia: &Matrix3<f64>,
-) -> Matrix6<f64> {
-    let s = skew(r_g) * m;
-    let mut mm = Matrix6::zeros();
-    for i in 0..3 {
-        mm[(i, i)] = m;
-        for j in 0..3 {
-            mm[(i, 3 + j)] = -s[(i, j)];
-            mm[(3 + i, j)] = s[(i, j)];
-            mm[(3 + i, 3 + j)] = inertia[(i, j)];
-        }
-    }
-    mm
 }
 
 /// Everything in Eq. 8 that is not an acceleration term (Coriolis and centripetal):
@@ -353,6 +332,7 @@ pub(crate) fn decide_mode(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plant::rigid_body::rigid_body_mass_matrix;
 
     /// The vector form used here equals the dissertation's printed Eq. 8, term by term, for an
     /// arbitrary state, CG and full inertia tensor.

@@ -36,6 +36,7 @@ mod dynamics;
 pub mod environment;
 mod linear;
 mod params;
+mod rigid_body;
 pub mod surface;
 
 use nalgebra::{Vector3, Vector6};

@@ -386,7 +386,7 @@ impl VehicleParams {
         let rg = nalgebra::Vector3::from(self.cg_body_m(mass_position_m));
         let inertia = self.inertia_body_kg_m2(mass_position_m);
         let mut mm =
-            super::dynamics::rigid_body_mass_matrix(self.rigid_body.mass_kg, &rg, &inertia);
+            super::rigid_body::rigid_body_mass_matrix(self.rigid_body.mass_kg, &rg, &inertia);
         let h = &self.hydrodynamics;
         mm[(0, 0)] -= h.x_udot;
         mm[(1, 1)] -= h.y_vdot;
@@ -614,11 +614,6 @@ pub(crate) fn at(field: &str) -> String {
     } else {
         format!("field `{field}`: ")
     }
-}
-
-/// `S(a)` with `S(a) b = a × b`.
-pub(crate) fn skew(a: &nalgebra::Vector3<f64>) -> Matrix3<f64> {
-    Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
 }
 
 fn invalid(field: &str, reason: &str) -> Result<(), ParamsError> {
