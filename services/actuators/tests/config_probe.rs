@@ -6,23 +6,10 @@ use auv_runtime::config_probe;
 
 #[test]
 fn every_bad_number_in_the_config_is_refused_by_name_or_taken_without_a_panic() {
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../configs/actuators.toml"
-    ))
-    .unwrap();
-    ActuatorsConfig::parse(&text).unwrap();
-    let probes = config_probe::bad_numbers(&text).unwrap().len();
-    assert!(probes >= 21, "only {probes} probes");
-    let wrong = config_probe::check(&text, |t| {
+    let text = config_probe::shipped(env!("CARGO_MANIFEST_DIR"), "actuators.toml");
+    config_probe::assert_every_number_safe("configs/actuators.toml", &text, 21, |t| {
         ActuatorsConfig::parse(t)
             .map(drop)
             .map_err(|e| e.to_string())
     });
-    assert!(
-        wrong.is_empty(),
-        "{} cases:\n{}",
-        wrong.len(),
-        wrong.join("\n")
-    );
 }

@@ -65,25 +65,7 @@ fn load_and_fly(text: &str) -> Result<(), String> {
 #[test]
 fn every_bad_number_in_the_config_is_refused_by_name_or_flown_without_a_panic() {
     let defaults = toml::to_string(&ControlFile::default()).unwrap();
-    let shipped = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../configs/control.toml"
-    ))
-    .unwrap();
-    for (base, text) in [
-        ("the defaults", defaults),
-        ("configs/control.toml", shipped),
-    ] {
-        load_and_fly(&text).unwrap_or_else(|e| panic!("{base} refused: {e}"));
-        let probes = config_probe::bad_numbers(&text).unwrap().len();
-        eprintln!("{base}: {probes} probes");
-        assert!(probes >= 21, "{base}: only {probes} probes");
-        let wrong = config_probe::check(&text, load_and_fly);
-        assert!(
-            wrong.is_empty(),
-            "{base}: {} cases:\n{}",
-            wrong.len(),
-            wrong.join("\n")
-        );
-    }
+    config_probe::assert_every_number_safe("the defaults", &defaults, 200, load_and_fly);
+    let shipped = config_probe::shipped(env!("CARGO_MANIFEST_DIR"), "control.toml");
+    config_probe::assert_every_number_safe("configs/control.toml", &shipped, 21, load_and_fly);
 }

@@ -18,20 +18,7 @@ fn load_and_run(text: &str) -> Result<(), String> {
 
 #[test]
 fn every_bad_number_in_the_config_is_refused_by_name_or_run_without_a_panic() {
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../configs/mass-shifter.toml"
-    ))
-    .unwrap();
-    load_and_run(&text).unwrap();
-    let probes = config_probe::bad_numbers(&text).unwrap().len();
+    let text = config_probe::shipped(env!("CARGO_MANIFEST_DIR"), "mass-shifter.toml");
     // The shipped file sets the servo and the port; the unit test in config.rs covers the rest.
-    assert!(probes >= 12, "only {probes} probes");
-    let wrong = config_probe::check(&text, load_and_run);
-    assert!(
-        wrong.is_empty(),
-        "{} cases:\n{}",
-        wrong.len(),
-        wrong.join("\n")
-    );
+    config_probe::assert_every_number_safe("configs/mass-shifter.toml", &text, 12, load_and_run);
 }

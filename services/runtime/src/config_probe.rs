@@ -145,6 +145,43 @@ pub fn check(text: &str, load: impl Fn(&str) -> Result<(), String>) -> Vec<Strin
     wrong
 }
 
+/// The workspace's `configs/NAME`, read for a test (`manifest_dir`: the calling crate's
+/// `CARGO_MANIFEST_DIR`, one or two levels below the workspace).
+pub fn shipped(manifest_dir: &str, name: &str) -> String {
+    let dir = std::path::Path::new(manifest_dir);
+    let path = [dir.join("../configs"), dir.join("../../configs")]
+        .into_iter()
+        .map(|configs| configs.join(name))
+        .find(|path| path.exists())
+        .unwrap_or_else(|| panic!("no configs/{name} above {manifest_dir}"));
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// For a test: `load` takes `text` (named `base` in messages) as it is, `text` has at least
+/// `min_probes` probes, and [`check`] finds nothing wrong; panics with the list otherwise.
+pub fn assert_every_number_safe(
+    base: &str,
+    text: &str,
+    min_probes: usize,
+    load: impl Fn(&str) -> Result<(), String>,
+) {
+    if let Err(e) = load(text) {
+        panic!("{base} itself is refused: {e}");
+    }
+    let probes = bad_numbers(text).map_or(0, |p| p.len());
+    assert!(
+        probes >= min_probes,
+        "{base}: {probes} probes, fewer than {min_probes}"
+    );
+    let wrong = check(text, load);
+    assert!(
+        wrong.is_empty(),
+        "{base}: {} of {probes} cases:\n{}",
+        wrong.len(),
+        wrong.join("\n")
+    );
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

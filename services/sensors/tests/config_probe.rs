@@ -47,40 +47,24 @@ fn load_and_run<D: Driver>(text: &str) -> Result<(), String> {
     Ok(())
 }
 
-fn probe<D: Driver>(shipped: &str) -> Vec<String> {
-    load_and_run::<D>(shipped).unwrap_or_else(|e| panic!("{} refused: {e}", D::SECTION));
+fn probe<D: Driver>(shipped: &str) {
     // Only this driver's section is probed; the others are skipped by its parse.
-    let section: toml::Table = toml::from_str(shipped).unwrap();
+    let all: toml::Table = toml::from_str(shipped).unwrap();
     let mine = toml::Table::from_iter(
-        section
-            .get(D::SECTION)
+        all.get(D::SECTION)
             .map(|v| (D::SECTION.to_owned(), v.clone())),
     );
     let text = toml::to_string(&mine).unwrap();
-    let probes = config_probe::bad_numbers(&text).unwrap().len();
-    assert!(probes >= 21, "{}: only {probes} probes", D::SECTION);
-    eprintln!("{}: {probes} probes", D::SECTION);
-    config_probe::check(&text, load_and_run::<D>)
+    config_probe::assert_every_number_safe(D::SECTION, &text, 21, load_and_run::<D>);
 }
 
 #[test]
 fn every_bad_number_in_a_drivers_section_is_refused_by_name_or_run_without_a_panic() {
-    let shipped = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../configs/drivers.toml"
-    ))
-    .unwrap();
-    let mut wrong = Vec::new();
-    wrong.extend(probe::<imu::ImuDriver>(&shipped));
-    wrong.extend(probe::<dvl::DvlDriver>(&shipped));
-    wrong.extend(probe::<gps::GpsDriver>(&shipped));
-    wrong.extend(probe::<depth::DepthDriver>(&shipped));
-    wrong.extend(probe::<sonar::SonarDriver>(&shipped));
-    wrong.extend(probe::<sonar::VerticalSonarDriver>(&shipped));
-    assert!(
-        wrong.is_empty(),
-        "{} cases:\n{}",
-        wrong.len(),
-        wrong.join("\n")
-    );
+    let shipped = config_probe::shipped(env!("CARGO_MANIFEST_DIR"), "drivers.toml");
+    probe::<imu::ImuDriver>(&shipped);
+    probe::<dvl::DvlDriver>(&shipped);
+    probe::<gps::GpsDriver>(&shipped);
+    probe::<depth::DepthDriver>(&shipped);
+    probe::<sonar::SonarDriver>(&shipped);
+    probe::<sonar::VerticalSonarDriver>(&shipped);
 }

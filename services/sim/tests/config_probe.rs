@@ -7,14 +7,6 @@ use auv_sim::link::DevicePorts;
 use auv_sim::plant::VehicleParams;
 use auv_sim::{SimConfig, Simulator};
 
-fn shipped(name: &str) -> String {
-    std::fs::read_to_string(format!(
-        "{}/../../configs/{name}",
-        env!("CARGO_MANIFEST_DIR")
-    ))
-    .unwrap()
-}
-
 /// What `auv-sim` does: parse and check both files, build the simulator on in-memory lines,
 /// and run it for half a second of simulated time.
 fn simulate(simulator: &str, vehicle: &str) -> Result<(), String> {
@@ -30,33 +22,22 @@ fn simulate(simulator: &str, vehicle: &str) -> Result<(), String> {
     Ok(())
 }
 
+fn shipped(name: &str) -> String {
+    config_probe::shipped(env!("CARGO_MANIFEST_DIR"), name)
+}
+
 #[test]
 fn every_bad_number_in_the_simulator_config_is_refused_by_name_or_simulated_without_a_panic() {
     let (simulator, vehicle) = (shipped("simulator.toml"), shipped("vehicle.toml"));
-    simulate(&simulator, &vehicle).unwrap();
-    let probes = config_probe::bad_numbers(&simulator).unwrap().len();
-    eprintln!("simulator.toml: {probes} probes");
-    assert!(probes >= 21);
-    let wrong = config_probe::check(&simulator, |text| simulate(text, &vehicle));
-    assert!(
-        wrong.is_empty(),
-        "{} cases:\n{}",
-        wrong.len(),
-        wrong.join("\n")
-    );
+    config_probe::assert_every_number_safe("configs/simulator.toml", &simulator, 21, |text| {
+        simulate(text, &vehicle)
+    });
 }
 
 #[test]
 fn every_bad_number_in_the_vehicle_is_refused_by_name_or_simulated_without_a_panic() {
     let (simulator, vehicle) = (shipped("simulator.toml"), shipped("vehicle.toml"));
-    let probes = config_probe::bad_numbers(&vehicle).unwrap().len();
-    eprintln!("vehicle.toml: {probes} probes");
-    assert!(probes >= 21);
-    let wrong = config_probe::check(&vehicle, |text| simulate(&simulator, text));
-    assert!(
-        wrong.is_empty(),
-        "{} cases:\n{}",
-        wrong.len(),
-        wrong.join("\n")
-    );
+    config_probe::assert_every_number_safe("configs/vehicle.toml", &vehicle, 21, |text| {
+        simulate(&simulator, text)
+    });
 }

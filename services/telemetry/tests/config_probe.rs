@@ -6,23 +6,10 @@ use auv_telemetry::config::TelemetryConfig;
 
 #[test]
 fn every_bad_number_in_the_config_is_refused_by_name_or_taken_without_a_panic() {
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../configs/telemetry.toml"
-    ))
-    .unwrap();
-    TelemetryConfig::parse(&text).unwrap();
-    let probes = config_probe::bad_numbers(&text).unwrap().len();
-    assert!(probes >= 21, "only {probes} probes");
-    let wrong = config_probe::check(&text, |t| {
+    let text = config_probe::shipped(env!("CARGO_MANIFEST_DIR"), "telemetry.toml");
+    config_probe::assert_every_number_safe("configs/telemetry.toml", &text, 21, |t| {
         TelemetryConfig::parse(t)
             .map(drop)
             .map_err(|(field, why)| format!("{field}: {why}"))
     });
-    assert!(
-        wrong.is_empty(),
-        "{} cases:\n{}",
-        wrong.len(),
-        wrong.join("\n")
-    );
 }
