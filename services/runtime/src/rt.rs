@@ -259,10 +259,8 @@ pub const CPU_WAKE_LATENCY_MAX_US: u32 = i32::MAX as u32;
 /// ([`CPU_WAKE_LATENCY_DEVICE`]; cyclictest holds one at 0 µs for its measurement).
 ///
 /// A data-triggered stage sleeps until its input is published; a CPU with nothing to run
-/// halts, and waking a halted CPU is most of the hop between two processes: on the test VM a
-/// halted vCPU leaves the guest, and a futex wake between its two vCPUs took 25-34 µs at p99
-/// without a limit and 4.4-4.7 µs with one of 0 µs (`auv-bench ipc --cases futex-wake`,
-/// docs/benchmarks.md). The price is the idle power: at 0 µs an idle CPU polls instead of
+/// halts, and waking a halted CPU is most of the hop between two processes (on a VM a halted
+/// vCPU leaves the guest; `auv-bench ipc --cases futex-wake` measures it, docs/benchmarks.md). The price is the idle power: at 0 µs an idle CPU polls instead of
 /// halting (on a VM it keeps its host core busy), which a vehicle's battery pays for.
 #[derive(Debug)]
 pub struct CpuWakeLatency {

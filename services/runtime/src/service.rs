@@ -442,7 +442,7 @@ impl Service {
     /// samples' `sent_ns`: their mean interval, counting intervals over twice P and within the
     /// deadline, on a grid that one late sample hardly moves: [`crate::arrival`]), looks at
     /// the queue and sleeps again. The wake on the sample then finds the wait path, the loop
-    /// and the input's shared memory in cache: on the test VM each wait of the chain halves
+    /// and the input's shared memory in cache, which shortens each wait of the chain
     /// (docs/benchmarks.md), for one short wake a cycle. Each early wake that finds no sample
     /// counts in the `prewakes` counter, each sample that had a predicted time but no such
     /// wake before it in `prewake_missed` (the input came earlier than the margin allows, or
