@@ -202,8 +202,8 @@ fn progress(step: usize, steps: usize, what: &str, started: Instant) {
 /// and the polling figures measure the hypervisor, not the transports.
 const POLLING_FLOOR_ARTEFACT_NS: u64 = 100_000;
 
-/// Services that are not flight loops: the simulated world. (The ground link, which flies,
-/// counts since the eighth session of 2026-12-24, when it stopped allocating.)
+/// Services that are not flight loops: the simulated world. (The ground link flies, so its
+/// allocations count.)
 const NOT_FLIGHT_SERVICES: [&str; 1] = ["sim"];
 
 /// Whether a polling floor (the cache line, beside any size) took so long per hand-over that

@@ -99,12 +99,11 @@ fn block_phase_ns(k: u64, period_ns: u64) -> u64 {
 /// The two loops run at once, in two threads of this process on the same CPU with the same
 /// scheduling, the reference loop's wakes half a period after the runtime loop's: the machine's
 /// drift and its episodes of stalls (a second or so with a hundred cycles over 100 µs late, then
-/// none) fall on both alike, cycle by cycle. They run in blocks of [`BLOCK_CYCLES`], each
-/// starting at a new phase within the period for both: with one phase for a whole case, the
-/// two loops' p99s differed by 2 × at 500 Hz in 15000 cycles (one loop's wakes sat where the
-/// machine's own periodic work falls, the other's did not). Returns (runtime, reference), each
-/// a histogram of lateness and its deadline misses. (Before: the loops took turns of 50 ms;
-/// before that, ten blocks, where one episode fell on one loop and decided the comparison.)
+/// none) fall on both alike, cycle by cycle. They run in many short blocks of
+/// [`BLOCK_CYCLES`], each starting at a new phase within the period for both, so that neither
+/// loop's wakes stay where the machine's own periodic work falls while the other's do not, and
+/// no single episode decides the comparison. Returns (runtime, reference), each a histogram of
+/// lateness and its deadline misses.
 fn both_loops(
     service: &mut Service,
     period_ns: u64,
@@ -149,11 +148,8 @@ fn both_loops(
                 break;
             }
             // `run_periodic` first wakes a period after it starts, here a period after this
-            // wake; the reference loop starts the same way. (Given its first wake at the anchor
-            // instead, the reference loop alone kept the phases where the machine's window
-            // falls, while the runtime loop, when the wake before its block came late out of
-            // the window, began its block after it: ahead in seven conditions of eight at p99.9,
-            // 0.42-1.10 ×, in the report at 0254c6e.)
+            // wake; the reference loop starts the same way, so a wake that comes late before a
+            // block shifts either loop's block alike.
             sleep_until_ns(anchor(k) - period_ns);
             misses += runtime_loop(service, period_ns, cycles_in(k), &mut h);
         }

@@ -389,8 +389,8 @@ fn interrupt_bench(
 }
 
 /// SIGTERM to the bench alone, in the middle of a polled IPC case whose peer spins: the bench
-/// stops the peer, writes nothing and exits with 130. (Before, the signal killed the bench and
-/// left its peer spinning on a CPU for good.)
+/// stops the peer, writes nothing and exits with 130. (A bench killed outright would leave its
+/// peer spinning on a CPU for good.)
 #[test]
 fn sigterm_stops_the_ipc_bench_and_its_peer_and_writes_nothing() {
     let dir = std::env::temp_dir().join(format!("auv-bench-sigterm-{}", std::process::id()));
@@ -446,8 +446,7 @@ fn sigterm_stops_the_ipc_bench_and_its_peer_and_writes_nothing() {
 }
 
 /// Ctrl-C (SIGINT to the whole process group, as a terminal sends it) during `loop`: the
-/// bench stops within seconds. (Before, the runtime's loop in the bench took the signal, every
-/// later block of it ended at once, and the run went on for minutes with the reference loop.)
+/// bench stops within seconds, the reference loop too, not only the runtime's loop in it.
 #[test]
 fn ctrl_c_stops_the_loop_bench() {
     let (status, stderr) = interrupt_bench(

@@ -617,14 +617,12 @@ fn the_estimator_killed_or_hung_is_replaced_and_control_waits_for_it() {
     // The loops are held to the floor measured beside them: twice the reference loop's misses
     // in the worse of its two windows, plus 5 cycles (a stall of this VM's CPU costs the
     // reference and a loop of another phase or period a different one or two cycles each).
-    // The servo, the lowest SCHED_FIFO loop on CPU 1 with its motor board behind a pty, once
-    // missed 13-64 here while the reference missed none: its zero-time-out poll of the pty
-    // waited for the tty's receive work, a kworker at normal priority that the load delayed
-    // (traced with perf; `auv_runtime::readiness`, docs/faults.md). Its link now learns of
-    // input from the tty's wake-ups and no longer enters that wait. That inversion showed in
-    // every window; a stall of the VM's host hits one window and not the next (on a fresh CI
-    // machine the servo once missed 28 with the reference at 0), so a loop over its allowance
-    // gets a second loaded window and fails only when it is over in both.
+    // The servo, the lowest SCHED_FIFO loop on CPU 1 with its motor board behind a pty, gets
+    // no more: its link learns of input from the tty's wake-ups, so it never waits for the
+    // tty's receive work, a kworker at normal priority that the load delays
+    // (`auv_runtime::readiness`, docs/faults.md). A stall of the VM's host hits one window and
+    // not the next, so a loop over its allowance gets a second loaded window and fails only
+    // when it is over in both.
     let over = |added: &[u64], allowed: u64| {
         chain
             .iter()

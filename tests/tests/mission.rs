@@ -167,8 +167,8 @@ fn a_short_mission_flies_across_processes() {
         e2e["p50"].as_f64().unwrap() > 0.0
             && e2e["p99"].as_f64().unwrap() >= e2e["p50"].as_f64().unwrap()
     );
-    // 0.34 m measured (release `auv run`); 3.1-3.5 m in the scenario runner before the
-    // alignment reported a tilt that changed during its window as uncertain.
+    // The filter's RMS position error over the whole mission, alignment included, with a
+    // margin.
     assert!(
         summary["nav_error_rms_m"].as_f64().unwrap() < 2.0,
         "{summary:#}"
@@ -297,8 +297,8 @@ fn check_actuator_feedback(contents: &auv_recorder::Contents) {
         cmd_sd.to_degrees(),
         thrusting.len()
     );
-    // 0.905 and 3.9° in a run here: the servo slews at its rated speed behind a command that
-    // moves fast. A position never read would stay put (or NaN).
+    // Not a close match: the servo slews at its rated speed behind a command that moves
+    // fast. A position never read would stay put (or NaN).
     assert!(
         cmd_sd > 1f64.to_radians(),
         "the rudder hardly moved: {cmd_sd} rad"

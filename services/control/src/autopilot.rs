@@ -292,8 +292,8 @@ pub struct Autopilot {
 /// (the Euler-angle kinematics) and the body velocity's component along the body z axis turned
 /// back by the roll, `w cos φ + v sin φ`. At zero roll these are `q` and `w`. Banked in a turn
 /// they are not: at 10° of heel and 30 °/s of yaw rate the body `q` carries 5 °/s of yaw, which
-/// the law took for pitching and answered with the mass on its aft stop (the vehicle climbed
-/// up to 0.5 m in the default mission's turns). A non-finite roll gives `(q, w)`.
+/// the law would take for pitching and answer with the mass on its aft stop, climbing the
+/// vehicle in the turns. A non-finite roll gives `(q, w)`.
 pub fn pitch_plane_rates(
     roll_rad: f64,
     v_mps: f64,

@@ -171,10 +171,9 @@ pub struct HorizontalAvoidanceConfig {
     pub max_offset_rad: f64,
     /// `edges`: a way round on the side already being turned to is kept unless the other is
     /// shorter by more than this (rad): 15°*. A term being flown within `side_deadband_rad` of
-    /// zero is no side: what the filter (`filter_s`) leaves of an earlier obstacle's term,
-    /// 0.3° of it, once took the default mission's seed 13 round the far side of the pile
-    /// (10° longer); as it turned, the picture of the pile grew on that side, the rule changed
-    /// sides 5.3 m from it with the rudder at its stop the other way, and the vehicle hit it.
+    /// zero is no side: what the filter (`filter_s`) leaves of an earlier obstacle's term could
+    /// otherwise pick the longer way round the next one, and as the picture of that obstacle
+    /// grows on the side taken, a late change of sides can put the vehicle into it.
     pub side_hysteresis_rad: f64,
     /// `edges`: an obstacle with an echo ahead of the beam within this horizontal range is
     /// considered whatever its bearing weight (m): 15* (Eq. 53's `a`, where the range weight
@@ -607,20 +606,18 @@ pub fn obstacle_heading_term_edges(
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SpeedConfig {
-    /// Upper limit with no obstacle (m/s): 5 kn (2.572 m/s, Eq. 61). Until 2026-12-18 this was
-    /// 1.6*, because the plant's +1 % buoyancy left no trim above about 2.3 m/s; with the
-    /// +0.5 % of configs/vehicle.toml the trim at 2.5 m/s needs the mass at −0.049 m of its
-    /// ±0.1 m stroke. A timed leg slowed by an obstacle (Eq. 62) needs it to catch up.
+    /// Upper limit with no obstacle (m/s): 5 kn (2.572 m/s, Eq. 61). With the +0.5 % buoyancy
+    /// of configs/vehicle.toml the trim at 2.5 m/s needs the mass at −0.049 m of its ±0.1 m
+    /// stroke. A timed leg slowed by an obstacle (Eq. 62) needs it to catch up.
     pub max_free_mps: f64,
     /// Upper limit when an obstacle is seen (m/s): 3 kn (1.543 m/s).
     pub max_obstacle_mps: f64,
     /// Lower limit (m/s): 0 kn.
     pub min_mps: f64,
     /// Lower limit when an obstacle is seen (m/s): 0.7* (Eq. 62: 0 kn). A rudder's force goes
-    /// with u²: at 0.4 m/s it has 7 % of its authority at 1.5 m/s, and with Eq. 62's
-    /// `1 − Σw/n` taking a timed leg down to 0.3-0.45 m/s in front of a pillar on its line,
-    /// `oa-timed` seed 18 crept into the pillar while the avoidance turned the rudder from
-    /// stop to stop.
+    /// with u²: at 0.4 m/s it has 7 % of its authority at 1.5 m/s, and Eq. 62's `1 − Σw/n`
+    /// can take a timed leg down to 0.3-0.45 m/s in front of a pillar on its line, too slow to
+    /// steer round it with the rudder from stop to stop.
     pub min_obstacle_mps: f64,
     /// Also scale fixed-speed legs by `1 − Σw1w2/n` near obstacles (Eq. 62's factor) and cap
     /// them at `max_obstacle_mps`: false (section 6.5.1 flies at constant speed).

@@ -227,8 +227,7 @@ pub struct DivingConfig {
     /// fast upwards (m/s): 0.15*. The trim at 1.5 m/s needs the mass at −0.043 m (the buoyant
     /// hull is carried nose-down), so a climb has less than half the stroke left to it; a
     /// faster one would saturate the mass and leave nothing to stop the unstable pitch/heave
-    /// mode. (With the plant's earlier +1 % buoyancy the trim sat at −0.08 m and this had to
-    /// be 0.05 m/s.)
+    /// mode.
     pub max_climb_rate_mps: f64,
     /// … and at most this fast downwards (m/s): 0.5*, and never faster than the vehicle can
     /// glide at its surge speed `u`: `u sin(glide_pitch_rad)` (0.39 m/s at 1.5 m/s). From rest
@@ -535,8 +534,8 @@ impl DepthController {
         // avoidance's ramp, followed by the shaped reference) is integrated on, and so is a
         // vehicle that sinks below the shaped reference by the climb error limit (the
         // reference is then dragged down with it and never catches up with the order: with the
-        // integral frozen at what it held, measured, the vehicle sank 2 m in 70 s below a
-        // constant order, the law asking for less than the trim's mass).
+        // integral frozen at what it held, the vehicle would go on sinking below a constant
+        // order, the law asking for less than the trim's mass).
         if dt_s.is_finite()
             && dt_s > 0.0
             && ((depth_ref_m - order_m).abs() <= SHAPED_REF_CAUGHT_UP_M || dragged)
@@ -1101,8 +1100,8 @@ mod tests {
 
     /// A vehicle sinking below a constant order drags the shaped reference down with it (the
     /// reference restarts at the climb error limit above it): the two never meet, and the
-    /// integral must still work on the error, or the law sits at what it held (measured: 2 m
-    /// of sinking in 70 s behind a block on `oa-vertical-a`).
+    /// integral must still work on the error, or the law sits at what it held and the vehicle
+    /// goes on sinking.
     #[test]
     fn a_sinking_vehicle_that_drags_the_shaped_reference_is_integrated_on() {
         use crate::gains::{ControlGains, HEAVE_POLES, VerticalModel, design_heave_integral};

@@ -64,14 +64,14 @@ pub struct VerticalAvoidanceConfig {
     pub min_speed_mps: f64,
     /// Once nothing ahead needs it, the speed limit is raised at this rate until it reaches
     /// the mission's speed (m/s²): 0.05. A step back to cruise speed changes the hydrodynamic
-    /// pitch moments (∝ u²) faster than the depth law follows (measured: a pitch of −22° and a
-    /// dive onto the seafloor after a step from 0.46 to 1.5 m/s).
+    /// pitch moments (∝ u²) faster than the depth law follows, and can pitch the vehicle
+    /// steeply down onto the seafloor.
     pub speed_recovery_mps2: f64,
     /// Once past an obstacle, and whenever an altitude reference deepens (the bottom falling
     /// away behind an obstacle's far edge), the depth reference goes down at most this fast
     /// (m/s): 0.15 (a 6° glide at 1.5 m/s). Not in the dissertation; a jump back to the
-    /// original depth made the depth law pitch the vehicle 27° nose-down and overshoot by
-    /// 1.7 m. 0 disables.
+    /// original depth would make the depth law pitch the vehicle steeply nose-down and
+    /// overshoot. 0 disables.
     pub return_rate_mps: f64,
 }
 
@@ -249,11 +249,11 @@ impl VerticalAvoidance {
     /// horizontal avoidance too. The vertical scan's echoes are put where the fan's centre
     /// pointed, but may come from anywhere across it (`vertical_fan_half_width_rad`): where
     /// the horizontal scan, which measures bearing, has echoes as far away within that fan
-    /// (widened by `association_radius_m` across it), the vertical scan's echo is taken to be one of them, and it limits only if one of them
-    /// is passable and inside the corridor. (Measured before this rule: in the default
-    /// mission at 2 m, the vertical scan caught a pile's lower part while the pile was 12° off
-    /// the heading, its upper part already outside the fan as the vehicle turned away, and
-    /// the vertical avoidance climbed for it: a depth error of 0.74 m.)
+    /// (widened by `association_radius_m` across it), the vertical scan's echo is taken to be
+    /// one of them, and it limits only if one of them is passable and inside the corridor.
+    /// (Otherwise, as the vehicle turns away from a pile, the vertical scan can catch its lower
+    /// part with its upper part already outside the fan, and the vertical avoidance would
+    /// climb for it.)
     pub fn update(
         &mut self,
         contacts: &[SonarContact],

@@ -96,8 +96,7 @@ fn ahrs_static_beats_the_dissertation() {
     for (seed, s) in &runs {
         report("ahrs-static", *seed, s);
     }
-    // Every run well inside 0.75 × the dissertation's figures (40 seeds: at most 0.11°, 0.10°,
-    // 0.13°).
+    // Every run well inside 0.75 × the dissertation's figures.
     check(&runs, [0.1875, 0.15, 0.375], 0.25);
     check_median(&runs, [0.25, 0.20, 0.50]);
 }
@@ -118,8 +117,8 @@ fn ahrs_rotating_beats_the_dissertation() {
     for (seed, s) in &runs {
         report("ahrs-rotation", *seed, s);
     }
-    // 40 seeds: range median (max) roll 0.40° (0.52°), pitch 0.41° (0.63°), yaw 0.47° (0.60°).
-    // Each run within 1.33×, 1.25× and 1× the dissertation's figures, the median below them.
+    // Each run within 1.33×, 1.25× and 1× the dissertation's figures, the median below them
+    // (docs/navigation.md has the distribution over the seeds).
     check(&runs, [0.60, 0.75, 0.80], 0.25);
     check_median(&runs, [0.45, 0.60, 0.80]);
 }

@@ -334,8 +334,8 @@ fn run<D: Device>(
     published
 }
 
-/// A case proptest found (CI, 2026-12-22): two MTData2 frames, a frame start cut short
-/// (`FA FF 31`), an NMEA sentence, and a third frame, fed in 118-byte chunks 50 ms apart.
+/// A case proptest found: two MTData2 frames, a frame start cut short (`FA FF 31`), an NMEA
+/// sentence, and a third frame, fed in 118-byte chunks 50 ms apart.
 #[test]
 fn a_cut_frame_start_between_frames_keeps_the_stamps_in_order() {
     let hex = "faff3632102002000140200c0000000000000000c11ccccd80200c3dcccccd0000000000000000c0200c3f000000000000003f4ccccde7faff31faff3632102002000140200c0000000000000000c11ccccd80200c3dcccccd0000000000000000c0200c3f000000000000003f4ccccde72447504747412c3132333531392c343830372e3033382c4e2c30313133312e3030302c452c312c30382c302e392c3534352e342c4d2c34362e392c4d2c2c2a34370d0afaff3632102002000140200c0000000000000000c11ccccd80200c3dcccccd0000000000000000c0200c3f000000000000003f4ccccde7";

@@ -294,10 +294,8 @@ fn sonar_steady_state_allocates_nothing() {
 
 /// The serial link itself, on a real pseudo-terminal: reading when nothing is waiting (what a
 /// 500 Hz servo loop does whenever the board's reply is late), reading data, and writing
-/// requests, thousands of times, allocate nothing. Through serialport's `Read` every empty
-/// read cost three allocations (a boxed "Operation timed out" error, converted twice), which
-/// `auv-bench e2e` showed as the servo allocating 1.03-1.31 blocks per cycle against the 1.02
-/// that iceoryx2's per-publish block then accounted for.
+/// requests, thousands of times, allocate nothing (through serialport's `Read` every empty
+/// read would cost three allocations: a boxed "Operation timed out" error, converted twice).
 #[test]
 fn the_serial_link_reads_and_writes_a_pty_without_allocating() {
     use auv_sensors::serial::{ReadOutcome, SerialLink, WriteOutcome};

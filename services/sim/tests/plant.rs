@@ -474,10 +474,10 @@ fn same_inputs_give_bit_identical_trajectories() {
 
 /// RK4 at 1 kHz and at 2 kHz agree over a 10 s manoeuvre (rudder, thrust, mass moves with
 /// stick-slip, the vehicle dives and turns through 110°): position within 0.1 mm, angles within
-/// 5e-5 rad (measured about 2e-5 m and 7e-6 rad: a margin of 5, although the open-loop vehicle is
-/// unstable and amplifies any difference), and the 2 ms step is further off than the 1 ms one,
-/// i.e. the integration converges. (The rudder reaching its target inside a step is a kink RK4
-/// sees at first order; the rest is fourth order.)
+/// 5e-5 rad (a margin of about 5 over the difference between the two, although the open-loop
+/// vehicle is unstable and amplifies any difference), and the 2 ms step is further off than the
+/// 1 ms one, i.e. the integration converges. (The rudder reaching its target inside a step is a
+/// kink RK4 sees at first order; the rest is fourth order.)
 #[test]
 fn rk4_at_1_khz_and_2_khz_agree() {
     let start = {

@@ -160,8 +160,8 @@ fn horizontal_obstacle_avoidance_clears_every_obstacle() {
 
 #[test]
 fn the_default_mission_misses_the_obstacle_keeps_its_depth_and_its_filter_stays_within_2_5_m() {
-    // Seed 13 too: the `edges` rule took it round the far side of the pile, changed sides 5 m
-    // from it and hit it, until a term within the side deadband no longer chose the side.
+    // Seed 13 too: there what the filter leaves of an earlier term, were it taken for a side,
+    // would lead the `edges` rule round the far side of the pile and into it.
     for seed in SEEDS.into_iter().chain([13]) {
         let r = run("default-mission", seed, 1.0);
         assert_meets(

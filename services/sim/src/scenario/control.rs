@@ -1324,9 +1324,8 @@ pub fn default_mission(options: &Options) -> Result<Report, ScenarioError> {
     r.check("collisions", "==", 0.0, None);
     r.check("min_clearance_m", ">=", 2.0, None);
     r.check("depth_err_max_m", "<=", 0.3, None);
-    // The filter from its alignment on the surface through the dive and the turns: 0.7-1.8 m
-    // at worst on seeds 1-8 (it was 3.5-4.9 m before the alignment reported a tilt that
-    // changed during its window as uncertain, docs/navigation.md).
+    // The filter's worst error from its alignment on the surface through the dive and the
+    // turns, with room for the spread between seeds (docs/navigation.md).
     r.check("nav_err_max_m", "<=", 2.5, None);
     r.check("nan_count", "==", 0.0, None);
     r.settings = settings(
