@@ -87,6 +87,9 @@ struct Supervised {
     crash_loop: bool,
     /// Its last process, killed and not yet reaped: the next start waits for it.
     dying: Option<Dying>,
+    /// Why its last process said it failed (its last health before it ended), shown until a
+    /// later run of it reports ready.
+    failure_note: Option<Text96>,
 }
 
 /// A process killed (SIGKILL sent) that has not been reaped yet.
@@ -123,9 +126,10 @@ impl Supervised {
             deadline_misses: figures.deadline_misses,
             last_health_ns: self.last_health_ns,
             last_end_ns: self.last_end_ns,
-            note: match &self.dying {
-                Some(dying) => dying.note,
-                None => self.health.map(|h| h.note).unwrap_or_default(),
+            note: match (&self.dying, self.health) {
+                (Some(dying), _) => dying.note,
+                (None, Some(h)) if !h.note.is_empty() => h.note,
+                _ => self.failure_note.unwrap_or_default(),
             },
         }
     }
@@ -229,6 +233,7 @@ impl Supervisor {
                 last_end_ns: 0,
                 crash_loop: false,
                 dying: None,
+                failure_note: None,
             });
         }
         let bus = Bus::open(&domain, LAUNCHER_NODE)?;
@@ -524,6 +529,7 @@ impl Supervisor {
             {
                 service.ready_this_run = true;
                 service.ever_ready = true;
+                service.failure_note = None;
                 info!(
                     service = %service.name,
                     pid = health.pid,
@@ -661,6 +667,9 @@ impl Supervisor {
         let service = &mut self.services[index];
         service.last_end_ns = now;
         let ran_for = now.saturating_sub(service.started_ns);
+        if let Some(h) = service.health.filter(|h| h.state == ServiceState::Failed) {
+            service.failure_note = Some(h.note);
+        }
         service.health = None;
         service.ready_this_run = false;
         match service

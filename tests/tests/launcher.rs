@@ -534,3 +534,32 @@ fn the_launcher_holds_the_cpu_wake_latency_limit_while_the_stack_runs() {
     assert_eq!(stack.service("clock").unwrap()["state"], "ready");
     assert_eq!(stack.terminate(LONG), Some(0), "{}", stack.log());
 }
+
+#[test]
+fn a_flight_service_that_fails_after_its_start_says_why_in_the_status() {
+    // Designed gains without the plant's models: the file parses and checks, and the autopilot
+    // cannot be built; control has started (the launcher sees it), so it reports the reason.
+    let dir = std::env::temp_dir().join(unique_domain("failnote"));
+    std::fs::create_dir_all(&dir).unwrap();
+    let control = dir.join("control.toml");
+    std::fs::write(&control, "[autopilot]\ngains = \"designed\"\n").unwrap();
+    let domain = unique_domain("failnote");
+    let stack = Stack::up(
+        &domain,
+        &format!(
+            "[stack]\nbackoff_initial_ms = 50\nmax_restarts = 2\n\n[service.control]\nbinary = \
+             \"auv-control\"\nargs = [\"--config\", \"{}\"]\n",
+            control.display()
+        ),
+    );
+    let mut note = String::new();
+    let said = wait_until(LONG, || {
+        note = stack
+            .service("control")
+            .and_then(|row| row["note"].as_str().map(str::to_owned))
+            .unwrap_or_default();
+        note.contains("designed")
+    });
+    assert!(said, "status note {note:?}:\n{}", stack.log());
+    let _ = std::fs::remove_dir_all(&dir);
+}

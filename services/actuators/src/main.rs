@@ -95,14 +95,11 @@ fn encode_thrust_command(out: &mut Vec<u8>, thrust_n: f64, seq: u16) {
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
-    let mut service = Service::start("auv-actuators", &args.common)?;
-    let config = match load(&args) {
-        Ok(config) => config,
-        Err(e) => {
-            service.fail(&format!("{e:#}"));
-            return Err(e);
-        }
-    };
+    Service::start("auv-actuators", &args.common)?.run_main(|service| run(service, &args))
+}
+
+fn run(service: &mut Service, args: &Args) -> anyhow::Result<()> {
+    let config = load(args)?;
     let bus = service.bus();
     let setpoints = bus.subscriber(SETPOINT)?;
     let mut states = bus.publisher(ACTUATORS)?;

@@ -63,14 +63,11 @@ fn load(args: &Args) -> anyhow::Result<Config> {
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
-    let mut service = Service::start("auv-mass-shifter", &args.common)?;
-    let config = match load(&args) {
-        Ok(config) => config,
-        Err(e) => {
-            service.fail(&format!("{e:#}"));
-            return Err(e);
-        }
-    };
+    Service::start("auv-mass-shifter", &args.common)?.run_main(|service| run(service, &args))
+}
+
+fn run(service: &mut Service, args: &Args) -> anyhow::Result<()> {
+    let config = load(args)?;
     service.status_mut().manual_readiness();
     let controller = match config.servo.controller {
         auv_control::mass_shifter::MassControllerKind::SlidingMode => MassController::SlidingMode,

@@ -654,6 +654,22 @@ impl Service {
         );
     }
 
+    /// Runs the rest of a service's `main` on this service: an error from `run` (its config,
+    /// its ports, its loop) is reported to the launcher as the service's failure, with the
+    /// reason in `auv status` ([`Service::fail`]), before it is returned. Every flight
+    /// service's `main` is `Service::start(..)?.run_main(|service| run(service, &args))`, so no
+    /// path out of it fails silently.
+    pub fn run_main<E: std::fmt::Display>(
+        mut self,
+        run: impl FnOnce(&mut Service) -> Result<(), E>,
+    ) -> Result<(), E> {
+        let result = run(&mut self);
+        if let Err(e) = &result {
+            self.fail(&format!("{e:#}"));
+        }
+        result
+    }
+
     /// Reports `Failed` with `reason` (logged) before the process exits with an error.
     pub fn fail(&mut self, reason: &str) {
         tracing::error!(reason, "failed");

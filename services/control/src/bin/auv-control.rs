@@ -74,28 +74,13 @@ struct StepInputs {
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
-    let mut service = Service::start("auv-control", &args.common)?;
-    let file = match load(&args.config) {
-        Ok(file) => file,
-        Err(e) => {
-            service.fail(&format!("{e:#}"));
-            return Err(e);
-        }
-    };
-    let limits = match auv_runtime::limits::load(&args.limits) {
-        Ok(limits) => limits,
-        Err(e) => {
-            service.fail(&e.to_string());
-            return Err(e.into());
-        }
-    };
-    let mut params = match Params::load_logged("control", file.autopilot, args.params.as_deref()) {
-        Ok(params) => params,
-        Err(e) => {
-            service.fail(&format!("{e:#}"));
-            return Err(e.into());
-        }
-    };
+    Service::start("auv-control", &args.common)?.run_main(|service| run(service, &args))
+}
+
+fn run(service: &mut Service, args: &Args) -> anyhow::Result<()> {
+    let file = load(&args.config)?;
+    let limits = auv_runtime::limits::load(&args.limits)?;
+    let mut params = Params::load_logged("control", file.autopilot, args.params.as_deref())?;
     let mut file = file;
     file.autopilot = *params.current();
     let autopilot = file

@@ -62,21 +62,12 @@ fn load(path: &PathBuf) -> anyhow::Result<Config> {
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
-    let mut service = Service::start("auv-estimator", &args.common)?;
-    let config = match load(&args.config) {
-        Ok(config) => config,
-        Err(e) => {
-            service.fail(&format!("{e:#}"));
-            return Err(e);
-        }
-    };
-    let mut params = match Params::load_logged("estimator", config, args.params.as_deref()) {
-        Ok(params) => params,
-        Err(e) => {
-            service.fail(&format!("{e:#}"));
-            return Err(e.into());
-        }
-    };
+    Service::start("auv-estimator", &args.common)?.run_main(|service| run(service, &args))
+}
+
+fn run(service: &mut Service, args: &Args) -> anyhow::Result<()> {
+    let config = load(&args.config)?;
+    let mut params = Params::load_logged("estimator", config, args.params.as_deref())?;
     let config = *params.current();
     let mut param_file_noted = false;
     let checkpoint_path = checkpoint::path_for(&args.common.domain);
@@ -121,22 +112,22 @@ fn main() -> anyhow::Result<()> {
     param_tables.publish(&params.stamped_table(auv_runtime::monotonic_ns(), source::ESTIMATOR))?;
 
     let counter = |service: &mut Service, name| service.counter(name);
-    let imu_bad = counter(&mut service, "imu_rejected");
-    let gps_rejected = counter(&mut service, "gps_rejected");
-    let dvl_rejected = counter(&mut service, "dvl_rejected");
-    let depth_rejected = counter(&mut service, "depth_rejected");
-    let resets = counter(&mut service, "aid_resets");
-    let propagated = counter(&mut service, "propagated");
-    let resumes = counter(&mut service, "resumed");
-    let not_valid = counter(&mut service, "not_valid");
+    let imu_bad = counter(service, "imu_rejected");
+    let gps_rejected = counter(service, "gps_rejected");
+    let dvl_rejected = counter(service, "dvl_rejected");
+    let depth_rejected = counter(service, "depth_rejected");
+    let resets = counter(service, "aid_resets");
+    let propagated = counter(service, "propagated");
+    let resumes = counter(service, "resumed");
+    let not_valid = counter(service, "not_valid");
     if resumed {
         service.status_mut().count(resumes);
     }
-    let publish_errors = counter(&mut service, "publish_err");
+    let publish_errors = counter(service, "publish_err");
     // The table is published only when it changes: a late subscriber (a ground link or
     // `auv echo` started later) gets it from the history, handed over here once a second.
     let mut next_param_handover_ns = 0u64;
-    let param_sets = counter(&mut service, "param_sets");
+    let param_sets = counter(service, "param_sets");
 
     let mut last_origin_ns = 0;
     let mut was_mode = Mode::Aligning;

@@ -167,9 +167,12 @@ impl Sender {
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
+    Service::start("auv-telemetry", &args.common)?.run_main(|service| run(service, &args))
+}
+
+fn run(service: &mut Service, args: &Args) -> anyhow::Result<()> {
     let config = TelemetryConfig::load(&args.config)?;
     let limits = auv_runtime::limits::load(&args.limits)?;
-    let mut service = Service::start("auv-telemetry", &args.common)?;
     let bind = args.udp_bind.unwrap_or(config.udp.bind);
     let remote = args.udp_remote.unwrap_or(config.udp.remote);
     let link = UdpLink::open(bind, remote)
