@@ -64,8 +64,10 @@ impl Bench {
             .unwrap()
             .write_all(bytes)
             .unwrap();
-        // The pty hands the bytes over asynchronously.
-        std::thread::sleep(Duration::from_millis(5));
+        // The pty hands the bytes over asynchronously (a kworker at normal priority moves
+        // them to the master's side), so the simulator sees them only after that has run,
+        // which on a loaded 2-core machine can take several ms.
+        std::thread::sleep(Duration::from_millis(25));
     }
 
     fn drain(&mut self) {
@@ -94,8 +96,14 @@ impl Bench {
 
     /// What `device` sent since the last take.
     fn take(&mut self, device: SimDevice) -> Vec<u8> {
-        std::thread::sleep(Duration::from_millis(10));
-        self.drain();
+        // The same handover the other way: drained until nothing more has come for 25 ms.
+        let mut had = usize::MAX;
+        let until = std::time::Instant::now() + Duration::from_millis(500);
+        while self.got[device as usize].len() != had && std::time::Instant::now() < until {
+            had = self.got[device as usize].len();
+            std::thread::sleep(Duration::from_millis(25));
+            self.drain();
+        }
         std::mem::take(&mut self.got[device as usize])
     }
 }
