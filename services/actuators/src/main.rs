@@ -93,6 +93,17 @@ fn encode_thrust_command(out: &mut Vec<u8>, thrust_n: f64, seq: u16) {
     );
 }
 
+auv_runtime::counters! {
+    /// The actuators' health counters.
+    enum ActuatorCounter {
+        SetpointStale = "setpoint_stale",
+        Rejected = "rejected",
+        NanRefused = "nan_refused",
+        RudderLost = "rudder_lost",
+        ThrusterLost = "thruster_lost",
+    }
+}
+
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     Service::start("auv-actuators", &args.common)?.run_main(|service| run(service, &args))
@@ -103,12 +114,13 @@ fn run(service: &mut Service, args: &Args) -> anyhow::Result<()> {
     let bus = service.bus();
     let setpoints = bus.subscriber(SETPOINT)?;
     let mut states = bus.publisher(ACTUATORS)?;
-    let timed_out = service.counter("setpoint_stale");
-    let rejected = service.counter("rejected");
-    let refused = service.counter("nan_refused");
+    let counters = service.counters::<ActuatorCounter>();
+    let timed_out = counters[ActuatorCounter::SetpointStale];
+    let rejected = counters[ActuatorCounter::Rejected];
+    let refused = counters[ActuatorCounter::NanRefused];
     let mut refused_logged = 0u32;
-    let rudder_lost = service.counter("rudder_lost");
-    let thruster_lost = service.counter("thruster_lost");
+    let rudder_lost = counters[ActuatorCounter::RudderLost];
+    let thruster_lost = counters[ActuatorCounter::ThrusterLost];
 
     let mut rudder = SerialLink::new(config.rudder_port.clone());
     let mut thruster = SerialLink::new(config.thruster_port.clone());

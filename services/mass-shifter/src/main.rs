@@ -61,6 +61,17 @@ fn load(args: &Args) -> anyhow::Result<Config> {
     Ok(config)
 }
 
+auv_runtime::counters! {
+    /// The servo's health counters.
+    enum ServoCounter {
+        Reopened = "reopened",
+        Rejected = "rejected",
+        SetpointStale = "setpoint_stale",
+        MassSetpointRefused = "mass_setpoint_refused",
+        BoardSilent = "board_silent",
+    }
+}
+
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     Service::start("auv-mass-shifter", &args.common)?.run_main(|service| run(service, &args))
@@ -81,12 +92,13 @@ fn run(service: &mut Service, args: &Args) -> anyhow::Result<()> {
     let setpoints = bus.subscriber(SETPOINT)?;
     let navs = bus.subscriber(NAV_STATE)?;
     let mut states = bus.publisher(MASS_SHIFTER)?;
-    let reopened = service.counter("reopened");
-    let rejected = service.counter("rejected");
-    let stale_setpoint = service.counter("setpoint_stale");
-    let refused_setpoint = service.counter("mass_setpoint_refused");
+    let counters = service.counters::<ServoCounter>();
+    let reopened = counters[ServoCounter::Reopened];
+    let rejected = counters[ServoCounter::Rejected];
+    let stale_setpoint = counters[ServoCounter::SetpointStale];
+    let refused_setpoint = counters[ServoCounter::MassSetpointRefused];
     let mut refused_logged = 0u32;
-    let silent_board = service.counter("board_silent");
+    let silent_board = counters[ServoCounter::BoardSilent];
 
     let mut link = SerialLink::new(config.port.clone());
     let mut decoder = AuvbusDecoder::new();

@@ -19,6 +19,7 @@ pub mod bus_service;
 pub mod clock;
 pub mod config;
 pub mod config_probe;
+pub mod counters;
 pub mod domain;
 pub mod error;
 pub mod futex_event;

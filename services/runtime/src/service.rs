@@ -299,7 +299,10 @@ impl Service {
     }
 
     /// Registers a named counter reported in `Health` (at most [`Health::MAX_COUNTERS`]; later
-    /// ones are not reported). Registering a name twice returns the same counter.
+    /// ones are not reported, with a warning). Registering a name twice returns the same
+    /// counter. A service's fixed counters are declared as a set instead
+    /// ([`crate::counters!`], [`Service::counters`]), which cannot overflow the report; this
+    /// is for names known only at run time (a driver's refusal reasons).
     pub fn counter(&mut self, name: &str) -> CounterId {
         let status = &mut self.status;
         if let Some(index) = status.counters[..status.counter_count]
@@ -322,6 +325,17 @@ impl Service {
         };
         status.counter_count += 1;
         CounterId(status.counter_count - 1)
+    }
+
+    /// Registers every counter of the set `C` ([`crate::counters!`]) at once, in its order:
+    /// `counters[Variant]` is then the variant's id. The set fits beside the runtime's own
+    /// counters by construction, so none of it is dropped.
+    pub fn counters<C: crate::counters::CounterSet>(&mut self) -> crate::counters::Counters<C> {
+        let mut ids = [CounterId(usize::MAX); crate::counters::MAX_DECLARED];
+        for (id, name) in ids.iter_mut().zip(C::NAMES) {
+            *id = self.counter(name);
+        }
+        crate::counters::Counters::new(ids)
     }
 
     /// Publishes `Health` now and schedules the next report.

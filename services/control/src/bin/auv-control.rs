@@ -72,6 +72,21 @@ struct StepInputs {
     dt_s: f64,
 }
 
+auv_runtime::counters! {
+    /// Control's health counters.
+    enum ControlCounter {
+        Resumed = "resumed",
+        NavStale = "nav_stale",
+        BadMission = "bad_mission",
+        Commands = "commands",
+        Aborts = "aborts",
+        PublishErr = "publish_err",
+        ParamSets = "param_sets",
+        BadCommand = "bad_command",
+        ManualTimeout = "manual_timeout",
+    }
+}
+
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     Service::start("auv-control", &args.common)?.run_main(|service| run(service, &args))
@@ -118,7 +133,8 @@ fn run(service: &mut Service, args: &Args) -> anyhow::Result<()> {
             None
         }
     };
-    let resumed = service.counter("resumed");
+    let counters = service.counters::<ControlCounter>();
+    let resumed = counters[ControlCounter::Resumed];
 
     let bus = service.bus();
     let nav_input = bus.subscriber(NAV_STATE)?;
@@ -132,15 +148,15 @@ fn run(service: &mut Service, args: &Args) -> anyhow::Result<()> {
     let mut param_tables = bus.publisher(PARAM_TABLE)?;
     param_tables.publish(&params.stamped_table(monotonic_ns(), source::CONTROL))?;
 
-    let stale_nav = service.counter("nav_stale");
-    let rejected_missions = service.counter("bad_mission");
-    let commands_taken = service.counter("commands");
-    let aborts = service.counter("aborts");
-    let publish_errors = service.counter("publish_err");
+    let stale_nav = counters[ControlCounter::NavStale];
+    let rejected_missions = counters[ControlCounter::BadMission];
+    let commands_taken = counters[ControlCounter::Commands];
+    let aborts = counters[ControlCounter::Aborts];
+    let publish_errors = counters[ControlCounter::PublishErr];
     // The table is published only when it changes: a late subscriber (a ground link or
     // `auv echo` started later) gets it from the history, handed over here once a second.
     let mut next_param_handover_ns = 0u64;
-    let param_sets = service.counter("param_sets");
+    let param_sets = counters[ControlCounter::ParamSets];
 
     let mut picture = file.process.sonar_picture();
     let contacts = RefCell::new([SonarContact::default(); 64]);
@@ -151,13 +167,13 @@ fn run(service: &mut Service, args: &Args) -> anyhow::Result<()> {
     // once control holds it).
     let mut intake = PlanIntake::default();
     let mut param_file_degraded = false;
-    let refused_commands = service.counter("bad_command");
+    let refused_commands = counters[ControlCounter::BadCommand];
     let mut last_nav: Option<ipc_types::NavState> = None;
     let mut last_step_ns = 0u64;
     let mut abort_seen = false;
     let mut manual_input: Option<ManualInput> = None;
     let mut manual_fresh = false;
-    let manual_timeouts = service.counter("manual_timeout");
+    let manual_timeouts = counters[ControlCounter::ManualTimeout];
     let manual_timeout_ns = file.process.manual_input_timeout_ns();
 
     let deadline_ns = file.process.nav_deadline_ns();

@@ -60,6 +60,22 @@ fn load(path: &PathBuf) -> anyhow::Result<Config> {
     Ok(config)
 }
 
+auv_runtime::counters! {
+    /// The estimator's health counters.
+    enum EstimatorCounter {
+        ImuRejected = "imu_rejected",
+        GpsRejected = "gps_rejected",
+        DvlRejected = "dvl_rejected",
+        DepthRejected = "depth_rejected",
+        AidResets = "aid_resets",
+        Propagated = "propagated",
+        Resumed = "resumed",
+        NotValid = "not_valid",
+        PublishErr = "publish_err",
+        ParamSets = "param_sets",
+    }
+}
+
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     Service::start("auv-estimator", &args.common)?.run_main(|service| run(service, &args))
@@ -111,23 +127,23 @@ fn run(service: &mut Service, args: &Args) -> anyhow::Result<()> {
     let mut param_tables = bus.publisher(PARAM_TABLE)?;
     param_tables.publish(&params.stamped_table(auv_runtime::monotonic_ns(), source::ESTIMATOR))?;
 
-    let counter = |service: &mut Service, name| service.counter(name);
-    let imu_bad = counter(service, "imu_rejected");
-    let gps_rejected = counter(service, "gps_rejected");
-    let dvl_rejected = counter(service, "dvl_rejected");
-    let depth_rejected = counter(service, "depth_rejected");
-    let resets = counter(service, "aid_resets");
-    let propagated = counter(service, "propagated");
-    let resumes = counter(service, "resumed");
-    let not_valid = counter(service, "not_valid");
+    let counters = service.counters::<EstimatorCounter>();
+    let imu_bad = counters[EstimatorCounter::ImuRejected];
+    let gps_rejected = counters[EstimatorCounter::GpsRejected];
+    let dvl_rejected = counters[EstimatorCounter::DvlRejected];
+    let depth_rejected = counters[EstimatorCounter::DepthRejected];
+    let resets = counters[EstimatorCounter::AidResets];
+    let propagated = counters[EstimatorCounter::Propagated];
+    let resumes = counters[EstimatorCounter::Resumed];
+    let not_valid = counters[EstimatorCounter::NotValid];
     if resumed {
         service.status_mut().count(resumes);
     }
-    let publish_errors = counter(service, "publish_err");
+    let publish_errors = counters[EstimatorCounter::PublishErr];
     // The table is published only when it changes: a late subscriber (a ground link or
     // `auv echo` started later) gets it from the history, handed over here once a second.
     let mut next_param_handover_ns = 0u64;
-    let param_sets = counter(service, "param_sets");
+    let param_sets = counters[EstimatorCounter::ParamSets];
 
     let mut last_origin_ns = 0;
     let mut was_mode = Mode::Aligning;

@@ -165,6 +165,24 @@ impl Sender {
     }
 }
 
+auv_runtime::counters! {
+    /// The ground link's health counters.
+    enum LinkCounter {
+        RxFrames = "rx_frames",
+        RxUnknown = "rx_unknown",
+        Refused = "refused",
+        Commands = "commands",
+        Missions = "missions",
+        ParamSets = "param_sets",
+        TxDatagrams = "tx_datagrams",
+        TxErr = "tx_err",
+        SerialDrop = "serial_drop",
+        RxBadSignature = "rx_bad_signature",
+        RxReplayed = "rx_replayed",
+        StateSaveErr = "state_save_err",
+    }
+}
+
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     Service::start("auv-telemetry", &args.common)?.run_main(|service| run(service, &args))
@@ -271,18 +289,19 @@ fn run(service: &mut Service, args: &Args) -> anyhow::Result<()> {
     let param_tables = bus.subscriber(PARAM_TABLE)?;
     let mut param_sets_out = bus.publisher(PARAM_SET)?;
 
-    let received = service.counter("rx_frames");
-    let unknown = service.counter("rx_unknown");
-    let refused = service.counter("refused");
-    let commands = service.counter("commands");
-    let missions = service.counter("missions");
-    let param_sets = service.counter("param_sets");
-    let sent = service.counter("tx_datagrams");
-    let send_errors = service.counter("tx_err");
-    let serial_dropped = service.counter("serial_drop");
-    let bad_signatures = service.counter("rx_bad_signature");
-    let replayed = service.counter("rx_replayed");
-    let state_save_errors = service.counter("state_save_err");
+    let counters = service.counters::<LinkCounter>();
+    let received = counters[LinkCounter::RxFrames];
+    let unknown = counters[LinkCounter::RxUnknown];
+    let refused = counters[LinkCounter::Refused];
+    let commands = counters[LinkCounter::Commands];
+    let missions = counters[LinkCounter::Missions];
+    let param_sets = counters[LinkCounter::ParamSets];
+    let sent = counters[LinkCounter::TxDatagrams];
+    let send_errors = counters[LinkCounter::TxErr];
+    let serial_dropped = counters[LinkCounter::SerialDrop];
+    let bad_signatures = counters[LinkCounter::RxBadSignature];
+    let replayed = counters[LinkCounter::RxReplayed];
+    let state_save_errors = counters[LinkCounter::StateSaveErr];
     let rates = config.rates_hz.clone();
     let now = monotonic_ns();
     let mut heartbeat = Schedule::new(rates.heartbeat, now);
