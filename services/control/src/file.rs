@@ -87,12 +87,12 @@ fn seconds_to_ns(seconds: f64) -> u64 {
 pub struct ProcessConfig {
     /// No `nav/state` for this long: a cycle runs anyway, on stale navigation (ms).
     pub nav_deadline_ms: u64,
-    /// How long a sonar contact is remembered (s) by [`crate::bus::SonarPicture`]: 6*. The
+    /// How long a sonar contact is remembered (s) by [`crate::perception::SonarPicture`]: 6*. The
     /// Ping360's sweep of ±60° in 1.8° steps takes about 4.5 s each way, so a bearing is seen
     /// again after up to 9 s; with 3 s, obstacles left the picture between two passes.
     pub sonar_memory_s: f64,
     /// The sonar measures no elevation: echoes are put at the vehicle's depth
-    /// ([`crate::bus::SonarPicture::with_level_beam`]): true (the Ping360).
+    /// ([`crate::perception::SonarPicture::with_level_beam`]): true (the Ping360).
     pub sonar_level_beam: bool,
     /// How long a contact of the sonar scanning the vertical plane (`sensor/sonar-vertical`)
     /// is remembered (s): 3. Its sweep of ±20° in 1.8° steps takes about 1.5 s each way.
@@ -177,14 +177,14 @@ impl ProcessConfig {
     }
 
     /// The sonar picture these settings describe.
-    pub fn sonar_picture(&self) -> crate::bus::SonarPicture {
-        crate::bus::SonarPicture::new(seconds_to_ns(self.sonar_memory_s))
+    pub fn sonar_picture(&self) -> crate::perception::SonarPicture {
+        crate::perception::SonarPicture::new(seconds_to_ns(self.sonar_memory_s))
             .with_level_beam(self.sonar_level_beam)
     }
 
     /// The picture of the sonar scanning the vertical plane.
-    pub fn vertical_sonar_picture(&self) -> crate::bus::SonarPicture {
-        crate::bus::SonarPicture::new(seconds_to_ns(self.vertical_sonar_memory_s))
+    pub fn vertical_sonar_picture(&self) -> crate::perception::SonarPicture {
+        crate::perception::SonarPicture::new(seconds_to_ns(self.vertical_sonar_memory_s))
             .with_vertical_scan(true)
     }
 }

@@ -31,6 +31,7 @@ pub mod laws;
 pub mod mass_shifter;
 pub mod mission;
 pub mod params;
+pub mod perception;
 pub mod plan_intake;
 pub mod progress;
 pub mod smc;

@@ -16,7 +16,7 @@ use crate::sensors::{
     Noise,
 };
 use crate::sonar::{PingRequest, Pose, SonarModel, SonarSpec, nearest_obstacle_m};
-use auv_control::bus::SonarPicture;
+use auv_control::perception::SonarPicture;
 use auv_control::{
     Autopilot, AutopilotConfig, Command, ControlOutput, MassShifterConfig, MassShifterServo,
     NavState, SonarContact,
