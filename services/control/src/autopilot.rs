@@ -1937,13 +1937,5 @@ mod tests {
         assert_eq!((d.surge.eta, d.surge.phi_mps), (0.4, 0.3));
         assert_eq!((d.los.acceptance_radius_m, d.los.lookahead_m), (1.0, 6.0));
         assert_eq!(d.horizontal_avoidance.threshold, 0.15);
-        let m = crate::mass_shifter::MassShifterConfig::default();
-        assert_eq!((m.smc.lambda, m.smc.eta, m.smc.phi), (4.3, 0.7, 0.1));
-        assert!(
-            toml::from_str::<crate::mass_shifter::MassShifterConfig>(
-                "controller = \"sliding_mode\"\n"
-            )
-            .is_ok()
-        );
     }
 }

@@ -1012,7 +1012,7 @@ mod tests {
     /// Eq. 13.
     #[test]
     fn depth_step_with_the_mass_servo_in_the_loop() {
-        use crate::mass_shifter::{MassControllerKind, MassShifterConfig, MassShifterServo};
+        use auv_mass_shifter::law::{MassControllerKind, MassShifterConfig, MassShifterServo};
         let m = diving(INERTIA_SCALED);
         for (name, g) in gains_for(INERTIA_SCALED) {
             for kind in [MassControllerKind::SlidingMode, MassControllerKind::Pid] {

@@ -6,7 +6,6 @@
 //! - [`gains`]: the published steering (Eq. 45) and diving (Eq. 48) laws and designed ones.
 //! - [`laws`]: heading → rudder (Eq. 45), depth → desired mass position (Eq. 48), surge speed →
 //!   propeller thrust (Eq. 57-60).
-//! - [`mass_shifter`]: the mass-shifter position servo, SMC (Eq. 49) or PID, → motor force.
 //! - [`guidance`]: LOS waypoint guidance (Eq. 46-47) with the cross-track term (Eq. 50-51).
 //! - [`avoidance`]: horizontal obstacle avoidance (Eq. 52-55) and the speed commands (Eq. 61-62).
 //! - [`vertical`]: vertical obstacle avoidance (section 5.4.3).
@@ -28,7 +27,6 @@ pub mod file;
 pub mod gains;
 pub mod guidance;
 pub mod laws;
-pub mod mass_shifter;
 pub mod mission;
 pub mod params;
 pub mod perception;
@@ -55,10 +53,6 @@ pub use guidance::{LosConfig, LosGuidance, LosOutput, cross_track_error, los_hea
 pub use laws::{
     DepthController, DepthLaw, DivingConfig, HeadingController, MassPositionCommand, RudderCommand,
     RudderConvention, SpeedController, SteeringConfig, SurgeConfig, ThrustCommand,
-};
-pub use mass_shifter::{
-    GravityTerm, MassCommand, MassControllerKind, MassPidConfig, MassShifterConfig,
-    MassShifterServo, MassSmcConfig,
 };
 pub use mission::{
     MISSION_CAPACITY, Mission, MissionError, MissionSpec, SpeedRef, VerticalRef, Waypoint,

@@ -1,7 +1,7 @@
 //! `configs/mass-shifter.toml`: parsed and checked here, before anything runs, so that no value
 //! of the file can panic the servo later (a time-out whose ns overflow, a NaN gain).
 
-use auv_control::mass_shifter::MassShifterConfig;
+use crate::law::MassShifterConfig;
 use auv_serial::PortSettings;
 use serde::Deserialize;
 
@@ -90,11 +90,9 @@ impl Config {
         self.port
             .validate(need_path)
             .map_err(|e| ConfigError::invalid(format!("port.{}", e.field), e.message))?;
-        self.servo.validate().map_err(|e| match e {
-            auv_control::ConfigError::Invalid { field, why } => {
-                ConfigError::invalid(format!("servo.{field}"), why)
-            }
-        })?;
+        self.servo
+            .validate()
+            .map_err(|e| ConfigError::invalid(format!("servo.{}", e.field), e.why))?;
         timeout(
             "setpoint_timeout_ms",
             self.setpoint_timeout_ms,
@@ -118,8 +116,8 @@ pub const fn ms_to_ns(ms: u64) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::law::MassShifterServo;
     use crate::{Servo, setpoint_target};
-    use auv_control::mass_shifter::MassShifterServo;
 
     #[test]
     fn the_shipped_file_and_the_defaults_are_valid() {

@@ -6,10 +6,11 @@
 //! position is referenced), and only then `run` with the servo's force. A status that stops
 //! coming, or a board that loses its reference, sends it back a step.
 
-use auv_control::mass_shifter::{MassCommand, MassShifterServo};
+use crate::law::{MassCommand, MassShifterServo};
 use auv_wire::auvbus::{ShifterMode, ShifterStatus, shifter_flag};
 
 pub mod config;
+pub mod law;
 pub use config::{Config, ConfigError, ms_to_ns};
 
 /// What the servo makes of the latest setpoint this cycle.
@@ -185,7 +186,7 @@ impl Servo {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use auv_control::mass_shifter::MassShifterConfig;
+    use crate::law::MassShifterConfig;
 
     fn status(position_m: f32, flags: u16) -> ShifterStatus {
         ShifterStatus {

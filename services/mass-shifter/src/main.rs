@@ -4,7 +4,7 @@
 //! the aft safe position (nose up, the vehicle surfaces) by itself, with no help from anyone.
 
 use anyhow::Context;
-use auv_control::mass_shifter::MassShifterServo;
+use auv_mass_shifter::law::MassShifterServo;
 use auv_mass_shifter::{
     Config, MassTarget, Phase, Servo, gravity_pitch_rad, ms_to_ns, setpoint_target,
 };
@@ -81,8 +81,8 @@ fn run(service: &mut Service, args: &Args) -> anyhow::Result<()> {
     let config = load(args)?;
     service.status_mut().manual_readiness();
     let controller = match config.servo.controller {
-        auv_control::mass_shifter::MassControllerKind::SlidingMode => MassController::SlidingMode,
-        auv_control::mass_shifter::MassControllerKind::Pid => MassController::Pid,
+        auv_mass_shifter::law::MassControllerKind::SlidingMode => MassController::SlidingMode,
+        auv_mass_shifter::law::MassControllerKind::Pid => MassController::Pid,
     };
     let mut servo = Servo::new(
         MassShifterServo::new(config.servo).context("servo config")?,

@@ -2,7 +2,7 @@
 //! field, or accepted and the servo built and run without a panic; NaN and infinities always
 //! refused.
 
-use auv_control::mass_shifter::MassShifterServo;
+use auv_mass_shifter::law::MassShifterServo;
 use auv_mass_shifter::{Config, Servo, ms_to_ns, setpoint_target};
 use auv_runtime::config_probe;
 

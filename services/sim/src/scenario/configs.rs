@@ -8,7 +8,8 @@ use super::ScenarioError;
 use crate::SimConfig;
 use crate::plant::VehicleParams;
 use auv_control::file::ControlFile;
-use auv_control::{MassShifterConfig, Mission, SpeedRef, VerticalRef, Waypoint};
+use auv_control::{Mission, SpeedRef, VerticalRef, Waypoint};
+use auv_mass_shifter::law::MassShifterConfig;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 

@@ -17,11 +17,9 @@ use crate::sensors::{
 };
 use crate::sonar::{PingRequest, Pose, SonarModel, SonarSpec, nearest_obstacle_m};
 use auv_control::perception::SonarPicture;
-use auv_control::{
-    Autopilot, AutopilotConfig, Command, ControlOutput, MassShifterConfig, MassShifterServo,
-    NavState, SonarContact,
-};
+use auv_control::{Autopilot, AutopilotConfig, Command, ControlOutput, NavState, SonarContact};
 use auv_estimator::{Estimator, InitialState, Mode as NavMode, NavOutput};
+use auv_mass_shifter::law::{MassShifterConfig, MassShifterServo};
 use auv_wire::ping360::PingSettings;
 use ipc_types::SimTruth;
 
@@ -133,7 +131,7 @@ pub enum StackError {
     #[error("autopilot: {0}")]
     Control(#[from] auv_control::ControlError),
     #[error("mass-shifter servo: {0}")]
-    Servo(#[from] auv_control::ConfigError),
+    Servo(#[from] auv_mass_shifter::law::InvalidSetting),
     #[error("estimator: {0}")]
     Estimator(#[from] auv_estimator::ConfigError),
 }

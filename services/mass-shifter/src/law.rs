@@ -13,8 +13,16 @@
 //! the physical `−g sin θ` for this frame. The PID's integrator removes whatever the
 //! compensation misses (and friction); the SMC has only its margin η.
 
-use crate::error::ConfigError;
 use serde::{Deserialize, Serialize};
+
+/// A servo setting out of its range: the field, relative to the `[servo]` table
+/// (`smc.lambda`), and why.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{field}: {why}")]
+pub struct InvalidSetting {
+    pub field: &'static str,
+    pub why: &'static str,
+}
 
 /// Which law drives the mass.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -143,7 +151,7 @@ impl MassShifterConfig {
     /// Checks every field, naming the first bad one (relative to this table: `smc.lambda`,
     /// `moving_mass_kg`): finite, of the right sign, and no larger than any real servo, so
     /// that no value of a config file can make the law overflow or drive the mass forward.
-    pub fn validate(&self) -> Result<(), ConfigError> {
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
         /// `Err` naming `field` unless `lo < v <= hi` (`lo <= v` when `zero_ok`).
         fn check(
             field: &'static str,
@@ -151,12 +159,12 @@ impl MassShifterConfig {
             zero_ok: bool,
             hi: f64,
             why: &'static str,
-        ) -> Result<(), ConfigError> {
+        ) -> Result<(), InvalidSetting> {
             let low_ok = if zero_ok { v >= 0.0 } else { v > 0.0 };
             if v.is_finite() && low_ok && v <= hi {
                 Ok(())
             } else {
-                Err(ConfigError::Invalid { field, why })
+                Err(InvalidSetting { field, why })
             }
         }
         const GAIN_MAX: f64 = 1e6;
@@ -224,7 +232,7 @@ impl MassShifterConfig {
             && self.end_stop_margin_m >= 0.0
             && self.end_stop_margin_m < self.stroke_limit_m)
         {
-            return Err(ConfigError::Invalid {
+            return Err(InvalidSetting {
                 field: "end_stop_margin_m",
                 why: "must be in [0, stroke_limit_m)",
             });
@@ -234,7 +242,7 @@ impl MassShifterConfig {
             && self.safe_position_m <= 0.0
             && self.safe_position_m >= -self.stroke_limit_m)
         {
-            return Err(ConfigError::Invalid {
+            return Err(InvalidSetting {
                 field: "safe_position_m",
                 why: "must be in [-stroke_limit_m, 0] (aft of the centre)",
             });
@@ -269,7 +277,7 @@ pub struct MassShifterServo {
 }
 
 impl MassShifterServo {
-    pub fn new(config: MassShifterConfig) -> Result<Self, ConfigError> {
+    pub fn new(config: MassShifterConfig) -> Result<Self, InvalidSetting> {
         config.validate()?;
         Ok(Self {
             config,
@@ -428,6 +436,13 @@ impl MassShifterServo {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_defaults_are_the_dissertations_and_a_controller_is_named() {
+        let m = MassShifterConfig::default();
+        assert_eq!((m.smc.lambda, m.smc.eta, m.smc.phi), (4.3, 0.7, 0.1));
+        assert!(toml::from_str::<MassShifterConfig>("controller = \"sliding_mode\"\n").is_ok());
+    }
 
     /// ẍ = ±g sin θ + (F + F_f)/m_m with hard stops at ±0.1 m. `g_sign` +1 is Eq. 2 as printed,
     /// −1 the physical sign for x_m forward (the plant's). Optional Coulomb and viscous friction.
