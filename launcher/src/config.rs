@@ -328,7 +328,7 @@ impl StackConfig {
             .validate()
             .map_err(|(field, message)| ConfigError {
                 file: file.to_owned(),
-                line: find_line_in(text, "[stack]", field),
+                line: find_line_in(text, "stack", field),
                 service: None,
                 field: Some(format!("stack.{field}")),
                 message,
@@ -387,17 +387,8 @@ impl StackConfig {
 }
 
 fn parse_layout(file: &Path, text: &str) -> Result<FileLayout, ConfigError> {
-    let deserializer = toml::de::Deserializer::parse(text).map_err(|e| ConfigError {
-        file: file.to_owned(),
-        line: e.span().map(|s| line_of(text, s.start)),
-        service: None,
-        field: None,
-        message: e.message().to_owned(),
-    })?;
-    serde_path_to_error::deserialize(deserializer).map_err(|e| {
-        let segments: Vec<String> = e.path().iter().map(|s| s.to_string()).collect();
-        let inner = e.inner();
-        let (service, field) = match segments.as_slice() {
+    auv_runtime::config::parse_toml(text).map_err(|e| {
+        let (service, field) = match e.path.as_slice() {
             [top, name, field, ..] if top == "service" => (Some(name.clone()), Some(field.clone())),
             [top, name] if top == "service" => (Some(name.clone()), None),
             [] => (None, None),
@@ -405,10 +396,10 @@ fn parse_layout(file: &Path, text: &str) -> Result<FileLayout, ConfigError> {
         };
         ConfigError {
             file: file.to_owned(),
-            line: inner.span().map(|s| line_of(text, s.start)),
+            line: e.line,
             service,
             field,
-            message: inner.message().to_owned(),
+            message: e.message,
         }
     })
 }
@@ -556,40 +547,22 @@ fn start_order(all: &BTreeMap<String, ServiceConfig>) -> Result<Vec<String>, (St
     Ok(order)
 }
 
-fn line_of(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())].matches('\n').count() + 1
-}
-
 /// The line of `field` inside `[service.NAME]`, for errors found after parsing.
 fn find_line(text: &str, service: &str, field: &str) -> Option<usize> {
-    find_line_in(text, &format!("[service.{service}]"), field)
+    find_line_in(text, &format!("service.{service}"), field)
 }
 
-/// The line (1-based) of `field` in the table headed `header` (`[stack]`); with `field` =
-/// "name", the header's own line.
-fn find_line_in(text: &str, header: &str, field: &str) -> Option<usize> {
-    let mut in_section = false;
-    for (index, line) in text.lines().enumerate() {
-        let trimmed = line.trim();
-        if trimmed.starts_with('[') {
-            if in_section {
-                return None;
-            }
-            in_section = trimmed == header;
-            if in_section && field == "name" {
-                return Some(index + 1);
-            }
-            continue;
-        }
-        if in_section
-            && trimmed
-                .strip_prefix(field)
-                .is_some_and(|rest| rest.trim_start().starts_with('='))
-        {
-            return Some(index + 1);
-        }
+/// The line (1-based) of `field` in the table `table` (`stack`); with `field` = "name", the
+/// table's header line.
+fn find_line_in(text: &str, table: &str, field: &str) -> Option<usize> {
+    if field == "name" {
+        let header = format!("[{table}]");
+        return text
+            .lines()
+            .position(|line| line.trim() == header)
+            .map(|index| index + 1);
     }
-    None
+    auv_runtime::config::find_line(text, table, field)
 }
 
 #[cfg(test)]

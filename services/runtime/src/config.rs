@@ -1,5 +1,89 @@
-//! What every service's config loading shares: the error that names a field, and the check
-//! that no field is NaN or infinite.
+//! What every service's config loading shares: reading TOML into its type with the line and
+//! the path of keys of what is wrong ([`parse_toml`]), finding a field's line for what its
+//! own checks refuse later ([`find_line`]), the error that names a field, and the check that
+//! no field is NaN or infinite.
+
+use serde::de::{DeserializeOwned, DeserializeSeed};
+use std::marker::PhantomData;
+
+/// A TOML document that could not be read into its type.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TomlError {
+    /// The 1-based line, when the parser knows it.
+    pub line: Option<usize>,
+    /// The keys down to the bad value (`["imu", "serial", "baud"]`; an array element's index
+    /// as a segment of its own, `[1]`); empty for a syntax error.
+    pub path: Vec<String>,
+    /// The same path as written (`environment.obstacles[0].radius_m`).
+    pub path_text: String,
+    /// What is wrong, without the place.
+    pub message: String,
+}
+
+/// Reads `text` into `T`; an error says where (line, keys) and what.
+pub fn parse_toml<T: DeserializeOwned>(text: &str) -> Result<T, TomlError> {
+    parse_toml_seed(text, PhantomData::<T>)
+}
+
+/// [`parse_toml`] with a seed (a loader that reads one section of a file, say).
+pub fn parse_toml_seed<'de, S: DeserializeSeed<'de>>(
+    text: &'de str,
+    seed: S,
+) -> Result<S::Value, TomlError> {
+    let deserializer = toml::de::Deserializer::parse(text).map_err(|e| TomlError {
+        line: e.span().map(|s| line_of(text, s.start)),
+        path: Vec::new(),
+        path_text: String::new(),
+        message: e.message().to_owned(),
+    })?;
+    let mut track = serde_path_to_error::Track::new();
+    seed.deserialize(serde_path_to_error::Deserializer::new(
+        deserializer,
+        &mut track,
+    ))
+    .map_err(|inner: toml::de::Error| {
+        let path = track.path();
+        TomlError {
+            line: inner.span().map(|s| line_of(text, s.start)),
+            path: path.iter().map(|s| s.to_string()).collect(),
+            path_text: path.to_string(),
+            message: inner.message().to_owned(),
+        }
+    })
+}
+
+/// The 1-based line of byte `offset` in `text`.
+pub fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].matches('\n').count() + 1
+}
+
+/// The 1-based line where `field` (dotted inside the table: `serial.baud`) is set in the table
+/// `table` (dotted: `imu`, `service.control`): `baud =` under `[imu.serial]`, or
+/// `serial.baud =` / `baud =` under `[imu]`. `None` when the file does not set it (a default
+/// was refused).
+pub fn find_line(text: &str, table: &str, field: &str) -> Option<usize> {
+    let (sub_table, key) = match field.rsplit_once('.') {
+        Some((sub, key)) => (format!("{table}.{sub}"), key),
+        None => (table.to_owned(), field),
+    };
+    let mut current = String::new();
+    for (index, line) in text.lines().enumerate() {
+        let trimmed = line.trim();
+        if let Some(header) = trimmed.strip_prefix('[') {
+            current = header.trim_end_matches(']').trim().to_owned();
+            continue;
+        }
+        let assigned = |name: &str| {
+            trimmed
+                .strip_prefix(name)
+                .is_some_and(|rest| rest.trim_start().starts_with('='))
+        };
+        if (current == sub_table && assigned(key)) || (current == table && assigned(field)) {
+            return Some(index + 1);
+        }
+    }
+    None
+}
 
 /// A problem found by a config's own checks: the field (dotted) and what is wrong.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -68,6 +152,32 @@ fn find_in_value(value: &toml::Value, path: &str) -> Option<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_bad_value_is_placed_by_its_line_and_its_keys() {
+        #[derive(Debug, serde::Deserialize)]
+        #[allow(dead_code)]
+        struct Doc {
+            a: u32,
+            t: Table,
+        }
+        #[derive(Debug, serde::Deserialize)]
+        #[allow(dead_code)]
+        struct Table {
+            items: Vec<u8>,
+        }
+        let e = parse_toml::<Doc>("a = 1\n[t]\nitems = [1, 300]\n").unwrap_err();
+        assert_eq!(e.line, Some(3));
+        assert_eq!(e.path, ["t", "items", "[1]"]);
+        assert_eq!(e.path_text, "t.items[1]");
+        let e = parse_toml::<Doc>("a = \n").unwrap_err();
+        assert_eq!((e.line, e.path.len()), (Some(1), 0));
+        let text = "[imu]\nrate_hz = 5\nserial.baud = 1\n[imu.health]\nsilence_ms = 0\n";
+        assert_eq!(find_line(text, "imu", "rate_hz"), Some(2));
+        assert_eq!(find_line(text, "imu", "serial.baud"), Some(3));
+        assert_eq!(find_line(text, "imu", "health.silence_ms"), Some(5));
+        assert_eq!(find_line(text, "imu", "health.window_frames"), None);
+    }
 
     #[test]
     fn the_first_nan_or_infinity_is_named_by_its_path() {

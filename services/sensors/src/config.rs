@@ -132,42 +132,25 @@ pub fn parse_section<T: DeserializeOwned + Default + Validate>(
     text: &str,
     section: &str,
 ) -> Result<T, ConfigError> {
-    let deserializer = toml::de::Deserializer::parse(text).map_err(|e| ConfigError {
-        file: file.to_owned(),
-        line: e.span().map(|s| line_of(text, s.start)),
-        section: None,
-        field: None,
-        message: e.message().to_owned(),
-    })?;
-    let mut track = serde_path_to_error::Track::new();
     let seed = FileSeed::<T> {
         section,
         _value: PhantomData,
     };
-    let result = seed.deserialize(serde_path_to_error::Deserializer::new(
-        deserializer,
-        &mut track,
-    ));
-    let value = match result {
-        Ok(value) => value,
-        Err(inner) => {
-            let path = track.path();
-            let segments: Vec<String> = path.iter().map(|s| s.to_string()).collect();
-            let (section_name, field) = match segments.as_slice() {
-                [] | [_] if inner.message().contains("unknown section") => (None, None),
-                [] => (None, None),
-                [s] => (Some(s.clone()), None),
-                [s, rest @ ..] => (Some(s.clone()), Some(rest.join("."))),
-            };
-            return Err(ConfigError {
-                file: file.to_owned(),
-                line: inner.span().map(|s| line_of(text, s.start)),
-                section: section_name,
-                field,
-                message: inner.message().to_owned(),
-            });
+    let value = auv_runtime::config::parse_toml_seed(text, seed).map_err(|e| {
+        let (section_name, field) = match e.path.as_slice() {
+            [] | [_] if e.message.contains("unknown section") => (None, None),
+            [] => (None, None),
+            [s] => (Some(s.clone()), None),
+            [s, rest @ ..] => (Some(s.clone()), Some(rest.join("."))),
+        };
+        ConfigError {
+            file: file.to_owned(),
+            line: e.line,
+            section: section_name,
+            field,
+            message: e.message,
         }
-    };
+    })?;
     let value = value.unwrap_or_default();
     value.validate().map_err(|e| ConfigError {
         file: file.to_owned(),
@@ -219,34 +202,10 @@ impl<'de, T: DeserializeOwned> Visitor<'de> for FileSeed<'_, T> {
     }
 }
 
-fn line_of(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())].matches('\n').count() + 1
-}
-
 /// The line of `field` (dotted: `serial.baud`) inside `[section]`, for errors found after
-/// parsing. Finds `[section.serial]` + `baud =`, or `serial.baud =` / `baud =` in `[section]`.
+/// parsing ([`auv_runtime::config::find_line`]).
 pub fn find_line(text: &str, section: &str, field: &str) -> Option<usize> {
-    let (table, key) = match field.rsplit_once('.') {
-        Some((table, key)) => (format!("{section}.{table}"), key),
-        None => (section.to_owned(), field),
-    };
-    let mut current = String::new();
-    for (index, line) in text.lines().enumerate() {
-        let trimmed = line.trim();
-        if let Some(header) = trimmed.strip_prefix('[') {
-            current = header.trim_end_matches(']').trim().to_owned();
-            continue;
-        }
-        let assigned = |name: &str| {
-            trimmed
-                .strip_prefix(name)
-                .is_some_and(|rest| rest.trim_start().starts_with('='))
-        };
-        if (current == table && assigned(key)) || (current == section && assigned(field)) {
-            return Some(index + 1);
-        }
-    }
-    None
+    auv_runtime::config::find_line(text, section, field)
 }
 
 #[cfg(test)]

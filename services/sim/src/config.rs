@@ -192,25 +192,14 @@ impl SimConfig {
 
     /// Parses and validates a document; `file` names it in errors.
     pub fn from_toml_str(text: &str, file: &str) -> Result<Self, ConfigError> {
-        let line_of = |span: Option<std::ops::Range<usize>>| {
-            span.map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1)
-        };
-        let de = toml::Deserializer::parse(text).map_err(|e| ConfigError::Invalid {
-            file: file.to_owned(),
-            line: line_of(e.span()),
-            section: String::new(),
-            field: String::new(),
-            message: e.message().to_owned(),
-        })?;
-        let config: SimConfig = serde_path_to_error::deserialize(de).map_err(|e| {
-            let (section, field) = split_path(&e.path().to_string());
-            let inner = e.into_inner();
+        let config: SimConfig = auv_runtime::config::parse_toml(text).map_err(|e| {
+            let (section, field) = split_path(&e.path_text);
             ConfigError::Invalid {
                 file: file.to_owned(),
-                line: line_of(inner.span()),
+                line: e.line,
                 section,
                 field,
-                message: inner.message().to_owned(),
+                message: e.message,
             }
         })?;
         if let Some(path) = auv_runtime::config::first_non_finite(text) {

@@ -110,14 +110,10 @@ impl Environment {
 
     /// Parses and validates a TOML document (see the module documentation for the layout).
     pub fn from_toml_str(text: &str) -> Result<Self, EnvironmentError> {
-        let de = toml::Deserializer::parse(text).map_err(|e| EnvironmentError::Parse {
-            field: String::new(),
-            message: e.to_string(),
-        })?;
         let env: Self =
-            serde_path_to_error::deserialize(de).map_err(|e| EnvironmentError::Parse {
-                field: e.path().to_string(),
-                message: e.inner().to_string(),
+            auv_runtime::config::parse_toml(text).map_err(|e| EnvironmentError::Parse {
+                field: e.path_text,
+                message: super::params::at_line(e.line, e.message),
             })?;
         env.validate()?;
         Ok(env)

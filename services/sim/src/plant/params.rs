@@ -323,14 +323,10 @@ impl VehicleParams {
     /// Parses and validates a TOML document. A wrong type, a missing or unknown field, or an
     /// unphysical value is an error naming the field by its dotted path.
     pub fn from_toml_str(text: &str) -> Result<Self, ParamsError> {
-        let deserializer = toml::Deserializer::parse(text).map_err(|e| ParamsError::Parse {
-            field: String::new(),
-            message: e.to_string(),
-        })?;
         let params: Self =
-            serde_path_to_error::deserialize(deserializer).map_err(|e| ParamsError::Parse {
-                field: e.path().to_string(),
-                message: e.inner().to_string(),
+            auv_runtime::config::parse_toml(text).map_err(|e| ParamsError::Parse {
+                field: e.path_text,
+                message: at_line(e.line, e.message),
             })?;
         params.validate()?;
         Ok(params)
@@ -628,6 +624,14 @@ fn finite(field: &str, v: f64) -> Result<(), ParamsError> {
         Ok(())
     } else {
         invalid(field, &format!("is {v}; must be a finite number"))
+    }
+}
+
+/// `message`, after its line when known.
+pub(crate) fn at_line(line: Option<usize>, message: String) -> String {
+    match line {
+        Some(line) => format!("line {line}: {message}"),
+        None => message,
     }
 }
 
