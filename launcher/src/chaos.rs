@@ -99,6 +99,8 @@ pub struct ChaosReport {
     pub shared_memory_files_max: usize,
     /// Every broken invariant, with the time (s) it was seen.
     pub violations: Vec<String>,
+    /// A SIGTERM or SIGINT ended the soak before its duration: the figures are of what ran.
+    pub interrupted: bool,
 }
 
 /// The faults chaos draws from: every row of the fault table that the stack survives without
@@ -153,6 +155,9 @@ fn all_ready(s: &Snapshot) -> bool {
 pub fn chaos(options: &ChaosOptions) -> anyhow::Result<ChaosReport> {
     let domain = &options.domain;
     let exe = std::env::current_exe()?;
+    // From here a SIGTERM or SIGINT ends the soak (below) instead of this process, so the
+    // stack it starts is always stopped with it.
+    auv_runtime::shutdown::Shutdown::install()?;
     let mut stack = std::process::Command::new(&exe)
         .args(["up", "--domain", domain.name(), "--config"])
         .arg(&options.config)
@@ -246,8 +251,11 @@ fn soak(options: &ChaosOptions) -> anyhow::Result<ChaosReport> {
     let mut next_fault_ns = up_ns + 10 * S;
     let mut seen_violations = 0;
     let mut next_files_ns = 0;
+    // SIGTERM or SIGINT ends the soak at its next turn (the fault under way finishes first)
+    // and the stack is stopped in order.
+    let shutdown = auv_runtime::shutdown::Shutdown::install()?;
 
-    while monotonic_ns() < end_ns {
+    while monotonic_ns() < end_ns && !shutdown.requested() {
         let now = monotonic_ns();
         watch.poll()?;
         operator.fly(&watch, now)?;
@@ -310,6 +318,7 @@ fn soak(options: &ChaosOptions) -> anyhow::Result<ChaosReport> {
         waypoints_reached,
         shared_memory_files_start: files_start,
         shared_memory_files_max: files_max,
+        interrupted: shutdown.requested(),
         violations,
     })
 }
@@ -366,7 +375,8 @@ fn run_fault(
     let process_fault = kind.is_process_fault();
     let recover_deadline = fault_end_ns + 30 * S;
     let mut recovered_ns = None;
-    while monotonic_ns() < recover_deadline {
+    let shutdown = auv_runtime::shutdown::Shutdown::install()?;
+    while monotonic_ns() < recover_deadline && !shutdown.requested() {
         let now = monotonic_ns();
         watch.poll()?;
         operator.fly(watch, now)?;
@@ -423,7 +433,7 @@ fn run_fault(
             None => broken.push("control never surfaced on stale navigation".into()),
         }
     }
-    if recovered_ns.is_none() {
+    if recovered_ns.is_none() && !shutdown.requested() {
         let waiting: Vec<String> = watch
             .snapshot()
             .rows

@@ -434,6 +434,12 @@ fn run(mut stdout: &mut Stdout) -> anyhow::Result<()> {
             if !outcome.violations.is_empty() {
                 anyhow::bail!("invariants broken: {:#?}", outcome.violations);
             }
+            if outcome.interrupted {
+                anyhow::bail!(
+                    "interrupted after {} faults: the stack was stopped, the report covers what ran",
+                    outcome.faults.len()
+                );
+            }
         }
         Commands::Inject {
             fault,

@@ -52,3 +52,69 @@ fn a_short_chaos_soak_breaks_no_invariant_and_recovers_from_every_fault() {
             <= report["shared_memory_files_start"].as_u64().unwrap() * 11 / 10
     );
 }
+
+#[test]
+fn a_soak_stopped_by_sigterm_stops_its_stack_and_says_so() {
+    let domain = unique_domain("chaos-term");
+    // To a file, not a pipe: a stack left running would hold a pipe open.
+    let log_path = std::env::temp_dir().join(format!("auv-{domain}.log"));
+    let log = std::fs::File::create(&log_path).unwrap();
+    let mut chaos = Command::new(bin("auv"))
+        .args([
+            "chaos",
+            "--duration",
+            "300s",
+            "--seed",
+            "4",
+            "--domain",
+            &domain,
+        ])
+        .env("AUV_STATE_DIR", auv_tests::state_dir(&domain))
+        .current_dir(workspace_root())
+        .stdout(std::process::Stdio::null())
+        .stderr(log)
+        .spawn()
+        .expect("auv chaos runs");
+    // The stack up and the first fault under way (the first comes 10 s after the start).
+    std::thread::sleep(std::time::Duration::from_secs(15));
+    // SAFETY: signalling the process this test started.
+    unsafe { libc::kill(chaos.id() as libc::pid_t, libc::SIGTERM) };
+    let stopped = auv_tests::wait_until(std::time::Duration::from_secs(60), || {
+        chaos.try_wait().unwrap().is_some()
+    });
+    if !stopped {
+        let _ = chaos.kill();
+    }
+    let status = chaos.wait().unwrap();
+    // Whatever of the stack is still running, found by its domain, is what the soak left.
+    let running = Command::new("pgrep")
+        .args(["-f", &format!("--domain {domain}")])
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_owned())
+        .unwrap_or_default();
+    if !running.is_empty() {
+        let _ = Command::new("pkill")
+            .args(["-TERM", "-f", &format!("--domain {domain}")])
+            .status();
+        std::thread::sleep(std::time::Duration::from_secs(5));
+    }
+    let stderr = std::fs::read_to_string(&log_path).unwrap_or_default();
+    let _ = std::fs::remove_file(&log_path);
+    assert!(stopped, "auv chaos went on for 60 s after SIGTERM");
+    assert!(
+        running.is_empty(),
+        "the soak left its stack running: pids {running}"
+    );
+    assert!(!status.success(), "{stderr}");
+    let last = stderr
+        .lines()
+        .rev()
+        .find(|l| !l.trim().is_empty())
+        .unwrap_or("");
+    assert!(
+        last.starts_with("auv: error: interrupted"),
+        "last line {last:?}"
+    );
+    let left = auv_tests::domain_files(&domain);
+    assert!(left.is_empty(), "the stopped soak left {left:?}");
+}
