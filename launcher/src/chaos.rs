@@ -43,6 +43,9 @@ pub struct ChaosOptions {
     /// Seconds between one fault's recovery and the next injection: uniform in this range.
     pub min_gap_s: f64,
     pub max_gap_s: f64,
+    /// Where the stack records the soak (`auv up --run-dir`): every topic's MCAP and the
+    /// services' logs, to look at a broken invariant afterwards. None: nothing recorded.
+    pub run_dir: Option<PathBuf>,
 }
 
 /// One fault of the run.
@@ -158,11 +161,14 @@ pub fn chaos(options: &ChaosOptions) -> anyhow::Result<ChaosReport> {
     // From here a SIGTERM or SIGINT ends the soak (below) instead of this process, so the
     // stack it starts is always stopped with it.
     auv_runtime::shutdown::Shutdown::install()?;
-    let mut stack = std::process::Command::new(&exe)
-        .args(["up", "--domain", domain.name(), "--config"])
+    let mut up = std::process::Command::new(&exe);
+    up.args(["up", "--domain", domain.name(), "--config"])
         .arg(&options.config)
-        .stdin(std::process::Stdio::null())
-        .spawn()?;
+        .stdin(std::process::Stdio::null());
+    if let Some(dir) = &options.run_dir {
+        up.arg("--run-dir").arg(dir);
+    }
+    let mut stack = up.spawn()?;
     let result = soak(options);
     // SAFETY: SIGTERM to the `auv up` this function started: it stops the stack in order.
     unsafe { libc::kill(stack.id() as libc::pid_t, libc::SIGTERM) };
@@ -507,7 +513,14 @@ fn run_fault(
         };
         let estimator = counters(
             "estimator",
-            &["gps_rejected", "dvl_rejected", "aid_resets", "not_valid"],
+            &[
+                "imu_rejected",
+                "gps_rejected",
+                "dvl_rejected",
+                "depth_rejected",
+                "aid_resets",
+                "not_valid",
+            ],
         );
         let gps = counters("gps", &["accepted", "range", "timeout"]);
         broken.push(format!(

@@ -152,6 +152,9 @@ enum Commands {
         min_gap_s: f64,
         #[arg(long, default_value_t = 15.0)]
         max_gap_s: f64,
+        /// Record the soak here, as `auv up --run-dir` does (every topic, the services' logs).
+        #[arg(long)]
+        run_dir: Option<PathBuf>,
     },
     /// Inject a fault into a running stack; every injection is recorded on `fault/injected`.
     ///
@@ -401,6 +404,7 @@ fn run(mut stdout: &mut Stdout) -> anyhow::Result<()> {
             domain,
             min_gap_s,
             max_gap_s,
+            run_dir,
         } => {
             let domain =
                 Domain::new(&domain.unwrap_or_else(|| format!("chaos-{}", std::process::id())))?;
@@ -412,6 +416,7 @@ fn run(mut stdout: &mut Stdout) -> anyhow::Result<()> {
                 domain,
                 min_gap_s,
                 max_gap_s: max_gap_s.max(min_gap_s),
+                run_dir,
             };
             let outcome = auv_launcher::chaos::chaos(&options)?;
             let json = serde_json::to_string_pretty(&outcome)?;

@@ -554,6 +554,9 @@ impl Supervisor {
                 .as_mut()
                 .and_then(ChildProcess::try_ended);
             if let Some(ended) = ended {
+                // Its last health (a failure report sent just before the exit) may have come
+                // since this turn's read: take it while the run still counts as this one.
+                self.take_health(now);
                 self.services[index].child = None;
                 // Stamp the end when it was found, not with this pass's `now`: a process killed
                 // after `now` was read and reaped in this pass would otherwise end before the

@@ -72,6 +72,9 @@ impl CommonArgs {
     }
 }
 
+/// How long a failing service keeps reporting its failure before it exits ([`Service::fail`]).
+pub const FAILURE_REPORT_NS: u64 = 300_000_000;
+
 /// A registered counter; see [`Service::counter`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct CounterId(usize);
@@ -684,11 +687,21 @@ impl Service {
         result
     }
 
-    /// Reports `Failed` with `reason` (logged) before the process exits with an error.
+    /// Reports `Failed` with `reason` (logged) before the process exits with an error. The
+    /// report is sent a few times over [`FAILURE_REPORT_NS`]: the launcher's subscriber
+    /// connects to a new process's publisher when it next looks, and a process that exits at
+    /// once after its first report can be gone before that.
     pub fn fail(&mut self, reason: &str) {
         tracing::error!(reason, "failed");
         self.status.state = ServiceState::Failed;
         self.status.set_note(reason);
-        self.publish_health(monotonic_ns());
+        let until_ns = monotonic_ns().saturating_add(FAILURE_REPORT_NS);
+        loop {
+            self.publish_health(monotonic_ns());
+            if monotonic_ns() >= until_ns {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
     }
 }
