@@ -154,7 +154,7 @@ pub fn parse_section<T: DeserializeOwned + Default + Validate>(
     let value = value.unwrap_or_default();
     value.validate().map_err(|e| ConfigError {
         file: file.to_owned(),
-        line: find_line(text, section, &e.field),
+        line: auv_runtime::config::find_line(text, section, &e.field),
         section: Some(section.to_owned()),
         field: Some(e.field),
         message: e.message,
@@ -200,12 +200,6 @@ impl<'de, T: DeserializeOwned> Visitor<'de> for FileSeed<'_, T> {
         }
         Ok(found)
     }
-}
-
-/// The line of `field` (dotted: `serial.baud`) inside `[section]`, for errors found after
-/// parsing ([`auv_runtime::config::find_line`]).
-pub fn find_line(text: &str, section: &str, field: &str) -> Option<usize> {
-    auv_runtime::config::find_line(text, section, field)
 }
 
 #[cfg(test)]
