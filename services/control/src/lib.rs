@@ -33,6 +33,7 @@ pub mod perception;
 pub mod plan_intake;
 pub mod progress;
 pub mod smc;
+pub mod stage;
 pub mod vertical;
 
 pub use angle::{KNOT_MPS, angle_diff, wrap_pi};

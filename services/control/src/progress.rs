@@ -29,7 +29,10 @@ unsafe impl StateRecord for MissionProgress {
     const FORMAT: u64 = u64::from_le_bytes(*b"AUVCTL01");
 }
 
+/// The progress file's name among the state files.
+pub const STATE_NAME: &str = "control";
+
 /// The progress file of `domain`.
 pub fn path_for(domain: &str) -> PathBuf {
-    state_file::path_for(domain, "control")
+    state_file::path_for(domain, STATE_NAME)
 }

@@ -16,9 +16,10 @@ use auv_runtime::state_file::{self, StateRecord, StateRefused, StateWriter};
 use std::io;
 use std::path::{Path, PathBuf};
 
+/// The checkpoint as it lies in the file.
 #[derive(Debug, Clone, Copy, Default)]
 #[repr(C)]
-struct Record {
+pub struct CheckpointRecord {
     position_ned_m: [f64; 3],
     velocity_ned_mps: [f64; 3],
     attitude_wxyz: [f64; 4],
@@ -28,18 +29,21 @@ struct Record {
 }
 
 // SAFETY: arrays of f64 only.
-unsafe impl StateRecord for Record {
+unsafe impl StateRecord for CheckpointRecord {
     const FORMAT: u64 = u64::from_le_bytes(*b"AUVNAV02");
 }
 
+/// The checkpoint's name among the state files.
+pub const STATE_NAME: &str = "estimator";
+
 /// The checkpoint path of `domain`.
 pub fn path_for(domain: &str) -> PathBuf {
-    state_file::path_for(domain, "estimator")
+    state_file::path_for(domain, STATE_NAME)
 }
 
 /// The writer's side, held by the running estimator.
 pub struct CheckpointWriter {
-    file: StateWriter<Record>,
+    file: StateWriter<CheckpointRecord>,
 }
 
 impl CheckpointWriter {
@@ -52,16 +56,8 @@ impl CheckpointWriter {
 
     /// Writes `checkpoint`: plain stores, no system call, no allocation.
     pub fn write(&mut self, checkpoint: &Checkpoint) {
-        let s = &checkpoint.state;
-        let record = Record {
-            position_ned_m: s.position_ned_m,
-            velocity_ned_mps: s.velocity_ned_mps,
-            attitude_wxyz: s.attitude_wxyz,
-            gyro_bias_radps: s.gyro_bias_radps,
-            accel_bias_mps2: s.accel_bias_mps2,
-            sigma: checkpoint.sigma,
-        };
-        self.file.write(s.stamp_ns, &record);
+        self.file
+            .write(checkpoint.state.stamp_ns, &CheckpointRecord::of(checkpoint));
     }
 
     /// Removes the file (the clean exit: there is nothing to resume from).
@@ -89,29 +85,49 @@ impl CheckpointRefused {
 /// Reads the checkpoint at `path` if it is complete, of this format, finite and no older than
 /// `max_age_ns` at `now_ns` (CLOCK_MONOTONIC).
 pub fn read(path: &Path, now_ns: u64, max_age_ns: u64) -> Result<Checkpoint, CheckpointRefused> {
-    let (stamp_ns, record) = state_file::read::<Record>(path, now_ns, max_age_ns)?;
-    let values = record
-        .position_ned_m
-        .iter()
-        .chain(&record.velocity_ned_mps)
-        .chain(&record.attitude_wxyz)
-        .chain(&record.gyro_bias_radps)
-        .chain(&record.accel_bias_mps2)
-        .chain(&record.sigma);
-    if !values.clone().all(|v| v.is_finite()) {
-        return Err(CheckpointRefused::NonFinite);
+    let (stamp_ns, record) = state_file::read::<CheckpointRecord>(path, now_ns, max_age_ns)?;
+    record.checkpoint(stamp_ns)
+}
+
+impl CheckpointRecord {
+    /// The record of `checkpoint` (its stamp goes beside it, in the file's header).
+    pub fn of(checkpoint: &Checkpoint) -> Self {
+        let s = &checkpoint.state;
+        Self {
+            position_ned_m: s.position_ned_m,
+            velocity_ned_mps: s.velocity_ned_mps,
+            attitude_wxyz: s.attitude_wxyz,
+            gyro_bias_radps: s.gyro_bias_radps,
+            accel_bias_mps2: s.accel_bias_mps2,
+            sigma: checkpoint.sigma,
+        }
     }
-    Ok(Checkpoint {
-        state: InitialState {
-            stamp_ns,
-            position_ned_m: record.position_ned_m,
-            velocity_ned_mps: record.velocity_ned_mps,
-            attitude_wxyz: record.attitude_wxyz,
-            gyro_bias_radps: record.gyro_bias_radps,
-            accel_bias_mps2: record.accel_bias_mps2,
-        },
-        sigma: record.sigma,
-    })
+
+    /// The checkpoint it holds, stamped `stamp_ns`, unless a value is not finite.
+    pub fn checkpoint(&self, stamp_ns: u64) -> Result<Checkpoint, CheckpointRefused> {
+        let values = self
+            .position_ned_m
+            .iter()
+            .chain(&self.velocity_ned_mps)
+            .chain(&self.attitude_wxyz)
+            .chain(&self.gyro_bias_radps)
+            .chain(&self.accel_bias_mps2)
+            .chain(&self.sigma);
+        if !values.clone().all(|v| v.is_finite()) {
+            return Err(CheckpointRefused::NonFinite);
+        }
+        Ok(Checkpoint {
+            state: InitialState {
+                stamp_ns,
+                position_ned_m: self.position_ned_m,
+                velocity_ned_mps: self.velocity_ned_mps,
+                attitude_wxyz: self.attitude_wxyz,
+                gyro_bias_radps: self.gyro_bias_radps,
+                accel_bias_mps2: self.accel_bias_mps2,
+            },
+            sigma: self.sigma,
+        })
+    }
 }
 
 #[cfg(test)]

@@ -515,7 +515,34 @@ macro_rules! aid_common {
     }};
 }
 
+impl ConfigError {
+    /// The dotted field it is about.
+    pub fn field(&self) -> &'static str {
+        match self {
+            Self::NotPositive { field, .. }
+            | Self::Negative { field, .. }
+            | Self::NotFinite { field, .. }
+            | Self::ZeroCount { field }
+            | Self::Fixed { field, .. } => field,
+            Self::TimeoutShorterThanStep { .. } => "imu.timeout_s",
+        }
+    }
+}
+
 impl Config {
+    /// Reads and checks a config file's text; an error names the field, and its line where
+    /// the file sets it.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let config: Self = auv_runtime::config::parse_toml(text).map_err(|e| e.to_string())?;
+        config.validate().map_err(|e| {
+            match auv_runtime::config::line_of_field(text, e.field()) {
+                Some(line) => format!("line {line}: {e}"),
+                None => e.to_string(),
+            }
+        })?;
+        Ok(config)
+    }
+
     /// Checks every figure; `Estimator::new` calls it.
     pub fn validate(&self) -> Result<(), ConfigError> {
         finite("declination_deg", self.declination_deg)?;

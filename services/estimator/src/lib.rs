@@ -44,6 +44,7 @@ pub mod filter;
 pub mod math;
 pub mod metrics;
 pub mod params;
+pub mod stage;
 pub mod synthetic;
 pub mod types;
 pub mod zero_rate;

@@ -20,6 +20,20 @@ pub struct TomlError {
     pub message: String,
 }
 
+impl std::fmt::Display for TomlError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if let Some(line) = self.line {
+            write!(f, "line {line}: ")?;
+        }
+        if !self.path_text.is_empty() {
+            write!(f, "`{}`: ", self.path_text)?;
+        }
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for TomlError {}
+
 /// Reads `text` into `T`; an error says where (line, keys) and what.
 pub fn parse_toml<T: DeserializeOwned>(text: &str) -> Result<T, TomlError> {
     parse_toml_seed(text, PhantomData::<T>)
@@ -83,6 +97,15 @@ pub fn find_line(text: &str, table: &str, field: &str) -> Option<usize> {
         }
     }
     None
+}
+
+/// The 1-based line where the dotted field `field` (`imu.timeout_s`, `declination_deg`) is
+/// set in `text`: [`find_line`] with the first segment as the table.
+pub fn line_of_field(text: &str, field: &str) -> Option<usize> {
+    match field.split_once('.') {
+        Some((table, rest)) => find_line(text, table, rest),
+        None => find_line(text, "", field),
+    }
 }
 
 /// A problem found by a config's own checks: the field (dotted) and what is wrong.
@@ -177,6 +200,10 @@ mod tests {
         assert_eq!(find_line(text, "imu", "serial.baud"), Some(3));
         assert_eq!(find_line(text, "imu", "health.silence_ms"), Some(5));
         assert_eq!(find_line(text, "imu", "health.window_frames"), None);
+        let text = "gain = 2\n[imu]\nrate_hz = 5\n";
+        assert_eq!(line_of_field(text, "gain"), Some(1));
+        assert_eq!(line_of_field(text, "imu.rate_hz"), Some(3));
+        assert_eq!(line_of_field(text, "imu.serial"), None);
     }
 
     #[test]

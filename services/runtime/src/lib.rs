@@ -8,6 +8,8 @@
 //! - [`rt`]: SCHED_FIFO, CPU affinity and mlockall, degrading gracefully when refused;
 //! - [`shutdown`]: SIGTERM/SIGINT to a clean exit (ports closed, node dropped);
 //! - [`state_file`]: a service's state in shared memory for the process that replaces it;
+//! - [`stage`]: a flight service's algorithm as one cycle, and [`host`], the process that runs
+//!   it on the bus;
 //! - [`readiness`]: a terminal's input known from its wake-ups, so a real-time loop never waits
 //!   in the tty's normal-priority receive work.
 
@@ -23,6 +25,7 @@ pub mod counters;
 pub mod domain;
 pub mod error;
 pub mod futex_event;
+pub mod host;
 pub mod limits;
 pub mod logging;
 pub mod params;
@@ -31,6 +34,7 @@ pub mod readiness;
 pub mod rt;
 pub mod service;
 pub mod shutdown;
+pub mod stage;
 pub mod state_file;
 pub mod stats;
 pub mod waiter;

@@ -92,7 +92,75 @@ pub struct Status {
     missed: u64,
 }
 
+impl Default for Status {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 impl Status {
+    /// A status of its own, `Starting`, with no counters: what a service starts with, and
+    /// what a stage run outside a process (the scenario runner) reports into.
+    pub fn new() -> Self {
+        Self {
+            state: ServiceState::Starting,
+            note: ipc_types::Text96::empty(),
+            counters: [Counter::default(); Health::MAX_COUNTERS],
+            counter_count: 0,
+            auto_ready: true,
+            stop_requested: false,
+            health_reports: 0,
+            missed: 0,
+        }
+    }
+
+    /// Registers a named counter reported in `Health` (at most [`Health::MAX_COUNTERS`]; later
+    /// ones are not reported, with a warning). Registering a name twice returns the same
+    /// counter. A service's fixed counters are declared as a set instead
+    /// ([`crate::counters!`], [`Status::counters`]), which cannot overflow the report; this
+    /// is for names known only at run time (a driver's refusal reasons).
+    pub fn counter(&mut self, name: &str) -> CounterId {
+        if let Some(index) = self.counters[..self.counter_count]
+            .iter()
+            .position(|c| c.name.as_str() == name)
+        {
+            return CounterId(index);
+        }
+        if self.counter_count == Health::MAX_COUNTERS {
+            warn!(
+                name,
+                "more than {} counters; this one is not reported",
+                Health::MAX_COUNTERS
+            );
+            return CounterId(usize::MAX);
+        }
+        self.counters[self.counter_count] = Counter {
+            name: Name16::new(name),
+            value: 0,
+        };
+        self.counter_count += 1;
+        CounterId(self.counter_count - 1)
+    }
+
+    /// Registers every counter of the set `C` ([`crate::counters!`]) at once, in its order:
+    /// `counters[Variant]` is then the variant's id. The set fits beside the runtime's own
+    /// counters by construction, so none of it is dropped.
+    pub fn counters<C: crate::counters::CounterSet>(&mut self) -> crate::counters::Counters<C> {
+        let mut ids = [CounterId(usize::MAX); crate::counters::MAX_DECLARED];
+        for (id, name) in ids.iter_mut().zip(C::NAMES) {
+            *id = self.counter(name);
+        }
+        crate::counters::Counters::new(ids)
+    }
+
+    /// The value of the counter called `name`, if registered.
+    pub fn counter_value(&self, name: &str) -> Option<u64> {
+        self.counters[..self.counter_count]
+            .iter()
+            .find(|c| c.name.as_str() == name)
+            .map(|c| c.value)
+    }
+
     pub fn state(&self) -> ServiceState {
         self.state
     }
@@ -223,16 +291,7 @@ impl Service {
             shutdown,
             rt,
             health,
-            status: Status {
-                state: ServiceState::Starting,
-                note: ipc_types::Text96::empty(),
-                counters: [Counter::default(); Health::MAX_COUNTERS],
-                counter_count: 0,
-                auto_ready: true,
-                stop_requested: false,
-                health_reports: 0,
-                missed: 0,
-            },
+            status: Status::new(),
             stats: LoopStats::new(),
             next_health_ns: 0,
             health_errors: 0,
@@ -301,44 +360,14 @@ impl Service {
             .map_or(default_ns, |us| us.max(1) * 1000)
     }
 
-    /// Registers a named counter reported in `Health` (at most [`Health::MAX_COUNTERS`]; later
-    /// ones are not reported, with a warning). Registering a name twice returns the same
-    /// counter. A service's fixed counters are declared as a set instead
-    /// ([`crate::counters!`], [`Service::counters`]), which cannot overflow the report; this
-    /// is for names known only at run time (a driver's refusal reasons).
+    /// Registers a named counter reported in `Health` ([`Status::counter`]).
     pub fn counter(&mut self, name: &str) -> CounterId {
-        let status = &mut self.status;
-        if let Some(index) = status.counters[..status.counter_count]
-            .iter()
-            .position(|c| c.name.as_str() == name)
-        {
-            return CounterId(index);
-        }
-        if status.counter_count == Health::MAX_COUNTERS {
-            warn!(
-                name,
-                "more than {} counters; this one is not reported",
-                Health::MAX_COUNTERS
-            );
-            return CounterId(usize::MAX);
-        }
-        status.counters[status.counter_count] = Counter {
-            name: Name16::new(name),
-            value: 0,
-        };
-        status.counter_count += 1;
-        CounterId(status.counter_count - 1)
+        self.status.counter(name)
     }
 
-    /// Registers every counter of the set `C` ([`crate::counters!`]) at once, in its order:
-    /// `counters[Variant]` is then the variant's id. The set fits beside the runtime's own
-    /// counters by construction, so none of it is dropped.
+    /// Registers every counter of the set `C` ([`Status::counters`]).
     pub fn counters<C: crate::counters::CounterSet>(&mut self) -> crate::counters::Counters<C> {
-        let mut ids = [CounterId(usize::MAX); crate::counters::MAX_DECLARED];
-        for (id, name) in ids.iter_mut().zip(C::NAMES) {
-            *id = self.counter(name);
-        }
-        crate::counters::Counters::new(ids)
+        self.status.counters()
     }
 
     /// Publishes `Health` now and schedules the next report.

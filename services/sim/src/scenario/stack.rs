@@ -18,10 +18,13 @@ use crate::sensors::{
 use crate::sonar::{PingRequest, Pose, SonarModel, SonarSpec, nearest_obstacle_m};
 use auv_control::perception::SonarPicture;
 use auv_control::{Autopilot, AutopilotConfig, Command, ControlOutput, NavState, SonarContact};
+use auv_estimator::stage::{EstimatorInput, EstimatorStage};
 use auv_estimator::{Estimator, InitialState, Mode as NavMode, NavOutput};
 use auv_mass_shifter::law::{MassShifterConfig, MassShifterServo};
+use auv_runtime::Input;
+use auv_runtime::stage::InProcess;
 use auv_wire::ping360::PingSettings;
-use ipc_types::SimTruth;
+use ipc_types::{GpsFixQuality, Header, SimTruth, status};
 
 /// Noise streams (the same numbering as the device simulator's, so a seed means the same
 /// noise for the same device in both).
@@ -134,6 +137,8 @@ pub enum StackError {
     Servo(#[from] auv_mass_shifter::law::InvalidSetting),
     #[error("estimator: {0}")]
     Estimator(#[from] auv_estimator::ConfigError),
+    #[error("estimator's parameters: {0}")]
+    EstimatorParams(#[from] auv_runtime::params::ParamFileError),
 }
 
 /// The sonar: the driver's sweep, one ping at a time, answered after the two-way travel time.
@@ -228,7 +233,8 @@ pub struct Stack {
     gps_origin: ipc_types::geo::Origin,
     sonar: Option<SonarChain>,
     vertical_sonar: Option<SonarChain>,
-    filter: Estimator,
+    /// The estimator's stage, as its process runs it.
+    filter: InProcess<EstimatorStage>,
     autopilot: Autopilot,
     servo: MassShifterServo,
     nav_source: NavSource,
@@ -258,7 +264,6 @@ impl Stack {
         let noise = |s| Noise::new(setup.seed, s);
         let autopilot = setup.autopilot.autopilot()?;
         let servo = MassShifterServo::new(setup.servo)?;
-        let filter = Estimator::new(setup.estimator)?;
         let sensors = &setup.sensors;
         let mut stack = Self {
             imu: ImuModel::new(sensors.imu.clone(), noise(stream::IMU)),
@@ -286,7 +291,7 @@ impl Stack {
             }),
             plant,
             env: setup.environment.clone(),
-            filter,
+            filter: estimator_stage(Estimator::new(setup.estimator)?)?,
             autopilot,
             servo,
             nav_source: setup.nav,
@@ -318,9 +323,10 @@ impl Stack {
                 gyro_bias_radps: [0.0; 3],
                 accel_bias_mps2: [0.0; 3],
             };
-            stack.filter = Estimator::with_initial_state(setup.estimator, initial)?;
+            stack.filter =
+                estimator_stage(Estimator::with_initial_state(setup.estimator, initial)?)?;
         }
-        stack.nav_output = stack.filter.output();
+        stack.nav_output = stack.filter.stage().output_now();
         Ok(stack)
     }
 
@@ -462,49 +468,64 @@ impl Stack {
             .map_or(0.01, |t| (now_ns - t) as f64 * 1e-9);
         self.last_imu_ns = Some(now_ns);
         let reading = self.imu.measure(&self.truth, dt);
-        let sample = auv_estimator::ImuSample {
+        let header = Header {
             stamp_ns: now_ns,
-            angular_rate_radps: reading.angular_rate_radps,
-            specific_force_mps2: reading.specific_force_mps2,
-            magnetic_field_ut: reading.magnetic_field_ut,
+            status: status::VALID,
+            ..Header::default()
         };
-        let _ = self.filter.process_imu(&sample);
+        // The aids due at this instant, queued for the estimator's stage as their drivers
+        // publish them.
         if k.is_multiple_of(200)
             && let Some(fix) = self.gps.measure(&self.truth, 0.2)
         {
             let ned = self
                 .gps_origin
                 .to_ned(fix.latitude_deg, fix.longitude_deg, fix.altitude_m);
-            self.filter.update_gps(&auv_estimator::GpsFix {
-                stamp_ns: now_ns,
+            self.filter.push(EstimatorInput::Gps(ipc_types::GpsFix {
+                header,
                 position_ned_m: ned,
-                velocity_ned_mps: Some(fix.velocity_ned_mps),
-                quality: None,
-            });
+                velocity_ned_mps: fix.velocity_ned_mps,
+                fix_quality: GpsFixQuality::Gps,
+                ..ipc_types::GpsFix::default()
+            }));
         } else if k.is_multiple_of(200) {
             // The receiver's slow error evolves whether or not it has a fix.
             let _ = self.gps.measure(&self.truth, 0.2);
         }
         if k % 200 == 100 {
             let r = self.dvl.measure(&self.truth);
-            self.filter.update_dvl(&auv_estimator::DvlSample {
-                stamp_ns: now_ns,
-                velocity_mps: r.velocity_body_mps,
-                valid: r.bottom_lock,
-                altitude_m: r.bottom_lock.then_some(r.altitude_m),
-            });
+            self.filter.push(EstimatorInput::Dvl(ipc_types::DvlSample {
+                header,
+                velocity_body_mps: r.velocity_body_mps,
+                altitude_m: r.altitude_m,
+                velocity_valid: r.bottom_lock,
+                altitude_valid: r.bottom_lock,
+                ..ipc_types::DvlSample::default()
+            }));
         }
         if k.is_multiple_of(50) {
             let r = self.depth.measure(&self.truth);
             let d = &self.depth_spec;
             let depth_m =
                 (r.pressure_pa - d.atmospheric_pa) / (d.water_density_kgpm3 * GRAVITY_MPS2);
-            self.filter.update_depth(&auv_estimator::DepthSample {
-                stamp_ns: now_ns,
-                depth_m,
-            });
+            self.filter
+                .push(EstimatorInput::Depth(ipc_types::DepthSample {
+                    header,
+                    depth_m,
+                    ..ipc_types::DepthSample::default()
+                }));
         }
-        self.nav_output = self.filter.output();
+        let sample = ipc_types::ImuSample {
+            header,
+            angular_rate_radps: reading.angular_rate_radps,
+            specific_force_mps2: reading.specific_force_mps2,
+            magnetic_field_ut: reading.magnetic_field_ut,
+            ..ipc_types::ImuSample::default()
+        };
+        // The process publishes the state before the aids queued since the last step are
+        // fused (10 ms sooner); the runner's autopilot gets the state with them.
+        let _ = self.filter.cycle(now_ns, Input::Sample(&sample));
+        self.nav_output = self.filter.stage().output_now();
         let o = &self.nav_output;
         let nav = match self.nav_source {
             NavSource::Estimator => NavState {
@@ -595,6 +616,17 @@ impl Stack {
             })
             .fold(f64::INFINITY, f64::min)
     }
+}
+
+/// The estimator's stage around `filter`, as its process would run it without a parameter
+/// file.
+fn estimator_stage(filter: Estimator) -> Result<InProcess<EstimatorStage>, StackError> {
+    let config = *filter.config();
+    let (params, _) = auv_runtime::params::Params::load("estimator", config, None)?;
+    Ok(InProcess::from_stage(
+        EstimatorStage::from_filter(filter),
+        params,
+    ))
 }
 
 /// The steady thrust for surge speed `u_mps` (N): `−X_u|u| u|u|` (Eq. 57 at equilibrium).

@@ -1,0 +1,329 @@
+//! One shape for every flight service. A [`Stage`] is a service's algorithm for one cycle:
+//! built from its config, given the sample that starts the cycle, its side inputs and the time
+//! (passed in, never read inside), it returns what the service publishes. Its parameters, its
+//! health counters and its checkpoint are declared on the type.
+//!
+//! [`crate::host`] runs a stage as a process on the bus; [`InProcess`] runs the same value in
+//! one process on a simulated clock (the scenario runner), so the two share one definition of
+//! each stage's inputs, outputs and conversions.
+
+use crate::bus::{Bus, Subscriber};
+use crate::counters::{CounterSet, Counters};
+use crate::error::BusError;
+use crate::params::{Params, Tunable};
+use crate::service::{Input, Status};
+use crate::state_file::StateRecord;
+use ipc_types::Message;
+use ipc_types::topics::Topic;
+use std::collections::VecDeque;
+
+/// Why a stage could not be built or its config read.
+pub type StageError = Box<dyn std::error::Error + Send + Sync + 'static>;
+
+/// A stage's config file.
+pub trait StageConfig: Sized + Default {
+    /// Reads the file's text; an error names the field, and its line where the file sets it.
+    fn parse(text: &str) -> Result<Self, StageError>;
+}
+
+/// The inputs a stage takes besides its trigger: one variant per topic, its "port".
+pub trait SideInput: Sized + 'static {
+    /// How many ports.
+    const PORTS: usize;
+    /// This input's port: its place in [`SideInput::subscribe`]'s inbox.
+    fn port(&self) -> usize;
+    /// The ports on the bus, in port order.
+    fn subscribe(bus: &Bus) -> Result<BusInbox<Self>, BusError>;
+}
+
+/// A stage without side inputs.
+#[derive(Debug)]
+pub enum NoSide {}
+
+impl SideInput for NoSide {
+    const PORTS: usize = 0;
+
+    fn port(&self) -> usize {
+        match *self {}
+    }
+
+    fn subscribe(_bus: &Bus) -> Result<BusInbox<Self>, BusError> {
+        Ok(BusInbox::new())
+    }
+}
+
+/// Where a stage takes its side inputs from: what arrived on a port since it last looked, in
+/// arrival order.
+pub trait Inbox<S> {
+    fn take(&mut self, port: usize) -> Option<S>;
+}
+
+type Port<S> = Box<dyn FnMut() -> Option<S>>;
+
+/// Side inputs from the bus: one receive per port.
+pub struct BusInbox<S> {
+    ports: Vec<Port<S>>,
+}
+
+impl<S: 'static> BusInbox<S> {
+    pub fn new() -> Self {
+        Self { ports: Vec::new() }
+    }
+
+    /// The next port: `subscriber`'s samples, each made an input by `wrap`.
+    pub fn topic<T: Message>(mut self, subscriber: Subscriber<T>, wrap: fn(T) -> S) -> Self {
+        self.ports
+            .push(Box::new(move || match subscriber.receive() {
+                Ok(Some(sample)) => Some(wrap(*sample)),
+                _ => None,
+            }));
+        self
+    }
+
+    /// The next port, read by `take` (a latch that is not a plain subscriber).
+    pub fn source(mut self, take: impl FnMut() -> Option<S> + 'static) -> Self {
+        self.ports.push(Box::new(take));
+        self
+    }
+
+    /// How many ports.
+    pub fn len(&self) -> usize {
+        self.ports.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.ports.is_empty()
+    }
+}
+
+impl<S: 'static> Default for BusInbox<S> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<S> Inbox<S> for BusInbox<S> {
+    fn take(&mut self, port: usize) -> Option<S> {
+        (self.ports.get_mut(port)?)()
+    }
+}
+
+/// Side inputs queued in process: one queue per port.
+#[derive(Debug)]
+pub struct Queues<S> {
+    queues: Vec<VecDeque<S>>,
+}
+
+impl<S: SideInput> Queues<S> {
+    pub fn new() -> Self {
+        Self {
+            queues: (0..S::PORTS).map(|_| VecDeque::with_capacity(8)).collect(),
+        }
+    }
+
+    /// Queues `input` on its port.
+    pub fn push(&mut self, input: S) {
+        let port = input.port();
+        self.queues[port].push_back(input);
+    }
+}
+
+impl<S: SideInput> Default for Queues<S> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<S> Inbox<S> for Queues<S> {
+    fn take(&mut self, port: usize) -> Option<S> {
+        self.queues.get_mut(port)?.pop_front()
+    }
+}
+
+/// What a stage's cycle is given besides its trigger.
+pub struct StageCycle<'a, S: Stage> {
+    /// The time of this cycle (ns; CLOCK_MONOTONIC in a process, the simulated clock in the
+    /// scenario runner).
+    pub now_ns: u64,
+    /// Its state and counters, reported in `Health`.
+    pub status: &'a mut Status,
+    pub counters: &'a Counters<S::Counters>,
+    pub side: &'a mut dyn Inbox<S::Side>,
+    /// The parameters in force.
+    pub params: &'a mut Params<S::Params>,
+    /// Set by a stage that changed a parameter itself (an aid switched by command), so the
+    /// host publishes the table.
+    pub params_changed: bool,
+}
+
+impl<S: Stage> StageCycle<'_, S> {
+    pub fn count(&mut self, counter: S::Counters) {
+        self.status.count(self.counters[counter]);
+    }
+
+    /// The next input that arrived on `port`.
+    pub fn take(&mut self, port: usize) -> Option<S::Side> {
+        self.side.take(port)
+    }
+}
+
+/// A flight service's algorithm, one cycle at a time (copper-rs's `CuTask`, PX4's
+/// module/library split).
+pub trait Stage: Sized {
+    /// The process's name, as the launcher and `auv status` know it (`auv-estimator`).
+    const NAME: &'static str;
+    /// One line for `--help`.
+    const ABOUT: &'static str;
+    /// The config read when `--config` is not given; a missing file means the defaults.
+    const DEFAULT_CONFIG: &'static str;
+    /// The parameter table's owner (`estimator`) and its `ipc_types::source` id.
+    const PARAMS_OWNER: &'static str;
+    const SOURCE: u16;
+    /// The state file's name (`/dev/shm/auv-state-<domain>-<name>`), for a stage that keeps
+    /// a checkpoint for its successor.
+    const STATE_NAME: Option<&'static str> = None;
+    /// Whether it says itself when it is ready ([`Status::set_state`]) rather than after its
+    /// first cycle.
+    const MANUAL_READINESS: bool = false;
+    /// The topic whose samples start its cycles, and the one it publishes.
+    const TRIGGER: Topic<Self::Trigger>;
+    const OUTPUT: Topic<Self::Output>;
+
+    type Config: StageConfig;
+    /// What the ground station may change (PARAM_SET), taken from the config.
+    type Params: Tunable;
+    type Counters: CounterSet;
+    type Trigger: Message;
+    type Side: SideInput;
+    type Output: Message;
+    /// What a successor resumes from (`()` for a stage without [`Stage::STATE_NAME`]).
+    type Checkpoint: StateRecord;
+    /// Its own command-line options beside the host's.
+    type Options: clap::Args + std::fmt::Debug;
+
+    /// The parameters of `config`.
+    fn params(config: &Self::Config) -> Self::Params;
+
+    /// How old a checkpoint may be to be resumed from (ns); 0: never resumed.
+    fn resume_max_age_ns(_config: &Self::Config) -> u64 {
+        0
+    }
+
+    /// How long after its trigger was sent a cycle must have ended, and how long the trigger
+    /// may be silent before a cycle runs without it ([`Input::Timeout`]).
+    fn deadline_ns(config: &Self::Config) -> u64;
+
+    /// Builds it from `config` with the parameters in force, and the predecessor's checkpoint
+    /// (its stamp and record) when there is a fresh one.
+    fn build(
+        config: Self::Config,
+        params: &Self::Params,
+        options: &Self::Options,
+        resume: Option<(u64, Self::Checkpoint)>,
+    ) -> Result<Self, StageError>;
+
+    /// Takes parameters changed from the ground.
+    fn retune(&mut self, params: &Self::Params) -> Result<(), String>;
+
+    /// One cycle: the trigger's sample (or its silence), returning what goes out at once.
+    fn process(
+        &mut self,
+        cx: &mut StageCycle<'_, Self>,
+        input: Input<'_, Self::Trigger>,
+    ) -> Option<Self::Output>;
+
+    /// The cycle's work after its output went out (off the chain that waits on it); `stepped`:
+    /// the cycle had a sample.
+    fn after_output(&mut self, _cx: &mut StageCycle<'_, Self>, _stepped: bool) {}
+
+    /// On an early wake (`--prewake-us`): the next cycle's work on scratch state, its results
+    /// dropped, so the cycle on the sample finds its code and data in cache.
+    fn rehearse(&mut self) {}
+
+    /// The record for a successor, and its stamp, after a cycle at `now_ns`.
+    fn checkpoint(&self, _now_ns: u64) -> Option<(u64, Self::Checkpoint)> {
+        None
+    }
+
+    /// The clean exit's last word (the checkpoint is removed after it).
+    fn finish(&mut self) {}
+}
+
+/// No options beside the host's.
+#[derive(Debug, Clone, Copy, Default, clap::Args)]
+pub struct NoOptions {}
+
+// SAFETY: a unit has no bytes.
+unsafe impl StateRecord for () {
+    const FORMAT: u64 = 0;
+}
+
+/// A stage run in process on a simulated clock: the cycle the host runs, without the bus.
+pub struct InProcess<S: Stage> {
+    stage: S,
+    status: Status,
+    counters: Counters<S::Counters>,
+    params: Params<S::Params>,
+    side: Queues<S::Side>,
+}
+
+impl<S: Stage> InProcess<S> {
+    /// Builds the stage from `config` as the host would, without a parameter file or a
+    /// checkpoint.
+    pub fn new(config: S::Config, options: &S::Options) -> Result<Self, StageError> {
+        let (params, _) = Params::load(S::PARAMS_OWNER, S::params(&config), None)?;
+        let stage = S::build(config, params.current(), options, None)?;
+        Ok(Self::from_stage(stage, params))
+    }
+
+    /// A stage built by its caller, with the parameters it was built with.
+    pub fn from_stage(stage: S, params: Params<S::Params>) -> Self {
+        let mut status = Status::new();
+        let counters = status.counters::<S::Counters>();
+        Self {
+            stage,
+            status,
+            counters,
+            params,
+            side: Queues::new(),
+        }
+    }
+
+    /// Queues a side input for the next cycle.
+    pub fn push(&mut self, input: S::Side) {
+        self.side.push(input);
+    }
+
+    /// One cycle at `now_ns`: [`Stage::process`], then [`Stage::after_output`].
+    pub fn cycle(&mut self, now_ns: u64, input: Input<'_, S::Trigger>) -> Option<S::Output> {
+        let stepped = matches!(input, Input::Sample(_));
+        let mut cx = StageCycle {
+            now_ns,
+            status: &mut self.status,
+            counters: &self.counters,
+            side: &mut self.side,
+            params: &mut self.params,
+            params_changed: false,
+        };
+        let output = self.stage.process(&mut cx, input);
+        self.stage.after_output(&mut cx, stepped);
+        output
+    }
+
+    pub fn stage(&self) -> &S {
+        &self.stage
+    }
+
+    pub fn stage_mut(&mut self) -> &mut S {
+        &mut self.stage
+    }
+
+    pub fn status(&self) -> &Status {
+        &self.status
+    }
+
+    /// The value of counter `counter`.
+    pub fn count(&self, counter: S::Counters) -> u64 {
+        self.status.get(self.counters[counter])
+    }
+}
