@@ -5,6 +5,7 @@ use auv_wire::dynamixel;
 use serde::Deserialize;
 
 pub mod config;
+pub mod stage;
 pub use config::{ActuatorsConfig, ConfigError};
 
 /// The rudder's linkage to its RX-28.

@@ -17,7 +17,7 @@ use crate::file::ControlFile;
 use crate::perception::SonarPicture;
 use crate::plan_intake::{PlanDecision, PlanIntake};
 use crate::progress::MissionProgress;
-use auv_runtime::stage::{BusInbox, SideInput, Stage, StageConfig, StageCycle, StageError};
+use auv_runtime::stage::{BusInbox, SideInput, Stage, StageConfig, StageCycle, StageError, Wake};
 use auv_runtime::{AbortLatch, Bus, BusError, Input};
 use ipc_types::limits::OperatingLimits;
 use ipc_types::topics::{COMMAND, MISSION_PLAN, NAV_STATE, SETPOINT, SONAR, SONAR_VERTICAL, Topic};
@@ -291,7 +291,7 @@ impl Stage for ControlStage {
     const PARAMS_OWNER: &'static str = "control";
     const SOURCE: u16 = source::CONTROL;
     const STATE_NAME: Option<&'static str> = Some(crate::progress::STATE_NAME);
-    const TRIGGER: Topic<ipc_types::NavState> = NAV_STATE;
+    const WAKE: Wake<ipc_types::NavState> = Wake::Sample(NAV_STATE);
     const OUTPUT: Topic<Setpoint> = SETPOINT;
 
     type Config = ControlFile;
@@ -349,7 +349,7 @@ impl Stage for ControlStage {
                 self.last_nav = Some(*nav);
                 *nav
             }
-            Input::Timeout { .. } => {
+            Input::Timeout { .. } | Input::Tick => {
                 cx.count(ControlCounter::NavStale);
                 self.last_nav.unwrap_or_default()
             }

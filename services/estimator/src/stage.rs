@@ -17,7 +17,7 @@ use crate::checkpoint::CheckpointRecord;
 use crate::params::index_of_aid;
 use crate::{Config, Estimator, ImuSample, Mode, NavOutput, UpdateOutcome};
 use auv_runtime::stage::{
-    BusInbox, NoOptions, SideInput, Stage, StageConfig, StageCycle, StageError,
+    BusInbox, NoOptions, SideInput, Stage, StageConfig, StageCycle, StageError, Wake,
 };
 use auv_runtime::{Bus, BusError, Input};
 use ipc_types::topics::{COMMAND, DEPTH, DVL, GPS, IMU, NAV_STATE};
@@ -213,7 +213,7 @@ impl Stage for EstimatorStage {
     const SOURCE: u16 = source::ESTIMATOR;
     const STATE_NAME: Option<&'static str> = Some(crate::checkpoint::STATE_NAME);
     const MANUAL_READINESS: bool = true;
-    const TRIGGER: ipc_types::topics::Topic<ipc_types::ImuSample> = IMU;
+    const WAKE: Wake<ipc_types::ImuSample> = Wake::Sample(IMU);
     const OUTPUT: ipc_types::topics::Topic<NavState> = NAV_STATE;
 
     type Config = Config;
@@ -277,7 +277,7 @@ impl Stage for EstimatorStage {
                 self.last_origin_ns = sample.header.origin_ns;
                 self.filter.output()
             }
-            Input::Timeout { .. } => {
+            Input::Timeout { .. } | Input::Tick => {
                 cx.count(EstimatorCounter::Propagated);
                 self.filter.propagate_to(cx.now_ns)
             }

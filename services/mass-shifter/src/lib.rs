@@ -11,6 +11,7 @@ use auv_wire::auvbus::{ShifterMode, ShifterStatus, shifter_flag};
 
 pub mod config;
 pub mod law;
+pub mod stage;
 pub use config::{Config, ConfigError, ms_to_ns};
 
 /// What the servo makes of the latest setpoint this cycle.

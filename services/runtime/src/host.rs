@@ -1,4 +1,4 @@
-//! The process every data-triggered flight service runs: a [`Stage`] on the bus.
+//! The process every flight service runs: a [`Stage`] on the bus.
 //!
 //! The host owns what each service's `main` would otherwise repeat: the command line, the
 //! config (a missing file means the defaults, a bad one names the field), the parameters
@@ -12,7 +12,7 @@
 use crate::counters::Counters;
 use crate::params::Params;
 use crate::service::{CommonArgs, Input, Service};
-use crate::stage::{BusInbox, SideInput, Stage, StageConfig, StageCycle, StageError};
+use crate::stage::{BusInbox, SideInput, Stage, StageConfig, StageCycle, StageError, Wake};
 use crate::state_file::{self, StateRefused, StateWriter};
 use crate::{Status, monotonic_ns};
 use clap::{CommandFactory, FromArgMatches};
@@ -82,7 +82,17 @@ pub fn run<S: Stage>(service: &mut Service, args: &HostArgs<S::Options>) -> Resu
     let config = load_config::<S>(args.config.as_deref())?;
     let mut params =
         Params::load_logged(S::PARAMS_OWNER, S::params(&config), args.params.as_deref())?;
-    let deadline_ns = service.deadline_ns(S::deadline_ns(&config));
+    let periodic = matches!(S::WAKE, Wake::Periodic);
+    let period_ns = if periodic {
+        service.period_ns(S::period_ns(&config))
+    } else {
+        0
+    };
+    let deadline_ns = service.deadline_ns(if periodic {
+        period_ns
+    } else {
+        S::deadline_ns(&config)
+    });
 
     // A predecessor's checkpoint, read before this process's first write replaces it.
     let state_path = S::STATE_NAME.map(|name| state_file::path_for(&args.common.domain, name));
@@ -105,7 +115,12 @@ pub fn run<S: Stage>(service: &mut Service, args: &HostArgs<S::Options>) -> Resu
         }
         _ => None,
     };
-    let stage = S::build(config, params.current(), &args.options, resume)?;
+    let config_path = args
+        .config
+        .as_deref()
+        .unwrap_or(Path::new(S::DEFAULT_CONFIG));
+    let stage = S::build(config, params.current(), &args.options, resume)
+        .map_err(|e| format!("{}: {e}", config_path.display()))?;
     let mut state_writer = match &state_path {
         Some(path) => match StateWriter::<S::Checkpoint>::create(path) {
             Ok(writer) => Some(writer),
@@ -123,12 +138,22 @@ pub fn run<S: Stage>(service: &mut Service, args: &HostArgs<S::Options>) -> Resu
     let host_counters: Counters<HostCounter> = service.counters();
 
     let bus = service.bus();
-    let trigger = bus.subscriber(S::TRIGGER)?;
+    let trigger = match S::WAKE {
+        Wake::Sample(topic) => Some(bus.subscriber(topic)?),
+        Wake::Periodic => None,
+    };
     let mut output = bus.publisher(S::OUTPUT)?;
     let mut side: BusInbox<S::Side> = S::Side::subscribe(bus)?;
-    let param_requests = bus.subscriber(PARAM_SET)?;
-    let mut param_tables = bus.publisher(PARAM_TABLE)?;
-    param_tables.publish(&params.stamped_table(monotonic_ns(), S::SOURCE))?;
+    // A stage with parameters has the parameter port; one without has none to show.
+    let has_params = !<S::Params as crate::params::Tunable>::specs().is_empty();
+    let mut param_ports = if has_params {
+        let requests = bus.subscriber(PARAM_SET)?;
+        let mut tables = bus.publisher(PARAM_TABLE)?;
+        tables.publish(&params.stamped_table(monotonic_ns(), S::SOURCE))?;
+        Some((requests, tables))
+    } else {
+        None
+    };
     // The table is published only when it changes: a late subscriber (a ground link or `auv
     // echo` started later) gets it from the history, handed over here once a second.
     let mut next_param_handover_ns = 0u64;
@@ -148,6 +173,8 @@ pub fn run<S: Stage>(service: &mut Service, args: &HostArgs<S::Options>) -> Resu
         }
         let mut cx = StageCycle::<S> {
             now_ns,
+            clock: monotonic_ns,
+            period_ns,
             status: cycle.status,
             counters: &counters,
             side: &mut side,
@@ -161,16 +188,18 @@ pub fn run<S: Stage>(service: &mut Service, args: &HostArgs<S::Options>) -> Resu
         }
         stage.after_output(&mut cx, stepped);
         let table_changed = cx.params_changed;
-        take_parameters(
-            &mut *stage,
-            cycle.status,
-            &host_counters,
-            &mut params,
-            &param_requests,
-            &mut param_tables,
-            (now_ns, &mut next_param_handover_ns),
-            table_changed,
-        );
+        if let Some((requests, tables)) = param_ports.as_mut() {
+            take_parameters(
+                &mut *stage,
+                cycle.status,
+                &host_counters,
+                &mut params,
+                requests,
+                tables,
+                (now_ns, &mut next_param_handover_ns),
+                table_changed,
+            );
+        }
         // A parameter file that could not be used (moved aside): degraded, saying why, until
         // a change from the ground writes it anew.
         match params.file_problem() {
@@ -194,8 +223,14 @@ pub fn run<S: Stage>(service: &mut Service, args: &HostArgs<S::Options>) -> Resu
             writer.write(stamp_ns, &record);
         }
     };
-    service.run_triggered_rehearsing(&trigger, deadline_ns, body, rehearse)?;
-    stage.borrow_mut().finish();
+    match &trigger {
+        Some(trigger) => service.run_triggered_rehearsing(trigger, deadline_ns, body, rehearse)?,
+        None => {
+            let mut body = body;
+            service.run_periodic(period_ns, deadline_ns, |cycle| body(cycle, Input::Tick))?
+        }
+    }
+    stage.borrow_mut().finish(monotonic_ns());
     // A clean exit: nothing for a successor to resume.
     if let Some(writer) = state_writer
         && let Err(e) = writer.remove()

@@ -70,6 +70,26 @@ pub trait Tunable: Clone {
     fn check(&self) -> Result<(), String>;
 }
 
+/// The parameters of a service that has none the ground station may change.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct NoParams;
+
+impl Tunable for NoParams {
+    fn specs() -> &'static [ParamSpec] {
+        &[]
+    }
+
+    fn get(&self, _index: usize) -> f64 {
+        f64::NAN
+    }
+
+    fn set(&mut self, _index: usize, _value: f64) {}
+
+    fn check(&self) -> Result<(), String> {
+        Ok(())
+    }
+}
+
 /// The parameter file could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ParamFileError {

@@ -245,6 +245,8 @@ pub enum Input<'s, T> {
     Sample(&'s T),
     /// No sample arrived within the deadline; `quiet_ns` since the last one (or the start).
     Timeout { quiet_ns: u64 },
+    /// The period came (a periodic stage, [`crate::stage::Wake::Periodic`]).
+    Tick,
 }
 
 /// What woke an I/O loop.

@@ -145,6 +145,12 @@ pub struct StageCycle<'a, S: Stage> {
     /// The time of this cycle (ns; CLOCK_MONOTONIC in a process, the simulated clock in the
     /// scenario runner).
     pub now_ns: u64,
+    /// The clock `now_ns` was read from, for a time taken later in the cycle (when a command
+    /// went out).
+    pub clock: fn() -> u64,
+    /// A periodic stage's period (ns; the command line's `--period-us` where given); 0 for a
+    /// stage woken by samples.
+    pub period_ns: u64,
     /// Its state and counters, reported in `Health`.
     pub status: &'a mut Status,
     pub counters: &'a Counters<S::Counters>,
@@ -185,8 +191,9 @@ pub trait Stage: Sized {
     /// Whether it says itself when it is ready ([`Status::set_state`]) rather than after its
     /// first cycle.
     const MANUAL_READINESS: bool = false;
-    /// The topic whose samples start its cycles, and the one it publishes.
-    const TRIGGER: Topic<Self::Trigger>;
+    /// What starts its cycles: each sample of a topic, or the period.
+    const WAKE: Wake<Self::Trigger>;
+    /// The topic its cycles' outputs go out on.
     const OUTPUT: Topic<Self::Output>;
 
     type Config: StageConfig;
@@ -210,8 +217,14 @@ pub trait Stage: Sized {
     }
 
     /// How long after its trigger was sent a cycle must have ended, and how long the trigger
-    /// may be silent before a cycle runs without it ([`Input::Timeout`]).
+    /// may be silent before a cycle runs without it ([`Input::Timeout`]); a periodic stage's
+    /// deadline is its period.
     fn deadline_ns(config: &Self::Config) -> u64;
+
+    /// A periodic stage's period (ns), unless the command line says otherwise.
+    fn period_ns(_config: &Self::Config) -> u64 {
+        0
+    }
 
     /// Builds it from `config` with the parameters in force, and the predecessor's checkpoint
     /// (its stamp and record) when there is a fresh one.
@@ -245,8 +258,17 @@ pub trait Stage: Sized {
         None
     }
 
-    /// The clean exit's last word (the checkpoint is removed after it).
-    fn finish(&mut self) {}
+    /// The clean exit's last word at `now_ns` (the checkpoint is removed after it).
+    fn finish(&mut self, _now_ns: u64) {}
+}
+
+/// What starts a stage's cycles.
+#[derive(Debug, Clone, Copy)]
+pub enum Wake<T> {
+    /// Each sample of the topic, and its silence past the deadline ([`Input::Timeout`]).
+    Sample(Topic<T>),
+    /// Every period, at absolute deadlines ([`Input::Tick`]); its inputs are side inputs.
+    Periodic,
 }
 
 /// No options beside the host's.
@@ -258,6 +280,15 @@ unsafe impl StateRecord for () {
     const FORMAT: u64 = 0;
 }
 
+thread_local! {
+    static SIMULATED_NS: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
+}
+
+/// The simulated clock of [`InProcess`] on this thread: the time of the cycle being run.
+fn simulated_ns() -> u64 {
+    SIMULATED_NS.with(|t| t.get())
+}
+
 /// A stage run in process on a simulated clock: the cycle the host runs, without the bus.
 pub struct InProcess<S: Stage> {
     stage: S,
@@ -265,6 +296,7 @@ pub struct InProcess<S: Stage> {
     counters: Counters<S::Counters>,
     params: Params<S::Params>,
     side: Queues<S::Side>,
+    period_ns: u64,
 }
 
 impl<S: Stage> InProcess<S> {
@@ -272,8 +304,11 @@ impl<S: Stage> InProcess<S> {
     /// checkpoint.
     pub fn new(config: S::Config, options: &S::Options) -> Result<Self, StageError> {
         let (params, _) = Params::load(S::PARAMS_OWNER, S::params(&config), None)?;
+        let period_ns = S::period_ns(&config);
         let stage = S::build(config, params.current(), options, None)?;
-        Ok(Self::from_stage(stage, params))
+        let mut stage = Self::from_stage(stage, params);
+        stage.period_ns = period_ns;
+        Ok(stage)
     }
 
     /// A stage built by its caller, with the parameters it was built with.
@@ -286,6 +321,7 @@ impl<S: Stage> InProcess<S> {
             counters,
             params,
             side: Queues::new(),
+            period_ns: 0,
         }
     }
 
@@ -297,8 +333,11 @@ impl<S: Stage> InProcess<S> {
     /// One cycle at `now_ns`: [`Stage::process`], then [`Stage::after_output`].
     pub fn cycle(&mut self, now_ns: u64, input: Input<'_, S::Trigger>) -> Option<S::Output> {
         let stepped = matches!(input, Input::Sample(_));
+        SIMULATED_NS.with(|t| t.set(now_ns));
         let mut cx = StageCycle {
             now_ns,
+            clock: simulated_ns,
+            period_ns: self.period_ns,
             status: &mut self.status,
             counters: &self.counters,
             side: &mut self.side,
@@ -320,6 +359,11 @@ impl<S: Stage> InProcess<S> {
 
     pub fn status(&self) -> &Status {
         &self.status
+    }
+
+    /// The parameters in force.
+    pub fn params(&self) -> &Params<S::Params> {
+        &self.params
     }
 
     /// The value of counter `counter`.

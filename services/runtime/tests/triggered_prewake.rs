@@ -92,7 +92,7 @@ fn run_loop(tag: &str, prewake_us: Option<u64>, offset_ns: fn(u64) -> i64) -> Ru
                     counters.push(tick.counter);
                     last_taken.set(tick.counter);
                 }
-                Input::Timeout { .. } => {
+                Input::Timeout { .. } | Input::Tick => {
                     timeouts += 1;
                     if !counters.is_empty() || timeouts > 25 {
                         cycle.status.stop();

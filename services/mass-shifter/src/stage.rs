@@ -1,0 +1,327 @@
+//! The mass-shifter servo as a periodic [`Stage`]: a 500 Hz cycle over the motor-board link
+//! (auvbus), encoder position in, motor force out; returns `actuator/mass`. The target is the
+//! latest `control/setpoint`; when that is older than its time-out the servo drives the mass
+//! to the aft safe position (nose up, the vehicle surfaces) by itself, with no help from
+//! anyone.
+
+use crate::law::{MassControllerKind, MassShifterServo};
+use crate::{Config, MassTarget, Phase, Servo, gravity_pitch_rad, ms_to_ns, setpoint_target};
+use auv_runtime::params::NoParams;
+use auv_runtime::stage::{BusInbox, SideInput, Stage, StageConfig, StageCycle, StageError, Wake};
+use auv_runtime::{Bus, BusError, Input};
+use auv_serial::{ReadOutcome, SerialLink};
+use auv_wire::auvbus::{self, AuvbusDecoder, Message, ShifterCommand, ShifterStatus};
+use auv_wire::{Decoded, Decoder, DecoderExt};
+use ipc_types::topics::{MASS_SHIFTER, NAV_STATE, SETPOINT, Topic};
+use ipc_types::{Header, MassController, MassShifterState, ServiceState, Tick, source, status};
+use tracing::{info, warn};
+
+auv_runtime::counters! {
+    /// The servo's health counters.
+    pub enum ServoCounter {
+        Reopened = "reopened",
+        Rejected = "rejected",
+        SetpointStale = "setpoint_stale",
+        MassSetpointRefused = "mass_setpoint_refused",
+        BoardSilent = "board_silent",
+    }
+}
+
+/// What the servo reads each cycle: the newest setpoint and navigation state. Taken by value,
+/// never boxed: no allocation in the loop.
+#[derive(Debug, Clone, Copy)]
+#[allow(clippy::large_enum_variant)]
+pub enum ServoInput {
+    Setpoint(ipc_types::Setpoint),
+    Nav(ipc_types::NavState),
+}
+
+impl ServoInput {
+    pub const SETPOINT: usize = 0;
+    pub const NAV: usize = 1;
+}
+
+impl SideInput for ServoInput {
+    const PORTS: usize = 2;
+
+    fn port(&self) -> usize {
+        match self {
+            Self::Setpoint(_) => Self::SETPOINT,
+            Self::Nav(_) => Self::NAV,
+        }
+    }
+
+    fn subscribe(bus: &Bus) -> Result<BusInbox<Self>, BusError> {
+        let setpoints = bus.subscriber(SETPOINT)?;
+        let navs = bus.subscriber(NAV_STATE)?;
+        Ok(BusInbox::new()
+            .source(move || setpoints.latest().ok().flatten().map(Self::Setpoint))
+            .source(move || navs.latest().ok().flatten().map(Self::Nav)))
+    }
+}
+
+impl StageConfig for Config {
+    fn parse(text: &str) -> Result<Self, StageError> {
+        Config::parse(text).map_err(Into::into)
+    }
+}
+
+/// The servo's own command-line options: the motor board's port, over the config's.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ServoOptions {
+    /// The motor board's serial port (overrides the config).
+    #[arg(long)]
+    pub port: Option<String>,
+    #[arg(long)]
+    pub baud: Option<u32>,
+}
+
+/// The servo and its board link.
+pub struct MassShifterStage {
+    servo: Servo,
+    controller: MassController,
+    stroke_limit_m: f64,
+    link: SerialLink,
+    decoder: AuvbusDecoder,
+    buffer: [u8; 512],
+    out: Vec<u8>,
+    last_status: Option<ShifterStatus>,
+    setpoint: Option<ipc_types::Setpoint>,
+    pitch_rad: f64,
+    nav_stamp_ns: u64,
+    seq: u16,
+    was_stale: bool,
+    was_phase: Phase,
+    refused_logged: u32,
+    setpoint_timeout_ns: u64,
+    nav_timeout_ns: u64,
+}
+
+impl MassShifterStage {
+    /// The servo of `config` (its port set and checked), the link not yet open.
+    pub fn new(config: Config) -> Result<Self, StageError> {
+        if config.port.path.is_empty() {
+            return Err("section [port], field `path`: no serial port (use --port PATH)".into());
+        }
+        config.validate(true)?;
+        let controller = match config.servo.controller {
+            MassControllerKind::SlidingMode => MassController::SlidingMode,
+            MassControllerKind::Pid => MassController::Pid,
+        };
+        let law = MassShifterServo::new(config.servo).map_err(|e| format!("servo config: {e}"))?;
+        Ok(Self {
+            stroke_limit_m: law.config().stroke_limit_m,
+            servo: Servo::new(law, ms_to_ns(config.status_timeout_ms)),
+            controller,
+            link: SerialLink::new(config.port.clone()),
+            decoder: AuvbusDecoder::new(),
+            buffer: [0; 512],
+            out: Vec::with_capacity(64),
+            last_status: None,
+            setpoint: None,
+            pitch_rad: 0.0,
+            nav_stamp_ns: 0,
+            seq: 0,
+            was_stale: false,
+            was_phase: Phase::WaitingForBoard,
+            refused_logged: 0,
+            setpoint_timeout_ns: ms_to_ns(config.setpoint_timeout_ms),
+            nav_timeout_ns: ms_to_ns(config.nav_timeout_ms),
+        })
+    }
+
+    /// What the board said since the last cycle.
+    fn read_board(&mut self, cx: &mut StageCycle<'_, Self>) {
+        let now = cx.now_ns;
+        while let ReadOutcome::Data(n) = self.link.read(&mut self.buffer, now) {
+            for &byte in &self.buffer[..n] {
+                let mut take = |decoded: Decoded<Message>| match decoded {
+                    Decoded::Frame(Message::ShifterStatus(s)) => {
+                        self.servo.on_status(&s, now);
+                        self.last_status = Some(s);
+                    }
+                    Decoded::Frame(_) => {}
+                    Decoded::Rejected(_) => cx.count(ServoCounter::Rejected),
+                };
+                if let Some(d) = self.decoder.push(byte) {
+                    take(d);
+                }
+                while let Some(d) = self.decoder.poll() {
+                    take(d);
+                }
+            }
+            if n < self.buffer.len() {
+                break;
+            }
+        }
+    }
+}
+
+impl Stage for MassShifterStage {
+    const NAME: &'static str = "auv-mass-shifter";
+    const ABOUT: &'static str = "Mass-shifter servo of the AUV";
+    const DEFAULT_CONFIG: &'static str = "configs/mass-shifter.toml";
+    const PARAMS_OWNER: &'static str = "mass-shifter";
+    const SOURCE: u16 = source::MASS_SHIFTER;
+    const MANUAL_READINESS: bool = true;
+    const WAKE: Wake<Tick> = Wake::Periodic;
+    const OUTPUT: Topic<MassShifterState> = MASS_SHIFTER;
+
+    type Config = Config;
+    type Params = NoParams;
+    type Counters = ServoCounter;
+    type Trigger = Tick;
+    type Side = ServoInput;
+    type Output = MassShifterState;
+    type Checkpoint = ();
+    type Options = ServoOptions;
+
+    fn params(_config: &Config) -> NoParams {
+        NoParams
+    }
+
+    fn deadline_ns(_config: &Config) -> u64 {
+        2_000_000
+    }
+
+    fn period_ns(_config: &Config) -> u64 {
+        2_000_000
+    }
+
+    fn build(
+        mut config: Config,
+        _params: &NoParams,
+        options: &ServoOptions,
+        _resume: Option<(u64, ())>,
+    ) -> Result<Self, StageError> {
+        if let Some(port) = &options.port {
+            config.port.path = port.clone();
+        }
+        if let Some(baud) = options.baud {
+            config.port.baud = baud;
+        }
+        Self::new(config)
+    }
+
+    fn retune(&mut self, _params: &NoParams) -> Result<(), String> {
+        Ok(())
+    }
+
+    fn process(
+        &mut self,
+        cx: &mut StageCycle<'_, Self>,
+        _input: Input<'_, Tick>,
+    ) -> Option<MassShifterState> {
+        let now = cx.now_ns;
+        if !self.link.is_open() && self.link.try_open(now) {
+            if self.link.opens > 1 {
+                cx.count(ServoCounter::Reopened);
+            }
+            self.decoder.reset();
+            self.servo.link_opened();
+            self.last_status = None;
+        }
+        self.read_board(cx);
+        if let Some(ServoInput::Setpoint(latest)) = cx.take(ServoInput::SETPOINT) {
+            self.setpoint = Some(latest);
+        }
+        if let Some(ServoInput::Nav(nav)) = cx.take(ServoInput::NAV)
+            && nav.header.has(status::VALID)
+        {
+            self.pitch_rad = nav.euler_rad[1];
+            self.nav_stamp_ns = nav.header.stamp_ns;
+        }
+        self.pitch_rad =
+            gravity_pitch_rad(self.pitch_rad, self.nav_stamp_ns, now, self.nav_timeout_ns);
+        let decided = setpoint_target(
+            self.setpoint.as_ref(),
+            now,
+            self.setpoint_timeout_ns,
+            self.servo.servo(),
+        );
+        if decided == MassTarget::Refused {
+            cx.count(ServoCounter::MassSetpointRefused);
+            if self.refused_logged < 5 {
+                self.refused_logged += 1;
+                warn!(
+                    mass_position_m = self.setpoint.map_or(f64::NAN, |s| s.mass_position_m),
+                    stroke_limit_m = self.stroke_limit_m,
+                    "mass setpoint NaN, infinite or beyond the stroke: refused, mass to the safe (aft) position"
+                );
+            }
+        }
+        let target = decided.position_m();
+        let stale = decided == MassTarget::Stale;
+        let refused = decided == MassTarget::Refused;
+        if stale && !self.was_stale {
+            cx.count(ServoCounter::SetpointStale);
+            warn!("setpoint stale: driving the mass to the safe position");
+        } else if !stale && self.was_stale {
+            info!("setpoint back");
+        }
+        self.was_stale = stale;
+
+        let order = self.servo.order(
+            now,
+            self.last_status.as_ref(),
+            target,
+            self.pitch_rad,
+            cx.period_ns as f64 * 1e-9,
+        );
+        if self.servo.phase() != self.was_phase {
+            info!(from = ?self.was_phase, to = ?self.servo.phase(), "board");
+            if self.servo.phase() == Phase::WaitingForBoard {
+                cx.count(ServoCounter::BoardSilent);
+            }
+            self.was_phase = self.servo.phase();
+        }
+        self.seq = self.seq.wrapping_add(1);
+        self.out.clear();
+        auvbus::encode(
+            &mut self.out,
+            &Message::ShifterCommand(ShifterCommand {
+                mode: order.mode,
+                force_n: order.force_n as f32,
+                seq: self.seq,
+            }),
+        );
+        self.link.write(&self.out, now);
+
+        let state = match self.servo.phase() {
+            Phase::Running if stale || refused => ServiceState::Degraded,
+            Phase::Running => ServiceState::Ready,
+            _ if cx.status.state() == ServiceState::Starting => ServiceState::Starting,
+            _ => ServiceState::Degraded,
+        };
+        cx.status.set_state(state);
+        let measured = self.last_status.unwrap_or(ShifterStatus {
+            position_m: f32::NAN,
+            velocity_mps: f32::NAN,
+            current_a: 0.0,
+            flags: 0,
+            seq: 0,
+        });
+        Some(MassShifterState {
+            header: Header {
+                stamp_ns: now,
+                origin_ns: self.setpoint.map_or(now, |s| s.header.origin_ns),
+                source: source::MASS_SHIFTER,
+                status: if self.servo.phase() == Phase::Running {
+                    status::VALID
+                } else {
+                    0
+                },
+                ..Header::default()
+            },
+            position_m: measured.position_m as f64,
+            velocity_mps: measured.velocity_mps as f64,
+            target_m: order.servo.map_or(f64::NAN, |c| c.target_m),
+            motor_command: order.force_n,
+            controller: self.controller,
+            setpoint_timed_out: stale,
+            homed: measured.flags & auvbus::shifter_flag::HOMED != 0,
+            at_limit: order.servo.is_some_and(|c| c.at_limit),
+            reserved: 0,
+        })
+    }
+}
