@@ -158,46 +158,30 @@ impl ActuatorsStage {
         let now = cx.now_ns;
         let id = self.config.rudder_id;
         while let ReadOutcome::Data(n) = self.rudder.read(&mut self.buffer, now) {
-            for &byte in &self.buffer[..n] {
-                let mut take = |d: Decoded<dynamixel::StatusPacket>| match d {
-                    Decoded::Frame(p) if p.id == id => {
-                        if let Some(position) = p.u16_at(0)
-                            && p.params.as_slice().len() == 2
-                        {
-                            self.measured_rudder_rad = self.config.rudder.rudder_rad(position);
-                        }
+            self.rudder_decoder.feed(&self.buffer[..n], |d| match d {
+                Decoded::Frame(p) if p.id == id => {
+                    if let Some(position) = p.u16_at(0)
+                        && p.params.as_slice().len() == 2
+                    {
+                        self.measured_rudder_rad = self.config.rudder.rudder_rad(position);
                     }
-                    Decoded::Frame(_) => {}
-                    Decoded::Rejected(_) => cx.count(ActuatorCounter::Rejected),
-                };
-                if let Some(d) = self.rudder_decoder.push(byte) {
-                    take(d);
                 }
-                while let Some(d) = self.rudder_decoder.poll() {
-                    take(d);
-                }
-            }
+                Decoded::Frame(_) => {}
+                Decoded::Rejected(_) => cx.count(ActuatorCounter::Rejected),
+            });
             if n < self.buffer.len() {
                 break;
             }
         }
         while let ReadOutcome::Data(n) = self.thruster.read(&mut self.buffer, now) {
-            for &byte in &self.buffer[..n] {
-                let mut take = |d: Decoded<Message>| match d {
-                    Decoded::Frame(Message::ThrusterStatus(s)) => {
-                        self.measured_thrust_n = s.thrust_n as f64;
-                        self.rpm = s.rpm as f64;
-                    }
-                    Decoded::Frame(_) => {}
-                    Decoded::Rejected(_) => cx.count(ActuatorCounter::Rejected),
-                };
-                if let Some(d) = self.thruster_decoder.push(byte) {
-                    take(d);
+            self.thruster_decoder.feed(&self.buffer[..n], |d| match d {
+                Decoded::Frame(Message::ThrusterStatus(s)) => {
+                    self.measured_thrust_n = s.thrust_n as f64;
+                    self.rpm = s.rpm as f64;
                 }
-                while let Some(d) = self.thruster_decoder.poll() {
-                    take(d);
-                }
-            }
+                Decoded::Frame(_) => {}
+                Decoded::Rejected(_) => cx.count(ActuatorCounter::Rejected),
+            });
             if n < self.buffer.len() {
                 break;
             }

@@ -134,22 +134,15 @@ impl MassShifterStage {
     fn read_board(&mut self, cx: &mut StageCycle<'_, Self>) {
         let now = cx.now_ns;
         while let ReadOutcome::Data(n) = self.link.read(&mut self.buffer, now) {
-            for &byte in &self.buffer[..n] {
-                let mut take = |decoded: Decoded<Message>| match decoded {
+            self.decoder
+                .feed(&self.buffer[..n], |decoded| match decoded {
                     Decoded::Frame(Message::ShifterStatus(s)) => {
                         self.servo.on_status(&s, now);
                         self.last_status = Some(s);
                     }
                     Decoded::Frame(_) => {}
                     Decoded::Rejected(_) => cx.count(ServoCounter::Rejected),
-                };
-                if let Some(d) = self.decoder.push(byte) {
-                    take(d);
-                }
-                while let Some(d) = self.decoder.poll() {
-                    take(d);
-                }
-            }
+                });
             if n < self.buffer.len() {
                 break;
             }

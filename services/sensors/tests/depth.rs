@@ -94,35 +94,19 @@ fn depth_of(p_bar: f64) -> f64 {
 
 #[test]
 fn initialises_polls_at_the_rate_converts_to_depth_and_counts_bad_replies() {
-    let dir = temp_dir("depth");
-    let link = dir.join("depth");
-    let domain = domain("depth");
-    let config = dir.join("drivers.toml");
-    std::fs::write(
-        &config,
-        "[depth]\naddress = 1\nrate_hz = 20.0\ntemperature_period_ms = 500\nsensor_offset_z_m = 0.1\n[depth.serial]\nbaud = 9600\n",
-    )
-    .unwrap();
-    let bus = TestBus::open(&domain);
-    let depth = bus.bus.subscriber(DEPTH).unwrap();
-    let mut device = DeviceEnd::open(&link);
-    let driver = Driver::spawn(
+    let Bench {
+        bus,
+        mut device,
+        driver,
+        ..
+    } = Bench::start(
+        "depth",
         "auv-depth",
-        &[
-            "--port",
-            link.to_str().unwrap(),
-            "--domain",
-            &domain,
-            "--config",
-            config.to_str().unwrap(),
-        ],
-        &dir,
+        "depth",
+        "[depth]\naddress = 1\nrate_hz = 20.0\ntemperature_period_ms = 500\nsensor_offset_z_m = 0.1\n[depth.serial]\nbaud = 9600\n",
+        &[],
     );
-    assert!(
-        device.wait_connected(Duration::from_secs(20)),
-        "{}",
-        driver.log()
-    );
+    let depth = bus.bus.subscriber(DEPTH).unwrap();
     let mut decoder = RequestDecoder::new();
     let mut t = Transmitter {
         pressure_bar: 2.0,

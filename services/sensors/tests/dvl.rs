@@ -66,30 +66,13 @@ fn stream(
 }
 
 fn start(tag: &str, config: &str) -> (std::path::PathBuf, String, TestBus, DeviceEnd, Driver) {
-    let dir = temp_dir(tag);
-    let link = dir.join("dvl");
-    let domain = domain(tag);
-    let config_path = dir.join("drivers.toml");
-    std::fs::write(&config_path, config).unwrap();
-    let bus = TestBus::open(&domain);
-    let device = DeviceEnd::open(&link);
-    let driver = Driver::spawn(
-        "auv-dvl",
-        &[
-            "--port",
-            link.to_str().unwrap(),
-            "--domain",
-            &domain,
-            "--config",
-            config_path.to_str().unwrap(),
-        ],
-        &dir,
-    );
-    assert!(
-        device.wait_connected(Duration::from_secs(20)),
-        "the driver never opened the port: {}",
-        driver.log()
-    );
+    let Bench {
+        dir,
+        domain,
+        bus,
+        device,
+        driver,
+    } = Bench::start(tag, "auv-dvl", "dvl", config, &[]);
     (dir, domain, bus, device, driver)
 }
 

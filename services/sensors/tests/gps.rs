@@ -92,33 +92,19 @@ fn stream(
 
 #[test]
 fn gga_rmc_vtg_become_ned_fixes_without_fix_is_invalid_and_corrupt_sentences_are_counted() {
-    let dir = temp_dir("gps");
-    let link = dir.join("gps");
-    let domain = domain("gps");
-    let config = dir.join("drivers.toml");
-    std::fs::write(&config, "[gps]\norigin_latitude_deg = 35.1\norigin_longitude_deg = 129.1\norigin_altitude_m = 0.0\n").unwrap();
-    let bus = TestBus::open(&domain);
-    let gps = bus.bus.subscriber(GPS).unwrap();
-    let mut device = DeviceEnd::open(&link);
-    let driver = Driver::spawn(
+    let Bench {
+        bus,
+        mut device,
+        driver,
+        ..
+    } = Bench::start(
+        "gps",
         "auv-gps",
-        &[
-            "--port",
-            link.to_str().unwrap(),
-            "--baud",
-            "115200",
-            "--domain",
-            &domain,
-            "--config",
-            config.to_str().unwrap(),
-        ],
-        &dir,
+        "gps",
+        "[gps]\norigin_latitude_deg = 35.1\norigin_longitude_deg = 129.1\norigin_altitude_m = 0.0\n",
+        &["--baud", "115200"],
     );
-    assert!(
-        device.wait_connected(Duration::from_secs(20)),
-        "{}",
-        driver.log()
-    );
+    let gps = bus.bus.subscriber(GPS).unwrap();
     let frames = (0..50u32).map(|k| match k {
         7 => {
             // A flipped bit in the GGA: its checksum fails.
@@ -223,35 +209,19 @@ fn gga_rmc_vtg_become_ned_fixes_without_fix_is_invalid_and_corrupt_sentences_are
 /// degraded driver's health (what `auv status` shows).
 #[test]
 fn a_fix_far_from_the_origin_is_refused_counted_logged_and_noted() {
-    let dir = temp_dir("gps-far");
-    let link = dir.join("gps");
-    let domain = domain("gps-far");
-    let config = dir.join("drivers.toml");
-    std::fs::write(
-        &config,
-        "[gps]\norigin_latitude_deg = 35.1\norigin_longitude_deg = 129.1\nmax_distance_from_origin_m = 50000.0\n\n[gps.health]\nsilence_ms = 500\n",
-    )
-    .unwrap();
-    let bus = TestBus::open(&domain);
-    let gps = bus.bus.subscriber(GPS).unwrap();
-    let device = DeviceEnd::open(&link);
-    let driver = Driver::spawn(
+    let Bench {
+        bus,
+        device,
+        driver,
+        ..
+    } = Bench::start(
+        "gps-far",
         "auv-gps",
-        &[
-            "--port",
-            link.to_str().unwrap(),
-            "--domain",
-            &domain,
-            "--config",
-            config.to_str().unwrap(),
-        ],
-        &dir,
+        "gps",
+        "[gps]\norigin_latitude_deg = 35.1\norigin_longitude_deg = 129.1\nmax_distance_from_origin_m = 50000.0\n\n[gps.health]\nsilence_ms = 500\n",
+        &[],
     );
-    assert!(
-        device.wait_connected(Duration::from_secs(20)),
-        "{}",
-        driver.log()
-    );
+    let gps = bus.bus.subscriber(GPS).unwrap();
     // 212 km north of the origin, 10 fixes a second for 2 s.
     let (lat, lon) = ORIGIN.to_geodetic(212_000.0, 0.0);
     let far = |k: u32| {

@@ -104,36 +104,20 @@ fn stream(
 
 #[test]
 fn configures_the_mti_publishes_body_frame_samples_counts_bad_frames_and_survives_replugging() {
-    let dir = temp_dir("imu");
-    let link = dir.join("imu");
-    let domain = domain("imu");
-    let config = dir.join("drivers.toml");
     // Mounted facing aft (yaw 180°): the sensor's x and y are the body's −x and −y.
-    std::fs::write(
-        &config,
-        "[imu]\nmounting_rpy_deg = [0.0, 0.0, 180.0]\nmagnetic_field_ut_per_au = 50.0\n",
-    )
-    .unwrap();
-    let bus = TestBus::open(&domain);
-    let imu = bus.bus.subscriber(IMU).unwrap();
-    let mut device = DeviceEnd::open(&link);
-    let driver = Driver::spawn(
+    let Bench {
+        bus,
+        mut device,
+        driver,
+        ..
+    } = Bench::start(
+        "imu",
         "auv-imu",
-        &[
-            "--port",
-            link.to_str().unwrap(),
-            "--domain",
-            &domain,
-            "--config",
-            config.to_str().unwrap(),
-        ],
-        &dir,
+        "imu",
+        "[imu]\nmounting_rpy_deg = [0.0, 0.0, 180.0]\nmagnetic_field_ut_per_au = 50.0\n",
+        &[],
     );
-    assert!(
-        device.wait_connected(Duration::from_secs(20)),
-        "the driver never opened the port: {}",
-        driver.log()
-    );
+    let imu = bus.bus.subscriber(IMU).unwrap();
 
     let asked = answer_configuration(&mut device);
     let ids: Vec<(u16, u16)> = asked
@@ -273,27 +257,19 @@ fn configures_the_mti_publishes_body_frame_samples_counts_bad_frames_and_survive
 
 #[test]
 fn a_device_that_streams_without_acknowledging_is_used_as_it_is() {
-    let dir = temp_dir("imu-mute");
-    let link = dir.join("imu");
-    let domain = domain("imu-mute");
-    let config = dir.join("drivers.toml");
-    std::fs::write(&config, "[imu]\nack_timeout_ms = 100\nconfig_retries = 1\n").unwrap();
-    let bus = TestBus::open(&domain);
-    let imu = bus.bus.subscriber(IMU).unwrap();
-    let mut device = DeviceEnd::open(&link);
-    let driver = Driver::spawn(
+    let Bench {
+        bus,
+        mut device,
+        driver,
+        ..
+    } = Bench::start(
+        "imu-mute",
         "auv-imu",
-        &[
-            "--port",
-            link.to_str().unwrap(),
-            "--domain",
-            &domain,
-            "--config",
-            config.to_str().unwrap(),
-        ],
-        &dir,
+        "imu",
+        "[imu]\nack_timeout_ms = 100\nconfig_retries = 1\n",
+        &[],
     );
-    assert!(device.wait_connected(Duration::from_secs(20)));
+    let imu = bus.bus.subscriber(IMU).unwrap();
     let mut samples = Vec::new();
     // No acknowledgement, ever: just data, for a second.
     stream(&device, &imu, 0..100, &|_| None, &mut samples);

@@ -72,35 +72,19 @@ impl Sonar {
 
 #[test]
 fn steers_across_the_sector_turns_profiles_into_contacts_and_counts_bad_replies() {
-    let dir = temp_dir("sonar");
-    let link = dir.join("sonar");
-    let domain = domain("sonar");
-    let config = dir.join("drivers.toml");
-    std::fs::write(
-        &config,
-        "[sonar]\nsector_center_deg = 0.0\nsector_half_width_deg = 60.0\nstep_grad = 10\nrange_m = 30.0\nnumber_of_samples = 600\nreply_timeout_ms = 300\n",
-    )
-    .unwrap();
-    let bus = TestBus::open(&domain);
-    let sonar = bus.bus.subscriber(SONAR).unwrap();
-    let mut device = DeviceEnd::open(&link);
-    let driver = Driver::spawn(
+    let Bench {
+        bus,
+        mut device,
+        driver,
+        ..
+    } = Bench::start(
+        "sonar",
         "auv-sonar",
-        &[
-            "--port",
-            link.to_str().unwrap(),
-            "--domain",
-            &domain,
-            "--config",
-            config.to_str().unwrap(),
-        ],
-        &dir,
+        "sonar",
+        "[sonar]\nsector_center_deg = 0.0\nsector_half_width_deg = 60.0\nstep_grad = 10\nrange_m = 30.0\nnumber_of_samples = 600\nreply_timeout_ms = 300\n",
+        &[],
     );
-    assert!(
-        device.wait_connected(Duration::from_secs(20)),
-        "{}",
-        driver.log()
-    );
+    let sonar = bus.bus.subscriber(SONAR).unwrap();
     let mut emulator = Sonar {
         decoder: PingDecoder::new(),
         angles: Vec::new(),

@@ -54,6 +54,53 @@ pub fn wait_until(timeout: Duration, mut condition: impl FnMut() -> bool) -> boo
     }
 }
 
+/// A driver under test, connected: its folder, its domain and bus, the device's end of its
+/// pty, and the process.
+pub struct Bench {
+    pub dir: PathBuf,
+    pub domain: String,
+    pub bus: TestBus,
+    pub device: DeviceEnd,
+    pub driver: Driver,
+}
+
+impl Bench {
+    /// `binary` in a folder and a domain of its own for `tag`, on a pty named `port` there,
+    /// with `config` as its drivers.toml and `extra` arguments; returns once the driver has
+    /// the port open.
+    pub fn start(tag: &str, binary: &str, port: &str, config: &str, extra: &[&str]) -> Self {
+        let dir = temp_dir(tag);
+        let link = dir.join(port);
+        let domain = domain(tag);
+        let config_path = dir.join("drivers.toml");
+        std::fs::write(&config_path, config).expect("the test's config is written");
+        let bus = TestBus::open(&domain);
+        let device = DeviceEnd::open(&link);
+        let mut args = vec![
+            "--port",
+            link.to_str().expect("a UTF-8 path"),
+            "--domain",
+            &domain,
+            "--config",
+            config_path.to_str().expect("a UTF-8 path"),
+        ];
+        args.extend_from_slice(extra);
+        let driver = Driver::spawn(binary, &args, &dir);
+        assert!(
+            device.wait_connected(Duration::from_secs(20)),
+            "the driver never opened the port: {}",
+            driver.log()
+        );
+        Self {
+            dir,
+            domain,
+            bus,
+            device,
+            driver,
+        }
+    }
+}
+
 /// A driver process, stopped with SIGTERM (then SIGKILL) when dropped; its log in a file.
 pub struct Driver {
     pub child: Child,
