@@ -7,7 +7,7 @@
 //! same waypoint of the same mission once resumed.
 
 use crate::autopilot::AutopilotConfig;
-use crate::autopilot::{Autopilot, Command, Mode, NavState};
+use crate::autopilot::{Autopilot, Command, ControlOutput, Mode, NavState};
 use crate::avoidance::SonarContact;
 use crate::bus::{
     ManualInput, command_from_bus, manual_command, mission_from_bus, nav_age_s, nav_from_bus,
@@ -126,6 +126,7 @@ pub struct ControlStage {
     manual_fresh: bool,
     manual_timeout_ns: u64,
     last_step: Option<StepInputs>,
+    last_output: ControlOutput,
 }
 
 impl ControlStage {
@@ -156,6 +157,7 @@ impl ControlStage {
             manual_fresh: false,
             manual_timeout_ns: file.process.manual_input_timeout_ns(),
             last_step: None,
+            last_output: ControlOutput::default(),
         })
     }
 
@@ -165,6 +167,11 @@ impl ControlStage {
 
     pub fn autopilot_mut(&mut self) -> &mut Autopilot {
         &mut self.autopilot
+    }
+
+    /// The last step's output, as the autopilot gave it.
+    pub fn output(&self) -> &ControlOutput {
+        &self.last_output
     }
 
     /// The horizontal and the vertical sonar's contacts given to the last step.
@@ -413,6 +420,7 @@ impl Stage for ControlStage {
             step.dt_s,
         );
         self.last_step = Some(step);
+        self.last_output = output;
         let mut setpoint = setpoint_to_bus(&output);
         setpoint.mission_id = mission_id.unwrap_or(0);
         setpoint.header = Header {

@@ -51,6 +51,7 @@ pub fn mission_from_file(file: &MissionFile) -> Result<Mission, ScenarioError> {
 #[derive(Debug, Clone)]
 pub struct Configs {
     pub control: ControlFile,
+    pub actuators: auv_actuators::ActuatorsConfig,
     pub servo: MassShifterConfig,
     pub estimator: auv_estimator::Config,
     pub vehicle: VehicleParams,
@@ -66,6 +67,7 @@ impl Configs {
     pub fn defaults() -> Self {
         Self {
             control: ControlFile::default(),
+            actuators: auv_actuators::ActuatorsConfig::default(),
             servo: MassShifterConfig::default(),
             estimator: auv_estimator::Config::default(),
             vehicle: VehicleParams::default(),
@@ -76,7 +78,7 @@ impl Configs {
         }
     }
 
-    /// The files of the stack in `configs_dir` (`control.toml`, `mass-shifter.toml`,
+    /// The files of the stack in `configs_dir` (`control.toml`, `actuators.toml`, `mass-shifter.toml`,
     /// `estimator.toml`, `vehicle.toml`, `simulator.toml`) and `missions_dir/default.toml`.
     pub fn load(configs_dir: &Path, missions_dir: &Path) -> Result<Self, ScenarioError> {
         let mut c = Self::defaults();
@@ -98,6 +100,11 @@ impl Configs {
             c.control = ControlFile::parse(&text).map_err(|e| bad(&path, &e))?;
             c.sources.push(path.display().to_string());
         }
+        if let Some((path, text)) = read(configs_dir.join("actuators.toml"))? {
+            c.actuators =
+                auv_actuators::ActuatorsConfig::parse(&text).map_err(|e| bad(&path, &e))?;
+            c.sources.push(path.display().to_string());
+        }
         if let Some((path, text)) = read(configs_dir.join("mass-shifter.toml"))? {
             let file: MassShifterFile = toml::from_str(&text).map_err(|e| bad(&path, &e))?;
             file.servo.validate().map_err(|e| bad(&path, &e))?;
@@ -105,10 +112,7 @@ impl Configs {
             c.sources.push(path.display().to_string());
         }
         if let Some((path, text)) = read(configs_dir.join("estimator.toml"))? {
-            let config: auv_estimator::Config =
-                toml::from_str(&text).map_err(|e| bad(&path, &e))?;
-            config.validate().map_err(|e| bad(&path, &e))?;
-            c.estimator = config;
+            c.estimator = auv_estimator::Config::parse(&text).map_err(|e| bad(&path, &e))?;
             c.sources.push(path.display().to_string());
         }
         let vehicle = configs_dir.join("vehicle.toml");

@@ -500,6 +500,7 @@ fn setup(options: &Options, environment: Environment, initial: PlantState) -> St
         environment,
         initial,
         autopilot: c.control,
+        actuators: c.actuators.clone(),
         servo: c.servo,
         estimator: c.estimator,
         sensors: SensorSpecs::default(),

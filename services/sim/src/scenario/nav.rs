@@ -589,6 +589,7 @@ pub fn dvl_ins_long(options: &Options) -> Result<Report, ScenarioError> {
         },
         initial: super::stack::under_way(&c.vehicle, [-20.0, 0.0, depth], 0.0, 0.0, 1.5),
         autopilot: c.control,
+        actuators: c.actuators.clone(),
         servo: c.servo,
         estimator,
         sensors: SensorSpecs::default(),

@@ -1,9 +1,10 @@
 //! The whole onboard stack in one process, stepped in simulated time: the plant at 1 kHz, the
-//! sensor models, the navigation filter (`auv-estimator`, on every 100 Hz IMU sample), the
+//! sensor models, the estimator's stage (`auv-estimator`, on every 100 Hz IMU sample), the
 //! sonar chain (the Ping360 model answering the driver's sweep, the driver's profile → contacts
-//! logic from `auv-sensors`, the control process's [`SonarPicture`]), the autopilot
-//! (`auv-control`, 100 Hz, right after each navigation step, as the data-triggered processes
-//! run) and the 500 Hz mass-shifter servo. Nothing here touches a clock, a pty or the bus, so a
+//! logic from `auv-sensors`), control's stage (`auv-control`, 100 Hz, right after each
+//! navigation step, as the data-triggered processes run, the sonars' contacts and the
+//! operator's commands as its side inputs), the actuators' command logic and the 500 Hz
+//! mass-shifter servo. Nothing here touches a clock, a pty or the bus, so a
 //! run is deterministic per seed and runs much faster than real time.
 //!
 //! What the in-process chain leaves out of the process stack: the wire encodings (every value
@@ -16,7 +17,7 @@ use crate::sensors::{
     Noise,
 };
 use crate::sonar::{PingRequest, Pose, SonarModel, SonarSpec, nearest_obstacle_m};
-use auv_control::perception::SonarPicture;
+use auv_control::stage::{ControlInput, ControlStage};
 use auv_control::{Autopilot, AutopilotConfig, Command, ControlOutput, NavState, SonarContact};
 use auv_estimator::stage::{EstimatorInput, EstimatorStage};
 use auv_estimator::{Estimator, InitialState, Mode as NavMode, NavOutput};
@@ -109,6 +110,8 @@ pub struct StackSetup {
     pub environment: Environment,
     pub initial: PlantState,
     pub autopilot: auv_control::file::ControlFile,
+    /// The rudder linkage and thrust limits (`configs/actuators.toml`).
+    pub actuators: auv_actuators::ActuatorsConfig,
     pub servo: MassShifterConfig,
     pub estimator: auv_estimator::Config,
     pub sensors: SensorSpecs,
@@ -137,6 +140,8 @@ pub enum StackError {
     Servo(#[from] auv_mass_shifter::law::InvalidSetting),
     #[error("estimator: {0}")]
     Estimator(#[from] auv_estimator::ConfigError),
+    #[error("control: {0}")]
+    ControlStage(String),
     #[error("estimator's parameters: {0}")]
     EstimatorParams(#[from] auv_runtime::params::ParamFileError),
 }
@@ -151,17 +156,11 @@ struct SonarChain {
     profile: Vec<u8>,
     /// The ping in flight: when its answer is due (ns) and its head angle.
     pending: Option<(u64, u16)>,
-    picture: SonarPicture,
     pings: u64,
 }
 
 impl SonarChain {
-    fn new(
-        spec: &SonarSpec,
-        driver: &auv_sensors::sonar::SonarConfig,
-        picture: SonarPicture,
-        noise: Noise,
-    ) -> Self {
+    fn new(spec: &SonarSpec, driver: &auv_sensors::sonar::SonarConfig, noise: Noise) -> Self {
         let settings = driver.ping_settings();
         Self {
             model: SonarModel::new(spec.clone(), noise),
@@ -171,7 +170,6 @@ impl SonarChain {
             mounting: driver.mounting(),
             params: driver.contact_params(),
             pending: None,
-            picture,
             pings: 0,
         }
     }
@@ -195,28 +193,35 @@ impl SonarChain {
         self.pings += 1;
     }
 
-    /// Delivers a due answer to the picture and asks for the next angle.
-    fn service(&mut self, now_ns: u64, env: &Environment, truth: &SimTruth, nav: &NavState) {
+    /// A due answer's contacts, as the driver publishes them; asks for the next angle.
+    fn service(
+        &mut self,
+        now_ns: u64,
+        env: &Environment,
+        truth: &SimTruth,
+    ) -> Option<ipc_types::SonarContacts> {
         match self.pending {
-            None => self.request(now_ns, env, truth),
+            None => {
+                self.request(now_ns, env, truth);
+                None
+            }
             Some((due, angle)) if now_ns >= due => {
                 let settings = PingSettings {
                     angle_grad: angle,
                     ..self.settings
                 };
-                if let Some(ping) = auv_sensors::sonar::contacts_from_profile(
+                let ping = auv_sensors::sonar::contacts_from_profile(
                     &settings,
                     &self.profile,
                     &self.mounting,
                     &self.params,
                     now_ns,
-                ) {
-                    self.picture.add_ping(&ping, nav, now_ns);
-                }
+                );
                 self.sweep.advance();
                 self.request(now_ns, env, truth);
+                ping
             }
-            Some(_) => {}
+            Some(_) => None,
         }
     }
 }
@@ -235,17 +240,19 @@ pub struct Stack {
     vertical_sonar: Option<SonarChain>,
     /// The estimator's stage, as its process runs it.
     filter: InProcess<EstimatorStage>,
-    autopilot: Autopilot,
+    /// Control's stage, as its process runs it.
+    control: InProcess<ControlStage>,
+    /// The command last given to control.
+    command_given: Option<Command>,
+    actuators: auv_actuators::ActuatorsConfig,
+    /// Control's last setpoint.
+    setpoint: ipc_types::Setpoint,
     servo: MassShifterServo,
     nav_source: NavSource,
     truth: SimTruth,
     nav: NavState,
     nav_output: NavOutput,
     output: ControlOutput,
-    contacts: [SonarContact; 64],
-    contact_count: usize,
-    vertical_contacts: [SonarContact; 64],
-    vertical_contact_count: usize,
     mass_force_n: f64,
     steps: u64,
     last_imu_ns: Option<u64>,
@@ -262,7 +269,14 @@ impl Stack {
         let mut plant = Plant::new(vehicle, setup.initial)?;
         plant.set_current_ned_mps(setup.environment.current_ned_mps)?;
         let noise = |s| Noise::new(setup.seed, s);
-        let autopilot = setup.autopilot.autopilot()?;
+        let control = ControlStage::new(
+            &setup.autopilot,
+            ipc_types::limits::OperatingLimits::default(),
+            None,
+        )
+        .map_err(|e| StackError::ControlStage(e.to_string()))?;
+        let (control_params, _) =
+            auv_runtime::params::Params::load("control", setup.autopilot.autopilot, None)?;
         let servo = MassShifterServo::new(setup.servo)?;
         let sensors = &setup.sensors;
         let mut stack = Self {
@@ -274,35 +288,28 @@ impl Stack {
             depth_spec: sensors.depth.clone(),
             gps_origin: sensors.gps.origin(),
             sonar: sensors.sonar_enabled.then(|| {
-                SonarChain::new(
-                    &sensors.sonar,
-                    &sensors.sonar_driver,
-                    setup.autopilot.process.sonar_picture(),
-                    noise(stream::SONAR),
-                )
+                SonarChain::new(&sensors.sonar, &sensors.sonar_driver, noise(stream::SONAR))
             }),
             vertical_sonar: sensors.vertical_sonar_enabled.then(|| {
                 SonarChain::new(
                     &sensors.vertical_sonar,
                     &sensors.vertical_sonar_driver,
-                    setup.autopilot.process.vertical_sonar_picture(),
                     noise(stream::VERTICAL_SONAR),
                 )
             }),
             plant,
             env: setup.environment.clone(),
             filter: estimator_stage(Estimator::new(setup.estimator)?)?,
-            autopilot,
+            control: InProcess::from_stage(control, control_params),
+            command_given: None,
+            actuators: setup.actuators.clone(),
+            setpoint: ipc_types::Setpoint::default(),
             servo,
             nav_source: setup.nav,
             truth: SimTruth::default(),
             nav: NavState::default(),
             nav_output: Estimator::new(setup.estimator)?.output(),
             output: ControlOutput::default(),
-            contacts: [SonarContact::default(); 64],
-            contact_count: 0,
-            vertical_contacts: [SonarContact::default(); 64],
-            vertical_contact_count: 0,
             mass_force_n: 0.0,
             steps: 0,
             last_imu_ns: None,
@@ -363,21 +370,21 @@ impl Stack {
     }
 
     pub fn autopilot(&self) -> &Autopilot {
-        &self.autopilot
+        self.control.stage().autopilot()
     }
 
     pub fn autopilot_mut(&mut self) -> &mut Autopilot {
-        &mut self.autopilot
+        self.control.stage_mut().autopilot_mut()
     }
 
     /// The sonar picture handed to the autopilot at the last control step.
     pub fn contacts(&self) -> &[SonarContact] {
-        &self.contacts[..self.contact_count]
+        self.control.stage().contacts().0
     }
 
     /// The vertical-plane sonar's picture handed to the autopilot at the last control step.
     pub fn vertical_contacts(&self) -> &[SonarContact] {
-        &self.vertical_contacts[..self.vertical_contact_count]
+        self.control.stage().contacts().1
     }
 
     /// Pings answered so far.
@@ -405,32 +412,18 @@ impl Stack {
     pub fn step(&mut self, command: &Command) {
         let k = self.steps;
         let now_ns = k * MS_NS;
+        self.service_sonars(now_ns);
         if k.is_multiple_of(10) {
-            self.navigate(now_ns);
-            if let Some(sonar) = &mut self.sonar {
-                sonar.service(now_ns, &self.env, &self.truth, &self.nav);
-                self.contact_count = sonar.picture.relative_to(&self.nav, &mut self.contacts);
+            let nav = self.navigate(now_ns);
+            if self.command_given != Some(*command) {
+                self.control
+                    .push(ControlInput::Command(command_to_bus(command, now_ns)));
+                self.command_given = Some(*command);
             }
-            if let Some(sonar) = &mut self.vertical_sonar {
-                sonar.service(now_ns, &self.env, &self.truth, &self.nav);
-                self.vertical_contact_count = sonar
-                    .picture
-                    .relative_to(&self.nav, &mut self.vertical_contacts);
+            if let Some(setpoint) = self.control.cycle(now_ns, Input::Sample(&nav)) {
+                self.setpoint = setpoint;
             }
-            self.output = self.autopilot.step_with_vertical_sonar(
-                &self.nav,
-                &self.contacts[..self.contact_count],
-                &self.vertical_contacts[..self.vertical_contact_count],
-                command,
-                0.01,
-            );
-        } else {
-            for sonar in [&mut self.sonar, &mut self.vertical_sonar]
-                .into_iter()
-                .flatten()
-            {
-                sonar.service(now_ns, &self.env, &self.truth, &self.nav);
-            }
+            self.output = *self.control.stage().output();
         }
         if k.is_multiple_of(2) {
             let s = self.plant.state();
@@ -446,12 +439,21 @@ impl Stack {
                 )
                 .force_n;
         }
-        // The actuators process: bow-to-starboard setpoint → the RX-28's goal position with the
-        // linkage's sign (the plant takes δr in the REMUS sign), quantised as the servo is.
-        let goal = auv_wire::dynamixel::rad_to_position(-self.output.rudder_rad);
+        // What the actuators process commands for the setpoint: the rudder through its linkage
+        // to the RX-28's goal position (whose angle the plant takes as δr, the REMUS sign),
+        // quantised as the servo is; the thrust within its limits.
+        let a = &self.actuators;
+        let commanded = auv_actuators::command_for(
+            Some(&self.setpoint),
+            now_ns,
+            a.setpoint_timeout_ns(),
+            &a.rudder,
+            &a.thrust,
+        );
+        let goal = a.rudder.goal_position(commanded.rudder_rad);
         let inputs = ActuatorInputs {
             rudder_cmd_rad: auv_wire::dynamixel::position_to_rad(goal),
-            thrust_cmd_n: self.output.thrust_n,
+            thrust_cmd_n: commanded.thrust_n,
             mass_motor_force_n: self.mass_force_n,
         };
         self.plant.step(inputs, 0.001);
@@ -459,9 +461,23 @@ impl Stack {
         self.refresh_truth();
     }
 
+    /// Answers due pings; their contacts go to control as the drivers publish them.
+    fn service_sonars(&mut self, now_ns: u64) {
+        if let Some(sonar) = &mut self.sonar
+            && let Some(ping) = sonar.service(now_ns, &self.env, &self.truth)
+        {
+            self.control.push(ControlInput::Sonar(ping));
+        }
+        if let Some(sonar) = &mut self.vertical_sonar
+            && let Some(ping) = sonar.service(now_ns, &self.env, &self.truth)
+        {
+            self.control.push(ControlInput::VerticalSonar(ping));
+        }
+    }
+
     /// The IMU sample of this instant, the aids due at it, and the navigation the autopilot
-    /// gets.
-    fn navigate(&mut self, now_ns: u64) {
+    /// gets, as `nav/state` stamped now.
+    fn navigate(&mut self, now_ns: u64) -> ipc_types::NavState {
         let k = self.steps;
         let dt = self
             .last_imu_ns
@@ -526,36 +542,32 @@ impl Stack {
         // fused (10 ms sooner); the runner's autopilot gets the state with them.
         let _ = self.filter.cycle(now_ns, Input::Sample(&sample));
         self.nav_output = self.filter.stage().output_now();
-        let o = &self.nav_output;
-        let nav = match self.nav_source {
-            NavSource::Estimator => NavState {
-                position_ned_m: o.position_ned_m,
-                euler_rad: o.euler_rad,
-                velocity_body_mps: o.velocity_body_mps,
-                body_rate_radps: o.body_rate_radps,
-                altitude_m: o.altitude_m.unwrap_or(f64::NAN),
-                valid: matches!(o.mode, NavMode::Navigating | NavMode::DeadReckoning),
-                age_s: 0.0,
-                position_sigma_m: (o.covariance_diag[0] + o.covariance_diag[1]).sqrt(),
-            },
+        let mut nav = match self.nav_source {
+            NavSource::Estimator => auv_estimator::bus::nav_to_bus(&self.nav_output, now_ns),
             NavSource::Truth => {
                 let t = &self.truth;
                 // Over-ground velocity in body axes (what a DVL-aided filter estimates).
                 let r = crate::sensors::body_to_ned(t.euler_rad);
                 let v = r.inverse() * nalgebra::Vector3::from(t.velocity_ned_mps);
-                NavState {
+                ipc_types::NavState {
+                    header: Header {
+                        status: status::VALID,
+                        ..Header::default()
+                    },
                     position_ned_m: t.position_ned_m,
                     euler_rad: t.euler_rad,
                     velocity_body_mps: [v.x, v.y, v.z],
                     body_rate_radps: t.body_rate_radps,
                     altitude_m: t.altitude_m,
-                    valid: true,
-                    age_s: 0.0,
-                    position_sigma_m: 0.0,
+                    mode: ipc_types::NavMode::Navigating,
+                    ..ipc_types::NavState::default()
                 }
             }
         };
-        self.nav = nav;
+        nav.header.stamp_ns = now_ns;
+        nav.header.origin_ns = now_ns;
+        self.nav = auv_control::bus::nav_from_bus(&nav, 0.0);
+        nav
     }
 
     fn refresh_truth(&mut self) {
@@ -615,6 +627,23 @@ impl Stack {
                 below - radius
             })
             .fold(f64::INFINITY, f64::min)
+    }
+}
+
+/// An operator's command as the ground link puts it on the bus.
+fn command_to_bus(command: &Command, now_ns: u64) -> ipc_types::Command {
+    ipc_types::Command {
+        header: Header {
+            stamp_ns: now_ns,
+            status: status::VALID,
+            ..Header::default()
+        },
+        kind: ipc_types::CommandKind::SetMode,
+        mode: auv_control::bus::mode_to_bus(command.mode),
+        heading_rad: command.heading_rad.unwrap_or(f64::NAN),
+        depth_m: command.depth_m.unwrap_or(f64::NAN),
+        speed_mps: command.speed_mps,
+        ..ipc_types::Command::default()
     }
 }
 
