@@ -6,11 +6,11 @@
 
 use auv_control::stage::{ControlInput, ControlOptions, ControlStage};
 use auv_estimator::stage::{EstimatorInput, EstimatorStage};
-use auv_estimator::synthetic::{
-    DepthModel, DvlModel, DvlSpec, Gaussian, GpsModel, GpsSpec, ImuModel, ImuSpec, Path,
-};
 use auv_runtime::stage::{InProcess, NoOptions, StageConfig};
 use auv_runtime::{Bus, Domain, Input, Subscriber, monotonic_ns};
+use auv_synthetic::{
+    DepthModel, DvlModel, DvlSpec, GpsModel, GpsSpec, ImuModel, ImuSpec, Lcg, Path,
+};
 use auv_tests::{bin, terminate, unique_domain, workspace_root};
 use ipc_types::topics::{COMMAND, DEPTH, DVL, GPS, HEALTH, IMU, MISSION_PLAN, NAV_STATE, SETPOINT};
 use ipc_types::{
@@ -19,23 +19,6 @@ use ipc_types::{
 };
 use std::process::{Child, Command as Process, Stdio};
 use std::time::{Duration, Instant};
-
-/// A deterministic noise source.
-struct Lcg(u64);
-
-impl Gaussian for Lcg {
-    fn standard_normal(&mut self) -> f64 {
-        let mut sum = 0.0;
-        for _ in 0..12 {
-            self.0 = self
-                .0
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            sum += (self.0 >> 11) as f64 / (1u64 << 53) as f64;
-        }
-        sum - 6.0
-    }
-}
 
 fn header(stamp_ns: u64) -> Header {
     Header {

@@ -268,93 +268,44 @@ impl VerticalAvoidance {
                 ..VerticalOutput::default()
             };
         }
-        let echo_point = |c: &SonarContact| {
-            let usable = c.range_m.is_finite()
-                && c.range_m > 0.0
-                && c.bearing_rad.is_finite()
-                && c.elevation_rad.is_finite()
-                && c.strength >= cfg.min_strength;
-            if !usable {
-                return None;
-            }
-            let (h, down) = c.horizontal_and_down_m(input.pitch_rad);
-            let bearing = input.heading_rad + c.bearing_rad;
-            Some(EchoPoint {
-                north_m: input.north_m + h * bearing.cos(),
-                east_m: input.east_m + h * bearing.sin(),
-                top_depth_m: input.depth_m + down,
-                horizontal_m: h,
-                bearing_rad: c.bearing_rad,
-            })
-        };
-        // Each scan's usable echoes, placed once for this step.
-        let place = |scan: &[SonarContact], out: &mut [EchoPoint; CONTACT_CAPACITY]| {
-            let mut len = 0;
-            for p in scan.iter().take(CONTACT_CAPACITY).filter_map(echo_point) {
-                out[len] = p;
-                len += 1;
-            }
-            len
-        };
-        let mut horizontal = [EchoPoint::default(); CONTACT_CAPACITY];
-        let horizontal_len = place(contacts, &mut horizontal);
-        let horizontal = &horizontal[..horizontal_len];
-        let mut vertical = [EchoPoint::default(); CONTACT_CAPACITY];
-        let vertical_len = place(vertical_contacts, &mut vertical);
-        let vertical = &vertical[..vertical_len];
-        // Where, in this step's echoes, something cannot be passed over.
-        let mut unpassable = [(0.0, 0.0); 2 * CONTACT_CAPACITY];
-        let mut unpassable_len = 0;
-        if input.horizontal_avoidance_on {
-            for p in horizontal.iter().chain(vertical) {
-                if p.top_depth_m - cfg.safe_height_m < 0.0 {
-                    unpassable[unpassable_len] = (p.north_m, p.east_m);
-                    unpassable_len += 1;
-                }
-            }
-        }
-        let unpassable = &unpassable[..unpassable_len];
-        let near_unpassable = |n: f64, e: f64| {
-            unpassable
-                .iter()
-                .any(|&(un, ue)| (un - n).hypot(ue - e) <= cfg.association_radius_m)
-        };
-        // A vertical-scan echo at this horizontal distance and bearing: the horizontal scan's
-        // echoes that could be the same thing (as far, within the fan). It is someone else's
-        // when there are such echoes and none of them is a passable one in the corridor.
-        let fan_elsewhere = |horizontal_m: f64, bearing_rad: f64| {
-            let mut matched = false;
-            // The fan, widened by the association radius across it.
-            let half_width = cfg.vertical_fan_half_width_rad
-                + cfg
-                    .association_radius_m
-                    .atan2(horizontal_m.max(f64::MIN_POSITIVE));
-            for p in horizontal {
-                if (p.horizontal_m - horizontal_m).abs() > cfg.association_radius_m
-                    || (p.bearing_rad - bearing_rad).abs() > half_width
-                {
-                    continue;
-                }
-                matched = true;
-                let passable = p.top_depth_m - cfg.safe_height_m >= 0.0;
-                let across = p.horizontal_m * p.bearing_rad.sin();
-                if passable && across.abs() <= cfg.corridor_half_width_m {
-                    return false;
-                }
-            }
-            matched
-        };
+        let echoes = StepEchoes::place(contacts, vertical_contacts, input, cfg);
+        self.forget_explained(&echoes, input, cfg);
+        // The command the remembered points give here, before this step's echoes: new ramps
+        // start from it.
+        let current = self.limit_here(input, cfg, base);
+        self.remember(&echoes, input, cfg, current);
+        let step = self.command(input, cfg, base);
+        self.shape(step, input, cfg, base)
+    }
+
+    /// Forgets the remembered points this step's echoes explain otherwise: near one that
+    /// cannot be passed over, or (seen by the vertical scan) someone else's in its fan.
+    fn forget_explained(
+        &mut self,
+        echoes: &StepEchoes,
+        input: &VerticalInput,
+        cfg: &VerticalAvoidanceConfig,
+    ) {
         for m in self.memory.iter_mut() {
             if let Some(r) = m {
                 let (along, across) = Self::along_and_across(input, r.north_m, r.east_m);
-                let fan_hides = || fan_elsewhere(along.hypot(across), across.atan2(along));
-                if near_unpassable(r.north_m, r.east_m) || (r.fan && fan_hides()) {
+                let fan_hides =
+                    || echoes.fan_elsewhere(cfg, along.hypot(across), across.atan2(along));
+                if echoes.near_unpassable(cfg, r.north_m, r.east_m) || (r.fan && fan_hides()) {
                     *m = None;
                 }
             }
         }
-        // The command the remembered points give here, before this step's echoes: new ramps
-        // start from it.
+    }
+
+    /// The lowest limit the remembered points in the corridor give at the vehicle (`base`
+    /// without any); marks every point out of view until this step's echoes see it.
+    fn limit_here(
+        &mut self,
+        input: &VerticalInput,
+        cfg: &VerticalAvoidanceConfig,
+        base: f64,
+    ) -> f64 {
         let mut current = base;
         for r in self.memory.iter_mut().flatten() {
             r.in_view = false;
@@ -363,10 +314,25 @@ impl VerticalAvoidance {
                 current = current.min(Self::limit(cfg, r, along));
             }
         }
-        let tagged = horizontal
+        current
+    }
+
+    /// Takes this step's echoes of tops to climb over into memory: a point near a remembered
+    /// one refreshes it (a higher top steepens its ramp), a new one takes a free slot or the
+    /// least constraining point's.
+    fn remember(
+        &mut self,
+        echoes: &StepEchoes,
+        input: &VerticalInput,
+        cfg: &VerticalAvoidanceConfig,
+        current: f64,
+    ) {
+        let base = input.base_depth_ref_m;
+        let tagged = echoes
+            .horizontal()
             .iter()
             .map(|p| (p, false))
-            .chain(vertical.iter().map(|p| (p, true)));
+            .chain(echoes.vertical().iter().map(|p| (p, true)));
         for (p, fan) in tagged {
             if p.bearing_rad.abs() > cfg.bearing_window_rad {
                 continue;
@@ -378,8 +344,8 @@ impl VerticalAvoidance {
             }
             if input.horizontal_avoidance_on
                 && (z_c < 0.0
-                    || near_unpassable(n, e)
-                    || (fan && fan_elsewhere(p.horizontal_m, p.bearing_rad)))
+                    || echoes.near_unpassable(cfg, n, e)
+                    || (fan && echoes.fan_elsewhere(cfg, p.horizontal_m, p.bearing_rad)))
             {
                 continue; // cannot be passed over: the horizontal avoidance's
             }
@@ -434,11 +400,24 @@ impl VerticalAvoidance {
                 self.memory[i] = Some(new);
             }
         }
-        let mut cmd = base;
-        let mut rate = 0.0;
-        let mut slope_out = 0.0;
-        let mut speed_limit: Option<f64> = None;
-        let (mut tracked, mut in_view) = (0, 0);
+    }
+
+    /// The command the remembered points give (points passed are forgotten), with its rate,
+    /// its slope, the speed the climb allows and the count of points.
+    fn command(
+        &mut self,
+        input: &VerticalInput,
+        cfg: &VerticalAvoidanceConfig,
+        base: f64,
+    ) -> StepCommand {
+        let mut out = StepCommand {
+            depth_ref_m: base,
+            rate_mps: 0.0,
+            slope: 0.0,
+            speed_limit_mps: None,
+            tracked: 0,
+            in_view: 0,
+        };
         for m in self.memory.iter_mut() {
             let Some(r) = m else { continue };
             let (along, across) = Self::along_and_across(input, r.north_m, r.east_m);
@@ -446,8 +425,8 @@ impl VerticalAvoidance {
                 *m = None;
                 continue;
             }
-            tracked += 1;
-            in_view += r.in_view as usize;
+            out.tracked += 1;
+            out.in_view += r.in_view as usize;
             if across.abs() > cfg.corridor_half_width_m {
                 continue;
             }
@@ -456,22 +435,36 @@ impl VerticalAvoidance {
                 let climb_slope = (input.depth_m - z_c) / along.max(cfg.min_slope_distance_m);
                 if climb_slope > 0.0 {
                     let limit = (cfg.climb_rate_mps / climb_slope).max(cfg.min_speed_mps);
-                    speed_limit = Some(speed_limit.map_or(limit, |s: f64| s.min(limit)));
+                    out.speed_limit_mps =
+                        Some(out.speed_limit_mps.map_or(limit, |s: f64| s.min(limit)));
                 }
             }
             let l = Self::limit(cfg, r, along);
             // ≤: a ramp that starts exactly at the base reference is reported (and its rate
             // fed forward) from the step it is first seen.
-            if l <= cmd {
-                cmd = l;
-                rate = if along > 0.0 {
+            if l <= out.depth_ref_m {
+                out.depth_ref_m = l;
+                out.rate_mps = if along > 0.0 {
                     -r.slope * input.speed_mps.max(0.0)
                 } else {
                     0.0
                 };
-                slope_out = r.slope;
+                out.slope = r.slope;
             }
         }
+        out
+    }
+
+    /// The output from the points' command: the altitude floor, no higher than the surface,
+    /// back down no faster than the return rate, and the speed limit raised gradually.
+    fn shape(
+        &mut self,
+        step: StepCommand,
+        input: &VerticalInput,
+        cfg: &VerticalAvoidanceConfig,
+        base: f64,
+    ) -> VerticalOutput {
+        let (mut cmd, mut rate) = (step.depth_ref_m, step.rate_mps);
         let mut altitude_floor = false;
         if cfg.min_altitude_m > 0.0 && input.altitude_m.is_finite() {
             let floor = input.depth_m - (cfg.min_altitude_m - input.altitude_m);
@@ -498,7 +491,7 @@ impl VerticalAvoidance {
         }
         let active = cmd < base - 1e-9;
         self.previous_ref = Some((cmd, active));
-        self.speed_limit_mps = match (speed_limit, self.speed_limit_mps) {
+        self.speed_limit_mps = match (step.speed_limit_mps, self.speed_limit_mps) {
             (Some(limit), Some(previous)) => {
                 Some(limit.min(previous + cfg.speed_recovery_mps2 * dt))
             }
@@ -512,11 +505,143 @@ impl VerticalAvoidance {
             depth_ref_rate_mps: rate,
             active,
             altitude_floor,
-            tracked,
-            in_view,
-            slope: slope_out,
+            tracked: step.tracked,
+            in_view: step.in_view,
+            slope: step.slope,
             speed_limit_mps: self.speed_limit_mps,
         }
+    }
+}
+
+/// What the remembered points command in one step, before its shaping.
+#[derive(Debug, Clone, Copy)]
+struct StepCommand {
+    depth_ref_m: f64,
+    rate_mps: f64,
+    slope: f64,
+    speed_limit_mps: Option<f64>,
+    tracked: usize,
+    in_view: usize,
+}
+
+/// One step's usable echoes of both scans placed in NED, and where among them something
+/// cannot be passed over.
+struct StepEchoes {
+    horizontal: [EchoPoint; CONTACT_CAPACITY],
+    horizontal_len: usize,
+    vertical: [EchoPoint; CONTACT_CAPACITY],
+    vertical_len: usize,
+    unpassable: [(f64, f64); 2 * CONTACT_CAPACITY],
+    unpassable_len: usize,
+}
+
+impl StepEchoes {
+    fn place(
+        contacts: &[SonarContact],
+        vertical_contacts: &[SonarContact],
+        input: &VerticalInput,
+        cfg: &VerticalAvoidanceConfig,
+    ) -> Self {
+        let echo_point = |c: &SonarContact| {
+            let usable = c.range_m.is_finite()
+                && c.range_m > 0.0
+                && c.bearing_rad.is_finite()
+                && c.elevation_rad.is_finite()
+                && c.strength >= cfg.min_strength;
+            if !usable {
+                return None;
+            }
+            let (h, down) = c.horizontal_and_down_m(input.pitch_rad);
+            let bearing = input.heading_rad + c.bearing_rad;
+            Some(EchoPoint {
+                north_m: input.north_m + h * bearing.cos(),
+                east_m: input.east_m + h * bearing.sin(),
+                top_depth_m: input.depth_m + down,
+                horizontal_m: h,
+                bearing_rad: c.bearing_rad,
+            })
+        };
+        let place = |scan: &[SonarContact], out: &mut [EchoPoint; CONTACT_CAPACITY]| {
+            let mut len = 0;
+            for p in scan.iter().take(CONTACT_CAPACITY).filter_map(echo_point) {
+                out[len] = p;
+                len += 1;
+            }
+            len
+        };
+        let mut echoes = Self {
+            horizontal: [EchoPoint::default(); CONTACT_CAPACITY],
+            horizontal_len: 0,
+            vertical: [EchoPoint::default(); CONTACT_CAPACITY],
+            vertical_len: 0,
+            unpassable: [(0.0, 0.0); 2 * CONTACT_CAPACITY],
+            unpassable_len: 0,
+        };
+        echoes.horizontal_len = place(contacts, &mut echoes.horizontal);
+        echoes.vertical_len = place(vertical_contacts, &mut echoes.vertical);
+        // Where, in this step's echoes, something cannot be passed over.
+        if input.horizontal_avoidance_on {
+            let (h, v) = (echoes.horizontal_len, echoes.vertical_len);
+            for i in 0..h + v {
+                let p = if i < h {
+                    echoes.horizontal[i]
+                } else {
+                    echoes.vertical[i - h]
+                };
+                if p.top_depth_m - cfg.safe_height_m < 0.0 {
+                    echoes.unpassable[echoes.unpassable_len] = (p.north_m, p.east_m);
+                    echoes.unpassable_len += 1;
+                }
+            }
+        }
+        echoes
+    }
+
+    fn horizontal(&self) -> &[EchoPoint] {
+        &self.horizontal[..self.horizontal_len]
+    }
+
+    fn vertical(&self) -> &[EchoPoint] {
+        &self.vertical[..self.vertical_len]
+    }
+
+    /// Whether (`n`, `e`) lies within the association radius of an echo that cannot be passed
+    /// over.
+    fn near_unpassable(&self, cfg: &VerticalAvoidanceConfig, n: f64, e: f64) -> bool {
+        self.unpassable[..self.unpassable_len]
+            .iter()
+            .any(|&(un, ue)| (un - n).hypot(ue - e) <= cfg.association_radius_m)
+    }
+
+    /// A vertical-scan echo at this horizontal distance and bearing: the horizontal scan's
+    /// echoes that could be the same thing (as far, within the fan). It is someone else's
+    /// when there are such echoes and none of them is a passable one in the corridor.
+    fn fan_elsewhere(
+        &self,
+        cfg: &VerticalAvoidanceConfig,
+        horizontal_m: f64,
+        bearing_rad: f64,
+    ) -> bool {
+        let mut matched = false;
+        // The fan, widened by the association radius across it.
+        let half_width = cfg.vertical_fan_half_width_rad
+            + cfg
+                .association_radius_m
+                .atan2(horizontal_m.max(f64::MIN_POSITIVE));
+        for p in self.horizontal() {
+            if (p.horizontal_m - horizontal_m).abs() > cfg.association_radius_m
+                || (p.bearing_rad - bearing_rad).abs() > half_width
+            {
+                continue;
+            }
+            matched = true;
+            let passable = p.top_depth_m - cfg.safe_height_m >= 0.0;
+            let across = p.horizontal_m * p.bearing_rad.sin();
+            if passable && across.abs() <= cfg.corridor_half_width_m {
+                return false;
+            }
+        }
+        matched
     }
 }
 

@@ -33,8 +33,8 @@
 //! ```
 //!
 //! docs/navigation.md describes the states, equations, noise model, tuning and measured
-//! accuracy. [`synthetic`] generates analytic trajectories and noisy sensor data for tests; the
-//! filter does not depend on it.
+//! accuracy. The `auv-synthetic` crate generates analytic trajectories and noisy sensor data
+//! for its tests.
 
 pub mod alignment;
 pub mod bus;
@@ -45,7 +45,6 @@ pub mod math;
 pub mod metrics;
 pub mod params;
 pub mod stage;
-pub mod synthetic;
 pub mod types;
 pub mod zero_rate;
 

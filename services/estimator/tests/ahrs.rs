@@ -14,7 +14,7 @@ mod common;
 
 use auv_estimator::Estimator;
 use auv_estimator::metrics::ErrorStats;
-use auv_estimator::synthetic::{ImuSpec, Path, RockAxis};
+use auv_synthetic::{ImuSpec, Path, RockAxis};
 use common::{Rng, Sensors, attitude_error_deg, config_for, drive, seeds};
 
 /// Range and RMS per axis (°) of one run over `[from_s, to_s]`.

@@ -6,8 +6,8 @@ mod common;
 
 use auv_estimator::alignment::{heading_from_magnetic_field, tilt_from_specific_force};
 use auv_estimator::math::{DEG, wrap_pi};
-use auv_estimator::synthetic::{ImuModel, ImuSpec, Path, RockAxis};
 use auv_estimator::{Estimator, ImuStep, Mode};
+use auv_synthetic::{ImuModel, ImuSpec, Path, RockAxis};
 use common::{IMU_DT_NS, Rng, config_for, seeds};
 use nalgebra::{Rotation3, Vector3};
 

@@ -4,10 +4,8 @@
 
 mod common;
 
-use auv_estimator::synthetic::{
-    DepthModel, DvlModel, DvlSpec, ImuModel, ImuSpec, LineProfile, Path,
-};
 use auv_estimator::{Aid, Config, Estimator, Mode};
+use auv_synthetic::{DepthModel, DvlModel, DvlSpec, ImuModel, ImuSpec, LineProfile, Path};
 use common::{Rng, Sensors, config_for, drive, horizontal_error_m, seeds};
 
 fn dvl_config(spec: &ImuSpec, start: [f64; 3]) -> Config {

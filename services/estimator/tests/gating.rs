@@ -4,10 +4,8 @@
 
 mod common;
 
-use auv_estimator::synthetic::{
-    DepthModel, DvlModel, DvlSpec, GpsModel, GpsSpec, ImuModel, ImuSpec, Path,
-};
 use auv_estimator::{Aid, Estimator, GpsFix, NavOutput, UpdateOutcome};
+use auv_synthetic::{DepthModel, DvlModel, DvlSpec, GpsModel, GpsSpec, ImuModel, ImuSpec, Path};
 use common::{IMU_DT_NS, Rng, config_for};
 
 /// Runs a still vehicle with GPS (white noise only) for `seconds`, calling `fix_hook` on every

@@ -9,8 +9,8 @@
 
 mod common;
 
-use auv_estimator::synthetic::{GpsModel, GpsSpec, ImuSpec, Path};
 use auv_estimator::{Aid, Estimator, Mode};
+use auv_synthetic::{GpsModel, GpsSpec, ImuSpec, Path};
 use common::{Rng, Sensors, config_for, drive, horizontal_error_m, seeds};
 
 struct Walk {

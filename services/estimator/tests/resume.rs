@@ -5,8 +5,8 @@
 mod common;
 
 use auv_estimator::checkpoint::{self, CheckpointWriter};
-use auv_estimator::synthetic::{DepthModel, DvlModel, DvlSpec, ImuModel, ImuSpec, Path};
 use auv_estimator::{Estimator, Mode};
+use auv_synthetic::{DepthModel, DvlModel, DvlSpec, ImuModel, ImuSpec, Path};
 use common::{IMU_DT_NS, Rng, config_for, horizontal_error_m};
 
 #[test]

@@ -4,13 +4,11 @@
 
 mod common;
 
-use auv_estimator::synthetic::{
-    DepthModel, DvlModel, DvlSpec, GpsModel, GpsSpec, ImuModel, ImuSpec, Path,
-};
 use auv_estimator::{
     Aid, Config, ConfigError, DepthSample, DvlSample, Estimator, GpsFix, ImuSample, ImuStep,
     InputError, Mode, NavOutput, UpdateOutcome,
 };
+use auv_synthetic::{DepthModel, DvlModel, DvlSpec, GpsModel, GpsSpec, ImuModel, ImuSpec, Path};
 use common::{IMU_DT_NS, Rng, config_for};
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};

@@ -2,10 +2,10 @@
 //! and heading updates), every aid update, the outputs and the checkpoint write, counted with a
 //! global allocator.
 
-use auv_estimator::synthetic::{
-    DepthModel, DvlModel, DvlSpec, Gaussian, GpsModel, GpsSpec, ImuModel, ImuSpec, Path,
-};
 use auv_estimator::{Config, Estimator};
+use auv_synthetic::{
+    DepthModel, DvlModel, DvlSpec, GpsModel, GpsSpec, ImuModel, ImuSpec, Lcg, Path,
+};
 
 #[global_allocator]
 static ALLOCATOR: auv_runtime::alloc::CountingAllocator = auv_runtime::alloc::CountingAllocator;
@@ -13,24 +13,6 @@ static ALLOCATOR: auv_runtime::alloc::CountingAllocator = auv_runtime::alloc::Co
 /// This thread's allocations so far (other tests' threads do not count).
 fn allocations() -> u64 {
     auv_runtime::alloc::thread_allocations()
-}
-
-/// A deterministic, allocation-free noise source (the test's own, so the count is the filter's).
-struct Lcg(u64);
-
-impl Gaussian for Lcg {
-    fn standard_normal(&mut self) -> f64 {
-        // Sum of 12 uniforms − 6: close enough to N(0, 1) for sensor noise.
-        let mut sum = 0.0;
-        for _ in 0..12 {
-            self.0 = self
-                .0
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            sum += (self.0 >> 11) as f64 / (1u64 << 53) as f64;
-        }
-        sum - 6.0
-    }
 }
 
 #[test]

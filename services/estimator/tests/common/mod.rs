@@ -3,10 +3,8 @@
 #![allow(dead_code)]
 
 use auv_estimator::math::wrap_pi;
-use auv_estimator::synthetic::{
-    DepthModel, DvlModel, Gaussian, GpsModel, ImuModel, ImuSpec, Motion, Path,
-};
 use auv_estimator::{Config, Estimator, NavOutput};
+use auv_synthetic::{DepthModel, DvlModel, Gaussian, GpsModel, ImuModel, ImuSpec, Motion, Path};
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;

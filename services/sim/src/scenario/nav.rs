@@ -3,7 +3,7 @@
 //! dissertation's gimbal, cart and tank rig carried the real sensors, into the filter library;
 //! and a long lawn-mower flown by the plant under the whole stack.
 //!
-//! The trajectories are `auv_estimator::synthetic::Path`s (closed-form motion: position,
+//! The trajectories are `auv_synthetic::Path`s (closed-form motion: position,
 //! velocity, acceleration, attitude, body rate); the sensors are the simulator's, drawn from
 //! the scenario's seed. Figures: error range (max − min, the dissertation's measure) and RMS of
 //! roll, pitch and yaw; position errors against the truth.
@@ -16,8 +16,8 @@ use crate::sensors::{DepthModel, DvlModel, GRAVITY_MPS2, GpsModel, ImuModel, Noi
 use auv_control::{Command, Mission, Mode as ControlMode, SpeedRef, VerticalRef, Waypoint};
 use auv_estimator::math::wrap_pi;
 use auv_estimator::metrics::ErrorStats;
-use auv_estimator::synthetic::{Motion, Path, RockAxis};
 use auv_estimator::{Aid, Estimator, NavOutput};
+use auv_synthetic::{Motion, Path, RockAxis};
 use ipc_types::SimTruth;
 use serde_json::json;
 

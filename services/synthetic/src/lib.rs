@@ -8,7 +8,7 @@
 //! the exact analytic measurements.
 //!
 //! ```
-//! use auv_estimator::synthetic::{ImuModel, ImuSpec, NoNoise, Path};
+//! use auv_synthetic::{ImuModel, ImuSpec, NoNoise, Path};
 //! let path = Path::new([0.0; 3], [0.0, 0.0, 90.0]).hold(1.0).line_to([0.0, 5.0, 0.0], 1.0, 1.0);
 //! let mut imu = ImuModel::new(ImuSpec::noiseless());
 //! let m = path.motion(3.0);
@@ -17,12 +17,32 @@
 //! assert!((sample.specific_force_mps2[2] + 9.80665).abs() < 1e-9);
 //! ```
 
-use crate::math::{DEG, PI, quaternion_from_euler};
-use crate::types::{DepthSample, DvlSample, GpsFix, ImuSample};
+use auv_estimator::math::{DEG, PI, quaternion_from_euler};
+use auv_estimator::{DepthSample, DvlSample, GpsFix, ImuSample};
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 
 /// Standard gravity (m/s²), as the simulator uses.
 pub const GRAVITY_MPS2: f64 = 9.80665;
+
+/// A deterministic, allocation-free source of approximately normal draws (the sum of 12
+/// uniforms from a linear congruential generator, less 6): what a test wants when its noise
+/// must be the same on every run and count nothing against an allocation check.
+#[derive(Debug, Clone)]
+pub struct Lcg(pub u64);
+
+impl Gaussian for Lcg {
+    fn standard_normal(&mut self) -> f64 {
+        let mut sum = 0.0;
+        for _ in 0..12 {
+            self.0 = self
+                .0
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            sum += (self.0 >> 11) as f64 / (1u64 << 53) as f64;
+        }
+        sum - 6.0
+    }
+}
 
 /// A source of standard normal draws.
 pub trait Gaussian {
@@ -522,7 +542,7 @@ impl ImuModel {
         for i in 0..3 {
             self.gyro_bias_radps[i] += walk * noise.standard_normal();
         }
-        let to_imu = crate::math::mounting_rotation(s.mounting_rpy_deg).inverse();
+        let to_imu = auv_estimator::math::mounting_rotation(s.mounting_rpy_deg).inverse();
         let gyro_sigma = s.gyro_noise_dps * DEG;
         let accel_sigma = s.accel_noise_mg * 1e-3 * GRAVITY_MPS2;
         let rate = motion.body_rate_radps + self.gyro_bias_radps;
@@ -674,7 +694,7 @@ impl DvlModel {
     ) -> DvlSample {
         let s = &self.spec;
         let lock = altitude_m >= s.min_altitude_m && altitude_m <= s.max_altitude_m;
-        let mount: Rotation3<f64> = crate::math::mounting_rotation(s.mounting_rpy_deg);
+        let mount: Rotation3<f64> = auv_estimator::math::mounting_rotation(s.mounting_rpy_deg);
         let v_body =
             motion.velocity_body() + motion.body_rate_radps.cross(&Vector3::from(s.lever_arm_m));
         let v = mount.inverse() * v_body;

@@ -1,0 +1,153 @@
+//! The attitude aids inside the IMU step: zero angular rate at rest (the gyro reads its bias),
+//! gravity (roll and pitch from the accelerometer, Fig. 4.7's AHRS) and the magnetometer's
+//! heading.
+
+use super::*;
+
+impl Estimator {
+    /// Zero-angular-rate update: while at rest the gyro reads its bias.
+    pub(super) fn zero_rate_update(&mut self, cur: &BodySample) {
+        let Phase::Running(core) = &self.phase else {
+            return;
+        };
+        if !core.stationary {
+            return;
+        }
+        let sample_var = self.gyro_sample_variance(core);
+        let y = cur.rate - core.x.bg;
+        let mut h = SMatrix::<f64, 3, N>::zeros();
+        h.fixed_view_mut::<3, 3>(0, BG)
+            .copy_from(&Matrix3::identity());
+        let r = Matrix3::identity() * sample_var;
+        let gate = self.config.zero_rate.gate_chi2;
+        let limit = self.config.zero_rate.reset_after_rejections;
+        let outcome = self.gated::<3>(Aid::ZeroRate, cur.stamp_ns, y, h, r, gate, limit);
+        if outcome == UpdateOutcome::Reset
+            && let Phase::Running(core) = &mut self.phase
+        {
+            // The bias is what the gyro read, on average, over the detection window.
+            let dt = core.nominal_dt_s.max(1e-4);
+            let n = ((self.config.zero_rate.window_s / dt).round() as usize).clamp(1, CAPACITY);
+            let stats = core.window.stats(n, &Vector3::zeros());
+            core.x.bg = stats.rate_mean;
+            reset_block(&mut core.p, BG, &(r / stats.n as f64));
+        }
+    }
+
+    /// Gravity update: the specific force measures `−Ĉᵀ g + b_a` (Eq. 22 with a_n = 0), behind a
+    /// one-sample gate and a gate on the windowed mean (docs/navigation.md, "Gravity").
+    pub(super) fn gravity_update(&mut self, cur: &BodySample, velocity_aided: bool) {
+        let Phase::Running(core) = &mut self.phase else {
+            return;
+        };
+        let aid = Aid::Gravity;
+        let c = self.config.gravity;
+        if !self.status[aid.index()].enabled || (velocity_aided && !c.use_when_velocity_aided) {
+            self.status[aid.index()].skipped += 1;
+            core.gravity_window.clear();
+            return;
+        }
+        let rot = *core.x.q.to_rotation_matrix().matrix();
+        let rate = cur.rate - core.x.bg;
+        let centripetal = if velocity_aided {
+            rate.cross(&(rot.transpose() * core.x.v))
+        } else {
+            Vector3::zeros()
+        };
+        let z = cur.force - centripetal;
+        let g = self.config.gravity_mps2;
+        let predicted = -(rot.transpose() * self.gravity_ned) + core.x.ba;
+        let y = z - predicted;
+        core.gravity_window.push(rot * y);
+        if ((z - core.x.ba).norm() - g).abs() > c.norm_tolerance_mps2 {
+            self.status[aid.index()].skipped += 1;
+            return;
+        }
+        let mut h = SMatrix::<f64, 3, N>::zeros();
+        h.fixed_view_mut::<3, 3>(0, ATT)
+            .copy_from(&(-(rot.transpose() * skew(&self.gravity_ned))));
+        h.fixed_view_mut::<3, 3>(0, BA)
+            .copy_from(&Matrix3::identity());
+        let var = c.sigma_mps2 * c.sigma_mps2;
+        let r = Matrix3::identity() * var;
+        // The window gate: mean innovation over the window against H P Hᵀ + R / n, in NED.
+        let dt = core.nominal_dt_s.max(1e-4);
+        let wanted = ((c.window_s / dt).round() as usize).clamp(1, CAPACITY);
+        let (mean, n) = core.gravity_window.mean(wanted);
+        let window_ok = if n >= wanted {
+            let s_state = h * core.p * h.transpose();
+            let s_mean = rot * s_state * rot.transpose() + Matrix3::identity() * (var / n as f64);
+            match s_mean.cholesky() {
+                Some(chol) => mean.dot(&chol.solve(&mean)) <= c.window_gate_chi2,
+                None => false,
+            }
+        } else {
+            true
+        };
+        let limit = c.reset_after_rejections;
+        let outcome = if window_ok {
+            self.gated::<3>(aid, cur.stamp_ns, y, h, r, c.gate_chi2, limit)
+        } else {
+            self.reject(aid, cur.stamp_ns, &y, limit)
+        };
+        if outcome == UpdateOutcome::Reset
+            && let Phase::Running(core) = &mut self.phase
+        {
+            // Roll and pitch from the accelerometer (Eq. 25), heading kept.
+            let (roll, pitch) = tilt_from_specific_force(&(z - core.x.ba));
+            let yaw = crate::math::euler_from_quaternion(&core.x.q).z;
+            core.x.q = quaternion_from_euler(roll, pitch, yaw);
+            reset_rows(&mut core.p, &[ATT, ATT + 1], var / (g * g));
+            core.gravity_window.clear();
+        }
+    }
+
+    /// Magnetometer heading: the tilt-compensated heading of Eq. 33, computed with the filter's
+    /// own roll and pitch, against the filter's yaw.
+    pub(super) fn heading_update(&mut self, cur: &BodySample) {
+        let Phase::Running(core) = &mut self.phase else {
+            return;
+        };
+        let aid = Aid::Heading;
+        if !self.status[aid.index()].enabled {
+            self.status[aid.index()].skipped += 1;
+            return;
+        }
+        let Some(field) = cur.field else {
+            self.status[aid.index()].invalid_inputs += 1;
+            return;
+        };
+        let c = &self.config.heading;
+        let field_n = core.x.q * field;
+        let declination = self.declination_rad;
+        let reference = *core
+            .field_ref_ned_ut
+            .get_or_insert_with(|| reference_field(&field_n, declination));
+        let horizontal = reference.x.hypot(reference.y);
+        let measured_horizontal = field_n.x.hypot(field_n.y);
+        if measured_horizontal < c.min_horizontal_field_ut
+            || (field.norm() - reference.norm()).abs() > c.max_field_deviation * reference.norm()
+        {
+            self.status[aid.index()].skipped += 1;
+            return;
+        }
+        // y = ψ_Eq33(m_b; φ̂, θ̂) − ψ̂ = δ − atan2(m̂_n,y, m̂_n,x)  (docs/navigation.md). The
+        // Jacobian is taken at the reference field, not the measured one: a Jacobian built from
+        // the noisy sample correlates with the innovation and biases the tilt over time.
+        let y = SVector::<f64, 1>::new(wrap_pi(declination - field_n.y.atan2(field_n.x)));
+        let tan_incl = reference.z / horizontal;
+        let mut h = SMatrix::<f64, 1, N>::zeros();
+        h[(0, ATT)] = -tan_incl * declination.cos();
+        h[(0, ATT + 1)] = -tan_incl * declination.sin();
+        h[(0, ATT + 2)] = 1.0;
+        let var = (c.field_noise_ut / horizontal).powi(2) + (c.floor_sigma_deg * DEG).powi(2);
+        let r = SMatrix::<f64, 1, 1>::new(var);
+        let (gate, limit) = (c.gate_chi2, c.reset_after_rejections);
+        if self.gated::<1>(aid, cur.stamp_ns, y, h, r, gate, limit) == UpdateOutcome::Reset
+            && let Phase::Running(core) = &mut self.phase
+        {
+            core.x.q = exp_rotation(&Vector3::new(0.0, 0.0, y[0])) * core.x.q;
+            reset_rows(&mut core.p, &[ATT + 2], var);
+        }
+    }
+}

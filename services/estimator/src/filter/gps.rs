@@ -1,0 +1,129 @@
+//! The GPS aid: position and velocity, each with its own gate; the position through the
+//! receiver's slow error state and the antenna's lever arm.
+
+use super::*;
+
+impl Estimator {
+    /// GPS fix: position and (if given) velocity, each its own aid with its own gate.
+    pub fn update_gps(&mut self, fix: &GpsFix) -> GpsOutcome {
+        let position = self.gps_position(fix);
+        let velocity = match fix.velocity_ned_mps {
+            Some(v) => self.gps_velocity(fix.stamp_ns, &v, fix.quality),
+            None => UpdateOutcome::Skipped,
+        };
+        GpsOutcome { position, velocity }
+    }
+
+    fn gps_position(&mut self, fix: &GpsFix) -> UpdateOutcome {
+        let aid = Aid::GpsPosition;
+        let c = self.config.gps_position;
+        if !all_finite(&fix.position_ned_m) {
+            return self.invalid(aid, "position_ned_m");
+        }
+        if let Some(outcome) = self.precheck(aid, fix.stamp_ns, c.max_age_s) {
+            return outcome;
+        }
+        if fix.quality == Some(GpsQuality::NoFix) {
+            return self.skip(aid);
+        }
+        let Phase::Running(core) = &self.phase else {
+            return self.skip(aid);
+        };
+        // z = p + C l + b_gps + white noise (l the antenna's lever arm); with
+        // C = Exp(δθ) Ĉ, δ(C l) = −[(Ĉ l)×] δθ.
+        let z = Vector3::from(fix.position_ned_m);
+        let lever_ned = core.x.q * Vector3::from(c.lever_arm_m);
+        let y = z - core.x.p - lever_ned - core.x.gps_bias;
+        let mut h = SMatrix::<f64, 3, N>::zeros();
+        h.fixed_view_mut::<3, 3>(0, POS)
+            .copy_from(&Matrix3::identity());
+        h.fixed_view_mut::<3, 3>(0, ATT)
+            .copy_from(&(-skew(&lever_ned)));
+        h.fixed_view_mut::<3, 3>(0, GPS_BIAS)
+            .copy_from(&Matrix3::identity());
+        let r = Matrix3::from_diagonal(&Vector3::from(c.sigma_m).map(|s| s * s));
+        let outcome = self.gated::<3>(
+            aid,
+            fix.stamp_ns,
+            y,
+            h,
+            r,
+            c.gate_chi2,
+            c.reset_after_rejections,
+        );
+        if outcome == UpdateOutcome::Reset
+            && let Phase::Running(core) = &mut self.phase
+        {
+            // The fix is taken as it is: its error is the white noise and the receiver's slow
+            // error, which starts again from its prior.
+            core.x.p = z - lever_ned;
+            core.x.gps_bias = Vector3::zeros();
+            let slow = Matrix3::from_diagonal(&Vector3::from(c.slow_error_sigma_m).map(|s| s * s));
+            reset_block(&mut core.p, POS, &(r + slow));
+            reset_block(&mut core.p, GPS_BIAS, &slow);
+            core.p
+                .fixed_view_mut::<3, 3>(POS, GPS_BIAS)
+                .copy_from(&(-slow));
+            core.p
+                .fixed_view_mut::<3, 3>(GPS_BIAS, POS)
+                .copy_from(&(-slow));
+        }
+        outcome
+    }
+
+    fn gps_velocity(
+        &mut self,
+        stamp_ns: u64,
+        v: &[f64; 3],
+        quality: Option<GpsQuality>,
+    ) -> UpdateOutcome {
+        let aid = Aid::GpsVelocity;
+        let c = self.config.gps_velocity;
+        if !all_finite(v) {
+            return self.invalid(aid, "velocity_ned_mps");
+        }
+        if let Some(outcome) = self.precheck(aid, stamp_ns, c.max_age_s) {
+            return outcome;
+        }
+        if quality == Some(GpsQuality::NoFix) {
+            return self.skip(aid);
+        }
+        let Phase::Running(core) = &self.phase else {
+            return self.skip(aid);
+        };
+        // z = v + C ((ω − b_g) × l), the antenna's velocity: H_v = I,
+        // H_θ = −[(Ĉ (ω × l))×], H_bg = Ĉ [l×] (as the DVL's lever arm).
+        let z = Vector3::from(*v);
+        let lever = Vector3::from(self.config.gps_position.lever_arm_m);
+        let rot = *core.x.q.to_rotation_matrix().matrix();
+        let rate = core.last.map_or(Vector3::zeros(), |s| s.rate) - core.x.bg;
+        let lever_velocity = rot * rate.cross(&lever);
+        let y = z - core.x.v - lever_velocity;
+        let mut h = SMatrix::<f64, 3, N>::zeros();
+        h.fixed_view_mut::<3, 3>(0, VEL)
+            .copy_from(&Matrix3::identity());
+        h.fixed_view_mut::<3, 3>(0, ATT)
+            .copy_from(&(-skew(&lever_velocity)));
+        let lx = rot * skew(&lever);
+        h.fixed_view_mut::<3, 3>(0, BG).copy_from(&lx);
+        // The lever-arm term uses one gyro sample: its noise adds Ĉ [l×] σ_ω² [l×]ᵀ Ĉᵀ.
+        let r = Matrix3::from_diagonal(&Vector3::from(c.sigma_mps).map(|s| s * s))
+            + lx * lx.transpose() * self.gyro_sample_variance(core);
+        let outcome = self.gated::<3>(
+            aid,
+            stamp_ns,
+            y,
+            h,
+            r,
+            c.gate_chi2,
+            c.reset_after_rejections,
+        );
+        if outcome == UpdateOutcome::Reset
+            && let Phase::Running(core) = &mut self.phase
+        {
+            core.x.v = z - lever_velocity;
+            reset_block(&mut core.p, VEL, &r);
+        }
+        outcome
+    }
+}
