@@ -308,20 +308,62 @@ pub fn pitch_plane_rates(
     (q_radps * c - r_radps * s, w_mps * c + v_mps * s)
 }
 
-impl Autopilot {
-    /// With explicit gains (and, for the heave-integral depth law, the shipped plant's
-    /// vertical model at 1.5 m/s, [`VerticalModel::PLANT_1P5`]).
-    pub fn new(config: AutopilotConfig, gains: ControlGains) -> Result<Self, ControlError> {
-        Self::with_vertical_model(config, gains, &VerticalModel::PLANT_1P5)
-    }
+/// What one control step is given.
+#[derive(Debug, Clone, Copy)]
+pub struct StepInput<'a> {
+    /// The navigation sample.
+    pub nav: &'a NavState,
+    /// The horizontal sonar's picture: both avoidances take it.
+    pub contacts: &'a [SonarContact],
+    /// The picture of the sonar scanning the vertical plane ahead (measured elevations): the
+    /// vertical avoidance takes the echoes of both, the horizontal avoidance only `contacts`.
+    pub vertical_contacts: &'a [SonarContact],
+    /// The operator's command.
+    pub command: &'a Command,
+    /// The time since the previous step (s; non-finite or negative counts as 0).
+    pub dt_s: f64,
+}
 
-    /// With explicit gains; the heave-integral depth law (when `config.diving.law` asks for it)
-    /// is designed on `vertical` with `config.diving.heave_poles`.
-    pub fn with_vertical_model(
-        config: AutopilotConfig,
-        gains: ControlGains,
-        vertical: &VerticalModel,
-    ) -> Result<Self, ControlError> {
+/// What an autopilot's laws are designed on besides its config.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct AutopilotDesign<'a> {
+    /// Gains given outright; `None`: those `config.gains` chooses, the published preset or
+    /// designed on `models` with `config.steering.poles` / `config.diving.poles`.
+    pub gains: Option<ControlGains>,
+    /// The plant's linearised `(steering, diving)` models, for designed gains.
+    pub models: Option<(&'a LinearModel, &'a LinearModel)>,
+    /// The vertical model the heave-integral depth law (when `config.diving.law` asks for it)
+    /// is designed on with `config.diving.heave_poles`; `None`: the shipped plant's at 1.5 m/s,
+    /// [`VerticalModel::PLANT_1P5`].
+    pub vertical: Option<&'a VerticalModel>,
+}
+
+impl AutopilotDesign<'_> {
+    /// These gains, outright.
+    pub fn gains(gains: ControlGains) -> Self {
+        Self {
+            gains: Some(gains),
+            ..Self::default()
+        }
+    }
+}
+
+impl Autopilot {
+    /// The autopilot of `config`, its laws designed as `design` says.
+    pub fn new(config: AutopilotConfig, design: AutopilotDesign<'_>) -> Result<Self, ControlError> {
+        let gains = match (design.gains, config.gains) {
+            (Some(gains), _) => gains,
+            (None, GainPreset::Published) => ControlGains::published(),
+            (None, GainPreset::Designed) => {
+                let (s, d) = design.models.ok_or(ControlError::MissingModel)?;
+                // Each design alone first, so a failure names the poles it was given.
+                let named = |field| move |source| ControlError::DesignOf { field, source };
+                design_smc(&s.a, &s.b, config.steering.poles).map_err(named("steering.poles"))?;
+                design_smc(&d.a, &d.b, config.diving.poles).map_err(named("diving.poles"))?;
+                ControlGains::designed(s, config.steering.poles, d, config.diving.poles)?
+            }
+        };
+        let vertical = design.vertical.unwrap_or(&VerticalModel::PLANT_1P5);
         config.validate()?;
         if !(gains.steering.is_valid() && gains.diving.is_valid()) {
             return Err(ConfigError::Invalid {
@@ -363,36 +405,6 @@ impl Autopilot {
             obstacle_seen_ne_m: None,
             obstacle_heading_filtered_rad: 0.0,
         })
-    }
-
-    /// Gains chosen by `config.gains`: the published preset, or designed from the plant's
-    /// linearised `(steering, diving)` models with `config.steering.poles` / `config.diving.poles`.
-    pub fn from_config(
-        config: AutopilotConfig,
-        models: Option<(&LinearModel, &LinearModel)>,
-    ) -> Result<Self, ControlError> {
-        Self::from_config_with_vertical(config, models, None)
-    }
-
-    /// [`Self::from_config`], with the vertical model for the heave-integral depth law
-    /// (`None`: [`VerticalModel::PLANT_1P5`]).
-    pub fn from_config_with_vertical(
-        config: AutopilotConfig,
-        models: Option<(&LinearModel, &LinearModel)>,
-        vertical: Option<&VerticalModel>,
-    ) -> Result<Self, ControlError> {
-        let gains = match config.gains {
-            GainPreset::Published => ControlGains::published(),
-            GainPreset::Designed => {
-                let (s, d) = models.ok_or(ControlError::MissingModel)?;
-                // Each design alone first, so a failure names the poles it was given.
-                let named = |field| move |source| ControlError::DesignOf { field, source };
-                design_smc(&s.a, &s.b, config.steering.poles).map_err(named("steering.poles"))?;
-                design_smc(&d.a, &d.b, config.diving.poles).map_err(named("diving.poles"))?;
-                ControlGains::designed(s, config.steering.poles, d, config.diving.poles)?
-            }
-        };
-        Self::with_vertical_model(config, gains, vertical.unwrap_or(&VerticalModel::PLANT_1P5))
     }
 
     /// Takes new settings while running (a parameter change from the ground): η, φ, limits,
@@ -542,29 +554,15 @@ impl Autopilot {
         }
     }
 
-    /// One control step for a navigation sample, the current sonar picture, the operator's
-    /// command, and the time since the previous step `dt_s` (s; non-finite or negative counts as 0).
-    pub fn step(
-        &mut self,
-        nav: &NavState,
-        contacts: &[SonarContact],
-        command: &Command,
-        dt_s: f64,
-    ) -> ControlOutput {
-        self.step_with_vertical_sonar(nav, contacts, &[], command, dt_s)
-    }
-
-    /// [`Self::step`] with the picture of a second sonar scanning the vertical plane ahead
-    /// (`vertical_contacts`, with measured elevations): the vertical avoidance takes the echoes
-    /// of both, the horizontal avoidance only `contacts`.
-    pub fn step_with_vertical_sonar(
-        &mut self,
-        nav: &NavState,
-        contacts: &[SonarContact],
-        vertical_contacts: &[SonarContact],
-        command: &Command,
-        dt_s: f64,
-    ) -> ControlOutput {
+    /// One control step ([`StepInput`]).
+    pub fn step(&mut self, input: &StepInput<'_>) -> ControlOutput {
+        let StepInput {
+            nav,
+            contacts,
+            vertical_contacts,
+            command,
+            dt_s,
+        } = *input;
         let dt = if dt_s.is_finite() && dt_s > 0.0 {
             dt_s
         } else {
@@ -910,6 +908,23 @@ fn nearest_echo_ne_m(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// One step of `a` (the tests' short form of [`Autopilot::step`]).
+    fn one_step(
+        a: &mut Autopilot,
+        nav: &NavState,
+        contacts: &[SonarContact],
+        command: &Command,
+        dt_s: f64,
+    ) -> ControlOutput {
+        a.step(&StepInput {
+            nav,
+            contacts,
+            vertical_contacts: &[],
+            command,
+            dt_s,
+        })
+    }
     use crate::gains::test_models::sway_yaw_with_quadratic_damping;
     use crate::gains::test_models::*;
     use crate::mission::Waypoint;
@@ -917,7 +932,11 @@ mod tests {
     use std::f64::consts::FRAC_PI_6;
 
     fn ap() -> Autopilot {
-        Autopilot::new(AutopilotConfig::default(), ControlGains::published()).unwrap()
+        Autopilot::new(
+            AutopilotConfig::default(),
+            AutopilotDesign::gains(ControlGains::published()),
+        )
+        .unwrap()
     }
 
     fn nav_at(north: f64, east: f64, depth: f64, psi: f64) -> NavState {
@@ -956,25 +975,31 @@ mod tests {
         let c = AutopilotConfig::default();
         assert_eq!((c.surface_mass_position_m, c.surface_depth_m), (0.0, 0.5));
         for depth in [0.1, 5.0] {
-            let o = ap().step(&nav_at(0.0, 0.0, depth, 0.0), &[], &cmd(Mode::Idle), 0.01);
+            let o = one_step(
+                &mut ap(),
+                &nav_at(0.0, 0.0, depth, 0.0),
+                &[],
+                &cmd(Mode::Idle),
+                0.01,
+            );
             assert_safe(&o);
         }
         for m in [Mode::Surface, Mode::Abort] {
             let mut a = ap();
-            let deep = a.step(&nav_at(0.0, 0.0, 0.6, 0.0), &[], &cmd(m), 0.01);
+            let deep = one_step(&mut a, &nav_at(0.0, 0.0, 0.6, 0.0), &[], &cmd(m), 0.01);
             assert_eq!(deep.mass_position_m, -0.1, "{deep:?}");
-            let up = a.step(&nav_at(0.0, 0.0, 0.3, 0.0), &[], &cmd(m), 0.01);
+            let up = one_step(&mut a, &nav_at(0.0, 0.0, 0.3, 0.0), &[], &cmd(m), 0.01);
             assert_eq!(
                 (up.mass_position_m, up.thrust_n, up.rudder_rad),
                 (0.0, 0.0, 0.0)
             );
             let mut stale = nav_at(0.0, 0.0, 0.3, 0.0);
             stale.age_s = 2.0 * c.nav_timeout_s;
-            let o = a.step(&stale, &[], &cmd(m), 0.01);
+            let o = one_step(&mut a, &stale, &[], &cmd(m), 0.01);
             assert_eq!(o.mass_position_m, -0.1, "{o:?}");
             let mut invalid = nav_at(0.0, 0.0, 0.3, 0.0);
             invalid.valid = false;
-            let o = a.step(&invalid, &[], &cmd(m), 0.01);
+            let o = one_step(&mut a, &invalid, &[], &cmd(m), 0.01);
             assert_eq!(o.mass_position_m, -0.1, "{o:?}");
         }
     }
@@ -984,23 +1009,23 @@ mod tests {
         let mut a = ap();
         let nav = nav_at(0.0, 0.0, 5.0, 0.3);
         for m in [Mode::Idle, Mode::Surface] {
-            let o = a.step(&nav, &[], &cmd(m), 0.01);
+            let o = one_step(&mut a, &nav, &[], &cmd(m), 0.01);
             assert_safe(&o);
             assert_eq!(o.mode, m);
         }
-        let o = a.step(&nav, &[], &cmd(Mode::Abort), 0.01);
+        let o = one_step(&mut a, &nav, &[], &cmd(Mode::Abort), 0.01);
         assert_safe(&o);
         assert!(o.abort_latched && o.mode == Mode::Abort);
         // Latched: asking for heading hold changes nothing.
-        let o = a.step(&nav, &[], &cmd(Mode::HeadingHold), 0.01);
+        let o = one_step(&mut a, &nav, &[], &cmd(Mode::HeadingHold), 0.01);
         assert_eq!((o.mode, o.requested_mode), (Mode::Abort, Mode::HeadingHold));
         assert_safe(&o);
         a.clear_abort();
-        let o = a.step(&nav, &[], &cmd(Mode::HeadingHold), 0.01);
+        let o = one_step(&mut a, &nav, &[], &cmd(Mode::HeadingHold), 0.01);
         assert_eq!(o.mode, Mode::HeadingHold);
         a.abort();
         assert_eq!(
-            a.step(&nav, &[], &cmd(Mode::Mission), 0.01).mode,
+            one_step(&mut a, &nav, &[], &cmd(Mode::Mission), 0.01).mode,
             Mode::Abort
         );
     }
@@ -1014,7 +1039,7 @@ mod tests {
             ..nav_at(0.0, 0.0, 2.0, 0.0)
         };
         assert_eq!(
-            a.step(&good, &[], &cmd(Mode::Mission), 0.01).mode,
+            one_step(&mut a, &good, &[], &cmd(Mode::Mission), 0.01).mode,
             Mode::Mission
         );
         for lost in [16.0, f64::NAN, f64::INFINITY] {
@@ -1022,17 +1047,17 @@ mod tests {
                 position_sigma_m: lost,
                 ..good
             };
-            let o = a.step(&drifted, &[], &cmd(Mode::Mission), 0.01);
+            let o = one_step(&mut a, &drifted, &[], &cmd(Mode::Mission), 0.01);
             assert_eq!(o.mode, Mode::Surface, "σ {lost} m");
             assert!(o.nav_fault);
             assert_safe(&o);
             // Depth hold needs no position: the budget does not apply.
-            let o = a.step(&drifted, &[], &cmd(Mode::DepthHold), 0.01);
+            let o = one_step(&mut a, &drifted, &[], &cmd(Mode::DepthHold), 0.01);
             assert_eq!(o.mode, Mode::DepthHold, "σ {lost} m");
         }
         // A GPS fix at the surface brings the estimate back: the mission resumes.
         assert_eq!(
-            a.step(&good, &[], &cmd(Mode::Mission), 0.01).mode,
+            one_step(&mut a, &good, &[], &cmd(Mode::Mission), 0.01).mode,
             Mode::Mission
         );
     }
@@ -1042,7 +1067,7 @@ mod tests {
         let mut a = ap();
         let good = nav_at(0.0, 0.0, 5.0, 0.0);
         assert_eq!(
-            a.step(&good, &[], &cmd(Mode::DepthHold), 0.01).mode,
+            one_step(&mut a, &good, &[], &cmd(Mode::DepthHold), 0.01).mode,
             Mode::DepthHold
         );
         let invalid = NavState {
@@ -1053,7 +1078,7 @@ mod tests {
         let mut nan = good;
         nan.euler_rad[2] = f64::NAN;
         for bad in [invalid, stale, nan] {
-            let o = a.step(&bad, &[], &cmd(Mode::DepthHold), 0.01);
+            let o = one_step(&mut a, &bad, &[], &cmd(Mode::DepthHold), 0.01);
             assert_eq!(o.mode, Mode::Surface, "{bad:?}");
             assert!(o.nav_fault);
             assert_safe(&o);
@@ -1061,16 +1086,16 @@ mod tests {
         }
         // Not latched by default: good navigation resumes the mode.
         assert_eq!(
-            a.step(&good, &[], &cmd(Mode::DepthHold), 0.01).mode,
+            one_step(&mut a, &good, &[], &cmd(Mode::DepthHold), 0.01).mode,
             Mode::DepthHold
         );
         // Idle and manual do not need navigation.
         assert_eq!(
-            a.step(&invalid, &[], &cmd(Mode::Idle), 0.01).mode,
+            one_step(&mut a, &invalid, &[], &cmd(Mode::Idle), 0.01).mode,
             Mode::Idle
         );
         assert_eq!(
-            a.step(&invalid, &[], &cmd(Mode::Manual), 0.01).mode,
+            one_step(&mut a, &invalid, &[], &cmd(Mode::Manual), 0.01).mode,
             Mode::Manual
         );
         // Latched when configured.
@@ -1079,17 +1104,17 @@ mod tests {
                 latch_nav_fault: true,
                 ..AutopilotConfig::default()
             },
-            ControlGains::published(),
+            AutopilotDesign::gains(ControlGains::published()),
         )
         .unwrap();
-        l.step(&invalid, &[], &cmd(Mode::Mission), 0.01);
+        one_step(&mut l, &invalid, &[], &cmd(Mode::Mission), 0.01);
         assert_eq!(
-            l.step(&good, &[], &cmd(Mode::HeadingHold), 0.01).mode,
+            one_step(&mut l, &good, &[], &cmd(Mode::HeadingHold), 0.01).mode,
             Mode::Surface
         );
         l.clear_nav_fault();
         assert_eq!(
-            l.step(&good, &[], &cmd(Mode::HeadingHold), 0.01).mode,
+            one_step(&mut l, &good, &[], &cmd(Mode::HeadingHold), 0.01).mode,
             Mode::HeadingHold
         );
     }
@@ -1102,14 +1127,14 @@ mod tests {
         // At the first waypoint (0, 0) heading north: the next one, (0, 12), is 90° to
         // starboard, which asks for full rudder: π/6 before the change, 0.2 rad after.
         let far_off = nav_at(0.0, 0.0, 2.0, 0.0);
-        let before = a.step(&far_off, &[], &cmd(Mode::Mission), 0.01);
+        let before = one_step(&mut a, &far_off, &[], &cmd(Mode::Mission), 0.01);
         assert!(before.waypoints_reached >= 1, "{before:?}");
-        let full = a.step(&far_off, &[], &cmd(Mode::Mission), 0.01);
+        let full = one_step(&mut a, &far_off, &[], &cmd(Mode::Mission), 0.01);
         assert!((full.rudder_rad.abs() - FRAC_PI_6).abs() < 1e-9, "{full:?}");
         let mut config = *a.config();
         config.steering.rudder_limit_rad = 0.2;
         a.retune(config).unwrap();
-        let limited = a.step(&far_off, &[], &cmd(Mode::Mission), 0.01);
+        let limited = one_step(&mut a, &far_off, &[], &cmd(Mode::Mission), 0.01);
         assert!((limited.rudder_rad.abs() - 0.2).abs() < 1e-9, "{limited:?}");
         assert_eq!(limited.waypoints_reached, before.waypoints_reached);
         // What is designed at start is refused, and changes nothing.
@@ -1128,21 +1153,45 @@ mod tests {
         let mut a = ap();
         a.set_mission(square_mission(2.0));
         let start = nav_at(0.0, 0.0, 2.0, 0.0);
-        let o = a.step(&start, &[], &cmd(Mode::Mission), 0.01);
+        let o = one_step(&mut a, &start, &[], &cmd(Mode::Mission), 0.01);
         assert_eq!(o.waypoint_index, 1, "{o:?}");
         assert!(a.set_current_waypoint(3));
         // Waypoint 3 is (12, 0), due north: the way there starts here, heading 0.
-        let o = a.step(&nav_at(1.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        let o = one_step(
+            &mut a,
+            &nav_at(1.0, 0.0, 2.0, 0.0),
+            &[],
+            &cmd(Mode::Mission),
+            0.01,
+        );
         assert_eq!(o.waypoint_index, 3, "{o:?}");
         assert!(o.heading_ref_rad.abs() < 1e-9, "{o:?}");
         assert!(!a.set_current_waypoint(4));
-        let o = a.step(&nav_at(1.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        let o = one_step(
+            &mut a,
+            &nav_at(1.0, 0.0, 2.0, 0.0),
+            &[],
+            &cmd(Mode::Mission),
+            0.01,
+        );
         assert_eq!(o.waypoint_index, 3);
         // A completed mission goes on again from a waypoint set after its end.
-        let o = a.step(&nav_at(12.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        let o = one_step(
+            &mut a,
+            &nav_at(12.0, 0.0, 2.0, 0.0),
+            &[],
+            &cmd(Mode::Mission),
+            0.01,
+        );
         assert!(o.mission_complete, "{o:?}");
         assert!(a.set_current_waypoint(2));
-        let o = a.step(&nav_at(12.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        let o = one_step(
+            &mut a,
+            &nav_at(12.0, 0.0, 2.0, 0.0),
+            &[],
+            &cmd(Mode::Mission),
+            0.01,
+        );
         assert!(!o.mission_complete && o.waypoint_index == 2, "{o:?}");
         assert!(o.speed_ref_mps > 0.0, "{o:?}");
     }
@@ -1151,9 +1200,21 @@ mod tests {
     fn a_successor_goes_on_from_the_saved_progress_of_the_same_mission_only() {
         let mut first = ap();
         first.set_mission(square_mission(2.0));
-        first.step(&nav_at(0.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        one_step(
+            &mut first,
+            &nav_at(0.0, 0.0, 2.0, 0.0),
+            &[],
+            &cmd(Mode::Mission),
+            0.01,
+        );
         assert!(first.set_current_waypoint(2));
-        let o = first.step(&nav_at(6.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        let o = one_step(
+            &mut first,
+            &nav_at(6.0, 0.0, 2.0, 0.0),
+            &[],
+            &cmd(Mode::Mission),
+            0.01,
+        );
         let saved = first.progress(41);
         assert_eq!(saved.waypoint_index, 2, "{o:?}");
         assert_eq!(saved.waypoints_reached, o.waypoints_reached);
@@ -1174,10 +1235,22 @@ mod tests {
         );
         assert!(next.resume_progress(&saved, 41));
         // Idle until told: no thrust, but the progress is the predecessor's.
-        let idle = next.step(&nav_at(6.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Idle), 0.01);
+        let idle = one_step(
+            &mut next,
+            &nav_at(6.0, 0.0, 2.0, 0.0),
+            &[],
+            &cmd(Mode::Idle),
+            0.01,
+        );
         assert_eq!(idle.thrust_n, 0.0, "{idle:?}");
         assert_eq!(idle.waypoint_index, 2, "{idle:?}");
-        let o = next.step(&nav_at(6.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        let o = one_step(
+            &mut next,
+            &nav_at(6.0, 0.0, 2.0, 0.0),
+            &[],
+            &cmd(Mode::Mission),
+            0.01,
+        );
         assert_eq!(
             (o.waypoint_index, o.waypoints_reached),
             (2, saved.waypoints_reached),
@@ -1186,19 +1259,32 @@ mod tests {
         assert!(o.speed_ref_mps > 0.0 && !o.mission_complete, "{o:?}");
 
         // A completed mission stays complete in the successor.
-        next.step(
+        one_step(
+            &mut next,
             &nav_at(12.0, 12.0, 2.0, 0.0),
             &[],
             &cmd(Mode::Mission),
             0.01,
         );
-        let done = next.step(&nav_at(12.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        let done = one_step(
+            &mut next,
+            &nav_at(12.0, 0.0, 2.0, 0.0),
+            &[],
+            &cmd(Mode::Mission),
+            0.01,
+        );
         let saved = next.progress(41);
         assert_eq!(saved.complete, 1, "{done:?}");
         let mut last = ap();
         last.set_mission(square_mission(2.0));
         assert!(last.resume_progress(&saved, 41));
-        let o = last.step(&nav_at(12.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        let o = one_step(
+            &mut last,
+            &nav_at(12.0, 0.0, 2.0, 0.0),
+            &[],
+            &cmd(Mode::Mission),
+            0.01,
+        );
         assert!(o.mission_complete && o.thrust_n == 0.0, "{o:?}");
     }
 
@@ -1211,7 +1297,13 @@ mod tests {
             depth_m: Some(0.0),
             ..cmd(Mode::HeadingHold)
         };
-        let o = a.step(&nav_at(0.0, 0.0, 0.0, 100f64.to_radians()), &[], &c, 0.01);
+        let o = one_step(
+            &mut a,
+            &nav_at(0.0, 0.0, 0.0, 100f64.to_radians()),
+            &[],
+            &c,
+            0.01,
+        );
         assert!(o.rudder_rad > 0.0 && o.rudder_rad <= FRAC_PI_6, "{o:?}");
         assert!((o.heading_error_rad - 25f64.to_radians()).abs() < 1e-12);
         // ψ = 179°, asked −179°: 2° to starboard, not 358° to port.
@@ -1219,7 +1311,13 @@ mod tests {
             heading_rad: Some((-179f64).to_radians()),
             ..c
         };
-        let o = a.step(&nav_at(0.0, 0.0, 0.0, 179f64.to_radians()), &[], &c, 0.01);
+        let o = one_step(
+            &mut a,
+            &nav_at(0.0, 0.0, 0.0, 179f64.to_radians()),
+            &[],
+            &c,
+            0.01,
+        );
         assert!(o.rudder_rad > 0.0, "{o:?}");
         assert!((o.heading_error_rad - 2f64.to_radians()).abs() < 1e-9);
         // And the other way.
@@ -1227,7 +1325,8 @@ mod tests {
             heading_rad: Some(179f64.to_radians()),
             ..c
         };
-        let o = a.step(
+        let o = one_step(
+            &mut a,
             &nav_at(0.0, 0.0, 0.0, (-179f64).to_radians()),
             &[],
             &c,
@@ -1240,10 +1339,11 @@ mod tests {
     fn hold_modes_capture_references_at_entry() {
         let mut a = ap();
         let nav = nav_at(0.0, 0.0, 3.0, 0.7);
-        let o = a.step(&nav, &[], &cmd(Mode::DepthHold), 0.01);
+        let o = one_step(&mut a, &nav, &[], &cmd(Mode::DepthHold), 0.01);
         assert!((o.depth_ref_m - 3.0).abs() < 1e-12 && (o.heading_ref_rad - 0.7).abs() < 1e-12);
         // Later samples keep the captured references.
-        let o = a.step(
+        let o = one_step(
+            &mut a,
             &nav_at(0.0, 0.0, 3.5, 0.9),
             &[],
             &cmd(Mode::DepthHold),
@@ -1273,7 +1373,7 @@ mod tests {
             },
             ..cmd(Mode::Manual)
         };
-        let o = a.step(&nav_at(0.0, 0.0, 0.0, 0.0), &[], &c, 0.01);
+        let o = one_step(&mut a, &nav_at(0.0, 0.0, 0.0, 0.0), &[], &c, 0.01);
         assert_eq!(o.rudder_rad, FRAC_PI_6);
         assert_eq!(o.thrust_n, 36.3);
         assert_eq!(o.mass_position_m, -0.1);
@@ -1346,14 +1446,15 @@ mod tests {
     }
 
     fn fly_square(gains: ControlGains, psi0: f64) -> (ControlOutput, f64, f64, f64, f64) {
-        let mut a = Autopilot::new(AutopilotConfig::default(), gains).unwrap();
+        let mut a =
+            Autopilot::new(AutopilotConfig::default(), AutopilotDesign::gains(gains)).unwrap();
         a.set_mission(square_mission(2.0));
         let mut sim = Sim::new(0.0, 0.0, psi0, 2.0);
         let dt = 0.01;
         let (mut max_xt, mut max_rudder, mut t) = (0f64, 0f64, 0.0);
         let mut last = ControlOutput::default();
         while t < 200.0 {
-            last = a.step(&sim.nav(), &[], &cmd(Mode::Mission), dt);
+            last = one_step(&mut a, &sim.nav(), &[], &cmd(Mode::Mission), dt);
             if last.mission_complete {
                 break;
             }
@@ -1433,7 +1534,7 @@ mod tests {
                     },
                     ..AutopilotConfig::default()
                 },
-                ControlGains::published(),
+                AutopilotDesign::gains(ControlGains::published()),
             )
             .unwrap();
             let wps = [
@@ -1463,7 +1564,7 @@ mod tests {
                         strength: 1.0,
                     });
                 }
-                last = a.step(&nav, contacts.as_slice(), &cmd(Mode::Mission), 0.01);
+                last = one_step(&mut a, &nav, contacts.as_slice(), &cmd(Mode::Mission), 0.01);
                 counted_any |= last.obstacles_counted > 0;
                 suspended |= last.cross_track_suspended;
                 max_rudder = max_rudder.max(last.rudder_rad.abs());
@@ -1509,8 +1610,15 @@ mod tests {
             strength: 1.0,
         });
         let echo_north = north0 + 8.0 * 20f64.to_radians().cos();
-        a.step(&nav_at(0.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01); // reaches waypoint 0
-        let first = a.step(
+        one_step(
+            &mut a,
+            &nav_at(0.0, 0.0, 2.0, 0.0),
+            &[],
+            &cmd(Mode::Mission),
+            0.01,
+        ); // reaches waypoint 0
+        let first = one_step(
+            &mut a,
             &nav_at(north0, east, 2.0, 0.0),
             picture.as_slice(),
             &cmd(Mode::Mission),
@@ -1525,7 +1633,8 @@ mod tests {
         while t < 15.0 {
             t += 0.01;
             let north = north0 + 1.5 * t;
-            let o = a.step(
+            let o = one_step(
+                &mut a,
                 &nav_at(north, east, 2.0, 0.0),
                 &[],
                 &cmd(Mode::Mission),
@@ -1550,16 +1659,30 @@ mod tests {
         // A restarted mission forgets the echo (a new leg does too).
         let mut b = ap();
         b.set_mission(Mission::new(&wps).unwrap());
-        b.step(&nav_at(0.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
-        b.step(
+        one_step(
+            &mut b,
+            &nav_at(0.0, 0.0, 2.0, 0.0),
+            &[],
+            &cmd(Mode::Mission),
+            0.01,
+        );
+        one_step(
+            &mut b,
             &nav_at(north0, east, 2.0, 0.0),
             picture.as_slice(),
             &cmd(Mode::Mission),
             0.01,
         );
         b.restart_mission();
-        b.step(&nav_at(0.0, 0.0, 2.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
-        let o = b.step(
+        one_step(
+            &mut b,
+            &nav_at(0.0, 0.0, 2.0, 0.0),
+            &[],
+            &cmd(Mode::Mission),
+            0.01,
+        );
+        let o = one_step(
+            &mut b,
             &nav_at(north0 + 15.0, east, 2.0, 0.0),
             &[],
             &cmd(Mode::Mission),
@@ -1590,7 +1713,7 @@ mod tests {
             let mut nav = nav_at(0.0, 0.0, 0.0, 0.0);
             nav.velocity_body_mps = [u, 0.0, 0.0];
             for _ in 0..100 {
-                a.step(&nav, &[], &command, 0.01);
+                one_step(&mut a, &nav, &[], &command, 0.01);
             }
             let shaped = a.depth_controller().shaped_reference_m().unwrap();
             assert!(
@@ -1617,13 +1740,13 @@ mod tests {
         };
         let mut nav = nav_at(0.0, 0.0, 2.0, 0.0);
         for _ in 0..100 {
-            a.step(&nav, &[], &command, 0.01);
+            one_step(&mut a, &nav, &[], &command, 0.01);
         }
         command.depth_m = Some(3.0);
         let mut previous = a.depth_controller().shaped_reference_m().unwrap();
         let mut arrived_after_s = None;
         for k in 1..=2000 {
-            a.step(&nav, &[], &command, 0.01);
+            one_step(&mut a, &nav, &[], &command, 0.01);
             let shaped = a.depth_controller().shaped_reference_m().unwrap();
             let rate = (shaped - previous) / 0.01;
             let allowed = (2.0 * c.ref_decel_mps2 * (3.0 - previous)).sqrt();
@@ -1643,9 +1766,11 @@ mod tests {
         // With the approach limit off the reference runs at the glide rate to the order.
         let mut config = AutopilotConfig::default();
         config.diving.ref_decel_mps2 = 0.0;
-        let mut b = Autopilot::new(config, ControlGains::published()).unwrap();
+        let mut b =
+            Autopilot::new(config, AutopilotDesign::gains(ControlGains::published())).unwrap();
         let nav = nav_at(0.0, 0.0, 2.0, 0.0);
-        b.step(
+        one_step(
+            &mut b,
             &nav,
             &[],
             &Command {
@@ -1655,7 +1780,7 @@ mod tests {
             0.01,
         );
         for _ in 0..290 {
-            b.step(&nav, &[], &command, 0.01);
+            one_step(&mut b, &nav, &[], &command, 0.01);
         }
         let unlimited = b.depth_controller().shaped_reference_m().unwrap();
         assert!((unlimited - 3.0).abs() < 1e-9, "{unlimited}");
@@ -1685,8 +1810,8 @@ mod tests {
         let (mut a, mut b) = (ap(), ap());
         let (mut oa, mut ob) = (ControlOutput::default(), ControlOutput::default());
         for _ in 0..50 {
-            oa = a.step(&level, &[], &command, 0.01);
-            ob = b.step(&banked, &[], &command, 0.01);
+            oa = one_step(&mut a, &level, &[], &command, 0.01);
+            ob = one_step(&mut b, &banked, &[], &command, 0.01);
         }
         assert!(
             (oa.mass_position_m - ob.mass_position_m).abs() < 1e-9,
@@ -1728,12 +1853,12 @@ mod tests {
         };
         let mut nav = nav_at(0.0, 0.0, 2.0, 0.0);
         for _ in 0..100 {
-            a.step(&nav, &[], &command, 0.01);
+            one_step(&mut a, &nav, &[], &command, 0.01);
         }
         let held = a.depth_controller().shaped_reference_m().unwrap();
         assert!((held - 2.0).abs() < 1e-9, "{held}");
         nav.position_ned_m[2] = 3.5;
-        a.step(&nav, &[], &command, 0.01);
+        one_step(&mut a, &nav, &[], &command, 0.01);
         let step = c.max_climb_rate_mps * 0.01;
         let shaped = a.depth_controller().shaped_reference_m().unwrap();
         let expected = 3.5 - c.climb_error_limit_m - step;
@@ -1744,7 +1869,7 @@ mod tests {
         // The vehicle climbing at the climb rate: the reference climbs ahead of it.
         for k in 1..=100 {
             nav.position_ned_m[2] = 3.5 - step * k as f64;
-            a.step(&nav, &[], &command, 0.01);
+            one_step(&mut a, &nav, &[], &command, 0.01);
         }
         let climbing = a.depth_controller().shaped_reference_m().unwrap();
         assert!(
@@ -1753,7 +1878,7 @@ mod tests {
         );
         // Risen to 2.4 m by itself: the reference is not left below it.
         nav.position_ned_m[2] = 2.4;
-        a.step(&nav, &[], &command, 0.01);
+        one_step(&mut a, &nav, &[], &command, 0.01);
         let risen = a.depth_controller().shaped_reference_m().unwrap();
         let near = c
             .max_climb_rate_mps
@@ -1777,13 +1902,25 @@ mod tests {
         ];
         a.set_mission(Mission::new(&wps).unwrap());
         // t = 0, 100 m to go, 100 s: 1 m/s.
-        let o = a.step(&nav_at(50.0, 0.0, 1.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+        let o = one_step(
+            &mut a,
+            &nav_at(50.0, 0.0, 1.0, 0.0),
+            &[],
+            &cmd(Mode::Mission),
+            0.01,
+        );
         assert!((o.speed_ref_mps - 1.0).abs() < 1e-12, "{o:?}");
         assert_eq!(o.segment_time_s, 0.0);
         // 50 s later, 60 m to go in 50 s: 1.2 m/s.
         let mut o = o;
         for _ in 0..5000 {
-            o = a.step(&nav_at(90.0, 0.0, 1.0, 0.0), &[], &cmd(Mode::Mission), 0.01);
+            o = one_step(
+                &mut a,
+                &nav_at(90.0, 0.0, 1.0, 0.0),
+                &[],
+                &cmd(Mode::Mission),
+                0.01,
+            );
         }
         assert!((o.segment_time_s - 50.0).abs() < 1e-6);
         assert!((o.speed_ref_mps - 60.0 / 50.0).abs() < 1e-6, "{o:?}");
@@ -1796,7 +1933,8 @@ mod tests {
             elevation_rad: 0.0,
             strength: 1.0,
         };
-        let o = a.step(
+        let o = one_step(
+            &mut a,
             &nav_at(90.0, 0.0, 1.0, 0.0),
             &[ahead(32.5)],
             &cmd(Mode::Mission),
@@ -1812,7 +1950,8 @@ mod tests {
             "{o:?}"
         );
         assert!((o.obstacle_weight - 0.5).abs() < 1e-12);
-        let o = a.step(
+        let o = one_step(
+            &mut a,
             &nav_at(90.0, 0.0, 1.0, 0.0),
             &[ahead(10.0)],
             &cmd(Mode::Mission),
@@ -1821,7 +1960,8 @@ mod tests {
         let turn = a.config.speed.turn_factor(o.heading_error_rad);
         assert!((o.speed_ref_mps - floor * turn).abs() < 1e-6, "{o:?}");
         // Switching resets the leg clock.
-        let o = a.step(
+        let o = one_step(
+            &mut a,
             &nav_at(149.5, 0.0, 1.0, 0.0),
             &[],
             &cmd(Mode::Mission),
@@ -1845,7 +1985,8 @@ mod tests {
         assert!((o.cross_track_m - 0.5).abs() < 1e-9);
         let mut o = o;
         for _ in 0..601 {
-            o = a.step(
+            o = one_step(
+                &mut a,
                 &nav_at(149.5, 0.0, 1.0, 0.0),
                 &[],
                 &cmd(Mode::Mission),
@@ -1869,7 +2010,7 @@ mod tests {
         a.set_mission(Mission::new(&wps).unwrap());
         let mut nav = nav_at(0.0, 0.0, 17.0, 0.0);
         nav.altitude_m = 3.0;
-        let o = a.step(&nav, &[], &cmd(Mode::Mission), 0.01);
+        let o = one_step(&mut a, &nav, &[], &cmd(Mode::Mission), 0.01);
         assert!((o.depth_ref_m - 17.0).abs() < 1e-12 && !o.vertical_avoidance_active);
         // A 4 m hump top 30 m ahead (1 m above the vehicle): the reference ramps up.
         let echo = SonarContact {
@@ -1878,10 +2019,10 @@ mod tests {
             elevation_rad: (-1.0f64).atan2(30.0),
             strength: 1.0,
         };
-        let o = a.step(&nav, &[echo], &cmd(Mode::Mission), 0.01);
+        let o = one_step(&mut a, &nav, &[echo], &cmd(Mode::Mission), 0.01);
         assert!(o.vertical_avoidance_active || (o.depth_ref_m - 17.0).abs() < 1e-9);
         nav.position_ned_m[0] = 15.0;
-        let o = a.step(&nav, &[], &cmd(Mode::Mission), 0.01);
+        let o = one_step(&mut a, &nav, &[], &cmd(Mode::Mission), 0.01);
         assert!(o.vertical_avoidance_active, "{o:?}");
         assert!((o.depth_ref_m - 15.0).abs() < 1e-9, "{o:?}");
         assert_eq!(o.obstacles_dead_reckoned, 1);
@@ -1891,11 +2032,11 @@ mod tests {
         // (0.15 m/s) to the last altitude-derived reference, and holds it.
         nav.altitude_m = f64::NAN;
         nav.position_ned_m[0] = 60.0;
-        let o = a.step(&nav, &[], &cmd(Mode::Mission), 0.01);
+        let o = one_step(&mut a, &nav, &[], &cmd(Mode::Mission), 0.01);
         assert!((o.depth_ref_m - 15.0015).abs() < 1e-9, "{o:?}");
         let mut o = o;
         for _ in 0..1400 {
-            o = a.step(&nav, &[], &cmd(Mode::Mission), 0.01);
+            o = one_step(&mut a, &nav, &[], &cmd(Mode::Mission), 0.01);
         }
         assert!((o.depth_ref_m - 17.0).abs() < 1e-9, "{o:?}");
     }
@@ -1915,18 +2056,25 @@ mod tests {
             AutopilotConfig::default()
         );
         assert!(matches!(
-            Autopilot::from_config(c, None),
+            Autopilot::new(c, AutopilotDesign::default()),
             Err(ControlError::MissingModel)
         ));
         let s = crate::gains::test_models::steering(INERTIA_SCALED);
         let d = diving(INERTIA_SCALED);
-        let a = Autopilot::from_config(c, Some((&s, &d))).unwrap();
+        let a = Autopilot::new(
+            c,
+            AutopilotDesign {
+                models: Some((&s, &d)),
+                ..AutopilotDesign::default()
+            },
+        )
+        .unwrap();
         assert_ne!(a.gains(), &ControlGains::published());
         let bad = AutopilotConfig {
             safe_mass_position_m: -0.2,
             ..AutopilotConfig::default()
         };
-        assert!(Autopilot::new(bad, ControlGains::published()).is_err());
+        assert!(Autopilot::new(bad, AutopilotDesign::gains(ControlGains::published())).is_err());
         // Defaults are the dissertation's numbers.
         let d = AutopilotConfig::default();
         assert_eq!((d.steering.eta, d.steering.phi), (0.5, 0.1));

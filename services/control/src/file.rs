@@ -3,7 +3,7 @@
 //! ([`AutopilotConfig`]), `[process]` ([`ProcessConfig`]) and the optional `[models]` table
 //! (the plant's linearised models, as `auv-sim linearise` prints them) that designed gains need.
 
-use crate::autopilot::{Autopilot, AutopilotConfig};
+use crate::autopilot::{Autopilot, AutopilotConfig, AutopilotDesign};
 use crate::error::{ConfigError, ControlError};
 use crate::gains::{LinearModel, VerticalModel};
 use serde::{Deserialize, Serialize};
@@ -254,10 +254,13 @@ impl ControlFile {
     pub fn autopilot(&self) -> Result<Autopilot, ControlError> {
         let models = self.models.map(|m| m.linear_models());
         let vertical = self.models.and_then(|m| m.vertical());
-        Autopilot::from_config_with_vertical(
+        Autopilot::new(
             self.autopilot,
-            models.as_ref().map(|(s, d)| (s, d)),
-            vertical.as_ref(),
+            AutopilotDesign {
+                gains: None,
+                models: models.as_ref().map(|(s, d)| (s, d)),
+                vertical: vertical.as_ref(),
+            },
         )
     }
 }

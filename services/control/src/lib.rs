@@ -38,7 +38,8 @@ pub mod vertical;
 
 pub use angle::{KNOT_MPS, angle_diff, wrap_pi};
 pub use autopilot::{
-    Autopilot, AutopilotConfig, Command, ControlOutput, ManualCommand, Mode, NavState,
+    Autopilot, AutopilotConfig, AutopilotDesign, Command, ControlOutput, ManualCommand, Mode,
+    NavState,
 };
 pub use avoidance::{
     AvoidanceRule, CONTACT_CAPACITY, HorizontalAvoidanceConfig, ObstacleTerm, SonarContact,

@@ -7,7 +7,7 @@
 //! same waypoint of the same mission once resumed.
 
 use crate::autopilot::AutopilotConfig;
-use crate::autopilot::{Autopilot, Command, ControlOutput, Mode, NavState};
+use crate::autopilot::{Autopilot, Command, ControlOutput, Mode, NavState, StepInput};
 use crate::avoidance::SonarContact;
 use crate::bus::{
     ManualInput, command_from_bus, manual_command, mission_from_bus, nav_age_s, nav_from_bus,
@@ -412,13 +412,13 @@ impl Stage for ControlStage {
             vertical_contacts: n_vertical,
             dt_s: dt_s.min(0.2),
         };
-        let output = self.autopilot.step_with_vertical_sonar(
-            &nav,
-            &self.contacts[..n],
-            &self.vertical_contacts[..n_vertical],
-            &step.command,
-            step.dt_s,
-        );
+        let output = self.autopilot.step(&StepInput {
+            nav: &nav,
+            contacts: &self.contacts[..n],
+            vertical_contacts: &self.vertical_contacts[..n_vertical],
+            command: &step.command,
+            dt_s: step.dt_s,
+        });
         self.last_step = Some(step);
         self.last_output = output;
         let mut setpoint = setpoint_to_bus(&output);
@@ -446,13 +446,13 @@ impl Stage for ControlStage {
     fn rehearse(&mut self) {
         if let Some(step) = self.last_step {
             let mut scratch = self.autopilot;
-            let output = scratch.step_with_vertical_sonar(
-                &step.nav,
-                &self.contacts[..step.contacts],
-                &self.vertical_contacts[..step.vertical_contacts],
-                &step.command,
-                step.dt_s,
-            );
+            let output = scratch.step(&StepInput {
+                nav: &step.nav,
+                contacts: &self.contacts[..step.contacts],
+                vertical_contacts: &self.vertical_contacts[..step.vertical_contacts],
+                command: &step.command,
+                dt_s: step.dt_s,
+            });
             std::hint::black_box(setpoint_to_bus(&output));
         }
     }

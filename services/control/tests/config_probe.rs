@@ -53,8 +53,13 @@ fn load_and_fly(text: &str) -> Result<(), String> {
             ..AutopilotCommand::default()
         };
         for _ in 0..200 {
-            let out =
-                autopilot.step_with_vertical_sonar(&nav, &contacts, &contacts, &command, 0.01);
+            let out = autopilot.step(&auv_control::autopilot::StepInput {
+                nav: &nav,
+                contacts: &contacts,
+                vertical_contacts: &contacts,
+                command: &command,
+                dt_s: 0.01,
+            });
             nav.position_ned_m[0] += 0.015;
             nav.position_ned_m[2] += 0.001 * out.mass_position_m.clamp(-1.0, 1.0);
         }
