@@ -8,7 +8,7 @@ use crate::{ActuatorsConfig, CommandSource, command_for};
 use auv_runtime::Input;
 use auv_runtime::params::NoParams;
 use auv_runtime::stage::{NoSide, Stage, StageConfig, StageCycle, StageError, Wake};
-use auv_serial::{ReadOutcome, SerialLink};
+use auv_serial::SerialLink;
 use auv_wire::auvbus::{self, AuvbusDecoder, Message, ThrusterCommand};
 use auv_wire::dynamixel::{self, Instruction, InstructionPacket, Params, StatusDecoder};
 use auv_wire::{Decoded, Decoder, DecoderExt};
@@ -157,8 +157,9 @@ impl ActuatorsStage {
     fn read_links(&mut self, cx: &mut StageCycle<'_, Self>) {
         let now = cx.now_ns;
         let id = self.config.rudder_id;
-        while let ReadOutcome::Data(n) = self.rudder.read(&mut self.buffer, now) {
-            self.rudder_decoder.feed(&self.buffer[..n], |d| match d {
+        let (rudder, decoder) = (&mut self.rudder, &mut self.rudder_decoder);
+        rudder.read_available(&mut self.buffer, now, |bytes| {
+            decoder.feed(bytes, |d| match d {
                 Decoded::Frame(p) if p.id == id => {
                     if let Some(position) = p.u16_at(0)
                         && p.params.as_slice().len() == 2
@@ -168,24 +169,19 @@ impl ActuatorsStage {
                 }
                 Decoded::Frame(_) => {}
                 Decoded::Rejected(_) => cx.count(ActuatorCounter::Rejected),
-            });
-            if n < self.buffer.len() {
-                break;
-            }
-        }
-        while let ReadOutcome::Data(n) = self.thruster.read(&mut self.buffer, now) {
-            self.thruster_decoder.feed(&self.buffer[..n], |d| match d {
+            })
+        });
+        let (thruster, decoder) = (&mut self.thruster, &mut self.thruster_decoder);
+        thruster.read_available(&mut self.buffer, now, |bytes| {
+            decoder.feed(bytes, |d| match d {
                 Decoded::Frame(Message::ThrusterStatus(s)) => {
                     self.measured_thrust_n = s.thrust_n as f64;
                     self.rpm = s.rpm as f64;
                 }
                 Decoded::Frame(_) => {}
                 Decoded::Rejected(_) => cx.count(ActuatorCounter::Rejected),
-            });
-            if n < self.buffer.len() {
-                break;
-            }
-        }
+            })
+        });
     }
 }
 

@@ -9,7 +9,7 @@ use crate::{Config, MassTarget, Phase, Servo, gravity_pitch_rad, ms_to_ns, setpo
 use auv_runtime::params::NoParams;
 use auv_runtime::stage::{BusInbox, SideInput, Stage, StageConfig, StageCycle, StageError, Wake};
 use auv_runtime::{Bus, BusError, Input};
-use auv_serial::{ReadOutcome, SerialLink};
+use auv_serial::SerialLink;
 use auv_wire::auvbus::{self, AuvbusDecoder, Message, ShifterCommand, ShifterStatus};
 use auv_wire::{Decoded, Decoder, DecoderExt};
 use ipc_types::topics::{MASS_SHIFTER, NAV_STATE, SETPOINT, Topic};
@@ -133,20 +133,17 @@ impl MassShifterStage {
     /// What the board said since the last cycle.
     fn read_board(&mut self, cx: &mut StageCycle<'_, Self>) {
         let now = cx.now_ns;
-        while let ReadOutcome::Data(n) = self.link.read(&mut self.buffer, now) {
-            self.decoder
-                .feed(&self.buffer[..n], |decoded| match decoded {
-                    Decoded::Frame(Message::ShifterStatus(s)) => {
-                        self.servo.on_status(&s, now);
-                        self.last_status = Some(s);
-                    }
-                    Decoded::Frame(_) => {}
-                    Decoded::Rejected(_) => cx.count(ServoCounter::Rejected),
-                });
-            if n < self.buffer.len() {
-                break;
-            }
-        }
+        let (link, decoder, servo) = (&mut self.link, &mut self.decoder, &mut self.servo);
+        link.read_available(&mut self.buffer, now, |bytes| {
+            decoder.feed(bytes, |decoded| match decoded {
+                Decoded::Frame(Message::ShifterStatus(s)) => {
+                    servo.on_status(&s, now);
+                    self.last_status = Some(s);
+                }
+                Decoded::Frame(_) => {}
+                Decoded::Rejected(_) => cx.count(ServoCounter::Rejected),
+            })
+        });
     }
 }
 

@@ -320,6 +320,17 @@ impl SerialLink {
         }
     }
 
+    /// Everything waiting, read into `buffer` chunk by chunk and handed to `take`, until a
+    /// read comes back short, empty, or with the port closed ([`SerialLink::read`]).
+    pub fn read_available(&mut self, buffer: &mut [u8], now_ns: u64, mut take: impl FnMut(&[u8])) {
+        while let ReadOutcome::Data(n) = self.read(buffer, now_ns) {
+            take(&buffer[..n]);
+            if n < buffer.len() {
+                break;
+            }
+        }
+    }
+
     /// Reads what is waiting, without blocking.
     ///
     /// The port is read only when its wake-ups said input arrived (an edge-triggered epoll,
