@@ -32,6 +32,12 @@ pub enum ConfigError {
         field: &'static str,
         why: &'static str,
     },
+    #[error("`{field}` ({value}) {why}")]
+    Invalid {
+        field: &'static str,
+        value: f64,
+        why: &'static str,
+    },
 }
 
 /// Everything the filter is tuned with. `Config::default()` is the tuning for the simulator's
@@ -59,6 +65,12 @@ pub struct Config {
     /// The state is reported invalid when the attitude standard deviation (any axis) exceeds
     /// this (°), e.g. after a long IMU gap.
     pub invalid_attitude_sigma_deg: f64,
+    /// The attitude is taken as lost when any axis's σ exceeds this (°), as after an IMU gap
+    /// of 0.75 s or more at the gap noise: the velocity and position then coast while the gyro
+    /// turns the attitude, no aid updates the attitude from one sample, and the gravity aid
+    /// re-levels it once the vehicle is calm (`gravity.relevel_*`), then the magnetometer
+    /// gives the heading. At least `invalid_attitude_sigma_deg`: a lost attitude is invalid.
+    pub lost_attitude_sigma_deg: f64,
     /// A restarted estimator resumes from its predecessor's checkpoint when it is no older than
     /// this (s), instead of aligning again (which needs the vehicle at rest); 0: always align.
     pub resume_max_age_s: f64,
@@ -81,6 +93,7 @@ impl Default for Config {
             gravity: GravityConfig::default(),
             zero_rate: ZeroRateConfig::default(),
             invalid_attitude_sigma_deg: 10.0,
+            lost_attitude_sigma_deg: 15.0,
             resume_max_age_s: 5.0,
         }
     }
@@ -396,6 +409,17 @@ pub struct GravityConfig {
     /// accelerometer (Eq. 25): a long run (10 s at 100 Hz) so that manoeuvres do not trigger it.
     pub reset_after_rejections: u32,
     pub timeout_s: f64,
+    /// While the tilt is lost (its σ above `lost_attitude_sigma_deg`, as after a long IMU gap)
+    /// no update is made from one sample: roll and pitch are re-levelled from the mean
+    /// specific force of a full window (`window_s`), each sample turned into the newest one's
+    /// axes and the centripetal term ω × v removed with the DVL's velocity, once the mean
+    /// angular rate in the window is at most this (°/s) and the mean force within
+    /// `norm_tolerance_mps2` of g.
+    pub relevel_max_rate_dps: f64,
+    /// The tilt σ after a re-levelling (°): what the vehicle's unseen acceleration in the window
+    /// (a slowing surge, a pitching hull: 0.5 m/s² is 3°) can leave; the DVL's velocity then
+    /// refines it.
+    pub relevel_sigma_deg: f64,
 }
 
 impl Default for GravityConfig {
@@ -410,6 +434,8 @@ impl Default for GravityConfig {
             window_gate_chi2: 16.27,
             reset_after_rejections: 1000,
             timeout_s: 1.0,
+            relevel_max_rate_dps: 5.0,
+            relevel_sigma_deg: 3.0,
         }
     }
 }
@@ -523,7 +549,8 @@ impl ConfigError {
             | Self::Negative { field, .. }
             | Self::NotFinite { field, .. }
             | Self::ZeroCount { field }
-            | Self::Fixed { field, .. } => field,
+            | Self::Fixed { field, .. }
+            | Self::Invalid { field, .. } => field,
             Self::TimeoutShorterThanStep { .. } => "imu.timeout_s",
         }
     }
@@ -551,6 +578,14 @@ impl Config {
             "invalid_attitude_sigma_deg",
             self.invalid_attitude_sigma_deg,
         )?;
+        positive("lost_attitude_sigma_deg", self.lost_attitude_sigma_deg)?;
+        if self.lost_attitude_sigma_deg < self.invalid_attitude_sigma_deg {
+            return Err(ConfigError::Invalid {
+                field: "lost_attitude_sigma_deg",
+                value: self.lost_attitude_sigma_deg,
+                why: "must be at least invalid_attitude_sigma_deg",
+            });
+        }
         non_negative("resume_max_age_s", self.resume_max_age_s)?;
         let a = &self.alignment;
         positive("alignment.duration_s", a.duration_s)?;
@@ -647,6 +682,8 @@ impl Config {
         positive("gravity.window_s", g.window_s)?;
         positive("gravity.window_gate_chi2", g.window_gate_chi2)?;
         positive("gravity.norm_tolerance_mps2", g.norm_tolerance_mps2)?;
+        positive("gravity.relevel_max_rate_dps", g.relevel_max_rate_dps)?;
+        positive("gravity.relevel_sigma_deg", g.relevel_sigma_deg)?;
         aid_common!("gravity", g);
         let z = &self.zero_rate;
         positive("zero_rate.window_s", z.window_s)?;

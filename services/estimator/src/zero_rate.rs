@@ -33,6 +33,8 @@ pub struct WindowStats {
     pub rate_mean: Vector3<f64>,
     /// Mean of `|f − mean f|²` ((m/s²)²).
     pub force_energy: f64,
+    /// Mean of `f` (m/s²).
+    pub force_mean: Vector3<f64>,
 }
 
 impl Window {
@@ -97,12 +99,28 @@ impl Window {
             rate_energy: rate_sq / nf,
             rate_mean: rate_sum / nf,
             force_energy: force_sq / nf,
+            force_mean,
         }
     }
 
     /// The attitude increment of the `k`-th newest sample (0 = newest).
     pub fn increment(&self, k: usize) -> Vector3<f64> {
         self.increment[self.index(k)]
+    }
+
+    /// Mean of the newest `n` specific forces, each turned into the newest sample's body
+    /// axes by the attitude increments after it, so a rotation within the window does not
+    /// tilt the mean.
+    pub fn force_mean_in_newest_axes(&self, n: usize) -> Vector3<f64> {
+        let n = n.min(self.len).max(1);
+        let mut to_newest = nalgebra::UnitQuaternion::identity();
+        let mut sum = Vector3::zeros();
+        for k in 0..n {
+            let i = self.index(k);
+            sum += to_newest.inverse() * self.force[i];
+            to_newest = crate::math::exp_rotation(&self.increment[i]) * to_newest;
+        }
+        sum / n as f64
     }
 }
 

@@ -1,6 +1,6 @@
 //! A restarted estimator resumes from its predecessor's checkpoint, written to and read back
-//! from a real shared-memory file, across a gap, instead of aligning again: it navigates at
-//! once and stays with the uninterrupted filter and the truth.
+//! from a real shared-memory file, across a gap, instead of aligning again: it navigates from
+//! its first DVL sample and stays with the uninterrupted filter and the truth.
 
 mod common;
 
@@ -62,12 +62,18 @@ fn a_resumed_filter_navigates_at_once_and_follows_the_uninterrupted_one() {
         }
         if let Some(filter) = &resumed {
             let out = filter.output();
-            // Dead reckoning until its first DVL sample, then aided; never aligning or invalid.
-            assert!(
-                matches!(out.mode, Mode::Navigating | Mode::DeadReckoning),
-                "step {k}: {:?}",
-                out.mode
-            );
+            // Never aligning. The 0.6 s gap leaves the attitude σ at 12° (the gap noise, 20°/s),
+            // over the 10° of a valid state, until its first DVL sample (0.1 s after the
+            // restart) brings it in; dead reckoning or aided from then on.
+            if k < restart_k + 10 {
+                assert_ne!(out.mode, Mode::Aligning, "step {k}");
+            } else {
+                assert!(
+                    matches!(out.mode, Mode::Navigating | Mode::DeadReckoning),
+                    "step {k}: {:?}",
+                    out.mode
+                );
+            }
             if k >= restart_k + 20 {
                 assert_eq!(out.mode, Mode::Navigating, "step {k}");
             }

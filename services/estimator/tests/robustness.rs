@@ -249,8 +249,8 @@ fn odd_time_steps_are_handled() {
     assert_eq!(bits(&filter.output()), bits(&before));
     assert_eq!(filter.output().imu.non_increasing_stamp, 2);
     // A 3 s gap: coasted, covariance grown (an unknown 1 m/s² over 3 s: 3 m/s, 4.5 m), still
-    // finite; gravity and heading on the same sample bring the attitude back; then normal
-    // steps again.
+    // finite; the attitude is lost (invalid) until a full gravity window (0.5 s) of the
+    // vehicle at rest re-levels it and the magnetometer gives the heading; then normal steps.
     stamp += 3_000_000_000;
     assert_eq!(feed(&mut filter, stamp).unwrap(), ImuStep::Gap);
     let after = filter.output();
@@ -263,11 +263,17 @@ fn odd_time_steps_are_handled() {
         after.covariance_diag
     );
     assert!(after.position_sigma_m()[0] > 4.4);
-    assert_eq!(after.mode, Mode::DeadReckoning);
+    assert_eq!(after.mode, Mode::Invalid);
+    let mut invalid_steps = 0;
     for _ in 0..500 {
         stamp += IMU_DT_NS;
         assert_eq!(feed(&mut filter, stamp).unwrap(), ImuStep::Integrated);
+        invalid_steps += u32::from(filter.output().mode == Mode::Invalid);
     }
+    assert!(
+        (45..=60).contains(&invalid_steps),
+        "invalid for {invalid_steps} steps after the gap"
+    );
     let recovered = filter.output();
     assert_eq!(recovered.mode, Mode::DeadReckoning);
     assert!(recovered.attitude_sigma_rad()[0] < 0.5f64.to_radians());

@@ -391,31 +391,37 @@ impl Simulator {
     }
 
     fn refresh_truth(&mut self) {
-        let s = self.plant.state();
-        let k = self.plant.kinematics();
-        let position = [s.eta[0], s.eta[1], s.eta[2]];
-        self.truth = SimTruth {
-            header: Header {
-                source: source::SIMULATOR,
-                status: status::VALID | status::SIMULATED,
-                ..Header::default()
-            },
-            sim_time_s: self.time_s(),
-            position_ned_m: position,
-            euler_rad: [s.eta[3], s.eta[4], s.eta[5]],
-            velocity_body_mps: [s.nu[0], s.nu[1], s.nu[2]],
-            velocity_ned_mps: k.velocity_ned_mps,
-            body_rate_radps: [s.nu[3], s.nu[4], s.nu[5]],
-            specific_force_body_mps2: k.specific_force_body_mps2,
-            altitude_m: self.env.altitude_m(position),
-            mass_position_m: s.mass_position_m,
-            mass_velocity_mps: s.mass_velocity_mps,
-            rudder_rad: s.rudder_rad,
-            thrust_n: s.thrust_n,
-            nearest_obstacle_m: nearest_obstacle_m(&self.env, position),
-            gps_antenna_dry: k.gps_antenna_out_of_water,
-            reserved: [0; 7],
-        };
+        self.truth = truth_of(&self.plant, &self.env, self.time_s());
+    }
+}
+
+/// The plant's state as `sim/truth` gives it, at sim time `sim_time_s`: what the device
+/// simulator publishes and the in-process scenario stack measures its sensors from.
+pub fn truth_of(plant: &Plant, env: &Environment, sim_time_s: f64) -> SimTruth {
+    let s = plant.state();
+    let k = plant.kinematics();
+    let position = [s.eta[0], s.eta[1], s.eta[2]];
+    SimTruth {
+        header: Header {
+            source: source::SIMULATOR,
+            status: status::VALID | status::SIMULATED,
+            ..Header::default()
+        },
+        sim_time_s,
+        position_ned_m: position,
+        euler_rad: [s.eta[3], s.eta[4], s.eta[5]],
+        velocity_body_mps: [s.nu[0], s.nu[1], s.nu[2]],
+        velocity_ned_mps: k.velocity_ned_mps,
+        body_rate_radps: [s.nu[3], s.nu[4], s.nu[5]],
+        specific_force_body_mps2: k.specific_force_body_mps2,
+        altitude_m: env.altitude_m(position),
+        mass_position_m: s.mass_position_m,
+        mass_velocity_mps: s.mass_velocity_mps,
+        rudder_rad: s.rudder_rad,
+        thrust_n: s.thrust_n,
+        nearest_obstacle_m: nearest_obstacle_m(env, position),
+        gps_antenna_dry: k.gps_antenna_out_of_water,
+        reserved: [0; 7],
     }
 }
 

@@ -178,6 +178,30 @@ fn the_default_mission_misses_the_obstacle_keeps_its_depth_and_its_filter_stays_
 }
 
 #[test]
+fn after_an_imu_outage_mid_mission_the_filter_is_never_valid_off_and_the_depth_is_kept() {
+    for seed in SEEDS {
+        let r = run("imu-outage", seed, 1.0);
+        assert_meets(
+            &r,
+            &[
+                "waypoints_reached",
+                "invalid_after_outage_s",
+                "tilt_err_max_valid_deg",
+                "velocity_err_max_valid_mps",
+                "depth_excess_after_outage_m",
+            ],
+        );
+        // The outage did leave the attitude unknown for a while: the check above saw the
+        // recovery, not a run the outage never touched.
+        let invalid_s = r.value("invalid_after_outage_s").unwrap_or(0.0);
+        assert!(
+            invalid_s > 1.0,
+            "seed {seed}: invalid for {invalid_s} s only"
+        );
+    }
+}
+
+#[test]
 fn vertical_obstacle_avoidance_climbs_over_every_block_and_ridge() {
     for (name, seed) in SEEDS
         .into_iter()

@@ -42,6 +42,10 @@ impl Estimator {
         };
         let aid = Aid::Gravity;
         let c = self.config.gravity;
+        if self.status[aid.index()].enabled && tilt_lost(core, &self.config) {
+            self.relevel(cur);
+            return;
+        }
         if !self.status[aid.index()].enabled || (velocity_aided && !c.use_when_velocity_aided) {
             self.status[aid.index()].skipped += 1;
             core.gravity_window.clear();
@@ -74,15 +78,20 @@ impl Estimator {
         let dt = core.nominal_dt_s.max(1e-4);
         let wanted = ((c.window_s / dt).round() as usize).clamp(1, CAPACITY);
         let (mean, n) = core.gravity_window.mean(wanted);
-        let window_ok = if n >= wanted {
+        // Only on a full window: the one-sample gate alone passes any acceleration within the
+        // tilt's σ and, sample after sample, would shrink that σ onto it (after a gap or a
+        // re-levelling the window starts empty).
+        if n < wanted {
+            self.status[aid.index()].skipped += 1;
+            return;
+        }
+        let window_ok = {
             let s_state = h * core.p * h.transpose();
             let s_mean = rot * s_state * rot.transpose() + Matrix3::identity() * (var / n as f64);
             match s_mean.cholesky() {
                 Some(chol) => mean.dot(&chol.solve(&mean)) <= c.window_gate_chi2,
                 None => false,
             }
-        } else {
-            true
         };
         let limit = c.reset_after_rejections;
         let outcome = if window_ok {
@@ -102,13 +111,64 @@ impl Estimator {
         }
     }
 
+    /// Re-levelling while the tilt is lost (`gravity.relevel_*`): an update from one sample
+    /// would take whatever the vehicle accelerates by then, under a prior of tens of degrees,
+    /// for its tilt. Instead roll and pitch come from the window's mean specific force (Eq. 25),
+    /// heading kept, once the window is full and the vehicle calm in it.
+    fn relevel(&mut self, cur: &BodySample) {
+        let Phase::Running(core) = &mut self.phase else {
+            return;
+        };
+        let aid = Aid::Gravity;
+        let c = self.config.gravity;
+        let g = self.config.gravity_mps2;
+        let dt = core.nominal_dt_s.max(1e-4);
+        let wanted = ((c.window_s / dt).round() as usize).clamp(1, CAPACITY);
+        let stats = core.window.stats(wanted, &core.x.bg);
+        // The centripetal acceleration ω × v_b, with the DVL's velocity when it is fresh.
+        let centripetal = match self.dvl_body_velocity {
+            Some((v, stamp))
+                if signed_dt_s(cur.stamp_ns, stamp).abs() <= self.config.dvl.timeout_s =>
+            {
+                stats.rate_mean.cross(&v)
+            }
+            _ => Vector3::zeros(),
+        };
+        let force = core.window.force_mean_in_newest_axes(wanted) - core.x.ba - centripetal;
+        let calm = stats.n >= wanted
+            && stats.rate_mean.norm() <= c.relevel_max_rate_dps * DEG
+            && (force.norm() - g).abs() <= c.norm_tolerance_mps2;
+        let status = &mut self.status[aid.index()];
+        if !calm {
+            status.skipped += 1;
+            return;
+        }
+        let (roll, pitch) = tilt_from_specific_force(&force);
+        let yaw = crate::math::euler_from_quaternion(&core.x.q).z;
+        core.x.q = quaternion_from_euler(roll, pitch, yaw);
+        reset_rows(
+            &mut core.p,
+            &[ATT, ATT + 1],
+            (c.relevel_sigma_deg * DEG).powi(2),
+        );
+        core.gravity_window.clear();
+        status.resets += 1;
+        status.consecutive_rejections = 0;
+        self.last_accepted_ns[aid.index()] = Some(cur.stamp_ns);
+    }
+
     /// Magnetometer heading: the tilt-compensated heading of Eq. 33, computed with the filter's
-    /// own roll and pitch, against the filter's yaw.
+    /// own roll and pitch, against the filter's yaw. Not while the tilt is lost: the heading
+    /// would be wrong with it, and the update would move the tilt too.
     pub(super) fn heading_update(&mut self, cur: &BodySample) {
         let Phase::Running(core) = &mut self.phase else {
             return;
         };
         let aid = Aid::Heading;
+        if tilt_lost(core, &self.config) {
+            self.status[aid.index()].skipped += 1;
+            return;
+        }
         if !self.status[aid.index()].enabled {
             self.status[aid.index()].skipped += 1;
             return;
@@ -150,4 +210,34 @@ impl Estimator {
             reset_rows(&mut core.p, &[ATT + 2], var);
         }
     }
+}
+
+/// The tilt is lost: roll's or pitch's σ above `lost_attitude_sigma_deg`.
+fn tilt_lost(core: &Core, config: &Config) -> bool {
+    let limit = (config.lost_attitude_sigma_deg * DEG).powi(2);
+    core.p[(ATT, ATT)] > limit || core.p[(ATT + 1, ATT + 1)] > limit
+}
+
+/// The attitude is lost: any axis's σ above `lost_attitude_sigma_deg`.
+pub(super) fn attitude_lost(core: &Core, config: &Config) -> bool {
+    let limit = (config.lost_attitude_sigma_deg * DEG).powi(2);
+    (ATT..ATT + 3).any(|i| core.p[(i, i)] > limit)
+}
+
+/// With the attitude lost, a position or velocity aid must not move it (its linearisation is
+/// tens of degrees off): its attitude columns leave `H`, and what the attitude's uncertainty
+/// does to the measurement goes into `R` instead (`R += H_θ P_θθ H_θᵀ`).
+pub(super) fn consider_lost_attitude<const M: usize>(
+    core: &Core,
+    config: &Config,
+    h: &mut SMatrix<f64, M, N>,
+    r: &mut SMatrix<f64, M, M>,
+) {
+    if !attitude_lost(core, config) {
+        return;
+    }
+    let h_att = h.fixed_view::<M, 3>(0, ATT).into_owned();
+    let p_att = core.p.fixed_view::<3, 3>(ATT, ATT).into_owned();
+    *r += h_att * p_att * h_att.transpose();
+    h.fixed_view_mut::<M, 3>(0, ATT).fill(0.0);
 }

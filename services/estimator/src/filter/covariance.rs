@@ -264,6 +264,16 @@ pub(super) fn reset_rows(p: &mut MatN, rows: &[usize], var: f64) {
     }
 }
 
+/// Zeroes the attitude's covariances with every other state, its own 3×3 block kept.
+pub(super) fn decouple_attitude(p: &mut MatN) {
+    for i in ATT..ATT + 3 {
+        for j in (0..N).filter(|j| !(ATT..ATT + 3).contains(j)) {
+            p[(i, j)] = 0.0;
+            p[(j, i)] = 0.0;
+        }
+    }
+}
+
 /// Keeps the covariance usable: symmetric, finite, every variance within its floor and limit
 /// (a variance beyond its limit is scaled back with its row and column, which keeps `P` positive
 /// semi-definite). Returns true when something had to be changed beyond symmetrisation.

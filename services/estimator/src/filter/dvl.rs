@@ -22,10 +22,17 @@ impl Estimator {
         if !sample.valid {
             return self.skip(aid);
         }
+        let z = Vector3::from(sample.velocity_mps);
+        self.dvl_body_velocity = Some((self.dvl_rotation * z, sample.stamp_ns));
         let Phase::Running(core) = &self.phase else {
             return self.skip(aid);
         };
-        let z = Vector3::from(sample.velocity_mps);
+        // With the attitude lost (a long IMU gap) the update's attitude columns are linearised
+        // tens of degrees from the truth and would collapse the attitude's σ onto a wrong
+        // value; the velocity waits for the attitude (the gravity aid re-levels it).
+        if attitude_lost(core, &self.config) {
+            return self.skip(aid);
+        }
         let rot = *core.x.q.to_rotation_matrix().matrix();
         let mount_t = self.dvl_rotation.matrix().transpose();
         let rate = core.last.map_or(Vector3::zeros(), |s| s.rate) - core.x.bg;

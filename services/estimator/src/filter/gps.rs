@@ -41,7 +41,8 @@ impl Estimator {
             .copy_from(&(-skew(&lever_ned)));
         h.fixed_view_mut::<3, 3>(0, GPS_BIAS)
             .copy_from(&Matrix3::identity());
-        let r = Matrix3::from_diagonal(&Vector3::from(c.sigma_m).map(|s| s * s));
+        let mut r = Matrix3::from_diagonal(&Vector3::from(c.sigma_m).map(|s| s * s));
+        consider_lost_attitude(core, &self.config, &mut h, &mut r);
         let outcome = self.gated::<3>(
             aid,
             fix.stamp_ns,
@@ -107,8 +108,9 @@ impl Estimator {
         let lx = rot * skew(&lever);
         h.fixed_view_mut::<3, 3>(0, BG).copy_from(&lx);
         // The lever-arm term uses one gyro sample: its noise adds Ĉ [l×] σ_ω² [l×]ᵀ Ĉᵀ.
-        let r = Matrix3::from_diagonal(&Vector3::from(c.sigma_mps).map(|s| s * s))
+        let mut r = Matrix3::from_diagonal(&Vector3::from(c.sigma_mps).map(|s| s * s))
             + lx * lx.transpose() * self.gyro_sample_variance(core);
+        consider_lost_attitude(core, &self.config, &mut h, &mut r);
         let outcome = self.gated::<3>(
             aid,
             stamp_ns,

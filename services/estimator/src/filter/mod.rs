@@ -25,6 +25,7 @@ use crate::zero_rate::{CAPACITY, VectorRing, Window};
 use nalgebra::{Matrix3, Rotation3, SMatrix, SVector, UnitQuaternion, Vector3};
 
 mod attitude;
+use attitude::{attitude_lost, consider_lost_attitude};
 mod covariance;
 mod depth;
 mod dvl;
@@ -181,6 +182,9 @@ pub struct Estimator {
     counters: ImuCounters,
     /// Last valid DVL altitude and its stamp.
     altitude: Option<(f64, u64)>,
+    /// Last valid DVL velocity in body axes (m/s) and its stamp: the re-levelling removes the
+    /// centripetal acceleration with it (it needs no attitude).
+    dvl_body_velocity: Option<(Vector3<f64>, u64)>,
     /// Stamp of the newest accepted IMU sample (alignment included).
     last_imu_ns: Option<u64>,
 }
@@ -218,6 +222,7 @@ impl Estimator {
             last_accepted_ns: [None; Aid::COUNT],
             counters: ImuCounters::default(),
             altitude: None,
+            dvl_body_velocity: None,
             last_imu_ns: None,
             config,
         })
@@ -625,6 +630,27 @@ impl Estimator {
             };
             let increment = (0.5 * (prev.rate + cur.rate) - core.x.bg) * dt;
             core.window.push(cur.rate, cur.force, increment);
+            if attitude_lost(core, &config) {
+                // The attitude is tens of degrees out (after a long gap): integrating the
+                // specific force in it would run the velocity away. The gyro still turns the
+                // attitude; position and velocity coast, with the gap's noise, until the
+                // gravity aid re-levels and the magnetometer finds the heading.
+                let q = core.x.q * exp_rotation(&increment);
+                core.x.q = UnitQuaternion::new_normalize(*q.quaternion());
+                coast(core, &config, dt);
+                // Nothing may move the attitude through an old correlation either.
+                decouple_attitude(&mut core.p);
+                core.stationary = false;
+                core.held_run = 0;
+                core.time_ns = cur.stamp_ns;
+                core.last = Some(*cur);
+                if repair(&mut core.p) {
+                    self.counters.covariance_repairs += 1;
+                }
+                self.gravity_update(cur, velocity_aided);
+                self.heading_update(cur);
+                return ImuStep::Integrated;
+            }
             let was_stationary = core.stationary;
             core.stationary = zero_rate_enabled && detect_rest(core, &config, cur, velocity_aided);
             if was_stationary && !core.stationary {

@@ -14,6 +14,8 @@ use auv_control::{
     Command, Mission, Mode as ControlMode, SpeedRef, VerticalRef, Waypoint, angle_diff,
     cross_track_error,
 };
+use auv_estimator::Mode as NavMode;
+use auv_estimator::math::wrap_pi;
 use serde_json::json;
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
@@ -511,6 +513,7 @@ fn setup(options: &Options, environment: Environment, initial: PlantState) -> St
         },
         filter_start: FilterStart::FromTruth,
         seed: options.seed,
+        imu_outages_s: Vec::new(),
     }
 }
 
@@ -1255,7 +1258,141 @@ pub fn oa_vertical_b(options: &Options) -> Result<Report, ScenarioError> {
 /// stack's configs, as `auv run` flies it: the vehicle floats at rest, the filter aligns (10 s)
 /// and gets its GPS fixes, the mission starts once the filter navigates (when `auv run` finds
 /// every service ready), and ends at completion or the mission's time limit.
-pub fn default_mission(options: &Options) -> Result<Report, ScenarioError> {
+/// The default mission with the IMU silent for 2.5 s mid-mission (`auv chaos`'s IMU corruption
+/// as seed 7009 met it): control, without navigation, surfaces and pitches up while the filter
+/// coasts; when the IMU is back the filter must find its attitude again and control resume the
+/// mission at its depth, not fly it on a runaway velocity estimate.
+pub fn imu_outage(options: &Options) -> Result<Report, ScenarioError> {
+    const OUTAGE_START_S: f64 = 60.0;
+    const OUTAGE_S: f64 = 2.5;
+    let outage_end_s = OUTAGE_START_S + OUTAGE_S;
+    let c = &options.configs;
+    let mut su = default_mission_setup(options);
+    su.imu_outages_s = vec![(OUTAGE_START_S, outage_end_s)];
+    let env = su.environment.clone();
+    let mission_file = &c.default_mission;
+    let mission_depth_m = mission_file
+        .waypoints
+        .iter()
+        .filter_map(|w| w.depth_m)
+        .fold(0.0, f64::max);
+    let mut stack = Stack::new(su)?;
+    stack
+        .autopilot_mut()
+        .set_mission(super::configs::mission_from_file(mission_file)?);
+    let limit = options.scaled(mission_file.time_limit_s, 90.0);
+    let started = std::cell::Cell::new(None::<f64>);
+    let mut depth_max_after_m = 0.0f64;
+    let mut pitch_err_at_outage_end_deg = 0.0f64;
+    let mut tilt_err_max_valid_deg = 0.0f64;
+    let mut velocity_err_max_valid_mps = 0.0f64;
+    let mut invalid_after_s = 0.0f64;
+    let mut pitch_max_deg = 0.0f64;
+    let flight = fly(
+        &mut stack,
+        limit + 60.0,
+        |t, s| {
+            if started.get().is_none() && s.filter_ready() {
+                started.set(Some(t));
+            }
+            if t >= OUTAGE_START_S {
+                let truth = s.truth();
+                let nav = s.nav_output();
+                depth_max_after_m = depth_max_after_m.max(truth.position_ned_m[2]);
+                pitch_max_deg = pitch_max_deg.max(truth.euler_rad[1].abs() / DEG);
+                if t >= outage_end_s {
+                    if t < outage_end_s + 0.1 {
+                        let pitch_err_deg = (nav.euler_rad[1] - truth.euler_rad[1]).abs() / DEG;
+                        pitch_err_at_outage_end_deg =
+                            pitch_err_at_outage_end_deg.max(pitch_err_deg);
+                    }
+                    if nav.mode == NavMode::Invalid {
+                        invalid_after_s += 0.01;
+                    } else {
+                        let tilt_err_deg = (0..2)
+                            .map(|i| wrap_pi(nav.euler_rad[i] - truth.euler_rad[i]).abs() / DEG)
+                            .fold(0.0, f64::max);
+                        tilt_err_max_valid_deg = tilt_err_max_valid_deg.max(tilt_err_deg);
+                        let dv = (0..3)
+                            .map(|i| (nav.velocity_ned_mps[i] - truth.velocity_ned_mps[i]).powi(2))
+                            .sum::<f64>()
+                            .sqrt();
+                        velocity_err_max_valid_mps = velocity_err_max_valid_mps.max(dv);
+                    }
+                }
+            }
+            match started.get() {
+                Some(_) => mission_command(),
+                None => Command::default(),
+            }
+        },
+        |s| s.output().mission_complete || started.get().is_some_and(|t0| s.time_s() - t0 > limit),
+    );
+    let mut r = Report::new(
+        "imu-outage",
+        options,
+        &format!(
+            "{} with the IMU silent from {OUTAGE_START_S} s for {OUTAGE_S} s",
+            mission_file.name
+        ),
+    );
+    flight.report_mission(&mut r);
+    flight.report_common(&mut r);
+    r.number("mission_depth_m", mission_depth_m);
+    r.number("pitch_max_after_outage_deg", pitch_max_deg);
+    r.number("pitch_err_at_outage_end_deg", pitch_err_at_outage_end_deg);
+    r.number("invalid_after_outage_s", invalid_after_s);
+    r.number("tilt_err_max_valid_deg", tilt_err_max_valid_deg);
+    r.number("velocity_err_max_valid_mps", velocity_err_max_valid_mps);
+    r.number("depth_max_after_outage_m", depth_max_after_m);
+    r.number(
+        "depth_excess_after_outage_m",
+        depth_max_after_m - mission_depth_m,
+    );
+    r.check(
+        "waypoints_reached",
+        "==",
+        mission_file.waypoints.len() as f64,
+        None,
+    );
+    // Navigation valid again, and never valid with the tilt or velocity off; the mission's
+    // depth kept (a surfacing while the filter is invalid is the safe way out).
+    r.check("invalid_after_outage_s", "<=", 60.0, None);
+    r.check("tilt_err_max_valid_deg", "<=", 2.0, None);
+    r.check("velocity_err_max_valid_mps", "<=", 0.5, None);
+    r.check("depth_excess_after_outage_m", "<=", 1.0, None);
+    r.check("nan_count", "==", 0.0, None);
+    r.settings = settings(
+        options,
+        &env,
+        json!({"mission": mission_file.name, "outage_start_s": OUTAGE_START_S, "outage_s": OUTAGE_S}),
+    );
+    mission_plots(&mut r, &flight, "imu-outage", &env, mission_file);
+    Ok(r)
+}
+
+/// The track (with the mission's waypoints) and time panels of a mission run, and its trace.
+fn mission_plots(
+    r: &mut Report,
+    flight: &Flight,
+    name: &str,
+    env: &Environment,
+    mission_file: &super::configs::MissionFile,
+) {
+    let corners: Vec<[f64; 2]> = mission_file
+        .waypoints
+        .iter()
+        .map(|w| [w.north_m, w.east_m])
+        .collect();
+    let mut panels = vec![flight.track_panel(&format!("{name}: track"), env, &corners)];
+    panels.extend(flight.time_panels(name));
+    r.plots.push((name.to_owned(), svg(&panels, 260.0)));
+    r.traces.push((name.to_owned(), flight.csv()));
+}
+
+/// The default mission's stack: configs/simulator.toml's world and start, its sensors, the
+/// filter aligning at rest as the process does.
+fn default_mission_setup(options: &Options) -> StackSetup {
     let c = &options.configs;
     let sim = &c.simulator;
     let env = sim.environment.to_environment();
@@ -1267,7 +1404,7 @@ pub fn default_mission(options: &Options) -> Result<Report, ScenarioError> {
         [i.position_ne_m[0], i.position_ne_m[1], depth],
         [i.roll_deg * DEG, i.pitch_deg * DEG, i.heading_deg * DEG],
     );
-    let mut su = setup(options, env.clone(), initial);
+    let mut su = setup(options, env, initial);
     su.filter_start = FilterStart::Align;
     su.sensors = SensorSpecs {
         imu: sim.imu.spec.clone(),
@@ -1277,6 +1414,13 @@ pub fn default_mission(options: &Options) -> Result<Report, ScenarioError> {
         sonar: sim.sonar.spec.clone(),
         ..SensorSpecs::default()
     };
+    su
+}
+
+pub fn default_mission(options: &Options) -> Result<Report, ScenarioError> {
+    let c = &options.configs;
+    let su = default_mission_setup(options);
+    let env = su.environment.clone();
     let mission_file = &c.default_mission;
     let mission = super::configs::mission_from_file(mission_file)?;
     let mut stack = Stack::new(su)?;
@@ -1334,15 +1478,6 @@ pub fn default_mission(options: &Options) -> Result<Report, ScenarioError> {
         &env,
         json!({"mission": mission_file.name, "time_limit_s": mission_file.time_limit_s}),
     );
-    let corners: Vec<[f64; 2]> = mission_file
-        .waypoints
-        .iter()
-        .map(|w| [w.north_m, w.east_m])
-        .collect();
-    let mut panels = vec![flight.track_panel("default-mission: track", &env, &corners)];
-    panels.extend(flight.time_panels("default-mission"));
-    r.plots
-        .push(("default-mission".to_owned(), svg(&panels, 260.0)));
-    r.traces.push(("default-mission".to_owned(), flight.csv()));
+    mission_plots(&mut r, &flight, "default-mission", &env, mission_file);
     Ok(r)
 }

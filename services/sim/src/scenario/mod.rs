@@ -316,6 +316,11 @@ pub const SCENARIOS: &[Scenario] = &[
         summary: "missions/default.toml in configs/simulator.toml's world, as `auv run` flies it",
         run: control::default_mission,
     },
+    Scenario {
+        name: "imu-outage",
+        summary: "the default mission with the IMU silent 2.5 s mid-mission: attitude found again, depth kept",
+        run: control::imu_outage,
+    },
 ];
 
 /// The scenario called `name`.

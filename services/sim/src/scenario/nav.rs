@@ -600,6 +600,7 @@ pub fn dvl_ins_long(options: &Options) -> Result<Report, ScenarioError> {
         },
         filter_start: FilterStart::FromTruth,
         seed: options.seed,
+        imu_outages_s: Vec::new(),
     };
     setup.sensors.sonar_enabled = false;
     let mut stack = Stack::new(setup)?;

@@ -118,6 +118,10 @@ pub struct StackSetup {
     pub nav: NavSource,
     pub filter_start: FilterStart,
     pub seed: u64,
+    /// Intervals of sim time `[from, to)` (s) in which the IMU gives nothing, as a corrupted or
+    /// silent line does: the estimator gets no sample (its aids queue), and control runs on
+    /// its deadline without navigation, as their processes do.
+    pub imu_outages_s: Vec<(f64, f64)>,
 }
 
 impl StackSetup {
@@ -256,6 +260,8 @@ pub struct Stack {
     mass_force_n: f64,
     steps: u64,
     last_imu_ns: Option<u64>,
+    last_nav_ns: u64,
+    imu_outages_s: Vec<(f64, f64)>,
 }
 
 impl Stack {
@@ -313,6 +319,8 @@ impl Stack {
             mass_force_n: 0.0,
             steps: 0,
             last_imu_ns: None,
+            last_nav_ns: 0,
+            imu_outages_s: setup.imu_outages_s.clone(),
         };
         stack.refresh_truth();
         if setup.filter_start == FilterStart::FromTruth {
@@ -420,7 +428,16 @@ impl Stack {
                     .push(ControlInput::Command(command_to_bus(command, now_ns)));
                 self.command_given = Some(*command);
             }
-            if let Some(setpoint) = self.control.cycle(now_ns, Input::Sample(&nav)) {
+            let input = match &nav {
+                Some(nav) => {
+                    self.last_nav_ns = now_ns;
+                    Input::Sample(nav)
+                }
+                None => Input::Timeout {
+                    quiet_ns: now_ns - self.last_nav_ns,
+                },
+            };
+            if let Some(setpoint) = self.control.cycle(now_ns, input) {
                 self.setpoint = setpoint;
             }
             self.output = *self.control.stage().output();
@@ -475,9 +492,17 @@ impl Stack {
         }
     }
 
+    /// True while one of the setup's IMU outages covers sim time `t_s`.
+    pub fn imu_silent_at(&self, t_s: f64) -> bool {
+        self.imu_outages_s
+            .iter()
+            .any(|&(from, to)| (from..to).contains(&t_s))
+    }
+
     /// The IMU sample of this instant, the aids due at it, and the navigation the autopilot
-    /// gets, as `nav/state` stamped now.
-    fn navigate(&mut self, now_ns: u64) -> ipc_types::NavState {
+    /// gets, as `nav/state` stamped now; `None` while the IMU is silent (the estimator, woken
+    /// by the IMU, publishes nothing).
+    fn navigate(&mut self, now_ns: u64) -> Option<ipc_types::NavState> {
         let k = self.steps;
         let dt = self
             .last_imu_ns
@@ -531,6 +556,9 @@ impl Stack {
                     ..ipc_types::DepthSample::default()
                 }));
         }
+        if self.imu_silent_at(now_ns as f64 * 1e-9) {
+            return None;
+        }
         let sample = ipc_types::ImuSample {
             header,
             angular_rate_radps: reading.angular_rate_radps,
@@ -567,30 +595,11 @@ impl Stack {
         nav.header.stamp_ns = now_ns;
         nav.header.origin_ns = now_ns;
         self.nav = auv_control::bus::nav_from_bus(&nav, 0.0);
-        nav
+        Some(nav)
     }
 
     fn refresh_truth(&mut self) {
-        let s = self.plant.state();
-        let k = self.plant.kinematics();
-        let position = [s.eta[0], s.eta[1], s.eta[2]];
-        self.truth = SimTruth {
-            sim_time_s: self.plant.time_s(),
-            position_ned_m: position,
-            euler_rad: [s.eta[3], s.eta[4], s.eta[5]],
-            velocity_body_mps: [s.nu[0], s.nu[1], s.nu[2]],
-            velocity_ned_mps: k.velocity_ned_mps,
-            body_rate_radps: [s.nu[3], s.nu[4], s.nu[5]],
-            specific_force_body_mps2: k.specific_force_body_mps2,
-            altitude_m: self.env.altitude_m(position),
-            mass_position_m: s.mass_position_m,
-            mass_velocity_mps: s.mass_velocity_mps,
-            rudder_rad: s.rudder_rad,
-            thrust_n: s.thrust_n,
-            nearest_obstacle_m: nearest_obstacle_m(&self.env, position),
-            gps_antenna_dry: k.gps_antenna_out_of_water,
-            ..SimTruth::default()
-        };
+        self.truth = crate::sim::truth_of(&self.plant, &self.env, self.plant.time_s());
     }
 
     /// The smallest distance from the hull (a 1.67 m × 0.18 m cylinder about the CB, sampled

@@ -1,0 +1,117 @@
+//! An IMU silent for 3 s in a tight turn (a corrupted serial line, as `auv chaos` injects it):
+//! the filter coasts, so its tilt is lost when the IMU comes back, and the vehicle is still
+//! turning. It must not report a valid state with the tilt wrong (control would fly on it), and
+//! it must find its tilt and velocity again once the vehicle is calm.
+
+mod common;
+
+use auv_estimator::{Estimator, Mode, NavOutput};
+use auv_synthetic::{DepthModel, DvlModel, DvlSpec, ImuModel, ImuSpec, LineProfile, Motion, Path};
+use common::{IMU_DT_NS, Rng, attitude_error_deg, config_for};
+
+fn tilt_error_deg(out: &NavOutput, truth: &Motion) -> f64 {
+    let e = attitude_error_deg(out, truth);
+    e[0].abs().max(e[1].abs())
+}
+
+fn velocity_error_mps(out: &NavOutput, truth: &Motion) -> f64 {
+    (0..3)
+        .map(|i| (out.velocity_ned_mps[i] - truth.velocity_ned_mps[i]).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+#[test]
+fn after_an_imu_gap_in_a_turn_the_state_is_invalid_until_the_tilt_is_found_again() {
+    let z = 10.0;
+    let v = 2.0;
+    let cruise = |ramp_in, ramp_out| LineProfile {
+        speed_mps: v,
+        ramp_s: 3.0,
+        ramp_in,
+        ramp_out,
+    };
+    // Aligned at rest, 40 m north, a full circle of 5 m radius to starboard (0.8 m/s² towards
+    // its centre, 23°/s of yaw), then 40 m east and stop.
+    let path = Path::new([0.0, 0.0, z], [0.0, 0.0, 0.0])
+        .hold(15.0)
+        .line([40.0, 0.0, z], cruise(true, false))
+        .arc(5.0, 360.0, v)
+        .line([40.0, 40.0, z], cruise(false, true))
+        .hold(10.0);
+    let (arc_start_s, arc_end_s) = path.leg_times().nth(2).expect("the arc leg");
+    let gap_s = (arc_start_s + 2.0, arc_start_s + 5.0);
+    let spec = ImuSpec::default();
+    let mut config = config_for(&spec);
+    config.initial.position_ned_m = [0.0, 0.0, z];
+    config.gps_position.enabled = false;
+    config.gps_velocity.enabled = false;
+    let mut filter = Estimator::new(config).unwrap();
+    let mut imu = ImuModel::new(spec);
+    let dvl = DvlModel::new(DvlSpec::default());
+    let depth = DepthModel::default();
+    let mut noise = Rng::new(3);
+    let mut worst_valid_tilt_deg = 0.0f64;
+    let mut worst_valid_at_s = 0.0;
+    let mut invalid_after_gap_s = 0.0;
+    let mut last = None;
+    let steps = (path.duration_s() * 100.0).round() as u64;
+    for k in 0..=steps {
+        let stamp = k * IMU_DT_NS;
+        let t = k as f64 * 0.01;
+        let truth = path.motion(t);
+        let sample = imu.sample(&truth, stamp, 0.01, &mut noise);
+        if (gap_s.0..gap_s.1).contains(&t) {
+            continue;
+        }
+        filter.process_imu(&sample).expect("finite IMU sample");
+        if k % 20 == 10 {
+            filter.update_dvl(&dvl.sample(&truth, 8.0, stamp, &mut noise));
+        }
+        if k % 5 == 0 {
+            filter.update_depth(&depth.sample(&truth, stamp, &mut noise));
+        }
+        let out = filter.output();
+        if t < gap_s.1 {
+            if t > 20.0 {
+                assert_eq!(out.mode, Mode::Navigating, "before the gap, at {t:.2} s");
+            }
+            continue;
+        }
+        if out.mode == Mode::Invalid {
+            invalid_after_gap_s += 0.01;
+        } else {
+            let tilt = tilt_error_deg(&out, &truth);
+            if tilt > worst_valid_tilt_deg {
+                worst_valid_tilt_deg = tilt;
+                worst_valid_at_s = t;
+            }
+        }
+        last = Some((t, out, truth));
+    }
+    let (t_end, out, truth) = last.expect("samples after the gap");
+    println!(
+        "gap {:.1}-{:.1} s in the arc ({arc_start_s:.1}-{arc_end_s:.1} s): invalid for {invalid_after_gap_s:.2} s; \
+         worst tilt error while reported valid {worst_valid_tilt_deg:.2}° at {worst_valid_at_s:.2} s; \
+         at {t_end:.1} s tilt error {:.2}°, velocity error {:.3} m/s",
+        gap_s.0,
+        gap_s.1,
+        tilt_error_deg(&out, &truth),
+        velocity_error_mps(&out, &truth),
+    );
+    assert!(
+        worst_valid_tilt_deg <= 2.0,
+        "a valid state {worst_valid_tilt_deg:.2}° off in tilt at {worst_valid_at_s:.2} s"
+    );
+    assert!(
+        invalid_after_gap_s > 0.0,
+        "the gap left the tilt unknown, yet the state was never invalid"
+    );
+    assert!(
+        invalid_after_gap_s < arc_end_s - gap_s.1 + 5.0,
+        "still invalid {invalid_after_gap_s:.1} s after the gap: the tilt was not found again"
+    );
+    assert_eq!(out.mode, Mode::Navigating);
+    assert!(tilt_error_deg(&out, &truth) < 1.0);
+    assert!(velocity_error_mps(&out, &truth) < 0.1);
+}
