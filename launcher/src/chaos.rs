@@ -10,6 +10,8 @@
 //! - on the loss of control the actuators are safe (thrust 0, rudder 0) within 1 s, and on a
 //!   navigation gap longer than control's time-out control surfaces within 1 s of its start;
 //! - every service is back to `ready` within 30 s of each fault's end;
+//! - the vehicle (the simulator's truth) never goes more than [`DEPTH_MARGIN_M`] below the
+//!   mission's deepest waypoint (a mission with altitude-referenced legs has no such bound);
 //! - the domain's shared-memory file count stays within 10 % of its count at the start.
 //!
 //! The report lists every fault with its detection, safe-state and recovery times, and the
@@ -31,6 +33,11 @@ use tracing::{info, warn};
 
 const S: u64 = 1_000_000_000;
 const MS: u64 = 1_000_000;
+
+/// How far below the mission's deepest waypoint the vehicle may go under faults (m): a depth
+/// sensor stuck for its 3 s at 1.5 m/s with the pitch of a dive, with room to spare; a filter
+/// flying on a wrong attitude goes past it.
+pub const DEPTH_MARGIN_M: f64 = 2.0;
 
 /// What `auv chaos` was asked.
 #[derive(Debug, Clone)]
@@ -100,6 +107,9 @@ pub struct ChaosReport {
     pub waypoints_reached: u32,
     pub shared_memory_files_start: usize,
     pub shared_memory_files_max: usize,
+    /// The deepest the vehicle went (m, the simulator's truth), and the bound it was held to.
+    pub deepest_m: f64,
+    pub depth_limit_m: Option<f64>,
     /// Every broken invariant, with the time (s) it was seen.
     pub violations: Vec<String>,
     /// A SIGTERM or SIGINT ended the soak before its duration: the figures are of what ran.
@@ -241,6 +251,15 @@ fn soak(options: &ChaosOptions) -> anyhow::Result<ChaosReport> {
         missions_completed: 0,
         waypoints_reached: 0,
     };
+    let waypoints = &operator.mission.spec.waypoints;
+    let depth_limit_m = waypoints
+        .iter()
+        .map(|w| w.depth_m.filter(|_| w.altitude_m.is_none()))
+        .collect::<Option<Vec<f64>>>()
+        .map(|depths| depths.into_iter().fold(0.0, f64::max) + DEPTH_MARGIN_M);
+    if let Some(limit) = depth_limit_m {
+        watch.set_depth_limit(limit);
+    }
     if watch
         .wait_until(Duration::from_secs(180), all_ready)?
         .is_none()
@@ -324,6 +343,8 @@ fn soak(options: &ChaosOptions) -> anyhow::Result<ChaosReport> {
         waypoints_reached,
         shared_memory_files_start: files_start,
         shared_memory_files_max: files_max,
+        deepest_m: watch.deepest_m(),
+        depth_limit_m,
         interrupted: shutdown.requested(),
         violations,
     })

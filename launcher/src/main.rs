@@ -426,7 +426,7 @@ fn run(mut stdout: &mut Stdout) -> anyhow::Result<()> {
             }
             writeln!(stdout, "{json}")?;
             eprintln!(
-                "{} faults; detect p50 {:.1} ms, safe p50 {:.1} ms, recover p50 {:.0} ms (p90 {:.0}, max {:.0}); {} missions completed; {} invariants broken",
+                "{} faults; detect p50 {:.1} ms, safe p50 {:.1} ms, recover p50 {:.0} ms (p90 {:.0}, max {:.0}); {} missions completed; deepest {:.2} m; {} invariants broken",
                 outcome.faults.len(),
                 outcome.detect_ms.p50,
                 outcome.safe_ms.p50,
@@ -434,6 +434,7 @@ fn run(mut stdout: &mut Stdout) -> anyhow::Result<()> {
                 outcome.recover_ms.p90,
                 outcome.recover_ms.max,
                 outcome.missions_completed,
+                outcome.deepest_m,
                 outcome.violations.len()
             );
             if !outcome.violations.is_empty() {

@@ -100,6 +100,11 @@ pub struct StackWatch {
     nav_states: VecDeque<NavState>,
     injections: Vec<Seen<FaultInjection>>,
     violations: Vec<String>,
+    /// The true depth (m) the vehicle must never pass, when set; whether it is past it now;
+    /// the deepest seen.
+    depth_limit_m: Option<f64>,
+    below_depth_limit: bool,
+    deepest_m: f64,
     // Dropped last.
     _bus: Bus,
 }
@@ -123,6 +128,9 @@ impl StackWatch {
             nav_states: VecDeque::with_capacity(HISTORY),
             injections: Vec::new(),
             violations: Vec::new(),
+            depth_limit_m: None,
+            below_depth_limit: false,
+            deepest_m: 0.0,
             _bus: bus,
         })
     }
@@ -157,6 +165,17 @@ impl StackWatch {
     }
 
     /// Every broken invariant seen so far, described.
+    /// Checks the simulator's true depth against `limit_m` from now on (each excursion past
+    /// it is one violation).
+    pub fn set_depth_limit(&mut self, limit_m: f64) {
+        self.depth_limit_m = Some(limit_m);
+    }
+
+    /// The deepest true depth seen (m).
+    pub fn deepest_m(&self) -> f64 {
+        self.deepest_m
+    }
+
     pub fn violations(&self) -> &[String] {
         &self.violations
     }
@@ -221,6 +240,17 @@ impl StackWatch {
                 at_ns: now,
                 value: truth,
             });
+            let depth_m = truth.position_ned_m[2];
+            if let Some(limit) = self.depth_limit_m {
+                let below = depth_m > limit;
+                if below && !self.below_depth_limit {
+                    self.violate(format!(
+                        "the vehicle went below {limit:.2} m (to {depth_m:.2} m; the deepest is in the report)"
+                    ));
+                }
+                self.below_depth_limit = below;
+            }
+            self.deepest_m = self.deepest_m.max(depth_m);
         }
         while let Some(sample) = self.health.receive()? {
             let health: Health = *sample;
@@ -349,4 +379,43 @@ fn keep<T>(history: &mut VecDeque<T>, value: T) {
         history.pop_front();
     }
     history.push_back(value);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_excursion_below_the_depth_limit_is_one_violation() {
+        let domain = Domain::new(&format!("watchdepth{}", std::process::id())).unwrap();
+        let mut watch = StackWatch::open(&domain).unwrap();
+        let bus = Bus::open(&domain, "sim").unwrap();
+        let mut truth = bus.publisher(SIM_TRUTH).unwrap();
+        let mut at = |depth_m: f64, watch: &mut StackWatch| {
+            let mut t = SimTruth::default();
+            t.position_ned_m[2] = depth_m;
+            truth.publish(&t).unwrap();
+            watch.poll().unwrap();
+        };
+        at(11.0, &mut watch);
+        assert!(watch.violations().is_empty(), "no limit set yet");
+        watch.set_depth_limit(10.0);
+        at(3.0, &mut watch);
+        at(10.0, &mut watch);
+        assert!(watch.violations().is_empty(), "{:?}", watch.violations());
+        at(10.5, &mut watch);
+        assert_eq!(watch.violations().len(), 1);
+        assert!(
+            watch.violations()[0].contains("10.50 m"),
+            "{:?}",
+            watch.violations()
+        );
+        at(12.0, &mut watch);
+        at(10.2, &mut watch);
+        assert_eq!(watch.violations().len(), 1, "one excursion");
+        at(9.0, &mut watch);
+        at(10.1, &mut watch);
+        assert_eq!(watch.violations().len(), 2, "a second excursion");
+        assert_eq!(watch.deepest_m(), 12.0);
+    }
 }

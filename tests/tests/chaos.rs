@@ -47,6 +47,9 @@ fn a_short_chaos_soak_breaks_no_invariant_and_recovers_from_every_fault() {
     }
     assert!(report["recover_ms"]["count"].as_u64().unwrap() >= 4);
     assert!(report["violations"].as_array().unwrap().is_empty());
+    // The depth invariant was in force: the default mission flies at 2 m.
+    assert_eq!(report["depth_limit_m"].as_f64(), Some(4.0), "{text}");
+    assert!(report["deepest_m"].as_f64().unwrap() > 1.0, "{text}");
     assert!(
         report["shared_memory_files_max"].as_u64().unwrap()
             <= report["shared_memory_files_start"].as_u64().unwrap() * 11 / 10
