@@ -420,6 +420,9 @@ pub struct GravityConfig {
     /// (a slowing surge, a pitching hull: 0.5 m/s² is 3°) can leave; the DVL's velocity then
     /// refines it.
     pub relevel_sigma_deg: f64,
+    /// The centripetal term ω × v_b is removed with the filter's own velocity while no
+    /// velocity aid is valid too, as long as the velocity σ (any axis) is at most this (m/s).
+    pub centripetal_max_velocity_sigma_mps: f64,
 }
 
 impl Default for GravityConfig {
@@ -436,6 +439,7 @@ impl Default for GravityConfig {
             timeout_s: 1.0,
             relevel_max_rate_dps: 5.0,
             relevel_sigma_deg: 3.0,
+            centripetal_max_velocity_sigma_mps: 0.5,
         }
     }
 }
@@ -684,6 +688,10 @@ impl Config {
         positive("gravity.norm_tolerance_mps2", g.norm_tolerance_mps2)?;
         positive("gravity.relevel_max_rate_dps", g.relevel_max_rate_dps)?;
         positive("gravity.relevel_sigma_deg", g.relevel_sigma_deg)?;
+        positive(
+            "gravity.centripetal_max_velocity_sigma_mps",
+            g.centripetal_max_velocity_sigma_mps,
+        )?;
         aid_common!("gravity", g);
         let z = &self.zero_rate;
         positive("zero_rate.window_s", z.window_s)?;

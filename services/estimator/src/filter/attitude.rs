@@ -53,11 +53,17 @@ impl Estimator {
         }
         let rot = *core.x.q.to_rotation_matrix().matrix();
         let rate = cur.rate - core.x.bg;
-        let centripetal = if velocity_aided {
-            rate.cross(&(rot.transpose() * core.x.v))
-        } else {
-            Vector3::zeros()
-        };
+        // The centripetal term ω × v_b with the filter's velocity while it is known (aided, or
+        // dead reckoning not long since): in a turn it is what the accelerometer reads beside
+        // gravity (1.5 m/s at 0.25 rad/s: 0.375 m/s², 2° of tilt), too small for the window gate
+        // to refuse at a tilt σ of 0.1°, and taken for tilt update after update.
+        let velocity_var = (VEL..VEL + 3).map(|i| core.p[(i, i)]).fold(0.0, f64::max);
+        let centripetal =
+            if velocity_aided || velocity_var <= c.centripetal_max_velocity_sigma_mps.powi(2) {
+                rate.cross(&(rot.transpose() * core.x.v))
+            } else {
+                Vector3::zeros()
+            };
         let z = cur.force - centripetal;
         let g = self.config.gravity_mps2;
         let predicted = -(rot.transpose() * self.gravity_ned) + core.x.ba;
