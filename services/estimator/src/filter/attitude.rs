@@ -144,9 +144,8 @@ impl Estimator {
         let calm = stats.n >= wanted
             && stats.rate_mean.norm() <= c.relevel_max_rate_dps * DEG
             && (force.norm() - g).abs() <= c.norm_tolerance_mps2;
-        let status = &mut self.status[aid.index()];
         if !calm {
-            status.skipped += 1;
+            self.status[aid.index()].skipped += 1;
             return;
         }
         let (roll, pitch) = tilt_from_specific_force(&force);
@@ -158,9 +157,7 @@ impl Estimator {
             (c.relevel_sigma_deg * DEG).powi(2),
         );
         core.gravity_window.clear();
-        status.resets += 1;
-        status.consecutive_rejections = 0;
-        self.last_accepted_ns[aid.index()] = Some(cur.stamp_ns);
+        self.count_reset(aid, cur.stamp_ns);
     }
 
     /// Magnetometer heading: the tilt-compensated heading of Eq. 33, computed with the filter's

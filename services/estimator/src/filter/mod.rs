@@ -642,33 +642,27 @@ impl Estimator {
                 decouple_attitude(&mut core.p);
                 core.stationary = false;
                 core.held_run = 0;
-                core.time_ns = cur.stamp_ns;
-                core.last = Some(*cur);
-                if repair(&mut core.p) {
-                    self.counters.covariance_repairs += 1;
-                }
-                self.gravity_update(cur, velocity_aided);
-                self.heading_update(cur);
-                return ImuStep::Integrated;
-            }
-            let was_stationary = core.stationary;
-            core.stationary = zero_rate_enabled && detect_rest(core, &config, cur, velocity_aided);
-            if was_stationary && !core.stationary {
-                catch_up(core, &config);
-            }
-            predict(
-                core,
-                &config,
-                &self.gravity_ned,
-                &prev,
-                cur,
-                dt,
-                core.stationary,
-            );
-            if core.stationary {
-                core.held_run += 1;
             } else {
-                core.held_run = 0;
+                let was_stationary = core.stationary;
+                core.stationary =
+                    zero_rate_enabled && detect_rest(core, &config, cur, velocity_aided);
+                if was_stationary && !core.stationary {
+                    catch_up(core, &config);
+                }
+                predict(
+                    core,
+                    &config,
+                    &self.gravity_ned,
+                    &prev,
+                    cur,
+                    dt,
+                    core.stationary,
+                );
+                if core.stationary {
+                    core.held_run += 1;
+                } else {
+                    core.held_run = 0;
+                }
             }
             ImuStep::Integrated
         };
@@ -768,19 +762,7 @@ impl Estimator {
                 }
                 UpdateOutcome::Accepted
             }
-            Gate::Rejected => {
-                status.last = innovation;
-                status.rejected += 1;
-                status.consecutive_rejections += 1;
-                if status.consecutive_rejections >= reset_after {
-                    status.consecutive_rejections = 0;
-                    status.resets += 1;
-                    self.last_accepted_ns[aid.index()] = Some(stamp_ns);
-                    UpdateOutcome::Reset
-                } else {
-                    UpdateOutcome::Rejected
-                }
-            }
+            Gate::Rejected => self.count_rejection(aid, innovation, reset_after),
             Gate::Failed => {
                 status.last = innovation;
                 status.invalid_inputs += 1;
@@ -800,7 +782,6 @@ impl Estimator {
         y: &SVector<f64, M>,
         reset_after: u32,
     ) -> UpdateOutcome {
-        let status = &mut self.status[aid.index()];
         let mut innovation = Innovation {
             stamp_ns,
             nis: f64::NAN,
@@ -810,17 +791,35 @@ impl Estimator {
         for (dst, src) in innovation.residual.iter_mut().zip(y.iter()) {
             *dst = *src;
         }
+        self.count_rejection(aid, innovation, reset_after)
+    }
+
+    /// Counts one rejection of `aid`; the `reset_after`-th in a row is a reset instead
+    /// (counted, and taken as the aid's last update).
+    fn count_rejection(
+        &mut self,
+        aid: Aid,
+        innovation: Innovation,
+        reset_after: u32,
+    ) -> UpdateOutcome {
+        let status = &mut self.status[aid.index()];
         status.last = innovation;
         status.rejected += 1;
         status.consecutive_rejections += 1;
         if status.consecutive_rejections >= reset_after {
-            status.consecutive_rejections = 0;
-            status.resets += 1;
-            self.last_accepted_ns[aid.index()] = Some(stamp_ns);
+            self.count_reset(aid, innovation.stamp_ns);
             UpdateOutcome::Reset
         } else {
             UpdateOutcome::Rejected
         }
+    }
+
+    /// Counts a reset of `aid` at `stamp_ns`: its rejection run ends and it counts as updated.
+    fn count_reset(&mut self, aid: Aid, stamp_ns: u64) {
+        let status = &mut self.status[aid.index()];
+        status.consecutive_rejections = 0;
+        status.resets += 1;
+        self.last_accepted_ns[aid.index()] = Some(stamp_ns);
     }
 
     fn gyro_sample_variance(&self, core: &Core) -> f64 {
