@@ -29,14 +29,17 @@ impl Estimator {
         let Phase::Running(core) = &self.phase else {
             return self.skip(aid);
         };
-        // z = p + C l + b_gps + white noise (l the antenna's lever arm); with
-        // C = Exp(δθ) Ĉ, δ(C l) = −[(Ĉ l)×] δθ.
+        // z = p + C l + b_gps + white noise (l the antenna's lever arm), all at the fix's
+        // time; with C = Exp(δθ) Ĉ, δ(C l) = −[(Ĉ l)×] δθ, and p then = p now − v Δt.
+        let then = Then::of(core, fix.stamp_ns, &self.gravity_ned);
         let z = Vector3::from(fix.position_ned_m);
-        let lever_ned = core.x.q * Vector3::from(c.lever_arm_m);
-        let y = z - core.x.p - lever_ned - core.x.gps_bias;
+        let lever_ned = then.rot * Vector3::from(c.lever_arm_m);
+        let y = z - (core.x.p - then.position_change) - lever_ned - core.x.gps_bias;
         let mut h = SMatrix::<f64, 3, N>::zeros();
         h.fixed_view_mut::<3, 3>(0, POS)
             .copy_from(&Matrix3::identity());
+        h.fixed_view_mut::<3, 3>(0, VEL)
+            .copy_from(&(-Matrix3::identity() * then.dt_s));
         h.fixed_view_mut::<3, 3>(0, ATT)
             .copy_from(&(-skew(&lever_ned)));
         h.fixed_view_mut::<3, 3>(0, GPS_BIAS)
@@ -57,7 +60,7 @@ impl Estimator {
         {
             // The fix is taken as it is: its error is the white noise and the receiver's slow
             // error, which starts again from its prior.
-            core.x.p = z - lever_ned;
+            core.x.p = z - lever_ned + then.position_change;
             core.x.gps_bias = Vector3::zeros();
             let slow = Matrix3::from_diagonal(&Vector3::from(c.slow_error_sigma_m).map(|s| s * s));
             reset_block(&mut core.p, POS, &(r + slow));
@@ -92,20 +95,24 @@ impl Estimator {
         let Phase::Running(core) = &self.phase else {
             return self.skip(aid);
         };
-        // z = v + C ((ω − b_g) × l), the antenna's velocity: H_v = I,
-        // H_θ = −[(Ĉ (ω × l))×], H_bg = Ĉ [l×] (as the DVL's lever arm).
+        // z = v + C ((ω − b_g) × l), the antenna's velocity, all at the fix's time: H_v = I,
+        // H_θ = −[(Ĉ (ω × l))×], H_bg = Ĉ [l×] (as the DVL's lever arm). The velocity then is
+        // the velocity now less what the IMU added since, whose error grows by
+        // (−[f_n×] δθ − Ĉ δb_a) Δt: H_θ gains [f_n×] Δt and H_ba Ĉ Δt.
+        let then = Then::of(core, stamp_ns, &self.gravity_ned);
         let z = Vector3::from(*v);
         let lever = Vector3::from(self.config.gps_position.lever_arm_m);
-        let rot = *core.x.q.to_rotation_matrix().matrix();
-        let rate = core.last.map_or(Vector3::zeros(), |s| s.rate) - core.x.bg;
-        let lever_velocity = rot * rate.cross(&lever);
-        let y = z - core.x.v - lever_velocity;
+        let lever_velocity = then.rot * then.rate.cross(&lever);
+        let y = z - (core.x.v - then.velocity_change) - lever_velocity;
         let mut h = SMatrix::<f64, 3, N>::zeros();
         h.fixed_view_mut::<3, 3>(0, VEL)
             .copy_from(&Matrix3::identity());
         h.fixed_view_mut::<3, 3>(0, ATT)
-            .copy_from(&(-skew(&lever_velocity)));
-        let lx = rot * skew(&lever);
+            .copy_from(&(-skew(&lever_velocity) + skew(&then.force_ned) * then.dt_s));
+        let rot_now = *core.x.q.to_rotation_matrix().matrix();
+        h.fixed_view_mut::<3, 3>(0, BA)
+            .copy_from(&(rot_now * then.dt_s));
+        let lx = then.rot * skew(&lever);
         h.fixed_view_mut::<3, 3>(0, BG).copy_from(&lx);
         // The lever-arm term uses one gyro sample: its noise adds Ĉ [l×] σ_ω² [l×]ᵀ Ĉᵀ.
         let mut r = Matrix3::from_diagonal(&Vector3::from(c.sigma_mps).map(|s| s * s))
@@ -123,9 +130,54 @@ impl Estimator {
         if outcome == UpdateOutcome::Reset
             && let Phase::Running(core) = &mut self.phase
         {
-            core.x.v = z - lever_velocity;
+            core.x.v = z - lever_velocity + then.velocity_change;
             reset_block(&mut core.p, VEL, &r);
         }
         outcome
+    }
+}
+
+/// The state at a fix's time, from the filter's history ([`History`]): the newest state if
+/// the fix is not older than the newest IMU sample (or there is no history yet).
+struct Then {
+    /// From the fix's time to the newest IMU sample (s).
+    dt_s: f64,
+    /// What the IMU steps since changed: v now − v then, p now − p then.
+    velocity_change: Vector3<f64>,
+    position_change: Vector3<f64>,
+    /// Body → NED then.
+    rot: Matrix3<f64>,
+    /// The gyro's rate then, bias removed (rad/s).
+    rate: Vector3<f64>,
+    /// The mean specific force over the delay, NED (m/s²).
+    force_ned: Vector3<f64>,
+}
+
+impl Then {
+    fn of(core: &Core, stamp_ns: u64, gravity_ned: &Vector3<f64>) -> Self {
+        match core.history.at(stamp_ns) {
+            Some(past) => Self {
+                dt_s: past.dt_s,
+                velocity_change: past.velocity_change,
+                position_change: past.position_change,
+                rot: *(core.x.q * past.rotation_since.inverse())
+                    .to_rotation_matrix()
+                    .matrix(),
+                rate: past.rate - core.x.bg,
+                force_ned: if past.dt_s > 0.0 {
+                    past.velocity_change / past.dt_s - gravity_ned
+                } else {
+                    Vector3::zeros()
+                },
+            },
+            None => Self {
+                dt_s: 0.0,
+                velocity_change: Vector3::zeros(),
+                position_change: Vector3::zeros(),
+                rot: *core.x.q.to_rotation_matrix().matrix(),
+                rate: core.last.map_or(Vector3::zeros(), |s| s.rate) - core.x.bg,
+                force_ned: Vector3::zeros(),
+            },
+        }
     }
 }

@@ -30,6 +30,8 @@ mod covariance;
 mod depth;
 mod dvl;
 mod gps;
+mod history;
+use history::History;
 
 use covariance::*;
 
@@ -142,6 +144,8 @@ struct Core {
     window: Window,
     /// Gravity innovations in NED (the INS's acceleration), for the window gate.
     gravity_window: VectorRing,
+    /// The last IMU steps, for aids stamped before the newest sample.
+    history: History,
     stationary: bool,
     /// Samples held in a row (their increments not applied).
     held_run: usize,
@@ -167,7 +171,7 @@ enum Gate {
     Failed,
 }
 
-/// The estimator. All state is inline (about 20 KB, no heap); `Clone` gives an independent copy.
+/// The estimator. All state is inline (about 24 KB, no heap); `Clone` gives an independent copy.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Estimator {
     config: Config,
@@ -287,6 +291,7 @@ impl Estimator {
             nominal_dt_s: 0.0,
             window: Window::new(),
             gravity_window: VectorRing::new(),
+            history: History::new(),
             stationary: false,
             held_run: 0,
             field_ref_ned_ut: None,
@@ -595,6 +600,7 @@ impl Estimator {
             nominal_dt_s: nominal_dt,
             window,
             gravity_window: VectorRing::new(),
+            history: History::new(),
             stationary: false,
             held_run: 0,
             field_ref_ned_ut: result.heading_from_magnetometer.then(|| {
@@ -612,6 +618,7 @@ impl Estimator {
             return ImuStep::Aligning;
         };
         let prev = core.last.unwrap_or(*cur);
+        let before = (core.x.v, core.x.p, core.x.q);
         let result = if dt > config.imu.max_dt_s || dt <= 0.0 {
             if dt > 0.0 {
                 coast(core, &config, dt);
@@ -668,6 +675,13 @@ impl Estimator {
         };
         core.time_ns = cur.stamp_ns;
         core.last = Some(*cur);
+        core.history.push(
+            cur.stamp_ns,
+            core.x.v - before.0,
+            core.x.p - before.1,
+            before.2.inverse() * core.x.q,
+            cur.rate,
+        );
         if repair(&mut core.p) {
             self.counters.covariance_repairs += 1;
         }
