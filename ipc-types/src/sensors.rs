@@ -78,7 +78,8 @@ pub struct GpsFix {
     /// Position of the antenna relative to the navigation origin in NED (m); the antenna's
     /// lever arm (which needs the attitude) is left to the estimator.
     pub position_ned_m: [f64; 3],
-    /// Velocity over ground in NED (m/s), from speed and course over ground (down is 0).
+    /// Velocity over ground in NED (m/s), from speed and course over ground; down is NaN (not
+    /// measured: NMEA has no vertical velocity).
     pub velocity_ned_mps: [f64; 3],
     /// Horizontal dilution of precision.
     pub hdop: f64,

@@ -29,11 +29,10 @@ pub fn gps_from_bus(fix: &ipc_types::GpsFix) -> Option<GpsFix> {
     Some(GpsFix {
         stamp_ns: fix.header.stamp_ns,
         position_ned_m: fix.position_ned_m,
-        velocity_ned_mps: fix
-            .velocity_ned_mps
-            .iter()
-            .all(|v| v.is_finite())
-            .then_some(fix.velocity_ned_mps),
+        // North and east, and down where the receiver gives it (NaN: not measured).
+        velocity_ned_mps: (fix.velocity_ned_mps[0].is_finite()
+            && fix.velocity_ned_mps[1].is_finite())
+        .then_some(fix.velocity_ned_mps),
         quality: Some(quality),
     })
 }

@@ -268,6 +268,9 @@ pub struct GpsVelocityConfig {
     pub sigma_mps: [f64; 3],
     /// Chi-square gate, 3 DOF.
     pub gate_chi2: f64,
+    /// Chi-square gate for a horizontal velocity alone (2 DOF): an NMEA receiver gives no
+    /// vertical velocity.
+    pub gate_chi2_horizontal: f64,
     pub reset_after_rejections: u32,
     pub timeout_s: f64,
     pub max_age_s: f64,
@@ -279,6 +282,7 @@ impl Default for GpsVelocityConfig {
             enabled: true,
             sigma_mps: [0.01, 0.01, 0.03],
             gate_chi2: 21.11,
+            gate_chi2_horizontal: 18.42,
             reset_after_rejections: 25,
             timeout_s: 1.0,
             max_age_s: 0.5,
@@ -659,6 +663,7 @@ impl Config {
             positive("gps_velocity.sigma_mps", v)?;
         }
         aid_common!("gps_velocity", g);
+        positive("gps_velocity.gate_chi2_horizontal", g.gate_chi2_horizontal)?;
         positive("gps_velocity.max_age_s", g.max_age_s)?;
         let d = &self.dvl;
         for v in d.mounting_rpy_deg {

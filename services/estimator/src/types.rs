@@ -35,7 +35,8 @@ pub struct GpsFix {
     /// The antenna's position relative to the navigation origin, NED (m); the filter removes
     /// the antenna's lever arm (`gps_position.lever_arm_m`).
     pub position_ned_m: [f64; 3],
-    /// The antenna's velocity over ground, NED (m/s), when the receiver gives one.
+    /// The antenna's velocity over ground, NED (m/s), when the receiver gives one; down NaN
+    /// when it gives the horizontal velocity only (NMEA), which is then fused alone.
     pub velocity_ned_mps: Option<[f64; 3]>,
     /// `None` is taken as a plain fix.
     pub quality: Option<GpsQuality>,

@@ -368,6 +368,14 @@ pub trait Device {
 
     /// The decoder rejected a frame (a polled device may stop waiting for its reply).
     fn on_reject(&mut self, _reason: Reject, _now_ns: u64, _io: &mut DeviceIo<'_>) {}
+
+    /// A message the device held back for the rest of its epoch and no longer waits to
+    /// complete (the epoch ended, or its wait ran out), with its fingerprint: published as a
+    /// frame's would be. Asked after every frame, before that frame's own message, and every
+    /// cycle.
+    fn take_held(&mut self, _now_ns: u64) -> Option<(Self::Message, Option<u64>)> {
+        None
+    }
 }
 
 /// The rejected fraction of the last frames.
@@ -683,6 +691,37 @@ impl<D: Device> Engine<D> {
             self.device.on_tick(now_ns, &mut io);
             absorb(&mut self.tally, &mut self.window, &io);
         }
+        self.publish_held(now_ns, publish);
+    }
+
+    fn publish_held(&mut self, now_ns: u64, publish: &mut impl FnMut(D::Message)) {
+        while let Some((message, fingerprint)) = self.device.take_held(now_ns) {
+            self.publish_checked(message, fingerprint, now_ns, publish);
+        }
+    }
+
+    /// Publishes `message` with the stuck and error-rate checks applied to its header.
+    fn publish_checked(
+        &mut self,
+        mut message: D::Message,
+        fingerprint: Option<u64>,
+        now_ns: u64,
+        publish: &mut impl FnMut(D::Message),
+    ) {
+        let repeats = self.stuck.observe(fingerprint);
+        let header = message.header_mut();
+        if self.limits.stuck_limit > 0
+            && repeats >= self.limits.stuck_limit
+            && header.status & status::VALID != 0
+        {
+            header.status &= !status::VALID;
+            self.tally.stuck += 1;
+        }
+        if self.window.rate() > self.limits.max_error_rate {
+            header.status |= status::DEGRADED;
+        }
+        self.last_published_ns = Some(now_ns);
+        publish(message);
     }
 
     /// The stamp of a frame whose last byte arrived at `end_ns`: the arrival of its first
@@ -711,27 +750,16 @@ impl<D: Device> Engine<D> {
             }
         };
         absorb(&mut self.tally, &mut self.window, &io);
+        // What the device held back is older than this frame's message.
+        self.publish_held(now_ns, publish);
         match outcome {
             FrameOutcome::Publish {
-                mut message,
+                message,
                 fingerprint,
             } => {
                 self.window.push(false);
                 self.tally.accepted += 1;
-                let repeats = self.stuck.observe(fingerprint);
-                let header = message.header_mut();
-                if self.limits.stuck_limit > 0
-                    && repeats >= self.limits.stuck_limit
-                    && header.status & status::VALID != 0
-                {
-                    header.status &= !status::VALID;
-                    self.tally.stuck += 1;
-                }
-                if self.window.rate() > self.limits.max_error_rate {
-                    header.status |= status::DEGRADED;
-                }
-                self.last_published_ns = Some(now_ns);
-                publish(message);
+                self.publish_checked(message, fingerprint, now_ns, publish);
             }
             FrameOutcome::Used => {
                 self.window.push(false);

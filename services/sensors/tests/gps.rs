@@ -153,7 +153,7 @@ fn gga_rmc_vtg_become_ned_fixes_without_fix_is_invalid_and_corrupt_sentences_are
         // 2 knots due east.
         let v = f.velocity_ned_mps;
         assert!(
-            v[0].abs() < 1e-9 && (v[1] - 2.0 * 1852.0 / 3600.0).abs() < 1e-9 && v[2] == 0.0,
+            v[0].abs() < 1e-9 && (v[1] - 2.0 * 1852.0 / 3600.0).abs() < 1e-9 && v[2].is_nan(),
             "{v:?}"
         );
         assert_eq!(f.header.source, ipc_types::source::GPS);
@@ -166,7 +166,7 @@ fn gga_rmc_vtg_become_ned_fixes_without_fix_is_invalid_and_corrupt_sentences_are
         })
         .unwrap();
     assert_eq!(counter(&health, "checksum"), 1, "{:?}", health.counters());
-    // Per epoch: GGA published, RMC and VTG used.
+    // Per epoch: GGA, RMC and VTG each used (the RMC completes the fix).
     assert!(
         counter(&health, "accepted") >= 3 * samples.len() as u64 - 10,
         "{:?}",

@@ -83,7 +83,9 @@ impl Estimator {
     ) -> UpdateOutcome {
         let aid = Aid::GpsVelocity;
         let c = self.config.gps_velocity;
-        if !all_finite(v) {
+        // NaN down: the receiver measured the horizontal velocity only (NMEA).
+        let horizontal_only = v[2].is_nan();
+        if !v[0].is_finite() || !v[1].is_finite() || v[2].is_infinite() {
             return self.invalid(aid, "velocity_ned_mps");
         }
         if let Some(outcome) = self.precheck(aid, stamp_ns, c.max_age_s) {
@@ -100,7 +102,7 @@ impl Estimator {
         // the velocity now less what the IMU added since, whose error grows by
         // (−[f_n×] δθ − Ĉ δb_a) Δt: H_θ gains [f_n×] Δt and H_ba Ĉ Δt.
         let then = Then::of(core, stamp_ns, &self.gravity_ned);
-        let z = Vector3::from(*v);
+        let z = Vector3::new(v[0], v[1], if horizontal_only { 0.0 } else { v[2] });
         let lever = Vector3::from(self.config.gps_position.lever_arm_m);
         let lever_velocity = then.rot * then.rate.cross(&lever);
         let y = z - (core.x.v - then.velocity_change) - lever_velocity;
@@ -117,21 +119,46 @@ impl Estimator {
         // The lever-arm term uses one gyro sample: its noise adds Ĉ [l×] σ_ω² [l×]ᵀ Ĉᵀ.
         let mut r = Matrix3::from_diagonal(&Vector3::from(c.sigma_mps).map(|s| s * s))
             + lx * lx.transpose() * self.gyro_sample_variance(core);
-        consider_lost_attitude(core, &self.config, &mut h, &mut r);
-        let outcome = self.gated::<3>(
-            aid,
-            stamp_ns,
-            y,
-            h,
-            r,
-            c.gate_chi2,
-            c.reset_after_rejections,
-        );
+        let outcome = if horizontal_only {
+            let mut h = h.fixed_rows::<2>(0).into_owned();
+            let mut r = r.fixed_view::<2, 2>(0, 0).into_owned();
+            consider_lost_attitude(core, &self.config, &mut h, &mut r);
+            let y = y.fixed_rows::<2>(0).into_owned();
+            let gate = c.gate_chi2_horizontal;
+            self.gated::<2>(aid, stamp_ns, y, h, r, gate, c.reset_after_rejections)
+        } else {
+            consider_lost_attitude(core, &self.config, &mut h, &mut r);
+            self.gated::<3>(
+                aid,
+                stamp_ns,
+                y,
+                h,
+                r,
+                c.gate_chi2,
+                c.reset_after_rejections,
+            )
+        };
         if outcome == UpdateOutcome::Reset
             && let Phase::Running(core) = &mut self.phase
         {
-            core.x.v = z - lever_velocity + then.velocity_change;
-            reset_block(&mut core.p, VEL, &r);
+            let v_now = z - lever_velocity + then.velocity_change;
+            if horizontal_only {
+                // North and east only; the down velocity keeps its state and correlations.
+                core.x.v.x = v_now.x;
+                core.x.v.y = v_now.y;
+                for i in VEL..VEL + 2 {
+                    for j in 0..N {
+                        core.p[(i, j)] = 0.0;
+                        core.p[(j, i)] = 0.0;
+                    }
+                }
+                core.p
+                    .fixed_view_mut::<2, 2>(VEL, VEL)
+                    .copy_from(&r.fixed_view::<2, 2>(0, 0));
+            } else {
+                core.x.v = v_now;
+                reset_block(&mut core.p, VEL, &r);
+            }
         }
         outcome
     }

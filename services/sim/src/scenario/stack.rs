@@ -525,7 +525,8 @@ impl Stack {
             self.filter.push(EstimatorInput::Gps(ipc_types::GpsFix {
                 header,
                 position_ned_m: ned,
-                velocity_ned_mps: fix.velocity_ned_mps,
+                // As the NMEA driver publishes it: no vertical velocity.
+                velocity_ned_mps: [fix.velocity_ned_mps[0], fix.velocity_ned_mps[1], f64::NAN],
                 fix_quality: GpsFixQuality::Gps,
                 ..ipc_types::GpsFix::default()
             }));
