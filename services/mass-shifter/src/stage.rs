@@ -1,8 +1,10 @@
-//! The mass-shifter servo as a periodic [`Stage`]: a 500 Hz cycle over the motor-board link
-//! (auvbus), encoder position in, motor force out; returns `actuator/mass`. The target is the
-//! latest `control/setpoint`; when that is older than its time-out the servo drives the mass
-//! to the aft safe position (nose up, the vehicle surfaces) by itself, with no help from
-//! anyone.
+//! The mass-shifter servo as a periodic [`Stage`]: a 500 Hz cycle over the motor board,
+//! encoder position in, motor force out; returns `actuator/mass`. The target is the latest
+//! `control/setpoint`; when that is older than its time-out the servo drives the mass to the
+//! aft safe position (nose up, the vehicle surfaces) by itself, with no help from anyone.
+//!
+//! The board is a [`Board`]: the process talks to it over its serial link ([`SerialBoard`],
+//! auvbus); the scenario runner gives the same stage the simulated plant's mass.
 
 use crate::law::{MassControllerKind, MassShifterServo};
 use crate::{Config, MassTarget, Phase, Servo, gravity_pitch_rad, ms_to_ns, setpoint_target};
@@ -76,15 +78,85 @@ pub struct ServoOptions {
     pub baud: Option<u32>,
 }
 
-/// The servo and its board link.
-pub struct MassShifterStage {
-    servo: Servo,
-    controller: MassController,
-    stroke_limit_m: f64,
+/// The motor board the servo drives: its statuses in, its commands out.
+pub trait Board: Sized + 'static {
+    /// Whether the config must name a serial port.
+    const NEEDS_PORT: bool;
+    /// The board of `config` (its port set), not yet open.
+    fn from_config(config: &Config) -> Result<Self, StageError>;
+    /// Opens the link if it is closed: `Some(reopened)` when it opened in this call (`true`
+    /// when it had been open before).
+    fn open(&mut self, now_ns: u64) -> Option<bool>;
+    /// What the board said since the last cycle: each status, and each frame refused.
+    fn read(
+        &mut self,
+        now_ns: u64,
+        on_status: impl FnMut(ShifterStatus),
+        on_rejected: impl FnMut(),
+    );
+    fn send(&mut self, command: &ShifterCommand, now_ns: u64);
+}
+
+/// The motor board on its serial link, speaking auvbus.
+pub struct SerialBoard {
     link: SerialLink,
     decoder: AuvbusDecoder,
     buffer: [u8; 512],
     out: Vec<u8>,
+}
+
+impl Board for SerialBoard {
+    const NEEDS_PORT: bool = true;
+
+    fn from_config(config: &Config) -> Result<Self, StageError> {
+        if config.port.path.is_empty() {
+            return Err("section [port], field `path`: no serial port (use --port PATH)".into());
+        }
+        Ok(Self {
+            link: SerialLink::new(config.port.clone()),
+            decoder: AuvbusDecoder::new(),
+            buffer: [0; 512],
+            out: Vec::with_capacity(64),
+        })
+    }
+
+    fn open(&mut self, now_ns: u64) -> Option<bool> {
+        if self.link.is_open() || !self.link.try_open(now_ns) {
+            return None;
+        }
+        self.decoder.reset();
+        Some(self.link.opens > 1)
+    }
+
+    fn read(
+        &mut self,
+        now_ns: u64,
+        mut on_status: impl FnMut(ShifterStatus),
+        mut on_rejected: impl FnMut(),
+    ) {
+        let decoder = &mut self.decoder;
+        self.link.read_available(&mut self.buffer, now_ns, |bytes| {
+            decoder.feed(bytes, |decoded| match decoded {
+                Decoded::Frame(Message::ShifterStatus(s)) => on_status(s),
+                Decoded::Frame(_) => {}
+                Decoded::Rejected(_) => on_rejected(),
+            })
+        });
+    }
+
+    fn send(&mut self, command: &ShifterCommand, now_ns: u64) {
+        self.out.clear();
+        auvbus::encode(&mut self.out, &Message::ShifterCommand(*command));
+        self.link.write(&self.out, now_ns);
+    }
+}
+
+/// The servo and its board.
+pub struct MassShifterStage<B: Board = SerialBoard> {
+    servo: Servo,
+    controller: MassController,
+    stroke_limit_m: f64,
+    board: B,
     last_status: Option<ShifterStatus>,
     setpoint: Option<ipc_types::Setpoint>,
     pitch_rad: f64,
@@ -97,13 +169,11 @@ pub struct MassShifterStage {
     nav_timeout_ns: u64,
 }
 
-impl MassShifterStage {
-    /// The servo of `config` (its port set and checked), the link not yet open.
+impl<B: Board> MassShifterStage<B> {
+    /// The servo of `config` (its port set and checked), the board not yet open.
     pub fn new(config: Config) -> Result<Self, StageError> {
-        if config.port.path.is_empty() {
-            return Err("section [port], field `path`: no serial port (use --port PATH)".into());
-        }
-        config.validate(true)?;
+        let board = B::from_config(&config)?;
+        config.validate(B::NEEDS_PORT)?;
         let controller = match config.servo.controller {
             MassControllerKind::SlidingMode => MassController::SlidingMode,
             MassControllerKind::Pid => MassController::Pid,
@@ -113,10 +183,7 @@ impl MassShifterStage {
             stroke_limit_m: law.config().stroke_limit_m,
             servo: Servo::new(law, ms_to_ns(config.status_timeout_ms)),
             controller,
-            link: SerialLink::new(config.port.clone()),
-            decoder: AuvbusDecoder::new(),
-            buffer: [0; 512],
-            out: Vec::with_capacity(64),
+            board,
             last_status: None,
             setpoint: None,
             pitch_rad: 0.0,
@@ -130,24 +197,31 @@ impl MassShifterStage {
         })
     }
 
+    /// The board, for the scenario runner's plant.
+    pub fn board_mut(&mut self) -> &mut B {
+        &mut self.board
+    }
+
     /// What the board said since the last cycle.
     fn read_board(&mut self, cx: &mut StageCycle<'_, Self>) {
         let now = cx.now_ns;
-        let (link, decoder, servo) = (&mut self.link, &mut self.decoder, &mut self.servo);
-        link.read_available(&mut self.buffer, now, |bytes| {
-            decoder.feed(bytes, |decoded| match decoded {
-                Decoded::Frame(Message::ShifterStatus(s)) => {
-                    servo.on_status(&s, now);
-                    self.last_status = Some(s);
-                }
-                Decoded::Frame(_) => {}
-                Decoded::Rejected(_) => cx.count(ServoCounter::Rejected),
-            })
-        });
+        let (servo, last_status) = (&mut self.servo, &mut self.last_status);
+        let mut rejected = 0;
+        self.board.read(
+            now,
+            |s| {
+                servo.on_status(&s, now);
+                *last_status = Some(s);
+            },
+            || rejected += 1,
+        );
+        for _ in 0..rejected {
+            cx.count(ServoCounter::Rejected);
+        }
     }
 }
 
-impl Stage for MassShifterStage {
+impl<B: Board> Stage for MassShifterStage<B> {
     const NAME: &'static str = "auv-mass-shifter";
     const ABOUT: &'static str = "Mass-shifter servo of the AUV";
     const DEFAULT_CONFIG: &'static str = "configs/mass-shifter.toml";
@@ -203,11 +277,10 @@ impl Stage for MassShifterStage {
         _input: Input<'_, Tick>,
     ) -> Option<MassShifterState> {
         let now = cx.now_ns;
-        if !self.link.is_open() && self.link.try_open(now) {
-            if self.link.opens > 1 {
+        if let Some(reopened) = self.board.open(now) {
+            if reopened {
                 cx.count(ServoCounter::Reopened);
             }
-            self.decoder.reset();
             self.servo.link_opened();
             self.last_status = None;
         }
@@ -266,16 +339,12 @@ impl Stage for MassShifterStage {
             self.was_phase = self.servo.phase();
         }
         self.seq = self.seq.wrapping_add(1);
-        self.out.clear();
-        auvbus::encode(
-            &mut self.out,
-            &Message::ShifterCommand(ShifterCommand {
-                mode: order.mode,
-                force_n: order.force_n as f32,
-                seq: self.seq,
-            }),
-        );
-        self.link.write(&self.out, now);
+        let command = ShifterCommand {
+            mode: order.mode,
+            force_n: order.force_n as f32,
+            seq: self.seq,
+        };
+        self.board.send(&command, now);
 
         let state = match self.servo.phase() {
             Phase::Running if stale || refused => ServiceState::Degraded,

@@ -3,13 +3,16 @@
 //! sonar chain (the Ping360 model answering the driver's sweep, the driver's profile → contacts
 //! logic from `auv-sensors`), control's stage (`auv-control`, 100 Hz, right after each
 //! navigation step, as the data-triggered processes run, the sonars' contacts and the
-//! operator's commands as its side inputs), the actuators' command logic and the 500 Hz
-//! mass-shifter servo. Nothing here touches a clock, a pty or the bus, so a
+//! operator's commands as its side inputs), the actuators' command logic and the mass-shifter
+//! servo's stage (`auv-mass-shifter`, 500 Hz, with the plant's mass as its motor board and
+//! control's setpoints and the navigation as its side inputs). Nothing here touches a clock, a
+//! pty or the bus, so a
 //! run is deterministic per seed and runs much faster than real time.
 //!
 //! What the in-process chain leaves out of the process stack: the wire encodings (every value
 //! crosses as the drivers would decode it, the rudder through the RX-28's position
-//! quantisation), the bus latencies (a few ms), and the simulated devices' fault knobs.
+//! quantisation, the mass's position and force as the board's f32 fields), the bus latencies (a
+//! few ms), and the simulated devices' fault knobs.
 
 use crate::plant::{ActuatorInputs, Environment, Plant, PlantState, VehicleParams};
 use crate::sensors::{
@@ -21,9 +24,11 @@ use auv_control::stage::{ControlInput, ControlStage};
 use auv_control::{Autopilot, AutopilotConfig, Command, ControlOutput, NavState, SonarContact};
 use auv_estimator::stage::{EstimatorInput, EstimatorStage};
 use auv_estimator::{Estimator, InitialState, Mode as NavMode, NavOutput};
-use auv_mass_shifter::law::{MassShifterConfig, MassShifterServo};
+use auv_mass_shifter::law::MassShifterConfig;
+use auv_mass_shifter::stage::{Board, MassShifterStage, ServoInput};
 use auv_runtime::Input;
 use auv_runtime::stage::InProcess;
+use auv_wire::auvbus::{ShifterCommand, ShifterMode, ShifterStatus, shifter_flag};
 use auv_wire::ping360::PingSettings;
 use ipc_types::{GpsFixQuality, Header, SimTruth, status};
 
@@ -146,6 +151,8 @@ pub enum StackError {
     Estimator(#[from] auv_estimator::ConfigError),
     #[error("control: {0}")]
     ControlStage(String),
+    #[error("mass-shifter servo: {0}")]
+    ServoStage(String),
     #[error("estimator's parameters: {0}")]
     EstimatorParams(#[from] auv_runtime::params::ParamFileError),
 }
@@ -251,7 +258,8 @@ pub struct Stack {
     actuators: auv_actuators::ActuatorsConfig,
     /// Control's last setpoint.
     setpoint: ipc_types::Setpoint,
-    servo: MassShifterServo,
+    /// The mass-shifter servo's stage, as its process runs it, on the plant's mass.
+    servo: InProcess<MassShifterStage<PlantBoard>>,
     nav_source: NavSource,
     truth: SimTruth,
     nav: NavState,
@@ -283,7 +291,12 @@ impl Stack {
         .map_err(|e| StackError::ControlStage(e.to_string()))?;
         let (control_params, _) =
             auv_runtime::params::Params::load("control", setup.autopilot.autopilot, None)?;
-        let servo = MassShifterServo::new(setup.servo)?;
+        let servo_config = auv_mass_shifter::Config {
+            servo: setup.servo,
+            ..auv_mass_shifter::Config::default()
+        };
+        let servo = InProcess::new(servo_config, &no_port())
+            .map_err(|e| StackError::ServoStage(e.to_string()))?;
         let sensors = &setup.sensors;
         let mut stack = Self {
             imu: ImuModel::new(sensors.imu.clone(), noise(stream::IMU)),
@@ -437,24 +450,27 @@ impl Stack {
                     quiet_ns: now_ns - self.last_nav_ns,
                 },
             };
+            if let Some(nav) = &nav {
+                self.servo.push(ServoInput::Nav(*nav));
+            }
             if let Some(setpoint) = self.control.cycle(now_ns, input) {
                 self.setpoint = setpoint;
+                self.servo.push(ServoInput::Setpoint(setpoint));
             }
             self.output = *self.control.stage().output();
         }
         if k.is_multiple_of(2) {
             let s = self.plant.state();
-            let pitch = self.nav.euler_rad[1];
-            self.mass_force_n = self
-                .servo
-                .update(
-                    self.output.mass_position_m,
-                    s.mass_position_m,
-                    s.mass_velocity_mps,
-                    pitch,
-                    0.002,
-                )
-                .force_n;
+            let board = self.servo.stage_mut().board_mut();
+            board.status = Some(ShifterStatus {
+                position_m: s.mass_position_m as f32,
+                velocity_mps: s.mass_velocity_mps as f32,
+                current_a: 0.0,
+                flags: shifter_flag::HOMED,
+                seq: 0,
+            });
+            let _ = self.servo.cycle(now_ns, Input::Tick);
+            self.mass_force_n = self.servo.stage_mut().board_mut().force_n;
         }
         // What the actuators process commands for the setpoint: the rudder through its linkage
         // to the RX-28's goal position (whose angle the plant takes as δr, the REMUS sign),
@@ -686,4 +702,62 @@ pub fn under_way(
     s.nu[0] = speed_mps;
     s.thrust_n = cruise_thrust_n(params, speed_mps);
     s
+}
+
+/// The mass shifter's motor board as the plant answers it: each cycle the plant's mass
+/// position and velocity, homed; the force of a `run` order drives the plant's motor (a `stop`
+/// or `home` order: none).
+pub struct PlantBoard {
+    opened: bool,
+    /// The status the next cycle reads.
+    pub status: Option<ShifterStatus>,
+    /// The motor force last ordered (N).
+    pub force_n: f64,
+}
+
+impl Board for PlantBoard {
+    const NEEDS_PORT: bool = false;
+
+    fn from_config(
+        _config: &auv_mass_shifter::Config,
+    ) -> Result<Self, auv_runtime::stage::StageError> {
+        Ok(Self {
+            opened: false,
+            status: None,
+            force_n: 0.0,
+        })
+    }
+
+    fn open(&mut self, _now_ns: u64) -> Option<bool> {
+        (!self.opened).then(|| {
+            self.opened = true;
+            false
+        })
+    }
+
+    fn read(
+        &mut self,
+        _now_ns: u64,
+        mut on_status: impl FnMut(ShifterStatus),
+        _on_rejected: impl FnMut(),
+    ) {
+        if let Some(status) = self.status.take() {
+            on_status(status);
+        }
+    }
+
+    fn send(&mut self, command: &ShifterCommand, _now_ns: u64) {
+        self.force_n = match command.mode {
+            ShifterMode::Run => f64::from(command.force_n),
+            _ => 0.0,
+        };
+    }
+}
+
+/// The servo's options without a port: the plant is its board.
+fn no_port() -> auv_mass_shifter::stage::ServoOptions {
+    auv_mass_shifter::stage::ServoOptions {
+        port: None,
+        baud: None,
+    }
 }
