@@ -80,6 +80,11 @@ fn late_gps_fixes_on_a_rolling_hull_are_taken_at_their_own_time() {
     let mut in_flight = VecDeque::new();
     let mut worst_valid_tilt_deg = 0.0f64;
     let mut worst_at_s = 0.0;
+    // While the attitude is lost after the gap the velocity coasts, and the GPS velocity must
+    // still hold it: no tilt error grows into a coasting velocity.
+    let mut worst_invalid_velocity_mps = 0.0f64;
+    let mut invalid_steps = 0u32;
+    let mut last_invalid_velocity_mps = 0.0;
     for k in 1..=(end_s * 100.0) as u64 {
         let stamp = k * IMU_DT_NS;
         let t = k as f64 * 0.01;
@@ -104,6 +109,15 @@ fn late_gps_fixes_on_a_rolling_hull_are_taken_at_their_own_time() {
             filter.update_depth(&depth.sample(&truth, stamp, &mut noise));
         }
         let out = filter.output();
+        if out.mode == Mode::Invalid && t > gap_s.1 {
+            invalid_steps += 1;
+            let dv = (0..2)
+                .map(|i| (out.velocity_ned_mps[i] - truth.velocity_ned_mps[i]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            worst_invalid_velocity_mps = worst_invalid_velocity_mps.max(dv);
+            last_invalid_velocity_mps = dv;
+        }
         if t > 2.0 && out.mode != Mode::Invalid {
             let e = attitude_error_deg(&out, &truth);
             let tilt = e[0].abs().max(e[1].abs());
@@ -118,12 +132,22 @@ fn late_gps_fixes_on_a_rolling_hull_are_taken_at_their_own_time() {
     println!(
         "fixes {FIX_DELAY_S} s late on a hull rolling ±{ROLL_DEG}° every {ROLL_PERIOD_S} s: \
          worst tilt error while valid {worst_valid_tilt_deg:.2}° at {worst_at_s:.2} s; GPS \
-         velocity {} taken, {} refused, {} resets; DVL {} taken, {} refused",
+         velocity {} taken, {} refused, {} resets; DVL {} taken, {} refused; invalid for \
+         {:.2} s after the gap, horizontal velocity within {worst_invalid_velocity_mps:.3} m/s, \
+         {last_invalid_velocity_mps:.3} m/s at its end",
         velocity.accepted,
         velocity.rejected,
         velocity.resets,
         dvl_status.accepted,
-        dvl_status.rejected
+        dvl_status.rejected,
+        f64::from(invalid_steps) * 0.01
+    );
+    // The gap leaves the velocity what the surge changed in 3 s off (0.31 m/s here); the GPS
+    // must bring it in, not drive it further off.
+    assert!(
+        worst_invalid_velocity_mps < 0.6 && last_invalid_velocity_mps < 0.2,
+        "horizontal velocity up to {worst_invalid_velocity_mps:.3} m/s off while the attitude \
+         was lost, {last_invalid_velocity_mps:.3} m/s when it was found"
     );
     assert_eq!(out.mode, Mode::Navigating);
     assert!(

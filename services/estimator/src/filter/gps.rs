@@ -31,7 +31,7 @@ impl Estimator {
         };
         // z = p + C l + b_gps + white noise (l the antenna's lever arm), all at the fix's
         // time; with C = Exp(δθ) Ĉ, δ(C l) = −[(Ĉ l)×] δθ, and p then = p now − v Δt.
-        let then = Then::of(core, fix.stamp_ns, &self.gravity_ned);
+        let then = Then::of(core, &self.config, fix.stamp_ns, &self.gravity_ned);
         let z = Vector3::from(fix.position_ned_m);
         let lever_ned = then.rot * Vector3::from(c.lever_arm_m);
         let y = z - (core.x.p - then.position_change) - lever_ned - core.x.gps_bias;
@@ -101,7 +101,7 @@ impl Estimator {
         // H_θ = −[(Ĉ (ω × l))×], H_bg = Ĉ [l×] (as the DVL's lever arm). The velocity then is
         // the velocity now less what the IMU added since, whose error grows by
         // (−[f_n×] δθ − Ĉ δb_a) Δt: H_θ gains [f_n×] Δt and H_ba Ĉ Δt.
-        let then = Then::of(core, stamp_ns, &self.gravity_ned);
+        let then = Then::of(core, &self.config, stamp_ns, &self.gravity_ned);
         let z = Vector3::new(v[0], v[1], if horizontal_only { 0.0 } else { v[2] });
         let lever = Vector3::from(self.config.gps_position.lever_arm_m);
         let lever_velocity = then.rot * then.rate.cross(&lever);
@@ -176,12 +176,14 @@ struct Then {
     rot: Matrix3<f64>,
     /// The gyro's rate then, bias removed (rad/s).
     rate: Vector3<f64>,
-    /// The mean specific force over the delay, NED (m/s²).
+    /// The mean specific force over the delay, NED (m/s²); zero while the attitude is lost
+    /// (the velocity coasts then, so no tilt error grows into it).
     force_ned: Vector3<f64>,
 }
 
 impl Then {
-    fn of(core: &Core, stamp_ns: u64, gravity_ned: &Vector3<f64>) -> Self {
+    fn of(core: &Core, config: &Config, stamp_ns: u64, gravity_ned: &Vector3<f64>) -> Self {
+        let coasting = attitude_lost(core, config);
         match core.history.at(stamp_ns) {
             Some(past) => Self {
                 dt_s: past.dt_s,
@@ -191,7 +193,7 @@ impl Then {
                     .to_rotation_matrix()
                     .matrix(),
                 rate: past.rate - core.x.bg,
-                force_ned: if past.dt_s > 0.0 {
+                force_ned: if past.dt_s > 0.0 && !coasting {
                     past.velocity_change / past.dt_s - gravity_ned
                 } else {
                     Vector3::zeros()
