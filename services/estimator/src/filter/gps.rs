@@ -100,7 +100,7 @@ impl Estimator {
         // z = v + C ((ω − b_g) × l), the antenna's velocity, all at the fix's time: H_v = I,
         // H_θ = −[(Ĉ (ω × l))×], H_bg = Ĉ [l×] (as the DVL's lever arm). The velocity then is
         // the velocity now less what the IMU added since, whose error grows by
-        // (−[f_n×] δθ − Ĉ δb_a) Δt: H_θ gains [f_n×] Δt and H_ba Ĉ Δt.
+        // (−[f_n×] δθ − Ĉ δb_a) Δt, f_n ≈ −g: H_θ gains [f_n×] Δt and H_ba Ĉ Δt.
         let then = Then::of(core, &self.config, stamp_ns, &self.gravity_ned);
         let z = Vector3::new(v[0], v[1], if horizontal_only { 0.0 } else { v[2] });
         let lever = Vector3::from(self.config.gps_position.lever_arm_m);
@@ -110,10 +110,10 @@ impl Estimator {
         h.fixed_view_mut::<3, 3>(0, VEL)
             .copy_from(&Matrix3::identity());
         h.fixed_view_mut::<3, 3>(0, ATT)
-            .copy_from(&(-skew(&lever_velocity) + skew(&then.force_ned) * then.dt_s));
+            .copy_from(&(-skew(&lever_velocity) + skew(&then.force_ned) * then.coupling_s));
         let rot_now = *core.x.q.to_rotation_matrix().matrix();
         h.fixed_view_mut::<3, 3>(0, BA)
-            .copy_from(&(rot_now * then.dt_s));
+            .copy_from(&(rot_now * then.coupling_s));
         let lx = then.rot * skew(&lever);
         h.fixed_view_mut::<3, 3>(0, BG).copy_from(&lx);
         // The lever-arm term uses one gyro sample: its noise adds Ĉ [l×] σ_ω² [l×]ᵀ Ĉᵀ.
@@ -176,9 +176,14 @@ struct Then {
     rot: Matrix3<f64>,
     /// The gyro's rate then, bias removed (rad/s).
     rate: Vector3<f64>,
-    /// The mean specific force over the delay, NED (m/s²); zero while the attitude is lost
-    /// (the velocity coasts then, so no tilt error grows into it).
+    /// The specific force over the delay, NED (m/s²), taken as gravity's (−g): a tilt error
+    /// grows into the velocity at g·δθ, and one IMU sample that is wrong but passed its
+    /// checks cannot make the coupling huge.
     force_ned: Vector3<f64>,
+    /// How long tilt and accelerometer-bias errors grew into the velocity over the delay (s):
+    /// the delay, but zero while the attitude is lost (the velocity coasts then, and neither
+    /// the tilt nor the bias moves it).
+    coupling_s: f64,
 }
 
 impl Then {
@@ -193,11 +198,8 @@ impl Then {
                     .to_rotation_matrix()
                     .matrix(),
                 rate: past.rate - core.x.bg,
-                force_ned: if past.dt_s > 0.0 && !coasting {
-                    past.velocity_change / past.dt_s - gravity_ned
-                } else {
-                    Vector3::zeros()
-                },
+                force_ned: -gravity_ned,
+                coupling_s: if coasting { 0.0 } else { past.dt_s },
             },
             None => Self {
                 dt_s: 0.0,
@@ -205,7 +207,8 @@ impl Then {
                 position_change: Vector3::zeros(),
                 rot: *core.x.q.to_rotation_matrix().matrix(),
                 rate: core.last.map_or(Vector3::zeros(), |s| s.rate) - core.x.bg,
-                force_ned: Vector3::zeros(),
+                force_ned: -gravity_ned,
+                coupling_s: 0.0,
             },
         }
     }
