@@ -1217,6 +1217,22 @@ fn sensor_faults_are_detected_flagged_and_kept_from_the_actuators() {
         .then_some(w.snapshot().now_ns)
     })
     .expect("the IMU driver did not recover");
+    // With most frames refused the estimator coasts and loses its attitude (control surfaces
+    // meanwhile); once frames come through again the gravity aid re-levels it, rolling at the
+    // surface included, and control flies on the estimate again.
+    let nav_back = wait_for(&mut watch, Duration::from_secs(15), |w| {
+        w.snapshot()
+            .control_has_navigation()
+            .then_some(w.snapshot().now_ns)
+    })
+    .unwrap_or_else(|| {
+        let nav = watch.snapshot().nav.map(|n| n.value);
+        panic!(
+            "control without navigation 15 s after the IMU recovered: mode {:?}, attitude σ² {:?} rad²",
+            nav.map(|n| n.mode),
+            nav.map(|n| [6, 7, 8].map(|i| n.covariance_diag[i])),
+        )
+    });
     let bad = counter(&watch, "imu", "checksum") + counter(&watch, "imu", "framing") - bad_before;
     assert!(bad > 10, "only {bad} rejected IMU frames counted");
     FaultFigures {
@@ -1225,7 +1241,10 @@ fn sensor_faults_are_detected_flagged_and_kept_from_the_actuators() {
         detect_ms: Some(ms_between(t0, detected)),
         safe_ms: None,
         recover_ms: Some(ms_between(t0, recovered)),
-        lost: format!("{bad} IMU frames rejected and counted"),
+        lost: format!(
+            "{bad} IMU frames rejected and counted; navigation back {:.1} s after the driver",
+            ms_between(recovered, nav_back) / 1e3
+        ),
     }
     .report();
 

@@ -420,6 +420,11 @@ pub struct GravityConfig {
     /// angular rate in the window is at most this (°/s) and the mean force within
     /// `norm_tolerance_mps2` of g.
     pub relevel_max_rate_dps: f64,
+    /// The window also counts as calm at a higher rate while the DVL's velocity is fresh and
+    /// the centripetal term `ω̄ × v` it gives is at most this (m/s²; 0.1 is 0.6° of tilt were
+    /// it all left in): a hull drifting round slowly at the surface is re-levelled from its
+    /// first window instead of waiting for the turn to stop.
+    pub relevel_max_centripetal_mps2: f64,
     /// The tilt σ after a re-levelling (°): what the vehicle's unseen acceleration in the window
     /// (a slowing surge, a pitching hull: 0.5 m/s² is 3°) can leave; the DVL's velocity then
     /// refines it.
@@ -442,6 +447,7 @@ impl Default for GravityConfig {
             reset_after_rejections: 1000,
             timeout_s: 1.0,
             relevel_max_rate_dps: 5.0,
+            relevel_max_centripetal_mps2: 0.1,
             relevel_sigma_deg: 3.0,
             centripetal_max_velocity_sigma_mps: 0.5,
         }
@@ -692,6 +698,10 @@ impl Config {
         positive("gravity.window_gate_chi2", g.window_gate_chi2)?;
         positive("gravity.norm_tolerance_mps2", g.norm_tolerance_mps2)?;
         positive("gravity.relevel_max_rate_dps", g.relevel_max_rate_dps)?;
+        positive(
+            "gravity.relevel_max_centripetal_mps2",
+            g.relevel_max_centripetal_mps2,
+        )?;
         positive("gravity.relevel_sigma_deg", g.relevel_sigma_deg)?;
         positive(
             "gravity.centripetal_max_velocity_sigma_mps",

@@ -108,16 +108,23 @@ impl Window {
         self.increment[self.index(k)]
     }
 
-    /// Mean of the newest `n` specific forces, each turned into the newest sample's body
-    /// axes by the attitude increments after it, so a rotation within the window does not
-    /// tilt the mean.
-    pub fn force_mean_in_newest_axes(&self, n: usize) -> Vector3<f64> {
+    /// Mean of the newest `n` specific forces, each less the centripetal term `(ω − b) × v` of
+    /// its own rate at the body velocity `velocity_body` (zero when unknown), and turned into
+    /// the newest sample's body axes by the attitude increments after it, so a rotation within
+    /// the window does not tilt the mean.
+    pub fn force_mean_in_newest_axes(
+        &self,
+        n: usize,
+        bias: &Vector3<f64>,
+        velocity_body: &Vector3<f64>,
+    ) -> Vector3<f64> {
         let n = n.min(self.len).max(1);
         let mut to_newest = nalgebra::UnitQuaternion::identity();
         let mut sum = Vector3::zeros();
         for k in 0..n {
             let i = self.index(k);
-            sum += to_newest.inverse() * self.force[i];
+            let centripetal = (self.rate[i] - bias).cross(velocity_body);
+            sum += to_newest.inverse() * (self.force[i] - centripetal);
             to_newest = crate::math::exp_rotation(&self.increment[i]) * to_newest;
         }
         sum / n as f64

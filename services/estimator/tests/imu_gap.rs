@@ -115,3 +115,79 @@ fn after_an_imu_gap_in_a_turn_the_state_is_invalid_until_the_tilt_is_found_again
     assert!(tilt_error_deg(&out, &truth) < 1.0);
     assert!(velocity_error_mps(&out, &truth) < 0.1);
 }
+
+/// A slow turn (8°/s at 0.4 m/s, as a hull drifting round at the surface): after an IMU gap
+/// the DVL's velocity bounds the turn's centripetal acceleration (0.06 m/s²), so the tilt is
+/// found again from the first full window instead of waiting for the turn to end.
+#[test]
+fn after_an_imu_gap_in_a_slow_turn_with_the_dvl_the_tilt_is_found_within_seconds() {
+    let z = 10.0;
+    let v = 0.4;
+    let yaw_rate_dps: f64 = 8.0;
+    let radius_m = v / yaw_rate_dps.to_radians();
+    let path = Path::new([0.0, 0.0, z], [0.0, 0.0, 0.0])
+        .hold(15.0)
+        .line(
+            [10.0, 0.0, z],
+            LineProfile {
+                speed_mps: v,
+                ramp_s: 3.0,
+                ramp_in: true,
+                ramp_out: false,
+            },
+        )
+        .arc(radius_m, 720.0, v);
+    let (arc_start_s, arc_end_s) = path.leg_times().nth(2).expect("the arc leg");
+    let gap_s = (arc_start_s + 10.0, arc_start_s + 13.0);
+    let spec = ImuSpec::default();
+    let mut config = config_for(&spec);
+    config.initial.position_ned_m = [0.0, 0.0, z];
+    config.gps_position.enabled = false;
+    config.gps_velocity.enabled = false;
+    let mut filter = Estimator::new(config).unwrap();
+    let mut imu = ImuModel::new(spec);
+    let dvl = DvlModel::new(DvlSpec::default());
+    let depth = DepthModel::default();
+    let mut noise = Rng::new(5);
+    let mut found_after_s = None;
+    let mut worst_valid_tilt_deg = 0.0f64;
+    let steps = (path.duration_s() * 100.0).round() as u64;
+    for k in 0..=steps {
+        let stamp = k * IMU_DT_NS;
+        let t = k as f64 * 0.01;
+        let truth = path.motion(t);
+        let sample = imu.sample(&truth, stamp, 0.01, &mut noise);
+        if (gap_s.0..gap_s.1).contains(&t) {
+            continue;
+        }
+        filter.process_imu(&sample).expect("finite IMU sample");
+        if k % 20 == 10 {
+            filter.update_dvl(&dvl.sample(&truth, 8.0, stamp, &mut noise));
+        }
+        if k % 5 == 0 {
+            filter.update_depth(&depth.sample(&truth, stamp, &mut noise));
+        }
+        let out = filter.output();
+        if t < gap_s.1 {
+            continue;
+        }
+        if out.mode != Mode::Invalid {
+            found_after_s.get_or_insert(t - gap_s.1);
+            worst_valid_tilt_deg = worst_valid_tilt_deg.max(tilt_error_deg(&out, &truth));
+        }
+    }
+    println!(
+        "gap {:.1}-{:.1} s in an {yaw_rate_dps}°/s turn ({arc_start_s:.1}-{arc_end_s:.1} s): \
+         valid again {found_after_s:?} s after it; worst tilt error while valid {worst_valid_tilt_deg:.2}°",
+        gap_s.0, gap_s.1
+    );
+    let found_after_s = found_after_s.expect("the tilt was never found again");
+    assert!(
+        found_after_s < 3.0,
+        "invalid for {found_after_s:.1} s after the gap in a slow turn"
+    );
+    assert!(
+        worst_valid_tilt_deg <= 2.0,
+        "a valid state {worst_valid_tilt_deg:.2}° off in tilt"
+    );
+}

@@ -131,18 +131,21 @@ impl Estimator {
         let dt = core.nominal_dt_s.max(1e-4);
         let wanted = ((c.window_s / dt).round() as usize).clamp(1, CAPACITY);
         let stats = core.window.stats(wanted, &core.x.bg);
-        // The centripetal acceleration ω × v_b, with the DVL's velocity when it is fresh.
-        let centripetal = match self.dvl_body_velocity {
-            Some((v, stamp))
-                if signed_dt_s(cur.stamp_ns, stamp).abs() <= self.config.dvl.timeout_s =>
-            {
-                stats.rate_mean.cross(&v)
-            }
-            _ => Vector3::zeros(),
-        };
-        let force = core.window.force_mean_in_newest_axes(wanted) - core.x.ba - centripetal;
+        // Each sample's centripetal term ω × v_b is removed with the DVL's velocity when fresh.
+        // The window is calm when the mean rate is small, or when that term is (a slow turn):
+        // the velocity may change in the window, so a large term is not trusted to cancel.
+        let dvl_velocity = self.dvl_body_velocity.and_then(|(v, stamp)| {
+            (signed_dt_s(cur.stamp_ns, stamp).abs() <= self.config.dvl.timeout_s).then_some(v)
+        });
+        let velocity_body = dvl_velocity.unwrap_or_else(Vector3::zeros);
+        let force = core
+            .window
+            .force_mean_in_newest_axes(wanted, &core.x.bg, &velocity_body)
+            - core.x.ba;
+        let slow_turn = dvl_velocity
+            .is_some_and(|v| stats.rate_mean.cross(&v).norm() <= c.relevel_max_centripetal_mps2);
         let calm = stats.n >= wanted
-            && stats.rate_mean.norm() <= c.relevel_max_rate_dps * DEG
+            && (stats.rate_mean.norm() <= c.relevel_max_rate_dps * DEG || slow_turn)
             && (force.norm() - g).abs() <= c.norm_tolerance_mps2;
         if !calm {
             self.status[aid.index()].skipped += 1;
