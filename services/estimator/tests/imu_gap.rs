@@ -151,6 +151,7 @@ fn after_an_imu_gap_in_a_slow_turn_with_the_dvl_the_tilt_is_found_within_seconds
     let mut noise = Rng::new(5);
     let mut found_after_s = None;
     let mut worst_valid_tilt_deg = 0.0f64;
+    let mut worst_valid_velocity_mps = 0.0f64;
     let steps = (path.duration_s() * 100.0).round() as u64;
     for k in 0..=steps {
         let stamp = k * IMU_DT_NS;
@@ -174,12 +175,17 @@ fn after_an_imu_gap_in_a_slow_turn_with_the_dvl_the_tilt_is_found_within_seconds
         if out.mode != Mode::Invalid {
             found_after_s.get_or_insert(t - gap_s.1);
             worst_valid_tilt_deg = worst_valid_tilt_deg.max(tilt_error_deg(&out, &truth));
+            worst_valid_velocity_mps =
+                worst_valid_velocity_mps.max(velocity_error_mps(&out, &truth));
         }
     }
     println!(
         "gap {:.1}-{:.1} s in an {yaw_rate_dps}°/s turn ({arc_start_s:.1}-{arc_end_s:.1} s): \
-         valid again {found_after_s:?} s after it; worst tilt error while valid {worst_valid_tilt_deg:.2}°",
-        gap_s.0, gap_s.1
+         valid again {} s after it; worst error while valid: tilt \
+         {worst_valid_tilt_deg:.2}°, velocity {worst_valid_velocity_mps:.3} m/s",
+        gap_s.0,
+        gap_s.1,
+        found_after_s.map_or("never".into(), |s| format!("{s:.2}")),
     );
     let found_after_s = found_after_s.expect("the tilt was never found again");
     assert!(
@@ -189,5 +195,11 @@ fn after_an_imu_gap_in_a_slow_turn_with_the_dvl_the_tilt_is_found_within_seconds
     assert!(
         worst_valid_tilt_deg <= 2.0,
         "a valid state {worst_valid_tilt_deg:.2}° off in tilt"
+    );
+    // The velocity coasted through the gap and the lost attitude (28° of turn): not valid
+    // until the DVL has given it again.
+    assert!(
+        worst_valid_velocity_mps <= 0.05,
+        "a valid state {worst_valid_velocity_mps:.3} m/s off in velocity"
     );
 }

@@ -68,6 +68,7 @@ impl Estimator {
         {
             core.x.v = rot * (self.dvl_rotation * z - rate.cross(&lever));
             reset_block(&mut core.p, VEL, &r);
+            core.velocity_stale = false;
         }
         outcome
     }

@@ -142,6 +142,7 @@ impl Estimator {
             && let Phase::Running(core) = &mut self.phase
         {
             let v_now = z - lever_velocity + then.velocity_change;
+            core.velocity_stale = false;
             if horizontal_only {
                 // North and east only; the down velocity keeps its state and correlations.
                 core.x.v.x = v_now.x;

@@ -149,6 +149,9 @@ struct Core {
     stationary: bool,
     /// Samples held in a row (their increments not applied).
     held_run: usize,
+    /// The velocity coasted while the attitude was lost and no velocity aid has been fused
+    /// since: it may be metres per second out after a turn (`running_output`).
+    velocity_stale: bool,
     /// Reference field in NED (µT): its horizontal part points along the declination, its
     /// magnitude and inclination are those seen at alignment (or at the first field sample).
     field_ref_ned_ut: Option<Vector3<f64>>,
@@ -294,6 +297,7 @@ impl Estimator {
             history: History::new(),
             stationary: false,
             held_run: 0,
+            velocity_stale: false,
             field_ref_ned_ut: None,
         });
         estimator.last_imu_ns = Some(initial.stamp_ns);
@@ -603,6 +607,7 @@ impl Estimator {
             history: History::new(),
             stationary: false,
             held_run: 0,
+            velocity_stale: false,
             field_ref_ned_ut: result.heading_from_magnetometer.then(|| {
                 reference_field(&(q * result.mean_magnetic_field_ut), self.declination_rad)
             }),
@@ -649,6 +654,7 @@ impl Estimator {
                 decouple_attitude(&mut core.p);
                 core.stationary = false;
                 core.held_run = 0;
+                core.velocity_stale = true;
             } else {
                 let was_stationary = core.stationary;
                 core.stationary =
@@ -771,6 +777,9 @@ impl Estimator {
                 status.accepted += 1;
                 status.consecutive_rejections = 0;
                 self.last_accepted_ns[aid.index()] = Some(stamp_ns);
+                if matches!(aid, Aid::Dvl | Aid::GpsVelocity) {
+                    core.velocity_stale = false;
+                }
                 if repair(&mut core.p) {
                     self.counters.covariance_repairs += 1;
                 }
@@ -1013,9 +1022,17 @@ impl Estimator {
         let horizontal = [Aid::GpsPosition, Aid::GpsVelocity, Aid::Dvl]
             .iter()
             .any(|a| out.aids[a.index()].valid);
+        // After a lost attitude the coasted velocity is not vouched for while a DVL velocity
+        // waiting to be fused will give it (a few tenths of a second); with none coming, the
+        // state dead-reckons on it with its σ.
+        let velocity_pending = core.velocity_stale
+            && self.dvl_body_velocity.is_some_and(|(_, stamp)| {
+                signed_dt_s(now_ns, stamp).abs() <= self.config.dvl.timeout_s
+            });
         out.mode = if !x.is_finite()
             || !all_finite(&out.covariance_diag)
             || attitude_sigma > self.config.invalid_attitude_sigma_deg * DEG
+            || velocity_pending
         {
             Mode::Invalid
         } else if horizontal {
