@@ -7,7 +7,7 @@
 use crate::{ActuatorsConfig, CommandSource, command_for};
 use auv_runtime::Input;
 use auv_runtime::params::NoParams;
-use auv_runtime::stage::{NoSide, Stage, StageConfig, StageCycle, StageError, Wake};
+use auv_runtime::stage::{NoSide, NoSideOutput, Stage, StageConfig, StageCycle, StageError, Wake};
 use auv_serial::SerialLink;
 use auv_wire::auvbus::{self, AuvbusDecoder, Message, ThrusterCommand};
 use auv_wire::dynamixel::{self, Instruction, InstructionPacket, Params, StatusDecoder};
@@ -199,6 +199,7 @@ impl Stage for ActuatorsStage {
     type Counters = ActuatorCounter;
     type Trigger = Setpoint;
     type Side = NoSide;
+    type SideOut = NoSideOutput;
     type Output = ActuatorState;
     type Checkpoint = ();
     type Options = ActuatorOptions;

@@ -17,7 +17,9 @@ use crate::file::ControlFile;
 use crate::perception::SonarPicture;
 use crate::plan_intake::{PlanDecision, PlanIntake};
 use crate::progress::MissionProgress;
-use auv_runtime::stage::{BusInbox, SideInput, Stage, StageConfig, StageCycle, StageError, Wake};
+use auv_runtime::stage::{
+    BusInbox, NoSideOutput, SideInput, Stage, StageConfig, StageCycle, StageError, Wake,
+};
 use auv_runtime::{AbortLatch, Bus, BusError, Input};
 use ipc_types::limits::OperatingLimits;
 use ipc_types::topics::{COMMAND, MISSION_PLAN, NAV_STATE, SETPOINT, SONAR, SONAR_VERTICAL, Topic};
@@ -306,6 +308,7 @@ impl Stage for ControlStage {
     type Counters = ControlCounter;
     type Trigger = ipc_types::NavState;
     type Side = ControlInput;
+    type SideOut = NoSideOutput;
     type Output = Setpoint;
     type Checkpoint = MissionProgress;
     type Options = ControlOptions;

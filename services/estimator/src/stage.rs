@@ -17,7 +17,7 @@ use crate::checkpoint::CheckpointRecord;
 use crate::params::index_of_aid;
 use crate::{Config, Estimator, ImuSample, Mode, NavOutput, UpdateOutcome};
 use auv_runtime::stage::{
-    BusInbox, NoOptions, SideInput, Stage, StageConfig, StageCycle, StageError, Wake,
+    BusInbox, NoOptions, NoSideOutput, SideInput, Stage, StageConfig, StageCycle, StageError, Wake,
 };
 use auv_runtime::{Bus, BusError, Input};
 use ipc_types::topics::{COMMAND, DEPTH, DVL, GPS, IMU, NAV_STATE};
@@ -221,6 +221,7 @@ impl Stage for EstimatorStage {
     type Counters = EstimatorCounter;
     type Trigger = ipc_types::ImuSample;
     type Side = EstimatorInput;
+    type SideOut = NoSideOutput;
     type Output = NavState;
     type Checkpoint = CheckpointRecord;
     type Options = NoOptions;

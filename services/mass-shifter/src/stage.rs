@@ -9,7 +9,9 @@
 use crate::law::{MassControllerKind, MassShifterServo};
 use crate::{Config, MassTarget, Phase, Servo, gravity_pitch_rad, ms_to_ns, setpoint_target};
 use auv_runtime::params::NoParams;
-use auv_runtime::stage::{BusInbox, SideInput, Stage, StageConfig, StageCycle, StageError, Wake};
+use auv_runtime::stage::{
+    BusInbox, NoSideOutput, SideInput, Stage, StageConfig, StageCycle, StageError, Wake,
+};
 use auv_runtime::{Bus, BusError, Input};
 use auv_serial::SerialLink;
 use auv_wire::auvbus::{self, AuvbusDecoder, Message, ShifterCommand, ShifterStatus};
@@ -236,6 +238,7 @@ impl<B: Board> Stage for MassShifterStage<B> {
     type Counters = ServoCounter;
     type Trigger = Tick;
     type Side = ServoInput;
+    type SideOut = NoSideOutput;
     type Output = MassShifterState;
     type Checkpoint = ();
     type Options = ServoOptions;

@@ -12,7 +12,10 @@
 use crate::counters::Counters;
 use crate::params::Params;
 use crate::service::{CommonArgs, Input, Service};
-use crate::stage::{BusInbox, SideInput, Stage, StageConfig, StageCycle, StageError, Wake};
+use crate::stage::{
+    BusInbox, BusOutbox, OutputPort, SideInput, SideOutput, Stage, StageConfig, StageCycle,
+    StageError, Wake,
+};
 use crate::state_file::{self, StateRefused, StateWriter};
 use crate::{Status, monotonic_ns};
 use clap::{CommandFactory, FromArgMatches};
@@ -88,11 +91,7 @@ pub fn run<S: Stage>(service: &mut Service, args: &HostArgs<S::Options>) -> Resu
     } else {
         0
     };
-    let deadline_ns = service.deadline_ns(if periodic {
-        period_ns
-    } else {
-        S::deadline_ns(&config)
-    });
+    let deadline_ns = service.deadline_ns(S::deadline_ns(&config));
 
     // A predecessor's checkpoint, read before this process's first write replaces it.
     let state_path = S::STATE_NAME.map(|name| state_file::path_for(&args.common.domain, name));
@@ -142,8 +141,9 @@ pub fn run<S: Stage>(service: &mut Service, args: &HostArgs<S::Options>) -> Resu
         Wake::Sample(topic) => Some(bus.subscriber(topic)?),
         Wake::Periodic => None,
     };
-    let mut output = bus.publisher(S::OUTPUT)?;
+    let mut output = OutputPort(bus.publisher(S::OUTPUT)?);
     let mut side: BusInbox<S::Side> = S::Side::subscribe(bus)?;
+    let mut side_out: BusOutbox<S::SideOut> = S::SideOut::advertise(bus)?;
     // A stage with parameters has the parameter port; one without has none to show.
     let has_params = !<S::Params as crate::params::Tunable>::specs().is_empty();
     let mut param_ports = if has_params {
@@ -171,6 +171,7 @@ pub fn run<S: Stage>(service: &mut Service, args: &HostArgs<S::Options>) -> Resu
             cycle.status.set_state(ServiceState::Ready);
             degraded_for_params = false;
         }
+        side_out.refresh();
         let mut cx = StageCycle::<S> {
             now_ns,
             clock: monotonic_ns,
@@ -180,9 +181,11 @@ pub fn run<S: Stage>(service: &mut Service, args: &HostArgs<S::Options>) -> Resu
             side: &mut side,
             params: &mut params,
             params_changed: false,
+            output: &mut output,
+            side_out: &mut side_out,
         };
         if let Some(message) = stage.process(&mut cx, input)
-            && output.publish(&message).is_err()
+            && !cx.output.send(message)
         {
             cx.status.count(host_counters[HostCounter::PublishErr]);
         }

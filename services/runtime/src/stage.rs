@@ -7,7 +7,7 @@
 //! one process on a simulated clock (the scenario runner), so the two share one definition of
 //! each stage's inputs, outputs and conversions.
 
-use crate::bus::{Bus, Subscriber};
+use crate::bus::{Bus, Publisher, Subscriber};
 use crate::counters::{CounterSet, Counters};
 use crate::error::BusError;
 use crate::params::{Params, Tunable};
@@ -140,6 +140,137 @@ impl<S> Inbox<S> for Queues<S> {
     }
 }
 
+/// The topics a stage publishes on besides its output: one variant per topic, its "port".
+pub trait SideOutput: Sized + 'static {
+    /// This output's port: its place in [`SideOutput::advertise`]'s outbox.
+    fn port(&self) -> usize;
+    /// The ports on the bus, in port order.
+    fn advertise(bus: &Bus) -> Result<BusOutbox<Self>, BusError>;
+}
+
+/// A stage that publishes nothing besides its output.
+#[derive(Debug)]
+pub enum NoSideOutput {}
+
+impl SideOutput for NoSideOutput {
+    fn port(&self) -> usize {
+        match *self {}
+    }
+
+    fn advertise(_bus: &Bus) -> Result<BusOutbox<Self>, BusError> {
+        Ok(BusOutbox::new())
+    }
+}
+
+/// Where a stage sends what it publishes during a cycle.
+pub trait Outbox<O> {
+    /// Sends `item` now; false when it could not go out.
+    fn send(&mut self, item: O) -> bool;
+}
+
+/// One side output's publisher, with what it takes from an output.
+struct TopicPort<O, T: Message> {
+    publisher: Publisher<T>,
+    pick: fn(&O) -> Option<&T>,
+    latched: bool,
+}
+
+trait OutPort<O> {
+    fn send(&mut self, item: &O) -> bool;
+    fn refresh(&mut self);
+}
+
+impl<O, T: Message> OutPort<O> for TopicPort<O, T> {
+    fn send(&mut self, item: &O) -> bool {
+        (self.pick)(item).is_some_and(|m| self.publisher.publish(m).is_ok())
+    }
+
+    fn refresh(&mut self) {
+        if self.latched {
+            let _ = self.publisher.update_connections();
+        }
+    }
+}
+
+/// Side outputs to the bus: one publisher per port.
+pub struct BusOutbox<O> {
+    ports: Vec<Box<dyn OutPort<O>>>,
+}
+
+impl<O: 'static> BusOutbox<O> {
+    pub fn new() -> Self {
+        Self { ports: Vec::new() }
+    }
+
+    /// The next port: `publisher`, sending what `pick` finds in an output of this port.
+    pub fn topic<T: Message>(self, publisher: Publisher<T>, pick: fn(&O) -> Option<&T>) -> Self {
+        self.port(publisher, pick, false)
+    }
+
+    /// The next port, on a latched topic (a plan, an abort): its publisher also looks for new
+    /// subscribers every cycle, so one that connects later (a restarted control) gets the
+    /// latest sample from the history.
+    pub fn latched_topic<T: Message>(
+        self,
+        publisher: Publisher<T>,
+        pick: fn(&O) -> Option<&T>,
+    ) -> Self {
+        self.port(publisher, pick, true)
+    }
+
+    fn port<T: Message>(
+        mut self,
+        publisher: Publisher<T>,
+        pick: fn(&O) -> Option<&T>,
+        latched: bool,
+    ) -> Self {
+        self.ports.push(Box::new(TopicPort {
+            publisher,
+            pick,
+            latched,
+        }));
+        self
+    }
+
+    /// Lets the latched topics' publishers find new subscribers (once per cycle).
+    pub fn refresh(&mut self) {
+        for port in &mut self.ports {
+            port.refresh();
+        }
+    }
+}
+
+impl<O: 'static> Default for BusOutbox<O> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<O: SideOutput> Outbox<O> for BusOutbox<O> {
+    fn send(&mut self, item: O) -> bool {
+        self.ports
+            .get_mut(item.port())
+            .is_some_and(|port| port.send(&item))
+    }
+}
+
+/// The output topic's publisher, as an [`Outbox`].
+pub struct OutputPort<T: Message>(pub Publisher<T>);
+
+impl<T: Message> Outbox<T> for OutputPort<T> {
+    fn send(&mut self, item: T) -> bool {
+        self.0.publish(&item).is_ok()
+    }
+}
+
+/// Outputs collected in process, in the order they were sent.
+impl<O> Outbox<O> for Vec<O> {
+    fn send(&mut self, item: O) -> bool {
+        self.push(item);
+        true
+    }
+}
+
 /// What a stage's cycle is given besides its trigger.
 pub struct StageCycle<'a, S: Stage> {
     /// The time of this cycle (ns; CLOCK_MONOTONIC in a process, the simulated clock in the
@@ -160,6 +291,11 @@ pub struct StageCycle<'a, S: Stage> {
     /// Set by a stage that changed a parameter itself (an aid switched by command), so the
     /// host publishes the table.
     pub params_changed: bool,
+    /// The output topic, for a stage that sends more than one message in a cycle (the ground
+    /// link's commands); what `process` returns goes out after them, on the same publisher.
+    pub output: &'a mut dyn Outbox<S::Output>,
+    /// The stage's other topics ([`Stage::SideOut`]).
+    pub side_out: &'a mut dyn Outbox<S::SideOut>,
 }
 
 impl<S: Stage> StageCycle<'_, S> {
@@ -170,6 +306,16 @@ impl<S: Stage> StageCycle<'_, S> {
     /// The next input that arrived on `port`.
     pub fn take(&mut self, port: usize) -> Option<S::Side> {
         self.side.take(port)
+    }
+
+    /// Sends `message` on the output topic now; false when it could not go out.
+    pub fn emit(&mut self, message: S::Output) -> bool {
+        self.output.send(message)
+    }
+
+    /// Sends `message` on its side-output topic now; false when it could not go out.
+    pub fn publish(&mut self, message: S::SideOut) -> bool {
+        self.side_out.send(message)
     }
 }
 
@@ -203,6 +349,8 @@ pub trait Stage: Sized {
     type Trigger: Message;
     type Side: SideInput;
     type Output: Message;
+    /// What it publishes besides its output ([`NoSideOutput`] for most).
+    type SideOut: SideOutput;
     /// What a successor resumes from (`()` for a stage without [`Stage::STATE_NAME`]).
     type Checkpoint: StateRecord;
     /// Its own command-line options beside the host's.
@@ -217,8 +365,8 @@ pub trait Stage: Sized {
     }
 
     /// How long after its trigger was sent a cycle must have ended, and how long the trigger
-    /// may be silent before a cycle runs without it ([`Input::Timeout`]); a periodic stage's
-    /// deadline is its period.
+    /// may be silent before a cycle runs without it ([`Input::Timeout`]); for a periodic stage,
+    /// how long after its tick a cycle must have ended (its period, or more for a loose loop).
     fn deadline_ns(config: &Self::Config) -> u64;
 
     /// A periodic stage's period (ns), unless the command line says otherwise.
@@ -297,6 +445,8 @@ pub struct InProcess<S: Stage> {
     params: Params<S::Params>,
     side: Queues<S::Side>,
     period_ns: u64,
+    emitted: Vec<S::Output>,
+    side_out: Vec<S::SideOut>,
 }
 
 impl<S: Stage> InProcess<S> {
@@ -322,6 +472,8 @@ impl<S: Stage> InProcess<S> {
             params,
             side: Queues::new(),
             period_ns: 0,
+            emitted: Vec::new(),
+            side_out: Vec::new(),
         }
     }
 
@@ -343,10 +495,21 @@ impl<S: Stage> InProcess<S> {
             side: &mut self.side,
             params: &mut self.params,
             params_changed: false,
+            output: &mut self.emitted,
+            side_out: &mut self.side_out,
         };
         let output = self.stage.process(&mut cx, input);
         self.stage.after_output(&mut cx, stepped);
         output
+    }
+
+    /// What the cycles sent on the output topic besides what they returned
+    /// ([`StageCycle::emit`]), and on the side outputs, since the last call.
+    pub fn take_sent(&mut self) -> (Vec<S::Output>, Vec<S::SideOut>) {
+        (
+            std::mem::take(&mut self.emitted),
+            std::mem::take(&mut self.side_out),
+        )
     }
 
     pub fn stage(&self) -> &S {

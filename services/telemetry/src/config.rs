@@ -2,16 +2,7 @@
 
 use serde::Deserialize;
 use std::net::SocketAddr;
-use std::path::{Path, PathBuf};
-
-/// A config that could not be used, naming the file and the field.
-#[derive(Debug, thiserror::Error)]
-#[error("{file}: {field}: {message}")]
-pub struct ConfigError {
-    pub file: PathBuf,
-    pub field: String,
-    pub message: String,
-}
+use std::path::PathBuf;
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -223,28 +214,6 @@ impl Default for MissionDefaults {
 }
 
 impl TelemetryConfig {
-    pub fn load(file: &Path) -> Result<Self, ConfigError> {
-        let error = |field: &str, message: String| ConfigError {
-            file: file.to_owned(),
-            field: field.to_owned(),
-            message,
-        };
-        let text = std::fs::read_to_string(file).map_err(|e| error("-", e.to_string()))?;
-        let config = Self::parse(&text).map_err(|(field, message)| error(&field, message))?;
-        if let Some(signing) = &config.signing {
-            signing.key().map_err(|message| {
-                error(
-                    "signing.key_file",
-                    format!(
-                        "{message} (make one with `auv keygen {}`)",
-                        signing.key_file.display()
-                    ),
-                )
-            })?;
-        }
-        Ok(config)
-    }
-
     /// The line `auv status` and the log show while the link runs unsigned.
     pub const INSECURE_NOTE: &'static str = "INSECURE: ground link unsigned (insecure = true): anyone on the link can command the vehicle";
 
@@ -254,6 +223,13 @@ impl TelemetryConfig {
             toml::de::Deserializer::parse(text).map_err(|e| ("-".into(), e.to_string()))?;
         let config: Self = serde_path_to_error::deserialize(deserializer)
             .map_err(|e| (e.path().to_string(), e.inner().message().to_owned()))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Checks the values; an error names the field.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let config = self;
         if let Some(serial) = &config.serial {
             serial
                 .validate(true)
@@ -350,7 +326,36 @@ impl TelemetryConfig {
         if !(config.origin.altitude_m.is_finite() && config.origin.altitude_m.abs() <= 10_000.0) {
             return Err(("origin.altitude_m".into(), "must be within ±10 km".into()));
         }
-        Ok(config)
+        Ok(())
+    }
+}
+
+/// What a missing config file gives: no signing key, so the link refuses to start and says
+/// why (`signing.key_file`); the rest as the shipped file has it.
+impl Default for TelemetryConfig {
+    fn default() -> Self {
+        Self {
+            system_id: one(),
+            component_id: one(),
+            gcs_system_id: gcs(),
+            udp: UdpConfig {
+                bind: SocketAddr::from(([0, 0, 0, 0], 14551)),
+                remote: SocketAddr::from(([127, 0, 0, 1], 14550)),
+            },
+            serial: None,
+            rates_hz: Rates::default(),
+            origin: OriginConfig {
+                latitude_deg: 0.0,
+                longitude_deg: 0.0,
+                altitude_m: 0.0,
+            },
+            mission: MissionDefaults::default(),
+            signing: None,
+            insecure: false,
+            manual: ManualSettings::default(),
+            gcs_link: GcsLinkSettings::default(),
+            max_thrust_n: max_thrust(),
+        }
     }
 }
 
@@ -432,17 +437,5 @@ mod tests {
         let key = key_from_secret("abc").unwrap();
         assert_eq!(&key[..4], &[0xba, 0x78, 0x16, 0xbf]);
         assert!(key_from_secret("").is_err());
-        let dir = std::env::temp_dir().join(format!("auv-telemetry-key-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let config = dir.join("telemetry.toml");
-        std::fs::write(
-            &config,
-            "[udp]\nbind = \"127.0.0.1:0\"\nremote = \"127.0.0.1:14550\"\n[origin]\nlatitude_deg = 0.0\nlongitude_deg = 0.0\n[signing]\nkey_file = \"/nonexistent/key\"\n",
-        )
-        .unwrap();
-        let error = TelemetryConfig::load(&config).unwrap_err();
-        assert_eq!(error.field, "signing.key_file");
-        assert!(error.message.contains("cannot read"), "{error}");
-        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -8,9 +8,9 @@
 //! - [`inbound`]: COMMAND_LONG, SET_MODE and the mission protocol → bus commands and plans;
 //! - [`params`]: the PARAM protocol over the services' parameter tables;
 //! - [`frames`]: MAVLink frames in and out of datagrams, signed (MAVLink 2 message signing);
-//! - [`link`]: the UDP transport.
-//!
-//! The process shell is `src/bin/auv-telemetry.rs`.
+//! - [`link`]: the UDP transport;
+//! - [`stage`]: all of it as one periodic [`auv_runtime::stage::Stage`], which
+//!   `src/bin/auv-telemetry.rs` runs on the runtime's host.
 
 pub mod action;
 pub mod config;
@@ -20,3 +20,4 @@ pub mod link;
 pub mod outbound;
 pub mod params;
 pub mod signing;
+pub mod stage;
