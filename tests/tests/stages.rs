@@ -177,6 +177,36 @@ fn estimator_in_process(steps: &[Step]) -> Vec<NavState> {
         .collect()
 }
 
+/// On the bus an aid may arrive while the estimator is still fusing the step before its own
+/// (a test, or a driver, publishing right after a `nav/state`): it must wait for the step of
+/// its time, or the process's states depend on that race. Here every aid is handed over one
+/// step early, before the previous IMU sample's cycle.
+#[test]
+fn an_aid_that_arrives_a_step_early_is_fused_at_the_step_of_its_time() {
+    let steps = steps(1_000_000_000);
+    let expected = estimator_in_process(&steps);
+    let mut estimator =
+        InProcess::<EstimatorStage>::new(config("configs/estimator.toml"), &NoOptions {}).unwrap();
+    for aid in &steps[0].aids {
+        estimator.push(*aid);
+    }
+    for (k, step) in steps.iter().enumerate() {
+        if let Some(next) = steps.get(k + 1) {
+            for aid in &next.aids {
+                estimator.push(*aid);
+            }
+        }
+        let got = estimator
+            .cycle(step.imu.header.stamp_ns, Input::Sample(&step.imu))
+            .expect("a state for every IMU sample");
+        assert_eq!(
+            nav_fields(&got),
+            nav_fields(&expected[k]),
+            "IMU sample {k}: an aid handed over early changed the state"
+        );
+    }
+}
+
 #[test]
 fn the_estimator_stage_gives_the_same_states_in_process_and_on_the_bus() {
     let domain = unique_domain("stage-estimator");

@@ -95,6 +95,22 @@ pub struct EstimatorStage {
     was_mode: Mode,
     resumed: bool,
     resume_counted: bool,
+    /// Per aid port, a sample taken but stamped after the step being fused: it waits for the
+    /// step that reaches its time ([`EstimatorStage::next_aid`]).
+    held: [Option<EstimatorInput>; 3],
+}
+
+/// How far after the step's IMU sample an aid may be stamped and wait for a later step; one
+/// stamped further ahead goes to the filter, which refuses it as from the future.
+const HOLD_AHEAD_NS: u64 = 200_000_000;
+
+fn aid_stamp_ns(input: &EstimatorInput) -> u64 {
+    match input {
+        EstimatorInput::Gps(fix) => fix.header.stamp_ns,
+        EstimatorInput::Dvl(sample) => sample.header.stamp_ns,
+        EstimatorInput::Depth(sample) => sample.header.stamp_ns,
+        EstimatorInput::Command(command) => command.header.stamp_ns,
+    }
 }
 
 impl EstimatorStage {
@@ -133,6 +149,7 @@ impl EstimatorStage {
             last_origin_ns: 0,
             was_mode: Mode::Aligning,
             resume_counted: false,
+            held: [None, None, None],
         }
     }
 
@@ -144,6 +161,21 @@ impl EstimatorStage {
     /// navigation; the process published the state before them).
     pub fn output_now(&self) -> NavOutput {
         self.filter.output()
+    }
+
+    /// The next sample of the aid `port` to fuse at this step: one stamped after the step's IMU
+    /// sample (by at most [`HOLD_AHEAD_NS`]) is kept for a later step, so an aid is fused at
+    /// the step of its time however early it arrived (the process then fuses what the stage
+    /// in process fuses, in the same step).
+    fn next_aid(&mut self, cx: &mut StageCycle<'_, Self>, port: usize) -> Option<EstimatorInput> {
+        let sample = self.held[port].take().or_else(|| cx.take(port))?;
+        let step_ns = self.last_imu_stamp_ns.unwrap_or(0);
+        let stamp_ns = aid_stamp_ns(&sample);
+        if stamp_ns > step_ns && stamp_ns - step_ns <= HOLD_AHEAD_NS {
+            self.held[port] = Some(sample);
+            return None;
+        }
+        Some(sample)
     }
 
     fn fuse_aids(&mut self, cx: &mut StageCycle<'_, Self>) {
@@ -160,17 +192,17 @@ impl EstimatorStage {
                 None => cx.count(EstimatorCounter::NotValid),
             }
         }
-        while let Some(EstimatorInput::Gps(fix)) = cx.take(EstimatorInput::GPS) {
+        while let Some(EstimatorInput::Gps(fix)) = self.next_aid(cx, EstimatorInput::GPS) {
             if let Some(fix) = gps_from_bus(&fix) {
                 let outcome = self.filter.update_gps(&fix);
                 tally(cx, Some(outcome.position), EstimatorCounter::GpsRejected);
             }
         }
-        while let Some(EstimatorInput::Dvl(sample)) = cx.take(EstimatorInput::DVL) {
+        while let Some(EstimatorInput::Dvl(sample)) = self.next_aid(cx, EstimatorInput::DVL) {
             let outcome = dvl_from_bus(&sample).map(|s| self.filter.update_dvl(&s));
             tally(cx, outcome, EstimatorCounter::DvlRejected);
         }
-        while let Some(EstimatorInput::Depth(sample)) = cx.take(EstimatorInput::DEPTH) {
+        while let Some(EstimatorInput::Depth(sample)) = self.next_aid(cx, EstimatorInput::DEPTH) {
             let outcome = depth_from_bus(&sample).map(|s| self.filter.update_depth(&s));
             tally(cx, outcome, EstimatorCounter::DepthRejected);
         }
