@@ -360,6 +360,12 @@ impl Flight {
         self.samples.iter().map(|s| [s.t, f(s)]).collect()
     }
 
+    /// The run's plot, `panels` of `panel_height` px, and its 10 Hz trace, under `name`.
+    fn publish(&self, r: &mut Report, name: &str, panels: &[Panel], panel_height: f64) {
+        r.plots.push((name.to_owned(), svg(panels, panel_height)));
+        r.traces.push((name.to_owned(), self.csv()));
+    }
+
     /// The time-series panels: heading, rudder, depth, pitch, mass, speed.
     fn time_panels(&self, name: &str) -> Vec<Panel> {
         let deg = |v: f64| v / DEG;
@@ -641,11 +647,12 @@ pub fn heading_step(options: &Options) -> Result<Report, ScenarioError> {
     r.check("max_rudder_deg", "<=", 30.0, Some("within ±30°"));
     r.check("nan_count", "==", 0.0, None);
     r.settings = settings(options, &env, json!({"speed_mps": 1.5, "depth_m": 2.0}));
-    r.plots.push((
-        "heading-step".to_owned(),
-        svg(&flight.time_panels("heading-step"), 230.0),
-    ));
-    r.traces.push(("heading-step".to_owned(), flight.csv()));
+    flight.publish(
+        &mut r,
+        "heading-step",
+        &flight.time_panels("heading-step"),
+        230.0,
+    );
     Ok(r)
 }
 
@@ -684,9 +691,7 @@ pub fn waypoint_square(options: &Options) -> Result<Report, ScenarioError> {
     r.settings = settings(options, &env, json!({"rho0_m": 1.0, "speed_mps": 1.5}));
     let mut panels = vec![flight.track_panel("waypoint-square: track", &env, &corners)];
     panels.extend(flight.time_panels("waypoint-square"));
-    r.plots
-        .push(("waypoint-square".to_owned(), svg(&panels, 230.0)));
-    r.traces.push(("waypoint-square".to_owned(), flight.csv()));
+    flight.publish(&mut r, "waypoint-square", &panels, 230.0);
     Ok(r)
 }
 
@@ -727,11 +732,12 @@ pub fn depth_step(options: &Options) -> Result<Report, ScenarioError> {
     r.check("max_abs_mass_m", "<=", 0.1, Some("mass within ±0.1 m"));
     r.check("nan_count", "==", 0.0, None);
     r.settings = settings(options, &env, json!({"speed_mps": 1.5, "depth_ref_m": 2.5}));
-    r.plots.push((
-        "depth-step".to_owned(),
-        svg(&flight.time_panels("depth-step"), 230.0),
-    ));
-    r.traces.push(("depth-step".to_owned(), flight.csv()));
+    flight.publish(
+        &mut r,
+        "depth-step",
+        &flight.time_panels("depth-step"),
+        230.0,
+    );
     Ok(r)
 }
 
@@ -800,11 +806,12 @@ pub fn heading_depth(options: &Options) -> Result<Report, ScenarioError> {
     r.check("max_abs_mass_m", "<=", 0.1, None);
     r.check("nan_count", "==", 0.0, None);
     r.settings = settings(options, &env, json!({"speed_mps": 1.5}));
-    r.plots.push((
-        "heading-depth".to_owned(),
-        svg(&flight.time_panels("heading-depth"), 230.0),
-    ));
-    r.traces.push(("heading-depth".to_owned(), flight.csv()));
+    flight.publish(
+        &mut r,
+        "heading-depth",
+        &flight.time_panels("heading-depth"),
+        230.0,
+    );
     Ok(r)
 }
 
@@ -908,8 +915,7 @@ pub fn oa_square(options: &Options) -> Result<Report, ScenarioError> {
     let corners: Vec<[f64; 2]> = wps.iter().map(|w| [w.north_m, w.east_m]).collect();
     let mut panels = vec![flight.track_panel("oa-square: track", &env, &corners)];
     panels.extend(flight.time_panels("oa-square"));
-    r.plots.push(("oa-square".to_owned(), svg(&panels, 260.0)));
-    r.traces.push(("oa-square".to_owned(), flight.csv()));
+    flight.publish(&mut r, "oa-square", &panels, 260.0);
     Ok(r)
 }
 
@@ -962,8 +968,7 @@ pub fn oa_zigzag(options: &Options) -> Result<Report, ScenarioError> {
     r.settings = settings(options, &env, json!({"speed_mps": 1.5, "rho0_m": 2.0}));
     let mut panels = vec![flight.track_panel("oa-zigzag: track", &env, &corners)];
     panels.extend(flight.time_panels("oa-zigzag"));
-    r.plots.push(("oa-zigzag".to_owned(), svg(&panels, 260.0)));
-    r.traces.push(("oa-zigzag".to_owned(), flight.csv()));
+    flight.publish(&mut r, "oa-zigzag", &panels, 260.0);
     Ok(r)
 }
 
@@ -1039,8 +1044,7 @@ pub fn oa_timed(options: &Options) -> Result<Report, ScenarioError> {
         .collect();
     let mut panels = vec![flight.track_panel("oa-timed: track", &env, &corners)];
     panels.extend(flight.time_panels("oa-timed"));
-    r.plots.push(("oa-timed".to_owned(), svg(&panels, 260.0)));
-    r.traces.push(("oa-timed".to_owned(), flight.csv()));
+    flight.publish(&mut r, "oa-timed", &panels, 260.0);
     Ok(r)
 }
 
@@ -1386,8 +1390,7 @@ fn mission_plots(
         .collect();
     let mut panels = vec![flight.track_panel(&format!("{name}: track"), env, &corners)];
     panels.extend(flight.time_panels(name));
-    r.plots.push((name.to_owned(), svg(&panels, 260.0)));
-    r.traces.push((name.to_owned(), flight.csv()));
+    flight.publish(r, name, &panels, 260.0);
 }
 
 /// The default mission's stack: configs/simulator.toml's world and start, its sensors, the
