@@ -231,6 +231,7 @@ fn check_recording(summary: &serde_json::Value) -> (PathBuf, auv_recorder::Conte
             "{topic}: recorded over {seconds:.1} s of a {duration_s} s mission"
         );
         let measured = (count.saturating_sub(1)) as f64 / seconds;
+        eprintln!("{topic}: {count} messages over {seconds:.1} s, {measured:.2} Hz");
         assert!(
             (measured - rate_hz).abs() <= 0.05 * rate_hz,
             "{topic}: {count} messages over {seconds:.1} s is {measured:.2} Hz, not {rate_hz} Hz"

@@ -3,7 +3,7 @@
 //! At every port open, and whenever the device says it is not initialised or stops
 //! answering, the driver sends function 48 (initialise) until it answers; then it polls
 //! channel P1 (pressure) at `rate_hz` with function 73, and the temperature channel every
-//! `temperature_period_ms` in place of one pressure poll. One request is outstanding at a time;
+//! `temperature_period_ms` between two pressure polls. One request is outstanding at a time;
 //! a reply not complete within `reply_timeout_ms` is a `timeout`, and the next request waits
 //! one more time-out so that a late reply is not taken for the next one's.
 //!
@@ -36,7 +36,7 @@ pub struct DepthConfig {
     pub address: u8,
     /// Pressure polls per second (Hz).
     pub rate_hz: f64,
-    /// How often the temperature is read instead of the pressure (ms).
+    /// How often the temperature is read, between two pressure polls (ms).
     pub temperature_period_ms: u64,
     /// The temperature channel: 3 (T), 4 (TOB1) or 5 (TOB2).
     pub temperature_channel: u8,
@@ -317,14 +317,18 @@ impl Device for DepthDevice {
                 self.request(None, now_ns, io);
                 self.next_poll_ns = now_ns + self.period_ns;
             }
+            // The temperature goes first after initialising (every sample carries one), then
+            // between two pressure polls, where half a period is left before the next.
+            Phase::Polling
+                if now_ns >= self.next_temperature_ns
+                    && (self.temperature_c.is_nan()
+                        || self.next_poll_ns.saturating_sub(now_ns) >= self.period_ns / 2) =>
+            {
+                self.next_temperature_ns = now_ns + self.config.temperature_period_ms * MS;
+                self.request(Some(self.config.temperature_channel), now_ns, io);
+            }
             Phase::Polling if now_ns >= self.next_poll_ns => {
-                let channel = if now_ns >= self.next_temperature_ns {
-                    self.next_temperature_ns = now_ns + self.config.temperature_period_ms * MS;
-                    self.config.temperature_channel
-                } else {
-                    keller::P1
-                };
-                self.request(Some(channel), now_ns, io);
+                self.request(Some(keller::P1), now_ns, io);
                 // On a fixed schedule, without catching up a backlog.
                 self.next_poll_ns += self.period_ns;
                 if self.next_poll_ns <= now_ns {
@@ -523,6 +527,7 @@ mod tests {
         assert_eq!(out, FrameOutcome::Used);
         assert_eq!(d.phase(), Phase::Polling);
         let mut channels = Vec::new();
+        let mut pressure_polls_ms = Vec::new();
         let mut samples = 0;
         // Two seconds, answering every request at once.
         for ms in (1..2001).step_by(5) {
@@ -534,6 +539,9 @@ mod tests {
                     panic!("{q:?}")
                 };
                 channels.push(channel);
+                if channel == keller::P1 {
+                    pressure_polls_ms.push(ms);
+                }
                 let value = if channel == keller::P1 { 2.0 } else { 15.5 };
                 let out = d.on_frame(
                     reply(ReplyBody::ChannelValue(ChannelValue {
@@ -556,9 +564,19 @@ mod tests {
         }
         let temperatures = channels.iter().filter(|&&c| c == keller::T).count();
         assert_eq!(temperatures, 2, "{channels:?}");
+        // The temperature reads go between pressure polls: none of the 20 Hz is lost.
         assert!(
-            (37..=40).contains(&samples),
+            (39..=40).contains(&samples),
             "{samples} pressure samples in 2 s at 20 Hz"
+        );
+        let longest_gap_ms = pressure_polls_ms
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .max()
+            .unwrap();
+        assert!(
+            longest_gap_ms <= 55,
+            "{longest_gap_ms} ms between pressure polls: {pressure_polls_ms:?}"
         );
     }
 
