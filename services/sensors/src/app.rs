@@ -34,9 +34,9 @@ pub struct DriverArgs {
 }
 
 impl DriverArgs {
-    /// Parses the process's command line for the driver called `name`.
-    pub fn parse_for(name: &'static str, about: &'static str) -> Self {
-        let command = Self::command().name(name).about(about);
+    /// Parses the process's command line for driver `D`.
+    pub fn parse_for<D: Driver>() -> Self {
+        let command = Self::command().name(D::NAME).about(D::ABOUT);
         let matches = command.get_matches();
         match Self::from_arg_matches(&matches) {
             Ok(args) => args,
@@ -73,6 +73,8 @@ pub enum DriverError {
 pub trait Driver {
     /// The binary's name (`auv-imu`), also the default service name.
     const NAME: &'static str;
+    /// What `--help` says it is.
+    const ABOUT: &'static str;
     /// Its section in the config file (`imu`).
     const SECTION: &'static str;
     /// The section's content.
@@ -133,10 +135,16 @@ pub fn load_config<D: Driver>(args: &DriverArgs) -> Result<(PathBuf, D::Config),
     Ok((file, config))
 }
 
-/// Runs driver `D` with `args` until SIGTERM/SIGINT.
-pub fn main<D: Driver>(args: DriverArgs) -> Result<(), DriverError> {
-    let (file, mut config) = load_config::<D>(&args)?;
-    let mut service = Service::start(D::NAME, &args.common)?;
+/// Runs driver `D` as this process, from the command line, until SIGTERM/SIGINT. A failure
+/// (its config, its port, its loop) is reported to the launcher before the process exits.
+pub fn main<D: Driver>() -> Result<(), DriverError> {
+    let args = DriverArgs::parse_for::<D>();
+    Service::start(D::NAME, &args.common)?.run_main(|service| run::<D>(service, &args))
+}
+
+/// Runs driver `D` with `args` on `service`.
+pub fn run<D: Driver>(service: &mut Service, args: &DriverArgs) -> Result<(), DriverError> {
+    let (file, mut config) = load_config::<D>(args)?;
     let used = if Path::new(&file).exists() {
         file.display().to_string()
     } else {
@@ -147,7 +155,7 @@ pub fn main<D: Driver>(args: DriverArgs) -> Result<(), DriverError> {
     let limits = D::limits(&config);
     let tick_ns = D::tick_ns(&config);
     let device = D::device(&config);
-    driver::run(&mut service, port, limits, D::topic(), device, tick_ns)?;
+    driver::run(service, port, limits, D::topic(), device, tick_ns)?;
     Ok(())
 }
 

@@ -431,6 +431,8 @@ pub struct DepthDriver;
 
 impl Driver for DepthDriver {
     const NAME: &'static str = "auv-depth";
+    const ABOUT: &'static str =
+        "depth driver: Keller bus pressure transmitter on a serial port, samples on the bus";
     const SECTION: &'static str = "depth";
     type Config = DepthConfig;
     type Device = DepthDevice;

@@ -465,6 +465,8 @@ pub struct DvlDriver;
 
 impl Driver for DvlDriver {
     const NAME: &'static str = "auv-dvl";
+    const ABOUT: &'static str =
+        "DVL driver: Teledyne PD0 or Water Linked A50 on a serial port, samples on the bus";
     const SECTION: &'static str = "dvl";
     type Config = DvlConfig;
     type Device = DvlDevice;

@@ -382,6 +382,8 @@ pub struct GpsDriver;
 
 impl Driver for GpsDriver {
     const NAME: &'static str = "auv-gps";
+    const ABOUT: &'static str =
+        "GPS driver: NMEA 0183 GGA/RMC/VTG on a serial port, samples on the bus";
     const SECTION: &'static str = "gps";
     type Config = GpsConfig;
     type Device = GpsDevice;

@@ -650,6 +650,8 @@ pub struct ImuDriver;
 
 impl Driver for ImuDriver {
     const NAME: &'static str = "auv-imu";
+    const ABOUT: &'static str =
+        "IMU driver: Xsens MTi (MTData2) on a serial port, samples on the bus";
     const SECTION: &'static str = "imu";
     type Config = ImuConfig;
     type Device = ImuDevice;

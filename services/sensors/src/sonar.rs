@@ -659,6 +659,8 @@ pub struct SonarDriver;
 
 impl Driver for SonarDriver {
     const NAME: &'static str = "auv-sonar";
+    const ABOUT: &'static str =
+        "sonar driver: Ping360 scanning sonar on a serial port, samples on the bus";
     const SECTION: &'static str = "sonar";
     type Config = SonarConfig;
     type Device = SonarDevice;
@@ -690,6 +692,7 @@ pub struct VerticalSonarDriver;
 
 impl Driver for VerticalSonarDriver {
     const NAME: &'static str = "auv-sonar-vertical";
+    const ABOUT: &'static str = "sonar driver: a Ping360 scanning the vertical plane ahead, contacts with elevations on the bus";
     const SECTION: &'static str = "sonar-vertical";
     type Config = VerticalSonarConfig;
     type Device = SonarDevice;

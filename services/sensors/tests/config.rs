@@ -104,6 +104,49 @@ fn a_bad_config_is_refused_naming_file_section_and_field() {
     }
 }
 
+/// The launcher learns why a driver stopped: a bad config is reported on the bus as the
+/// driver's failure, with the field in its note, before the process exits.
+#[test]
+fn a_bad_config_is_reported_to_the_launcher_as_a_failure() {
+    let dir = temp_dir("bad-config-reported");
+    let file = dir.join("drivers.toml");
+    std::fs::write(&file, "[depth]\ntemperature_channel = 9\n").unwrap();
+    let domain = domain("bad-reported");
+    let bus = TestBus::open(&domain);
+    let mut driver = Driver::spawn(
+        "auv-depth",
+        &[
+            "--port",
+            "/dev/null",
+            "--domain",
+            &domain,
+            // Relative to the driver's folder: the note holds 96 bytes, a long path crowds out
+            // the field.
+            "--config",
+            "drivers.toml",
+        ],
+        &dir,
+    );
+    let pid = driver.pid();
+    let failed = bus.wait_health(pid, Duration::from_secs(20), |h| {
+        h.state == ipc_types::ServiceState::Failed
+    });
+    let code = driver.wait_exit(Duration::from_secs(20));
+    assert_ne!(code, Some(0), "{}", driver.log());
+    let failed = failed.unwrap_or_else(|| panic!("no health from the driver: {}", driver.log()));
+    assert_eq!(
+        failed.state,
+        ipc_types::ServiceState::Failed,
+        "{}",
+        driver.log()
+    );
+    assert!(
+        failed.note.as_str().contains("temperature_channel"),
+        "{:?}",
+        failed.note.as_str()
+    );
+}
+
 #[test]
 fn without_a_port_the_driver_says_how_to_give_one() {
     let dir = temp_dir("no-port");

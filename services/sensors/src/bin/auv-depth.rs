@@ -1,6 +1,6 @@
 //! `auv-depth`: the depth driver (Keller bus pressure transmitter). See docs/drivers.md.
 
-use auv_sensors::app::{self, DriverArgs};
+use auv_sensors::app;
 use auv_sensors::depth::DepthDriver;
 
 /// Counts heap allocations: `heap_allocs` in this service's health (`auv-bench e2e`).
@@ -8,10 +8,5 @@ use auv_sensors::depth::DepthDriver;
 static ALLOCATOR: auv_runtime::alloc::CountingAllocator = auv_runtime::alloc::CountingAllocator;
 
 fn main() -> anyhow::Result<()> {
-    let args = DriverArgs::parse_for(
-        "auv-depth",
-        "depth driver: Keller bus pressure transmitter on a serial port, samples on the bus",
-    );
-    app::main::<DepthDriver>(args)?;
-    Ok(())
+    Ok(app::main::<DepthDriver>()?)
 }

@@ -1,6 +1,6 @@
 //! `auv-dvl`: the DVL driver (Teledyne PD0 or Water Linked A50). See docs/drivers.md.
 
-use auv_sensors::app::{self, DriverArgs};
+use auv_sensors::app;
 use auv_sensors::dvl::DvlDriver;
 
 /// Counts heap allocations: `heap_allocs` in this service's health (`auv-bench e2e`).
@@ -8,10 +8,5 @@ use auv_sensors::dvl::DvlDriver;
 static ALLOCATOR: auv_runtime::alloc::CountingAllocator = auv_runtime::alloc::CountingAllocator;
 
 fn main() -> anyhow::Result<()> {
-    let args = DriverArgs::parse_for(
-        "auv-dvl",
-        "DVL driver: Teledyne PD0 or Water Linked A50 on a serial port, samples on the bus",
-    );
-    app::main::<DvlDriver>(args)?;
-    Ok(())
+    Ok(app::main::<DvlDriver>()?)
 }

@@ -1,6 +1,6 @@
 //! `auv-gps`: the GPS driver (NMEA 0183 GGA/RMC/VTG). See docs/drivers.md.
 
-use auv_sensors::app::{self, DriverArgs};
+use auv_sensors::app;
 use auv_sensors::gps::GpsDriver;
 
 /// Counts heap allocations: `heap_allocs` in this service's health (`auv-bench e2e`).
@@ -8,10 +8,5 @@ use auv_sensors::gps::GpsDriver;
 static ALLOCATOR: auv_runtime::alloc::CountingAllocator = auv_runtime::alloc::CountingAllocator;
 
 fn main() -> anyhow::Result<()> {
-    let args = DriverArgs::parse_for(
-        "auv-gps",
-        "GPS driver: NMEA 0183 GGA/RMC/VTG on a serial port, samples on the bus",
-    );
-    app::main::<GpsDriver>(args)?;
-    Ok(())
+    Ok(app::main::<GpsDriver>()?)
 }

@@ -1,6 +1,6 @@
 //! `auv-imu`: the IMU driver (Xsens MTi (MTData2)). See docs/drivers.md.
 
-use auv_sensors::app::{self, DriverArgs};
+use auv_sensors::app;
 use auv_sensors::imu::ImuDriver;
 
 /// Counts heap allocations: `heap_allocs` in this service's health (`auv-bench e2e`).
@@ -8,10 +8,5 @@ use auv_sensors::imu::ImuDriver;
 static ALLOCATOR: auv_runtime::alloc::CountingAllocator = auv_runtime::alloc::CountingAllocator;
 
 fn main() -> anyhow::Result<()> {
-    let args = DriverArgs::parse_for(
-        "auv-imu",
-        "IMU driver: Xsens MTi (MTData2) on a serial port, samples on the bus",
-    );
-    app::main::<ImuDriver>(args)?;
-    Ok(())
+    Ok(app::main::<ImuDriver>()?)
 }

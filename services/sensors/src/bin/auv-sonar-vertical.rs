@@ -2,7 +2,7 @@
 //! vertical plane ahead (`[sonar-vertical]` of the drivers' config, `sensor/sonar-vertical`).
 //! See docs/drivers.md.
 
-use auv_sensors::app::{self, DriverArgs};
+use auv_sensors::app;
 use auv_sensors::sonar::VerticalSonarDriver;
 
 /// Counts heap allocations: `heap_allocs` in this service's health (`auv-bench e2e`).
@@ -10,10 +10,5 @@ use auv_sensors::sonar::VerticalSonarDriver;
 static ALLOCATOR: auv_runtime::alloc::CountingAllocator = auv_runtime::alloc::CountingAllocator;
 
 fn main() -> anyhow::Result<()> {
-    let args = DriverArgs::parse_for(
-        "auv-sonar-vertical",
-        "sonar driver: a Ping360 scanning the vertical plane ahead, contacts with elevations on the bus",
-    );
-    app::main::<VerticalSonarDriver>(args)?;
-    Ok(())
+    Ok(app::main::<VerticalSonarDriver>()?)
 }
