@@ -2,6 +2,7 @@
 //! the file can panic the service later (a NaN stop in `f64::clamp`, a time-out whose ns overflow).
 
 use crate::{RudderLinkage, ThrustLimits};
+pub use auv_runtime::config::ConfigError;
 use auv_serial::PortSettings;
 use serde::Deserialize;
 
@@ -15,34 +16,6 @@ pub const MAX_SERVO_PER_RUDDER: f64 = 10.0;
 pub const SERVO_HALF_TRAVEL_RAD: f64 = 150.0 * std::f64::consts::PI / 180.0;
 /// The highest Dynamixel id a single servo may have (254 is the broadcast id).
 pub const MAX_DYNAMIXEL_ID: u8 = 253;
-
-/// A config the service refuses: which field, and why.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ConfigError {
-    /// Not TOML, or a field of the wrong type or name.
-    #[error("{0}")]
-    Parse(String),
-    /// A field out of its range.
-    #[error("field `{field}`: {why}")]
-    Invalid { field: String, why: String },
-}
-
-impl ConfigError {
-    fn invalid(field: &str, why: impl Into<String>) -> Self {
-        Self::Invalid {
-            field: field.to_owned(),
-            why: why.into(),
-        }
-    }
-
-    /// The field the error names (`None` for a parse error).
-    pub fn field(&self) -> Option<&str> {
-        match self {
-            Self::Invalid { field, .. } => Some(field),
-            Self::Parse(_) => None,
-        }
-    }
-}
 
 /// The whole file.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -90,7 +63,7 @@ pub fn validate_port(
     need_path: bool,
 ) -> Result<(), ConfigError> {
     port.validate(need_path)
-        .map_err(|e| ConfigError::invalid(&format!("{section}.{}", e.field), e.message))
+        .map_err(|e| ConfigError::invalid(format!("{section}.{}", e.field), e.message))
 }
 
 impl RudderLinkage {
@@ -158,9 +131,7 @@ impl ActuatorsConfig {
     /// Parses and checks the TOML text of the file; the ports' paths may still come from the
     /// command line (checked by [`Self::validate`] with `need_paths`).
     pub fn parse(text: &str) -> Result<Self, ConfigError> {
-        let config: Self = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
-        config.validate(false)?;
-        Ok(config)
+        auv_runtime::config::parse_checked(text, |config: &Self| config.validate(false))
     }
 
     /// Checks every field, naming the first bad one; `need_paths`: the ports' paths too.
@@ -199,6 +170,17 @@ impl ActuatorsConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use auv_runtime::config_probe;
+
+    #[test]
+    fn a_refusal_names_the_field_and_its_line() {
+        let e = ActuatorsConfig::parse("rudder_id = 1\n[rudder]\nlimit_rad = 0.0\n").unwrap_err();
+        assert_eq!(e.field(), Some("rudder.limit_rad"), "{e}");
+        assert!(e.to_string().starts_with("line 3: "), "{e}");
+        let e = ActuatorsConfig::parse("[thrust]\nmax_forward_n = \"many\"\n").unwrap_err();
+        assert_eq!(e.field(), Some("thrust.max_forward_n"), "{e}");
+        assert!(e.to_string().starts_with("line 2: "), "{e}");
+    }
 
     #[test]
     fn the_shipped_file_and_the_defaults_are_valid() {
@@ -241,61 +223,23 @@ mod tests {
             ("thruster_port", "reopen_max_ms", "18446744073709551615"),
             ("thruster_port", "baud", "0"),
         ];
-        let mut wrong = Vec::new();
-        for &(table, field, value) in cases {
-            let text = if table.is_empty() {
-                format!("{field} = {value}\n")
-            } else {
-                format!("[{table}]\n{field} = {value}\n")
+        let named = |table: &str, field: &str| match table {
+            "" => field.to_owned(),
+            "rudder" | "thrust" => format!("{table}.{field}"),
+            port => format!("{port}."),
+        };
+        config_probe::assert_refused_by_name(cases, named, |text| {
+            let c = ActuatorsConfig::parse(text)
+                .map_err(|e| (e.field().unwrap_or_default().to_owned(), e.to_string()))?;
+            // What the service would do with it at its first setpoint.
+            let s = ipc_types::Setpoint {
+                rudder_rad: 0.2,
+                thrust_n: 5.0,
+                ..Default::default()
             };
-            let outcome = std::panic::catch_unwind(|| {
-                let parsed = ActuatorsConfig::parse(&text);
-                if let Ok(c) = &parsed {
-                    // What the service would do with it at its first setpoint.
-                    let s = ipc_types::Setpoint {
-                        rudder_rad: 0.2,
-                        thrust_n: 5.0,
-                        ..Default::default()
-                    };
-                    let _ = crate::command_for(
-                        Some(&s),
-                        0,
-                        c.setpoint_timeout_ns(),
-                        &c.rudder,
-                        &c.thrust,
-                    );
-                    let _ = c.setpoint_timeout_ms * 1_000_000;
-                }
-                parsed
-            });
-            let named = if table.is_empty() || table == "rudder" || table == "thrust" {
-                if table.is_empty() {
-                    field.to_owned()
-                } else {
-                    format!("{table}.{field}")
-                }
-            } else {
-                format!("{table}.")
-            };
-            match outcome {
-                Err(_) => wrong.push(format!("{table}.{field} = {value}: panicked")),
-                Ok(Ok(_)) => wrong.push(format!("{table}.{field} = {value}: accepted")),
-                Ok(Err(e)) => {
-                    let f = e.field().unwrap_or_default();
-                    if !f.starts_with(&named) {
-                        wrong.push(format!(
-                            "{table}.{field} = {value}: the error names `{f}`: {e}"
-                        ));
-                    }
-                }
-            }
-        }
-        assert!(
-            wrong.is_empty(),
-            "{} of {} cases:\n{}",
-            wrong.len(),
-            cases.len(),
-            wrong.join("\n")
-        );
+            let _ = crate::command_for(Some(&s), 0, c.setpoint_timeout_ns(), &c.rudder, &c.thrust);
+            let _ = c.setpoint_timeout_ms * 1_000_000;
+            Ok(())
+        });
     }
 }

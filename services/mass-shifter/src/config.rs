@@ -2,6 +2,7 @@
 //! of the file can panic the servo later (a time-out whose ns overflow, a NaN gain).
 
 use crate::law::MassShifterConfig;
+pub use auv_runtime::config::ConfigError;
 use auv_serial::PortSettings;
 use serde::Deserialize;
 
@@ -10,34 +11,6 @@ pub const MAX_TIMEOUT_MS: u64 = 60_000;
 /// The longest board-silence time-out accepted (ms): the servo runs at 500 Hz, so a second is
 /// already long.
 pub const MAX_STATUS_TIMEOUT_MS: u64 = 1_000;
-
-/// A config the servo refuses: which field, and why.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ConfigError {
-    /// Not TOML, or a field of the wrong type or name.
-    #[error("{0}")]
-    Parse(String),
-    /// A field out of its range.
-    #[error("field `{field}`: {why}")]
-    Invalid { field: String, why: String },
-}
-
-impl ConfigError {
-    fn invalid(field: impl Into<String>, why: impl Into<String>) -> Self {
-        Self::Invalid {
-            field: field.into(),
-            why: why.into(),
-        }
-    }
-
-    /// The field the error names (`None` for a parse error).
-    pub fn field(&self) -> Option<&str> {
-        match self {
-            Self::Invalid { field, .. } => Some(field),
-            Self::Parse(_) => None,
-        }
-    }
-}
 
 /// The whole file.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -80,9 +53,7 @@ impl Config {
     /// Parses and checks the TOML text of the file; the port's path may still come from the
     /// command line (checked by [`Self::validate`] with `need_path`).
     pub fn parse(text: &str) -> Result<Self, ConfigError> {
-        let config: Self = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
-        config.validate(false)?;
-        Ok(config)
+        auv_runtime::config::parse_checked(text, |config: &Self| config.validate(false))
     }
 
     /// Checks every field, naming the first bad one; `need_path`: the port's path too.
@@ -118,6 +89,18 @@ mod tests {
     use super::*;
     use crate::law::MassShifterServo;
     use crate::{Servo, setpoint_target};
+    use auv_runtime::config_probe;
+
+    #[test]
+    fn a_refusal_names_the_field_and_its_line() {
+        let e =
+            Config::parse("nav_timeout_ms = 200\n[servo]\nstroke_limit_m = -0.1\n").unwrap_err();
+        assert_eq!(e.field(), Some("servo.stroke_limit_m"), "{e}");
+        assert!(e.to_string().starts_with("line 3: "), "{e}");
+        let e = Config::parse("[servo]\nforce_limit_n = \"many\"\n").unwrap_err();
+        assert_eq!(e.field(), Some("servo.force_limit_n"), "{e}");
+        assert!(e.to_string().starts_with("line 2: "), "{e}");
+    }
 
     #[test]
     fn the_shipped_file_and_the_defaults_are_valid() {
@@ -185,53 +168,23 @@ mod tests {
             ("servo.pid", "integral_limit_mps2", "-1.0"),
             ("servo.pid", "integral_limit_mps2", "inf"),
         ];
-        let mut wrong = Vec::new();
-        for &(table, field, value) in cases {
-            let text = if table.is_empty() {
-                format!("{field} = {value}\n")
-            } else {
-                format!("[{table}]\n{field} = {value}\n")
-            };
-            let named = if table.is_empty() {
-                field.to_owned()
-            } else if table == "port" {
-                "port.".to_owned()
-            } else {
-                format!("{table}.{field}")
-            };
-            let outcome = std::panic::catch_unwind(|| {
-                let parsed = Config::parse(&text);
-                if let Ok(c) = &parsed {
-                    // What the service does next: the time-outs in ns, the servo, a cycle.
-                    let _ = c.status_timeout_ms * 1_000_000;
-                    let _ = c.setpoint_timeout_ms * 1_000_000;
-                    let _ = c.nav_timeout_ms * 1_000_000;
-                    if let Ok(servo) = MassShifterServo::new(c.servo) {
-                        let s = Servo::new(servo, ms_to_ns(c.status_timeout_ms));
-                        let _ = setpoint_target(None, 0, 0, s.servo());
-                    }
-                }
-                parsed
-            });
-            match outcome {
-                Err(_) => wrong.push(format!("{table}.{field} = {value}: panicked")),
-                Ok(Ok(_)) => wrong.push(format!("{table}.{field} = {value}: accepted")),
-                Ok(Err(e)) => {
-                    let f = e.field().unwrap_or_default();
-                    if !f.starts_with(&named) {
-                        wrong.push(format!(
-                            "{table}.{field} = {value}: the error names `{f}`: {e}"
-                        ));
-                    }
-                }
+        let named = |table: &str, field: &str| match table {
+            "" => field.to_owned(),
+            "port" => "port.".to_owned(),
+            _ => format!("{table}.{field}"),
+        };
+        config_probe::assert_refused_by_name(cases, named, |text| {
+            let c = Config::parse(text)
+                .map_err(|e| (e.field().unwrap_or_default().to_owned(), e.to_string()))?;
+            // What the service does next: the time-outs in ns, the servo, a cycle.
+            let _ = c.status_timeout_ms * 1_000_000;
+            let _ = c.setpoint_timeout_ms * 1_000_000;
+            let _ = c.nav_timeout_ms * 1_000_000;
+            if let Ok(servo) = MassShifterServo::new(c.servo) {
+                let s = Servo::new(servo, ms_to_ns(c.status_timeout_ms));
+                let _ = setpoint_target(None, 0, 0, s.servo());
             }
-        }
-        assert!(
-            wrong.is_empty(),
-            "{} of {} cases:\n{}",
-            wrong.len(),
-            cases.len(),
-            wrong.join("\n")
-        );
+            Ok(())
+        });
     }
 }

@@ -140,6 +140,64 @@ impl std::fmt::Display for FieldError {
 
 impl std::error::Error for FieldError {}
 
+/// A config a service refuses: not TOML or a field of the wrong type or name (`Parse`), or a
+/// field its own checks refuse (`Invalid`); either with the line where the file sets it.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{0}")]
+    Parse(TomlError),
+    #[error("{}field `{field}`: {why}", line.map(|l| format!("line {l}: ")).unwrap_or_default())]
+    Invalid {
+        field: String,
+        why: String,
+        line: Option<usize>,
+    },
+}
+
+impl ConfigError {
+    /// `field` (dotted) refused for `why`; its line is found by [`parse_checked`].
+    pub fn invalid(field: impl Into<String>, why: impl Into<String>) -> Self {
+        Self::Invalid {
+            field: field.into(),
+            why: why.into(),
+            line: None,
+        }
+    }
+
+    /// The field the error names (dotted); `None` for a syntax error.
+    pub fn field(&self) -> Option<&str> {
+        match self {
+            Self::Invalid { field, .. } => Some(field),
+            Self::Parse(e) if !e.path_text.is_empty() => Some(&e.path_text),
+            Self::Parse(_) => None,
+        }
+    }
+}
+
+impl From<FieldError> for ConfigError {
+    fn from(e: FieldError) -> Self {
+        Self::invalid(e.field, e.message)
+    }
+}
+
+/// Reads `text` into `T` ([`parse_toml`]) and runs the type's own checks; a field they refuse
+/// gets the line where `text` sets it.
+pub fn parse_checked<T: DeserializeOwned>(
+    text: &str,
+    validate: impl FnOnce(&T) -> Result<(), ConfigError>,
+) -> Result<T, ConfigError> {
+    let value: T = parse_toml(text).map_err(ConfigError::Parse)?;
+    match validate(&value) {
+        Ok(()) => Ok(value),
+        Err(ConfigError::Invalid { field, why, .. }) => Err(ConfigError::Invalid {
+            line: line_of_field(text, &field),
+            field,
+            why,
+        }),
+        Err(e) => Err(e),
+    }
+}
+
 /// The first NaN or infinity in a TOML document, by its dotted path (`gps.spec.hdop`, an array
 /// element `imu.spec.gyro_bias_dps[1]`): no config field may be NaN or infinite, so a loader
 /// can refuse one by name before its own checks. `None` when every number is finite (or the

@@ -182,6 +182,41 @@ pub fn assert_every_number_safe(
     );
 }
 
+/// For a test: each hand-picked `(table, field, value)`, written as `[table]` then
+/// `field = value` (at the root where `table` is empty), is refused by `load` without a panic,
+/// and the refusal's field (`load`'s `Err((field, message))`) starts with
+/// `named(table, field)`; panics with the list of cases that were not.
+pub fn assert_refused_by_name(
+    cases: &[(&str, &str, &str)],
+    named: impl Fn(&str, &str) -> String,
+    load: impl Fn(&str) -> Result<(), (String, String)>,
+) {
+    let mut wrong = Vec::new();
+    for &(table, field, value) in cases {
+        let text = if table.is_empty() {
+            format!("{field} = {value}\n")
+        } else {
+            format!("[{table}]\n{field} = {value}\n")
+        };
+        let expected = named(table, field);
+        match catch_unwind(AssertUnwindSafe(|| load(&text))) {
+            Err(_) => wrong.push(format!("{table}.{field} = {value}: panicked")),
+            Ok(Ok(())) => wrong.push(format!("{table}.{field} = {value}: accepted")),
+            Ok(Err((named, message))) if !named.starts_with(&expected) => wrong.push(format!(
+                "{table}.{field} = {value}: the error names `{named}`: {message}"
+            )),
+            Ok(Err(_)) => {}
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "{} of {} cases:\n{}",
+        wrong.len(),
+        cases.len(),
+        wrong.join("\n")
+    );
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -256,5 +291,43 @@ mod tests {
         assert!(has("v.0 = nan: accepted"), "{wrong:?}");
         assert!(!has("t.b"), "{wrong:?}");
         assert!(!has("n = 0"), "{wrong:?}");
+    }
+
+    #[test]
+    fn hand_picked_cases_must_each_be_refused_naming_their_field() {
+        // Refuses a negative `t.b` by name, a negative `a` by another name, panics on
+        // `n = 0`, accepts everything else.
+        let load = |text: &str| -> Result<(), (String, String)> {
+            let t: toml::Table = toml::from_str(text).unwrap();
+            let negative = |v: &toml::Value| v.as_float().is_some_and(|x| x < 0.0);
+            if t.get("t").and_then(|t| t.get("b")).is_some_and(negative) {
+                return Err(("t.b".into(), "negative".into()));
+            }
+            if t.get("a").is_some_and(negative) {
+                return Err(("n".into(), "negative".into()));
+            }
+            assert!(t.get("n").and_then(|n| n.as_integer()) != Some(0));
+            Ok(())
+        };
+        let named = |table: &str, field: &str| {
+            if table.is_empty() {
+                field.to_owned()
+            } else {
+                format!("{table}.{field}")
+            }
+        };
+        assert_refused_by_name(&[("t", "b", "-1.0")], named, load);
+        for (case, says) in [
+            (("t", "b", "1.0"), "t.b = 1.0: accepted"),
+            (("", "a", "-1.0"), ".a = -1.0: the error names `n`"),
+            (("", "n", "0"), ".n = 0: panicked"),
+        ] {
+            let failed = catch_unwind(AssertUnwindSafe(|| {
+                assert_refused_by_name(&[case], named, load)
+            }))
+            .expect_err("a case that is not refused by name fails the assertion");
+            let message = failed.downcast_ref::<String>().unwrap();
+            assert!(message.contains(says), "{message}");
+        }
     }
 }
