@@ -69,6 +69,13 @@ pub enum DriverError {
     Bus(#[from] auv_runtime::BusError),
 }
 
+/// What every driver's config section holds: its `[NAME.serial]` and `[NAME.health]` tables
+/// (implemented by `driver::patched_tables!`).
+pub trait DriverConfig {
+    fn serial_mut(&mut self) -> &mut PortSettings;
+    fn health(&self) -> &HealthLimits;
+}
+
 /// One driver: its name, config section, device and topic.
 pub trait Driver {
     /// The binary's name (`auv-imu`), also the default service name.
@@ -77,16 +84,18 @@ pub trait Driver {
     const ABOUT: &'static str;
     /// Its section in the config file (`imu`).
     const SECTION: &'static str;
+    /// The topic its samples go out on.
+    const TOPIC: Topic<<Self::Device as Device>::Message>;
     /// The section's content.
-    type Config: DeserializeOwned + Default + Validate + Clone + core::fmt::Debug;
+    type Config: DriverConfig + DeserializeOwned + Default + Validate + Clone + core::fmt::Debug;
     type Device: Device;
 
-    fn serial(config: &mut Self::Config) -> &mut PortSettings;
-    fn limits(config: &Self::Config) -> HealthLimits;
-    fn topic() -> Topic<<Self::Device as Device>::Message>;
-    /// How often the loop wakes without input (polls, silence, reopening), ns.
-    fn tick_ns(config: &Self::Config) -> u64;
     fn device(config: &Self::Config) -> Self::Device;
+
+    /// How often the loop wakes without input (polls, silence, reopening), ns.
+    fn tick_ns(_config: &Self::Config) -> u64 {
+        20_000_000
+    }
 }
 
 /// The effective config: the file's section (or the defaults) with `--port` and `--baud`
@@ -97,7 +106,7 @@ pub fn load_config<D: Driver>(args: &DriverArgs) -> Result<(PathBuf, D::Config),
         None => (PathBuf::from(DEFAULT_CONFIG), false),
     };
     let mut config: D::Config = config::load_section(&file, D::SECTION, must_exist)?;
-    let serial = D::serial(&mut config);
+    let serial = config.serial_mut();
     if let Some(port) = &args.port {
         serial.path = port.clone();
     }
@@ -151,11 +160,11 @@ pub fn run<D: Driver>(service: &mut Service, args: &DriverArgs) -> Result<(), Dr
         "built-in defaults".to_owned()
     };
     info!(config = %used, section = D::SECTION, settings = ?config, "configured");
-    let port = D::serial(&mut config).clone();
-    let limits = D::limits(&config);
+    let port = config.serial_mut().clone();
+    let limits = config.health().clone();
     let tick_ns = D::tick_ns(&config);
     let device = D::device(&config);
-    driver::run(service, port, limits, D::topic(), device, tick_ns)?;
+    driver::run(service, port, limits, D::TOPIC, device, tick_ns)?;
     Ok(())
 }
 

@@ -434,20 +434,9 @@ impl Driver for DepthDriver {
     const ABOUT: &'static str =
         "depth driver: Keller bus pressure transmitter on a serial port, samples on the bus";
     const SECTION: &'static str = "depth";
+    const TOPIC: Topic<DepthSample> = ipc_types::topics::DEPTH;
     type Config = DepthConfig;
     type Device = DepthDevice;
-
-    fn serial(config: &mut DepthConfig) -> &mut PortSettings {
-        &mut config.serial
-    }
-
-    fn limits(config: &DepthConfig) -> HealthLimits {
-        config.health.clone()
-    }
-
-    fn topic() -> Topic<DepthSample> {
-        ipc_types::topics::DEPTH
-    }
 
     fn tick_ns(config: &DepthConfig) -> u64 {
         // A fifth of the poll period, at most 5 ms: the schedule's jitter.

@@ -31,6 +31,16 @@ macro_rules! patched_tables {
         ) -> Result<crate::driver::HealthLimits, D::Error> {
             crate::driver::HealthLimits::patch(d, <$config>::default().health)
         }
+
+        impl crate::app::DriverConfig for $config {
+            fn serial_mut(&mut self) -> &mut crate::serial::PortSettings {
+                &mut self.serial
+            }
+
+            fn health(&self) -> &crate::driver::HealthLimits {
+                &self.health
+            }
+        }
     };
 }
 pub(crate) use patched_tables;

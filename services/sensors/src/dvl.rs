@@ -27,7 +27,6 @@ use ipc_types::{DvlSample, Header, Topic, source, status};
 use serde::Deserialize;
 use tracing::warn;
 
-const MS: u64 = 1_000_000;
 /// 20 knots, m/s.
 pub const TWENTY_KNOTS_MPS: f64 = 20.0 * 1852.0 / 3600.0;
 
@@ -468,24 +467,9 @@ impl Driver for DvlDriver {
     const ABOUT: &'static str =
         "DVL driver: Teledyne PD0 or Water Linked A50 on a serial port, samples on the bus";
     const SECTION: &'static str = "dvl";
+    const TOPIC: Topic<DvlSample> = ipc_types::topics::DVL;
     type Config = DvlConfig;
     type Device = DvlDevice;
-
-    fn serial(config: &mut DvlConfig) -> &mut PortSettings {
-        &mut config.serial
-    }
-
-    fn limits(config: &DvlConfig) -> HealthLimits {
-        config.health.clone()
-    }
-
-    fn topic() -> Topic<DvlSample> {
-        ipc_types::topics::DVL
-    }
-
-    fn tick_ns(_config: &DvlConfig) -> u64 {
-        20 * MS
-    }
 
     fn device(config: &DvlConfig) -> DvlDevice {
         DvlDevice::new(config)

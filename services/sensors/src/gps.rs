@@ -385,24 +385,9 @@ impl Driver for GpsDriver {
     const ABOUT: &'static str =
         "GPS driver: NMEA 0183 GGA/RMC/VTG on a serial port, samples on the bus";
     const SECTION: &'static str = "gps";
+    const TOPIC: Topic<GpsFix> = ipc_types::topics::GPS;
     type Config = GpsConfig;
     type Device = GpsDevice;
-
-    fn serial(config: &mut GpsConfig) -> &mut PortSettings {
-        &mut config.serial
-    }
-
-    fn limits(config: &GpsConfig) -> HealthLimits {
-        config.health.clone()
-    }
-
-    fn topic() -> Topic<GpsFix> {
-        ipc_types::topics::GPS
-    }
-
-    fn tick_ns(_config: &GpsConfig) -> u64 {
-        20 * MS
-    }
 
     fn device(config: &GpsConfig) -> GpsDevice {
         GpsDevice::new(config)

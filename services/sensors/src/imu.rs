@@ -653,24 +653,9 @@ impl Driver for ImuDriver {
     const ABOUT: &'static str =
         "IMU driver: Xsens MTi (MTData2) on a serial port, samples on the bus";
     const SECTION: &'static str = "imu";
+    const TOPIC: Topic<ImuSample> = ipc_types::topics::IMU;
     type Config = ImuConfig;
     type Device = ImuDevice;
-
-    fn serial(config: &mut ImuConfig) -> &mut PortSettings {
-        &mut config.serial
-    }
-
-    fn limits(config: &ImuConfig) -> HealthLimits {
-        config.health.clone()
-    }
-
-    fn topic() -> Topic<ImuSample> {
-        ipc_types::topics::IMU
-    }
-
-    fn tick_ns(_config: &ImuConfig) -> u64 {
-        20 * MS
-    }
 
     fn device(config: &ImuConfig) -> ImuDevice {
         ImuDevice::new(config)

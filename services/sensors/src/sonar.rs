@@ -230,6 +230,16 @@ impl<'de> Deserialize<'de> for VerticalSonarConfig {
     }
 }
 
+impl crate::app::DriverConfig for VerticalSonarConfig {
+    fn serial_mut(&mut self) -> &mut PortSettings {
+        &mut self.0.serial
+    }
+
+    fn health(&self) -> &HealthLimits {
+        &self.0.health
+    }
+}
+
 impl Validate for VerticalSonarConfig {
     fn validate(&self) -> Result<(), FieldError> {
         self.0.validate()?;
@@ -662,20 +672,9 @@ impl Driver for SonarDriver {
     const ABOUT: &'static str =
         "sonar driver: Ping360 scanning sonar on a serial port, samples on the bus";
     const SECTION: &'static str = "sonar";
+    const TOPIC: Topic<SonarContacts> = ipc_types::topics::SONAR;
     type Config = SonarConfig;
     type Device = SonarDevice;
-
-    fn serial(config: &mut SonarConfig) -> &mut PortSettings {
-        &mut config.serial
-    }
-
-    fn limits(config: &SonarConfig) -> HealthLimits {
-        config.health.clone()
-    }
-
-    fn topic() -> Topic<SonarContacts> {
-        ipc_types::topics::SONAR
-    }
 
     fn tick_ns(_config: &SonarConfig) -> u64 {
         10 * MS
@@ -694,20 +693,9 @@ impl Driver for VerticalSonarDriver {
     const NAME: &'static str = "auv-sonar-vertical";
     const ABOUT: &'static str = "sonar driver: a Ping360 scanning the vertical plane ahead, contacts with elevations on the bus";
     const SECTION: &'static str = "sonar-vertical";
+    const TOPIC: Topic<SonarContacts> = ipc_types::topics::SONAR_VERTICAL;
     type Config = VerticalSonarConfig;
     type Device = SonarDevice;
-
-    fn serial(config: &mut VerticalSonarConfig) -> &mut PortSettings {
-        &mut config.0.serial
-    }
-
-    fn limits(config: &VerticalSonarConfig) -> HealthLimits {
-        config.0.health.clone()
-    }
-
-    fn topic() -> Topic<SonarContacts> {
-        ipc_types::topics::SONAR_VERTICAL
-    }
 
     fn tick_ns(_config: &VerticalSonarConfig) -> u64 {
         10 * MS

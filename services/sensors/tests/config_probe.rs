@@ -3,7 +3,7 @@
 //! refused.
 
 use auv_runtime::config_probe;
-use auv_sensors::app::Driver;
+use auv_sensors::app::{Driver, DriverConfig};
 use auv_sensors::config;
 use auv_sensors::driver::Engine;
 use auv_sensors::serial::SerialLink;
@@ -18,12 +18,12 @@ const MS: u64 = 1_000_000;
 fn load_and_run<D: Driver>(text: &str) -> Result<(), String> {
     let mut config: D::Config = config::parse_section(Path::new("drivers.toml"), text, D::SECTION)
         .map_err(|e| e.to_string())?;
-    let port = D::serial(&mut config);
+    let port = config.serial_mut();
     port.path = "/dev/null".into();
     port.validate(true)
         .map_err(|e| format!("serial.{}: {}", e.field, e.message))?;
     let port = port.clone();
-    let limits = D::limits(&config);
+    let limits = config.health().clone();
     let _silence_ns = limits.silence_ns();
     let tick_ns = D::tick_ns(&config).max(1);
     let mut engine = Engine::new(D::device(&config), limits, &port);
