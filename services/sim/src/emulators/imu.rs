@@ -41,7 +41,7 @@ use auv_wire::xsens::{
     self, CoordFrame, Euler, MAX_OUTPUT_ENTRIES, Message, MtData2, OutputConfiguration,
     OutputEntry, Quaternion, XsensDecoder, data_id, mid,
 };
-use auv_wire::{Decoded, Decoder, DecoderExt};
+use auv_wire::Decoded;
 use ipc_types::{SimDevice, SimFaultKind};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
@@ -303,13 +303,9 @@ impl Emulator for ImuEmulator {
     }
 
     fn receive(&mut self, bytes: &[u8], cx: &mut Context<'_>, tx: &mut Tx<'_>) {
-        for &byte in bytes {
-            let mut next = self.decoder.push(byte);
-            while let Some(result) = next {
-                self.core.handle(result, cx, tx);
-                next = self.decoder.poll();
-            }
-        }
+        super::decode_each(&mut self.decoder, bytes, |result| {
+            self.core.handle(result, cx, tx)
+        });
     }
 
     fn tick(&mut self, cx: &mut Context<'_>, tx: &mut Tx<'_>) {

@@ -24,7 +24,7 @@
 use super::{Context, Emulator};
 use crate::link::Tx;
 use auv_wire::auvbus::{self, AuvbusDecoder, Message, ShifterMode, ShifterStatus, shifter_flag};
-use auv_wire::{Decoded, Decoder, DecoderExt, Reject};
+use auv_wire::{Decoded, Reject};
 use ipc_types::{SimDevice, SimFaultKind};
 use serde::Deserialize;
 
@@ -107,13 +107,9 @@ impl Emulator for MassShifterEmulator {
     }
 
     fn receive(&mut self, bytes: &[u8], cx: &mut Context<'_>, tx: &mut Tx<'_>) {
-        for &byte in bytes {
-            let mut next = self.decoder.push(byte);
-            while let Some(result) = next {
-                self.core.handle(result, cx, tx);
-                next = self.decoder.poll();
-            }
-        }
+        super::decode_each(&mut self.decoder, bytes, |result| {
+            self.core.handle(result, cx, tx)
+        });
         self.core.drive(cx);
     }
 

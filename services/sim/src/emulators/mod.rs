@@ -30,7 +30,25 @@ pub mod thruster;
 use crate::faults::DeviceFaults;
 use crate::link::Tx;
 use crate::plant::{ActuatorInputs, Environment, Plant};
+use auv_wire::{Decoded, DecoderExt};
 use ipc_types::{SimDevice, SimTruth};
+
+/// Hands every request decoded from the driver's `bytes` to `handle`, in the order the bytes
+/// complete them: the decoder is drained after each byte, so a frame found when a rejected
+/// one's bytes are scanned again is answered before the next byte's.
+pub fn decode_each<D: DecoderExt>(
+    decoder: &mut D,
+    bytes: &[u8],
+    mut handle: impl FnMut(Decoded<D::Frame>),
+) {
+    for &byte in bytes {
+        let mut next = decoder.push(byte);
+        while let Some(result) = next {
+            handle(result);
+            next = decoder.poll();
+        }
+    }
+}
 
 /// What an emulator sees of the simulation at one instant.
 pub struct Context<'a> {

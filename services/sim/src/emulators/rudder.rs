@@ -37,7 +37,7 @@ use auv_wire::dynamixel::{
     self, BROADCAST_ID, Instruction, InstructionDecoder, InstructionPacket, Params, StatusPacket,
     error,
 };
-use auv_wire::{Decoded, Decoder, DecoderExt};
+use auv_wire::Decoded;
 use ipc_types::{SimDevice, SimFaultKind};
 use serde::Deserialize;
 
@@ -167,13 +167,9 @@ impl Emulator for RudderEmulator {
     }
 
     fn receive(&mut self, bytes: &[u8], _cx: &mut Context<'_>, tx: &mut Tx<'_>) {
-        for &byte in bytes {
-            let mut next = self.decoder.push(byte);
-            while let Some(result) = next {
-                self.core.handle(result, tx);
-                next = self.decoder.poll();
-            }
-        }
+        super::decode_each(&mut self.decoder, bytes, |result| {
+            self.core.handle(result, tx)
+        });
     }
 
     fn tick(&mut self, cx: &mut Context<'_>, _tx: &mut Tx<'_>) {

@@ -20,7 +20,7 @@ use crate::link::Tx;
 use crate::sensors::Noise;
 use crate::sonar::{PingRequest, Pose, SonarModel, SonarSpec};
 use auv_wire::ping360::{self, Message, Packet, PingDecoder, PingSettings, Samples, Text};
-use auv_wire::{Decoded, Decoder, DecoderExt};
+use auv_wire::Decoded;
 use ipc_types::{SimDevice, SimFaultKind};
 use serde::Deserialize;
 
@@ -142,13 +142,9 @@ impl Emulator for SonarEmulator {
     }
 
     fn receive(&mut self, bytes: &[u8], cx: &mut Context<'_>, tx: &mut Tx<'_>) {
-        for &byte in bytes {
-            let mut next = self.decoder.push(byte);
-            while let Some(result) = next {
-                self.core.handle(result, cx, tx);
-                next = self.decoder.poll();
-            }
-        }
+        super::decode_each(&mut self.decoder, bytes, |result| {
+            self.core.handle(result, cx, tx)
+        });
         // An immediate answer goes out in the same cycle.
         self.core.answer_if_due(cx.time_s, tx);
     }
