@@ -153,15 +153,7 @@ fn pd0_frames(v: &mut Values) -> Vec<Vec<u8>> {
                 &mut out,
                 &EnsembleSpec {
                     ensemble_number: i as u32,
-                    time: RtcTime {
-                        year: 2026,
-                        month: 6,
-                        day: 15,
-                        hour: 3,
-                        minute: (i % 60) as u8,
-                        second: 0,
-                        hundredths: 0,
-                    },
+                    time: RtcTime::at(2026, 6, 15, 3, (i % 60) as u8, 0),
                     coordinates: Coordinates::Ship,
                     speed_of_sound_mps: 1500,
                     bottom_track: BottomTrack {

@@ -491,15 +491,7 @@ mod tests {
             &mut bytes,
             &EnsembleSpec {
                 ensemble_number: 1,
-                time: RtcTime {
-                    year: 2026,
-                    month: 6,
-                    day: 15,
-                    hour: 3,
-                    minute: 0,
-                    second: 0,
-                    hundredths: 0,
-                },
+                time: RtcTime::at(2026, 6, 15, 3, 0, 0),
                 coordinates,
                 speed_of_sound_mps: 1500,
                 bottom_track: BottomTrack {

@@ -18,15 +18,7 @@ fn ensemble(number: u32, forward_mps: f32) -> Vec<u8> {
         &mut out,
         &EnsembleSpec {
             ensemble_number: number,
-            time: RtcTime {
-                year: 2026,
-                month: 6,
-                day: 15,
-                hour: 3,
-                minute: 0,
-                second: 0,
-                hundredths: 0,
-            },
+            time: RtcTime::at(2026, 6, 15, 3, 0, 0),
             coordinates: Coordinates::Ship,
             speed_of_sound_mps: 1500,
             bottom_track: BottomTrack {

@@ -98,15 +98,7 @@ fn seed_frames() -> &'static [(Seal, Vec<u8>)] {
         frames.push((Seal::Xsens, std::mem::take(&mut out)));
         let ensemble = |coordinates, velocity_mps| pd0::EnsembleSpec {
             ensemble_number: 1,
-            time: pd0::RtcTime {
-                year: 2026,
-                month: 1,
-                day: 1,
-                hour: 0,
-                minute: 0,
-                second: 0,
-                hundredths: 0,
-            },
+            time: pd0::RtcTime::at(2026, 1, 1, 0, 0, 0),
             coordinates,
             speed_of_sound_mps: 1500,
             bottom_track: pd0::BottomTrack {

@@ -102,15 +102,7 @@ fn dvl_steady_state_allocates_nothing_in_both_protocols() {
                 &mut out,
                 &pd0::EnsembleSpec {
                     ensemble_number: k,
-                    time: pd0::RtcTime {
-                        year: 2026,
-                        month: 1,
-                        day: 1,
-                        hour: 0,
-                        minute: 0,
-                        second: 0,
-                        hundredths: 0,
-                    },
+                    time: pd0::RtcTime::at(2026, 1, 1, 0, 0, 0),
                     coordinates: pd0::Coordinates::Ship,
                     speed_of_sound_mps: 1500,
                     bottom_track: pd0::BottomTrack {

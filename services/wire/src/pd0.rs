@@ -139,6 +139,19 @@ pub struct RtcTime {
 }
 
 impl RtcTime {
+    /// The clock at a whole second.
+    pub const fn at(year: u16, month: u8, day: u8, hour: u8, minute: u8, second: u8) -> Self {
+        Self {
+            year,
+            month,
+            day,
+            hour,
+            minute,
+            second,
+            hundredths: 0,
+        }
+    }
+
     /// Seconds since midnight.
     pub fn seconds_of_day(&self) -> f64 {
         f64::from(

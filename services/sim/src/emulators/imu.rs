@@ -37,11 +37,11 @@
 use super::{Context, Emulator, Schedule};
 use crate::link::Tx;
 use crate::sensors::{ImuModel, ImuReading, ImuSpec, Noise, body_to_ned};
+use auv_wire::Decoded;
 use auv_wire::xsens::{
     self, CoordFrame, Euler, MAX_OUTPUT_ENTRIES, Message, MtData2, OutputConfiguration,
     OutputEntry, Quaternion, XsensDecoder, data_id, mid,
 };
-use auv_wire::Decoded;
 use ipc_types::{SimDevice, SimFaultKind};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use serde::Deserialize;

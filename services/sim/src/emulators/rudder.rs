@@ -33,11 +33,11 @@
 
 use super::{Context, Emulator};
 use crate::link::Tx;
+use auv_wire::Decoded;
 use auv_wire::dynamixel::{
     self, BROADCAST_ID, Instruction, InstructionDecoder, InstructionPacket, Params, StatusPacket,
     error,
 };
-use auv_wire::Decoded;
 use ipc_types::{SimDevice, SimFaultKind};
 use serde::Deserialize;
 

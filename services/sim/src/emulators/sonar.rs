@@ -19,8 +19,8 @@ use super::{Context, Emulator};
 use crate::link::Tx;
 use crate::sensors::Noise;
 use crate::sonar::{PingRequest, Pose, SonarModel, SonarSpec};
-use auv_wire::ping360::{self, Message, Packet, PingDecoder, PingSettings, Samples, Text};
 use auv_wire::Decoded;
+use auv_wire::ping360::{self, Message, Packet, PingDecoder, PingSettings, Samples, Text};
 use ipc_types::{SimDevice, SimFaultKind};
 use serde::Deserialize;
 
