@@ -1,5 +1,6 @@
-//! Helpers for the cross-process integration tests: the workspace's binaries, unique domains,
-//! and a stack under test that is always torn down.
+//! What every test that runs real processes shares (these cross-process tests, and the
+//! sensors' and the simulator's process tests): the workspace's binaries, unique domains,
+//! bounded waits, processes and stacks under test that are always torn down.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -176,14 +177,25 @@ impl Stack {
 pub fn terminate(child: &mut Child, timeout: Duration) -> Option<i32> {
     // SAFETY: signalling our own child.
     unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+    match wait_exit(child, timeout) {
+        Some(status) => status.code(),
+        None => {
+            let _ = child.kill();
+            let _ = child.wait();
+            None
+        }
+    }
+}
+
+/// Waits up to `timeout` for `child` to end by itself; how it ended, `None` while it still
+/// runs.
+pub fn wait_exit(child: &mut Child, timeout: Duration) -> Option<std::process::ExitStatus> {
     let start = Instant::now();
     loop {
         if let Ok(Some(status)) = child.try_wait() {
-            return status.code();
+            return Some(status);
         }
         if start.elapsed() > timeout {
-            let _ = child.kill();
-            let _ = child.wait();
             return None;
         }
         std::thread::sleep(Duration::from_millis(20));

@@ -62,7 +62,7 @@ fn a_bad_config_is_refused_naming_file_section_and_field() {
     for (i, (name, text, section, field, words)) in BAD.iter().enumerate() {
         let file = dir.join(format!("bad{i}.toml"));
         std::fs::write(&file, text).unwrap();
-        let domain = domain(&format!("bad{i}"));
+        let domain = unique_domain(&format!("bad{i}"));
         let mut driver = Driver::spawn(
             name,
             &[
@@ -111,7 +111,7 @@ fn a_bad_config_is_reported_to_the_launcher_as_a_failure() {
     let dir = temp_dir("bad-config-reported");
     let file = dir.join("drivers.toml");
     std::fs::write(&file, "[depth]\ntemperature_channel = 9\n").unwrap();
-    let domain = domain("bad-reported");
+    let domain = unique_domain("bad-reported");
     let bus = TestBus::open(&domain);
     let mut driver = Driver::spawn(
         "auv-depth",
@@ -151,7 +151,7 @@ fn a_bad_config_is_reported_to_the_launcher_as_a_failure() {
 fn without_a_port_the_driver_says_how_to_give_one() {
     let dir = temp_dir("no-port");
     for name in DRIVERS {
-        let mut driver = Driver::spawn(name, &["--domain", &domain("noport")], &dir);
+        let mut driver = Driver::spawn(name, &["--domain", &unique_domain("noport")], &dir);
         let code = driver.wait_exit(Duration::from_secs(20)).expect("ends");
         let log = driver.log();
         assert_ne!(code, 0);
@@ -185,7 +185,7 @@ fn without_a_port_the_driver_says_how_to_give_one() {
 fn every_driver_runs_on_its_defaults_with_only_a_port() {
     // In a directory without configs/drivers.toml: built-in defaults.
     let dir = temp_dir("defaults");
-    let domain = domain("defaults");
+    let domain = unique_domain("defaults");
     let bus = TestBus::open(&domain);
     let mut running = Vec::new();
     for name in DRIVERS {

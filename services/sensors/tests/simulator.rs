@@ -23,7 +23,7 @@ fn mean(values: impl Iterator<Item = f64>) -> f64 {
 #[test]
 fn every_driver_reads_its_emulated_device_and_agrees_with_the_truth() {
     let dir = temp_dir("sim");
-    let domain = domain("sim");
+    let domain = unique_domain("sim");
     let ptys = dir.join("pty");
     // The emulated PD0 DVL sends slant ranges along its beams (see docs/drivers.md).
     std::fs::write(

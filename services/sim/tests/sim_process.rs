@@ -7,6 +7,7 @@
 mod reference;
 
 use auv_runtime::{Bus, Domain};
+use auv_tests::wait_until;
 use auv_wire::{Decoded, Decoder, DecoderExt, Reject};
 use ipc_types::topics::{SIM_FAULT, SIM_TRUTH};
 use ipc_types::{SimDevice, SimFault, SimFaultKind, source};
@@ -87,17 +88,6 @@ fn open_slave(path: &Path) -> File {
         .custom_flags(libc::O_NOCTTY | libc::O_NONBLOCK)
         .open(path)
         .unwrap()
-}
-
-fn wait_until(timeout: Duration, mut f: impl FnMut() -> bool) -> bool {
-    let start = Instant::now();
-    while start.elapsed() < timeout {
-        if f() {
-            return true;
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    f()
 }
 
 struct Rig {

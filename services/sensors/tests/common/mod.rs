@@ -12,6 +12,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+pub use auv_tests::{unique_domain, wait_until};
+
 pub const MS: u64 = 1_000_000;
 
 /// The driver binaries of this package.
@@ -27,31 +29,12 @@ pub fn bin(name: &str) -> &'static str {
     }
 }
 
-/// A bus domain unique to this test process and `tag`.
-pub fn domain(tag: &str) -> String {
-    format!("s{}-{tag}", std::process::id())
-}
-
 /// A fresh directory for one test.
 pub fn temp_dir(tag: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("auv-sensors-{}-{tag}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("temp dir");
     dir
-}
-
-/// Polls `condition` every 5 ms until it holds or `timeout` passes.
-pub fn wait_until(timeout: Duration, mut condition: impl FnMut() -> bool) -> bool {
-    let start = Instant::now();
-    loop {
-        if condition() {
-            return true;
-        }
-        if start.elapsed() > timeout {
-            return false;
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
 }
 
 /// A driver under test, connected: its folder, its domain and bus, the device's end of its
@@ -71,7 +54,7 @@ impl Bench {
     pub fn start(tag: &str, binary: &str, port: &str, config: &str, extra: &[&str]) -> Self {
         let dir = temp_dir(tag);
         let link = dir.join(port);
-        let domain = domain(tag);
+        let domain = unique_domain(tag);
         let config_path = dir.join("drivers.toml");
         std::fs::write(&config_path, config).expect("the test's config is written");
         let bus = TestBus::open(&domain);
@@ -132,30 +115,16 @@ impl Driver {
         self.child.id()
     }
 
-    /// Waits for the process to end by itself; its exit code.
+    /// Waits for the process to end by itself; its exit code (−1 for a signal).
     pub fn wait_exit(&mut self, timeout: Duration) -> Option<i32> {
-        let start = Instant::now();
-        loop {
-            if let Ok(Some(status)) = self.child.try_wait() {
-                return Some(status.code().unwrap_or(-1));
-            }
-            if start.elapsed() > timeout {
-                return None;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
+        auv_tests::wait_exit(&mut self.child, timeout).map(|s| s.code().unwrap_or(-1))
     }
 }
 
 impl Drop for Driver {
     fn drop(&mut self) {
         if let Ok(None) = self.child.try_wait() {
-            // SAFETY: signalling our own child.
-            unsafe { libc::kill(self.child.id() as libc::pid_t, libc::SIGTERM) };
-            if self.wait_exit(Duration::from_secs(5)).is_none() {
-                let _ = self.child.kill();
-                let _ = self.child.wait();
-            }
+            auv_tests::terminate(&mut self.child, Duration::from_secs(5));
         }
     }
 }
