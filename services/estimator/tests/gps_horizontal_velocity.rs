@@ -5,9 +5,9 @@
 
 mod common;
 
-use auv_estimator::{Aid, Estimator, InitialState, Mode};
+use auv_estimator::{Aid, Mode};
 use auv_synthetic::{DepthModel, GpsModel, GpsSpec, ImuModel, ImuSpec, Motion};
-use common::{IMU_DT_NS, Rng, config_for};
+use common::{IMU_DT_NS, Rng, config_for, started_on};
 use nalgebra::{UnitQuaternion, Vector3};
 
 const CLIMB_MPS: f64 = 0.2;
@@ -30,19 +30,7 @@ fn motion(t_s: f64) -> Motion {
 fn fly(down: fn(f64) -> f64) -> (f64, u64) {
     let spec = ImuSpec::default();
     let filter_config = config_for(&spec);
-    let start = motion(0.0);
-    let mut filter = Estimator::with_initial_state(
-        filter_config,
-        InitialState {
-            stamp_ns: 0,
-            position_ned_m: start.position_ned_m.into(),
-            velocity_ned_mps: start.velocity_ned_mps.into(),
-            attitude_wxyz: [1.0, 0.0, 0.0, 0.0],
-            gyro_bias_radps: [0.0; 3],
-            accel_bias_mps2: [0.0; 3],
-        },
-    )
-    .unwrap();
+    let mut filter = started_on(filter_config, &motion(0.0));
     let mut imu = ImuModel::new(spec);
     let mut noise = Rng::new(4);
     let mut gps = GpsModel::new(GpsSpec::default(), &mut noise);

@@ -9,12 +9,12 @@
 
 mod common;
 
-use auv_estimator::{Aid, Estimator, InitialState, Mode};
+use auv_estimator::{Aid, Mode};
 use auv_synthetic::{
     DepthModel, DvlModel, DvlSpec, GpsModel, GpsSpec, ImuModel, ImuSpec, Motion,
     body_rate_from_euler_rates,
 };
-use common::{IMU_DT_NS, Rng, attitude_error_deg, config_for};
+use common::{IMU_DT_NS, Rng, attitude_error_deg, config_for, started_on};
 use nalgebra::{UnitQuaternion, Vector3};
 use std::collections::VecDeque;
 use std::f64::consts::PI;
@@ -50,20 +50,7 @@ fn late_gps_fixes_on_a_rolling_hull_are_taken_at_their_own_time() {
     let spec = ImuSpec::default();
     let mut config = config_for(&spec);
     config.gps_position.lever_arm_m = LEVER_ARM_M;
-    let start = motion(0.0);
-    let q = start.attitude;
-    let mut filter = Estimator::with_initial_state(
-        config,
-        InitialState {
-            stamp_ns: 0,
-            position_ned_m: start.position_ned_m.into(),
-            velocity_ned_mps: start.velocity_ned_mps.into(),
-            attitude_wxyz: [q.w, q.i, q.j, q.k],
-            gyro_bias_radps: [0.0; 3],
-            accel_bias_mps2: [0.0; 3],
-        },
-    )
-    .unwrap();
+    let mut filter = started_on(config, &motion(0.0));
     let mut imu = ImuModel::new(spec);
     let mut noise = Rng::new(11);
     let mut gps = GpsModel::new(

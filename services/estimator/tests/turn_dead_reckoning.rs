@@ -6,9 +6,9 @@
 
 mod common;
 
-use auv_estimator::{Aid, Estimator, InitialState, Mode};
+use auv_estimator::{Aid, Mode};
 use auv_synthetic::{DepthModel, DvlModel, DvlSpec, ImuModel, ImuSpec, Motion};
-use common::{IMU_DT_NS, Rng, attitude_error_deg, config_for};
+use common::{IMU_DT_NS, Rng, attitude_error_deg, config_for, started_on};
 use nalgebra::{UnitQuaternion, Vector3};
 use std::f64::consts::PI;
 
@@ -46,20 +46,7 @@ fn dead_reckoning_through_a_rolling_turn_keeps_the_tilt_and_the_dvl_is_taken_bac
     let mut config = config_for(&spec);
     config.gps_position.enabled = false;
     config.gps_velocity.enabled = false;
-    let start = motion(0.0);
-    let q = start.attitude;
-    let mut filter = Estimator::with_initial_state(
-        config,
-        InitialState {
-            stamp_ns: 0,
-            position_ned_m: start.position_ned_m.into(),
-            velocity_ned_mps: start.velocity_ned_mps.into(),
-            attitude_wxyz: [q.w, q.i, q.j, q.k],
-            gyro_bias_radps: [0.0; 3],
-            accel_bias_mps2: [0.0; 3],
-        },
-    )
-    .unwrap();
+    let mut filter = started_on(config, &motion(0.0));
     let mut imu = ImuModel::new(spec);
     let dvl = DvlModel::new(DvlSpec::default());
     let depth = DepthModel::default();

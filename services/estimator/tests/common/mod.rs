@@ -3,7 +3,7 @@
 #![allow(dead_code)]
 
 use auv_estimator::math::wrap_pi;
-use auv_estimator::{Config, Estimator, NavOutput};
+use auv_estimator::{Config, Estimator, InitialState, NavOutput};
 use auv_synthetic::{DepthModel, DvlModel, Gaussian, GpsModel, ImuModel, ImuSpec, Motion, Path};
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
@@ -42,6 +42,23 @@ pub fn config_for(spec: &ImuSpec) -> Config {
         declination_deg: spec.declination_rad().to_degrees(),
         ..Config::default()
     }
+}
+
+/// The filter started on the true state of `truth` (biases zero), at stamp 0.
+pub fn started_on(config: Config, truth: &Motion) -> Estimator {
+    let q = truth.attitude;
+    Estimator::with_initial_state(
+        config,
+        InitialState {
+            stamp_ns: 0,
+            position_ned_m: truth.position_ned_m.into(),
+            velocity_ned_mps: truth.velocity_ned_mps.into(),
+            attitude_wxyz: [q.w, q.i, q.j, q.k],
+            gyro_bias_radps: [0.0; 3],
+            accel_bias_mps2: [0.0; 3],
+        },
+    )
+    .expect("a valid config and state")
 }
 
 /// The sensors of one run. GPS and DVL at 5 Hz, depth at 20 Hz, IMU at 100 Hz.
