@@ -264,10 +264,11 @@ fn stack_config(domain: &str, port: u16, serial: &str) -> String {
     )
 }
 
-#[test]
-fn a_ground_station_sees_the_vehicle_uploads_a_mission_it_flies_and_commands_it() {
-    let mut peer = Peer::new();
-    let domain = unique_domain("telemetry");
+/// A stack in a domain of its own for `tag`, its ground link on UDP to a new peer and on a
+/// modem pty, once the link, navigation and control are ready.
+fn linked_stack(tag: &str) -> (Peer, Modem, Stack) {
+    let peer = Peer::new();
+    let domain = unique_domain(tag);
     let modem = Modem::open();
     let stack = Stack::up(&domain, &stack_config(&domain, peer.port(), &modem.path));
     assert!(
@@ -278,6 +279,13 @@ fn a_ground_station_sees_the_vehicle_uploads_a_mission_it_flies_and_commands_it(
         "{}",
         stack.log()
     );
+    (peer, modem, stack)
+}
+
+#[test]
+fn a_ground_station_sees_the_vehicle_uploads_a_mission_it_flies_and_commands_it() {
+    let (mut peer, modem, stack) = linked_stack("telemetry");
+    let domain = stack.domain.clone();
 
     // 1. Telemetry at its rates, once navigation runs.
     assert!(
@@ -758,18 +766,8 @@ fn read_param(peer: &mut Peer, id: &str) -> Option<f32> {
 
 #[test]
 fn a_ground_station_tunes_parameters_live_and_they_outlive_a_restart() {
-    let mut peer = Peer::new();
-    let domain = unique_domain("params");
-    let modem = Modem::open();
-    let stack = Stack::up(&domain, &stack_config(&domain, peer.port(), &modem.path));
-    assert!(
-        stack.wait_ready(
-            &["telemetry", "estimator", "control"],
-            Duration::from_secs(180)
-        ),
-        "{}",
-        stack.log()
-    );
+    let (mut peer, _modem, stack) = linked_stack("params");
+    let domain = stack.domain.clone();
     assert!(
         peer.receive_until(Duration::from_secs(10), |m| matches!(
             m,
