@@ -34,11 +34,20 @@
 //! time since the last report ms; RSSI and noise dBm; roll, pitch, yaw in degrees as sent.
 
 use crate::scan::{Framer, Step, scanner_decoder};
-use crate::text::{hex_byte, req_f64, req_u64, write_fixed, write_fmt};
+use crate::text::{CheckedLine, LineRules, checked_line, req_f64, req_u64, write_fixed, write_fmt};
 use crate::{Decoded, Reject};
 
 /// Longest line accepted, line ending included.
 pub const MAX_LINE_LEN: usize = 256;
+
+/// `w` then `r` or `c`, printable text, `*HH`, CR or LF.
+const LINE: LineRules = LineRules {
+    scan_from: 2,
+    scan_len: MAX_LINE_LEN - 1,
+    too_long: MAX_LINE_LEN,
+    restart: None,
+    min_star: 3,
+};
 /// Largest velocity magnitude accepted, m/s (the A50 measures up to a few m/s).
 pub const MAX_VELOCITY_MPS: f64 = 20.0;
 /// Largest altitude or distance accepted, m.
@@ -69,6 +78,26 @@ pub struct VelocityReport {
     pub time_since_last_ms: f64,
     /// Status bits (bit 0: high temperature, thermal shutdown soon).
     pub status: u8,
+}
+
+impl VelocityReport {
+    /// A report with bottom lock at 5 Hz: `velocity_mps` (X, Y, Z) and `altitude_m`, figure of
+    /// merit 2 mm/s, no covariance, no times, status clear.
+    pub fn locked(velocity_mps: [f64; 3], altitude_m: f64) -> Self {
+        Self {
+            vx_mps: velocity_mps[0],
+            vy_mps: velocity_mps[1],
+            vz_mps: velocity_mps[2],
+            valid: true,
+            altitude_m,
+            fom_mps: 0.002,
+            covariance: [0.0; 9],
+            time_of_validity_us: 0,
+            time_of_transmission_us: 0,
+            time_since_last_ms: 200.0,
+            status: 0,
+        }
+    }
 }
 
 /// `wru`: one transducer's measurement.
@@ -143,33 +172,9 @@ impl Framer for A50Framer {
             Some(b'r' | b'c') => {}
             Some(_) => return Step::Skip,
         }
-        let mut end = None;
-        for (i, &c) in buf.iter().enumerate().skip(2).take(MAX_LINE_LEN - 1) {
-            match c {
-                b'\r' | b'\n' => {
-                    end = Some(i);
-                    break;
-                }
-                0x20..=0x7E => {}
-                _ => return Step::Bad(Reject::Framing),
-            }
-        }
-        let Some(end) = end else {
-            return if buf.len() >= MAX_LINE_LEN {
-                Step::Bad(Reject::Framing)
-            } else {
-                Step::NeedMore
-            };
-        };
-        let text = &buf[..end];
-        let Some(star) = end.checked_sub(3) else {
-            return Step::Bad(Reject::Framing);
-        };
-        if star < 3 || text[star] != b'*' {
-            return Step::Bad(Reject::Framing);
-        }
-        let Some(sent) = hex_byte(text[star + 1], text[star + 2]) else {
-            return Step::Bad(Reject::Framing);
+        let CheckedLine { text, star, sent } = match checked_line(buf, &LINE) {
+            Ok(line) => line,
+            Err(step) => return step,
         };
         if crate::checksum::crc8(&text[..star]) != sent {
             return Step::Bad(Reject::Checksum);
@@ -178,7 +183,7 @@ impl Framer for A50Framer {
             Ok(r) => Decoded::Frame(r),
             Err(r) => Decoded::Rejected(r),
         };
-        Step::Done(end + 1, result)
+        Step::Done(text.len() + 1, result)
     }
 }
 

@@ -33,13 +33,22 @@
 //! degrees true, altitude and geoid separation in metres.
 
 use crate::scan::{Framer, Step, scanner_decoder};
-use crate::text::{hex_byte, opt_f64, opt_u64, write_fixed, write_fmt};
+use crate::text::{CheckedLine, LineRules, checked_line, opt_f64, opt_u64, write_fixed, write_fmt};
 use crate::{Decoded, Reject};
 
 /// Longest sentence accepted, including `$` and CR LF (NMEA says 82; we are lenient).
 pub const MAX_SENTENCE_LEN: usize = 96;
 /// Longest sentence text before the line ending.
 const MAX_TEXT: usize = MAX_SENTENCE_LEN - 2;
+
+/// `$`, printable text (a `$` in it starts the next sentence), `*HH`, CR or LF.
+const LINE: LineRules = LineRules {
+    scan_from: 1,
+    scan_len: MAX_TEXT,
+    too_long: MAX_TEXT + 1,
+    restart: Some(b'$'),
+    min_star: 1,
+};
 /// Metres per second in one knot.
 pub const MPS_PER_KNOT: f64 = 1852.0 / 3600.0;
 /// Longest address (talker + sentence type) kept in [`Address`].
@@ -218,36 +227,9 @@ impl Framer for NmeaFramer {
     }
 
     fn step(&self, buf: &[u8]) -> Step<Sentence> {
-        let mut end = None;
-        for (i, &c) in buf.iter().enumerate().skip(1).take(MAX_TEXT) {
-            match c {
-                b'\r' | b'\n' => {
-                    end = Some(i);
-                    break;
-                }
-                // A new sentence before this one ended: this one was cut short.
-                b'$' => return Step::Bad(Reject::Framing),
-                0x20..=0x7E => {}
-                _ => return Step::Bad(Reject::Framing),
-            }
-        }
-        let Some(end) = end else {
-            return if buf.len() > MAX_TEXT {
-                Step::Bad(Reject::Framing)
-            } else {
-                Step::NeedMore
-            };
-        };
-        let text = &buf[..end];
-        // `$ body * H H`: the checksum is the last three characters.
-        let Some(star) = end.checked_sub(3) else {
-            return Step::Bad(Reject::Framing);
-        };
-        if star < 1 || text[star] != b'*' {
-            return Step::Bad(Reject::Framing);
-        }
-        let Some(sent) = hex_byte(text[star + 1], text[star + 2]) else {
-            return Step::Bad(Reject::Framing);
+        let CheckedLine { text, star, sent } = match checked_line(buf, &LINE) {
+            Ok(line) => line,
+            Err(step) => return step,
         };
         let body = &text[1..star];
         if crate::checksum::xor8(body) != sent {
@@ -257,7 +239,7 @@ impl Framer for NmeaFramer {
             Ok(s) => Decoded::Frame(s),
             Err(r) => Decoded::Rejected(r),
         };
-        Step::Done(end + 1, result)
+        Step::Done(text.len() + 1, result)
     }
 }
 

@@ -136,46 +136,60 @@ impl PingSettings {
     }
 }
 
-/// The echo samples of one ping.
+/// Up to `N` bytes held inline, so that decoding never allocates.
 #[derive(Clone, Copy)]
-pub struct Samples {
-    bytes: [u8; MAX_SAMPLES],
+struct Inline<const N: usize> {
+    bytes: [u8; N],
     len: u16,
 }
 
-impl Samples {
-    /// Samples from `bytes`; `None` if more than [`MAX_SAMPLES`].
-    pub fn new(bytes: &[u8]) -> Option<Self> {
-        let mut s = Samples {
-            bytes: [0; MAX_SAMPLES],
+impl<const N: usize> Inline<N> {
+    fn new(bytes: &[u8]) -> Option<Self> {
+        let mut inline = Self {
+            bytes: [0; N],
             len: u16::try_from(bytes.len()).ok()?,
         };
-        s.bytes.get_mut(..bytes.len())?.copy_from_slice(bytes);
-        Some(s)
+        inline.bytes.get_mut(..bytes.len())?.copy_from_slice(bytes);
+        Some(inline)
     }
 
-    /// The samples, nearest first (return strength, 0..=255).
-    pub fn as_slice(&self) -> &[u8] {
-        &self.bytes[..usize::from(self.len).min(MAX_SAMPLES)]
+    fn get(&self) -> &[u8] {
+        &self.bytes[..usize::from(self.len).min(N)]
     }
 }
 
-impl Default for Samples {
+impl<const N: usize> Default for Inline<N> {
     fn default() -> Self {
-        Samples {
-            bytes: [0; MAX_SAMPLES],
+        Self {
+            bytes: [0; N],
             len: 0,
         }
     }
 }
 
-impl PartialEq for Samples {
+impl<const N: usize> PartialEq for Inline<N> {
     fn eq(&self, other: &Self) -> bool {
-        self.as_slice() == other.as_slice()
+        self.get() == other.get()
     }
 }
 
-impl Eq for Samples {}
+impl<const N: usize> Eq for Inline<N> {}
+
+/// The echo samples of one ping.
+#[derive(Clone, Copy, Default, PartialEq, Eq)]
+pub struct Samples(Inline<MAX_SAMPLES>);
+
+impl Samples {
+    /// Samples from `bytes`; `None` if more than [`MAX_SAMPLES`].
+    pub fn new(bytes: &[u8]) -> Option<Self> {
+        Inline::new(bytes).map(Self)
+    }
+
+    /// The samples, nearest first (return strength, 0..=255).
+    pub fn as_slice(&self) -> &[u8] {
+        self.0.get()
+    }
+}
 
 impl core::fmt::Debug for Samples {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
@@ -207,25 +221,17 @@ impl Sector {
 
 /// A nack's text.
 #[derive(Clone, Copy, PartialEq, Eq)]
-pub struct Text {
-    bytes: [u8; MAX_TEXT],
-    len: u8,
-}
+pub struct Text(Inline<MAX_TEXT>);
 
 impl Text {
     /// Text from bytes; `None` if longer than [`MAX_TEXT`].
     pub fn new(bytes: &[u8]) -> Option<Self> {
-        let mut t = Text {
-            bytes: [0; MAX_TEXT],
-            len: u8::try_from(bytes.len()).ok()?,
-        };
-        t.bytes.get_mut(..bytes.len())?.copy_from_slice(bytes);
-        Some(t)
+        Inline::new(bytes).map(Self)
     }
 
     /// The text's bytes (ASCII, not necessarily NUL-terminated).
     pub fn as_bytes(&self) -> &[u8] {
-        &self.bytes[..usize::from(self.len).min(MAX_TEXT)]
+        self.0.get()
     }
 }
 

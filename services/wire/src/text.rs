@@ -34,6 +34,72 @@ pub(crate) fn hex_byte(hi: u8, lo: u8) -> Option<u8> {
     Some(hex_value(hi)? << 4 | hex_value(lo)?)
 }
 
+/// How an ASCII protocol frames its lines: printable text from a start marker to CR or LF,
+/// ending in a `*HH` checksum.
+pub(crate) struct LineRules {
+    /// The index the scan for the end starts from (after the start marker).
+    pub(crate) scan_from: usize,
+    /// How many bytes the scan looks at.
+    pub(crate) scan_len: usize,
+    /// A buffer this long with no end in it holds an overlong line.
+    pub(crate) too_long: usize,
+    /// A byte that starts a new line: seen before the end, the line was cut short.
+    pub(crate) restart: Option<u8>,
+    /// The `*` may stand no earlier than this index.
+    pub(crate) min_star: usize,
+}
+
+/// A whole line whose checksum digits are well formed (not yet compared).
+pub(crate) struct CheckedLine<'a> {
+    /// The line without its CR or LF.
+    pub(crate) text: &'a [u8],
+    /// The index of the `*`.
+    pub(crate) star: usize,
+    /// The checksum the line carries.
+    pub(crate) sent: u8,
+}
+
+/// Finds the line at the start of `buf` under `rules`: the line, or what the scanner does
+/// instead (wait for more bytes, or drop a byte as [`Reject::Framing`]).
+pub(crate) fn checked_line<'a, F>(
+    buf: &'a [u8],
+    rules: &LineRules,
+) -> Result<CheckedLine<'a>, crate::scan::Step<F>> {
+    use crate::scan::Step;
+    let mut end = None;
+    for (i, &c) in buf
+        .iter()
+        .enumerate()
+        .skip(rules.scan_from)
+        .take(rules.scan_len)
+    {
+        match c {
+            b'\r' | b'\n' => {
+                end = Some(i);
+                break;
+            }
+            c if Some(c) == rules.restart => return Err(Step::Bad(Reject::Framing)),
+            0x20..=0x7E => {}
+            _ => return Err(Step::Bad(Reject::Framing)),
+        }
+    }
+    let Some(end) = end else {
+        return Err(if buf.len() >= rules.too_long {
+            Step::Bad(Reject::Framing)
+        } else {
+            Step::NeedMore
+        });
+    };
+    let text = &buf[..end];
+    // The checksum is the last three characters: `* H H`.
+    let star = end
+        .checked_sub(3)
+        .filter(|&star| star >= rules.min_star && text[star] == b'*')
+        .ok_or(Step::Bad(Reject::Framing))?;
+    let sent = hex_byte(text[star + 1], text[star + 2]).ok_or(Step::Bad(Reject::Framing))?;
+    Ok(CheckedLine { text, star, sent })
+}
+
 /// Parses a decimal number (`f64::from_str` syntax). Empty is `None`; text that is not a
 /// number is [`Reject::Framing`]; NaN or an infinity (spelled out, or by overflow) is
 /// [`Reject::Range`].
