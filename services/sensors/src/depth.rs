@@ -482,6 +482,15 @@ mod tests {
         Reply { address: 1, body }
     }
 
+    /// A device on `config`, opened and ticked once at time 0; what it sent.
+    fn opened(config: &DepthConfig) -> (DepthDevice, Vec<u8>) {
+        let mut d = DepthDevice::new(config);
+        let mut requests = Vec::new();
+        d.on_open(0, &mut DeviceIo::new(&mut requests));
+        d.on_tick(0, &mut DeviceIo::new(&mut requests));
+        (d, requests)
+    }
+
     fn decode_requests(bytes: &[u8]) -> Vec<keller::Request> {
         let mut d = keller::RequestDecoder::new();
         let mut out = Vec::new();
@@ -500,10 +509,7 @@ mod tests {
             temperature_period_ms: 1000,
             ..DepthConfig::default()
         };
-        let mut d = DepthDevice::new(&config);
-        let mut requests = Vec::new();
-        d.on_open(0, &mut DeviceIo::new(&mut requests));
-        d.on_tick(0, &mut DeviceIo::new(&mut requests));
+        let (mut d, mut requests) = opened(&config);
         assert_eq!(
             decode_requests(&requests),
             vec![keller::Request::Initialise { address: 1 }]
@@ -578,10 +584,7 @@ mod tests {
             reinit_after_timeouts: 3,
             ..DepthConfig::default()
         };
-        let mut d = DepthDevice::new(&config);
-        let mut requests = Vec::new();
-        d.on_open(0, &mut DeviceIo::new(&mut requests));
-        d.on_tick(0, &mut DeviceIo::new(&mut requests));
+        let (mut d, mut requests) = opened(&config);
         d.on_frame(
             reply(ReplyBody::Initialise(DeviceInfo::default())),
             0,
@@ -611,10 +614,7 @@ mod tests {
 
     #[test]
     fn not_initialised_sends_it_back_to_initialising_and_out_of_range_depth_is_rejected() {
-        let mut d = DepthDevice::new(&DepthConfig::default());
-        let mut requests = Vec::new();
-        d.on_open(0, &mut DeviceIo::new(&mut requests));
-        d.on_tick(0, &mut DeviceIo::new(&mut requests));
+        let (mut d, mut requests) = opened(&DepthConfig::default());
         d.on_frame(
             reply(ReplyBody::Initialise(DeviceInfo::default())),
             0,

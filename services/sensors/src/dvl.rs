@@ -658,17 +658,8 @@ mod tests {
 
     fn wrz(vx: f64, valid: bool, altitude: f64) -> a50::VelocityReport {
         a50::VelocityReport {
-            vx_mps: vx,
-            vy_mps: -0.4,
-            vz_mps: 0.1,
             valid,
-            altitude_m: altitude,
-            fom_mps: 0.002,
-            covariance: [0.0; 9],
-            time_of_validity_us: 0,
-            time_of_transmission_us: 0,
-            time_since_last_ms: 200.0,
-            status: 0,
+            ..a50::VelocityReport::locked([vx, -0.4, 0.1], altitude)
         }
     }
 

@@ -817,7 +817,9 @@ mod tests {
         assert_eq!(c.next(3), (65539, 0), "a repeat is not a gap");
     }
 
+    /// Hands `device` an ack; `requests` then holds only what it sends in answer.
     fn ack(device: &mut ImuDevice, mid: u8, payload: &[u8], now: u64, requests: &mut Vec<u8>) {
+        requests.clear();
         let mut io = DeviceIo::new(requests);
         let outcome = device.on_frame(Message::new(mid, payload).unwrap(), now, now, &mut io);
         assert_eq!(outcome, FrameOutcome::Ignore);
@@ -840,7 +842,6 @@ mod tests {
         let mut requests = Vec::new();
         device.on_open(0, &mut DeviceIo::new(&mut requests));
         assert_eq!(requests, [0xFA, 0xFF, 0x30, 0x00, 0xD1], "GoToConfig");
-        requests.clear();
         // An ack of something else does not advance it.
         ack(
             &mut device,
@@ -870,7 +871,6 @@ mod tests {
                 (0xC024, 100)
             ]
         );
-        requests.clear();
         ack(
             &mut device,
             mid::OUTPUT_CONFIGURATION,
@@ -879,7 +879,6 @@ mod tests {
             &mut requests,
         );
         assert_eq!(requests, [0xFA, 0xFF, 0x10, 0x00, 0xF1], "GoToMeasurement");
-        requests.clear();
         ack(
             &mut device,
             mid::GO_TO_MEASUREMENT_ACK,

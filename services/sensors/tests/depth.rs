@@ -188,14 +188,9 @@ fn initialises_polls_at_the_rate_converts_to_depth_and_counts_bad_replies() {
     assert_eq!(counter(&health, "exception"), 1, "{:?}", health.counters());
 
     // Replugged: the transmitter lost power too; the driver initialises it again.
-    device.replug(Duration::from_millis(300));
     t.initialised = false;
     let before = t.initialise_requests;
-    assert!(
-        device.wait_connected(Duration::from_secs(20)),
-        "{}",
-        driver.log()
-    );
+    device.replug_and_reconnect(Duration::from_millis(300), &driver);
     let mut after = Vec::new();
     let start = Instant::now();
     let mut decoder = RequestDecoder::new();
@@ -210,10 +205,5 @@ fn initialises_polls_at_the_rate_converts_to_depth_and_counts_bad_replies() {
         driver.log()
     );
     assert!(t.initialise_requests > before);
-    let health = bus
-        .wait_health(driver.pid(), Duration::from_secs(10), |h| {
-            counter(h, "reopened") >= 1
-        })
-        .unwrap();
-    assert_eq!(counter(&health, "reopened"), 1);
+    bus.assert_reopened_once(&driver);
 }

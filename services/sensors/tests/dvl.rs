@@ -123,12 +123,7 @@ fn pd0_bottom_track_becomes_body_velocity_and_bad_ensembles_are_counted_not_publ
     assert!(counter(&health, "checksum") >= 1, "{:?}", health.counters());
     assert!(counter(&health, "accepted") >= samples.len() as u64);
 
-    device.replug(Duration::from_millis(300));
-    assert!(
-        device.wait_connected(Duration::from_secs(20)),
-        "not reopened: {}",
-        driver.log()
-    );
+    device.replug_and_reconnect(Duration::from_millis(300), &driver);
     let mut after = Vec::new();
     stream(
         &device,
@@ -142,12 +137,7 @@ fn pd0_bottom_track_becomes_body_velocity_and_bad_ensembles_are_counted_not_publ
         driver.log()
     );
     assert!(after.iter().all(|(s, _)| (100..130).contains(&frame_of(s))));
-    let health = bus
-        .wait_health(driver.pid(), Duration::from_secs(10), |h| {
-            counter(h, "reopened") >= 1
-        })
-        .unwrap();
-    assert_eq!(counter(&health, "reopened"), 1);
+    bus.assert_reopened_once(&driver);
 }
 
 fn wrz(vx: f64, valid: bool) -> Vec<u8> {
@@ -155,17 +145,12 @@ fn wrz(vx: f64, valid: bool) -> Vec<u8> {
     a50::encode_velocity_report(
         &mut out,
         &a50::VelocityReport {
-            vx_mps: vx,
-            vy_mps: -0.4,
-            vz_mps: 0.1,
             valid,
             altitude_m: if valid { 3.25 } else { -1.0 },
-            fom_mps: 0.002,
             covariance: [1e-6, 0.0, 0.0, 0.0, 1e-6, 0.0, 0.0, 0.0, 1e-6],
             time_of_validity_us: 1_700_000_000_000_000,
             time_of_transmission_us: 1_700_000_000_010_000,
-            time_since_last_ms: 200.0,
-            status: 0,
+            ..a50::VelocityReport::locked([vx, -0.4, 0.1], 3.25)
         },
     );
     out

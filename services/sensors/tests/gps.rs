@@ -178,12 +178,7 @@ fn gga_rmc_vtg_become_ned_fixes_without_fix_is_invalid_and_corrupt_sentences_are
         driver.log()
     );
 
-    device.replug(Duration::from_millis(300));
-    assert!(
-        device.wait_connected(Duration::from_secs(20)),
-        "{}",
-        driver.log()
-    );
+    device.replug_and_reconnect(Duration::from_millis(300), &driver);
     let mut after = Vec::new();
     stream(
         &device,
@@ -196,12 +191,7 @@ fn gga_rmc_vtg_become_ned_fixes_without_fix_is_invalid_and_corrupt_sentences_are
         "publishing did not resume: {}",
         driver.log()
     );
-    let health = bus
-        .wait_health(driver.pid(), Duration::from_secs(10), |h| {
-            counter(h, "reopened") >= 1
-        })
-        .unwrap();
-    assert_eq!(counter(&health, "reopened"), 1);
+    bus.assert_reopened_once(&driver);
 }
 
 /// A fix far from the configured origin is refused, and says so: counted by its reason,

@@ -3,6 +3,7 @@
 
 mod common;
 
+use auv_sensors::imu::{ImuConfig, ImuDevice};
 use auv_wire::xsens::{self, Message, OutputConfiguration, XsensDecoder, data_id, mid};
 use common::*;
 use ipc_types::topics::IMU;
@@ -119,21 +120,13 @@ fn configures_the_mti_publishes_body_frame_samples_counts_bad_frames_and_survive
     );
     let imu = bus.bus.subscriber(IMU).unwrap();
 
+    // The process asks for the outputs its device asks for (their ids and rates are pinned in
+    // the device's unit test).
     let asked = answer_configuration(&mut device);
-    let ids: Vec<(u16, u16)> = asked
-        .entries()
-        .iter()
-        .map(|e| (e.data_id, e.frequency_hz))
-        .collect();
+    let device_asks = ImuDevice::new(&ImuConfig::default());
     assert_eq!(
-        ids,
-        vec![
-            (0x1020, 0xFFFF),
-            (0x1060, 0xFFFF),
-            (0x4024, 100),
-            (0x8024, 100),
-            (0xC024, 100)
-        ]
+        asked.entries(),
+        device_asks.output_configuration().entries()
     );
 
     // Corrupt frames: a wrong checksum, NaN acceleration, a rate beyond 2000 °/s, a truncated
@@ -222,12 +215,7 @@ fn configures_the_mti_publishes_body_frame_samples_counts_bad_frames_and_survive
     );
 
     // The port vanishes (a USB adapter pulled, the simulator restarted) and comes back.
-    device.replug(Duration::from_millis(400));
-    assert!(
-        device.wait_connected(Duration::from_secs(20)),
-        "not reopened: {}",
-        driver.log()
-    );
+    device.replug_and_reconnect(Duration::from_millis(400), &driver);
     answer_configuration(&mut device);
     let mut after = Vec::new();
     stream(&device, &imu, 1000..1050, &|_| None, &mut after);
@@ -242,12 +230,7 @@ fn configures_the_mti_publishes_body_frame_samples_counts_bad_frames_and_survive
             .iter()
             .all(|(s, _)| (1000..1050).contains(&(s.device_counter & 0xFFFF)))
     );
-    let health = bus
-        .wait_health(driver.pid(), Duration::from_secs(10), |h| {
-            counter(h, "reopened") >= 1
-        })
-        .expect("health");
-    assert_eq!(counter(&health, "reopened"), 1, "{:?}", health.counters());
+    bus.assert_reopened_once(&driver);
     assert!(
         driver.log().contains("serial port lost"),
         "{}",

@@ -172,12 +172,7 @@ fn steers_across_the_sector_turns_profiles_into_contacts_and_counts_bad_replies(
     // Request 5's corrupt reply is never followed by one, and request 9 got none.
     assert!(counter(&health, "timeout") >= 2, "{:?}", health.counters());
 
-    device.replug(Duration::from_millis(300));
-    assert!(
-        device.wait_connected(Duration::from_secs(20)),
-        "{}",
-        driver.log()
-    );
+    device.replug_and_reconnect(Duration::from_millis(300), &driver);
     let mut after = Vec::new();
     let before = emulator.requests;
     let start = Instant::now();
@@ -194,10 +189,5 @@ fn steers_across_the_sector_turns_profiles_into_contacts_and_counts_bad_replies(
         "publishing did not resume: {}",
         driver.log()
     );
-    let health = bus
-        .wait_health(driver.pid(), Duration::from_secs(10), |h| {
-            counter(h, "reopened") >= 1
-        })
-        .unwrap();
-    assert_eq!(counter(&health, "reopened"), 1);
+    bus.assert_reopened_once(&driver);
 }

@@ -144,19 +144,7 @@ fn dvl_steady_state_allocates_nothing_in_both_protocols() {
             );
             a50::encode_velocity_report(
                 &mut out,
-                &a50::VelocityReport {
-                    vx_mps: 1.0 + f64::from(k) * 0.001,
-                    vy_mps: 0.0,
-                    vz_mps: 0.0,
-                    valid: true,
-                    altitude_m: 3.0,
-                    fom_mps: 0.002,
-                    covariance: [0.0; 9],
-                    time_of_validity_us: 0,
-                    time_of_transmission_us: 0,
-                    time_since_last_ms: 200.0,
-                    status: 0,
-                },
+                &a50::VelocityReport::locked([1.0 + f64::from(k) * 0.001, 0.0, 0.0], 3.0),
             );
             out
         })

@@ -192,6 +192,16 @@ impl DeviceEnd {
         std::thread::sleep(gone_for);
         self.pty = Pty::open(Some(&link)).expect("pty");
     }
+
+    /// [`Self::replug`], then asserts that `driver` opens the new port within 20 s.
+    pub fn replug_and_reconnect(&mut self, gone_for: Duration, driver: &Driver) {
+        self.replug(gone_for);
+        assert!(
+            self.wait_connected(Duration::from_secs(20)),
+            "the port was not opened again: {}",
+            driver.log()
+        );
+    }
 }
 
 /// The test's connection to the bus of `domain`.
@@ -242,6 +252,22 @@ impl TestBus {
             }
         }
         last
+    }
+
+    /// Asserts that `driver` reports having reopened its port exactly once (after a replug).
+    pub fn assert_reopened_once(&self, driver: &Driver) {
+        let health = self
+            .wait_health(driver.pid(), Duration::from_secs(10), |h| {
+                counter(h, "reopened") >= 1
+            })
+            .expect("a health report");
+        assert_eq!(
+            counter(&health, "reopened"),
+            1,
+            "{:?}\n{}",
+            health.counters(),
+            driver.log()
+        );
     }
 }
 
