@@ -5,7 +5,9 @@
 mod common;
 
 use auv_estimator::{Aid, Config, Estimator, Mode};
-use auv_synthetic::{DepthModel, DvlModel, DvlSpec, ImuModel, ImuSpec, LineProfile, Path};
+use auv_synthetic::{
+    DepthModel, DvlModel, DvlSpec, ImuModel, ImuSpec, LineProfile, Path, tank_run,
+};
 use common::{Rng, Sensors, config_for, drive, horizontal_error_m, seeds};
 
 fn dvl_config(spec: &ImuSpec, start: [f64; 3]) -> Config {
@@ -27,31 +29,9 @@ fn dvl_sensors(spec: ImuSpec, altitude_m: f64) -> Sensors {
     }
 }
 
-/// The tank: depth 0.5 m, 1 m above the bottom, heading fixed (the 3-axis motion system moves
-/// the sensors without turning them), 0.2 m/s between waypoints, 5 s at each.
-/// A waypoint: name, time of arrival plus the hold (s), position N, E (m).
-type Waypoint = (&'static str, f64, [f64; 2]);
-
-fn tank() -> (Path, Vec<Waypoint>) {
-    let z = 0.5;
-    let legs = [
-        ("B", [0.0, 1.4]),
-        ("C", [2.6, 1.4]),
-        ("B", [0.0, 1.4]),
-        ("A", [0.0, 0.0]),
-    ];
-    let mut path = Path::new([0.0, 0.0, z], [0.0, 0.0, 30.0]).hold(15.0);
-    let mut marks = Vec::new();
-    for (name, p) in legs {
-        path = path.line_to([p[0], p[1], z], 0.2, 1.0).hold(5.0);
-        marks.push((name, path.duration_s(), p));
-    }
-    (path, marks)
-}
-
 #[test]
 fn dvl_ins_tank_waypoints() {
-    let (path, marks) = tank();
+    let (path, marks) = tank_run();
     let mut worst = 0.0f64;
     for seed in seeds() {
         let spec = ImuSpec::default();
@@ -66,7 +46,7 @@ fn dvl_ins_tank_waypoints() {
             &mut noise,
             |_| false,
             |s| {
-                if marks.iter().any(|m| (m.1 - s.t_s).abs() < 0.005) {
+                if marks.iter().any(|m| (m.t_s - s.t_s).abs() < 0.005) {
                     errors.push(horizontal_error_m(s.out, s.truth));
                 }
                 if s.t_s > 12.0 {
@@ -80,7 +60,7 @@ fn dvl_ins_tank_waypoints() {
         let text: Vec<String> = marks
             .iter()
             .zip(&errors)
-            .map(|(m, e)| format!("{} {:.3} m", m.0, e))
+            .map(|(m, e)| format!("{} {:.3} m", m.name, e))
             .collect();
         println!("dvl-ins-tank seed {seed}: error at {}", text.join(", "));
         worst = errors.iter().copied().fold(worst, f64::max);

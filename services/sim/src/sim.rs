@@ -89,6 +89,22 @@ pub struct Simulator {
     rx: Box<[u8; 4096]>,
 }
 
+/// The emulators' view of `$sim` at `$time_s` with their device's `$faults` (a macro, so that
+/// it borrows the fields apart from the device slot the caller holds).
+macro_rules! context {
+    ($sim:ident, $time_s:expr, $faults:expr) => {
+        Context {
+            time_s: $time_s,
+            dt_s: $sim.dt_s,
+            truth: &$sim.truth,
+            plant: &$sim.plant,
+            env: &$sim.env,
+            faults: $faults,
+            inputs: &mut $sim.inputs,
+        }
+    };
+}
+
 impl Simulator {
     /// A simulator for `config` and the vehicle `params`, its devices on `ports`.
     pub fn new(
@@ -341,15 +357,7 @@ impl Simulator {
                 if faults.is(SimFaultKind::Dropout) {
                     continue;
                 }
-                let mut cx = Context {
-                    time_s,
-                    dt_s: self.dt_s,
-                    truth: &self.truth,
-                    plant: &self.plant,
-                    env: &self.env,
-                    faults,
-                    inputs: &mut self.inputs,
-                };
+                let mut cx = context!(self, time_s, faults);
                 let mut tx = Tx::new(&mut slot.link, faults);
                 slot.emulator.receive(&self.rx[..n], &mut cx, &mut tx);
             }
@@ -373,15 +381,7 @@ impl Simulator {
         self.refresh_truth();
         for slot in &mut self.slots {
             let faults = self.faults.device(slot.device);
-            let mut cx = Context {
-                time_s,
-                dt_s: self.dt_s,
-                truth: &self.truth,
-                plant: &self.plant,
-                env: &self.env,
-                faults,
-                inputs: &mut self.inputs,
-            };
+            let mut cx = context!(self, time_s, faults);
             let mut tx = Tx::new(&mut slot.link, faults);
             slot.emulator.tick(&mut cx, &mut tx);
         }

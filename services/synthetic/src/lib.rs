@@ -148,6 +148,39 @@ enum Kind {
     },
 }
 
+/// A named place a path stops at, and when it gets there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mark {
+    pub name: &'static str,
+    /// The end of the hold there (s from the start).
+    pub t_s: f64,
+    pub position_ne_m: [f64; 2],
+}
+
+/// The dissertation's tank run (Fig. 4.20): 15 s still, then A(0,0) → B(0,1.4) → C(2.6,1.4)
+/// → B → A at 0.2 m/s, 0.5 m deep, 5 s at each waypoint; the heading stays at 30° (the motion
+/// rig translates the sensors without turning them). The path and its waypoints.
+pub fn tank_run() -> (Path, Vec<Mark>) {
+    let depth_m = 0.5;
+    let legs = [
+        ("B", [0.0, 1.4]),
+        ("C", [2.6, 1.4]),
+        ("B", [0.0, 1.4]),
+        ("A", [0.0, 0.0]),
+    ];
+    let mut path = Path::new([0.0, 0.0, depth_m], [0.0, 0.0, 30.0]).hold(15.0);
+    let mut marks = Vec::new();
+    for (name, p) in legs {
+        path = path.line_to([p[0], p[1], depth_m], 0.2, 1.0).hold(5.0);
+        marks.push(Mark {
+            name,
+            t_s: path.duration_s(),
+            position_ne_m: p,
+        });
+    }
+    (path, marks)
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Leg {
     t0_s: f64,

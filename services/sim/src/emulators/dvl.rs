@@ -33,7 +33,7 @@ use super::{Context, Emulator, Schedule, UtcClock};
 use crate::link::Tx;
 use crate::sensors::{DvlModel, DvlReading, DvlSpec, Noise, body_to_ned};
 use auv_wire::a50::{self, VelocityReport};
-use auv_wire::pd0::{self, BottomTrack, Coordinates, EnsembleSpec, RtcTime};
+use auv_wire::pd0::{self, BottomTrack, Coordinates, EnsembleSpec};
 use ipc_types::{SimDevice, SimFaultKind};
 use nalgebra::{Rotation3, Vector3};
 use serde::Deserialize;
@@ -161,15 +161,7 @@ impl DvlEmulator {
         }
         let spec = EnsembleSpec {
             ensemble_number: self.ensemble,
-            time: RtcTime {
-                year: utc.year,
-                month: utc.month,
-                day: utc.day,
-                hour: utc.hour,
-                minute: utc.minute,
-                second: utc.second,
-                hundredths: utc.hundredths,
-            },
+            time: utc,
             coordinates: match self.config.coordinates {
                 Pd0Coordinates::Ship => Coordinates::Ship,
                 Pd0Coordinates::Earth => Coordinates::Earth,

@@ -94,29 +94,9 @@ impl MassShifterEmulator {
             },
         }
     }
-
-    /// Frames received with a bad CRC.
-    pub fn crc_errors(&self) -> u64 {
-        self.core.crc_errors
-    }
 }
 
-impl Emulator for MassShifterEmulator {
-    fn device(&self) -> SimDevice {
-        SimDevice::MassShifter
-    }
-
-    fn receive(&mut self, bytes: &[u8], cx: &mut Context<'_>, tx: &mut Tx<'_>) {
-        super::decode_each(&mut self.decoder, bytes, |result| {
-            self.core.handle(result, cx, tx)
-        });
-        self.core.drive(cx);
-    }
-
-    fn tick(&mut self, cx: &mut Context<'_>, _tx: &mut Tx<'_>) {
-        self.core.drive(cx);
-    }
-}
+auvbus_board!(MassShifterEmulator, SimDevice::MassShifter);
 
 impl Core {
     fn timed_out(&self, now_s: f64) -> bool {

@@ -18,6 +18,36 @@
 //! | `thruster` | [`thruster`] | `auvbus` thruster command / status |
 //! | `mass-shifter` | [`mass_shifter`] | `auvbus` mass-shifter command / status |
 
+/// The `auvbus` boards' emulator impl: each is a decoder (`self.decoder`) in front of a core
+/// (`self.core`) that handles a decoded frame, drives the plant every cycle and counts CRC errors.
+macro_rules! auvbus_board {
+    ($emulator:ty, $device:expr) => {
+        impl $emulator {
+            /// Frames received with a bad CRC.
+            pub fn crc_errors(&self) -> u64 {
+                self.core.crc_errors
+            }
+        }
+
+        impl Emulator for $emulator {
+            fn device(&self) -> SimDevice {
+                $device
+            }
+
+            fn receive(&mut self, bytes: &[u8], cx: &mut Context<'_>, tx: &mut Tx<'_>) {
+                super::decode_each(&mut self.decoder, bytes, |result| {
+                    self.core.handle(result, cx, tx)
+                });
+                self.core.drive(cx);
+            }
+
+            fn tick(&mut self, cx: &mut Context<'_>, _tx: &mut Tx<'_>) {
+                self.core.drive(cx);
+            }
+        }
+    };
+}
+
 pub mod depth;
 pub mod dvl;
 pub mod gps;
@@ -128,18 +158,9 @@ pub struct UtcClock {
     pub epoch_unix_s: f64,
 }
 
-/// A broken-down UTC time.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct UtcTime {
-    pub year: u16,
-    pub month: u8,
-    pub day: u8,
-    pub hour: u8,
-    pub minute: u8,
-    pub second: u8,
-    /// Hundredths of a second.
-    pub hundredths: u8,
-}
+/// A broken-down UTC time: the fields a PD0 real-time clock carries, which the NMEA devices
+/// print too.
+pub use auv_wire::pd0::RtcTime as UtcTime;
 
 impl UtcClock {
     /// From a date (`ddmmyy`, 20yy) and a time of day (s since midnight) at simulated time 0.

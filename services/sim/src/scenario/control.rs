@@ -7,7 +7,7 @@
 //! metres, as the dissertation's (x, y).
 
 use super::plot::{Panel, Series, svg};
-use super::stack::{FilterStart, NavSource, SensorSpecs, Stack, StackSetup, under_way};
+use super::stack::{FilterStart, SensorSpecs, Stack, StackSetup, under_way};
 use super::{Options, Report, ScenarioError};
 use crate::plant::{Environment, Obstacle, PlantState, Seafloor, floating_depth_m};
 use auv_control::{
@@ -498,29 +498,9 @@ fn pillar(north_m: f64, east_m: f64, side_m: f64) -> Obstacle {
     }
 }
 
-/// The setup every closed-loop scenario starts from: the stack's configs, the given world and
-/// initial state, navigation from the filter started on the true state (the dissertation's
-/// runs start under way) unless `--truth-nav`.
+/// The setup every closed-loop scenario here starts from ([`StackSetup::scenario`]).
 fn setup(options: &Options, environment: Environment, initial: PlantState) -> StackSetup {
-    let c = &options.configs;
-    StackSetup {
-        vehicle: c.vehicle.clone(),
-        environment,
-        initial,
-        autopilot: c.control,
-        actuators: c.actuators.clone(),
-        servo: c.servo,
-        estimator: c.estimator,
-        sensors: SensorSpecs::default(),
-        nav: if options.truth_nav {
-            NavSource::Truth
-        } else {
-            NavSource::Estimator
-        },
-        filter_start: FilterStart::FromTruth,
-        seed: options.seed,
-        imu_outages_s: Vec::new(),
-    }
+    StackSetup::scenario(options, environment, initial)
 }
 
 /// Flies `stack` for up to `duration_s` with the command `program(t)`; stops early when

@@ -9,7 +9,7 @@
 //! roll, pitch and yaw; position errors against the truth.
 
 use super::plot::{Panel, Series, svg};
-use super::stack::{FilterStart, NavSource, SensorSpecs, Stack, StackSetup};
+use super::stack::{SensorSpecs, Stack, StackSetup};
 use super::{Options, Report, ScenarioError, json_number};
 use crate::plant::{Environment, Seafloor};
 use crate::sensors::{DepthModel, DvlModel, GRAVITY_MPS2, GpsModel, ImuModel, Noise};
@@ -17,7 +17,7 @@ use auv_control::{Command, Mission, Mode as ControlMode, SpeedRef, VerticalRef, 
 use auv_estimator::math::wrap_pi;
 use auv_estimator::metrics::ErrorStats;
 use auv_estimator::{Aid, Estimator, NavOutput};
-use auv_synthetic::{Motion, Path, RockAxis};
+use auv_synthetic::{Motion, Path, RockAxis, tank_run};
 use ipc_types::SimTruth;
 use serde_json::json;
 
@@ -465,21 +465,9 @@ pub fn gps_ins_walk(options: &Options) -> Result<Report, ScenarioError> {
 /// 1 m above the bottom, heading fixed (the motion rig translates the sensors); DVL, depth and
 /// compass, no GPS. Error at each waypoint.
 pub fn dvl_ins_tank(options: &Options) -> Result<Report, ScenarioError> {
-    let z = 0.5;
-    let legs = [
-        ("B", [0.0, 1.4]),
-        ("C", [2.6, 1.4]),
-        ("B", [0.0, 1.4]),
-        ("A", [0.0, 0.0]),
-    ];
-    let mut path = Path::new([0.0, 0.0, z], [0.0, 0.0, 30.0]).hold(15.0);
-    let mut marks = Vec::new();
-    for (name, p) in legs {
-        path = path.line_to([p[0], p[1], z], 0.2, 1.0).hold(5.0);
-        marks.push((name, path.duration_s()));
-    }
+    let (path, marks) = tank_run();
     let mut config = options.configs.estimator;
-    config.initial.position_ned_m = [0.0, 0.0, z];
+    config.initial.position_ned_m = path.motion(0.0).position_ned_m.into();
     config.initial.position_sigma_m = [0.01, 0.01, 0.1];
     config.gps_position.enabled = false;
     config.gps_velocity.enabled = false;
@@ -498,7 +486,7 @@ pub fn dvl_ins_tank(options: &Options) -> Result<Report, ScenarioError> {
             if s.t_s > 15.0 {
                 max_err = max_err.max(err);
             }
-            if marks.iter().any(|m| (m.1 - s.t_s).abs() < 0.005) {
+            if marks.iter().any(|m| (m.t_s - s.t_s).abs() < 0.005) {
                 errors.push(err);
             }
             if s.t_s > 10.0 && ((s.t_s * 100.0).round() as u64).is_multiple_of(10) {
@@ -516,7 +504,10 @@ pub fn dvl_ins_tank(options: &Options) -> Result<Report, ScenarioError> {
         "pos_err_at_waypoints_m",
         errors.iter().map(|e| json_number(*e)).collect::<Vec<_>>(),
     );
-    r.figure("waypoints", marks.iter().map(|m| m.0).collect::<Vec<_>>());
+    r.figure(
+        "waypoints",
+        marks.iter().map(|m| m.name).collect::<Vec<_>>(),
+    );
     let worst = errors.iter().copied().fold(0.0, f64::max);
     r.number("max_err_at_waypoints_m", worst);
     r.number("max_pos_err_m", max_err);
@@ -577,31 +568,17 @@ pub fn dvl_ins_long(options: &Options) -> Result<Report, ScenarioError> {
     let waypoints = lawn_mower(legs, leg_m, 30.0, depth);
     let mission =
         Mission::new(&waypoints).map_err(|e| ScenarioError::Setup(format!("mission: {e}")))?;
-    let mut estimator = c.estimator;
-    estimator.gps_position.enabled = false;
-    estimator.gps_velocity.enabled = false;
-    let mut setup = StackSetup {
-        vehicle: c.vehicle.clone(),
-        environment: Environment {
+    let mut setup = StackSetup::scenario(
+        options,
+        Environment {
             seafloor: Seafloor::Flat { depth_m: 30.0 },
             obstacles: Vec::new(),
             current_ned_mps: [0.0; 3],
         },
-        initial: super::stack::under_way(&c.vehicle, [-20.0, 0.0, depth], 0.0, 0.0, 1.5),
-        autopilot: c.control,
-        actuators: c.actuators.clone(),
-        servo: c.servo,
-        estimator,
-        sensors: SensorSpecs::default(),
-        nav: if options.truth_nav {
-            NavSource::Truth
-        } else {
-            NavSource::Estimator
-        },
-        filter_start: FilterStart::FromTruth,
-        seed: options.seed,
-        imu_outages_s: Vec::new(),
-    };
+        super::stack::under_way(&c.vehicle, [-20.0, 0.0, depth], 0.0, 0.0, 1.5),
+    );
+    setup.estimator.gps_position.enabled = false;
+    setup.estimator.gps_velocity.enabled = false;
     setup.sensors.sonar_enabled = false;
     let mut stack = Stack::new(setup)?;
     stack.autopilot_mut().set_mission(mission);

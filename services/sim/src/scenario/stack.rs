@@ -130,6 +130,35 @@ pub struct StackSetup {
 }
 
 impl StackSetup {
+    /// The setup every closed-loop scenario starts from: the stack's configs, the given world
+    /// and initial state, navigation from the filter started on the true state (the
+    /// dissertation's runs start under way) unless `--truth-nav`.
+    pub fn scenario(
+        options: &super::Options,
+        environment: Environment,
+        initial: PlantState,
+    ) -> Self {
+        let c = &options.configs;
+        Self {
+            vehicle: c.vehicle.clone(),
+            environment,
+            initial,
+            autopilot: c.control,
+            actuators: c.actuators.clone(),
+            servo: c.servo,
+            estimator: c.estimator,
+            sensors: SensorSpecs::default(),
+            nav: if options.truth_nav {
+                NavSource::Truth
+            } else {
+                NavSource::Estimator
+            },
+            filter_start: FilterStart::FromTruth,
+            seed: options.seed,
+            imu_outages_s: Vec::new(),
+        }
+    }
+
     /// The autopilot configuration (for scenarios that adjust it).
     pub fn autopilot_mut(&mut self) -> &mut AutopilotConfig {
         &mut self.autopilot.autopilot

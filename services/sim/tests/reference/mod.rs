@@ -7,51 +7,59 @@
 
 #![allow(dead_code)]
 
-/// The checksums, from their definitions.
+/// The checksums, from their definitions: one CRC in the Rocksoft model (width, polynomial,
+/// initial value, reflection; no final XOR in any of these), unlike `auv-wire`'s one function
+/// per CRC.
 pub mod sums {
+    /// A `width`-bit CRC over `data`, one bit at a time, most significant bit first; a reflected
+    /// CRC reverses each input byte and the result.
+    fn crc(width: u32, poly: u32, init: u32, reflected: bool, data: &[u8]) -> u32 {
+        let top = 1u32 << (width - 1);
+        let mask = if width == 32 {
+            u32::MAX
+        } else {
+            (1 << width) - 1
+        };
+        let mut crc = init;
+        for &byte in data {
+            let byte = if reflected { byte.reverse_bits() } else { byte };
+            for bit in (0..8).rev() {
+                let feed = (u32::from(byte) >> bit) & 1 != 0;
+                let high = crc & top != 0;
+                crc = (crc << 1) & mask;
+                if feed != high {
+                    crc ^= poly;
+                }
+            }
+        }
+        if reflected {
+            crc.reverse_bits() >> (32 - width)
+        } else {
+            crc
+        }
+    }
+
+    /// CRC-8 (polynomial 0x07, init 0).
     pub fn crc8_07(data: &[u8]) -> u8 {
-        let mut crc = 0u8;
-        for &b in data {
-            crc ^= b;
-            for _ in 0..8 {
-                crc = if crc & 0x80 != 0 {
-                    (crc << 1) ^ 0x07
-                } else {
-                    crc << 1
-                };
-            }
-        }
-        crc
+        crc(8, 0x07, 0, false, data) as u8
     }
 
+    /// CRC-16/MODBUS (polynomial 0x8005, init 0xFFFF, reflected).
     pub fn crc16_modbus(data: &[u8]) -> u16 {
-        let mut crc = 0xFFFFu16;
-        for &b in data {
-            crc ^= u16::from(b);
-            for _ in 0..8 {
-                crc = if crc & 1 != 0 {
-                    (crc >> 1) ^ 0xA001
-                } else {
-                    crc >> 1
-                };
-            }
-        }
-        crc
+        crc(16, 0x8005, 0xFFFF, true, data) as u16
     }
 
+    /// CRC-16/CCITT-FALSE (polynomial 0x1021, init 0xFFFF).
     pub fn crc16_ccitt_false(data: &[u8]) -> u16 {
-        let mut crc = 0xFFFFu16;
-        for &b in data {
-            crc ^= u16::from(b) << 8;
-            for _ in 0..8 {
-                crc = if crc & 0x8000 != 0 {
-                    (crc << 1) ^ 0x1021
-                } else {
-                    crc << 1
-                };
-            }
-        }
-        crc
+        crc(16, 0x1021, 0xFFFF, false, data) as u16
+    }
+
+    #[test]
+    fn the_crcs_give_their_check_values() {
+        // The catalogue's check: the CRC of the ASCII digits "123456789".
+        assert_eq!(crc8_07(b"123456789"), 0xF4);
+        assert_eq!(crc16_modbus(b"123456789"), 0x4B37);
+        assert_eq!(crc16_ccitt_false(b"123456789"), 0x29B1);
     }
 
     pub fn sum(data: &[u8]) -> u32 {
