@@ -6,16 +6,64 @@ use nalgebra::Vector3;
 /// Ring capacity (samples): 1.28 s at 100 Hz.
 pub const CAPACITY: usize = 128;
 
-/// The newest samples: body rate, specific force, and the attitude increment the step would
-/// have applied (kept for the catch-up when a hold ends).
+/// The newest `CAPACITY` values of `T`, oldest overwritten.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Window {
-    rate: [Vector3<f64>; CAPACITY],
-    force: [Vector3<f64>; CAPACITY],
-    increment: [Vector3<f64>; CAPACITY],
+pub struct Ring<T> {
+    buf: [T; CAPACITY],
     head: usize,
     len: usize,
 }
+
+impl<T: Copy> Ring<T> {
+    /// An empty ring, its slots set to `blank`.
+    pub const fn filled(blank: T) -> Self {
+        Self {
+            buf: [blank; CAPACITY],
+            head: 0,
+            len: 0,
+        }
+    }
+
+    pub fn clear(&mut self) {
+        self.len = 0;
+    }
+
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    pub fn push(&mut self, value: T) {
+        self.buf[self.head] = value;
+        self.head = (self.head + 1) % CAPACITY;
+        self.len = (self.len + 1).min(CAPACITY);
+    }
+
+    /// The `k`-th newest value (0 = newest; `k` below [`Self::len`]).
+    pub fn newest(&self, k: usize) -> T {
+        self.buf[(self.head + CAPACITY - 1 - k) % CAPACITY]
+    }
+}
+
+/// One IMU step in the rest detector's window: body rate, specific force, and the attitude
+/// increment the step would have applied (kept for the catch-up when a hold ends).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RestSample {
+    pub rate: Vector3<f64>,
+    pub force: Vector3<f64>,
+    pub increment: Vector3<f64>,
+}
+
+const ZERO: Vector3<f64> = Vector3::new(0.0, 0.0, 0.0);
+
+/// The newest IMU steps.
+pub type Window = Ring<RestSample>;
+
+/// The newest vectors, for windowed means.
+pub type VectorRing = Ring<Vector3<f64>>;
 
 impl Default for Window {
     fn default() -> Self {
@@ -39,38 +87,11 @@ pub struct WindowStats {
 
 impl Window {
     pub const fn new() -> Self {
-        Self {
-            rate: [Vector3::new(0.0, 0.0, 0.0); CAPACITY],
-            force: [Vector3::new(0.0, 0.0, 0.0); CAPACITY],
-            increment: [Vector3::new(0.0, 0.0, 0.0); CAPACITY],
-            head: 0,
-            len: 0,
-        }
-    }
-
-    pub fn clear(&mut self) {
-        self.len = 0;
-    }
-
-    pub fn len(&self) -> usize {
-        self.len
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.len == 0
-    }
-
-    pub fn push(&mut self, rate: Vector3<f64>, force: Vector3<f64>, increment: Vector3<f64>) {
-        self.rate[self.head] = rate;
-        self.force[self.head] = force;
-        self.increment[self.head] = increment;
-        self.head = (self.head + 1) % CAPACITY;
-        self.len = (self.len + 1).min(CAPACITY);
-    }
-
-    /// Ring index of the `k`-th newest sample (0 = newest).
-    fn index(&self, k: usize) -> usize {
-        (self.head + CAPACITY - 1 - k) % CAPACITY
+        Self::filled(RestSample {
+            rate: ZERO,
+            force: ZERO,
+            increment: ZERO,
+        })
     }
 
     /// Statistics of the newest `n` samples (fewer if fewer are held), with the gyro bias `bias`
@@ -82,17 +103,17 @@ impl Window {
         let mut rate_sq = 0.0;
         let mut force_sum = Vector3::zeros();
         for k in 0..n {
-            let i = self.index(k);
-            let w = self.rate[i] - bias;
+            let sample = self.newest(k);
+            let w = sample.rate - bias;
             rate_sum += w;
             rate_sq += w.norm_squared();
-            force_sum += self.force[i];
+            force_sum += sample.force;
         }
         let nf = n as f64;
         let force_mean = force_sum / nf;
         let mut force_sq = 0.0;
         for k in 0..n {
-            force_sq += (self.force[self.index(k)] - force_mean).norm_squared();
+            force_sq += (self.newest(k).force - force_mean).norm_squared();
         }
         WindowStats {
             n,
@@ -105,7 +126,7 @@ impl Window {
 
     /// The attitude increment of the `k`-th newest sample (0 = newest).
     pub fn increment(&self, k: usize) -> Vector3<f64> {
-        self.increment[self.index(k)]
+        self.newest(k).increment
     }
 
     /// Mean of the newest `n` specific forces, each less the centripetal term `(ω − b) × v` of
@@ -122,21 +143,13 @@ impl Window {
         let mut to_newest = nalgebra::UnitQuaternion::identity();
         let mut sum = Vector3::zeros();
         for k in 0..n {
-            let i = self.index(k);
-            let centripetal = (self.rate[i] - bias).cross(velocity_body);
-            sum += to_newest.inverse() * (self.force[i] - centripetal);
-            to_newest = crate::math::exp_rotation(&self.increment[i]) * to_newest;
+            let sample = self.newest(k);
+            let centripetal = (sample.rate - bias).cross(velocity_body);
+            sum += to_newest.inverse() * (sample.force - centripetal);
+            to_newest = crate::math::exp_rotation(&sample.increment) * to_newest;
         }
         sum / n as f64
     }
-}
-
-/// The newest vectors, for windowed means.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct VectorRing {
-    buf: [Vector3<f64>; CAPACITY],
-    head: usize,
-    len: usize,
 }
 
 impl Default for VectorRing {
@@ -147,29 +160,7 @@ impl Default for VectorRing {
 
 impl VectorRing {
     pub const fn new() -> Self {
-        Self {
-            buf: [Vector3::new(0.0, 0.0, 0.0); CAPACITY],
-            head: 0,
-            len: 0,
-        }
-    }
-
-    pub fn clear(&mut self) {
-        self.len = 0;
-    }
-
-    pub fn len(&self) -> usize {
-        self.len
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.len == 0
-    }
-
-    pub fn push(&mut self, v: Vector3<f64>) {
-        self.buf[self.head] = v;
-        self.head = (self.head + 1) % CAPACITY;
-        self.len = (self.len + 1).min(CAPACITY);
+        Self::filled(ZERO)
     }
 
     /// Mean of the newest `n` (fewer if fewer are held; zero when empty) and how many.
@@ -180,7 +171,7 @@ impl VectorRing {
         }
         let mut sum = Vector3::zeros();
         for k in 0..n {
-            sum += self.buf[(self.head + CAPACITY - 1 - k) % CAPACITY];
+            sum += self.newest(k);
         }
         (sum / n as f64, n)
     }

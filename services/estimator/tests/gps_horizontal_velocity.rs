@@ -7,7 +7,7 @@ mod common;
 
 use auv_estimator::{Aid, Mode};
 use auv_synthetic::{DepthModel, GpsModel, GpsSpec, ImuModel, ImuSpec, Motion};
-use common::{IMU_DT_NS, Rng, config_for, started_on};
+use common::{Rng, config_for, imu_step, started_on};
 use nalgebra::{UnitQuaternion, Vector3};
 
 const CLIMB_MPS: f64 = 0.2;
@@ -37,12 +37,7 @@ fn fly(down: fn(f64) -> f64) -> (f64, u64) {
     let depth = DepthModel::default();
     let mut worst = 0.0f64;
     for k in 1..=4000u64 {
-        let stamp = k * IMU_DT_NS;
-        let t = k as f64 * 0.01;
-        let truth = motion(t);
-        filter
-            .process_imu(&imu.sample(&truth, stamp, 0.01, &mut noise))
-            .expect("finite IMU sample");
+        let (stamp, t, truth) = imu_step(&mut filter, &mut imu, &mut noise, motion, k);
         if k % 20 == 0 {
             gps.advance(0.2, &mut noise);
             let mut fix = gps.sample(&truth, stamp, &mut noise);

@@ -8,7 +8,7 @@ mod common;
 
 use auv_estimator::{Aid, Mode};
 use auv_synthetic::{DepthModel, DvlModel, DvlSpec, ImuModel, ImuSpec, Motion};
-use common::{IMU_DT_NS, Rng, attitude_error_deg, config_for, started_on};
+use common::{Rng, attitude_error_deg, config_for, imu_step, started_on};
 use nalgebra::{UnitQuaternion, Vector3};
 use std::f64::consts::PI;
 
@@ -57,12 +57,7 @@ fn dead_reckoning_through_a_rolling_turn_keeps_the_tilt_and_the_dvl_is_taken_bac
     let mut velocity_error_at_return_mps = 0.0;
     let mut rejected_at_return = 0;
     for k in 1..=(end_s * 100.0) as u64 {
-        let stamp = k * IMU_DT_NS;
-        let t = k as f64 * 0.01;
-        let truth = motion(t);
-        filter
-            .process_imu(&imu.sample(&truth, stamp, 0.01, &mut noise))
-            .expect("finite IMU sample");
+        let (stamp, t, truth) = imu_step(&mut filter, &mut imu, &mut noise, motion, k);
         if k % 20 == 10 && !(lost_s..back_s).contains(&t) {
             if rejected_at_return == 0 && t >= back_s {
                 let out = filter.output();

@@ -21,15 +21,8 @@ impl Estimator {
         h[(0, POS + 2)] = 1.0;
         let var = c.sigma_m * c.sigma_m;
         let r = SMatrix::<f64, 1, 1>::new(var);
-        let outcome = self.gated::<1>(
-            aid,
-            sample.stamp_ns,
-            y,
-            h,
-            r,
-            c.gate_chi2,
-            c.reset_after_rejections,
-        );
+        let (gate, limit) = (c.gate_chi2, c.reset_after_rejections);
+        let outcome = self.gated::<1>(aid, sample.stamp_ns, y, h, r, gate, limit);
         if outcome == UpdateOutcome::Reset
             && let Phase::Running(core) = &mut self.phase
         {

@@ -54,15 +54,8 @@ impl Estimator {
         let lx = mount_t * skew(&lever);
         let r = Matrix3::identity() * sigma * sigma
             + lx * lx.transpose() * self.gyro_sample_variance(core);
-        let outcome = self.gated::<3>(
-            aid,
-            sample.stamp_ns,
-            y,
-            h,
-            r,
-            c.gate_chi2,
-            c.reset_after_rejections,
-        );
+        let (gate, limit) = (c.gate_chi2, c.reset_after_rejections);
+        let outcome = self.gated::<3>(aid, sample.stamp_ns, y, h, r, gate, limit);
         if outcome == UpdateOutcome::Reset
             && let Phase::Running(core) = &mut self.phase
         {

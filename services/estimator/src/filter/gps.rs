@@ -46,15 +46,8 @@ impl Estimator {
             .copy_from(&Matrix3::identity());
         let mut r = Matrix3::from_diagonal(&Vector3::from(c.sigma_m).map(|s| s * s));
         consider_lost_attitude(core, &self.config, &mut h, &mut r);
-        let outcome = self.gated::<3>(
-            aid,
-            fix.stamp_ns,
-            y,
-            h,
-            r,
-            c.gate_chi2,
-            c.reset_after_rejections,
-        );
+        let (gate, limit) = (c.gate_chi2, c.reset_after_rejections);
+        let outcome = self.gated::<3>(aid, fix.stamp_ns, y, h, r, gate, limit);
         if outcome == UpdateOutcome::Reset
             && let Phase::Running(core) = &mut self.phase
         {

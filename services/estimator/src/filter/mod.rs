@@ -21,7 +21,7 @@ use crate::types::{
     Aid, AidStatus, DepthSample, DvlSample, GpsFix, GpsOutcome, GpsQuality, ImuCounters, ImuSample,
     ImuStep, Innovation, InputError, Mode, NavOutput, UpdateOutcome,
 };
-use crate::zero_rate::{CAPACITY, VectorRing, Window};
+use crate::zero_rate::{CAPACITY, RestSample, VectorRing, Window};
 use nalgebra::{Matrix3, Rotation3, SMatrix, SVector, UnitQuaternion, Vector3};
 
 mod attitude;
@@ -595,7 +595,11 @@ impl Estimator {
             .copy_from(&cross.transpose());
         gps_bias_prior(&mut p, &self.config);
         let mut window = Window::new();
-        window.push(last.rate, last.force, Vector3::zeros());
+        window.push(RestSample {
+            rate: last.rate,
+            force: last.force,
+            increment: Vector3::zeros(),
+        });
         Core {
             x,
             p,
@@ -641,7 +645,11 @@ impl Estimator {
                 dt
             };
             let increment = (0.5 * (prev.rate + cur.rate) - core.x.bg) * dt;
-            core.window.push(cur.rate, cur.force, increment);
+            core.window.push(RestSample {
+                rate: cur.rate,
+                force: cur.force,
+                increment,
+            });
             if attitude_lost(core, &config) {
                 // The attitude is tens of degrees out (after a long gap): integrating the
                 // specific force in it would run the velocity away. The gyro still turns the

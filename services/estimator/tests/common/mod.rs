@@ -61,6 +61,24 @@ pub fn started_on(config: Config, truth: &Motion) -> Estimator {
     .expect("a valid config and state")
 }
 
+/// IMU step `k` at 100 Hz along `motion`: the filter propagated with the IMU's sample there.
+/// The step's stamp (ns), time (s) and true motion.
+pub fn imu_step(
+    filter: &mut Estimator,
+    imu: &mut ImuModel,
+    noise: &mut Rng,
+    motion: impl Fn(f64) -> Motion,
+    k: u64,
+) -> (u64, f64, Motion) {
+    let stamp_ns = k * IMU_DT_NS;
+    let t_s = k as f64 * 0.01;
+    let truth = motion(t_s);
+    filter
+        .process_imu(&imu.sample(&truth, stamp_ns, 0.01, noise))
+        .expect("finite IMU sample");
+    (stamp_ns, t_s, truth)
+}
+
 /// The sensors of one run. GPS and DVL at 5 Hz, depth at 20 Hz, IMU at 100 Hz.
 pub struct Sensors {
     pub imu: ImuModel,
