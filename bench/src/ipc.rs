@@ -88,8 +88,7 @@ pub enum Case {
 }
 
 impl Case {
-    #[cfg(not(feature = "zenoh"))]
-    pub const ALL: [Case; 11] = [
+    pub const ALL: &[Case] = &[
         Case::Iox2Polling,
         Case::Iox2DirectPolling,
         Case::UnixDatagramPolling,
@@ -99,20 +98,7 @@ impl Case {
         Case::Iox2SemaphoreEvent,
         Case::UnixDatagram,
         Case::Udp,
-        Case::Pipe,
-        Case::FutexWake,
-    ];
-    #[cfg(feature = "zenoh")]
-    pub const ALL: [Case; 12] = [
-        Case::Iox2Polling,
-        Case::Iox2DirectPolling,
-        Case::UnixDatagramPolling,
-        Case::UdpPolling,
-        Case::Iox2Event,
-        Case::Iox2SocketEvent,
-        Case::Iox2SemaphoreEvent,
-        Case::UnixDatagram,
-        Case::Udp,
+        #[cfg(feature = "zenoh")]
         Case::Zenoh,
         Case::Pipe,
         Case::FutexWake,
@@ -137,7 +123,7 @@ impl Case {
     }
 
     pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|c| c.name() == name)
+        Self::ALL.iter().copied().find(|c| c.name() == name)
     }
 
     fn label(self) -> &'static str {
@@ -180,6 +166,25 @@ impl Case {
 /// `recv` until a datagram arrives: blocks on a blocking socket, spins on a non-blocking one.
 /// A termination signal ends either wait with `ErrorKind::Interrupted` (the blocking one through
 /// `EINTR`: the handlers have no `SA_RESTART`).
+/// Round trips over a socket, `message` out and its echo into `buffer`, until `sampler` has
+/// its samples.
+fn ping_socket(
+    sampler: &mut Sampler,
+    message: &[u8],
+    buffer: &mut [u8],
+    send: impl Fn(&[u8]) -> std::io::Result<usize>,
+    mut recv: impl FnMut(&mut [u8]) -> std::io::Result<usize>,
+) -> std::io::Result<()> {
+    loop {
+        let start = monotonic_ns();
+        send(message)?;
+        recv_spinning(&mut recv, buffer)?;
+        if !sampler.record(start) {
+            return Ok(());
+        }
+    }
+}
+
 fn recv_spinning(
     mut recv: impl FnMut(&mut [u8]) -> std::io::Result<usize>,
     buffer: &mut [u8],
@@ -504,14 +509,13 @@ fn measure_with(
             socket.set_nonblocking(case.polls())?;
             let message = vec![7u8; size];
             let mut buffer = vec![0u8; size];
-            loop {
-                let start = monotonic_ns();
-                socket.send(&message)?;
-                recv_spinning(|b| socket.recv(b), &mut buffer)?;
-                if !sampler.record(start) {
-                    break;
-                }
-            }
+            ping_socket(
+                &mut sampler,
+                &message,
+                &mut buffer,
+                |m| socket.send(m),
+                |b| socket.recv(b),
+            )?;
             sampler.placed &= peer_placed(&child.0, peer_cpu);
             drop(child);
             let _ = std::fs::remove_file(socket_path(me, "ping"));
@@ -534,14 +538,13 @@ fn measure_with(
             }
             socket.set_read_timeout(None)?;
             socket.set_nonblocking(case.polls())?;
-            loop {
-                let start = monotonic_ns();
-                socket.send(&message)?;
-                recv_spinning(|b| socket.recv(b), &mut buffer)?;
-                if !sampler.record(start) {
-                    break;
-                }
-            }
+            ping_socket(
+                &mut sampler,
+                &message,
+                &mut buffer,
+                |m| socket.send(m),
+                |b| socket.recv(b),
+            )?;
             sampler.placed &= peer_placed(&child.0, peer_cpu);
             drop(child);
         }
@@ -857,7 +860,8 @@ pub fn run(
     for &size in sizes {
         // The polled cases and their floor, in turns.
         let mut turns: Vec<Polled> = Case::ALL
-            .into_iter()
+            .iter()
+            .copied()
             .filter(|case| case.polls() && wanted(case.name()))
             .map(Polled::Case)
             .collect();
@@ -872,7 +876,7 @@ pub fn run(
             };
             push_row(&mut rows, &mut misplaced, label, sampler, budget_ns);
         }
-        for case in Case::ALL {
+        for &case in Case::ALL {
             if case.polls()
                 || (matches!(case, Case::Pipe | Case::FutexWake) && size != sizes[0])
                 || !wanted(case.name())

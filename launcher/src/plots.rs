@@ -12,6 +12,28 @@ pub struct Series<'a> {
     pub markers: bool,
 }
 
+impl<'a> Series<'a> {
+    /// `points` joined by a line.
+    pub fn line(label: &'a str, colour: &'a str, points: &'a [[f64; 2]]) -> Self {
+        Self {
+            label,
+            colour,
+            points,
+            markers: false,
+        }
+    }
+
+    /// `points` each marked, not joined.
+    pub fn markers(label: &'a str, colour: &'a str, points: &'a [[f64; 2]]) -> Self {
+        Self {
+            label,
+            colour,
+            points,
+            markers: true,
+        }
+    }
+}
+
 /// An SVG of `series` with x and y axes labelled; `equal` keeps one metre the same both ways.
 pub fn svg(
     title: &str,
@@ -153,18 +175,8 @@ mod tests {
             "east",
             "north",
             &[
-                Series {
-                    label: "truth",
-                    colour: "black",
-                    points: &track,
-                    markers: false,
-                },
-                Series {
-                    label: "waypoints",
-                    colour: "red",
-                    points: &waypoints,
-                    markers: true,
-                },
+                Series::line("truth", "black", &track),
+                Series::markers("waypoints", "red", &waypoints),
             ],
             true,
         );

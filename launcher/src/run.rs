@@ -540,24 +540,9 @@ fn write_run_dir(
         "east (m)",
         "north (m)",
         &[
-            Series {
-                label: "truth",
-                colour: "black",
-                points: &truth,
-                markers: false,
-            },
-            Series {
-                label: "estimate",
-                colour: "blue",
-                points: &estimate,
-                markers: false,
-            },
-            Series {
-                label: "waypoints",
-                colour: "red",
-                points: &waypoints,
-                markers: true,
-            },
+            Series::line("truth", "black", &truth),
+            Series::line("estimate", "blue", &estimate),
+            Series::markers("waypoints", "red", &waypoints),
         ],
         true,
     );
@@ -569,18 +554,8 @@ fn write_run_dir(
         "time (s)",
         "height above the surface (m)",
         &[
-            Series {
-                label: "truth",
-                colour: "black",
-                points: &depth_truth,
-                markers: false,
-            },
-            Series {
-                label: "estimate",
-                colour: "blue",
-                points: &depth_estimate,
-                markers: false,
-            },
+            Series::line("truth", "black", &depth_truth),
+            Series::line("estimate", "blue", &depth_estimate),
         ],
         false,
     );

@@ -169,6 +169,12 @@ impl Stack {
     pub fn terminate(&mut self, timeout: Duration) -> Option<i32> {
         terminate(&mut self.child.take()?, timeout)
     }
+
+    /// [`Self::terminate`], asserting that the launcher stops within 20 s with exit code 0.
+    pub fn stop_cleanly(&mut self) {
+        let code = self.terminate(Duration::from_secs(20));
+        assert_eq!(code, Some(0), "{}", self.log());
+    }
 }
 
 /// SIGTERM to `child`, then waits up to `timeout` for it to exit (SIGKILL after that); returns
@@ -532,12 +538,7 @@ pub fn rerun_estimator(recording: &std::path::Path, tag: &str, speed: f64) -> Na
     let summary: serde_json::Value =
         serde_json::from_slice(&output.stdout).expect("replay prints its summary");
     std::thread::sleep(Duration::from_millis(500));
-    assert_eq!(
-        stack.terminate(Duration::from_secs(20)),
-        Some(0),
-        "{}",
-        stack.log()
-    );
+    stack.stop_cleanly();
     let offset_ns = summary["stamp_offset_ns"].as_i64().expect("stamp offset");
     let mut files: Vec<PathBuf> = std::fs::read_dir(run_dir.join("recording"))
         .expect("the replay stack recorded")

@@ -2,6 +2,7 @@
 //! simulator, five drivers, the estimator, control, the servo, the actuators), and the same with
 //! the estimator killed in flight.
 
+use auv_launcher::config::StackConfig;
 use auv_tests::{bin, process_exists, unique_domain, wait_until};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -115,26 +116,15 @@ fn a_short_mission_flies_across_processes() {
         .iter()
         .map(|s| s["name"].as_str().unwrap())
         .collect();
-    for expected in [
-        "sim",
-        "imu",
-        "dvl",
-        "gps",
-        "depth",
-        "sonar",
-        "sonar-vertical",
-        "estimator",
-        "control",
-        "actuators",
-        "mass-shifter",
-        "recorder",
-        "telemetry",
-    ] {
-        assert!(
-            names.contains(&expected),
-            "{expected} missing from {names:?}"
-        );
-    }
+    // Every service the stack's config names ran and is in the summary.
+    let config = StackConfig::load(&workspace_root().join("configs/sim.toml")).unwrap();
+    let configured: Vec<&str> = config.services.iter().map(|(n, _)| n.as_str()).collect();
+    assert!(configured.contains(&"telemetry"), "{configured:?}");
+    let mut reported = names.clone();
+    reported.sort_unstable();
+    let mut expected = configured;
+    expected.sort_unstable();
+    assert_eq!(reported, expected);
     // Every service's counters fit its heartbeat (`Health::MAX_COUNTERS`).
     assert!(
         !log.contains("this one is not reported"),

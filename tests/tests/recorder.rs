@@ -59,12 +59,7 @@ fn a_sigkilled_recording_stays_readable_and_the_restarted_recorder_starts_a_new_
         stack.log()
     );
     std::thread::sleep(Duration::from_secs(2));
-    assert_eq!(
-        stack.terminate(Duration::from_secs(20)),
-        Some(0),
-        "{}",
-        stack.log()
-    );
+    stack.stop_cleanly();
 
     let files = recordings(&dir);
     assert_eq!(files.len(), 2, "{files:?}");
@@ -304,12 +299,7 @@ fn on_a_full_disk_the_recorder_backs_off_reports_degraded_and_resumes() {
     );
     assert_eq!(row["restarts"], 0, "{}", stack.log());
     std::thread::sleep(Duration::from_secs(1));
-    assert_eq!(
-        stack.terminate(Duration::from_secs(20)),
-        Some(0),
-        "{}",
-        stack.log()
-    );
+    stack.stop_cleanly();
 
     let files = recordings(&dir);
     // Every file holds messages (no header-only files), the first one up to the full disk.

@@ -925,6 +925,17 @@ mod tests {
             dt_s,
         })
     }
+
+    /// One 10 ms step on `nav` with no contacts, asked for `mode`.
+    fn step_in(a: &mut Autopilot, nav: &NavState, mode: Mode) -> ControlOutput {
+        one_step(a, nav, &[], &cmd(mode), 0.01)
+    }
+
+    /// The mode after [`step_in`].
+    fn mode_after(a: &mut Autopilot, nav: &NavState, mode: Mode) -> Mode {
+        step_in(a, nav, mode).mode
+    }
+
     use crate::gains::test_models::sway_yaw_with_quadratic_damping;
     use crate::gains::test_models::*;
     use crate::mission::Waypoint;
@@ -1013,21 +1024,18 @@ mod tests {
             assert_safe(&o);
             assert_eq!(o.mode, m);
         }
-        let o = one_step(&mut a, &nav, &[], &cmd(Mode::Abort), 0.01);
+        let o = step_in(&mut a, &nav, Mode::Abort);
         assert_safe(&o);
         assert!(o.abort_latched && o.mode == Mode::Abort);
         // Latched: asking for heading hold changes nothing.
-        let o = one_step(&mut a, &nav, &[], &cmd(Mode::HeadingHold), 0.01);
+        let o = step_in(&mut a, &nav, Mode::HeadingHold);
         assert_eq!((o.mode, o.requested_mode), (Mode::Abort, Mode::HeadingHold));
         assert_safe(&o);
         a.clear_abort();
-        let o = one_step(&mut a, &nav, &[], &cmd(Mode::HeadingHold), 0.01);
+        let o = step_in(&mut a, &nav, Mode::HeadingHold);
         assert_eq!(o.mode, Mode::HeadingHold);
         a.abort();
-        assert_eq!(
-            one_step(&mut a, &nav, &[], &cmd(Mode::Mission), 0.01).mode,
-            Mode::Abort
-        );
+        assert_eq!(mode_after(&mut a, &nav, Mode::Mission), Mode::Abort);
     }
 
     #[test]
@@ -1038,38 +1046,29 @@ mod tests {
             position_sigma_m: 3.0,
             ..nav_at(0.0, 0.0, 2.0, 0.0)
         };
-        assert_eq!(
-            one_step(&mut a, &good, &[], &cmd(Mode::Mission), 0.01).mode,
-            Mode::Mission
-        );
+        assert_eq!(mode_after(&mut a, &good, Mode::Mission), Mode::Mission);
         for lost in [16.0, f64::NAN, f64::INFINITY] {
             let drifted = NavState {
                 position_sigma_m: lost,
                 ..good
             };
-            let o = one_step(&mut a, &drifted, &[], &cmd(Mode::Mission), 0.01);
+            let o = step_in(&mut a, &drifted, Mode::Mission);
             assert_eq!(o.mode, Mode::Surface, "σ {lost} m");
             assert!(o.nav_fault);
             assert_safe(&o);
             // Depth hold needs no position: the budget does not apply.
-            let o = one_step(&mut a, &drifted, &[], &cmd(Mode::DepthHold), 0.01);
+            let o = step_in(&mut a, &drifted, Mode::DepthHold);
             assert_eq!(o.mode, Mode::DepthHold, "σ {lost} m");
         }
         // A GPS fix at the surface brings the estimate back: the mission resumes.
-        assert_eq!(
-            one_step(&mut a, &good, &[], &cmd(Mode::Mission), 0.01).mode,
-            Mode::Mission
-        );
+        assert_eq!(mode_after(&mut a, &good, Mode::Mission), Mode::Mission);
     }
 
     #[test]
     fn bad_navigation_surfaces() {
         let mut a = ap();
         let good = nav_at(0.0, 0.0, 5.0, 0.0);
-        assert_eq!(
-            one_step(&mut a, &good, &[], &cmd(Mode::DepthHold), 0.01).mode,
-            Mode::DepthHold
-        );
+        assert_eq!(mode_after(&mut a, &good, Mode::DepthHold), Mode::DepthHold);
         let invalid = NavState {
             valid: false,
             ..good
@@ -1078,26 +1077,17 @@ mod tests {
         let mut nan = good;
         nan.euler_rad[2] = f64::NAN;
         for bad in [invalid, stale, nan] {
-            let o = one_step(&mut a, &bad, &[], &cmd(Mode::DepthHold), 0.01);
+            let o = step_in(&mut a, &bad, Mode::DepthHold);
             assert_eq!(o.mode, Mode::Surface, "{bad:?}");
             assert!(o.nav_fault);
             assert_safe(&o);
             assert!(o.heading_ref_rad.is_finite());
         }
         // Not latched by default: good navigation resumes the mode.
-        assert_eq!(
-            one_step(&mut a, &good, &[], &cmd(Mode::DepthHold), 0.01).mode,
-            Mode::DepthHold
-        );
+        assert_eq!(mode_after(&mut a, &good, Mode::DepthHold), Mode::DepthHold);
         // Idle and manual do not need navigation.
-        assert_eq!(
-            one_step(&mut a, &invalid, &[], &cmd(Mode::Idle), 0.01).mode,
-            Mode::Idle
-        );
-        assert_eq!(
-            one_step(&mut a, &invalid, &[], &cmd(Mode::Manual), 0.01).mode,
-            Mode::Manual
-        );
+        assert_eq!(mode_after(&mut a, &invalid, Mode::Idle), Mode::Idle);
+        assert_eq!(mode_after(&mut a, &invalid, Mode::Manual), Mode::Manual);
         // Latched when configured.
         let mut l = Autopilot::new(
             AutopilotConfig {
@@ -1107,14 +1097,11 @@ mod tests {
             AutopilotDesign::gains(ControlGains::published()),
         )
         .unwrap();
-        one_step(&mut l, &invalid, &[], &cmd(Mode::Mission), 0.01);
-        assert_eq!(
-            one_step(&mut l, &good, &[], &cmd(Mode::HeadingHold), 0.01).mode,
-            Mode::Surface
-        );
+        step_in(&mut l, &invalid, Mode::Mission);
+        assert_eq!(mode_after(&mut l, &good, Mode::HeadingHold), Mode::Surface);
         l.clear_nav_fault();
         assert_eq!(
-            one_step(&mut l, &good, &[], &cmd(Mode::HeadingHold), 0.01).mode,
+            mode_after(&mut l, &good, Mode::HeadingHold),
             Mode::HeadingHold
         );
     }
@@ -1127,14 +1114,14 @@ mod tests {
         // At the first waypoint (0, 0) heading north: the next one, (0, 12), is 90° to
         // starboard, which asks for full rudder: π/6 before the change, 0.2 rad after.
         let far_off = nav_at(0.0, 0.0, 2.0, 0.0);
-        let before = one_step(&mut a, &far_off, &[], &cmd(Mode::Mission), 0.01);
+        let before = step_in(&mut a, &far_off, Mode::Mission);
         assert!(before.waypoints_reached >= 1, "{before:?}");
-        let full = one_step(&mut a, &far_off, &[], &cmd(Mode::Mission), 0.01);
+        let full = step_in(&mut a, &far_off, Mode::Mission);
         assert!((full.rudder_rad.abs() - FRAC_PI_6).abs() < 1e-9, "{full:?}");
         let mut config = *a.config();
         config.steering.rudder_limit_rad = 0.2;
         a.retune(config).unwrap();
-        let limited = one_step(&mut a, &far_off, &[], &cmd(Mode::Mission), 0.01);
+        let limited = step_in(&mut a, &far_off, Mode::Mission);
         assert!((limited.rudder_rad.abs() - 0.2).abs() < 1e-9, "{limited:?}");
         assert_eq!(limited.waypoints_reached, before.waypoints_reached);
         // What is designed at start is refused, and changes nothing.
@@ -1153,7 +1140,7 @@ mod tests {
         let mut a = ap();
         a.set_mission(square_mission(2.0));
         let start = nav_at(0.0, 0.0, 2.0, 0.0);
-        let o = one_step(&mut a, &start, &[], &cmd(Mode::Mission), 0.01);
+        let o = step_in(&mut a, &start, Mode::Mission);
         assert_eq!(o.waypoint_index, 1, "{o:?}");
         assert!(a.set_current_waypoint(3));
         // Waypoint 3 is (12, 0), due north: the way there starts here, heading 0.
@@ -1339,7 +1326,7 @@ mod tests {
     fn hold_modes_capture_references_at_entry() {
         let mut a = ap();
         let nav = nav_at(0.0, 0.0, 3.0, 0.7);
-        let o = one_step(&mut a, &nav, &[], &cmd(Mode::DepthHold), 0.01);
+        let o = step_in(&mut a, &nav, Mode::DepthHold);
         assert!((o.depth_ref_m - 3.0).abs() < 1e-12 && (o.heading_ref_rad - 0.7).abs() < 1e-12);
         // Later samples keep the captured references.
         let o = one_step(
@@ -2010,7 +1997,7 @@ mod tests {
         a.set_mission(Mission::new(&wps).unwrap());
         let mut nav = nav_at(0.0, 0.0, 17.0, 0.0);
         nav.altitude_m = 3.0;
-        let o = one_step(&mut a, &nav, &[], &cmd(Mode::Mission), 0.01);
+        let o = step_in(&mut a, &nav, Mode::Mission);
         assert!((o.depth_ref_m - 17.0).abs() < 1e-12 && !o.vertical_avoidance_active);
         // A 4 m hump top 30 m ahead (1 m above the vehicle): the reference ramps up.
         let echo = SonarContact {
@@ -2022,7 +2009,7 @@ mod tests {
         let o = one_step(&mut a, &nav, &[echo], &cmd(Mode::Mission), 0.01);
         assert!(o.vertical_avoidance_active || (o.depth_ref_m - 17.0).abs() < 1e-9);
         nav.position_ned_m[0] = 15.0;
-        let o = one_step(&mut a, &nav, &[], &cmd(Mode::Mission), 0.01);
+        let o = step_in(&mut a, &nav, Mode::Mission);
         assert!(o.vertical_avoidance_active, "{o:?}");
         assert!((o.depth_ref_m - 15.0).abs() < 1e-9, "{o:?}");
         assert_eq!(o.obstacles_dead_reckoned, 1);
@@ -2032,11 +2019,11 @@ mod tests {
         // (0.15 m/s) to the last altitude-derived reference, and holds it.
         nav.altitude_m = f64::NAN;
         nav.position_ned_m[0] = 60.0;
-        let o = one_step(&mut a, &nav, &[], &cmd(Mode::Mission), 0.01);
+        let o = step_in(&mut a, &nav, Mode::Mission);
         assert!((o.depth_ref_m - 15.0015).abs() < 1e-9, "{o:?}");
         let mut o = o;
         for _ in 0..1400 {
-            o = one_step(&mut a, &nav, &[], &cmd(Mode::Mission), 0.01);
+            o = step_in(&mut a, &nav, Mode::Mission);
         }
         assert!((o.depth_ref_m - 17.0).abs() < 1e-9, "{o:?}");
     }

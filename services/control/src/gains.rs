@@ -276,6 +276,21 @@ mod tests {
         format!("[{:.4} {:.4} {:.4}]", v[0], v[1], v[2])
     }
 
+    /// Prints a designed law beside the printed form: `output = k₀ x₀ + k₁ x₁ + η tanh(S/φ)`.
+    fn print_law(name: &str, output: &str, states: [&str; 2], law: &crate::smc::SmcLaw) {
+        println!(
+            "{name}: S={} k={} (SB)^-1={:.4} printed: {output} = {:.4} {} {:+.4} {} {:+.4} η tanh(S/φ)",
+            fmt(&law.s),
+            fmt(&law.k),
+            law.sb_inv,
+            -law.k[0],
+            states[0],
+            -law.k[1],
+            states[1],
+            law.switching_gain()
+        );
+    }
+
     /// Diving: with A's structure (rows [a11 a12 0], [1 0 0], [0 −U 0]) the zero-eigenvalue
     /// surface depends on the poles and U only: S ∝ [1, −(p1+p2), −p1 p2 / U]. That is
     /// Eq. 48's S to the printed digits, whatever the coefficients.
@@ -284,15 +299,7 @@ mod tests {
         for iy in [INERTIA_SCALED, INERTIA_REMUS] {
             let d = design_smc(&diving(iy).a, &diving(iy).b, DIVING_POLES).unwrap();
             let law = d.law();
-            println!(
-                "diving Iy={iy}: S={} k={} (SB)^-1={:.4} printed: x_m_d = {:.4} q {:+.4} θ {:+.4} η tanh(S/φ)",
-                fmt(&law.s),
-                fmt(&law.k),
-                law.sb_inv,
-                -law.k[0],
-                -law.k[1],
-                law.switching_gain()
-            );
+            print_law(&format!("diving Iy={iy}"), "x_m_d", ["q", "θ"], &law);
             for (a, b) in law.s.iter().zip(PUBLISHED_DIVING_EQ48.s) {
                 assert!(
                     (a - b).abs() < 5e-4,
@@ -315,15 +322,8 @@ mod tests {
             let m = steering_remus_sign(iz);
             let d = design_smc(&m.a, &m.b, STEERING_POLES).unwrap();
             let law = d.law();
-            println!(
-                "steering Iz={iz} (REMUS sign): S={} k={} (SB)^-1={:.4} printed: δR = {:.4} v {:+.4} r {:+.4} η tanh(S/φ)",
-                fmt(&law.s),
-                fmt(&law.k),
-                law.sb_inv,
-                -law.k[0],
-                -law.k[1],
-                law.switching_gain()
-            );
+            let name = format!("steering Iz={iz} (REMUS sign)");
+            print_law(&name, "δR", ["v", "r"], &law);
             let s = law.s;
             assert!(s.iter().all(|v| *v > 0.0), "{s:?}");
             assert!(s[2] > s[1] && s[1] > s[0]);

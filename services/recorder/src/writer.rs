@@ -269,6 +269,12 @@ impl McapLog {
         self.outage.as_ref()
     }
 
+    /// [`Self::fail`], then hands `error` back.
+    fn failed(&mut self, error: WriteError) -> Result<(), WriteError> {
+        self.fail(&error);
+        Err(error)
+    }
+
     /// Pauses the log after `error`: drops the current file (left as it is) and schedules a
     /// retry, each one twice as far off as the one before.
     fn fail(&mut self, error: &WriteError) {
@@ -303,10 +309,7 @@ impl McapLog {
                 self.outage = None;
                 Ok(())
             }
-            Err(error) => {
-                self.fail(&error);
-                Err(error)
-            }
+            Err(error) => self.failed(error),
         }
     }
 
@@ -414,14 +417,12 @@ impl McapLog {
         if self.rotation_due(log_time_ns)
             && let Err(error) = self.finish_segment()
         {
-            self.fail(&error);
-            return Err(error);
+            return self.failed(error);
         }
         if self.segment.is_none()
             && let Err(error) = self.open_segment()
         {
-            self.fail(&error);
-            return Err(error);
+            return self.failed(error);
         }
         let Some(segment) = self.segment.as_mut() else {
             return Ok(());
@@ -439,12 +440,8 @@ impl McapLog {
         let result = segment.writer.write_to_known_channel(&header, data);
         if let Err(source) = result {
             // A file that failed a write is not written again: after the back-off a new one.
-            let error = WriteError::Mcap {
-                path: segment.path.clone(),
-                source,
-            };
-            self.fail(&error);
-            return Err(error);
+            let path = segment.path.clone();
+            return self.failed(WriteError::Mcap { path, source });
         }
         self.messages += 1;
         Ok(())
@@ -486,12 +483,8 @@ impl McapLog {
         let result = segment.writer.flush();
         segment.sync_requested.set(false);
         if let Err(source) = result {
-            let error = WriteError::Mcap {
-                path: segment.path.clone(),
-                source,
-            };
-            self.fail(&error);
-            return Err(error);
+            let path = segment.path.clone();
+            return self.failed(WriteError::Mcap { path, source });
         }
         Ok(())
     }
