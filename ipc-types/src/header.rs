@@ -98,6 +98,7 @@ pub mod source {
     pub const GPS: u16 = 12;
     pub const DEPTH: u16 = 13;
     pub const SONAR: u16 = 14;
+    pub const HULL: u16 = 15;
     pub const ESTIMATOR: u16 = 20;
     pub const CONTROL: u16 = 30;
     pub const MASS_SHIFTER: u16 = 40;

@@ -39,7 +39,8 @@ pub use mission::{MissionItem, MissionItemKind, MissionPlan};
 pub use navigation::{AidStatus, NavMode, NavState, aid};
 pub use param::{ParamEntry, ParamKind, ParamSet, ParamSetResult, ParamTable};
 pub use sensors::{
-    DepthSample, DvlSample, GpsFix, GpsFixQuality, ImuSample, SonarContact, SonarContacts,
+    DepthSample, DvlSample, GpsFix, GpsFixQuality, HullState, ImuSample, SonarContact,
+    SonarContacts,
 };
 pub use sim::{SimDevice, SimFault, SimFaultKind, SimTruth};
 pub use system::{
@@ -104,6 +105,7 @@ impl_message!(
     DvlSample,
     GpsFix,
     DepthSample,
+    HullState,
     SonarContacts {
         example: |m| m.count = 1
     },

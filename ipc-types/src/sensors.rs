@@ -103,6 +103,31 @@ pub struct DepthSample {
     pub temperature_c: f64,
 }
 
+/// The hull monitor's reading (leak detectors, the air inside the hull, the battery), polled at
+/// 10 Hz.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+#[type_name("auv::HullState@1")]
+#[repr(C)]
+pub struct HullState {
+    pub header: Header,
+    /// Absolute pressure inside the hull (Pa).
+    pub internal_pressure_pa: f64,
+    /// Temperature inside the hull (°C).
+    pub internal_temperature_c: f64,
+    pub battery_voltage_v: f64,
+    /// Battery current (A, positive while discharging).
+    pub battery_current_a: f64,
+    /// Charge drawn since the driver started (A h): the current integrated over the readings.
+    pub consumed_ah: f64,
+    /// One bit per leak detector, set while it reads wet (bit 0: detector 1), as the board
+    /// reports it.
+    pub leak_detectors: u8,
+    /// The drop weight's release has fired.
+    pub drop_weight_released: bool,
+    #[serde(skip)]
+    pub reserved: [u8; 6],
+}
+
 /// One echo turned into a contact by the sonar driver.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]

@@ -9,7 +9,7 @@ use crate::fault::FaultInjection;
 use crate::mission::MissionPlan;
 use crate::navigation::NavState;
 use crate::param::{ParamSet, ParamTable};
-use crate::sensors::{DepthSample, DvlSample, GpsFix, ImuSample, SonarContacts};
+use crate::sensors::{DepthSample, DvlSample, GpsFix, HullState, ImuSample, SonarContacts};
 use crate::sim::{SimFault, SimTruth};
 use crate::system::{Abort, Command, Health, StackStatus, Tick};
 use core::marker::PhantomData;
@@ -155,6 +155,8 @@ topic_table! {
     DVL: DvlSample = "sensor/dvl", Qos::stream(4, 1000 * MS);
     GPS: GpsFix = "sensor/gps", Qos::stream(4, 1000 * MS);
     DEPTH: DepthSample = "sensor/depth", Qos::stream(8, 250 * MS);
+    /// The hull monitor: leaks, the hull's air, the battery.
+    HULL: HullState = "sensor/hull", Qos::stream(8, 500 * MS);
     SONAR: SonarContacts = "sensor/sonar", Qos::stream(8, 2000 * MS);
     /// The second sonar, its head scanning the vertical plane ahead (elevations measured).
     SONAR_VERTICAL: SonarContacts = "sensor/sonar-vertical", Qos::stream(8, 2000 * MS);

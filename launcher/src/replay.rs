@@ -30,6 +30,7 @@ pub const SENSOR_TOPICS: &[&str] = &[
     topics::DVL.name,
     topics::GPS.name,
     topics::DEPTH.name,
+    topics::HULL.name,
     topics::SONAR.name,
     topics::SONAR_VERTICAL.name,
 ];
@@ -311,6 +312,7 @@ mod tests {
             "sensor/dvl",
             "sensor/gps",
             "sensor/depth",
+            "sensor/hull",
             "sensor/sonar",
             "sensor/sonar-vertical",
         ] {

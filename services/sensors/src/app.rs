@@ -171,7 +171,7 @@ pub fn run<D: Driver>(service: &mut Service, args: &DriverArgs) -> Result<(), Dr
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{depth, dvl, gps, imu, sonar};
+    use crate::{depth, dvl, gps, hull, imu, sonar};
 
     fn shipped<D: Driver>() -> D::Config
     where
@@ -190,6 +190,7 @@ mod tests {
             shipped::<depth::DepthDriver>(),
             depth::DepthConfig::default()
         );
+        assert_eq!(shipped::<hull::HullDriver>(), hull::HullConfig::default());
         assert_eq!(
             shipped::<sonar::SonarDriver>(),
             sonar::SonarConfig::default()

@@ -14,7 +14,15 @@ use std::path::{Path, PathBuf};
 use thiserror::Error;
 
 /// The sections a drivers file may have.
-pub const SECTIONS: [&str; 6] = ["imu", "dvl", "gps", "depth", "sonar", "sonar-vertical"];
+pub const SECTIONS: [&str; 7] = [
+    "imu",
+    "dvl",
+    "gps",
+    "depth",
+    "hull",
+    "sonar",
+    "sonar-vertical",
+];
 
 /// A config error: where it is and what is wrong.
 #[derive(Debug, Clone, PartialEq, Eq, Error)]

@@ -492,14 +492,7 @@ mod tests {
     }
 
     fn decode_requests(bytes: &[u8]) -> Vec<keller::Request> {
-        let mut d = keller::RequestDecoder::new();
-        let mut out = Vec::new();
-        auv_wire::DecoderExt::feed(&mut d, bytes, |r| {
-            if let auv_wire::Decoded::Frame(q) = r {
-                out.push(q)
-            }
-        });
-        out
+        crate::driver::frames_in(keller::RequestDecoder::new(), bytes)
     }
 
     #[test]

@@ -999,6 +999,19 @@ pub fn run<D: Device>(
     )
 }
 
+/// Every frame a fresh `decoder` finds in `bytes`: what a device sent, for the devices' unit
+/// tests.
+#[cfg(test)]
+pub(crate) fn frames_in<D: DecoderExt>(mut decoder: D, bytes: &[u8]) -> Vec<D::Frame> {
+    let mut out = Vec::new();
+    decoder.feed(bytes, |r| {
+        if let auv_wire::Decoded::Frame(frame) = r {
+            out.push(frame)
+        }
+    });
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -826,14 +826,7 @@ mod tests {
     }
 
     fn decode_requests(bytes: &[u8]) -> Vec<Message> {
-        let mut d = XsensDecoder::new();
-        let mut out = Vec::new();
-        auv_wire::DecoderExt::feed(&mut d, bytes, |r| {
-            if let auv_wire::Decoded::Frame(m) = r {
-                out.push(m)
-            }
-        });
-        out
+        crate::driver::frames_in(XsensDecoder::new(), bytes)
     }
 
     #[test]

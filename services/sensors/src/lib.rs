@@ -22,6 +22,7 @@ pub mod driver;
 pub mod dvl;
 pub mod geometry;
 pub mod gps;
+pub mod hull;
 pub mod imu;
 /// The serial port, from its own crate (the actuators, the servo and the ground link use it too).
 pub use auv_serial as serial;

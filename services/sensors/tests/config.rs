@@ -7,7 +7,14 @@ use auv_wire::xsens::{XsensDecoder, mid};
 use common::*;
 use std::time::Duration;
 
-const DRIVERS: [&str; 5] = ["auv-imu", "auv-dvl", "auv-gps", "auv-depth", "auv-sonar"];
+const DRIVERS: [&str; 6] = [
+    "auv-imu",
+    "auv-dvl",
+    "auv-gps",
+    "auv-depth",
+    "auv-hull",
+    "auv-sonar",
+];
 
 /// (binary, config text, section, field, words the message must contain)
 const BAD: [(&str, &str, &str, &str, &str); 7] = [
@@ -219,8 +226,8 @@ fn every_driver_runs_on_its_defaults_with_only_a_port() {
             driver.log()
         );
     }
-    // The IMU configures its device at once; the depth sensor asks to initialise; the sonar
-    // asks for a ping: each speaks first with its defaults.
+    // The IMU configures its device at once; the depth sensor asks to initialise; the hull
+    // monitor is polled; the sonar asks for a ping: each speaks first with its defaults.
     let (_, imu, _) = &mut running[0];
     let mut decoder = XsensDecoder::new();
     assert!(
@@ -235,7 +242,12 @@ fn every_driver_runs_on_its_defaults_with_only_a_port() {
     assert!(wait_until(Duration::from_secs(10), || !depth
         .requests(&mut decoder)
         .is_empty()));
-    let (_, sonar, _) = &mut running[4];
+    let (_, hull, _) = &mut running[4];
+    let mut decoder = auv_wire::auvbus::AuvbusDecoder::new();
+    assert!(wait_until(Duration::from_secs(10), || !hull
+        .requests(&mut decoder)
+        .is_empty()));
+    let (_, sonar, _) = &mut running[5];
     let mut decoder = auv_wire::ping360::PingDecoder::new();
     assert!(wait_until(Duration::from_secs(10), || !sonar
         .requests(&mut decoder)

@@ -1,5 +1,5 @@
-//! `auvbus`: the project's own framed binary protocol for the thruster driver and the
-//! mass-shifter motor board. `docs/protocols.md` holds the full specification; this is its
+//! `auvbus`: the project's own framed binary protocol for the thruster driver, the
+//! mass-shifter motor board and the hull monitor. `docs/protocols.md` holds the full specification; this is its
 //! summary.
 //!
 //! # Frame
@@ -20,6 +20,8 @@
 //! | `0x11` | thruster status | thruster → host | thrust N f32, speed rpm f32, current A f32, faults u16, seq u16 (16 bytes) |
 //! | `0x20` | mass-shifter command | host → board | mode u8, force N f32, seq u16 (7 bytes) |
 //! | `0x21` | mass-shifter status | board → host | position m f32, velocity m/s f32, current A f32, flags u16, seq u16 (16 bytes) |
+//! | `0x30` | hull command | host → monitor | actions u8, seq u16 (3 bytes) |
+//! | `0x31` | hull status | monitor → host | leaks u8, flags u8, pressure kPa f32, temperature °C f32, voltage V f32, current A f32, seq u16 (20 bytes) |
 //!
 //! # Checks
 //!
@@ -36,6 +38,12 @@
 //! | mass position | \|x\| ≤ [`MAX_POSITION_M`] = 0.2 m |
 //! | mass velocity | \|v\| ≤ [`MAX_VELOCITY_MPS`] = 1 m/s |
 //! | mass-shifter motor current | \|I\| ≤ [`MAX_SHIFTER_CURRENT_A`] = 20 A |
+//! | hull internal pressure | 0 ≤ p ≤ [`MAX_HULL_PRESSURE_KPA`] = 400 kPa (absolute) |
+//! | hull internal temperature | \|T\| ≤ [`MAX_HULL_TEMPERATURE_C`] = 150 °C |
+//! | battery voltage | 0 ≤ V ≤ [`MAX_BATTERY_VOLTAGE_V`] = 60 V |
+//! | battery current | \|I\| ≤ [`MAX_BATTERY_CURRENT_A`] = 100 A |
+//!
+//! A hull command with a reserved action bit set is [`Reject::Range`].
 
 use crate::scan::{Framer, Step, scanner_decoder};
 use crate::{Decoded, Reject};
@@ -63,6 +71,15 @@ pub const MAX_VELOCITY_MPS: f32 = 1.0;
 /// Largest mass-shifter motor current magnitude, A.
 pub const MAX_SHIFTER_CURRENT_A: f32 = 20.0;
 
+/// Largest internal hull pressure, kPa absolute.
+pub const MAX_HULL_PRESSURE_KPA: f32 = 400.0;
+/// Largest internal hull temperature magnitude, °C.
+pub const MAX_HULL_TEMPERATURE_C: f32 = 150.0;
+/// Largest battery voltage, V.
+pub const MAX_BATTERY_VOLTAGE_V: f32 = 60.0;
+/// Largest battery current magnitude, A.
+pub const MAX_BATTERY_CURRENT_A: f32 = 100.0;
+
 /// Message ids.
 pub mod id {
     /// Thruster command.
@@ -73,6 +90,28 @@ pub mod id {
     pub const MASS_SHIFTER_COMMAND: u8 = 0x20;
     /// Mass-shifter status.
     pub const MASS_SHIFTER_STATUS: u8 = 0x21;
+    /// Hull command.
+    pub const HULL_COMMAND: u8 = 0x30;
+    /// Hull status.
+    pub const HULL_STATUS: u8 = 0x31;
+}
+
+/// Hull command action bits.
+pub mod hull_action {
+    /// Release the drop weight (irreversible: the monitor keeps it released).
+    pub const RELEASE_DROP_WEIGHT: u8 = 1 << 0;
+    /// The bits a command may set; any other is out of range.
+    pub const DEFINED: u8 = RELEASE_DROP_WEIGHT;
+}
+
+/// Hull status flag bits.
+pub mod hull_flag {
+    /// The drop weight's release has fired.
+    pub const DROP_WEIGHT_RELEASED: u8 = 1 << 0;
+    /// A frame with a bad CRC was received since the last status.
+    pub const RX_ERROR: u8 = 1 << 1;
+    /// A command was rejected as out of range since the last status.
+    pub const COMMAND_REJECTED: u8 = 1 << 2;
 }
 
 /// Thruster fault bits.
@@ -195,6 +234,34 @@ pub struct ShifterStatus {
     pub seq: u16,
 }
 
+/// Host → hull monitor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct HullCommand {
+    /// Action bits ([`hull_action`]).
+    pub actions: u8,
+    /// Sequence number, echoed in the status.
+    pub seq: u16,
+}
+
+/// Hull monitor → host.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HullStatus {
+    /// One bit per leak detector, set while it is wet (bit 0: detector 1).
+    pub leaks: u8,
+    /// Flag bits ([`hull_flag`]).
+    pub flags: u8,
+    /// Pressure inside the hull, kPa absolute.
+    pub internal_pressure_kpa: f32,
+    /// Temperature inside the hull, °C.
+    pub internal_temperature_c: f32,
+    /// Battery voltage, V.
+    pub battery_voltage_v: f32,
+    /// Battery current, A (positive while discharging).
+    pub battery_current_a: f32,
+    /// Sequence number of the last valid command received.
+    pub seq: u16,
+}
+
 /// One auvbus message.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Message {
@@ -206,6 +273,10 @@ pub enum Message {
     ShifterCommand(ShifterCommand),
     /// `0x21`.
     ShifterStatus(ShifterStatus),
+    /// `0x30`.
+    HullCommand(HullCommand),
+    /// `0x31`.
+    HullStatus(HullStatus),
 }
 
 fn f32_at(p: &[u8], i: usize) -> f32 {
@@ -220,6 +291,14 @@ fn u16_at(p: &[u8], i: usize) -> u16 {
 
 fn within(v: f32, limit: f32) -> Result<f32, Reject> {
     if v.is_finite() && v.abs() <= limit {
+        Ok(v)
+    } else {
+        Err(Reject::Range)
+    }
+}
+
+fn between(v: f32, low: f32, high: f32) -> Result<f32, Reject> {
+    if v.is_finite() && (low..=high).contains(&v) {
         Ok(v)
     } else {
         Err(Reject::Range)
@@ -268,6 +347,28 @@ fn parse(id: u8, p: &[u8]) -> Result<Message, Reject> {
                 current_a: within(f32_at(p, 8), MAX_SHIFTER_CURRENT_A)?,
                 flags: u16_at(p, 12),
                 seq: u16_at(p, 14),
+            }))
+        }
+        id::HULL_COMMAND => {
+            expect(3)?;
+            if p[0] & !hull_action::DEFINED != 0 {
+                return Err(Reject::Range);
+            }
+            Ok(Message::HullCommand(HullCommand {
+                actions: p[0],
+                seq: u16_at(p, 1),
+            }))
+        }
+        id::HULL_STATUS => {
+            expect(20)?;
+            Ok(Message::HullStatus(HullStatus {
+                leaks: p[0],
+                flags: p[1],
+                internal_pressure_kpa: between(f32_at(p, 2), 0.0, MAX_HULL_PRESSURE_KPA)?,
+                internal_temperature_c: within(f32_at(p, 6), MAX_HULL_TEMPERATURE_C)?,
+                battery_voltage_v: between(f32_at(p, 10), 0.0, MAX_BATTERY_VOLTAGE_V)?,
+                battery_current_a: within(f32_at(p, 14), MAX_BATTERY_CURRENT_A)?,
+                seq: u16_at(p, 18),
             }))
         }
         _ => Err(Reject::Framing),
@@ -352,7 +453,7 @@ pub fn encode_raw(out: &mut Vec<u8>, id: u8, payload: &[u8]) -> Result<(), crate
 
 /// Appends the frame for `message`.
 pub fn encode(out: &mut Vec<u8>, message: &Message) {
-    let mut p = [0u8; 16];
+    let mut p = [0u8; 20];
     let (id, n) = match message {
         Message::ThrusterCommand(c) => {
             p[0..4].copy_from_slice(&c.thrust_n.to_le_bytes());
@@ -381,7 +482,22 @@ pub fn encode(out: &mut Vec<u8>, message: &Message) {
             p[14..16].copy_from_slice(&s.seq.to_le_bytes());
             (id::MASS_SHIFTER_STATUS, 16)
         }
+        Message::HullCommand(c) => {
+            p[0] = c.actions;
+            p[1..3].copy_from_slice(&c.seq.to_le_bytes());
+            (id::HULL_COMMAND, 3)
+        }
+        Message::HullStatus(s) => {
+            p[0] = s.leaks;
+            p[1] = s.flags;
+            p[2..6].copy_from_slice(&s.internal_pressure_kpa.to_le_bytes());
+            p[6..10].copy_from_slice(&s.internal_temperature_c.to_le_bytes());
+            p[10..14].copy_from_slice(&s.battery_voltage_v.to_le_bytes());
+            p[14..18].copy_from_slice(&s.battery_current_a.to_le_bytes());
+            p[18..20].copy_from_slice(&s.seq.to_le_bytes());
+            (id::HULL_STATUS, 20)
+        }
     };
-    // At most 16 bytes: always fits.
+    // At most 20 bytes: always fits.
     let _ = encode_raw(out, id, &p[..n]);
 }

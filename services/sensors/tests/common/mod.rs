@@ -23,6 +23,7 @@ pub fn bin(name: &str) -> &'static str {
         "auv-dvl" => env!("CARGO_BIN_EXE_auv-dvl"),
         "auv-gps" => env!("CARGO_BIN_EXE_auv-gps"),
         "auv-depth" => env!("CARGO_BIN_EXE_auv-depth"),
+        "auv-hull" => env!("CARGO_BIN_EXE_auv-hull"),
         "auv-sonar" => env!("CARGO_BIN_EXE_auv-sonar"),
         "auv-sonar-vertical" => env!("CARGO_BIN_EXE_auv-sonar-vertical"),
         other => panic!("no binary {other}"),

@@ -1110,6 +1110,27 @@ impl Proto for Auvbus {
                         seq,
                     })
                 }),
+            (0u8..=1, any::<u16>())
+                .prop_map(|(actions, seq)| Message::HullCommand(HullCommand { actions, seq })),
+            (
+                (any::<u8>(), any::<u8>()),
+                (0.0f32..=400.0, -150.0f32..=150.0),
+                (0.0f32..=60.0, -100.0f32..=100.0),
+                any::<u16>()
+            )
+                .prop_map(
+                    |((leaks, flags), (pressure, temperature), (voltage, current), seq)| {
+                        Message::HullStatus(HullStatus {
+                            leaks,
+                            flags,
+                            internal_pressure_kpa: pressure,
+                            internal_temperature_c: temperature,
+                            battery_voltage_v: voltage,
+                            battery_current_a: current,
+                            seq,
+                        })
+                    }
+                ),
         ];
         m.prop_map(auvbus_frame).boxed()
     }

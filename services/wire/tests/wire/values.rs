@@ -684,6 +684,19 @@ fn auvbus_round_trips_and_layout_errors() {
             flags: shifter_flag::LIMIT_FORWARD | shifter_flag::HOMED,
             seq: 3,
         }),
+        Message::HullCommand(HullCommand {
+            actions: hull_action::RELEASE_DROP_WEIGHT,
+            seq: 4,
+        }),
+        Message::HullStatus(HullStatus {
+            leaks: 0b101,
+            flags: hull_flag::RX_ERROR,
+            internal_pressure_kpa: 400.0,
+            internal_temperature_c: -20.0,
+            battery_voltage_v: 0.0,
+            battery_current_a: -100.0,
+            seq: 5,
+        }),
     ];
     let mut input = Vec::new();
     for m in &messages {
@@ -693,6 +706,22 @@ fn auvbus_round_trips_and_layout_errors() {
         frames(decode_all::<AuvbusDecoder>(&input)),
         messages.to_vec()
     );
+    // A reserved action bit, a pressure below vacuum, a voltage past the limit: range errors.
+    let reserved = bytes_of(|o| encode_raw(o, id::HULL_COMMAND, &[0x02, 0, 0]).unwrap());
+    let status = |pressure: f32, voltage: f32| {
+        let mut p = vec![0u8, 0];
+        for v in [pressure, 25.0, voltage, 1.0] {
+            p.extend_from_slice(&v.to_le_bytes());
+        }
+        p.extend_from_slice(&[0, 0]);
+        bytes_of(|o| encode_raw(o, id::HULL_STATUS, &p).unwrap())
+    };
+    for bad in [reserved, status(-1.0, 14.0), status(100.0, 60.5)] {
+        assert_eq!(
+            decode_all::<AuvbusDecoder>(&bad),
+            vec![Decoded::Rejected(Reject::Range)]
+        );
+    }
     let unknown = bytes_of(|o| encode_raw(o, 0x7E, &[1, 2]).unwrap());
     assert_eq!(
         decode_all::<AuvbusDecoder>(&unknown),

@@ -554,4 +554,30 @@ fn auvbus_worked_examples() {
         }),
     );
     assert_eq!(out, hex("A5 5A 07 20 01 00 00 A0 C1 2C 01 CB C2"));
+    out.clear();
+    encode(
+        &mut out,
+        &Message::HullCommand(HullCommand {
+            actions: hull_action::RELEASE_DROP_WEIGHT,
+            seq: 9,
+        }),
+    );
+    assert_eq!(out, hex("A5 5A 03 30 01 09 00 9F 5E"));
+    out.clear();
+    encode(
+        &mut out,
+        &Message::HullStatus(HullStatus {
+            leaks: 0b10,
+            flags: hull_flag::DROP_WEIGHT_RELEASED,
+            internal_pressure_kpa: 101.5,
+            internal_temperature_c: 31.25,
+            battery_voltage_v: 14.75,
+            battery_current_a: 3.5,
+            seq: 9,
+        }),
+    );
+    assert_eq!(
+        out,
+        hex("A5 5A 14 31 02 01 00 00 CB 42 00 00 FA 41 00 00 6C 41 00 00 60 40 09 00 A1 D4")
+    );
 }
