@@ -42,10 +42,18 @@ pub enum FaultKind {
     BottomLockLoss = 10,
     /// The device's measurements carry NaN.
     Nan = 11,
+    /// The hull takes in water at `value` ml/s.
+    Leak = 12,
+    /// The battery's charge drops to `value` (a fraction of its capacity).
+    Battery = 13,
+    /// The air inside the hull is `value` °C warmer.
+    Overheat = 14,
+    /// The drop weight's release does not fire.
+    DropWeightStuck = 15,
 }
 
 impl FaultKind {
-    pub const ALL: [Self; 12] = [
+    pub const ALL: [Self; 16] = [
         Self::Clear,
         Self::Kill,
         Self::Stop,
@@ -58,6 +66,10 @@ impl FaultKind {
         Self::Glitch,
         Self::BottomLockLoss,
         Self::Nan,
+        Self::Leak,
+        Self::Battery,
+        Self::Overheat,
+        Self::DropWeightStuck,
     ];
 
     /// The name `auv inject` takes.
@@ -75,6 +87,10 @@ impl FaultKind {
             Self::Glitch => "glitch",
             Self::BottomLockLoss => "bottom-lock-loss",
             Self::Nan => "nan",
+            Self::Leak => "leak",
+            Self::Battery => "battery",
+            Self::Overheat => "overheat",
+            Self::DropWeightStuck => "drop-weight-stuck",
         }
     }
 
@@ -92,6 +108,10 @@ impl FaultKind {
             Self::Glitch => SimFaultKind::Glitch,
             Self::BottomLockLoss => SimFaultKind::BottomLockLoss,
             Self::Nan => SimFaultKind::Nan,
+            Self::Leak => SimFaultKind::Leak,
+            Self::Battery => SimFaultKind::Battery,
+            Self::Overheat => SimFaultKind::Overheat,
+            Self::DropWeightStuck => SimFaultKind::DropWeightStuck,
             Self::Clear | Self::Kill | Self::Stop | Self::CrashLoop | Self::Slow => return None,
         })
     }

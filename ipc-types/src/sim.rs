@@ -55,10 +55,12 @@ pub enum SimDevice {
     MassShifter = 7,
     /// The second Ping360, its head scanning the vertical plane ahead.
     SonarVertical = 8,
+    /// The hull monitor: leak detectors, the hull's air, the battery, the drop weight.
+    Hull = 9,
 }
 
 impl SimDevice {
-    pub const ALL: [SimDevice; 9] = [
+    pub const ALL: [SimDevice; 10] = [
         SimDevice::Imu,
         SimDevice::Dvl,
         SimDevice::Gps,
@@ -68,6 +70,7 @@ impl SimDevice {
         SimDevice::Thruster,
         SimDevice::MassShifter,
         SimDevice::SonarVertical,
+        SimDevice::Hull,
     ];
 
     /// The device's name: its pty's file name and its config key.
@@ -82,6 +85,7 @@ impl SimDevice {
             SimDevice::Thruster => "thruster",
             SimDevice::MassShifter => "mass-shifter",
             SimDevice::SonarVertical => "sonar-vertical",
+            SimDevice::Hull => "hull",
         }
     }
 
@@ -112,16 +116,29 @@ pub enum SimFaultKind {
     BottomLockLoss = 6,
     /// Measurements carry NaN fields.
     Nan = 7,
+    /// Hull: water comes in at `value` ml/s while the fault lasts.
+    Leak = 8,
+    /// Hull: the battery's charge drops to `value` (a fraction of its capacity).
+    Battery = 9,
+    /// Hull: the air inside is `value` °C warmer while the fault lasts.
+    Overheat = 10,
+    /// Hull: the drop weight's release does not fire.
+    DropWeightStuck = 11,
 }
 
 impl SimFaultKind {
     /// Whether this fault means anything for `device`: a glitch is a GPS jump, a bottom-lock loss
-    /// a DVL's, and the sonar and the rudder have no measurement to make NaN. The simulator
+    /// a DVL's, a leak, a flat battery, an overheat and a stuck drop weight the hull's; the sonar
+    /// and the rudder have no measurement to make NaN, and the hull monitor none to repeat. The simulator
     /// ignores the others and `auv inject` refuses them.
     pub fn applies_to(self, device: SimDevice) -> bool {
         match self {
             Self::Glitch => device == SimDevice::Gps,
             Self::BottomLockLoss => device == SimDevice::Dvl,
+            Self::Leak | Self::Battery | Self::Overheat | Self::DropWeightStuck => {
+                device == SimDevice::Hull
+            }
+            Self::Stuck => device != SimDevice::Hull,
             Self::Nan => !matches!(
                 device,
                 SimDevice::Sonar | SimDevice::SonarVertical | SimDevice::Rudder

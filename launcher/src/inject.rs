@@ -72,6 +72,24 @@ impl Injection {
             FaultKind::Glitch if !(self.value.is_finite() && self.value != 0.0) => {
                 anyhow::bail!("glitch: --metres must be a non-zero distance")
             }
+            FaultKind::Leak if !(self.value.is_finite() && self.value > 0.0) => {
+                anyhow::bail!(
+                    "leak: --ml-per-s must be a positive rate, not {}",
+                    self.value
+                )
+            }
+            FaultKind::Battery if !(0.0..=1.0).contains(&self.value) => {
+                anyhow::bail!(
+                    "battery: --level must be a fraction in [0, 1], not {}",
+                    self.value
+                )
+            }
+            FaultKind::Overheat if !(self.value.is_finite() && self.value > 0.0) => {
+                anyhow::bail!(
+                    "overheat: --by must be a positive rise (°C), not {}",
+                    self.value
+                )
+            }
             _ => Ok(()),
         }
     }

@@ -160,11 +160,12 @@ enum Commands {
     ///
     /// Process faults take a service (see `auv status`): kill, stop --for D, crash-loop,
     /// slow --for D [--load F] [--priority P]. Sensor faults take a simulated device (imu, dvl,
-    /// gps, depth, sonar): dropout, corrupt --rate R, truncate, stuck, glitch --metres M,
-    /// bottom-lock-loss, nan, each lasting --for D or until `clear`.
+    /// gps, depth, sonar, hull): dropout, corrupt --rate R, truncate, stuck, glitch --metres M,
+    /// bottom-lock-loss, nan, and the hull's leak --ml-per-s V, battery --level F,
+    /// overheat --by C, drop-weight-stuck, each lasting --for D or until `clear`.
     Inject {
         /// kill, stop, crash-loop, slow, dropout, corrupt, truncate, stuck, glitch,
-        /// bottom-lock-loss, nan, clear
+        /// bottom-lock-loss, nan, leak, battery, overheat, drop-weight-stuck, clear
         fault: String,
         /// The service, or the simulated device for a sensor fault.
         target: String,
@@ -185,6 +186,15 @@ enum Commands {
         /// glitch: how far the GPS position jumps (m).
         #[arg(long, default_value_t = 50.0)]
         metres: f64,
+        /// leak: how fast water comes into the hull (ml/s).
+        #[arg(long, default_value_t = 5.0)]
+        ml_per_s: f64,
+        /// battery: the charge left, a fraction of the capacity.
+        #[arg(long, default_value_t = 0.1)]
+        level: f64,
+        /// overheat: how much warmer the hull's air is (°C).
+        #[arg(long, default_value_t = 30.0)]
+        by: f64,
     },
 }
 
@@ -456,6 +466,9 @@ fn run(mut stdout: &mut Stdout) -> anyhow::Result<()> {
             priority,
             rate,
             metres,
+            ml_per_s,
+            level,
+            by,
         } => {
             let kind = ipc_types::FaultKind::from_name(&fault).ok_or_else(|| {
                 let names: Vec<&str> = ipc_types::FaultKind::ALL.iter().map(|k| k.name()).collect();
@@ -465,6 +478,9 @@ fn run(mut stdout: &mut Stdout) -> anyhow::Result<()> {
                 ipc_types::FaultKind::Slow => load,
                 ipc_types::FaultKind::Corrupt => rate,
                 ipc_types::FaultKind::Glitch => metres,
+                ipc_types::FaultKind::Leak => ml_per_s,
+                ipc_types::FaultKind::Battery => level,
+                ipc_types::FaultKind::Overheat => by,
                 _ => 0.0,
             };
             let injection = auv_launcher::inject::Injection {

@@ -5,6 +5,7 @@
 //! The fixture stack (three small services) carries the launcher-level cases cheaply; the
 //! simulated vehicle (`configs/sim.toml`, ten processes) carries the flight cases.
 
+use auv_launcher::config::StackConfig;
 use auv_launcher::watch::{Snapshot, StackWatch};
 use auv_runtime::Domain;
 use auv_tests::{FaultFigures, Stack, domain_files, ms_between, unique_domain, wait_until};
@@ -274,15 +275,25 @@ fn inject_refuses_what_it_cannot_do_with_a_clear_error() {
 // ---------------------------------------------------------------------------------------------
 // The simulated vehicle.
 
-const SIM_SERVICES: usize = 12;
+/// The services `auv up` starts from configs/sim.toml: all but those that need a run folder.
+fn sim_services() -> usize {
+    let file = auv_tests::workspace_root().join("configs/sim.toml");
+    let config = StackConfig::load(&file).unwrap_or_else(|e| panic!("{e}"));
+    config
+        .services
+        .iter()
+        .filter(|(_, s)| !s.writes_run_dir())
+        .count()
+}
 
 fn bring_up_vehicle(tag: &str) -> (Stack, StackWatch) {
     let domain = unique_domain(tag);
     let stack = Stack::up_workspace_config(&domain, "configs/sim.toml");
     let mut watch = watch(&stack);
+    let services = sim_services();
     assert!(
         watch
-            .wait_until(Duration::from_secs(180), |s| all_up(s, SIM_SERVICES))
+            .wait_until(Duration::from_secs(180), |s| all_up(s, services))
             .unwrap()
             .is_some(),
         "the simulated vehicle did not come up:\n{}",

@@ -356,9 +356,11 @@ fn the_estimator_killed_in_flight_is_restarted_and_the_run_reports_it() {
     let estimator_pid = || -> Option<u64> {
         status()?.into_iter().find(|r| r["name"] == "estimator")?["pid"].as_u64()
     };
+    let file = workspace_root().join("configs/sim.toml");
+    let services = StackConfig::load(&file).unwrap().services.len();
     assert!(
         wait_until(Duration::from_secs(120), || status().is_some_and(
-            |rows| rows.len() == 13
+            |rows| rows.len() == services
                 && rows
                     .iter()
                     .all(|r| r["state"] == "ready" || r["state"] == "degraded")

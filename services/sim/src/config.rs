@@ -113,6 +113,8 @@ pub struct SimConfig {
         deserialize_with = "crate::emulators::sonar::deserialize_vertical"
     )]
     pub sonar_vertical: SonarConfig,
+    /// `[hull]`: the hull monitor, the battery and the hull's air.
+    pub hull: crate::emulators::hull::HullConfig,
     /// `[[faults]]`: faults applied at given simulated times.
     pub faults: Vec<ScheduledFault>,
 }
@@ -132,6 +134,7 @@ impl Default for SimConfig {
             thruster: Default::default(),
             mass_shifter: Default::default(),
             sonar_vertical: SonarConfig::vertical(),
+            hull: Default::default(),
             faults: Default::default(),
         }
     }
@@ -261,6 +264,9 @@ impl SimConfig {
         positive("sim", "max_catch_up_ms", s.max_catch_up_ms)?;
         if s.max_catch_up_ms > 10_000.0 {
             return bad("sim", "max_catch_up_ms", "must be at most 10000 ms");
+        }
+        if let Err((field, reason)) = self.hull.validate() {
+            return bad("hull", field, reason);
         }
         let i = &self.initial;
         for (field, v) in [

@@ -5,7 +5,7 @@ use crate::sensors::Noise;
 use ipc_types::{SimDevice, SimFault, SimFaultKind};
 use serde::Deserialize;
 
-const KINDS: usize = 8;
+const KINDS: usize = 12;
 
 fn kind_index(kind: SimFaultKind) -> usize {
     kind as usize
@@ -143,6 +143,10 @@ pub fn kind_from_name(name: &str) -> Option<SimFaultKind> {
         "glitch" => SimFaultKind::Glitch,
         "bottom-lock-loss" => SimFaultKind::BottomLockLoss,
         "nan" => SimFaultKind::Nan,
+        "leak" => SimFaultKind::Leak,
+        "battery" => SimFaultKind::Battery,
+        "overheat" => SimFaultKind::Overheat,
+        "drop-weight-stuck" => SimFaultKind::DropWeightStuck,
         _ => return None,
     })
 }

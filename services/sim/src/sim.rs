@@ -18,6 +18,7 @@ use crate::config::{ConfigError, SimConfig};
 use crate::emulators::depth::DepthEmulator;
 use crate::emulators::dvl::DvlEmulator;
 use crate::emulators::gps::GpsEmulator;
+use crate::emulators::hull::HullEmulator;
 use crate::emulators::imu::ImuEmulator;
 use crate::emulators::mass_shifter::MassShifterEmulator;
 use crate::emulators::rudder::RudderEmulator;
@@ -185,6 +186,7 @@ impl Simulator {
                 config.sonar_vertical.clone(),
                 noise(stream::SONAR_VERTICAL),
             )),
+            Box::new(HullEmulator::new(config.hull.clone())),
         ];
         let slots = emulators
             .into_iter()

@@ -42,8 +42,8 @@ impl Bench {
         Self {
             sim,
             dir,
-            slaves: (0..8).map(|_| None).collect(),
-            got: vec![Vec::new(); 8],
+            slaves: SimDevice::ALL.iter().map(|_| None).collect(),
+            got: vec![Vec::new(); SimDevice::ALL.len()],
         }
     }
 
@@ -780,6 +780,83 @@ fn mass_shifter_auvbus_runs_homes_and_stops_at_the_limits() {
     assert!(flags & shifter_flag::HOMED != 0, "{flags:#x}");
     assert!(flags & shifter_flag::LIMIT_AFT != 0 && flags & shifter_flag::HOMING == 0);
     assert!(near(bench.sim.truth().mass_position_m, -0.1, 0.001));
+}
+
+#[test]
+fn hull_monitor_reports_the_battery_a_leak_and_an_overheat_and_releases_the_drop_weight() {
+    let mut bench = Bench::new(&SimConfig::default());
+    bench.open(SimDevice::Hull);
+    // One command, one status, carrying the last valid command's seq.
+    let status_after = |bench: &mut Bench, actions: u8, seq: u16, valid_seq: u16| {
+        bench.send(SimDevice::Hull, &r::hull_command(actions, seq));
+        bench.run(0.01);
+        let scan = r::auvbus(&bench.take(SimDevice::Hull));
+        assert_eq!(
+            (scan.frames.len(), scan.bad),
+            (1, 0),
+            "one status per command"
+        );
+        let frame = scan.frames.into_iter().next().unwrap();
+        assert_eq!((frame.id, frame.payload.len()), (0x31, 20));
+        assert_eq!(frame.u16_at(18), valid_seq);
+        frame
+    };
+    let status = |bench: &mut Bench, actions: u8, seq: u16| status_after(bench, actions, seq, seq);
+    // Sealed, dry, full: 101.3 kPa at the water's 15 °C, 16.8 V less the hotel load's drop.
+    let first = status(&mut bench, 0, 1);
+    assert_eq!((first.payload[0], first.payload[1]), (0, 0));
+    assert!(
+        near(f64::from(first.f32_at(2)), 101.3, 0.1),
+        "{}",
+        first.f32_at(2)
+    );
+    assert!(near(f64::from(first.f32_at(6)), 15.0, 0.1));
+    assert!(near(f64::from(first.f32_at(10)), 16.8 - 0.05 * 1.5, 0.01));
+    assert!(near(f64::from(first.f32_at(14)), 1.5, 1e-6));
+    // A leak of 10 ml/s: the first detector (5 ml) after 0.5 s, the second (50 ml) after 5 s;
+    // the water takes air, so the pressure rises.
+    bench
+        .sim
+        .apply_fault(&fault("hull", "leak", 2.0, 10.0).unwrap());
+    bench.run(1.0);
+    let wet = status(&mut bench, 0, 2);
+    assert_eq!(wet.payload[0], 0b01);
+    assert!(wet.f32_at(2) > first.f32_at(2));
+    bench.run(4.5);
+    assert_eq!(
+        status(&mut bench, 0, 3).payload[0],
+        0b01,
+        "the leak stopped at 20 ml"
+    );
+    // Battery down to 10 %: the voltage near the end of the curve.
+    bench
+        .sim
+        .apply_fault(&fault("hull", "battery", 0.0, 0.1).unwrap());
+    bench.run(0.01);
+    let flat = status(&mut bench, 0, 4);
+    assert!(flat.f32_at(10) < 13.0, "{} V at 10 %", flat.f32_at(10));
+    // Overheat: 30 °C over the air while it lasts.
+    bench
+        .sim
+        .apply_fault(&fault("hull", "overheat", 1.0, 30.0).unwrap());
+    bench.run(0.01);
+    assert!(status(&mut bench, 0, 5).f32_at(6) > 44.0);
+    // A stuck release does not fire; a free one fires for good.
+    bench
+        .sim
+        .apply_fault(&fault("hull", "drop-weight-stuck", 0.5, 0.0).unwrap());
+    bench.run(0.01);
+    assert_eq!(status(&mut bench, 1, 6).payload[1] & 1, 0);
+    bench.run(1.0);
+    assert_eq!(status(&mut bench, 1, 7).payload[1] & 1, 1);
+    assert_eq!(
+        status(&mut bench, 0, 8).payload[1] & 1,
+        1,
+        "released for good"
+    );
+    // A reserved action bit is refused, flagged and not acted on.
+    let refused = status_after(&mut bench, 0x80, 9, 8);
+    assert_eq!(refused.payload[1] & 0b100, 0b100);
 }
 
 #[test]

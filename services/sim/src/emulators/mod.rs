@@ -17,6 +17,7 @@
 //! | `rudder` | [`rudder`] | Dynamixel protocol 1.0, RX-28 control table |
 //! | `thruster` | [`thruster`] | `auvbus` thruster command / status |
 //! | `mass-shifter` | [`mass_shifter`] | `auvbus` mass-shifter command / status |
+//! | `hull` | [`hull`] | `auvbus` hull command / status |
 
 /// The `auvbus` boards' emulator impl: each is a decoder (`self.decoder`) in front of a core
 /// (`self.core`) that handles a decoded frame, drives the plant every cycle and counts CRC errors.
@@ -51,6 +52,7 @@ macro_rules! auvbus_board {
 pub mod depth;
 pub mod dvl;
 pub mod gps;
+pub mod hull;
 pub mod imu;
 pub mod mass_shifter;
 pub mod rudder;

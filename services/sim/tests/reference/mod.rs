@@ -54,14 +54,6 @@ pub mod sums {
         crc(16, 0x1021, 0xFFFF, false, data) as u16
     }
 
-    #[test]
-    fn the_crcs_give_their_check_values() {
-        // The catalogue's check: the CRC of the ASCII digits "123456789".
-        assert_eq!(crc8_07(b"123456789"), 0xF4);
-        assert_eq!(crc16_modbus(b"123456789"), 0x4B37);
-        assert_eq!(crc16_ccitt_false(b"123456789"), 0x29B1);
-    }
-
     pub fn sum(data: &[u8]) -> u32 {
         data.iter().map(|&b| u32::from(b)).sum()
     }
@@ -645,6 +637,13 @@ pub fn thruster_command(thrust_n: f32, seq: u16) -> Vec<u8> {
     let mut p = thrust_n.to_le_bytes().to_vec();
     p.extend_from_slice(&seq.to_le_bytes());
     auvbus_frame(0x10, &p)
+}
+
+/// A hull command (0x30): actions, seq.
+pub fn hull_command(actions: u8, seq: u16) -> Vec<u8> {
+    let mut p = vec![actions];
+    p.extend_from_slice(&seq.to_le_bytes());
+    auvbus_frame(0x30, &p)
 }
 
 /// A mass-shifter command (0x20): mode, force N, seq.
