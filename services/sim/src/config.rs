@@ -447,6 +447,27 @@ mod tests {
     }
 
     #[test]
+    fn a_bad_hull_setting_is_refused_by_name() {
+        for (text, field) in [
+            ("[hull]\nhotel_current_a = -1.0\n", "hotel_current_a"),
+            ("[hull]\ninitial_charge = 1.5\n", "initial_charge"),
+            ("[hull]\nvoltage_curve_v = [16.8]\n", "voltage_curve_v"),
+            (
+                "[hull]\ndetector_thresholds_ml = []\n",
+                "detector_thresholds_ml",
+            ),
+        ] {
+            let e = SimConfig::from_toml_str(text, "sim.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.starts_with(&format!("sim.toml: section [hull], field `{field}`: ")),
+                "{e}"
+            );
+        }
+    }
+
+    #[test]
     fn the_shipped_config_parses() {
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/simulator.toml");
         SimConfig::load(Path::new(path)).unwrap();

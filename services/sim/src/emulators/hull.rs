@@ -92,6 +92,19 @@ impl HullConfig {
         positive("sealed_pressure_kpa", self.sealed_pressure_kpa)?;
         positive("free_air_l", self.free_air_l)?;
         positive("thermal_tau_s", self.thermal_tau_s)?;
+        for (field, v) in [
+            ("internal_resistance_ohm", self.internal_resistance_ohm),
+            ("hotel_current_a", self.hotel_current_a),
+            ("thrust_current_a_per_n", self.thrust_current_a_per_n),
+            ("heating_c_per_a", self.heating_c_per_a),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err((field, "must be a number ≥ 0"));
+            }
+        }
+        if !(-5.0..=40.0).contains(&self.water_temperature_c) {
+            return Err(("water_temperature_c", "must be in -5..=40 °C"));
+        }
         if !(0.0..=1.0).contains(&self.initial_charge) {
             return Err(("initial_charge", "must be in 0..=1"));
         }
