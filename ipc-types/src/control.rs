@@ -61,6 +61,9 @@ pub mod setpoint_flags {
     pub const ABORT_LATCHED: u32 = 1 << 2;
     /// An obstacle is affecting the heading.
     pub const AVOIDING: u32 = 1 << 3;
+    /// The failsafe supervisor's action (hold, return, surface) is flown instead of the
+    /// operator's mode.
+    pub const SAFETY: u32 = 1 << 4;
 }
 
 /// Mass-shifter controller kind.
@@ -94,8 +97,10 @@ pub struct MassShifterState {
     pub homed: bool,
     /// At a stroke limit.
     pub at_limit: bool,
-    #[serde(skip)]
-    pub reserved: u8,
+    /// The supervisor's `safety/override` is latched: the mass goes fully aft, whatever
+    /// control asks.
+    #[serde(default)]
+    pub overridden: bool,
 }
 
 /// Rudder and thruster feedback, each setpoint.
@@ -116,8 +121,11 @@ pub struct ActuatorState {
     pub propeller_rpm: f64,
     /// The setpoint went stale: thrust 0, rudder 0.
     pub setpoint_timed_out: bool,
+    /// The supervisor's `safety/override` is latched: thrust 0, rudder 0, whatever control asks.
+    #[serde(default)]
+    pub overridden: bool,
     #[serde(skip)]
-    pub reserved: [u8; 7],
+    pub reserved: [u8; 6],
     /// End-to-end latency of the command just written: write time − the `origin_ns` of the
     /// setpoint (the IMU sample behind it) (ns).
     pub e2e_latency_ns: u64,

@@ -101,6 +101,7 @@ pub mod source {
     pub const HULL: u16 = 15;
     pub const ESTIMATOR: u16 = 20;
     pub const CONTROL: u16 = 30;
+    pub const SAFETY: u16 = 35;
     pub const MASS_SHIFTER: u16 = 40;
     pub const ACTUATORS: u16 = 41;
     pub const LAUNCHER: u16 = 50;

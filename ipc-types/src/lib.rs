@@ -23,6 +23,7 @@ pub mod mission;
 pub mod mission_file;
 pub mod navigation;
 pub mod param;
+pub mod safety;
 pub mod sensors;
 pub mod sim;
 pub mod system;
@@ -38,6 +39,7 @@ pub use iceoryx2::prelude::ZeroCopySend;
 pub use mission::{MissionItem, MissionItemKind, MissionPlan};
 pub use navigation::{AidStatus, NavMode, NavState, aid};
 pub use param::{ParamEntry, ParamKind, ParamSet, ParamSetResult, ParamTable};
+pub use safety::{SafetyAction, SafetyOverride, SafetyStatus, condition};
 pub use sensors::{
     DepthSample, DvlSample, GpsFix, GpsFixQuality, HullState, ImuSample, SonarContact,
     SonarContacts,
@@ -118,6 +120,8 @@ impl_message!(
     },
     Command,
     Abort,
+    SafetyStatus,
+    SafetyOverride,
     MissionPlan {
         example: |m| m.count = 1
     },

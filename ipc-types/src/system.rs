@@ -243,6 +243,9 @@ pub enum CommandKind {
     /// Go on with the loaded mission from waypoint `Command::arg` (0-based), the way there
     /// starting where the vehicle is (MAVLink MISSION_SET_CURRENT).
     SetWaypoint = 9,
+    /// Clear the failsafe supervisor's latched action and override (an operator's word that
+    /// the vehicle is safe); rows still tripped trip again.
+    ClearSafety = 10,
 }
 
 /// An operator or tool command on the `command` topic.

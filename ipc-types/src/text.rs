@@ -107,6 +107,63 @@ fixed_text!(
     96
 );
 
+/// Text formatted in place, for a `Health` note: at most [`Text96::CAPACITY`]
+/// bytes, cut at a character boundary (allocation-free, fit for the loop).
+#[derive(Clone, Copy)]
+pub struct NoteText {
+    bytes: [u8; Text96::CAPACITY],
+    len: usize,
+    cut: bool,
+}
+
+impl NoteText {
+    pub const fn new() -> Self {
+        Self {
+            bytes: [0; Text96::CAPACITY],
+            len: 0,
+            cut: false,
+        }
+    }
+
+    pub fn clear(&mut self) {
+        *self = Self::new();
+    }
+
+    pub fn as_str(&self) -> &str {
+        // Only `write_str` fills it, with whole characters.
+        core::str::from_utf8(&self.bytes[..self.len]).unwrap_or("")
+    }
+}
+
+impl Default for NoteText {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl core::fmt::Debug for NoteText {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        core::fmt::Debug::fmt(self.as_str(), f)
+    }
+}
+
+impl core::fmt::Write for NoteText {
+    fn write_str(&mut self, text: &str) -> core::fmt::Result {
+        if self.cut {
+            return Ok(());
+        }
+        let room = self.bytes.len() - self.len;
+        let mut end = text.len().min(room);
+        while !text.is_char_boundary(end) {
+            end -= 1;
+        }
+        self.bytes[self.len..self.len + end].copy_from_slice(&text.as_bytes()[..end]);
+        self.len += end;
+        self.cut = end < text.len();
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -9,6 +9,7 @@ use crate::fault::FaultInjection;
 use crate::mission::MissionPlan;
 use crate::navigation::NavState;
 use crate::param::{ParamSet, ParamTable};
+use crate::safety::{SafetyOverride, SafetyStatus};
 use crate::sensors::{DepthSample, DvlSample, GpsFix, HullState, ImuSample, SonarContacts};
 use crate::sim::{SimFault, SimTruth};
 use crate::system::{Abort, Command, Health, StackStatus, Tick};
@@ -171,6 +172,10 @@ topic_table! {
     COMMAND: Command = "command", Qos::stream(16, 1000 * MS).publishers(8);
     /// The latched abort.
     ABORT: Abort = "command/abort", Qos::latched(2, u64::MAX).publishers(4);
+    /// The failsafe supervisor's matrix: the action in force and the rows tripped.
+    SAFETY: SafetyStatus = "safety/status", Qos::latched(4, 500 * MS).recorded(32);
+    /// The supervisor's latched override of control (thrust 0, mass aft).
+    SAFETY_OVERRIDE: SafetyOverride = "safety/override", Qos::latched(2, u64::MAX).publishers(4);
     MISSION_PLAN: MissionPlan = "mission/plan", Qos::latched(2, u64::MAX).publishers(4);
     /// The launcher's table of its services.
     STACK_STATUS: StackStatus = "launcher/status", Qos::latched(2, 1000 * MS);

@@ -49,6 +49,8 @@ fn every_message_layout_is_pinned() {
     check::<Health>(624, "Health");
     check::<Command>(136, "Command");
     check::<Abort>(176, "Abort");
+    check::<SafetyStatus>(216, "SafetyStatus");
+    check::<SafetyOverride>(176, "SafetyOverride");
     check::<MissionPlan>(4144, "MissionPlan");
     check::<StackStatus>(5944, "StackStatus");
     check::<Tick>(64, "Tick");

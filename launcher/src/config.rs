@@ -604,7 +604,7 @@ mod tests {
     #[test]
     fn the_shipped_stack_configs_are_valid() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
-        for (file, services) in [("sim.toml", 14), ("hardware.toml", 13), ("fixture.toml", 3)] {
+        for (file, services) in [("sim.toml", 15), ("hardware.toml", 14), ("fixture.toml", 3)] {
             let config = StackConfig::load(&root.join(file)).unwrap_or_else(|e| panic!("{e}"));
             assert_eq!(config.services.len(), services, "{file}");
             for (index, (name, service)) in config.services.iter().enumerate() {

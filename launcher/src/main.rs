@@ -230,6 +230,9 @@ enum CommandWhat {
     Aid { aid: String, state: String },
     /// Go on with the loaded mission from waypoint N (0-based).
     Waypoint { index: u32 },
+    /// Clear the failsafe supervisor's latched action and override: the operator's word that
+    /// the vehicle is safe (a row whose condition still holds trips again).
+    ClearSafety,
 }
 
 /// Standard output that remembers whether a write failed because its reader went away
@@ -548,6 +551,7 @@ fn run(mut stdout: &mut Stdout) -> anyhow::Result<()> {
                     command.kind = ipc_types::CommandKind::SetWaypoint;
                     command.arg = index;
                 }
+                CommandWhat::ClearSafety => command.kind = ipc_types::CommandKind::ClearSafety,
             }
             tools::send_command(&domain, command)?;
         }

@@ -5,11 +5,12 @@
 
 use auv_runtime::{Bus, Domain, Subscriber, monotonic_ns};
 use ipc_types::topics::{
-    ACTUATORS, FAULT_INJECTED, HEALTH, MASS_SHIFTER, NAV_STATE, SETPOINT, SIM_TRUTH, STACK_STATUS,
+    ACTUATORS, FAULT_INJECTED, HEALTH, MASS_SHIFTER, NAV_STATE, SAFETY, SETPOINT, SIM_TRUTH,
+    STACK_STATUS,
 };
 use ipc_types::{
-    ActuatorState, FaultInjection, Health, MassShifterState, NavState, ServiceRow, Setpoint,
-    SimTruth, SupervisedState, setpoint_flags,
+    ActuatorState, FaultInjection, Health, MassShifterState, NavState, SafetyStatus, ServiceRow,
+    Setpoint, SimTruth, SupervisedState, setpoint_flags,
 };
 use std::collections::VecDeque;
 use std::time::Duration;
@@ -48,6 +49,8 @@ pub struct Snapshot {
     pub nav: Option<Seen<NavState>>,
     /// The simulator's truth (none on a vehicle).
     pub truth: Option<Seen<SimTruth>>,
+    /// The failsafe supervisor's latest status.
+    pub safety: Option<Seen<SafetyStatus>>,
     /// The latest health of each service, by name.
     pub health: Vec<Seen<Health>>,
     pub setpoints_seen: u64,
@@ -91,6 +94,7 @@ pub struct StackWatch {
     mass: Subscriber<MassShifterState>,
     nav: Subscriber<NavState>,
     truth: Subscriber<SimTruth>,
+    safety: Subscriber<SafetyStatus>,
     health: Subscriber<Health>,
     faults: Subscriber<FaultInjection>,
     snapshot: Snapshot,
@@ -119,6 +123,7 @@ impl StackWatch {
             mass: bus.subscriber(MASS_SHIFTER)?,
             nav: bus.subscriber(NAV_STATE)?,
             truth: bus.subscriber(SIM_TRUTH)?,
+            safety: bus.subscriber(SAFETY)?,
             health: bus.subscriber(HEALTH)?,
             faults: bus.subscriber(FAULT_INJECTED)?,
             snapshot: Snapshot::default(),
@@ -252,6 +257,12 @@ impl StackWatch {
             }
             self.deepest_m = self.deepest_m.max(depth_m);
         }
+        if let Some(status) = self.safety.latest()? {
+            self.snapshot.safety = Some(Seen {
+                at_ns: now,
+                value: status,
+            });
+        }
         while let Some(sample) = self.health.receive()? {
             let health: Health = *sample;
             let seen = Seen {
@@ -368,6 +379,12 @@ impl StackWatch {
         {
             self.violate(format!(
                 "actuators commanded rudder {} rad, thrust {} N",
+                a.rudder_cmd_rad, a.thrust_cmd_n
+            ));
+        }
+        if a.overridden && (a.thrust_cmd_n != 0.0 || a.rudder_cmd_rad != 0.0) {
+            self.violate(format!(
+                "overridden actuators commanded rudder {} rad, thrust {} N",
                 a.rudder_cmd_rad, a.thrust_cmd_n
             ));
         }

@@ -76,7 +76,7 @@ pub fn process_exists(pid: u32) -> bool {
 }
 
 /// The directory of `domain`'s test files (created).
-fn test_dir(domain: &str) -> PathBuf {
+pub fn test_dir(domain: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("auv-test-{domain}"));
     std::fs::create_dir_all(&dir).expect("temp dir");
     dir

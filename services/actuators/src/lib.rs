@@ -87,6 +87,8 @@ pub enum CommandSource {
     Stale,
     /// A setpoint with a non-finite command: refused whole, thrust 0, rudder 0.
     Refused,
+    /// The supervisor's override is latched: thrust 0, rudder 0, whatever the setpoint says.
+    Overridden,
 }
 
 /// What goes to the rudder servo and the thruster this cycle.

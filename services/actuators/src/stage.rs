@@ -4,10 +4,12 @@
 //! each command (written − the setpoint's `origin_ns`). A clean exit leaves thrust 0 and the
 //! rudder centred rather than the last command, which the devices would hold.
 
-use crate::{ActuatorsConfig, CommandSource, command_for};
-use auv_runtime::Input;
+use crate::{ActuatorsConfig, CommandSource, Commanded, command_for};
 use auv_runtime::params::NoParams;
-use auv_runtime::stage::{NoSide, NoSideOutput, Stage, StageConfig, StageCycle, StageError, Wake};
+use auv_runtime::stage::{
+    BusInbox, NoSideOutput, SideInput, Stage, StageConfig, StageCycle, StageError, Wake,
+};
+use auv_runtime::{Bus, BusError, Input, OverrideLatch};
 use auv_serial::SerialLink;
 use auv_wire::auvbus::{self, AuvbusDecoder, Message, ThrusterCommand};
 use auv_wire::dynamixel::{self, Instruction, InstructionPacket, Params, StatusDecoder};
@@ -22,8 +24,34 @@ auv_runtime::counters! {
         SetpointStale = "setpoint_stale",
         Rejected = "rejected",
         NanRefused = "nan_refused",
+        Overridden = "overridden",
         RudderLost = "rudder_lost",
         ThrusterLost = "thruster_lost",
+    }
+}
+
+/// What the actuators take besides the setpoint: whether the supervisor's override is latched
+/// (polled every cycle; the latch holds even if the supervisor dies).
+#[derive(Debug, Clone, Copy)]
+pub enum ActuatorInput {
+    Override(bool),
+}
+
+impl SideInput for ActuatorInput {
+    const PORTS: usize = 1;
+
+    fn port(&self) -> usize {
+        0
+    }
+
+    fn subscribe(bus: &Bus) -> Result<BusInbox<Self>, BusError> {
+        let mut latch = OverrideLatch::new(bus)?;
+        Ok(BusInbox::new().source(move || {
+            latch
+                .poll()
+                .ok()
+                .map(|latched| Self::Override(latched.is_some()))
+        }))
     }
 }
 
@@ -85,6 +113,7 @@ pub struct ActuatorsStage {
     was_stale: bool,
     refused_logged: u32,
     last_setpoint: Option<Setpoint>,
+    overridden: bool,
 }
 
 impl ActuatorsStage {
@@ -119,6 +148,7 @@ impl ActuatorsStage {
             was_stale: false,
             refused_logged: 0,
             last_setpoint: None,
+            overridden: false,
         })
     }
 
@@ -198,7 +228,7 @@ impl Stage for ActuatorsStage {
     type Params = NoParams;
     type Counters = ActuatorCounter;
     type Trigger = Setpoint;
-    type Side = NoSide;
+    type Side = ActuatorInput;
     type SideOut = NoSideOutput;
     type Output = ActuatorState;
     type Checkpoint = ();
@@ -244,14 +274,32 @@ impl Stage for ActuatorsStage {
             }
             _ => None,
         };
+        if let Some(ActuatorInput::Override(latched)) = cx.take(0)
+            && latched != self.overridden
+        {
+            if latched {
+                cx.count(ActuatorCounter::Overridden);
+                warn!("the supervisor's override: thrust 0, rudder 0 whatever control asks");
+            } else {
+                info!("override cleared");
+            }
+            self.overridden = latched;
+        }
         let deadline_ns = self.config.setpoint_timeout_ns();
-        let commanded = command_for(
-            setpoint,
-            now,
-            deadline_ns,
-            &self.config.rudder,
-            &self.config.thrust,
-        );
+        let commanded = if self.overridden {
+            Commanded {
+                origin_ns: setpoint.map_or(0, |s| s.header.origin_ns),
+                ..Commanded::safe(CommandSource::Overridden)
+            }
+        } else {
+            command_for(
+                setpoint,
+                now,
+                deadline_ns,
+                &self.config.rudder,
+                &self.config.thrust,
+            )
+        };
         if commanded.source == CommandSource::Refused {
             cx.count(ActuatorCounter::NanRefused);
             if self.refused_logged < 5 {
@@ -295,7 +343,7 @@ impl Stage for ActuatorsStage {
         self.read_links(cx);
         let links_up = self.rudder.is_open() && self.thruster.is_open();
         let state = match (links_up, stale) {
-            (true, false) => ServiceState::Ready,
+            (true, false) if !self.overridden => ServiceState::Ready,
             (true, true) if cx.status.state() == ServiceState::Starting => ServiceState::Ready,
             _ => ServiceState::Degraded,
         };
@@ -318,7 +366,8 @@ impl Stage for ActuatorsStage {
             thrust_cmd_n: commanded.thrust_n,
             propeller_rpm: self.rpm,
             setpoint_timed_out: stale,
-            reserved: [0; 7],
+            overridden: self.overridden,
+            reserved: [0; 6],
             e2e_latency_ns,
         })
     }

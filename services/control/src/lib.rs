@@ -32,6 +32,7 @@ pub mod params;
 pub mod perception;
 pub mod plan_intake;
 pub mod progress;
+pub mod safety;
 pub mod smc;
 pub mod stage;
 pub mod vertical;

@@ -17,12 +17,15 @@ use crate::file::ControlFile;
 use crate::perception::SonarPicture;
 use crate::plan_intake::{PlanDecision, PlanIntake};
 use crate::progress::MissionProgress;
+use crate::safety::SafetyOrders;
 use auv_runtime::stage::{
     BusInbox, NoSideOutput, SideInput, Stage, StageConfig, StageCycle, StageError, Wake,
 };
 use auv_runtime::{AbortLatch, Bus, BusError, Input};
 use ipc_types::limits::OperatingLimits;
-use ipc_types::topics::{COMMAND, MISSION_PLAN, NAV_STATE, SETPOINT, SONAR, SONAR_VERTICAL, Topic};
+use ipc_types::topics::{
+    COMMAND, MISSION_PLAN, NAV_STATE, SAFETY, SETPOINT, SONAR, SONAR_VERTICAL, Topic,
+};
 use ipc_types::{CommandKind, Header, Setpoint, source, status};
 use std::path::PathBuf;
 use tracing::{info, warn};
@@ -35,6 +38,7 @@ auv_runtime::counters! {
         BadMission = "bad_mission",
         Commands = "commands",
         Aborts = "aborts",
+        SafetyActions = "safety_actions",
         BadCommand = "bad_command",
         ManualTimeout = "manual_timeout",
     }
@@ -51,6 +55,8 @@ pub enum ControlInput {
     Command(ipc_types::Command),
     /// The latched abort, while it holds.
     Abort(ipc_types::Abort),
+    /// The failsafe supervisor's newest status.
+    Safety(ipc_types::SafetyStatus),
 }
 
 impl ControlInput {
@@ -59,10 +65,11 @@ impl ControlInput {
     pub const MISSION: usize = 2;
     pub const COMMAND: usize = 3;
     pub const ABORT: usize = 4;
+    pub const SAFETY: usize = 5;
 }
 
 impl SideInput for ControlInput {
-    const PORTS: usize = 5;
+    const PORTS: usize = 6;
 
     fn port(&self) -> usize {
         match self {
@@ -71,17 +78,20 @@ impl SideInput for ControlInput {
             Self::Mission(_) => Self::MISSION,
             Self::Command(_) => Self::COMMAND,
             Self::Abort(_) => Self::ABORT,
+            Self::Safety(_) => Self::SAFETY,
         }
     }
 
     fn subscribe(bus: &Bus) -> Result<BusInbox<Self>, BusError> {
         let mut abort = AbortLatch::new(bus)?;
+        let safety = bus.subscriber(SAFETY)?;
         Ok(BusInbox::new()
             .topic(bus.subscriber(SONAR)?, Self::Sonar)
             .topic(bus.subscriber(SONAR_VERTICAL)?, Self::VerticalSonar)
             .topic(bus.subscriber(MISSION_PLAN)?, Self::Mission)
             .topic(bus.subscriber(COMMAND)?, Self::Command)
-            .source(move || abort.poll().ok().flatten().copied().map(Self::Abort)))
+            .source(move || abort.poll().ok().flatten().copied().map(Self::Abort))
+            .source(move || safety.latest().ok().flatten().map(Self::Safety)))
     }
 }
 
@@ -129,6 +139,10 @@ pub struct ControlStage {
     manual_timeout_ns: u64,
     last_step: Option<StepInputs>,
     last_output: ControlOutput,
+    /// The supervisor's newest status, obeyed until the next (even if the supervisor dies).
+    safety: Option<ipc_types::SafetyStatus>,
+    safety_orders: SafetyOrders,
+    safety_in_force: bool,
 }
 
 impl ControlStage {
@@ -160,6 +174,9 @@ impl ControlStage {
             manual_timeout_ns: file.process.manual_input_timeout_ns(),
             last_step: None,
             last_output: ControlOutput::default(),
+            safety: None,
+            safety_orders: SafetyOrders::default(),
+            safety_in_force: false,
         })
     }
 
@@ -408,9 +425,26 @@ impl Stage for ControlStage {
             cx.count(ControlCounter::ManualTimeout);
         }
         self.manual_fresh = fresh;
+        if let Some(ControlInput::Safety(status)) = cx.take(ControlInput::SAFETY) {
+            self.safety = Some(status);
+        }
+        let safety_command = match self.safety {
+            Some(status) => self.safety_orders.command(&status, &nav),
+            None => None,
+        };
+        if safety_command.is_some() != self.safety_in_force {
+            self.safety_in_force = safety_command.is_some();
+            match self.safety {
+                Some(status) if self.safety_in_force => {
+                    warn!(action = status.action.name(), reason = %status.reason, "the supervisor takes control");
+                    cx.count(ControlCounter::SafetyActions);
+                }
+                _ => info!("the supervisor gives control back"),
+            }
+        }
         let step = StepInputs {
             nav,
-            command: self.command,
+            command: safety_command.unwrap_or(self.command),
             contacts: n,
             vertical_contacts: n_vertical,
             dt_s: dt_s.min(0.2),
@@ -426,6 +460,9 @@ impl Stage for ControlStage {
         self.last_output = output;
         let mut setpoint = setpoint_to_bus(&output);
         setpoint.mission_id = mission_id.unwrap_or(0);
+        if self.safety_in_force {
+            setpoint.flags |= ipc_types::setpoint_flags::SAFETY;
+        }
         setpoint.header = Header {
             stamp_ns: now,
             origin_ns: if nav_sample.header.origin_ns != 0 {

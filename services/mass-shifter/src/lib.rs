@@ -24,6 +24,8 @@ pub enum MassTarget {
     /// A fresh setpoint whose mass position is NaN, infinite or beyond the stroke: the safe
     /// (aft) position, as the actuators refuse a bad rudder or thrust.
     Refused,
+    /// The supervisor's override is latched: the safe (aft) position, whatever the setpoint.
+    Overridden,
 }
 
 impl MassTarget {
@@ -31,7 +33,7 @@ impl MassTarget {
     pub fn position_m(self) -> Option<f64> {
         match self {
             Self::Setpoint(x) => Some(x),
-            Self::Stale | Self::Refused => None,
+            Self::Stale | Self::Refused | Self::Overridden => None,
         }
     }
 }

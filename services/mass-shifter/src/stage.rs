@@ -12,7 +12,7 @@ use auv_runtime::params::NoParams;
 use auv_runtime::stage::{
     BusInbox, NoSideOutput, SideInput, Stage, StageConfig, StageCycle, StageError, Wake,
 };
-use auv_runtime::{Bus, BusError, Input};
+use auv_runtime::{Bus, BusError, Input, OverrideLatch};
 use auv_serial::SerialLink;
 use auv_wire::auvbus::{self, AuvbusDecoder, Message, ShifterCommand, ShifterStatus};
 use auv_wire::{Decoded, Decoder, DecoderExt};
@@ -28,6 +28,7 @@ auv_runtime::counters! {
         SetpointStale = "setpoint_stale",
         MassSetpointRefused = "mass_setpoint_refused",
         BoardSilent = "board_silent",
+        Overridden = "overridden",
     }
 }
 
@@ -38,29 +39,40 @@ auv_runtime::counters! {
 pub enum ServoInput {
     Setpoint(ipc_types::Setpoint),
     Nav(ipc_types::NavState),
+    /// Whether the supervisor's `safety/override` is latched.
+    Override(bool),
 }
 
 impl ServoInput {
     pub const SETPOINT: usize = 0;
     pub const NAV: usize = 1;
+    pub const OVERRIDE: usize = 2;
 }
 
 impl SideInput for ServoInput {
-    const PORTS: usize = 2;
+    const PORTS: usize = 3;
 
     fn port(&self) -> usize {
         match self {
             Self::Setpoint(_) => Self::SETPOINT,
             Self::Nav(_) => Self::NAV,
+            Self::Override(_) => Self::OVERRIDE,
         }
     }
 
     fn subscribe(bus: &Bus) -> Result<BusInbox<Self>, BusError> {
         let setpoints = bus.subscriber(SETPOINT)?;
         let navs = bus.subscriber(NAV_STATE)?;
+        let mut latch = OverrideLatch::new(bus)?;
         Ok(BusInbox::new()
             .source(move || setpoints.latest().ok().flatten().map(Self::Setpoint))
-            .source(move || navs.latest().ok().flatten().map(Self::Nav)))
+            .source(move || navs.latest().ok().flatten().map(Self::Nav))
+            .source(move || {
+                latch
+                    .poll()
+                    .ok()
+                    .map(|latched| Self::Override(latched.is_some()))
+            }))
     }
 }
 
@@ -169,6 +181,7 @@ pub struct MassShifterStage<B: Board = SerialBoard> {
     refused_logged: u32,
     setpoint_timeout_ns: u64,
     nav_timeout_ns: u64,
+    overridden: bool,
 }
 
 impl<B: Board> MassShifterStage<B> {
@@ -196,6 +209,7 @@ impl<B: Board> MassShifterStage<B> {
             refused_logged: 0,
             setpoint_timeout_ns: ms_to_ns(config.setpoint_timeout_ms),
             nav_timeout_ns: ms_to_ns(config.nav_timeout_ms),
+            overridden: false,
         })
     }
 
@@ -299,12 +313,29 @@ impl<B: Board> Stage for MassShifterStage<B> {
         }
         self.pitch_rad =
             gravity_pitch_rad(self.pitch_rad, self.nav_stamp_ns, now, self.nav_timeout_ns);
-        let decided = setpoint_target(
-            self.setpoint.as_ref(),
-            now,
-            self.setpoint_timeout_ns,
-            self.servo.servo(),
-        );
+        if let Some(ServoInput::Override(latched)) = cx.take(ServoInput::OVERRIDE)
+            && latched != self.overridden
+        {
+            if latched {
+                cx.count(ServoCounter::Overridden);
+                warn!(
+                    "the supervisor's override: mass to the safe (aft) position whatever control asks"
+                );
+            } else {
+                info!("override cleared");
+            }
+            self.overridden = latched;
+        }
+        let decided = if self.overridden {
+            MassTarget::Overridden
+        } else {
+            setpoint_target(
+                self.setpoint.as_ref(),
+                now,
+                self.setpoint_timeout_ns,
+                self.servo.servo(),
+            )
+        };
         if decided == MassTarget::Refused {
             cx.count(ServoCounter::MassSetpointRefused);
             if self.refused_logged < 5 {
@@ -350,7 +381,7 @@ impl<B: Board> Stage for MassShifterStage<B> {
         self.board.send(&command, now);
 
         let state = match self.servo.phase() {
-            Phase::Running if stale || refused => ServiceState::Degraded,
+            Phase::Running if stale || refused || self.overridden => ServiceState::Degraded,
             Phase::Running => ServiceState::Ready,
             _ if cx.status.state() == ServiceState::Starting => ServiceState::Starting,
             _ => ServiceState::Degraded,
@@ -383,7 +414,7 @@ impl<B: Board> Stage for MassShifterStage<B> {
             setpoint_timed_out: stale,
             homed: measured.flags & auvbus::shifter_flag::HOMED != 0,
             at_limit: order.servo.is_some_and(|c| c.at_limit),
-            reserved: 0,
+            overridden: self.overridden,
         })
     }
 }

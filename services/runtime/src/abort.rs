@@ -1,37 +1,65 @@
-//! The consumer side of the latched abort (safety chain step 5): once a process has seen an
-//! active `command/abort`, it keeps obeying it even if the launcher that published it dies.
+//! The consumer side of the latched commands (safety chain step 5): once a process has seen an
+//! active `command/abort` or `safety/override`, it keeps obeying it even if the process that
+//! published it dies, until an inactive sample (an operator's clear).
 
 use crate::bus::{Bus, Subscriber};
 use crate::error::BusError;
-use ipc_types::Abort;
-use ipc_types::topics::ABORT;
+use ipc_types::topics::{ABORT, SAFETY_OVERRIDE, Topic};
+use ipc_types::{Abort, Message, SafetyOverride};
 
-/// Watches `command/abort` and remembers an active abort until an operator clears it.
-#[derive(Debug)]
-pub struct AbortLatch {
-    subscriber: Subscriber<Abort>,
-    latched: Option<Abort>,
+/// A message that latches while it says `active`.
+pub trait Latchable: Message {
+    /// The topic it comes on.
+    const TOPIC: Topic<Self>;
+    fn active(&self) -> bool;
 }
 
-impl AbortLatch {
+impl Latchable for Abort {
+    const TOPIC: Topic<Self> = ABORT;
+    fn active(&self) -> bool {
+        self.active
+    }
+}
+
+impl Latchable for SafetyOverride {
+    const TOPIC: Topic<Self> = SAFETY_OVERRIDE;
+    fn active(&self) -> bool {
+        self.active
+    }
+}
+
+/// Watches a latched topic and remembers an active sample until an operator clears it.
+#[derive(Debug)]
+pub struct Latch<T: Latchable> {
+    subscriber: Subscriber<T>,
+    latched: Option<T>,
+}
+
+/// The latched abort's watcher.
+pub type AbortLatch = Latch<Abort>;
+
+/// The supervisor's override's watcher.
+pub type OverrideLatch = Latch<SafetyOverride>;
+
+impl<T: Latchable> Latch<T> {
     pub fn new(bus: &Bus) -> Result<Self, BusError> {
         Ok(Self {
-            subscriber: bus.subscriber(ABORT)?,
+            subscriber: bus.subscriber(T::TOPIC)?,
             latched: None,
         })
     }
 
-    /// Takes any new abort samples; returns the latched abort, if any. An `active: false`
-    /// sample (an operator's clear) releases the latch.
-    pub fn poll(&mut self) -> Result<Option<&Abort>, BusError> {
+    /// Takes any new samples; returns the latched one, if any. An inactive sample (an
+    /// operator's clear) releases the latch.
+    pub fn poll(&mut self) -> Result<Option<&T>, BusError> {
         while let Some(sample) = self.subscriber.receive()? {
-            self.latched = sample.active.then_some(*sample);
+            self.latched = sample.active().then_some(*sample);
         }
         Ok(self.latched.as_ref())
     }
 
-    /// The latched abort, without reading the bus.
-    pub fn latched(&self) -> Option<&Abort> {
+    /// The latched sample, without reading the bus.
+    pub fn latched(&self) -> Option<&T> {
         self.latched.as_ref()
     }
 }

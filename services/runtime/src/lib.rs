@@ -39,7 +39,7 @@ pub mod state_file;
 pub mod stats;
 pub mod waiter;
 
-pub use abort::AbortLatch;
+pub use abort::{AbortLatch, Latch, Latchable, OverrideLatch};
 pub use bus::{Bus, Publisher, Received, Subscriber};
 pub use clock::monotonic_ns;
 pub use domain::{DEFAULT_DOMAIN, Domain};

@@ -4,7 +4,7 @@
 use crate::config::{self, ConfigError, Validate};
 use crate::driver::{self, Device, HealthLimits};
 use crate::serial::PortSettings;
-use auv_runtime::{CommonArgs, RuntimeError, Service};
+use auv_runtime::{Bus, BusError, CommonArgs, RuntimeError, Service};
 use clap::{CommandFactory, FromArgMatches};
 use ipc_types::Topic;
 use serde::de::DeserializeOwned;
@@ -92,6 +92,11 @@ pub trait Driver {
 
     fn device(config: &Self::Config) -> Self::Device;
 
+    /// The device of the process, which may subscribe to what it obeys on `bus`.
+    fn device_on_bus(config: &Self::Config, _bus: &Bus) -> Result<Self::Device, BusError> {
+        Ok(Self::device(config))
+    }
+
     /// How often the loop wakes without input (polls, silence, reopening), ns.
     fn tick_ns(_config: &Self::Config) -> u64 {
         20_000_000
@@ -163,7 +168,7 @@ pub fn run<D: Driver>(service: &mut Service, args: &DriverArgs) -> Result<(), Dr
     let port = config.serial_mut().clone();
     let limits = config.health().clone();
     let tick_ns = D::tick_ns(&config);
-    let device = D::device(&config);
+    let device = D::device_on_bus(&config, service.bus())?;
     driver::run(service, port, limits, D::TOPIC, device, tick_ns)?;
     Ok(())
 }

@@ -11,8 +11,11 @@ use crate::app::Driver;
 use crate::config::{FieldError, Validate, check_range};
 use crate::driver::{Device, DeviceIo, FrameOutcome, HealthLimits};
 use crate::serial::PortSettings;
+use auv_runtime::{Bus, BusError, OverrideLatch};
 use auv_wire::Reject;
-use auv_wire::auvbus::{self, AuvbusDecoder, HullCommand, HullStatus, Message, hull_flag};
+use auv_wire::auvbus::{
+    self, AuvbusDecoder, HullCommand, HullStatus, Message, hull_action, hull_flag,
+};
 use ipc_types::{Header, HullState, Topic, source, status};
 use serde::Deserialize;
 use tracing::warn;
@@ -94,6 +97,12 @@ pub struct HullDevice {
     last_current: Option<(u64, f64)>,
     consumed_ah: f64,
     warned_released: bool,
+    /// The supervisor's override, whose `drop_weight` orders the release (`None` in tests
+    /// that order it by [`HullDevice::release_drop_weight`]).
+    override_latch: Option<OverrideLatch>,
+    /// The release is ordered: every poll carries it until the board reports it fired.
+    release_ordered: bool,
+    released: bool,
 }
 
 impl HullDevice {
@@ -108,7 +117,19 @@ impl HullDevice {
             last_current: None,
             consumed_ah: 0.0,
             warned_released: false,
+            override_latch: None,
+            release_ordered: false,
+            released: false,
         }
+    }
+
+    /// Orders the drop weight's release: irreversible, sent with every poll until the board
+    /// reports it released.
+    pub fn release_drop_weight(&mut self) {
+        if !self.release_ordered {
+            warn!("releasing the drop weight");
+        }
+        self.release_ordered = true;
     }
 
     /// Charge drawn since the driver started (A h).
@@ -135,6 +156,7 @@ impl HullDevice {
         }
         self.last_current = Some((stamp_ns, current_a));
         let released = s.flags & hull_flag::DROP_WEIGHT_RELEASED != 0;
+        self.released = released;
         if released && !self.warned_released {
             self.warned_released = true;
             warn!("the hull monitor reports the drop weight released");
@@ -186,12 +208,21 @@ impl Device for HullDevice {
             io.timeout();
             self.pending = None;
         }
+        if let Some(latch) = &mut self.override_latch
+            && latch.poll().ok().flatten().is_some_and(|o| o.drop_weight)
+        {
+            self.release_drop_weight();
+        }
         if now_ns < self.next_poll_ns {
             return;
         }
         self.seq = self.seq.wrapping_add(1);
         let command = HullCommand {
-            actions: 0,
+            actions: if self.release_ordered && !self.released {
+                hull_action::RELEASE_DROP_WEIGHT
+            } else {
+                0
+            },
             seq: self.seq,
         };
         auvbus::encode(io.requests(), &Message::HullCommand(command));
@@ -250,6 +281,13 @@ impl Driver for HullDriver {
 
     fn device(config: &HullConfig) -> HullDevice {
         HullDevice::new(config)
+    }
+
+    /// The device, obeying the supervisor's `safety/override` for the drop weight.
+    fn device_on_bus(config: &HullConfig, bus: &Bus) -> Result<HullDevice, BusError> {
+        let mut device = HullDevice::new(config);
+        device.override_latch = Some(OverrideLatch::new(bus)?);
+        Ok(device)
     }
 }
 
@@ -310,6 +348,49 @@ mod tests {
             (last.consumed_ah - 2.0 * 0.9 / 3600.0).abs() < 1e-9,
             "{}",
             last.consumed_ah
+        );
+    }
+
+    #[test]
+    fn an_ordered_release_goes_with_every_poll_until_the_board_reports_it() {
+        let mut device = HullDevice::new(&HullConfig::default());
+        let mut requests = Vec::new();
+        device.on_open(0, &mut DeviceIo::new(&mut requests));
+        let mut actions = Vec::new();
+        for k in 0..12u64 {
+            if k == 3 {
+                device.release_drop_weight();
+            }
+            let now_ns = k * 100 * MS;
+            requests.clear();
+            device.on_tick(now_ns, &mut DeviceIo::new(&mut requests));
+            for m in sent(&requests) {
+                let Message::HullCommand(c) = m else {
+                    panic!("{m:?}")
+                };
+                actions.push(c.actions);
+                let Message::HullStatus(mut answer) = status(c.seq, 0, 2.0) else {
+                    unreachable!()
+                };
+                if k >= 6 {
+                    answer.flags = hull_flag::DROP_WEIGHT_RELEASED;
+                }
+                let outcome = device.on_frame(
+                    Message::HullStatus(answer),
+                    now_ns + MS,
+                    now_ns + MS,
+                    &mut DeviceIo::new(&mut Vec::new()),
+                );
+                if let FrameOutcome::Publish { message, .. } = outcome {
+                    assert_eq!(message.drop_weight_released, k >= 6);
+                }
+            }
+        }
+        let release = hull_action::RELEASE_DROP_WEIGHT;
+        assert_eq!(
+            actions,
+            [0, 0, 0, release, release, release, release, 0, 0, 0, 0, 0],
+            "from the order until the first status that reports it fired"
         );
     }
 
