@@ -35,8 +35,12 @@ pub struct SimTruth {
     pub nearest_obstacle_m: f64,
     /// The GPS antenna is out of the water.
     pub gps_antenna_dry: bool,
+    /// The drop weight has been let go: the plant's mass, weight, CG and inertia are the
+    /// vehicle's without it.
+    #[serde(default)]
+    pub drop_weight_released: bool,
     #[serde(skip)]
-    pub reserved: [u8; 7],
+    pub reserved: [u8; 6],
 }
 
 /// A simulated device.

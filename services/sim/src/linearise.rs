@@ -209,6 +209,7 @@ pub fn models_toml(params: &VehicleParams, u_mps: f64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plant::DropWeightState;
 
     #[test]
     fn the_table_parses_back_into_the_models() {
@@ -258,7 +259,7 @@ mod tests {
         assert!((v.a[(3, 0)] - 1.0).abs() < 0.01 && (v.a[(3, 2)] + 1.5).abs() < 0.01);
         // Neutral buoyancy trims level with the mass centred.
         let mut neutral = p.clone();
-        neutral.rigid_body.buoyancy_n = neutral.weight_n();
+        neutral.rigid_body.buoyancy_n = neutral.weight_n(DropWeightState::Attached);
         let n = vertical_model(&neutral, 1.5).unwrap();
         assert!(n.trim.mass_position_m.abs() < 1e-6 && n.trim.pitch_rad.abs() < 1e-6);
         let text = models_toml(&p, 1.5);

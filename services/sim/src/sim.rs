@@ -12,7 +12,8 @@
 //! answers go out at once), then `n` plant steps; after each step the due scheduled faults are
 //! applied and the expired ones ended, the true state is computed, every emulator is ticked
 //! (sensors send what is due; actuators update their plant input), and `sim/truth` is handed
-//! out at its rate.
+//! out at its rate. A drop-weight release the hull monitor fired on a command reaches the plant
+//! before its next step.
 
 use crate::config::{ConfigError, SimConfig};
 use crate::emulators::depth::DepthEmulator;
@@ -28,7 +29,8 @@ use crate::emulators::{Context, Emulator, UtcClock};
 use crate::faults::{Faults, kind_from_name};
 use crate::link::{DevicePorts, Link, LinkStats, Tx};
 use crate::plant::{
-    ActuatorInputs, Environment, ParamsError, Plant, PlantState, VehicleParams, floating_depth_m,
+    ActuatorInputs, DropWeightState, Environment, ParamsError, Plant, PlantState, VehicleParams,
+    floating_depth_m,
 };
 use crate::sensors::Noise;
 use crate::sonar::nearest_obstacle_m;
@@ -78,6 +80,8 @@ pub struct Simulator {
     plant: Plant,
     env: Environment,
     inputs: ActuatorInputs,
+    /// The hull monitor fired the drop weight's release ([`Context::release_drop_weight`]).
+    release_drop_weight: bool,
     dt_s: f64,
     steps: u64,
     truth: SimTruth,
@@ -102,6 +106,7 @@ macro_rules! context {
             env: &$sim.env,
             faults: $faults,
             inputs: &mut $sim.inputs,
+            release_drop_weight: &mut $sim.release_drop_weight,
         }
     };
 }
@@ -212,6 +217,7 @@ impl Simulator {
             plant,
             env,
             inputs: ActuatorInputs::default(),
+            release_drop_weight: false,
             dt_s,
             steps: 0,
             truth: SimTruth::default(),
@@ -366,8 +372,17 @@ impl Simulator {
         }
     }
 
-    /// One plant step and everything due after it.
+    /// One plant step and everything due after it. A drop-weight release fired since the last
+    /// step takes effect first.
     pub fn step(&mut self, on_truth: &mut impl FnMut(&SimTruth)) {
+        if self.release_drop_weight && self.plant.drop_weight() == DropWeightState::Attached {
+            self.plant.release_drop_weight();
+            info!(
+                sim_time_s = self.time_s(),
+                mass_kg = self.plant.params().drop_weight.mass_kg,
+                "drop weight released"
+            );
+        }
         self.plant.step(self.inputs, self.dt_s);
         self.steps += 1;
         let time_s = self.time_s();
@@ -423,7 +438,8 @@ pub fn truth_of(plant: &Plant, env: &Environment, sim_time_s: f64) -> SimTruth {
         thrust_n: s.thrust_n,
         nearest_obstacle_m: nearest_obstacle_m(env, position),
         gps_antenna_dry: k.gps_antenna_out_of_water,
-        reserved: [0; 7],
+        drop_weight_released: plant.drop_weight() == DropWeightState::Released,
+        reserved: [0; 6],
     }
 }
 

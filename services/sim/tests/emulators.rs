@@ -859,6 +859,53 @@ fn hull_monitor_reports_the_battery_a_leak_and_an_overheat_and_releases_the_drop
     assert_eq!(refused.payload[1] & 0b100, 0b100);
 }
 
+/// A release command over auvbus lets the plant's drop weight go before its next step: the
+/// vehicle is then 1 kg lighter and `sim/truth` says so; with `drop-weight-stuck` the command is
+/// answered and nothing drops. In-memory lines, so the steps are counted exactly.
+#[test]
+fn hull_release_command_drops_the_plant_weight_unless_the_release_is_stuck() {
+    use auv_sim::plant::DropWeightState;
+    use auv_wire::auvbus::{hull_action, hull_flag};
+    let (ports, hosts) = DevicePorts::memory();
+    let mut sim = Simulator::new(&SimConfig::default(), VehicleParams::default(), ports).unwrap();
+    let hull = &hosts[SimDevice::Hull as usize];
+    let released_flag = |bytes: &[u8]| {
+        let scan = r::auvbus(bytes);
+        assert_eq!(
+            (scan.frames.len(), scan.bad),
+            (1, 0),
+            "one status per command"
+        );
+        scan.frames[0].payload[1] & hull_flag::DROP_WEIGHT_RELEASED
+    };
+    let mass_kg = |sim: &Simulator| sim.plant().params().mass_kg(sim.plant().drop_weight());
+    sim.run_for(0.1, |_| {});
+    assert_eq!(sim.plant().drop_weight(), DropWeightState::Attached);
+
+    sim.apply_fault(&fault("hull", "drop-weight-stuck", 0.0, 0.0).unwrap());
+    hull.send(&r::hull_command(hull_action::RELEASE_DROP_WEIGHT, 1));
+    sim.run_for(0.5, |_| {});
+    assert_eq!(released_flag(&hull.take()), 0);
+    assert_eq!(sim.plant().drop_weight(), DropWeightState::Attached);
+    assert!(!sim.truth().drop_weight_released);
+    assert_eq!(mass_kg(&sim), 31.5);
+
+    sim.apply_fault(&fault("hull", "clear", 0.0, 0.0).unwrap());
+    hull.send(&r::hull_command(hull_action::RELEASE_DROP_WEIGHT, 2));
+    // The command is read at the start of the cycle; the plant lets go before that cycle's first
+    // step.
+    sim.advance(1, |_| {});
+    assert_eq!(released_flag(&hull.take()), hull_flag::DROP_WEIGHT_RELEASED);
+    assert_eq!(sim.plant().drop_weight(), DropWeightState::Released);
+    assert!(sim.truth().drop_weight_released);
+    assert!((mass_kg(&sim) - 30.5).abs() < 1e-12, "{}", mass_kg(&sim));
+    // For good: a plain command later still finds it gone.
+    hull.send(&r::hull_command(0, 3));
+    sim.run_for(0.1, |_| {});
+    assert_eq!(released_flag(&hull.take()), hull_flag::DROP_WEIGHT_RELEASED);
+    assert_eq!(sim.plant().drop_weight(), DropWeightState::Released);
+}
+
 #[test]
 fn wire_faults_corrupt_truncate_silence_and_nan() {
     use auv_wire::xsens::{MtData2, XsensDecoder};

@@ -8,15 +8,15 @@
 use std::f64::consts::FRAC_PI_6;
 
 use auv_sim::plant::{
-    ActuatorInputs, Plant, PlantState, VehicleParams, floating_depth_m, linearised_diving,
-    linearised_steering,
+    ActuatorInputs, DropWeightState, Plant, PlantState, VehicleParams, floating_depth_m,
+    linearised_diving, linearised_steering,
 };
 
 /// The shipped parameters with the buoyancy set equal to the weight: the vehicle neither rises
 /// nor sinks, so a test can stay submerged at zero speed.
 fn neutral() -> VehicleParams {
     let mut p = VehicleParams::default();
-    p.rigid_body.buoyancy_n = p.weight_n();
+    p.rigid_body.buoyancy_n = p.weight_n(DropWeightState::Attached);
     p
 }
 
@@ -152,6 +152,90 @@ fn at_rest_on_the_surface_stays_put_and_reads_minus_g() {
     assert!((plant.depth_m() - state.eta[2]).abs() < 1e-9);
     assert!(plant.state().nu.iter().all(|v| v.abs() < 1e-9));
     assert!(plant.gps_antenna_out_of_water());
+}
+
+/// How long (s) the shipped vehicle takes from rest 5 m deep, the mass held on its forward stop
+/// (+0.1 m, nose down) and no thrust, with the drop weight on or let go at the start: to bring
+/// its CB up to 1 m depth, and to break the surface (some of the hull out of the water); `None`
+/// for what it does not do within `limit_s`. At the shipped 1 kHz.
+fn rise_with_the_mass_forward_s(
+    drop_weight: DropWeightState,
+    limit_s: f64,
+) -> (Option<f64>, Option<f64>) {
+    let p = VehicleParams::default();
+    let dt = p.dt_s();
+    let mut state = PlantState::at_rest([0.0, 0.0, 5.0], [0.0; 3]);
+    state.mass_position_m = 0.1;
+    let mut plant = Plant::new(p, state).unwrap();
+    if drop_weight == DropWeightState::Released {
+        plant.release_drop_weight();
+    }
+    assert_eq!(plant.drop_weight(), drop_weight);
+    // Stuck forward: the motor keeps it on the stop.
+    let push = ActuatorInputs {
+        mass_motor_force_n: 20.0,
+        ..idle()
+    };
+    let (mut at_1_m_s, mut surfaced_s) = (None, None);
+    let mut deepest_m = plant.depth_m();
+    for _ in 0..(limit_s / dt) as usize {
+        plant.step(push, dt);
+        assert_eq!(plant.state().mass_position_m, 0.1);
+        deepest_m = deepest_m.max(plant.depth_m());
+        if at_1_m_s.is_none() && plant.depth_m() <= 1.0 {
+            at_1_m_s = Some(plant.time_s());
+            println!(
+                "mass forward, drop weight {drop_weight:?}: 1 m depth at {:.2} s, pitch {:.1} deg",
+                plant.time_s(),
+                deg(plant.state().eta[4])
+            );
+        }
+        if plant.kinematics().submerged_fraction < 1.0 {
+            surfaced_s = Some(plant.time_s());
+            break;
+        }
+    }
+    println!(
+        "mass forward, drop weight {drop_weight:?}: {} at {:.2} s, depth {:.3} m, pitch {:.1} deg, \
+         deepest {deepest_m:.4} m",
+        if surfaced_s.is_some() {
+            "breaks the surface"
+        } else {
+            "still under"
+        },
+        plant.time_s(),
+        plant.depth_m(),
+        deg(plant.state().eta[4])
+    );
+    (at_1_m_s, surfaced_s)
+}
+
+/// What the drop weight is for: rising even with the mass stuck forward. Attached, the shipped
+/// vehicle is only 0.5 % buoyant (B - W = 1.55 N): nose down (13-19°), it still creeps up,
+/// sliding aft along its axis (measured: 5 m to 1 m in 25.9 s, the surface broken at 29.3 s).
+/// Without its 1 kg, B - W = 11.36 N (7.3 times as much) and it rises about twice as fast
+/// (12.5 s, 15.2 s), flatter: the faster oblique rise's Munk moment holds the nose up against
+/// the CG. Bounds with margins on both:
+/// released, 1 m within 15 s; attached, not within 20 s; and released, it breaks the surface
+/// first.
+#[test]
+fn releasing_the_drop_weight_brings_the_vehicle_up_faster_with_the_mass_stuck_forward() {
+    let limit_s = 60.0;
+    let (attached_1_m_s, attached_surface_s) =
+        rise_with_the_mass_forward_s(DropWeightState::Attached, limit_s);
+    let (released_1_m_s, released_surface_s) =
+        rise_with_the_mass_forward_s(DropWeightState::Released, limit_s);
+    println!(
+        "from 5 m with the mass forward, to 1 m: attached {attached_1_m_s:?} s, released \
+         {released_1_m_s:?} s; to the surface: attached {attached_surface_s:?} s, released \
+         {released_surface_s:?} s"
+    );
+    let released_1_m_s = released_1_m_s.expect("released, it reaches 1 m");
+    assert!(released_1_m_s < 15.0, "released: {released_1_m_s} s");
+    let attached_1_m_s = attached_1_m_s.unwrap_or(f64::INFINITY);
+    assert!(attached_1_m_s > 20.0, "attached: {attached_1_m_s} s");
+    let released_surface_s = released_surface_s.expect("released, it surfaces");
+    assert!(released_surface_s < attached_surface_s.unwrap_or(f64::INFINITY));
 }
 
 /// Held submerged at zero speed (neutral buoyancy) with the mass against either end stop, the

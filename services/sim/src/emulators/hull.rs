@@ -2,7 +2,9 @@
 //! the battery, and the drop weight's release.
 //!
 //! - Every valid hull command (`0x30`) is answered with one status (`0x31`) in the same cycle.
-//!   A command with the release bit fires the drop weight's release, for good (flag 0).
+//!   A command with the release bit fires the drop weight's release, for good (flag 0): the
+//!   plant lets the weight go before its next step ([`Context::release_drop_weight`]), and the
+//!   vehicle is lighter by `[drop_weight] mass_kg` from then on.
 //! - Battery: a charge in A h drawn by the hotel load and the thruster (`hotel_current_a +
 //!   thrust_current_a_per_n × |T|`, T the plant's thrust); its voltage interpolated in the
 //!   open-circuit curve `voltage_curve_v` (full to empty, evenly spaced in charge) less
@@ -189,6 +191,7 @@ impl Core {
                     && !cx.faults.is(SimFaultKind::DropWeightStuck)
                 {
                     self.released = true;
+                    *cx.release_drop_weight = true;
                 }
                 self.status(cx, tx);
             }

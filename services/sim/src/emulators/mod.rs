@@ -5,7 +5,8 @@
 //! [`Emulator::receive`] (once per runner cycle, before the plant steps) and is ticked after every
 //! plant step ([`Emulator::tick`]), where it keeps its own schedule in simulated time. Sensor
 //! emulators read the true state ([`Context::truth`]); actuator emulators write their part of
-//! [`Context::inputs`], which drives the plant's next step.
+//! [`Context::inputs`], which drives the plant's next step; the hull monitor sets
+//! [`Context::release_drop_weight`] when its release fires.
 //!
 //! | device | module | protocol |
 //! |---|---|---|
@@ -96,6 +97,9 @@ pub struct Context<'a> {
     pub faults: &'a DeviceFaults,
     /// The actuator commands the plant's next step applies.
     pub inputs: &'a mut ActuatorInputs,
+    /// Set (never cleared) by the hull monitor when its drop weight's release fires: the plant
+    /// lets the weight go before its next step.
+    pub release_drop_weight: &'a mut bool,
 }
 
 /// One emulated device.

@@ -7,7 +7,7 @@
 
 use nalgebra::{Matrix3, Matrix6, SVector, Vector3, Vector6};
 
-use super::params::VehicleParams;
+use super::params::{DropWeightState, VehicleParams};
 use super::surface;
 
 pub(crate) type StateVec = SVector<f64, 15>;
@@ -199,9 +199,11 @@ fn hydrodynamic_forces(
 }
 
 /// Evaluates the right-hand side at `x`, `t_in_step` seconds into the step, with the inputs
-/// `held` and the moving mass in `mode`.
+/// `held` and the moving mass in `mode`. Mass, weight, CG, inertia and mass matrix are those with
+/// the drop weight as `drop_weight` says.
 pub(crate) fn evaluate(
     p: &VehicleParams,
+    drop_weight: DropWeightState,
     x: &StateVec,
     held: &Held,
     t_in_step: f64,
@@ -219,12 +221,12 @@ pub(crate) fn evaluate(
     };
     let thrust = x[I_THRUST];
 
-    let m = p.rigid_body.mass_kg;
+    let m = p.mass_kg(drop_weight);
     let mm = p.mass_shifter.mass_kg;
     let g = p.rigid_body.gravity_mps2;
     let g_b = gravity_dir_body(phi, theta);
-    let r_g = Vector3::from(p.cg_body_m(x_m));
-    let inertia = p.inertia_body_kg_m2(x_m);
+    let r_g = Vector3::from(p.cg_body_m(x_m, drop_weight));
+    let inertia = p.inertia_body_kg_m2(x_m, drop_weight);
 
     // Eq. 6 (plus the current: ν is relative to the water) and Eq. 7.
     let pos_dot = rot * v + Vector3::from(p.water.current_ned_mps);
@@ -234,7 +236,7 @@ pub(crate) fn evaluate(
     let mut f = hydrodynamic_forces(p, &nu, held.rudder_at(t_in_step), thrust);
     // ... Eq. 10: weight W at the CG, buoyancy at the CB reduced by the surface model, and the
     // surface's heave damping.
-    f += weight_wrench(p.weight_n(), &r_g, &g_b);
+    f += weight_wrench(p.weight_n(drop_weight), &r_g, &g_b);
     let hs = surface::buoyancy_and_damping(p, x[2], &g_b, &v, &om);
     f += hs.force;
 
@@ -256,7 +258,7 @@ pub(crate) fn evaluate(
     let a_vel = wxv + om.cross(&om.cross(&r_m));
     let f7_no_friction = held.motor_force_n + mm * g * g_b.x - mm * a_vel.x;
 
-    let mass_matrix = p.mass_matrix(x_m);
+    let mass_matrix = p.mass_matrix(x_m, drop_weight);
     let b = coupling(p, x_m);
     let (nu_dot, xdd_m, drive_n) = match mode {
         MassMode::Locked => {
@@ -307,6 +309,7 @@ pub(crate) fn evaluate(
 /// RK4 stage).
 pub(crate) fn decide_mode(
     p: &VehicleParams,
+    drop_weight: DropWeightState,
     x: &StateVec,
     held: &Held,
     t_in_step: f64,
@@ -315,7 +318,7 @@ pub(crate) fn decide_mode(
     if xd != 0.0 {
         return (MassMode::Sliding { dir: xd.signum() }, None);
     }
-    let locked = evaluate(p, x, held, t_in_step, MassMode::Locked);
+    let locked = evaluate(p, drop_weight, x, held, t_in_step, MassMode::Locked);
     let g = locked.drive_n;
     let stroke = p.mass_shifter.stroke_m;
     let x_m = x[I_XM];
@@ -384,7 +387,10 @@ mod tests {
     #[test]
     fn hydrostatics_equal_printed_eq10() {
         let p = VehicleParams::default();
-        let (w, b) = (p.weight_n(), p.rigid_body.buoyancy_n);
+        let (w, b) = (
+            p.weight_n(DropWeightState::Attached),
+            p.rigid_body.buoyancy_n,
+        );
         let (xg, yg, zg) = (0.008, -0.003, 0.0196);
         let (phi, theta) = (0.3, -0.4);
         let g_b = gravity_dir_body(phi, theta);
@@ -427,7 +433,7 @@ mod tests {
     fn mass_slides_aft_when_nose_up() {
         let mut p = VehicleParams::default();
         p.mass_shifter.coulomb_friction_n = 0.0;
-        p.rigid_body.buoyancy_n = p.weight_n();
+        p.rigid_body.buoyancy_n = p.weight_n(DropWeightState::Attached);
         let theta = 20f64.to_radians();
         let mut x = StateVec::zeros();
         x[2] = 10.0;
@@ -439,9 +445,10 @@ mod tests {
             thrust_cmd_n: 0.0,
             motor_force_n: 0.0,
         };
-        let (mode, _) = decide_mode(&p, &x, &held, 0.0);
+        let attached = DropWeightState::Attached;
+        let (mode, _) = decide_mode(&p, attached, &x, &held, 0.0);
         assert_eq!(mode, MassMode::Sliding { dir: -1.0 });
-        let ev = evaluate(&p, &x, &held, 0.0, mode);
+        let ev = evaluate(&p, attached, &x, &held, 0.0, mode);
         let simple = -p.rigid_body.gravity_mps2 * theta.sin();
         let xdd = ev.deriv[I_XMD];
         assert!(xdd < simple && xdd > 1.2 * simple, "{xdd} vs {simple}");

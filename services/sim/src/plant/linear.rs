@@ -1,11 +1,12 @@
 //! The dissertation's linearised models about straight, level flight at surge speed `U`
 //! (its §3.4), with every entry taken from [`VehicleParams`]. The moving mass is at the centre
-//! of its stroke (`x_g = x_g0`, which the shipped file has at 0, as Eq. 12 assumes), and the
-//! inertias are the shipped ones (Eq. 11's assumption that the moving mass barely changes them).
+//! of its stroke (`x_g = x_g0`, which the shipped file has at 0, as Eq. 12 assumes), the drop
+//! weight is attached (the vehicle as launched), and the inertias are the shipped ones (Eq. 11's
+//! assumption that the moving mass barely changes them).
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::params::VehicleParams;
+use super::params::{DropWeightState, VehicleParams};
 
 /// Diving model, Eq. 13: `ẋ = A x + B x_m` on `x = [q, θ, z]`, input the mass position `x_m`.
 ///
@@ -18,7 +19,7 @@ use super::params::VehicleParams;
 /// `z_g = cg_body_m[2]`, `W = m g` and `M_xm = -W m_m / m` (Eq. 12 in `M_HS = -x_g W`).
 pub fn linearised_diving(p: &VehicleParams, u_mps: f64) -> (Matrix3<f64>, Vector3<f64>) {
     let h = &p.hydrodynamics;
-    let w = p.weight_n();
+    let w = p.weight_n(DropWeightState::Attached);
     let iy = p.rigid_body.inertia_kg_m2[1] - h.m_qdot;
     let m_q = u_mps * h.m_uq;
     let z_g = p.rigid_body.cg_body_m[2];

@@ -22,6 +22,9 @@
 //!   `N_uuδr u² δr < 0` (the yaw moment turns the nose to port).
 //! - `thrust_n` (`X_prop`): positive forward, along the body x axis through the CB, with the
 //!   roll moment `K_prop = thruster.roll_moment_nm_per_n · X_prop`.
+//! - The drop weight ([`DropWeightState`]): attached at the start; [`Plant::release_drop_weight`]
+//!   lets it go for good, and from then on mass, weight, CG, inertia and mass matrix are the
+//!   vehicle's without it (Eq. 8, 10, 12 with `m - m_d`, see [`VehicleParams::cg_body_m`]).
 //!
 //! # Stepping
 //! [`Plant::step`] saturates the inputs, slews the rudder towards its command at the servo's
@@ -45,8 +48,8 @@ use serde::{Deserialize, Serialize};
 pub use environment::{Environment, EnvironmentError, HitKind, Obstacle, Seafloor};
 pub use linear::{linearised_diving, linearised_steering};
 pub use params::{
-    Hydrodynamics, Integration, MassShifter, PLANT_RATE_HZ, ParamsError, RigidBody, Rudder,
-    Surface, Thruster, VehicleParams, Water,
+    DropWeight, DropWeightState, Hydrodynamics, Integration, MassShifter, PLANT_RATE_HZ,
+    ParamsError, RigidBody, Rudder, Surface, Thruster, VehicleParams, Water,
 };
 pub use surface::{floating_depth_m, submerged_fraction};
 
@@ -165,6 +168,7 @@ impl Energy {
 #[derive(Debug, Clone)]
 pub struct Plant {
     params: VehicleParams,
+    drop_weight: DropWeightState,
     state: PlantState,
     time_s: f64,
     applied: ActuatorInputs,
@@ -173,9 +177,10 @@ pub struct Plant {
 }
 
 impl Plant {
-    /// A plant at `initial_state` and time 0. The parameters are validated; the initial state
-    /// is brought inside the actuator limits (mass inside its stroke, and not moving into a stop
-    /// it sits at; rudder inside its stop; thrust inside its limits).
+    /// A plant at `initial_state` and time 0, drop weight attached. The parameters are
+    /// validated; the initial state is brought inside the actuator limits (mass inside its
+    /// stroke, and not moving into a stop it sits at; rudder inside its stop; thrust inside its
+    /// limits).
     pub fn new(params: VehicleParams, initial_state: PlantState) -> Result<Self, ParamsError> {
         params.validate()?;
         let held = Held {
@@ -187,6 +192,7 @@ impl Plant {
         };
         let mut plant = Self {
             params,
+            drop_weight: DropWeightState::Attached,
             state: initial_state,
             time_s: 0.0,
             applied: ActuatorInputs::default(),
@@ -197,9 +203,9 @@ impl Plant {
         Ok(plant)
     }
 
-    /// Replaces the state (time is kept), bringing it inside the actuator limits as
-    /// [`Plant::new`] does; the held inputs become "hold the rudder and thrust where they are,
-    /// no motor force" until the next step.
+    /// Replaces the state (time and the drop weight's state are kept), bringing it inside the
+    /// actuator limits as [`Plant::new`] does; the held inputs become "hold the rudder and thrust
+    /// where they are, no motor force" until the next step.
     pub fn set_state(&mut self, state: PlantState) {
         let p = &self.params;
         let mut s = state;
@@ -239,6 +245,7 @@ impl Plant {
             return;
         }
         let p = &self.params;
+        let drop_weight = self.drop_weight;
         let clean = |v: f64| if v.is_finite() { v } else { 0.0 };
         let max_d = p.rudder.max_angle_rad;
         let rudder_cmd = clean(inputs.rudder_cmd_rad).clamp(-max_d, max_d);
@@ -257,7 +264,7 @@ impl Plant {
         };
         let rudder = held.rudder_at(dt_s).clamp(-max_d, max_d);
 
-        let mut x1 = integrate(p, &pack(&self.state), &held, dt_s);
+        let mut x1 = integrate(p, drop_weight, &pack(&self.state), &held, dt_s);
         x1[3] = wrap_pi(x1[3]);
         x1[5] = wrap_pi(x1[5]);
 
@@ -287,6 +294,25 @@ impl Plant {
 
     pub fn params(&self) -> &VehicleParams {
         &self.params
+    }
+
+    /// Whether the drop weight is still on the vehicle.
+    pub fn drop_weight(&self) -> DropWeightState {
+        self.drop_weight
+    }
+
+    /// Lets the drop weight go, for good (again: nothing happens). From the next step on the
+    /// plant is the vehicle without it: mass `m - m_d`, weight `(m - m_d) g`, the CG and inertia
+    /// less the point mass, the mass matrix rebuilt from them (Eq. 8, 10, 12). The state does not
+    /// jump: the weight leaves with the hull's own velocity at its point, so the hull keeps its
+    /// `ν`; the kinetic energy the weight carries away leaves with it. The derived outputs are
+    /// brought up to date at once.
+    pub fn release_drop_weight(&mut self) {
+        if self.drop_weight == DropWeightState::Released {
+            return;
+        }
+        self.drop_weight = DropWeightState::Released;
+        self.refresh_kinematics();
     }
 
     /// The commands the last step applied, after saturation (rudder: the clipped command, not
@@ -341,20 +367,22 @@ impl Plant {
         Ok(())
     }
 
-    /// Mechanical energy now (see [`Energy`]).
+    /// Mechanical energy now (see [`Energy`]), of the vehicle as it is (without the drop weight
+    /// once released).
     pub fn energy(&self) -> Energy {
         let p = &self.params;
+        let drop_weight = self.drop_weight;
         let s = &self.state;
         let nu = Vector6::from(s.nu);
-        let m6 = p.mass_matrix(s.mass_position_m);
+        let m6 = p.mass_matrix(s.mass_position_m, drop_weight);
         let sym = (m6 + m6.transpose()) * 0.5;
         let b = coupling(p, s.mass_position_m);
         let xd = s.mass_velocity_mps;
         let kinetic_j =
             0.5 * nu.dot(&(sym * nu)) + xd * b.dot(&nu) + 0.5 * p.mass_shifter.mass_kg * xd * xd;
         let rot = rotation(s.eta[3], s.eta[4], s.eta[5]);
-        let r_g = Vector3::from(p.cg_body_m(s.mass_position_m));
-        let w = p.weight_n();
+        let r_g = Vector3::from(p.cg_body_m(s.mass_position_m, drop_weight));
+        let w = p.weight_n(drop_weight);
         let potential_j = (p.rigid_body.buoyancy_n - w) * s.eta[2] - w * (rot * r_g).z;
         Energy {
             kinetic_j,
@@ -366,8 +394,9 @@ impl Plant {
         let p = &self.params;
         let s = &self.state;
         let x = pack(s);
-        let (mode, first) = decide_mode(p, &x, &self.held, 0.0);
-        let ev = first.unwrap_or_else(|| evaluate(p, &x, &self.held, 0.0, mode));
+        let drop_weight = self.drop_weight;
+        let (mode, first) = decide_mode(p, drop_weight, &x, &self.held, 0.0);
+        let ev = first.unwrap_or_else(|| evaluate(p, drop_weight, &x, &self.held, 0.0, mode));
         let (phi, theta, psi) = (s.eta[3], s.eta[4], s.eta[5]);
         let rot = rotation(phi, theta, psi);
         let v = Vector3::new(s.nu[0], s.nu[1], s.nu[2]);
@@ -401,9 +430,12 @@ impl Plant {
 }
 
 /// One classic RK4 step of length `h`, starting `t0` into the plant step, the moving mass in
-/// `mode` throughout. `first` is the evaluation at the start if already made.
+/// `mode` and the drop weight as `drop_weight` throughout. `first` is the evaluation at the start
+/// if already made.
+#[allow(clippy::too_many_arguments)]
 fn rk4(
     p: &VehicleParams,
+    drop_weight: DropWeightState,
     x0: &StateVec,
     held: &Held,
     t0: f64,
@@ -412,12 +444,13 @@ fn rk4(
     first: Option<dynamics::Eval>,
 ) -> StateVec {
     let half = 0.5 * h;
+    let dw = drop_weight;
     let k1 = first
-        .unwrap_or_else(|| evaluate(p, x0, held, t0, mode))
+        .unwrap_or_else(|| evaluate(p, dw, x0, held, t0, mode))
         .deriv;
-    let k2 = evaluate(p, &(x0 + k1 * half), held, t0 + half, mode).deriv;
-    let k3 = evaluate(p, &(x0 + k2 * half), held, t0 + half, mode).deriv;
-    let k4 = evaluate(p, &(x0 + k3 * h), held, t0 + h, mode).deriv;
+    let k2 = evaluate(p, dw, &(x0 + k1 * half), held, t0 + half, mode).deriv;
+    let k3 = evaluate(p, dw, &(x0 + k2 * half), held, t0 + half, mode).deriv;
+    let k4 = evaluate(p, dw, &(x0 + k3 * h), held, t0 + h, mode).deriv;
     x0 + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0)
 }
 
@@ -430,14 +463,20 @@ const MAX_MASS_EVENTS: usize = 4;
 /// the step), the mass is stopped there ([`stop_mass`]), its mode decided afresh, and the rest
 /// of the step integrated; so stick-slip and impacts land at the right time rather than at the
 /// step's end.
-fn integrate(p: &VehicleParams, x0: &StateVec, held: &Held, dt: f64) -> StateVec {
+fn integrate(
+    p: &VehicleParams,
+    drop_weight: DropWeightState,
+    x0: &StateVec,
+    held: &Held,
+    dt: f64,
+) -> StateVec {
     let stroke = p.mass_shifter.stroke_m;
     let mut x = *x0;
     let mut t = 0.0;
     for event in 0..=MAX_MASS_EVENTS {
         let h = dt - t;
-        let (mode, first) = decide_mode(p, &x, held, t);
-        let mut x1 = rk4(p, &x, held, t, h, mode, first);
+        let (mode, first) = decide_mode(p, drop_weight, &x, held, t);
+        let mut x1 = rk4(p, drop_weight, &x, held, t, h, mode, first);
         let MassMode::Sliding { dir } = mode else {
             return x1;
         };
@@ -458,15 +497,15 @@ fn integrate(p: &VehicleParams, x0: &StateVec, held: &Held, dt: f64) -> StateVec
         }
         if !frac.is_finite() || frac <= 1e-6 || event == MAX_MASS_EVENTS {
             // No event, or one too close to the start to cut: settle it at the step's end.
-            resolve_mass_stops(p, &mut x1, dir);
+            resolve_mass_stops(p, drop_weight, &mut x1, dir);
             return x1;
         }
         let h_event = frac * h;
-        let mut xe = rk4(p, &x, held, t, h_event, mode, None);
+        let mut xe = rk4(p, drop_weight, &x, held, t, h_event, mode, None);
         if let Some(end) = stop_at {
             xe[I_XM] = end;
         }
-        stop_mass(p, &mut xe);
+        stop_mass(p, drop_weight, &mut xe);
         x = xe;
         t += h_event;
     }
@@ -476,13 +515,13 @@ fn integrate(p: &VehicleParams, x0: &StateVec, held: &Held, dt: f64) -> StateVec
 /// The moving mass stops dead (inside its stroke): the momentum it had relative to the hull goes
 /// to the hull and water, `M Δν = b ẋ_m` (the generalised momentum of the locked system is
 /// conserved; the relative kinetic energy is lost in the impact).
-fn stop_mass(p: &VehicleParams, x: &mut StateVec) {
+fn stop_mass(p: &VehicleParams, drop_weight: DropWeightState, x: &mut StateVec) {
     let stroke = p.mass_shifter.stroke_m;
     let pos = x[I_XM].clamp(-stroke, stroke);
     let vel = x[I_XMD];
     x[I_XM] = pos;
     if vel != 0.0 {
-        let dnu = solve6(&p.mass_matrix(pos), &(coupling(p, pos) * vel));
+        let dnu = solve6(&p.mass_matrix(pos, drop_weight), &(coupling(p, pos) * vel));
         for i in 0..6 {
             x[I_NU + i] += dnu[i];
         }
@@ -493,11 +532,11 @@ fn stop_mass(p: &VehicleParams, x: &mut StateVec) {
 /// At the end of a sliding step with no event cut out: a mass past an end stop is put back on
 /// it and stopped (no penetration); one whose velocity turned against its direction of motion is
 /// stopped (friction reversed it).
-fn resolve_mass_stops(p: &VehicleParams, x: &mut StateVec, dir: f64) {
+fn resolve_mass_stops(p: &VehicleParams, drop_weight: DropWeightState, x: &mut StateVec, dir: f64) {
     let stroke = p.mass_shifter.stroke_m;
     let (pos, vel) = (x[I_XM], x[I_XMD]);
     if vel * dir < 0.0 || (pos >= stroke && vel > 0.0) || (pos <= -stroke && vel < 0.0) {
-        stop_mass(p, x);
+        stop_mass(p, drop_weight, x);
     } else {
         x[I_XM] = pos.clamp(-stroke, stroke);
     }

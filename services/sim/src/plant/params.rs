@@ -1,12 +1,12 @@
-//! Vehicle parameters: this vehicle's mass properties, the REMUS 100 hydrodynamic coefficients
-//! (Prestero 2001) of the dissertation's Eq. 9, the actuators, the water, the surface model and
-//! the integration rate. Loaded from `configs/vehicle.toml`; [`VehicleParams::default`] is the
-//! shipped file (a test keeps the two equal). Every value, its unit and its source is in
-//! `docs/vehicle-model.md`.
+//! Vehicle parameters: this vehicle's mass properties (the drop weight's included), the REMUS 100
+//! hydrodynamic coefficients (Prestero 2001) of the dissertation's Eq. 9, the actuators, the
+//! water, the surface model and the integration rate. Loaded from `configs/vehicle.toml`;
+//! [`VehicleParams::default`] is the shipped file (a test keeps the two equal). Every value, its
+//! unit and its source is in `docs/vehicle-model.md`.
 
 use std::path::{Path, PathBuf};
 
-use nalgebra::{Matrix3, Matrix6};
+use nalgebra::{Matrix3, Matrix6, Vector3};
 use serde::Deserialize;
 
 /// Why a parameter set was refused. Every variant names the field (a dotted TOML path such as
@@ -35,6 +35,7 @@ pub struct VehicleParams {
     pub rigid_body: RigidBody,
     pub hydrodynamics: Hydrodynamics,
     pub mass_shifter: MassShifter,
+    pub drop_weight: DropWeight,
     pub rudder: Rudder,
     pub thruster: Thruster,
     pub water: Water,
@@ -42,27 +43,29 @@ pub struct VehicleParams {
     pub integration: Integration,
 }
 
-/// Mass properties of the whole vehicle (moving mass included, at the centre of its stroke).
+/// Mass properties of the whole vehicle (moving mass included, at the centre of its stroke; drop
+/// weight attached).
 /// The body origin is the centre of buoyancy (CB), as in the dissertation's Eq. 8, so the CB
 /// offsets `x_b, y_b, z_b` of Eq. 10 are zero by construction.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RigidBody {
-    /// Total mass `m` including the moving mass (kg).
+    /// Total mass `m` including the moving mass and the drop weight (kg).
     pub mass_kg: f64,
     /// Hull length (m); the surface model spreads the buoyancy over it, centred on the CB.
     pub length_m: f64,
     /// Hull diameter (m); the surface model's cylinder.
     pub diameter_m: f64,
-    /// Gravitational acceleration `g` (m/s²); the weight is `W = m g`.
+    /// Gravitational acceleration `g` (m/s²); the weight is `W = m g` (`(m - m_d) g` once the
+    /// drop weight is released).
     pub gravity_mps2: f64,
     /// Buoyancy `B` when fully submerged (N). Slightly more than `W`: the vehicle floats.
     pub buoyancy_n: f64,
     /// Principal moments of inertia `[Ixx, Iyy, Izz]` about the CB, moving mass at the centre of
-    /// its stroke (kg m²). Products of inertia are zero there.
+    /// its stroke, drop weight attached (kg m²). Products of inertia are zero there.
     pub inertia_kg_m2: [f64; 3],
-    /// Centre of gravity relative to the CB, moving mass at the centre of its stroke:
-    /// `[x_g0, y_g0, z_g0]` (m). Eq. 12 adds `m_m x_m / m` to `x_g0`.
+    /// Centre of gravity relative to the CB, moving mass at the centre of its stroke, drop weight
+    /// attached: `[x_g0, y_g0, z_g0]` (m). Eq. 12 adds `m_m x_m / m` to `x_g0`.
     pub cg_body_m: [f64; 3],
     /// The GPS antenna, a point on top of the hull, in body axes from the CB (m).
     pub gps_antenna_body_m: [f64; 3],
@@ -178,6 +181,31 @@ pub struct MassShifter {
     pub viscous_friction_n_s_per_m: f64,
     /// Largest motor force `|F_m|` (N); commands beyond it are clipped.
     pub max_motor_force_n: f64,
+}
+
+/// The drop weight: a lead weight hung under the hull that the hull monitor lets go on command
+/// (for good), so that the vehicle rises even with the mass shifter stuck forward. A point mass;
+/// part of `rigid_body.mass_kg` (and of its CG and inertia) while attached; its volume is
+/// neglected, so the buoyancy does not change when it drops. `mass_kg = 0`: no drop weight.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DropWeight {
+    /// Mass `m_d` (kg); part of `rigid_body.mass_kg` while attached.
+    pub mass_kg: f64,
+    /// Where it hangs, `r_d`, in body axes from the CB (m).
+    pub position_body_m: [f64; 3],
+}
+
+/// Whether the drop weight is still on the vehicle: the plant's mass, weight, CG, inertia and mass
+/// matrix depend on it ([`VehicleParams::mass_kg`] and the methods beside it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum DropWeightState {
+    /// On the vehicle, as launched: `rigid_body` describes the vehicle as it is.
+    #[default]
+    Attached,
+    /// Let go: the vehicle is `rigid_body` less the point mass `drop_weight.mass_kg` at
+    /// `drop_weight.position_body_m`.
+    Released,
 }
 
 /// The rudder behind the propeller, driven by an RX-28 servo through links.
@@ -297,6 +325,10 @@ impl Default for VehicleParams {
                 viscous_friction_n_s_per_m: 5.0,
                 max_motor_force_n: 50.0,
             },
+            drop_weight: DropWeight {
+                mass_kg: 1.0,
+                position_body_m: [0.0, 0.0, 0.08],
+            },
             rudder: Rudder {
                 max_angle_rad: std::f64::consts::FRAC_PI_6,
                 max_rate_rad_s: 3.5,
@@ -341,9 +373,26 @@ impl VehicleParams {
         Self::from_toml_str(&text)
     }
 
-    /// Weight `W = m g` (N).
-    pub fn weight_n(&self) -> f64 {
-        self.rigid_body.mass_kg * self.rigid_body.gravity_mps2
+    /// The mass that has left the vehicle (kg): `m_d` once released, 0 while attached.
+    fn dropped_mass_kg(&self, drop_weight: DropWeightState) -> f64 {
+        match drop_weight {
+            DropWeightState::Attached => 0.0,
+            DropWeightState::Released => self.drop_weight.mass_kg,
+        }
+    }
+
+    /// Total mass (kg): `m` with the drop weight attached, `m - m_d` once it is released.
+    pub fn mass_kg(&self, drop_weight: DropWeightState) -> f64 {
+        match drop_weight {
+            DropWeightState::Attached => self.rigid_body.mass_kg,
+            DropWeightState::Released => self.rigid_body.mass_kg - self.drop_weight.mass_kg,
+        }
+    }
+
+    /// Weight `W = m g` of Eq. 10 (N), with `m` of [`Self::mass_kg`]: `(m - m_d) g` once the drop
+    /// weight is released.
+    pub fn weight_n(&self, drop_weight: DropWeightState) -> f64 {
+        self.mass_kg(drop_weight) * self.rigid_body.gravity_mps2
     }
 
     /// Step period for the configured rate (s).
@@ -351,38 +400,60 @@ impl VehicleParams {
         1.0 / self.integration.rate_hz
     }
 
-    /// Centre of gravity relative to the CB with the moving mass at `x_m` (Eq. 12 with the
-    /// fixed part's offset `x_g0`): `r_g = r_g0 + (m_m x_m / m) e_x` (m).
-    pub fn cg_body_m(&self, mass_position_m: f64) -> [f64; 3] {
+    /// Centre of gravity `r_g` relative to the CB with the moving mass at `x_m` (m): Eq. 12 with
+    /// the fixed part's offset `x_g0`, `r_g = r_g0 + (m_m x_m / m) e_x`; once the drop weight is
+    /// released, the point mass `m_d` at `r_d` taken out of it,
+    /// `r_g' = (m r_g - m_d r_d) / (m - m_d)`.
+    pub fn cg_body_m(&self, mass_position_m: f64, drop_weight: DropWeightState) -> [f64; 3] {
         let [x, y, z] = self.rigid_body.cg_body_m;
         let shift = self.mass_shifter.mass_kg * mass_position_m / self.rigid_body.mass_kg;
-        [x + shift, y, z]
+        let attached = [x + shift, y, z];
+        let dropped_kg = self.dropped_mass_kg(drop_weight);
+        if dropped_kg == 0.0 {
+            return attached;
+        }
+        let m = self.rigid_body.mass_kg;
+        let r_d = self.drop_weight.position_body_m;
+        std::array::from_fn(|i| (m * attached[i] - dropped_kg * r_d[i]) / (m - dropped_kg))
     }
 
-    /// Inertia tensor about the CB with the moving mass at `x_m`: the shipped principal
-    /// moments plus the parallel-axis change of the point mass `m_m` moved from the centre of
-    /// its stroke `r_0` to `r_0 + x_m e_x`, i.e. `I(x_m) = I_0 + m_m (S(r_0)S(r_0) - S(r)S(r))`;
-    /// with the track on the axis that is `+m_m x_m²` on `Iyy` and `Izz` (kg m²).
-    pub fn inertia_body_kg_m2(&self, mass_position_m: f64) -> Matrix3<f64> {
+    /// Inertia tensor about the CB (the `I_o` of Eq. 8) with the moving mass at `x_m`: the shipped
+    /// principal moments plus the parallel-axis change of the point mass `m_m` moved from the
+    /// centre of its stroke `r_0` to `r_0 + x_m e_x`, i.e.
+    /// `I(x_m) = I_0 + m_m (S(r_0)S(r_0) - S(r)S(r))`; with the track on the axis that is
+    /// `+m_m x_m²` on `Iyy` and `Izz`. Once the drop weight is released, its point-mass inertia
+    /// about the CB, `m_d (|r_d|² 1 - r_d r_dᵀ)`, is taken off (kg m²).
+    pub fn inertia_body_kg_m2(
+        &self,
+        mass_position_m: f64,
+        drop_weight: DropWeightState,
+    ) -> Matrix3<f64> {
         let [ixx, iyy, izz] = self.rigid_body.inertia_kg_m2;
-        let i0 = Matrix3::from_diagonal(&nalgebra::Vector3::new(ixx, iyy, izz));
-        let r0 = nalgebra::Vector3::from(self.mass_shifter.track_body_m);
-        let r = r0 + nalgebra::Vector3::new(mass_position_m, 0.0, 0.0);
-        let point = |a: &nalgebra::Vector3<f64>| {
-            // m (|a|² 1 - a aᵀ): the inertia tensor of a point mass at a.
-            (Matrix3::identity() * a.norm_squared() - a * a.transpose()) * self.mass_shifter.mass_kg
-        };
-        i0 + point(&r) - point(&r0)
+        let i0 = Matrix3::from_diagonal(&Vector3::new(ixx, iyy, izz));
+        let r0 = Vector3::from(self.mass_shifter.track_body_m);
+        let r = r0 + Vector3::new(mass_position_m, 0.0, 0.0);
+        let moving_kg = self.mass_shifter.mass_kg;
+        let attached =
+            i0 + point_mass_inertia_kg_m2(moving_kg, &r) - point_mass_inertia_kg_m2(moving_kg, &r0);
+        let dropped_kg = self.dropped_mass_kg(drop_weight);
+        if dropped_kg == 0.0 {
+            return attached;
+        }
+        let r_d = Vector3::from(self.drop_weight.position_body_m);
+        attached - point_mass_inertia_kg_m2(dropped_kg, &r_d)
     }
 
     /// The 6x6 mass matrix `M = M_RB(x_m) + M_A` of Eq. 8 and 9 on `ν = [u v w p q r]`, moving
     /// mass locked at `x_m`: rigid body with the CG coupling `[[m 1, -m S(r_g)], [m S(r_g), I]]`
-    /// plus added mass `M_A = -[X_u̇ .. N_ṙ]` (the `Y_ṙ`, `N_v̇`, `Z_q̇`, `M_ẇ` couplings included).
-    pub fn mass_matrix(&self, mass_position_m: f64) -> Matrix6<f64> {
-        let rg = nalgebra::Vector3::from(self.cg_body_m(mass_position_m));
-        let inertia = self.inertia_body_kg_m2(mass_position_m);
+    /// (`m`, `r_g`, `I` of [`Self::mass_kg`], [`Self::cg_body_m`], [`Self::inertia_body_kg_m2`]:
+    /// without the drop weight once it is released) plus added mass `M_A = -[X_u̇ .. N_ṙ]` (the
+    /// `Y_ṙ`, `N_v̇`, `Z_q̇`, `M_ẇ` couplings included; the same either way, the weight's volume
+    /// being neglected).
+    pub fn mass_matrix(&self, mass_position_m: f64, drop_weight: DropWeightState) -> Matrix6<f64> {
+        let rg = Vector3::from(self.cg_body_m(mass_position_m, drop_weight));
+        let inertia = self.inertia_body_kg_m2(mass_position_m, drop_weight);
         let mut mm =
-            super::rigid_body::rigid_body_mass_matrix(self.rigid_body.mass_kg, &rg, &inertia);
+            super::rigid_body::rigid_body_mass_matrix(self.mass_kg(drop_weight), &rg, &inertia);
         let h = &self.hydrodynamics;
         mm[(0, 0)] -= h.x_udot;
         mm[(1, 1)] -= h.y_vdot;
@@ -497,6 +568,41 @@ impl VehicleParams {
         )?;
         positive("mass_shifter.max_motor_force_n", ms.max_motor_force_n)?;
 
+        let dw = &self.drop_weight;
+        non_negative("drop_weight.mass_kg", dw.mass_kg)?;
+        if dw.mass_kg >= rb.mass_kg - ms.mass_kg {
+            return invalid(
+                "drop_weight.mass_kg",
+                &format!(
+                    "is {}; must be less than rigid_body.mass_kg less mass_shifter.mass_kg ({} kg)",
+                    dw.mass_kg,
+                    rb.mass_kg - ms.mass_kg
+                ),
+            );
+        }
+        for (i, v) in dw.position_body_m.iter().enumerate() {
+            finite(&format!("drop_weight.position_body_m[{i}]"), *v)?;
+        }
+        let [x_d, y_d, z_d] = dw.position_body_m;
+        if x_d.abs() > 0.5 * rb.length_m || y_d.hypot(z_d) > 0.5 * rb.diameter_m {
+            return invalid(
+                "drop_weight.position_body_m",
+                "lies outside the hull (|x| <= length_m / 2, hypot(y, z) <= diameter_m / 2)",
+            );
+        }
+        for x in [-ms.stroke_m, 0.0, ms.stroke_m] {
+            if self
+                .inertia_body_kg_m2(x, DropWeightState::Released)
+                .cholesky()
+                .is_none()
+            {
+                return invalid(
+                    "drop_weight.mass_kg",
+                    "taking it off leaves an inertia tensor that is not positive definite",
+                );
+            }
+        }
+
         positive("rudder.max_angle_rad", self.rudder.max_angle_rad)?;
         if self.rudder.max_angle_rad >= std::f64::consts::FRAC_PI_2 {
             return invalid("rudder.max_angle_rad", "must be below π/2");
@@ -539,13 +645,27 @@ impl VehicleParams {
         }
 
         // The coupled mass matrix must be positive definite over the whole stroke (it is the
-        // kinetic energy's form); with the moving mass free its direction drops out, which
-        // keeps it positive definite if the locked one is.
+        // kinetic energy's form), with the drop weight on and off; with the moving mass free its
+        // direction drops out, which keeps it positive definite if the locked one is.
         for x in [-ms.stroke_m, 0.0, ms.stroke_m] {
-            if self.mass_matrix(x).cholesky().is_none() {
+            if self
+                .mass_matrix(x, DropWeightState::Attached)
+                .cholesky()
+                .is_none()
+            {
                 return invalid(
                     "hydrodynamics",
                     "mass matrix M_RB + M_A is not positive definite (check the added masses)",
+                );
+            }
+            if self
+                .mass_matrix(x, DropWeightState::Released)
+                .cholesky()
+                .is_none()
+            {
+                return invalid(
+                    "drop_weight.mass_kg",
+                    "mass matrix M_RB + M_A without the drop weight is not positive definite",
                 );
             }
         }
@@ -642,6 +762,11 @@ pub const MAX_MASS_KG: f64 = 100_000.0;
 /// one simulated second costs more steps than a real-time runner can take.
 pub const PLANT_RATE_HZ: core::ops::RangeInclusive<f64> = 50.0..=20_000.0;
 
+/// `m (|r|² 1 - r rᵀ)`: the inertia tensor about the CB of a point mass `m` at `r` (kg m²).
+fn point_mass_inertia_kg_m2(mass_kg: f64, r: &Vector3<f64>) -> Matrix3<f64> {
+    (Matrix3::identity() * r.norm_squared() - r * r.transpose()) * mass_kg
+}
+
 fn positive(field: &str, v: f64) -> Result<(), ParamsError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
@@ -666,23 +791,93 @@ mod tests {
     fn default_is_valid_and_mass_matrix_is_symmetric_positive_definite() {
         let p = VehicleParams::default();
         p.validate().unwrap();
-        for x in [-0.1, 0.0, 0.1] {
-            let m = p.mass_matrix(x);
-            assert!((m - m.transpose()).norm() < 1e-15);
-            assert!(m.cholesky().is_some());
+        for drop_weight in [DropWeightState::Attached, DropWeightState::Released] {
+            for x in [-0.1, 0.0, 0.1] {
+                let m = p.mass_matrix(x, drop_weight);
+                assert!((m - m.transpose()).norm() < 1e-15);
+                assert!(m.cholesky().is_some());
+            }
         }
         // Diagonal: m - X_u̇ = 32.43 kg (Eq. 57's m - X_u̇ for this vehicle's mass).
-        assert!((p.mass_matrix(0.0)[(0, 0)] - 32.43).abs() < 1e-12);
+        assert!((p.mass_matrix(0.0, DropWeightState::Attached)[(0, 0)] - 32.43).abs() < 1e-12);
     }
 
     #[test]
     fn moving_mass_shifts_cg_and_adds_parallel_axis_inertia() {
         let p = VehicleParams::default();
-        let cg = p.cg_body_m(0.1);
+        let cg = p.cg_body_m(0.1, DropWeightState::Attached);
         assert!((cg[0] - 2.5 * 0.1 / 31.5).abs() < 1e-15);
         assert_eq!(cg[2], 0.0196);
-        let d = p.inertia_body_kg_m2(0.1) - p.inertia_body_kg_m2(0.0);
+        let d = p.inertia_body_kg_m2(0.1, DropWeightState::Attached)
+            - p.inertia_body_kg_m2(0.0, DropWeightState::Attached);
         let expect = Matrix3::from_diagonal(&nalgebra::Vector3::new(0.0, 0.025, 0.025));
         assert!((d - expect).norm() < 1e-15, "{d}");
+    }
+
+    /// The shipped vehicle without its 1 kg drop weight at (0, 0, 0.08) m, by hand:
+    /// m = 31.5 - 1 = 30.5 kg, W = 30.5 · 9.81 = 299.205 N; Eq. 12's CG
+    /// z_g = (31.5 · 0.0196 - 1 · 0.08) / 30.5 = 0.5374 / 30.5 m, x_g = 2.5 x_m / 30.5; the
+    /// parallel-axis part m_d z_d² = 0.0064 kg m² off Ixx and Iyy, nothing off Izz; Eq. 8's
+    /// M_RB(0, 4) = m z_g = 0.5374 kg m, M(0, 0) = m - X_u̇ = 31.43 kg.
+    #[test]
+    fn released_drop_weight_leaves_the_hand_computed_mass_properties() {
+        let p = VehicleParams::default();
+        let released = DropWeightState::Released;
+        assert_eq!(p.mass_kg(DropWeightState::Attached), 31.5);
+        assert!((p.mass_kg(released) - 30.5).abs() < 1e-12);
+        assert!((p.weight_n(released) - 299.205).abs() < 1e-9);
+        let cg = p.cg_body_m(0.0, released);
+        assert_eq!((cg[0], cg[1]), (0.0, 0.0));
+        assert!((cg[2] - 0.5374 / 30.5).abs() < 1e-15, "{cg:?}");
+        let cg_forward = p.cg_body_m(0.1, released);
+        assert!(
+            (cg_forward[0] - 0.25 / 30.5).abs() < 1e-15,
+            "{cg_forward:?}"
+        );
+        assert!((cg_forward[2] - 0.5374 / 30.5).abs() < 1e-15);
+        let inertia = p.inertia_body_kg_m2(0.0, released);
+        let expect = Matrix3::from_diagonal(&nalgebra::Vector3::new(0.1561, 5.6146, 5.621));
+        assert!((inertia - expect).norm() < 1e-12, "{inertia}");
+        let forward = p.inertia_body_kg_m2(0.1, released);
+        let expect = Matrix3::from_diagonal(&nalgebra::Vector3::new(0.1561, 5.6396, 5.646));
+        assert!((forward - expect).norm() < 1e-12, "{forward}");
+        let m6 = p.mass_matrix(0.0, released);
+        assert!((m6[(0, 0)] - 31.43).abs() < 1e-12);
+        assert!((m6[(0, 4)] - 0.5374).abs() < 1e-12, "{m6}");
+        // The righting moment W z_g falls from 6.0567 to 9.81 · 0.5374 = 5.2719 N m.
+        let righting_nm = p.weight_n(released) * cg[2];
+        assert!((righting_nm - 9.81 * 0.5374).abs() < 1e-12, "{righting_nm}");
+    }
+
+    #[test]
+    fn bad_drop_weights_name_their_field() {
+        // (mass_kg, position_body_m, the field named)
+        let cases = [
+            (-0.5, [0.0, 0.0, 0.08], "drop_weight.mass_kg"),
+            // Not less than the 31.5 kg less the 2.5 kg moving mass.
+            (29.0, [0.0, 0.0, 0.08], "drop_weight.mass_kg"),
+            (1.0, [0.0, f64::NAN, 0.08], "drop_weight.position_body_m[1]"),
+            (1.0, [0.0, 0.0, 0.1], "drop_weight.position_body_m"),
+            (1.0, [0.9, 0.0, 0.0], "drop_weight.position_body_m"),
+        ];
+        for (mass_kg, position_body_m, field) in cases {
+            let p = VehicleParams {
+                drop_weight: DropWeight {
+                    mass_kg,
+                    position_body_m,
+                },
+                ..VehicleParams::default()
+            };
+            let err = p.validate().expect_err(field).to_string();
+            assert!(err.contains(&format!("`{field}`")), "{err}");
+        }
+        // Without a drop weight the released vehicle is the attached one, bit for bit.
+        let mut p = VehicleParams::default();
+        p.drop_weight.mass_kg = 0.0;
+        p.validate().unwrap();
+        assert_eq!(
+            p.mass_matrix(0.1, DropWeightState::Released),
+            p.mass_matrix(0.1, DropWeightState::Attached)
+        );
     }
 }

@@ -15,7 +15,7 @@
 
 use nalgebra::{Vector3, Vector6};
 
-use super::params::VehicleParams;
+use super::params::{DropWeightState, VehicleParams};
 
 /// Fraction of a circle of radius `radius_m` under water when its centre is at depth
 /// `axis_depth_m` (negative: above the surface). 0 above `-radius`, 1 below `+radius`.
@@ -41,10 +41,10 @@ pub fn waterline_width_fraction(axis_depth_m: f64, radius_m: f64) -> f64 {
     }
 }
 
-/// Depth of the CB (m) at which the level vehicle floats: where the submerged fraction equals
-/// `W/B`. `None` if it does not float (`B <= W`).
+/// Depth of the CB (m) at which the level vehicle, drop weight attached, floats: where the
+/// submerged fraction equals `W/B`. `None` if it does not float (`B <= W`).
 pub fn floating_depth_m(p: &VehicleParams) -> Option<f64> {
-    let target = p.weight_n() / p.rigid_body.buoyancy_n;
+    let target = p.weight_n(DropWeightState::Attached) / p.rigid_body.buoyancy_n;
     if target >= 1.0 {
         return None;
     }
@@ -154,11 +154,12 @@ mod tests {
         let p = VehicleParams::default();
         let z = floating_depth_m(&p).unwrap();
         let r = 0.5 * p.rigid_body.diameter_m;
-        assert!((submerged_fraction(z, r) - p.weight_n() / p.rigid_body.buoyancy_n).abs() < 1e-12);
+        let w = p.weight_n(DropWeightState::Attached);
+        assert!((submerged_fraction(z, r) - w / p.rigid_body.buoyancy_n).abs() < 1e-12);
         // W/B = 0.990: 1 % of the section is dry, a cap about 6 mm high.
         assert!(z > 0.08 && z < r, "{z}");
         let mut sinks = p.clone();
-        sinks.rigid_body.buoyancy_n = sinks.weight_n();
+        sinks.rigid_body.buoyancy_n = sinks.weight_n(DropWeightState::Attached);
         assert!(floating_depth_m(&sinks).is_none());
     }
 
@@ -170,7 +171,7 @@ mod tests {
         let z = floating_depth_m(&p).unwrap();
         let g_b = Vector3::new(0.0, 0.0, 1.0);
         let h = buoyancy_and_damping(&p, z, &g_b, &Vector3::zeros(), &Vector3::zeros());
-        assert!((h.force[2] + p.weight_n()).abs() < 1e-9);
+        assert!((h.force[2] + p.weight_n(DropWeightState::Attached)).abs() < 1e-9);
         assert!(h.force[4].abs() < 1e-12);
         // Nose up 10°: the nose rises out of the water, its buoyancy is lost: M < 0.
         let theta: f64 = 10f64.to_radians();
