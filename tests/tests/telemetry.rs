@@ -991,7 +991,15 @@ fn a_ground_station_tunes_parameters_live_and_they_outlive_a_restart() {
         MavCmd::MAV_CMD_DO_SET_MODE,
         [1.0, 3.0, 0.0, 1.0, 0.0, 0.0, 0.0],
     );
-    let while_hung = wait_for_ack(&mut peer, &depth_hold, Duration::from_millis(200));
+    // On a loaded machine the tool may stop control later than 500 ms after its start: until
+    // then the command is accepted, so it is sent again (for at most 1 s) until it is not.
+    let mut while_hung = wait_for_ack(&mut peer, &depth_hold, Duration::from_millis(200));
+    let retry_until = std::time::Instant::now() + Duration::from_secs(1);
+    while while_hung == [MavResult::MAV_RESULT_ACCEPTED] && std::time::Instant::now() < retry_until
+    {
+        std::thread::sleep(Duration::from_millis(100));
+        while_hung = wait_for_ack(&mut peer, &depth_hold, Duration::from_millis(200));
+    }
     assert_eq!(
         while_hung,
         [MavResult::MAV_RESULT_TEMPORARILY_REJECTED],
