@@ -46,12 +46,7 @@ impl SideInput for ActuatorInput {
 
     fn subscribe(bus: &Bus) -> Result<BusInbox<Self>, BusError> {
         let mut latch = OverrideLatch::new(bus)?;
-        Ok(BusInbox::new().source(move || {
-            latch
-                .poll()
-                .ok()
-                .map(|latched| Self::Override(latched.is_some()))
-        }))
+        Ok(BusInbox::new().source(move || latch.holds().map(Self::Override)))
     }
 }
 

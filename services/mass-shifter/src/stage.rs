@@ -67,12 +67,7 @@ impl SideInput for ServoInput {
         Ok(BusInbox::new()
             .source(move || setpoints.latest().ok().flatten().map(Self::Setpoint))
             .source(move || navs.latest().ok().flatten().map(Self::Nav))
-            .source(move || {
-                latch
-                    .poll()
-                    .ok()
-                    .map(|latched| Self::Override(latched.is_some()))
-            }))
+            .source(move || latch.holds().map(Self::Override)))
     }
 }
 

@@ -58,6 +58,12 @@ impl<T: Latchable> Latch<T> {
         Ok(self.latched.as_ref())
     }
 
+    /// Whether a sample is latched, after taking any new ones; `None` when the bus could not
+    /// be read.
+    pub fn holds(&mut self) -> Option<bool> {
+        self.poll().ok().map(|latched| latched.is_some())
+    }
+
     /// The latched sample, without reading the bus.
     pub fn latched(&self) -> Option<&T> {
         self.latched.as_ref()

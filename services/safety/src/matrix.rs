@@ -159,6 +159,11 @@ impl Matrix {
         matrix
     }
 
+    /// Counts the inputs' silence from `start_ns` (the first cycle) rather than from `new`'s.
+    pub fn start_at(&mut self, start_ns: u64) {
+        self.start_ns = start_ns;
+    }
+
     pub fn config(&self) -> &SafetyConfig {
         &self.config
     }

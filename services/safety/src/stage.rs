@@ -87,7 +87,7 @@ impl SideInput for SafetyInput {
             .source(move || navs.latest().ok().flatten().map(Self::Nav))
             .source(move || setpoints.latest().ok().flatten().map(Self::Setpoint))
             .source(move || stacks.latest().ok().flatten().map(Self::Stack))
-            .source(move || Some(Self::Abort(abort.poll().ok().flatten().is_some())))
+            .source(move || Some(Self::Abort(abort.holds().unwrap_or(false))))
             .topic(bus.subscriber(COMMAND)?, Self::Command))
     }
 }
@@ -134,7 +134,7 @@ pub struct SafetyStage {
     last_action: SafetyAction,
     last_trips: u32,
     started: bool,
-    resume: Option<Resume>,
+    resumed: bool,
 }
 
 impl SafetyStage {
@@ -145,7 +145,7 @@ impl SafetyStage {
             last_action: SafetyAction::None,
             last_trips: resume.map_or(0, |r| r.trips),
             started: false,
-            resume,
+            resumed: resume.is_some(),
         }
     }
 
@@ -305,8 +305,8 @@ impl Stage for SafetyStage {
     ) -> Option<SafetyStatus> {
         if !self.started {
             // The silence rows count from the first cycle.
-            self.matrix = Matrix::new(self.matrix.config().clone(), cx.now_ns, self.resume);
-            if self.resume.is_some() {
+            self.matrix.start_at(cx.now_ns);
+            if self.resumed {
                 cx.count(SafetyCounter::Resumed);
             }
             self.started = true;
